@@ -1,0 +1,449 @@
+"""IHGaussianMixture: the IH-GMM estimator with a scikit-learn interface."""
+
+import copy
+import warnings
+from numbers import Integral, Real
+
+import numpy as np
+from sklearn.base import BaseEstimator, DensityMixin, _fit_context
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.utils import check_random_state
+from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from ._hierarchy import build_hierarchy
+from ._kernels.gaussian import mixture_log_prob
+from .criteria import AIC, BIC, Criterion, EvaluationIndex
+
+_CRITERIA = {"aic": AIC, "bic": BIC}
+
+
+class IHGaussianMixture(DensityMixin, BaseEstimator):
+    """Gaussian mixture fitted by integrated hierarchical clustering (IH-GMM).
+
+    The number of components is chosen by the fit. Points are first cut into
+    Euclidean segments; each segment is then split in two again and again,
+    by K-means while a node has more than ``split_threshold`` points and by
+    K-means followed by two-component EM below that, and a split is kept only
+    when ``criterion`` prefers the two halves to the node kept whole. Each
+    leaf becomes one full-covariance Gaussian, weighted by its share of the
+    points. This is the method of Gao & Dong, "An Integrated Hierarchical
+    Approach for Real-time Mapping with Gaussian Mixture Model", IEEE RA-L
+    2024; the defaults are the paper's.
+
+    Read more in the :ref:`User Guide <user_guide>`.
+
+    Parameters
+    ----------
+    criterion : {"E", "aic", "bic"} or Criterion, default="E"
+        When to keep a split. ``"E"`` is the paper's evaluation index
+        ``lambda_h H - lambda_c C + lambda_r R`` (see
+        :class:`~sklearn_ihgmm.criteria.EvaluationIndex`); ``"aic"`` and
+        ``"bic"`` the information criteria with the full-covariance parameter
+        count; or an instance of a :class:`~sklearn_ihgmm.criteria.Criterion`
+        subclass.
+    lambda_h : float, default=1.0
+        Weight of the mean log-likelihood per point ``H`` in ``"E"``.
+    lambda_c : float, default=150.0
+        Weight of the complexity ``C`` (components over points) in ``"E"``.
+    lambda_r : float, default=100.0
+        Weight of the reconstruction accuracy ``R`` in ``"E"``. ``R`` is a
+        voxel measure of 3-D space: on data with another number of features,
+        ``"E"`` uses ``H`` and ``C`` only.
+    grid_size : float, default=0.1
+        Side of the voxel cells behind ``R``, in the units of ``X``.
+    split_threshold : int, default=200
+        ``N_t``: nodes with more points are split by K-means alone, smaller
+        ones by K-means followed by EM. 0 gives hierarchical K-means; a very
+        large value hierarchical EM.
+    min_samples_leaf : int, default=4
+        Smallest number of points in a child; a split that leaves a child
+        with fewer is rejected. Four is the fewest points whose covariance
+        can be full rank in 3-D (one, two or three points always lie on a
+        point, a line or a plane).
+    segment_distance : float or None, default=0.3
+        Points closer than this are connected, and each connected set is
+        clustered on its own. ``None`` treats all points as one set.
+    reg_covar : float, default=1e-6
+        Added to the diagonal of every covariance, so that flat, collinear
+        and duplicate points give positive-definite Gaussians.
+    max_iter : int, default=100
+        Most iterations of each K-means and each EM run.
+    tol : float, default=1e-3
+        EM stops when the mean log-likelihood changes by less than this.
+    init : {"pca", "k-means++"}, default="pca"
+        How each K-means starts: ``"pca"`` at the mean plus and minus one
+        standard deviation along the principal axis (deterministic),
+        ``"k-means++"`` by seeding from ``random_state``.
+    random_state : int, RandomState instance or None, default=None
+        Seeds ``"k-means++"`` and :meth:`sample`. Pass an int for
+        reproducible output across calls.
+
+    Attributes
+    ----------
+    weights_ : ndarray of shape (n_components_,)
+        Share of the training points in each component.
+    means_ : ndarray of shape (n_components_, n_features)
+        Mean of each component.
+    covariances_ : ndarray of shape (n_components_, n_features, n_features)
+        Maximum-likelihood covariance of each component plus ``reg_covar``.
+    precisions_ : ndarray of shape (n_components_, n_features, n_features)
+        Inverse covariances.
+    precisions_cholesky_ : ndarray of shape (n_components_, n_features, n_features)
+        Upper-triangular ``U`` with ``precisions_[k] = U @ U.T``, as in
+        :class:`sklearn.mixture.GaussianMixture`.
+    n_components_ : int
+        Number of components the hierarchy produced.
+    criterion_ : Criterion
+        The criterion instance used in the fit.
+    leaf_sizes_ : ndarray of shape (n_components_,)
+        Training points in each component's leaf.
+    leaf_depths_ : ndarray of shape (n_components_,)
+        Depth of each leaf in its segment's hierarchy (0: the segment itself).
+    leaf_segments_ : ndarray of shape (n_components_,)
+        Segment of each component.
+    n_segments_ : int
+        Number of Euclidean segments.
+    n_splits_ : int
+        Splits kept (``n_components_ - n_segments_``).
+    n_splits_rejected_ : int
+        Splits tried and rejected by the criterion.
+    n_iter_ : int
+        K-means and EM iterations over all nodes.
+    n_em_runs_ : int
+        Nodes split with EM.
+    converged_ : bool
+        True when every K-means and EM run converged within ``max_iter``.
+    lower_bound_ : float
+        Mean log-likelihood of the training points under the fitted mixture.
+    n_features_in_ : int
+        Number of features seen during fit.
+    feature_names_in_ : ndarray of shape (n_features_in_,)
+        Names of features seen during fit, when ``X`` has string column names.
+
+    See Also
+    --------
+    sklearn.mixture.GaussianMixture : EM with a fixed number of components.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm import IHGaussianMixture
+    >>> rng = np.random.default_rng(0)
+    >>> X = np.vstack([rng.normal(c, 0.05, size=(300, 3)) for c in (0.0, 1.0)])
+    >>> gmm = IHGaussianMixture().fit(X)
+    >>> gmm.n_segments_
+    2
+    >>> bool(np.isclose(gmm.weights_.sum(), 1.0))
+    True
+    >>> gmm.predict(X[:3]).shape
+    (3,)
+    """
+
+    _parameter_constraints: dict = {
+        "criterion": [StrOptions({"E", "aic", "bic"}), Criterion],
+        "lambda_h": [Interval(Real, 0, None, closed="left")],
+        "lambda_c": [Interval(Real, 0, None, closed="left")],
+        "lambda_r": [Interval(Real, 0, None, closed="left")],
+        "grid_size": [Interval(Real, 0, None, closed="neither")],
+        "split_threshold": [Interval(Integral, 0, None, closed="left")],
+        "min_samples_leaf": [Interval(Integral, 1, None, closed="left")],
+        "segment_distance": [Interval(Real, 0, None, closed="neither"), None],
+        "reg_covar": [Interval(Real, 0, None, closed="neither")],
+        "max_iter": [Interval(Integral, 1, None, closed="left")],
+        "tol": [Interval(Real, 0, None, closed="left")],
+        "init": [StrOptions({"pca", "k-means++"})],
+        "random_state": ["random_state"],
+    }
+
+    def __init__(
+        self,
+        criterion="E",
+        *,
+        lambda_h=1.0,
+        lambda_c=150.0,
+        lambda_r=100.0,
+        grid_size=0.1,
+        split_threshold=200,
+        min_samples_leaf=4,
+        segment_distance=0.3,
+        reg_covar=1e-6,
+        max_iter=100,
+        tol=1e-3,
+        init="pca",
+        random_state=None,
+    ):
+        self.criterion = criterion
+        self.lambda_h = lambda_h
+        self.lambda_c = lambda_c
+        self.lambda_r = lambda_r
+        self.grid_size = grid_size
+        self.split_threshold = split_threshold
+        self.min_samples_leaf = min_samples_leaf
+        self.segment_distance = segment_distance
+        self.reg_covar = reg_covar
+        self.max_iter = max_iter
+        self.tol = tol
+        self.init = init
+        self.random_state = random_state
+
+    # ------------------------------------------------------------------ fit
+    def _make_criterion(self):
+        if isinstance(self.criterion, Criterion):
+            return copy.deepcopy(self.criterion)
+        if self.criterion == "E":
+            return EvaluationIndex(self.lambda_h, self.lambda_c, self.lambda_r)
+        return _CRITERIA[self.criterion]()
+
+    @_fit_context(prefer_skip_nested_validation=True)
+    def fit(self, X, y=None):
+        """Fit the mixture by integrated hierarchical clustering.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Points, usually a voxel-filtered 3-D point cloud in metres.
+        y : None
+            Ignored; present for API consistency.
+
+        Returns
+        -------
+        self : IHGaussianMixture
+            The fitted estimator.
+        """
+        X = validate_data(self, X, dtype=[np.float64, np.float32], ensure_min_samples=2)
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        rng = check_random_state(self.random_state)
+        self.criterion_ = self._make_criterion()
+        segments = self._segments(X)
+        result = build_hierarchy(
+            X, segments, self.criterion_,
+            split_threshold=self.split_threshold,
+            min_samples_leaf=self.min_samples_leaf,
+            reg_covar=self.reg_covar,
+            max_iter=self.max_iter,
+            tol=self.tol,
+            init=self.init,
+            grid_size=self.grid_size,
+            rng=np.random.default_rng(rng.randint(np.iinfo(np.int32).max)),
+        )
+        self._store(result, X)
+        if result.n_unconverged:
+            warnings.warn(
+                f"{result.n_unconverged} K-means or EM run(s) did not converge within "
+                f"max_iter={self.max_iter}; increase max_iter or tol.",
+                ConvergenceWarning,
+            )
+        return self
+
+    def _segments(self, X):
+        if self.segment_distance is None:
+            return np.zeros(X.shape[0], dtype=np.int64)
+        from .depth import euclidean_segments
+
+        return euclidean_segments(X, self.segment_distance)
+
+    def _store(self, result, X):
+        leaves = result.leaves
+        n = X.shape[0]
+        self.leaf_sizes_ = np.array([leaf.indices.shape[0] for leaf in leaves], dtype=np.int64)
+        self.leaf_depths_ = np.array([leaf.depth for leaf in leaves], dtype=np.int64)
+        self.leaf_segments_ = np.array([leaf.segment for leaf in leaves], dtype=np.int64)
+        self.weights_ = self.leaf_sizes_ / n
+        self.means_ = np.array([leaf.mean for leaf in leaves])
+        self.covariances_ = np.array([leaf.covariance for leaf in leaves])
+        self.precisions_cholesky_ = np.array([leaf.precision_cholesky for leaf in leaves])
+        self.precisions_ = np.einsum(
+            "kij,klj->kil", self.precisions_cholesky_, self.precisions_cholesky_
+        )
+        self.n_components_ = len(leaves)
+        self.n_segments_ = int(self.leaf_segments_.max()) + 1
+        self.n_splits_ = result.n_splits_kept
+        self.n_splits_rejected_ = result.n_splits_tried - result.n_splits_kept
+        self.n_iter_ = result.n_iter
+        self.n_em_runs_ = result.n_em_runs
+        self.converged_ = result.n_unconverged == 0
+        self.lower_bound_ = float(self._log_prob(X)[0].mean())
+
+    # ------------------------------------------------------------ inference
+    def _validate_X(self, X):
+        check_is_fitted(self)
+        X = validate_data(self, X, dtype=[np.float64, np.float32], reset=False)
+        return np.ascontiguousarray(X, dtype=np.float64)
+
+    def _log_prob(self, X):
+        return mixture_log_prob(X, self.weights_, self.means_, self.precisions_cholesky_)
+
+    def score_samples(self, X):
+        """Log-density of each sample under the mixture.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Points.
+
+        Returns
+        -------
+        log_prob : ndarray of shape (n_samples,)
+            ``log p(x)`` of each row of ``X``.
+        """
+        return self._log_prob(self._validate_X(X))[0]
+
+    def score(self, X, y=None):
+        """Mean log-likelihood per sample.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Points.
+        y : None
+            Ignored; present for API consistency.
+
+        Returns
+        -------
+        log_likelihood : float
+            Mean of :meth:`score_samples` over ``X``.
+        """
+        return float(self.score_samples(X).mean())
+
+    def predict_proba(self, X):
+        """Posterior probability of each component for each sample.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Points.
+
+        Returns
+        -------
+        resp : ndarray of shape (n_samples, n_components_)
+            Rows sum to one.
+        """
+        return np.exp(self._log_prob(self._validate_X(X))[1])
+
+    def predict(self, X):
+        """Most probable component of each sample.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Points.
+
+        Returns
+        -------
+        labels : ndarray of shape (n_samples,)
+            Component indices.
+        """
+        return self._log_prob(self._validate_X(X))[1].argmax(axis=1)
+
+    def fit_predict(self, X, y=None):
+        """Fit, then return the most probable component of each training sample.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Points.
+        y : None
+            Ignored; present for API consistency.
+
+        Returns
+        -------
+        labels : ndarray of shape (n_samples,)
+            Component indices, equal to ``fit(X).predict(X)``.
+        """
+        return self.fit(X, y).predict(X)
+
+    def sample(self, n_samples=1):
+        """Draw random samples from the fitted mixture.
+
+        Parameters
+        ----------
+        n_samples : int, default=1
+            Number of samples.
+
+        Returns
+        -------
+        X : ndarray of shape (n_samples, n_features)
+            Samples, grouped by component.
+        y : ndarray of shape (n_samples,)
+            Component of each sample.
+        """
+        check_is_fitted(self)
+        if not isinstance(n_samples, Integral) or n_samples < 1:
+            raise ValueError(
+                f"Invalid value for 'n_samples': {n_samples!r}. The sampling requires "
+                "at least one sample."
+            )
+        rng = check_random_state(self.random_state)
+        counts = rng.multinomial(n_samples, self.weights_)
+        X = np.vstack([
+            rng.multivariate_normal(mean, cov, int(c))
+            for mean, cov, c in zip(self.means_, self.covariances_, counts)
+        ])
+        y = np.concatenate([np.full(c, k, dtype=int) for k, c in enumerate(counts)])
+        return X, y
+
+    def _n_parameters(self):
+        k, d = self.means_.shape
+        return k * d + k * d * (d + 1) // 2 + k - 1
+
+    def bic(self, X):
+        """Bayesian information criterion of the model on ``X``; lower is better.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Points.
+
+        Returns
+        -------
+        bic : float
+            ``-2 log L + p log n``.
+        """
+        X = self._validate_X(X)
+        return float(-2 * self._log_prob(X)[0].sum() + self._n_parameters() * np.log(X.shape[0]))
+
+    def aic(self, X):
+        """Akaike information criterion of the model on ``X``; lower is better.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Points.
+
+        Returns
+        -------
+        aic : float
+            ``-2 log L + 2 p``.
+        """
+        X = self._validate_X(X)
+        return float(-2 * self._log_prob(X)[0].sum() + 2 * self._n_parameters())
+
+    def to_gaussian_mixture(self):
+        """An equivalent fitted :class:`sklearn.mixture.GaussianMixture`.
+
+        Returns
+        -------
+        gm : GaussianMixture
+            Full covariances, the same weights, means and covariances; its
+            ``score_samples`` and ``predict`` agree with this estimator's.
+        """
+        from sklearn.mixture import GaussianMixture
+
+        check_is_fitted(self)
+        gm = GaussianMixture(
+            n_components=self.n_components_, covariance_type="full",
+            reg_covar=self.reg_covar, random_state=self.random_state,
+        )
+        gm.weights_ = self.weights_.copy()
+        gm.means_ = self.means_.copy()
+        gm.covariances_ = self.covariances_.copy()
+        gm.precisions_cholesky_ = self.precisions_cholesky_.copy()
+        gm.precisions_ = self.precisions_.copy()
+        gm.converged_ = self.converged_
+        gm.n_iter_ = self.n_iter_
+        gm.lower_bound_ = self.lower_bound_
+        gm.n_features_in_ = self.n_features_in_
+        if hasattr(self, "feature_names_in_"):
+            gm.feature_names_in_ = self.feature_names_in_
+        return gm

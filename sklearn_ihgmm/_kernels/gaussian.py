@@ -1,0 +1,198 @@
+"""Gaussian building blocks: Cholesky factors, log-densities, moments.
+
+Conventions follow scikit-learn's ``GaussianMixture(covariance_type="full")``:
+``precisions_cholesky[k]`` is the upper-triangular ``U`` with
+``inv(covariances[k]) = U @ U.T``, so that ``(x - mu) @ U`` whitens ``x``.
+All arrays are float64; ``d`` is general, 3 is the hot case.
+"""
+
+import numpy as np
+from numba import njit
+
+LOG_2PI = np.log(2.0 * np.pi)
+
+
+@njit(cache=True)
+def _cholesky_lower(A, L):
+    """Write the lower Cholesky factor of ``A`` into ``L``; False if not PD."""
+    d = A.shape[0]
+    for j in range(d):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:  # also catches NaN
+            return False
+        ljj = np.sqrt(s)
+        L[j, j] = ljj
+        for i in range(j + 1, d):
+            t = A[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / ljj
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
+def precision_cholesky(cov, reg_covar):
+    """Upper ``U`` with ``inv(cov) = U U^T``.
+
+    A covariance that is not positive definite in floating point (rounding on
+    a perfectly flat or collinear cluster) gets its diagonal raised by ten
+    times ``reg_covar`` at a time until it is; ``cov`` is updated in place so
+    that the stored covariance and its precision always agree.
+    """
+    d = cov.shape[0]
+    L = np.zeros((d, d))
+    bump = max(reg_covar, 1e-12) * 10.0
+    scale = 0.0
+    for i in range(d):
+        scale = max(scale, abs(cov[i, i]))
+    while not _cholesky_lower(cov, L):
+        for i in range(d):
+            cov[i, i] += bump
+        bump *= 10.0
+        if bump > 1e6 * (scale + 1.0):  # hopeless input (NaN); caller validated
+            for i in range(d):
+                for j in range(d):
+                    cov[i, j] = 0.0
+                cov[i, i] = 1.0
+    # invert the lower factor by forward substitution, U = inv(L)^T
+    U = np.zeros((d, d))
+    for j in range(d):
+        for i in range(j, d):
+            s = 1.0 if i == j else 0.0
+            for k in range(j, i):
+                s -= L[i, k] * U[j, k]
+            U[j, i] = s / L[i, i]
+    return U
+
+
+@njit(cache=True)
+def mean_and_covariance(X, reg_covar):
+    """Maximum-likelihood mean and covariance (+ ``reg_covar`` I) of all rows."""
+    n, d = X.shape
+    mean = np.zeros(d)
+    for i in range(n):
+        for j in range(d):
+            mean[j] += X[i, j]
+    for j in range(d):
+        mean[j] /= n
+    cov = np.zeros((d, d))
+    diff = np.empty(d)
+    for i in range(n):
+        for j in range(d):
+            diff[j] = X[i, j] - mean[j]
+        for a in range(d):
+            for b in range(a + 1):
+                cov[a, b] += diff[a] * diff[b]
+    for a in range(d):
+        for b in range(a + 1):
+            cov[a, b] /= n
+            cov[b, a] = cov[a, b]
+        cov[a, a] += reg_covar
+    return mean, cov
+
+
+@njit(cache=True)
+def labelled_moments(X, labels, n_labels, reg_covar):
+    """Counts, means, covariances and precision factors of each labelled group.
+
+    Groups with no point get a zero mean and ``reg_covar`` I; callers reject
+    such splits before using them.
+    """
+    n, d = X.shape
+    counts = np.zeros(n_labels, dtype=np.int64)
+    means = np.zeros((n_labels, d))
+    for i in range(n):
+        k = labels[i]
+        counts[k] += 1
+        for j in range(d):
+            means[k, j] += X[i, j]
+    for k in range(n_labels):
+        if counts[k] > 0:
+            for j in range(d):
+                means[k, j] /= counts[k]
+    covs = np.zeros((n_labels, d, d))
+    diff = np.empty(d)
+    for i in range(n):
+        k = labels[i]
+        for j in range(d):
+            diff[j] = X[i, j] - means[k, j]
+        for a in range(d):
+            for b in range(a + 1):
+                covs[k, a, b] += diff[a] * diff[b]
+    prec = np.zeros((n_labels, d, d))
+    for k in range(n_labels):
+        c = max(counts[k], 1)
+        for a in range(d):
+            for b in range(a + 1):
+                covs[k, a, b] /= c
+                covs[k, b, a] = covs[k, a, b]
+            covs[k, a, a] += reg_covar
+        prec[k] = precision_cholesky(covs[k], reg_covar)
+    return counts, means, covs, prec
+
+
+@njit(cache=True)
+def log_gaussian_and_mahalanobis(X, means, prec_chol):
+    """Per-sample, per-component log N(x | mu_k, Sigma_k) and squared Mahalanobis."""
+    n, d = X.shape
+    K = means.shape[0]
+    log_prob = np.empty((n, K))
+    maha = np.empty((n, K))
+    diff = np.empty(d)
+    for k in range(K):
+        log_det = 0.0
+        for j in range(d):
+            log_det += np.log(prec_chol[k, j, j])
+        const = -0.5 * d * LOG_2PI + log_det
+        for i in range(n):
+            for j in range(d):
+                diff[j] = X[i, j] - means[k, j]
+            q = 0.0
+            for j in range(d):
+                y = 0.0
+                for a in range(j + 1):  # U is upper triangular: column j uses rows <= j
+                    y += diff[a] * prec_chol[k, a, j]
+                q += y * y
+            maha[i, k] = q
+            log_prob[i, k] = const - 0.5 * q
+    return log_prob, maha
+
+
+@njit(cache=True)
+def weighted_log_prob_norm(log_prob, weights, log_resp):
+    """Fill ``log_resp`` with log responsibilities; return per-sample log p(x)."""
+    n, K = log_prob.shape
+    out = np.empty(n)
+    log_w = np.log(weights)
+    for i in range(n):
+        m = -np.inf
+        for k in range(K):
+            v = log_prob[i, k] + log_w[k]
+            log_resp[i, k] = v
+            if v > m:
+                m = v
+        if m == -np.inf:
+            out[i] = -np.inf
+            for k in range(K):
+                log_resp[i, k] = -np.log(K)
+            continue
+        s = 0.0
+        for k in range(K):
+            s += np.exp(log_resp[i, k] - m)
+        lse = m + np.log(s)
+        out[i] = lse
+        for k in range(K):
+            log_resp[i, k] -= lse
+    return out
+
+
+@njit(cache=True)
+def mixture_log_prob(X, weights, means, prec_chol):
+    """log p(x) of a mixture and the log responsibilities, for every row."""
+    log_prob, _ = log_gaussian_and_mahalanobis(X, means, prec_chol)
+    log_resp = np.empty_like(log_prob)
+    return weighted_log_prob_norm(log_prob, weights, log_resp), log_resp

@@ -1,0 +1,54 @@
+"""One node of the hierarchy: the two-way split and the candidates' statistics."""
+
+import numpy as np
+from numba import njit
+
+from .em import em_from_labels
+from .gaussian import labelled_moments, log_gaussian_and_mahalanobis
+from .kmeans import two_means
+
+KMEANS_TOL = 1e-4  # scikit-learn's KMeans default
+
+
+@njit(cache=True)
+def split_labels(X, centres, use_em, reg_covar, max_iter, tol):
+    """K-means from ``centres``, then (``use_em``) two-component EM from its labels.
+
+    Returns ``(labels, kmeans_iter, kmeans_converged, em_iter, em_converged)``;
+    ``em_iter`` is 0 when EM did not run (large node, or K-means found one
+    cluster only).
+    """
+    labels, _, km_iter, km_conv = two_means(X, centres, max_iter, KMEANS_TOL)
+    n1 = labels.sum()
+    em_iter = 0
+    em_conv = True
+    if use_em and 0 < n1 < X.shape[0]:
+        labels, em_iter, em_conv = em_from_labels(X, labels, 2, reg_covar, max_iter, tol)
+    return labels, km_iter, km_conv, em_iter, em_conv
+
+
+@njit(cache=True)
+def candidate_statistics(X, labels, n_labels, reg_covar):
+    """Hard-assignment mixture of labelled groups and its fit to ``X``.
+
+    Weights are the groups' shares, each Gaussian is the maximum-likelihood fit
+    to its group (the paper's "parameters estimated in each cluster").
+    Returns ``(counts, means, covs, prec_chol, log_gauss, maha, log_likelihood)``
+    with ``log_gauss`` and ``maha`` of shape (n, n_labels), unweighted.
+    """
+    n = X.shape[0]
+    counts, means, covs, prec = labelled_moments(X, labels, n_labels, reg_covar)
+    log_gauss, maha = log_gaussian_and_mahalanobis(X, means, prec)
+    total = 0.0
+    for i in range(n):
+        m = -np.inf
+        for k in range(n_labels):
+            v = log_gauss[i, k] + np.log(counts[k] / n) if counts[k] > 0 else -np.inf
+            if v > m:
+                m = v
+        s = 0.0
+        for k in range(n_labels):
+            if counts[k] > 0:
+                s += np.exp(log_gauss[i, k] + np.log(counts[k] / n) - m)
+        total += m + np.log(s)
+    return counts, means, covs, prec, log_gauss, maha, total

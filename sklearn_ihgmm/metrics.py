@@ -1,0 +1,186 @@
+"""Voxel-based scores of a Gaussian mixture against the points it models.
+
+The grid is the paper's (Gao & Dong, 2024, Sec. III-A-3): cells of side
+``grid_size`` aligned at integer multiples of it (a point ``p`` is in cell
+``floor(p / grid_size)``). With the 3-sigma ellipsoid of every component:
+
+- an *overlap* cell holds a point that lies inside some ellipsoid (count A);
+- a *point-only* cell holds points, none inside any ellipsoid (A_point);
+- a *model-only* cell holds no point and its centre lies inside some
+  ellipsoid (A_model).
+
+``R = 2A / (2A + A_model + A_point)`` and ``coverage = A / (A + A_point)``.
+These are 3-D measures: ``X`` must have three columns.
+"""
+
+from collections import namedtuple
+
+import numpy as np
+
+from ._kernels.gaussian import log_gaussian_and_mahalanobis, precision_cholesky
+from ._kernels.grid import SIGMA2, point_cell_counts, union_cell_count
+
+__all__ = ["VoxelCounts", "voxel_counts", "reconstruction_accuracy", "coverage_rate"]
+
+VoxelCounts = namedtuple("VoxelCounts", ["overlap", "point_only", "model_only", "exact"])
+VoxelCounts.__doc__ = """Cell counts behind R and the coverage rate.
+
+``exact`` is False when the ellipsoids span more than four million columns
+of cells (a grid far finer than the model), where ``model_only`` is estimated
+from the ellipsoids' volumes instead of counted.
+"""
+
+
+def point_cells(X, grid_size):
+    """Index of each point's cell among the distinct cells, and their centres."""
+    keys = np.floor(X / grid_size).astype(np.int64)
+    cells, ids = np.unique(keys, axis=0, return_inverse=True)
+    centres = (cells + 0.5) * grid_size
+    return np.ascontiguousarray(ids.ravel(), dtype=np.int64), np.ascontiguousarray(centres)
+
+
+def counts_from_cells(covered, cell_ids, centres, means, covariances, prec_chol, grid_size):
+    """VoxelCounts of a mixture on points whose cells and coverage are known.
+
+    ``covered[i]`` tells whether point ``i`` lies in some 3-sigma ellipsoid.
+    """
+    n_cells, n_overlap, n_centre_in = point_cell_counts(
+        cell_ids, covered, centres, means, prec_chol
+    )
+    union, exact = union_cell_count(means, covariances, grid_size)
+    model_only = max(union - n_centre_in, 0.0)
+    return VoxelCounts(int(n_overlap), int(n_cells - n_overlap), model_only, bool(exact))
+
+
+def _mixture_arrays(model):
+    """(means, covariances, precisions_cholesky) of a fitted full-covariance mixture."""
+    try:
+        means = np.asarray(model.means_, dtype=np.float64)
+        covs = np.asarray(model.covariances_, dtype=np.float64)
+    except AttributeError as exc:
+        raise TypeError(
+            "model must be a fitted mixture with means_ and covariances_ "
+            "(IHGaussianMixture, or GaussianMixture with covariance_type='full'); "
+            f"got {type(model).__name__}. Fit it first."
+        ) from exc
+    if covs.ndim != 3 or covs.shape[1:] != (means.shape[1], means.shape[1]):
+        raise ValueError(
+            "model.covariances_ must have shape (n_components, n_features, n_features); "
+            f"got {covs.shape}. Use covariance_type='full'."
+        )
+    covs = np.ascontiguousarray(covs.copy())
+    prec = np.empty_like(covs)
+    for k in range(covs.shape[0]):
+        prec[k] = precision_cholesky(covs[k], 0.0)
+    return np.ascontiguousarray(means), covs, prec
+
+
+def _validate_points(X, model, grid_size):
+    X = np.asarray(X, dtype=np.float64)
+    if X.ndim != 2 or X.shape[1] != 3 or X.shape[0] == 0:
+        raise ValueError(
+            "X must be a non-empty (n_points, 3) array of 3-D points: R and the coverage "
+            f"rate are voxel measures in 3-D space; got shape {X.shape}."
+        )
+    if not np.all(np.isfinite(X)):
+        raise ValueError("X contains NaN or infinity; drop invalid points first.")
+    if not (np.isfinite(grid_size) and grid_size > 0):
+        raise ValueError(f"grid_size must be a positive number of metres; got {grid_size!r}.")
+    means, covs, prec = _mixture_arrays(model)
+    if means.shape[1] != 3:
+        raise ValueError(f"model has {means.shape[1]} features; R needs a 3-D model.")
+    return np.ascontiguousarray(X), means, covs, prec
+
+
+def voxel_counts(X, model, grid_size=0.1):
+    """Overlap, point-only and model-only cell counts of ``model`` on ``X``.
+
+    Parameters
+    ----------
+    X : array-like of shape (n_points, 3)
+        The points the model describes.
+    model : fitted mixture
+        An :class:`~sklearn_ihgmm.IHGaussianMixture` or a
+        :class:`sklearn.mixture.GaussianMixture` with full covariances.
+    grid_size : float, default=0.1
+        Side of the cubic cells, in the units of ``X``.
+
+    Returns
+    -------
+    counts : VoxelCounts
+        ``(overlap, point_only, model_only, exact)``.
+    """
+    X, means, covs, prec = _validate_points(X, model, grid_size)
+    cell_ids, centres = point_cells(X, grid_size)
+    _, maha = log_gaussian_and_mahalanobis(X, means, prec)
+    covered = maha.min(axis=1) <= SIGMA2
+    return counts_from_cells(covered, cell_ids, centres, means, covs, prec, grid_size)
+
+
+def reconstruction_accuracy(X, model, grid_size=0.1):
+    """Reconstruction accuracy R of a mixture on points (the paper's Eq. 14).
+
+    ``R = 2A / (2A + A_model + A_point)``: 1 when the 3-sigma ellipsoids cover
+    exactly the cells that hold points, lower for uncovered points and for
+    ellipsoids that reach into empty space.
+
+    Parameters
+    ----------
+    X : array-like of shape (n_points, 3)
+        The points the model describes.
+    model : fitted mixture
+        An :class:`~sklearn_ihgmm.IHGaussianMixture` or a
+        :class:`sklearn.mixture.GaussianMixture` with full covariances.
+    grid_size : float, default=0.1
+        Side of the cubic cells, in the units of ``X``.
+
+    Returns
+    -------
+    R : float
+        In [0, 1].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn.mixture import GaussianMixture
+    >>> from sklearn_ihgmm.metrics import reconstruction_accuracy
+    >>> X = np.random.default_rng(0).normal(scale=0.2, size=(500, 3))
+    >>> gm = GaussianMixture(1).fit(X)
+    >>> 0.0 < reconstruction_accuracy(X, gm) <= 1.0
+    True
+    """
+    c = voxel_counts(X, model, grid_size)
+    return 2.0 * c.overlap / (2.0 * c.overlap + c.model_only + c.point_only)
+
+
+def coverage_rate(X, model, grid_size=0.1):
+    """Share of the point-holding cells that the model covers (the paper's Eq. 13).
+
+    ``coverage = A / (A + A_point)``.
+
+    Parameters
+    ----------
+    X : array-like of shape (n_points, 3)
+        The points the model describes.
+    model : fitted mixture
+        An :class:`~sklearn_ihgmm.IHGaussianMixture` or a
+        :class:`sklearn.mixture.GaussianMixture` with full covariances.
+    grid_size : float, default=0.1
+        Side of the cubic cells, in the units of ``X``.
+
+    Returns
+    -------
+    coverage : float
+        In [0, 1].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn.mixture import GaussianMixture
+    >>> from sklearn_ihgmm.metrics import coverage_rate
+    >>> X = np.random.default_rng(0).normal(scale=0.2, size=(500, 3))
+    >>> float(coverage_rate(X, GaussianMixture(1).fit(X)))
+    1.0
+    """
+    c = voxel_counts(X, model, grid_size)
+    return c.overlap / (c.overlap + c.point_only)

@@ -1,0 +1,146 @@
+"""Numba kernels against independent references (scipy, scikit-learn)."""
+
+import warnings
+
+import numpy as np
+import pytest
+from scipy import linalg, stats
+from sklearn.cluster import KMeans
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.mixture import GaussianMixture
+
+from sklearn_ihgmm._kernels.em import e_step, em_from_labels, m_step
+from sklearn_ihgmm._kernels.gaussian import (
+    labelled_moments,
+    log_gaussian_and_mahalanobis,
+    mixture_log_prob,
+    precision_cholesky,
+)
+from sklearn_ihgmm._kernels.kmeans import init_kmeanspp, init_pca, two_means
+
+
+def random_spd(rng, d, scale=1.0):
+    A = rng.normal(size=(d, d))
+    return scale * (A @ A.T + 0.1 * np.eye(d))
+
+
+@pytest.mark.parametrize("d", [1, 2, 3, 5])
+def test_precision_cholesky_matches_scipy(rng, d):
+    cov = random_spd(rng, d)
+    U = precision_cholesky(cov.copy(), 1e-6)
+    L = linalg.cholesky(cov, lower=True)
+    expected = linalg.solve_triangular(L, np.eye(d), lower=True).T
+    np.testing.assert_allclose(U, expected, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(U @ U.T, np.linalg.inv(cov), rtol=1e-8, atol=1e-10)
+
+
+def test_precision_cholesky_repairs_singular_covariance():
+    cov = np.zeros((3, 3))  # a single point: no spread at all
+    U = precision_cholesky(cov, 1e-6)
+    assert np.all(np.isfinite(U))
+    assert np.all(np.linalg.eigvalsh(cov) > 0)  # raised in place, stays in step with U
+    np.testing.assert_allclose(U @ U.T, np.linalg.inv(cov), rtol=1e-8)
+
+
+@pytest.mark.parametrize("d", [1, 3, 4])
+def test_log_density_matches_scipy(rng, d):
+    X = rng.normal(size=(50, d))
+    means = rng.normal(size=(2, d))
+    covs = np.stack([random_spd(rng, d, 0.5) for _ in range(2)])
+    prec = np.stack([precision_cholesky(c.copy(), 0.0) for c in covs])
+    log_prob, maha = log_gaussian_and_mahalanobis(X, means, prec)
+    for k in range(2):
+        ref = stats.multivariate_normal(means[k], covs[k]).logpdf(X)
+        np.testing.assert_allclose(log_prob[:, k], ref, rtol=1e-10)
+        diff = X - means[k]
+        ref_maha = np.einsum("ij,jk,ik->i", diff, np.linalg.inv(covs[k]), diff)
+        np.testing.assert_allclose(maha[:, k], ref_maha, rtol=1e-9)
+
+
+def test_mixture_log_prob_matches_scipy(rng):
+    X = rng.normal(size=(40, 3))
+    weights = np.array([0.3, 0.7])
+    means = rng.normal(size=(2, 3))
+    covs = np.stack([random_spd(rng, 3) for _ in range(2)])
+    prec = np.stack([precision_cholesky(c.copy(), 0.0) for c in covs])
+    log_p, log_resp = mixture_log_prob(X, weights, means, prec)
+    dens = np.stack([w * stats.multivariate_normal(m, c).pdf(X)
+                     for w, m, c in zip(weights, means, covs)], axis=1)
+    np.testing.assert_allclose(log_p, np.log(dens.sum(1)), rtol=1e-10)
+    np.testing.assert_allclose(np.exp(log_resp), dens / dens.sum(1, keepdims=True), rtol=1e-9)
+
+
+def test_labelled_moments_match_numpy(rng):
+    X = rng.normal(size=(30, 3))
+    labels = (rng.random(30) < 0.4).astype(np.int64)
+    counts, means, covs, _ = labelled_moments(X, labels, 2, 1e-6)
+    for k in range(2):
+        Xk = X[labels == k]
+        assert counts[k] == len(Xk)
+        np.testing.assert_allclose(means[k], Xk.mean(0))
+        np.testing.assert_allclose(covs[k], np.cov(Xk.T, bias=True) + 1e-6 * np.eye(3))
+
+
+def test_one_em_iteration_matches_sklearn(rng):
+    X = np.vstack([rng.normal(0, 1, (60, 3)), rng.normal(2, 0.5, (40, 3))])
+    weights = np.array([0.5, 0.5])
+    means = np.array([[0.5, 0.0, 0.0], [1.5, 2.0, 2.0]])
+    covs = np.stack([np.eye(3), 0.5 * np.eye(3)])
+    prec = np.stack([precision_cholesky(c.copy(), 0.0) for c in covs])
+    log_resp = np.empty((100, 2))
+    e_step(X, weights, means, prec, log_resp)
+    w1, m1, c1, _ = m_step(X, log_resp, 1e-6)
+
+    gm = GaussianMixture(2, covariance_type="full", max_iter=1, reg_covar=1e-6,
+                         weights_init=weights, means_init=means,
+                         precisions_init=np.linalg.inv(covs))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        gm.fit(X)
+    np.testing.assert_allclose(w1, gm.weights_, rtol=1e-10)
+    np.testing.assert_allclose(m1, gm.means_, rtol=1e-10)
+    np.testing.assert_allclose(c1, gm.covariances_, rtol=1e-9)
+
+
+def test_em_from_labels_matches_sklearn_fit(rng):
+    X = np.vstack([rng.normal(0, 1, (80, 3)), rng.normal(3, 0.5, (50, 3))])
+    labels0 = (X[:, 0] > 1.0).astype(np.int64)
+    labels, n_iter, converged = em_from_labels(X, labels0, 2, 1e-6, 100, 1e-3)
+    counts, means, covs, prec = labelled_moments(X, labels0, 2, 1e-6)
+    gm = GaussianMixture(2, covariance_type="full", tol=1e-3, reg_covar=1e-6,
+                         weights_init=counts / counts.sum(), means_init=means,
+                         precisions_init=np.linalg.inv(covs)).fit(X)
+    assert converged and gm.converged_
+    assert n_iter == gm.n_iter_
+    np.testing.assert_array_equal(labels, gm.predict(X))
+
+
+def test_two_means_matches_sklearn_kmeans(rng):
+    X = np.vstack([rng.normal(0, 1, (70, 3)), rng.normal(2.5, 1, (50, 3))])
+    init = init_pca(X)
+    labels, centres, n_iter, converged = two_means(X, init, 300, 1e-4)
+    km = KMeans(2, init=init, n_init=1, tol=1e-4, algorithm="lloyd").fit(X)
+    assert converged
+    np.testing.assert_array_equal(labels, km.labels_)
+    np.testing.assert_allclose(centres, km.cluster_centers_, rtol=1e-10)
+
+
+def test_pca_init_is_on_the_principal_axis(rng):
+    X = rng.normal(size=(200, 3)) * [3.0, 1.0, 0.2] + [5.0, 0.0, 0.0]
+    c = init_pca(X)
+    axis = c[1] - c[0]
+    axis /= np.linalg.norm(axis)
+    vals, vecs = np.linalg.eigh(np.cov(X.T, bias=True))
+    assert abs(axis @ vecs[:, -1]) > 1 - 1e-12
+    np.testing.assert_allclose(c.mean(0), X.mean(0))
+    np.testing.assert_allclose(np.linalg.norm(c[1] - c[0]) / 2, np.sqrt(vals[-1]))
+
+
+def test_kmeanspp_picks_distinct_points(rng):
+    X = rng.normal(size=(50, 3))
+    c = init_kmeanspp(X, 0.1, 0.9)
+    assert not np.allclose(c[0], c[1])
+    assert any(np.allclose(c[0], x) for x in X) and any(np.allclose(c[1], x) for x in X)
+    same = np.zeros((5, 3))
+    c = init_kmeanspp(same, 0.3, 0.3)  # all points equal: one centre twice
+    np.testing.assert_array_equal(c[0], c[1])
