@@ -18,6 +18,12 @@ from .criteria import AIC, BIC, Criterion, EvaluationIndex
 _CRITERIA = {"aic": AIC, "bic": BIC}
 
 
+def _as_kernel_array(X):
+    """Writeable C-contiguous float64, the one array type the kernels compile for."""
+    X = np.ascontiguousarray(X, dtype=np.float64)
+    return X if X.flags.writeable else X.copy()
+
+
 class IHGaussianMixture(DensityMixin, BaseEstimator):
     """Gaussian mixture fitted by integrated hierarchical clustering (IH-GMM).
 
@@ -114,8 +120,6 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         Nodes split with EM.
     converged_ : bool
         True when every K-means and EM run converged within ``max_iter``.
-    lower_bound_ : float
-        Mean log-likelihood of the training points under the fitted mixture.
     n_features_in_ : int
         Number of features seen during fit.
     feature_names_in_ : ndarray of shape (n_features_in_,)
@@ -211,8 +215,9 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         self : IHGaussianMixture
             The fitted estimator.
         """
-        X = validate_data(self, X, dtype=[np.float64, np.float32], ensure_min_samples=2)
-        X = np.ascontiguousarray(X, dtype=np.float64)
+        X = _as_kernel_array(
+            validate_data(self, X, dtype=[np.float64, np.float32], ensure_min_samples=2)
+        )
         rng = check_random_state(self.random_state)
         self.criterion_ = self._make_criterion()
         segments = self._segments(X)
@@ -227,7 +232,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
             grid_size=self.grid_size,
             rng=np.random.default_rng(rng.randint(np.iinfo(np.int32).max)),
         )
-        self._store(result, X)
+        self._store(result, X.shape[0])
         if result.n_unconverged:
             warnings.warn(
                 f"{result.n_unconverged} K-means or EM run(s) did not converge within "
@@ -243,9 +248,8 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
 
         return euclidean_segments(X, self.segment_distance)
 
-    def _store(self, result, X):
+    def _store(self, result, n):
         leaves = result.leaves
-        n = X.shape[0]
         self.leaf_sizes_ = np.array([leaf.indices.shape[0] for leaf in leaves], dtype=np.int64)
         self.leaf_depths_ = np.array([leaf.depth for leaf in leaves], dtype=np.int64)
         self.leaf_segments_ = np.array([leaf.segment for leaf in leaves], dtype=np.int64)
@@ -263,13 +267,13 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         self.n_iter_ = result.n_iter
         self.n_em_runs_ = result.n_em_runs
         self.converged_ = result.n_unconverged == 0
-        self.lower_bound_ = float(self._log_prob(X)[0].mean())
 
     # ------------------------------------------------------------ inference
     def _validate_X(self, X):
         check_is_fitted(self)
-        X = validate_data(self, X, dtype=[np.float64, np.float32], reset=False)
-        return np.ascontiguousarray(X, dtype=np.float64)
+        return _as_kernel_array(
+            validate_data(self, X, dtype=[np.float64, np.float32], reset=False)
+        )
 
     def _log_prob(self, X):
         return mixture_log_prob(X, self.weights_, self.means_, self.precisions_cholesky_)
@@ -442,7 +446,6 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         gm.precisions_ = self.precisions_.copy()
         gm.converged_ = self.converged_
         gm.n_iter_ = self.n_iter_
-        gm.lower_bound_ = self.lower_bound_
         gm.n_features_in_ = self.n_features_in_
         if hasattr(self, "feature_names_in_"):
             gm.feature_names_in_ = self.feature_names_in_

@@ -179,8 +179,8 @@ def coverage_rate(X, model, grid_size=0.1):
     >>> from sklearn.mixture import GaussianMixture
     >>> from sklearn_ihgmm.metrics import coverage_rate
     >>> X = np.random.default_rng(0).normal(scale=0.2, size=(500, 3))
-    >>> float(coverage_rate(X, GaussianMixture(1).fit(X)))
-    1.0
+    >>> round(float(coverage_rate(X, GaussianMixture(1).fit(X))), 2)
+    0.97
     """
     c = voxel_counts(X, model, grid_size)
     return c.overlap / (c.overlap + c.point_only)

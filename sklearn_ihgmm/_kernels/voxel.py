@@ -1,0 +1,305 @@
+"""Back-projection of depth images and voxel-mean filtering (numba kernels).
+
+A point ``p`` lies in the voxel ``floor(p / size)`` (per axis, exactly as
+numpy computes it). Voxel means come out sorted by voxel index
+lexicographically (x, then y, then z).
+
+The main kernel, ``_run_means``, reads points in order (from an array, or
+straight from a depth image, row by row) and keeps a running sum while
+consecutive points stay in one voxel, as they mostly do in a depth image; only
+when the voxel changes does it touch a hash table of voxels. Voxel indices come
+from a multiply, vectorised; the few points within rounding distance of a
+voxel face are decided by the division. Both entry points share the kernel, so
+the fused depth-image path and the two-step path return bitwise identical
+means. Voxel indices beyond +-2**20 per axis (e.g. 1e6 m at 0.1 m voxels, or
+tiny sizes) go to a stable lexicographic sort of the float indices instead,
+which cannot overflow.
+"""
+
+import numpy as np
+from numba import njit
+
+B = 1 << 20  # voxel index offset: 21 bits per axis in a packed key
+TOL = 2.0**-25  # margin (in voxels) far above the rounding of x * (1 / size)
+MULT = np.uint64(11400714819323198485)  # Fibonacci hashing
+EMPTY = -1
+OK, OUT_OF_RANGE, TABLE_FULL = 0, 1, 2
+INITIAL_BITS = 14  # room for 8192 voxels; a 0.1 m TUM frame has about 800
+
+
+@njit(cache=True)
+def _rays(h, w, fx, fy, cx, cy, pose):
+    """Per-column and per-row parts of each pixel's ray ``((u-cx)/fx, (v-cy)/fy, 1)``.
+
+    With a pose, the world ray ``R ray`` is ``col[u] + row[v]``.
+    """
+    xf = np.empty(w)
+    yf = np.empty(h)
+    col = np.empty((w, 3))
+    row = np.empty((h, 3))
+    for u in range(w):
+        xf[u] = (u - cx) / fx
+        for a in range(3):
+            col[u, a] = xf[u] * pose[a, 0]
+    for v in range(h):
+        yf[v] = (v - cy) / fy
+        for a in range(3):
+            row[v, a] = yf[v] * pose[a, 1] + pose[a, 2]
+    return xf, yf, col, row
+
+
+@njit(cache=True, inline="always")
+def _valid(z, min_depth, max_depth):
+    return z > min_depth and z <= max_depth and z < np.inf
+
+
+@njit(cache=True)
+def backproject(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose):
+    """Valid pixels of ``depth`` (H, W) as points (n, 3), in row-major pixel order.
+
+    ``z = depth / scale``, point ``z ((u - cx) / fx, (v - cy) / fy, 1)``; with
+    ``use_pose``, ``z R ray + t`` for the 4x4 camera-to-world ``pose``. A pixel
+    is valid when its value is > 0 and ``min_depth < z <= max_depth``, z finite.
+    """
+    h, w = depth.shape
+    xf, yf, col, row = _rays(h, w, fx, fy, cx, cy, pose)
+    n = 0
+    for v in range(h):
+        for u in range(w):
+            d = depth[v, u]
+            if d > 0.0 and _valid(d / scale, min_depth, max_depth):
+                n += 1
+    out = np.empty((n, 3))
+    k = 0
+    for v in range(h):
+        for u in range(w):
+            d = depth[v, u]
+            if not d > 0.0:  # 0 and NaN: no measurement
+                continue
+            z = d / scale
+            if not _valid(z, min_depth, max_depth):
+                continue
+            if use_pose:
+                for a in range(3):
+                    out[k, a] = z * (col[u, a] + row[v, a]) + pose[a, 3]
+            else:
+                out[k, 0], out[k, 1], out[k, 2] = xf[u] * z, yf[v] * z, z
+            k += 1
+    return out
+
+
+@njit(cache=True, inline="always")
+def _hash(key, bits):
+    return np.int64((np.uint64(key) * MULT) >> np.uint64(64 - bits))
+
+
+@njit(cache=True, inline="always")
+def _exact_cell(x, size, inv):
+    """``floor(x / size)`` from a multiply; NaN when too near a face to be sure.
+
+    ``x * inv`` is within 2**-30 voxels of ``x / size`` while |x / size| < 2**21,
+    so the floors can differ only within TOL of an integer.
+    """
+    q = x * inv
+    f = np.floor(q)
+    return f if (q - f >= TOL) & (q - f <= 1.0 - TOL) else np.nan
+
+
+@njit(cache=True)
+def _keys(bx, by, bz, n, size, inv, keys):
+    """Packed voxel keys of the points (bx, by, bz)[:n]; branch-free, so it vectorises.
+
+    -1 marks an invalid point (NaN), -2 one whose voxel needs the division
+    (near a face, or beyond +-2**20 voxels).
+    """
+    for u in range(n):
+        fx = _exact_cell(bx[u], size, inv)
+        fy = _exact_cell(by[u], size, inv)
+        fz = _exact_cell(bz[u], size, inv)
+        sure = (np.abs(fx) < B) & (np.abs(fy) < B) & (np.abs(fz) < B)  # False for NaN
+        ix = np.int64(fx if sure else 0.0) + B
+        iy = np.int64(fy if sure else 0.0) + B
+        iz = np.int64(fz if sure else 0.0) + B
+        key = (ix << 42) | (iy << 21) | iz
+        keys[u] = key if sure else (-1 if bz[u] != bz[u] else -2)
+
+
+@njit(cache=True)
+def _run_means(
+    depth, points, use_image, fx, fy, cx, cy, scale, min_depth, max_depth,
+    pose, use_pose, size, bits,
+):
+    """Voxel means of ``points`` or of ``depth``'s points; returns (means, status).
+
+    Rows (image rows, or chunks of points) are first turned into coordinates
+    and voxel keys by branch-free loops; a scalar loop then follows runs of
+    equal keys. The hash table has ``2**bits`` entries and holds up to half as
+    many voxels: status TABLE_FULL asks for a retry with more bits (arrays are
+    never reallocated inside the loop: numba would then refcount them per pixel).
+    """
+    chunk = depth.shape[1] if use_image else 4096
+    nrows = depth.shape[0] if use_image else (points.shape[0] + chunk - 1) // chunk
+    xf, yf, col, row = _rays(depth.shape[0], depth.shape[1], fx, fy, cx, cy, pose)
+    t0, t1, t2 = pose[0, 3], pose[1, 3], pose[2, 3]
+    inv = 1.0 / size
+    bx, by, bz = np.empty(chunk), np.empty(chunk), np.empty(chunk)
+    rkeys = np.empty(chunk, np.int64)
+    cap = 1 << bits
+    table = np.full(cap, EMPTY, np.int64)
+    slots = np.empty(cap, np.int64)
+    sums = np.empty((cap // 2, 3))
+    counts = np.empty(cap // 2, np.int64)
+    keys = np.empty(cap // 2, np.int64)
+    m = 0
+    cur = EMPTY  # key of the current run's voxel
+    sx = sy = sz = 0.0
+    cnt = 0
+    for v in range(nrows + 1):
+        final = v == nrows  # one extra step flushes the last run
+        n = 1
+        if not final and use_image:
+            n = depth.shape[1]
+            for u in range(n):
+                d = depth[v, u]
+                z = d / scale
+                ok = (d > 0.0) & (z > min_depth) & (z <= max_depth) & (z < np.inf)
+                bz[u] = z if ok else np.nan  # NaN marks an invalid pixel
+            if use_pose:
+                r0, r1, r2 = row[v, 0], row[v, 1], row[v, 2]
+                for u in range(n):
+                    z = bz[u]
+                    bx[u] = z * (col[u, 0] + r0) + t0
+                    by[u] = z * (col[u, 1] + r1) + t1
+                    bz[u] = z * (col[u, 2] + r2) + t2
+            else:
+                yv = yf[v]
+                for u in range(n):
+                    bx[u] = xf[u] * bz[u]
+                    by[u] = yv * bz[u]
+        elif not final:
+            start = v * chunk
+            n = min(chunk, points.shape[0] - start)
+            for u in range(n):
+                i = start + u
+                bx[u], by[u], bz[u] = points[i, 0], points[i, 1], points[i, 2]
+        if not final:
+            _keys(bx, by, bz, n, size, inv, rkeys)
+        for u in range(n):
+            key = EMPTY
+            if not final:
+                key = rkeys[u]
+                if key == -1:
+                    continue
+                if key == -2:  # rare: decide by the division
+                    qx = np.floor(bx[u] / size)
+                    qy = np.floor(by[u] / size)
+                    qz = np.floor(bz[u] / size)
+                    if not (abs(qx) < B and abs(qy) < B and abs(qz) < B):
+                        return np.empty((0, 3)), OUT_OF_RANGE
+                    ix, iy, iz = np.int64(qx) + B, np.int64(qy) + B, np.int64(qz) + B
+                    key = (ix << 42) | (iy << 21) | iz
+                if key == cur:
+                    sx += bx[u]
+                    sy += by[u]
+                    sz += bz[u]
+                    cnt += 1
+                    continue
+            if cnt > 0:  # add the finished run to its voxel
+                g = _hash(cur, bits)
+                while table[g] != cur and table[g] != EMPTY:
+                    g = (g + 1) & (cap - 1)
+                if table[g] == EMPTY:
+                    if 2 * (m + 1) > cap:
+                        return np.empty((0, 3)), TABLE_FULL
+                    table[g] = cur
+                    slots[g] = m
+                    sums[m, 0] = sums[m, 1] = sums[m, 2] = 0.0
+                    counts[m] = 0
+                    keys[m] = cur
+                    m += 1
+                s = slots[g]
+                sums[s, 0] += sx
+                sums[s, 1] += sy
+                sums[s, 2] += sz
+                counts[s] += cnt
+            if final:
+                break
+            cur = key
+            sx, sy, sz, cnt = bx[u], by[u], bz[u], 1
+    order = np.argsort(keys[:m])  # packed keys sort lexicographically
+    out = np.empty((m, 3))
+    for j in range(m):
+        s = order[j]
+        for a in range(3):
+            out[j, a] = sums[s, a] / counts[s]
+    return out, OK
+
+
+@njit(cache=True)
+def _sorted_means(points, size):
+    """Voxel means by a stable lexicographic sort of float voxel indices (any extent)."""
+    n = points.shape[0]
+    c = np.floor(points / size)
+    order = np.argsort(c[:, 2], kind="mergesort")  # mergesort is stable
+    order = order[np.argsort(c[order, 1], kind="mergesort")]
+    order = order[np.argsort(c[order, 0], kind="mergesort")]
+    out = np.empty((n, 3))
+    m = 0
+    start = 0
+    for t in range(1, n + 1):
+        if t < n:
+            a, b = order[t], order[start]
+            if c[a, 0] == c[b, 0] and c[a, 1] == c[b, 1] and c[a, 2] == c[b, 2]:
+                continue
+        sx = sy = sz = 0.0
+        for q in range(start, t):
+            i = order[q]
+            sx += points[i, 0]
+            sy += points[i, 1]
+            sz += points[i, 2]
+        cnt = t - start
+        out[m, 0], out[m, 1], out[m, 2] = sx / cnt, sy / cnt, sz / cnt
+        m += 1
+        start = t
+    return out[:m].copy()
+
+
+@njit(cache=True)
+def voxel_means(points, size):
+    """Mean point of every occupied voxel of ``points`` (n, 3), sorted by voxel index."""
+    if points.shape[0] == 0:
+        return np.empty((0, 3))
+    dummy = np.zeros((1, 1))
+    pose = np.eye(4)
+    bits = np.int64(INITIAL_BITS)  # not a literal: one compiled variant per path
+    while True:
+        out, status = _run_means(
+            dummy, points, False, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0, np.inf, pose, False, size, bits
+        )
+        if status == OK:
+            return out
+        if status == OUT_OF_RANGE:
+            return _sorted_means(points, size)
+        bits += 3
+
+
+@njit(cache=True)
+def depth_voxel_means(
+    depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose, size
+):
+    """``voxel_means(backproject(...), size)`` without the (n, 3) intermediate."""
+    bits = np.int64(INITIAL_BITS)  # not a literal: one compiled variant per path
+    dummy = np.zeros((0, 3))
+    while True:
+        out, status = _run_means(
+            depth, dummy, True, fx, fy, cx, cy, scale, min_depth, max_depth,
+            pose, use_pose, size, bits,
+        )
+        if status == OK:
+            return out
+        if status == OUT_OF_RANGE:
+            points = backproject(
+                depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose
+            )
+            return _sorted_means(points, size)
+        bits += 3

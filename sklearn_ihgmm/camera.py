@@ -1,0 +1,102 @@
+"""Pinhole camera intrinsics and the presets of common RGB-D data sets."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from numbers import Real
+
+__all__ = ["Intrinsics", "PRESETS"]
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics of a depth camera and the scale of its depth values.
+
+    A pixel at column ``u`` and row ``v`` holding the value ``d`` is the point
+    ``z ((u - cx) / fx, (v - cy) / fy, 1)`` with ``z = d / depth_scale`` metres.
+
+    Parameters
+    ----------
+    fx, fy : float
+        Focal lengths in pixels, positive.
+    cx, cy : float
+        Principal point in pixels (column, row).
+    depth_scale : float
+        Stored depth units per metre, positive: 5000 for TUM RGB-D and
+        ICL-NUIM PNGs, 1000 for millimetre images (Kinect, Redwood), 1 for
+        images already in metres.
+
+    See Also
+    --------
+    sklearn_ihgmm.depth.DepthMapTransformer.from_intrinsics : a transformer for a camera.
+
+    Examples
+    --------
+    >>> from sklearn_ihgmm.camera import Intrinsics
+    >>> cam = Intrinsics.preset("tum_fr1")
+    >>> cam.fx, cam.depth_scale
+    (517.3, 5000.0)
+    >>> Intrinsics(525.0, 525.0, 319.5, 239.5, depth_scale=1000)
+    Intrinsics(fx=525.0, fy=525.0, cx=319.5, cy=239.5, depth_scale=1000.0)
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    depth_scale: float = 1000.0
+
+    def __post_init__(self):
+        for name in ("fx", "fy", "cx", "cy", "depth_scale"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, Real):
+                raise TypeError(f"Intrinsics.{name} must be a real number, got {value!r}.")
+            value = float(value)
+            if not math.isfinite(value):
+                raise ValueError(f"Intrinsics.{name} must be finite, got {value!r}.")
+            if name in ("fx", "fy", "depth_scale") and value <= 0:
+                what = "a focal length in pixels" if name != "depth_scale" else (
+                    "the number of stored depth units per metre (e.g. 1000 or 5000)"
+                )
+                raise ValueError(f"Intrinsics.{name} must be positive ({what}), got {value!r}.")
+            object.__setattr__(self, name, value)  # frozen: store the float once
+
+    @classmethod
+    def preset(cls, name):
+        """Intrinsics of a named data set or sensor.
+
+        Parameters
+        ----------
+        name : str
+            One of the keys of :data:`PRESETS` (case-insensitive): ``"tum_fr1"``,
+            ``"tum_fr2"``, ``"tum_fr3"``, ``"kinect"``, ``"icl_nuim"``, ``"redwood"``.
+
+        Returns
+        -------
+        intrinsics : Intrinsics
+
+        Raises
+        ------
+        ValueError
+            If the name is unknown; the message lists the known names.
+        """
+        key = str(name).strip().lower()
+        if key not in PRESETS:
+            raise ValueError(
+                f"Unknown camera preset {name!r}; known presets: {', '.join(sorted(PRESETS))}."
+            )
+        return PRESETS[key]
+
+
+#: Intrinsics of common RGB-D data sets, by name. TUM values are those of the
+#: RGB camera, to which TUM depth images are registered; ``"kinect"`` is the
+#: usual default for an uncalibrated Kinect v1 (millimetre depth).
+PRESETS = {
+    "tum_fr1": Intrinsics(517.3, 516.5, 318.6, 255.3, 5000),
+    "tum_fr2": Intrinsics(520.9, 521.0, 325.1, 249.7, 5000),
+    "tum_fr3": Intrinsics(535.4, 539.2, 320.1, 247.6, 5000),
+    "kinect": Intrinsics(525.0, 525.0, 319.5, 239.5, 1000),
+    "icl_nuim": Intrinsics(481.2, 480.0, 319.5, 239.5, 5000),
+    "redwood": Intrinsics(525.0, 525.0, 319.5, 239.5, 1000),
+}

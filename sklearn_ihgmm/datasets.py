@@ -1,0 +1,609 @@
+"""Synthetic depth data: procedural rooms, camera paths and rendered depth maps.
+
+Everything here is generated locally and deterministically from a seed: the
+package never downloads data.
+
+Conventions
+-----------
+* **World frame**: right-handed, metres, **z up**. The room made by
+  :func:`make_indoor_scene` is the box ``[0, Lx] x [0, Ly] x [0, Lz]`` with the
+  floor at ``z = 0``.
+* **Camera frame**: pinhole, x right, y down, z forward (optical axis). A
+  pose is the 4x4 camera-to-world transform ``T = [[R, t], [0, 1]]``.
+* **Depth images**: ``uint16`` of shape ``(height, width)`` holding
+  ``round(z * depth_scale)``, where ``z`` is the depth *along the optical
+  axis* (not the ray length), and 0 where there is no measurement. Pixel
+  ``(u, v)`` (column, row; the centre of the pixel is at integer coordinates)
+  with depth ``z`` back-projects to the camera point
+  ``((u - cx) z / fx, (v - cy) z / fy, z)`` and to the world point
+  ``R @ p_cam + t``.
+
+Rendering uses a small z-buffer rasteriser compiled with numba
+(``backend="raster"``, the default, about 10 ms per 640x480 frame,
+no optional dependency); ``backend="trimesh"`` casts one ray per pixel with
+``mesh.ray`` instead (fast only with the optional ``embreex`` package;
+trimesh's pure-python fallback needs ``rtree`` and takes tens of seconds
+per frame). They agree to ~1e-5 m (embree works in float32; the rasteriser
+and an exact float64 ray caster agree to ~1e-12 m) except on a handful of
+silhouette pixels.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numba
+import numpy as np
+from sklearn.utils import Bunch
+
+from ._scene import camera_path, make_indoor_scene
+
+__all__ = [
+    "camera_path",
+    "kinect_sigma",
+    "make_dense_cloud",
+    "make_depth_sequence",
+    "make_indoor_scene",
+    "make_scene_points",
+    "render_depth_image",
+]
+
+#: Kinect v1 baseline (m) used for disparity quantisation.
+KINECT_BASELINE = 0.075
+#: Kinect v1 disparity resolution (pixels).
+KINECT_DISPARITY_STEP = 1.0 / 8.0
+#: Default intrinsics for 640x480 (TUM RGB-D / ROS default Kinect calibration).
+DEFAULT_INTRINSICS = {"fx": 525.0, "fy": 525.0, "cx": 319.5, "cy": 239.5}
+
+_NEAR = 0.01  # near clipping plane of the rasteriser, metres
+
+
+def kinect_sigma(z):
+    """Axial noise standard deviation of a Kinect v1 at depth ``z`` (metres).
+
+    Nguyen, Izadi & Lovell (2012): ``sigma_z = 0.0012 + 0.0019 (z - 0.4)^2``.
+
+    Examples
+    --------
+    >>> from sklearn_ihgmm.datasets import kinect_sigma
+    >>> round(float(kinect_sigma(2.0)), 5)
+    0.00606
+    """
+    z = np.asarray(z, dtype=np.float64)
+    return 0.0012 + 0.0019 * (z - 0.4) ** 2
+
+
+def _child_rng(seed, key):
+    """A generator derived from ``seed`` for the independent stream ``key``."""
+    if isinstance(seed, np.random.Generator):
+        return seed
+    if seed is None:
+        return np.random.default_rng()
+    if isinstance(seed, np.random.SeedSequence):
+        return np.random.default_rng(np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, key)))
+    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(key,)))
+
+
+# --------------------------------------------------------------------------- #
+# Rasteriser
+# --------------------------------------------------------------------------- #
+@numba.njit(cache=True)
+def _raster_triangle(p, face, fx, fy, cx, cy, zbuf, fbuf):
+    """Z-buffer one triangle ``p`` (3, 3) in camera coordinates, all z >= near."""
+    height, width = zbuf.shape
+    u0 = fx * p[0, 0] / p[0, 2] + cx
+    v0 = fy * p[0, 1] / p[0, 2] + cy
+    u1 = fx * p[1, 0] / p[1, 2] + cx
+    v1 = fy * p[1, 1] / p[1, 2] + cy
+    u2 = fx * p[2, 0] / p[2, 2] + cx
+    v2 = fy * p[2, 1] / p[2, 2] + cy
+    umin = max(0.0, np.ceil(min(u0, min(u1, u2))))
+    umax = min(width - 1.0, np.floor(max(u0, max(u1, u2))))
+    vmin = max(0.0, np.ceil(min(v0, min(v1, v2))))
+    vmax = min(height - 1.0, np.floor(max(v0, max(v1, v2))))
+    if umin > umax or vmin > vmax:
+        return
+    area = (u1 - u0) * (v2 - v0) - (v1 - v0) * (u2 - u0)
+    if abs(area) < 1e-12:
+        return
+    inv_area = 1.0 / area
+    iz0 = 1.0 / p[0, 2]
+    iz1 = 1.0 / p[1, 2]
+    iz2 = 1.0 / p[2, 2]
+    for v in range(int(vmin), int(vmax) + 1):
+        for u in range(int(umin), int(umax) + 1):
+            # barycentric coordinates in the image (1/z is affine there)
+            w0 = ((u1 - u) * (v2 - v) - (v1 - v) * (u2 - u)) * inv_area
+            if w0 < 0.0:
+                continue
+            w1 = ((u2 - u) * (v0 - v) - (v2 - v) * (u0 - u)) * inv_area
+            if w1 < 0.0:
+                continue
+            w2 = ((u0 - u) * (v1 - v) - (v0 - v) * (u1 - u)) * inv_area
+            if w2 < 0.0:
+                continue
+            iz = (w0 * iz0 + w1 * iz1 + w2 * iz2) / (w0 + w1 + w2)
+            if iz <= 0.0:
+                continue
+            z = 1.0 / iz
+            if z < zbuf[v, u]:
+                zbuf[v, u] = z
+                fbuf[v, u] = face
+
+
+@numba.njit(cache=True)
+def _raster_mesh(tris, fx, fy, cx, cy, near, zbuf, fbuf):
+    """Rasterise all triangles ``tris`` (T, 3, 3, camera frame) with near clipping."""
+    poly = np.empty((4, 3))
+    sub = np.empty((3, 3))
+    for f in range(tris.shape[0]):
+        tri = tris[f]
+        n_in = 0
+        for i in range(3):
+            if tri[i, 2] >= near:
+                n_in += 1
+        if n_in == 0:
+            continue
+        if n_in == 3:
+            _raster_triangle(tri, f, fx, fy, cx, cy, zbuf, fbuf)
+            continue
+        # Sutherland-Hodgman against the plane z = near (3 or 4 vertices out)
+        n = 0
+        for i in range(3):
+            a = tri[i]
+            b = tri[(i + 1) % 3]
+            a_in = a[2] >= near
+            b_in = b[2] >= near
+            if a_in:
+                poly[n] = a
+                n += 1
+            if a_in != b_in:
+                s = (near - a[2]) / (b[2] - a[2])
+                for k in range(3):
+                    poly[n, k] = a[k] + s * (b[k] - a[k])
+                poly[n, 2] = near
+                n += 1
+        for j in range(1, n - 1):
+            sub[0] = poly[0]
+            sub[1] = poly[j]
+            sub[2] = poly[j + 1]
+            _raster_triangle(sub, f, fx, fy, cx, cy, zbuf, fbuf)
+
+
+def _check_pose(pose):
+    pose = np.asarray(pose, dtype=np.float64)
+    if pose.shape != (4, 4):
+        raise ValueError(f"pose must be a 4x4 camera-to-world matrix, got shape {pose.shape}")
+    return pose
+
+
+def _pixel_rays(pose, fx, fy, cx, cy, width, height):
+    """World-frame ray origins/directions (direction has unit camera-z)."""
+    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    d_cam = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], axis=-1).reshape(-1, 3)
+    directions = d_cam @ pose[:3, :3].T
+    origins = np.broadcast_to(pose[:3, 3], directions.shape)
+    return np.ascontiguousarray(origins), directions
+
+
+def _render_float(mesh, pose, *, fx, fy, cx, cy, width, height, backend="raster"):
+    """Exact depth along the optical axis (0 = no hit) and hit face index (-1)."""
+    pose = _check_pose(pose)
+    width, height = int(width), int(height)
+    if width <= 0 or height <= 0:
+        raise ValueError(f"width and height must be positive, got {width}x{height}")
+    fx, fy, cx, cy = (float(a) for a in (fx, fy, cx, cy))
+    if not (fx > 0 and fy > 0):
+        raise ValueError("fx and fy must be positive")
+    R, t = pose[:3, :3], pose[:3, 3]
+    if backend == "raster":
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        faces = np.asarray(mesh.faces, dtype=np.int64)
+        v_cam = (vertices - t) @ R  # R^T (p - t), row-wise
+        tris = np.ascontiguousarray(v_cam[faces])
+        zbuf = np.full((height, width), np.inf)
+        fbuf = np.full((height, width), -1, dtype=np.int64)
+        _raster_mesh(tris, fx, fy, cx, cy, _NEAR, zbuf, fbuf)
+        zbuf[fbuf < 0] = 0.0
+        return zbuf, fbuf
+    if backend == "trimesh":
+        origins, directions = _pixel_rays(pose, fx, fy, cx, cy, width, height)
+        try:
+            index_tri, index_ray, locations = mesh.ray.intersects_id(
+                origins, directions, multiple_hits=False, return_locations=True
+            )
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ImportError(
+                "backend='trimesh' needs embreex (fast) or rtree (slow) installed; "
+                "use backend='raster' instead"
+            ) from exc
+        z = np.zeros(width * height)
+        f = np.full(width * height, -1, dtype=np.int64)
+        depth = (np.asarray(locations) - t) @ R[:, 2]
+        keep = depth >= _NEAR
+        z[index_ray[keep]] = depth[keep]
+        f[index_ray[keep]] = index_tri[keep]
+        return z.reshape(height, width), f.reshape(height, width)
+    raise ValueError(f"backend must be 'raster' or 'trimesh', got {backend!r}")
+
+
+def _kinect_noise(z, fx, rng):
+    """Kinect v1 axial noise + 1/8 pixel disparity quantisation on depth ``z`` (m)."""
+    noisy = z + kinect_sigma(z) * rng.standard_normal(z.shape)
+    bf = KINECT_BASELINE * fx
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disparity = np.where(noisy > 0, bf / noisy, 0.0)
+        disparity = np.round(disparity / KINECT_DISPARITY_STEP) * KINECT_DISPARITY_STEP
+        out = np.where(disparity > 0, bf / disparity, 0.0)
+    out[z <= 0] = 0.0
+    return out
+
+
+def render_depth_image(
+    mesh,
+    pose,
+    *,
+    fx,
+    fy,
+    cx,
+    cy,
+    width,
+    height,
+    depth_scale=1000.0,
+    max_depth=10.0,
+    noise=None,
+    seed=None,
+    backend="raster",
+    disparity_focal=None,
+):
+    """Render the depth image of a mesh seen by a pinhole camera.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Scene (world frame). Only ``vertices`` and ``faces`` are used by the
+        default backend; both sides of every triangle are visible.
+    pose : array-like of shape (4, 4)
+        Camera-to-world transform; camera frame x right, y down, z forward.
+    fx, fy, cx, cy : float
+        Pinhole intrinsics in pixels (pixel centres at integer coordinates).
+    width, height : int
+        Image size.
+    depth_scale : float, default=1000.0
+        Stored value per metre (1000 = millimetres; TUM RGB-D uses 5000).
+    max_depth : float or None, default=10.0
+        Measurements beyond this depth (metres) are invalid (0). Values that
+        do not fit in ``uint16`` are always invalid.
+    noise : {None, "kinect"}, default=None
+        ``None`` renders exact depths. ``"kinect"`` mimics a Kinect v1: first
+        Gaussian axial noise of standard deviation
+        ``0.0012 + 0.0019 (z - 0.4)^2`` m (Nguyen et al., 2012, see
+        :func:`kinect_sigma`), then quantisation of the disparity
+        ``b f / z`` (baseline ``b = 0.075`` m, ``f = disparity_focal``) to
+        1/8 pixel. Measurements beyond ``max_depth`` after the noise are
+        invalid.
+    seed : int, numpy.random.Generator or None, default=None
+        Seed of the noise (ignored when ``noise=None``).
+    backend : {"raster", "trimesh"}, default="raster"
+        ``"raster"``: numba z-buffer rasteriser with perspective-correct depth
+        (no optional dependency, milliseconds per frame). ``"trimesh"``: one
+        ray per pixel through ``mesh.ray`` (needs ``embreex`` or ``rtree``).
+    disparity_focal : float, default=None
+        Focal length (pixels) of the disparity quantisation, default ``fx``.
+        Pass the sensor's native focal length (525 for a Kinect v1) when
+        rendering a down-scaled image, so the quantisation stays that of the
+        real sensor in metres.
+
+    Returns
+    -------
+    depth : ndarray of shape (height, width), dtype uint16
+        ``round(z * depth_scale)`` with ``z`` the depth along the optical
+        axis; 0 where the pixel's ray hits nothing (or is out of range).
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> from sklearn_ihgmm.datasets import render_depth_image
+    >>> wall = trimesh.creation.box(extents=(4.0, 4.0, 0.1))
+    >>> _ = wall.apply_translation((0.0, 0.0, 2.05))  # front face at z = 2 m
+    >>> depth = render_depth_image(wall, np.eye(4), fx=50.0, fy=50.0, cx=31.5,
+    ...                            cy=23.5, width=64, height=48)
+    >>> depth.shape, depth.dtype, int(depth[24, 32])
+    ((48, 64), dtype('uint16'), 2000)
+    """
+    if noise not in (None, "kinect"):
+        raise ValueError(f"noise must be None or 'kinect', got {noise!r}")
+    if not depth_scale > 0:
+        raise ValueError(f"depth_scale must be positive, got {depth_scale!r}")
+    z, _ = _render_float(mesh, pose, fx=fx, fy=fy, cx=cx, cy=cy, width=width, height=height, backend=backend)
+    if noise == "kinect":
+        focal = float(fx if disparity_focal is None else disparity_focal)
+        z = _kinect_noise(z, focal, np.random.default_rng(seed))
+    scaled = np.rint(z * float(depth_scale))
+    invalid = (z <= 0) | (scaled > np.iinfo(np.uint16).max) | ~np.isfinite(scaled)
+    if max_depth is not None:
+        invalid |= z > max_depth
+    scaled[invalid] = 0
+    return scaled.astype(np.uint16)
+
+
+# --------------------------------------------------------------------------- #
+# Point clouds helpers
+# --------------------------------------------------------------------------- #
+def _depth_to_points(depth, fx, fy, cx, cy, depth_scale=1000.0, pose=None):
+    """Back-project the valid pixels of ``depth`` (camera frame, or world with ``pose``)."""
+    depth = np.asarray(depth)
+    v, u = np.nonzero(depth)
+    z = depth[v, u].astype(np.float64) / depth_scale
+    points = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=-1)
+    if pose is not None:
+        pose = np.asarray(pose, dtype=np.float64)
+        points = points @ pose[:3, :3].T + pose[:3, 3]
+    return points
+
+
+def _voxel_filter(points, voxel_size=0.1):
+    """Mean point of each occupied cell ``floor(p / voxel_size)`` (sorted by cell)."""
+    points = np.asarray(points, dtype=np.float64)
+    cells, inverse = np.unique(np.floor(points / voxel_size).astype(np.int64), axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    counts = np.bincount(inverse, minlength=len(cells)).astype(np.float64)
+    out = np.empty((len(cells), 3))
+    for k in range(3):
+        out[:, k] = np.bincount(inverse, weights=points[:, k], minlength=len(cells)) / counts
+    return out
+
+
+def _default_intrinsics(width, height):
+    sx, sy = width / 640.0, height / 480.0
+    return {
+        "fx": DEFAULT_INTRINSICS["fx"] * sx,
+        "fy": DEFAULT_INTRINSICS["fy"] * sy,
+        "cx": (width - 1) / 2.0,
+        "cy": (height - 1) / 2.0,
+    }
+
+
+def make_depth_sequence(
+    n_frames=5,
+    *,
+    width=640,
+    height=480,
+    noise="kinect",
+    seed=0,
+    scene=None,
+    fps=30.0,
+    depth_scale=1000.0,
+):
+    """Render a synthetic Kinect-like depth sequence of an indoor room.
+
+    The scene is ``make_indoor_scene(seed=seed)`` (unless ``scene`` is given)
+    and the poses are ``camera_path(n_frames, bounds=scene.bounds, seed=seed)``;
+    frame ``i``'s noise comes from its own stream, so a shorter sequence is a
+    prefix of a longer one with the same seed, and the same arguments always
+    give bit-identical output.
+
+    Parameters
+    ----------
+    n_frames : int, default=5
+        Number of frames.
+    width, height : int, default=640, 480
+        Image size. The intrinsics are the TUM RGB-D / Kinect defaults
+        ``fx = fy = 525`` for 640x480, scaled with the image size, and the
+        principal point is the image centre ``((width - 1) / 2, (height - 1) / 2)``.
+    noise : {"kinect", None}, default="kinect"
+        Depth noise model, see :func:`render_depth_image`; the disparity is
+        quantised at the Kinect's native focal length (525 pixels) whatever
+        the image size, so the noise in metres does not depend on it.
+    seed : int, default=0
+        Seed of the scene, the trajectory and the noise.
+    scene : trimesh.Trimesh, default=None
+        Scene to render instead of ``make_indoor_scene(seed=seed)``; the camera
+        moves around the centre of its bounding box (which must be free).
+    fps : float, default=30.0
+        Frame rate of the timestamps and trajectory.
+    depth_scale : float, default=1000.0
+        Stored value per metre.
+
+    Returns
+    -------
+    data : sklearn.utils.Bunch
+        With keys ``depth`` (n_frames, height, width) uint16 (0 = invalid),
+        ``poses`` (n_frames, 4, 4) float64 camera-to-world, ``timestamps``
+        (n_frames,) seconds, ``fx``, ``fy``, ``cx``, ``cy``, ``depth_scale``,
+        ``width``, ``height``, ``noise``, ``mesh`` and ``DESCR``.
+
+    Notes
+    -----
+    With the defaults the camera sees the walls and the objects along them
+    from 0.6-4 m (mostly 1-2.5 m), and the 0.1 m voxel filter of a frame
+    (cells ``floor(p / 0.1)`` of the camera-frame points) keeps roughly
+    500-1,300 points (median ~900 over seeds and times), the order of a real
+    TUM Kinect frame (~500). For a much denser cloud see
+    :func:`make_dense_cloud`.
+
+    Examples
+    --------
+    >>> from sklearn_ihgmm.datasets import make_depth_sequence
+    >>> data = make_depth_sequence(2, width=160, height=120, seed=0)
+    >>> data.depth.shape, data.depth.dtype, data.poses.shape
+    ((2, 120, 160), dtype('uint16'), (2, 4, 4))
+    >>> data.fx, data.cx, data.timestamps.tolist()
+    (131.25, 79.5, [0.0, 0.03333333333333333])
+    """
+    if isinstance(n_frames, (bool, np.bool_)) or not isinstance(n_frames, numbers.Integral) or n_frames < 0:
+        raise ValueError(f"n_frames must be a non-negative integer, got {n_frames!r}")
+    if isinstance(seed, np.random.Generator) or seed is None:
+        seed = int(np.random.default_rng(seed).integers(2**63))
+    mesh = make_indoor_scene(seed=seed) if scene is None else scene
+    poses = camera_path(n_frames, bounds=np.asarray(mesh.bounds), seed=seed, fps=fps)
+    intr = _default_intrinsics(int(width), int(height))
+    depth = np.zeros((n_frames, int(height), int(width)), dtype=np.uint16)
+    noise_seeds = np.random.SeedSequence(int(seed), spawn_key=(7,)).spawn(n_frames)
+    for i in range(n_frames):
+        depth[i] = render_depth_image(
+            mesh,
+            poses[i],
+            width=width,
+            height=height,
+            depth_scale=depth_scale,
+            noise=noise,
+            seed=np.random.default_rng(noise_seeds[i]),
+            disparity_focal=DEFAULT_INTRINSICS["fx"],
+            **intr,
+        )
+    descr = (
+        f"Synthetic depth sequence: {n_frames} frames {width}x{height} of a procedural "
+        f"room (seed={seed}), noise={noise!r}, {fps:g} Hz, depth in 1/{depth_scale:g} m, "
+        "0 = invalid. Poses are camera-to-world (camera x right, y down, z forward; "
+        "world z up)."
+    )
+    return Bunch(
+        depth=depth,
+        poses=poses,
+        timestamps=np.arange(n_frames, dtype=np.float64) / float(fps),
+        depth_scale=float(depth_scale),
+        width=int(width),
+        height=int(height),
+        noise=noise,
+        mesh=mesh,
+        DESCR=descr,
+        **intr,
+    )
+
+
+def make_scene_points(n_points=100_000, *, seed=0, scene=None):
+    """Sample points uniformly (by area) on the surfaces of a scene.
+
+    Parameters
+    ----------
+    n_points : int, default=100_000
+        Number of points.
+    seed : int or None, default=0
+        Seed of the scene (``make_indoor_scene(seed=seed)`` when ``scene`` is
+        None) and of the sampling.
+    scene : trimesh.Trimesh, default=None
+        Mesh to sample instead of the default room.
+
+    Returns
+    -------
+    points : ndarray of shape (n_points, 3), dtype float64
+        Points in the world frame (z up), noise-free.
+
+    Examples
+    --------
+    >>> from sklearn_ihgmm.datasets import make_scene_points
+    >>> P = make_scene_points(1000, seed=0)
+    >>> P.shape, bool(P[:, 2].min() >= 0.0)
+    ((1000, 3), True)
+    """
+    if isinstance(n_points, (bool, np.bool_)) or not isinstance(n_points, numbers.Integral) or n_points < 0:
+        raise ValueError(f"n_points must be a non-negative integer, got {n_points!r}")
+    mesh = make_indoor_scene(seed=seed) if scene is None else scene
+    rng = _child_rng(seed, 3)
+    tris = np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces)]
+    areas = 0.5 * np.linalg.norm(np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]), axis=1)
+    cdf = np.cumsum(areas)
+    faces = np.searchsorted(cdf, rng.random(n_points) * cdf[-1], side="right")
+    faces = np.minimum(faces, len(areas) - 1)
+    r1, r2 = rng.random(n_points), rng.random(n_points)
+    s = np.sqrt(r1)
+    a, b, c = 1.0 - s, s * (1.0 - r2), s * r2
+    t = tris[faces]
+    return a[:, None] * t[:, 0] + b[:, None] * t[:, 1] + c[:, None] * t[:, 2]
+
+
+def _cube_rotations():
+    """Camera-to-scanner rotations of the 6 faces of a cube map (+x, -x, +y, -y, +z, -z)."""
+    faces = [
+        ((1, 0, 0), (0, 0, -1)),
+        ((-1, 0, 0), (0, 0, -1)),
+        ((0, 1, 0), (0, 0, -1)),
+        ((0, -1, 0), (0, 0, -1)),
+        ((0, 0, 1), (1, 0, 0)),
+        ((0, 0, -1), (1, 0, 0)),
+    ]
+    out = []
+    for forward, down in faces:
+        forward, down = np.asarray(forward, float), np.asarray(down, float)
+        out.append(np.stack([np.cross(down, forward), down, forward], axis=1))
+    return out
+
+
+def make_dense_cloud(*, seed=0, scene=None, resolution=256, return_pose=False):
+    """A dense 360-degree point cloud "frame" of the room, seen from one spot.
+
+    Renders a noise-free cube map (six 90-degree pinhole views of
+    ``resolution x resolution`` pixels) from the first position of
+    :func:`camera_path` and back-projects every pixel: the result is what an
+    ideal panoramic depth scanner standing there would capture, occlusions
+    included (about 393,000 points at the default resolution, one per pixel
+    that hits the scene).
+
+    With the defaults, its 0.1 m voxel filter (one mean point per occupied
+    cell ``floor(p / 0.1)``) keeps **about 13,000 points** (12,000-12,600
+    for seeds 0-5; 12,527 for seed 0), against 500-1,300 for one frame of
+    :func:`make_depth_sequence`.
+
+    Parameters
+    ----------
+    seed : int, default=0
+        Seed of the scene (``make_indoor_scene(seed=seed)``) and of the
+        scanner position (``camera_path(1, seed=seed)``).
+    scene : trimesh.Trimesh, default=None
+        Mesh to use instead of the default room; the scanner stands at the
+        first pose of ``camera_path(1, bounds=scene.bounds, seed=seed)``.
+    resolution : int, default=256
+        Side of each of the six cube-map images. 256 (~2 cm between points at
+        3 m) occupies practically every 0.1 m cell the visible surfaces cross;
+        the voxel count grows by under 1% at 384.
+    return_pose : bool, default=False
+        Also return the 4x4 scanner-to-world pose.
+
+    Returns
+    -------
+    points : ndarray of shape (n_points, 3), dtype float64
+        Points in the scanner frame: origin at the scanner, axes parallel to
+        the world axes (x, y along the walls, **z up**), in metres. The scanner
+        position is off the 0.1 m grid, so no wall lies on a voxel boundary.
+    pose : ndarray of shape (4, 4)
+        Only if ``return_pose``: world point = ``pose[:3, :3] @ p + pose[:3, 3]``
+        (a pure translation).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm.datasets import make_dense_cloud
+    >>> P = make_dense_cloud(seed=0)
+    >>> P.shape
+    (393216, 3)
+    >>> n_voxels = len(np.unique(np.floor(P / 0.1), axis=0))  # 12527
+    >>> bool(12_000 < n_voxels < 14_000)
+    True
+    """
+    if (
+        isinstance(resolution, (bool, np.bool_))
+        or not isinstance(resolution, numbers.Integral)
+        or resolution < 2
+    ):
+        raise ValueError(f"resolution must be an integer >= 2, got {resolution!r}")
+    mesh = make_indoor_scene(seed=seed) if scene is None else scene
+    position = camera_path(1, bounds=np.asarray(mesh.bounds), seed=seed)[0, :3, 3]
+    f = resolution / 2.0
+    c = (resolution - 1) / 2.0
+    clouds = []
+    for R in _cube_rotations():
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = position
+        z, _ = _render_float(mesh, T, fx=f, fy=f, cx=c, cy=c, width=resolution, height=resolution)
+        v, u = np.nonzero(z)
+        zz = z[v, u]
+        p_cam = np.stack([(u - c) * zz / f, (v - c) * zz / f, zz], axis=-1)
+        clouds.append(p_cam @ R.T)
+    points = np.concatenate(clouds)
+    if return_pose:
+        pose = np.eye(4)
+        pose[:3, 3] = position
+        return points, pose
+    return points

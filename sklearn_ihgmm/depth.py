@@ -1,0 +1,537 @@
+"""Depth-image pretreatment: back-projection, voxel filter, Euclidean segmentation.
+
+The paper's pretreatment (section IV-A) turns a depth image into a point
+cloud, keeps the mean point of every occupied voxel, and splits the result
+into Euclidean segments that are compressed separately. The functions here
+are public for users who hold point clouds already; :class:`DepthMapTransformer`
+does the first two steps in one fused pass for pipelines.
+"""
+
+from numbers import Real
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
+from sklearn.utils._param_validation import Interval
+from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, validate_data
+
+from ._kernels.segment import euclidean_labels
+from ._kernels.voxel import backproject, depth_voxel_means, voxel_means
+
+__all__ = ["depth_to_points", "voxel_filter", "euclidean_segments", "DepthMapTransformer"]
+
+_GRID_LIMIT = 1e7  # the 3-D grid kernel needs |X| / distance below this
+
+
+def _real(value, name, *, positive=False, nonnegative=False):
+    """``value`` as a finite float, or a ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise ValueError(f"{name} must be a real number, got {value!r}.")
+    value = float(value)
+    if not np.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}.")
+    if positive and value <= 0:
+        raise ValueError(f"{name} must be positive, got {value!r}.")
+    if nonnegative and value < 0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}.")
+    return value
+
+
+def _check_camera(fx, fy, cx, cy, depth_scale, min_depth, max_depth):
+    """Validated floats (fx, fy, cx, cy, depth_scale, min_depth, max_depth)."""
+    fx = _real(fx, "fx (focal length in pixels)", positive=True)
+    fy = _real(fy, "fy (focal length in pixels)", positive=True)
+    cx = _real(cx, "cx (principal point column)")
+    cy = _real(cy, "cy (principal point row)")
+    depth_scale = _real(
+        depth_scale,
+        "depth_scale (stored depth units per metre: 1000 for millimetres, 5000 for TUM, "
+        "1 for metres)",
+        positive=True,
+    )
+    min_depth = _real(min_depth, "min_depth (metres)", nonnegative=True)
+    if max_depth is None or (isinstance(max_depth, Real) and max_depth == np.inf):
+        max_depth = np.inf
+    else:
+        max_depth = _real(max_depth, "max_depth (metres)", positive=True)
+        if max_depth <= min_depth:
+            raise ValueError(
+                f"max_depth={max_depth!r} must be greater than min_depth={min_depth!r}; "
+                "no pixel could be kept."
+            )
+    return fx, fy, cx, cy, depth_scale, min_depth, max_depth
+
+
+def _check_pose(pose):
+    """(4x4 float64 pose, whether to apply it); None means the camera frame."""
+    if pose is None:
+        return np.eye(4), False
+    arr = np.asarray(pose, dtype=np.float64)
+    if arr.shape != (4, 4):
+        raise ValueError(
+            f"pose must be a 4x4 camera-to-world matrix [[R, t], [0, 0, 0, 1]]; "
+            f"got shape {arr.shape}."
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("pose must hold finite values; it contains NaN or inf.")
+    if not np.allclose(arr[3], [0.0, 0.0, 0.0, 1.0]):
+        raise ValueError(
+            f"pose must be a homogeneous transform with last row [0, 0, 0, 1]; "
+            f"got {arr[3].tolist()}."
+        )
+    return np.array(arr, dtype=np.float64, order="C"), True  # a writable copy
+
+
+def _check_rank(shape, name):
+    """A clear error unless ``shape`` is that of one depth image (H, W)."""
+    if len(shape) == 3 and shape[-1] in (3, 4):
+        raise ValueError(
+            f"{name} has shape {shape}, which looks like a colour image "
+            f"({'RGB' if shape[-1] == 3 else 'RGBA'}). Pass the single-channel depth "
+            "image of shape (H, W), e.g. from sklearn_ihgmm.io.read_depth_png."
+        )
+    if len(shape) != 2:
+        if len(shape) < 2:
+            fix = "Reshape your data to (H, W), e.g. depth.reshape(480, 640)."
+        elif len(shape) == 3 and shape[-1] == 1:
+            fix = "Drop the channel axis: depth[..., 0]."
+        else:
+            fix = "Pass the frames one at a time."
+        raise ValueError(
+            f"{name} must be one depth image of shape (H, W); got an array of shape "
+            f"{shape} ({len(shape)}-D). {fix}"
+        )
+
+
+def _check_depth_image(depth, name="depth"):
+    """One depth image (H, W) of integers or floats, as a float64 C array."""
+    arr = np.asarray(depth)
+    _check_rank(arr.shape, name)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(
+            f"{name} must hold integer or floating-point depth values; got dtype {arr.dtype}."
+        )
+    if arr.size == 0:
+        raise ValueError(f"{name} is empty (shape {arr.shape}).")
+    return _kernel_array(arr)
+
+
+def _kernel_array(arr):
+    """A C-contiguous, writable float64 array: the one layout the kernels are compiled for."""
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    return arr if arr.flags.writeable else arr.copy()  # numba types read-only arrays apart
+
+
+def _check_points(X, name, *, n_features=None):
+    arr = np.asarray(X)
+    if arr.ndim != 2:
+        raise ValueError(
+            f"{name} must be a 2-D array (n_points, n_features); got shape {arr.shape}."
+        )
+    if n_features is not None and arr.shape[1] != n_features:
+        raise ValueError(
+            f"{name} must have {n_features} columns (x, y, z); got shape {arr.shape}."
+        )
+    if arr.shape[1] == 0:
+        raise ValueError(f"{name} must have at least one feature; got shape {arr.shape}.")
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be numeric; got dtype {arr.dtype}.")
+    arr = _kernel_array(arr)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite; it contains NaN or inf.")
+    return arr
+
+
+def depth_to_points(
+    depth, fx, fy, cx, cy, depth_scale=1000.0, *, min_depth=0.0, max_depth=None, pose=None
+):
+    """Back-project a depth image into 3-D points (pinhole model).
+
+    Pixel ``(v, u)`` (row, column) holding the value ``d`` becomes
+    ``z = d / depth_scale``, ``x = z (u - cx) / fx``, ``y = z (v - cy) / fy``
+    (camera frame: x right, y down, z forward), then ``R p + t`` if a
+    camera-to-world ``pose`` is given.
+
+    Parameters
+    ----------
+    depth : array-like of shape (H, W)
+        One depth image, of any integer or float dtype (e.g. the uint16 values
+        of a PNG, or float metres with ``depth_scale=1.0``).
+    fx, fy : float
+        Focal lengths in pixels, positive.
+    cx, cy : float
+        Principal point (column, row) in pixels.
+    depth_scale : float, default=1000.0
+        Stored depth units per metre (1000: millimetres; 5000: TUM RGB-D).
+    min_depth : float, default=0.0
+        Pixels with ``z <= min_depth`` metres are dropped.
+    max_depth : float or None, default=None
+        Pixels with ``z > max_depth`` metres are dropped; None keeps all.
+    pose : array-like of shape (4, 4) or None, default=None
+        Camera-to-world transform ``[[R, t], [0, 0, 0, 1]]`` applied to the points.
+
+    Returns
+    -------
+    points : ndarray of shape (n_valid, 3), dtype float64
+        One row per valid pixel, in row-major pixel order. Pixels holding 0,
+        NaN or +-inf, or outside ``(min_depth, max_depth]``, are dropped (never
+        turned into points at the camera centre).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm.depth import depth_to_points
+    >>> depth = np.array([[0, 2000], [1000, 0]], dtype=np.uint16)
+    >>> depth_to_points(depth, fx=500.0, fy=500.0, cx=0.0, cy=0.0)
+    array([[0.004, 0.   , 2.   ],
+           [0.   , 0.002, 1.   ]])
+    """
+    fx, fy, cx, cy, scale, min_depth, max_depth = _check_camera(
+        fx, fy, cx, cy, depth_scale, min_depth, max_depth
+    )
+    pose, use_pose = _check_pose(pose)
+    depth = _check_depth_image(depth)
+    return backproject(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose)
+
+
+def voxel_filter(points, voxel_size=0.1):
+    """Replace the points of every occupied voxel by their mean.
+
+    Voxels are cubes at integer multiples of ``voxel_size``: a point ``p``
+    lies in the voxel of index ``floor(p / voxel_size)`` (per axis).
+
+    Parameters
+    ----------
+    points : array-like of shape (n_points, 3)
+        Finite 3-D points.
+    voxel_size : float, default=0.1
+        Side of the voxels, in the units of ``points``; positive.
+
+    Returns
+    -------
+    means : ndarray of shape (n_voxels, 3), dtype float64
+        The mean point of each occupied voxel, sorted by voxel index
+        lexicographically (x index, then y, then z).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm.depth import voxel_filter
+    >>> voxel_filter([[0.25, 0.0, 0.0], [0.75, 0.5, 0.0], [1.5, 0.0, 0.0]], voxel_size=1.0)
+    array([[0.5 , 0.25, 0.  ],
+           [1.5 , 0.  , 0.  ]])
+    """
+    size = _real(voxel_size, "voxel_size", positive=True)
+    points = _check_points(points, "points", n_features=3)
+    return voxel_means(points, size)
+
+
+def _first_seen(labels):
+    """Renumber labels 0..S-1 in order of each label's first occurrence."""
+    _, first = np.unique(labels, return_index=True)
+    rank = np.empty(first.shape[0], dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(first.shape[0])
+    return rank[labels]
+
+
+def _segments_kdtree(X, distance):
+    """Any dimension: pairs from a k-d tree, kept when strictly closer than distance."""
+    n = X.shape[0]
+    # a hair wider than distance, so rounding in the tree never loses a pair
+    pairs = cKDTree(X).query_pairs(r=distance * (1 + 1e-9), output_type="ndarray")
+    diff = X[pairs[:, 0]] - X[pairs[:, 1]]
+    pairs = pairs[np.einsum("ij,ij->i", diff, diff) < distance * distance]
+    graph = sparse.coo_matrix(
+        (np.ones(pairs.shape[0], dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n)
+    )
+    _, labels = connected_components(graph, directed=False)
+    return _first_seen(labels)
+
+
+def euclidean_segments(X, distance=0.3):
+    """Label the connected components of points closer than ``distance``.
+
+    Two points are linked when their Euclidean distance is strictly less than
+    ``distance``; a segment is a connected component of that graph.
+
+    Parameters
+    ----------
+    X : array-like of shape (n_points, n_features)
+        Finite points, any number of features.
+    distance : float, default=0.3
+        Link distance, positive (metres for depth-map points).
+
+    Returns
+    -------
+    labels : ndarray of shape (n_points,), dtype int64
+        Segment of each point, numbered 0..S-1 in order of each segment's
+        lowest point index (segment 0 holds point 0).
+
+    Notes
+    -----
+    Up to 3 features (and coordinates below 1e7 distances) a numba grid kernel
+    runs in near-linear time; otherwise a k-d tree lists the close pairs,
+    which for dense data at a large distance can need much memory.
+
+    Examples
+    --------
+    >>> from sklearn_ihgmm.depth import euclidean_segments
+    >>> euclidean_segments([[0.0, 0.0], [5.0, 0.0], [0.2, 0.0], [5.1, 0.0]], distance=0.3)
+    array([0, 1, 0, 1])
+    """
+    distance = _real(distance, "distance", positive=True)
+    X = _check_points(X, "X")
+    n, d = X.shape
+    if n == 0:
+        return np.empty(0, dtype=np.int64)
+    if d <= 3 and np.max(np.abs(X)) < _GRID_LIMIT * distance:
+        if d < 3:  # zero coordinates change no distance
+            X = np.concatenate([X, np.zeros((n, 3 - d))], axis=1)
+        return euclidean_labels(X, distance)
+    return _segments_kdtree(X, distance)
+
+
+class DepthMapTransformer(TransformerMixin, BaseEstimator):
+    """Turn one depth image into voxel-filtered 3-D points.
+
+    The pretreatment of the IH-GMM method: back-project the valid pixels of a
+    depth image with the pinhole model (see :func:`depth_to_points`), then
+    keep the mean point of every occupied voxel (see :func:`voxel_filter`),
+    in one fused pass that never builds the full point cloud.
+
+    Parameters
+    ----------
+    fx, fy : float
+        Focal lengths in pixels, positive.
+    cx, cy : float
+        Principal point (column, row) in pixels.
+    depth_scale : float, default=1000.0
+        Stored depth units per metre: 1000 for millimetre images (Kinect,
+        Redwood), 5000 for TUM RGB-D and ICL-NUIM PNGs, 1.0 for float metres.
+    min_depth : float, default=0.0
+        Pixels with ``z <= min_depth`` metres are dropped.
+    max_depth : float or None, default=None
+        Pixels with ``z > max_depth`` metres are dropped; None keeps all.
+    voxel_size : float or None, default=0.1
+        Side of the voxels in metres (the paper uses 0.1); None returns every
+        valid pixel's point, unfiltered.
+    pose : array-like of shape (4, 4) or None, default=None
+        Camera-to-world transform applied to the points; None keeps them in
+        the camera frame (x right, y down, z forward).
+
+    Attributes
+    ----------
+    image_shape_ : tuple of int
+        Shape (H, W) of the image seen in :meth:`fit`.
+    n_features_in_ : int
+        Image width W; :meth:`transform` requires the same width (the height
+        may differ: rows are read as image rows 0..H-1).
+
+    See Also
+    --------
+    depth_to_points : back-projection alone.
+    voxel_filter : voxel means of a point cloud.
+    sklearn_ihgmm.camera.Intrinsics : camera presets, see :meth:`from_intrinsics`.
+
+    Notes
+    -----
+    The parameters are validated, and taken, at :meth:`fit`; :meth:`fit`
+    raises if the image has no valid pixel. :meth:`transform` returns an
+    empty (0, 3) array for an image without valid pixels.
+
+    The output has one row per occupied voxel, not one per image row, so this
+    is not a row-wise transformer; scikit-learn has no tag for that, and these
+    common checks cannot apply: ``check_transformer_general`` (asserts as many
+    output rows as input rows), ``check_methods_subset_invariance`` and
+    ``check_methods_sample_order_invariance`` (compare outputs row by row for
+    subsets or permutations of image rows, which move pixels and so change
+    the cloud), and ``check_transformer_data_not_an_array`` (runs
+    ``check_transformer_general``). NaN pixels are valid input (no
+    measurement), declared with the ``allow_nan`` input tag; the output is
+    always float64 (``preserves_dtype = ["float64"]``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm.depth import DepthMapTransformer
+    >>> depth = np.full((480, 640), 2000, dtype=np.uint16)  # a wall 2 m away
+    >>> depth[:, :100] = 0  # no measurement
+    >>> points = DepthMapTransformer(525.0, 525.0, 319.5, 239.5).fit_transform(depth)
+    >>> points.shape
+    (440, 3)
+    >>> bool(np.all(points[:, 2] == 2.0))
+    True
+    """
+
+    _parameter_constraints = {
+        "fx": [Interval(Real, 0, None, closed="neither")],
+        "fy": [Interval(Real, 0, None, closed="neither")],
+        "cx": [Interval(Real, None, None, closed="neither")],
+        "cy": [Interval(Real, None, None, closed="neither")],
+        "depth_scale": [Interval(Real, 0, None, closed="neither")],
+        "min_depth": [Interval(Real, 0, None, closed="left")],
+        "max_depth": [Interval(Real, 0, None, closed="right"), None],
+        "voxel_size": [Interval(Real, 0, None, closed="neither"), None],
+        "pose": ["array-like", None],
+    }
+
+    def __init__(
+        self,
+        fx,
+        fy,
+        cx,
+        cy,
+        depth_scale=1000.0,
+        *,
+        min_depth=0.0,
+        max_depth=None,
+        voxel_size=0.1,
+        pose=None,
+    ):
+        self.fx = fx
+        self.fy = fy
+        self.cx = cx
+        self.cy = cy
+        self.depth_scale = depth_scale
+        self.min_depth = min_depth
+        self.max_depth = max_depth
+        self.voxel_size = voxel_size
+        self.pose = pose
+
+    @classmethod
+    def from_intrinsics(cls, intrinsics, **kwargs):
+        """Build a transformer from an :class:`~sklearn_ihgmm.camera.Intrinsics`.
+
+        Parameters
+        ----------
+        intrinsics : Intrinsics or str
+            Camera intrinsics, or the name of a preset (e.g. ``"tum_fr1"``).
+        **kwargs
+            Other parameters (``min_depth``, ``max_depth``, ``voxel_size``, ``pose``).
+
+        Returns
+        -------
+        transformer : DepthMapTransformer
+
+        Examples
+        --------
+        >>> from sklearn_ihgmm.depth import DepthMapTransformer
+        >>> DepthMapTransformer.from_intrinsics("tum_fr1", voxel_size=0.05)
+        DepthMapTransformer(cx=318.6, cy=255.3, depth_scale=5000.0, fx=517.3, fy=516.5,
+                            voxel_size=0.05)
+        """
+        from .camera import Intrinsics
+
+        if isinstance(intrinsics, str):
+            intrinsics = Intrinsics.preset(intrinsics)
+        if not isinstance(intrinsics, Intrinsics):
+            raise TypeError(
+                "intrinsics must be an Intrinsics or a preset name, "
+                f"got {type(intrinsics).__name__}."
+            )
+        return cls(
+            intrinsics.fx,
+            intrinsics.fy,
+            intrinsics.cx,
+            intrinsics.cy,
+            intrinsics.depth_scale,
+            **kwargs,
+        )
+
+    def _validate_image(self, X, reset):
+        if type(X) is np.ndarray and X.ndim == 2 and X.dtype.kind in "iuf" and X.size:
+            # the common case, per frame: only the width check of check_array matters
+            validate_data(self, X, reset=reset, skip_check_array=True)
+            return _check_depth_image(X, "X")
+        if not sparse.issparse(X):  # explain a wrong rank before scikit-learn does
+            _check_rank(X.shape if isinstance(X, np.ndarray) else np.asarray(X).shape, "X")
+        X = validate_data(self, X, reset=reset, dtype="numeric", ensure_all_finite=False)
+        return _check_depth_image(X, "X")
+
+    @_fit_context(prefer_skip_nested_validation=True)
+    def fit(self, X, y=None):
+        """Check the parameters and the depth image.
+
+        Parameters
+        ----------
+        X : array-like of shape (H, W)
+            One depth image, as read (e.g. uint16 PNG values).
+        y : None
+            Ignored.
+
+        Returns
+        -------
+        self : DepthMapTransformer
+            The fitted transformer.
+        """
+        X = self._validate_image(X, reset=True)
+        camera = _check_camera(
+            self.fx, self.fy, self.cx, self.cy, self.depth_scale, self.min_depth, self.max_depth
+        )
+        pose, use_pose = _check_pose(self.pose)
+        _, _, _, _, scale, min_depth, max_depth = camera
+        with np.errstate(invalid="ignore"):
+            z = X / scale
+            valid = (X > 0) & (z > min_depth) & (z <= max_depth) & np.isfinite(z)
+        if not valid.any():
+            raise ValueError(
+                f"The depth image has no valid pixel: every value is 0, NaN, inf or outside "
+                f"(min_depth, max_depth] = ({min_depth}, {max_depth}] metres after dividing by "
+                f"depth_scale={scale}. Check depth_scale and the depth range."
+            )
+        # parameters are taken at fit, as in scikit-learn
+        self._camera = camera
+        self._pose = (pose, use_pose)
+        self._voxel_size = None if self.voxel_size is None else float(self.voxel_size)
+        self.image_shape_ = X.shape
+        return self
+
+    def transform(self, X):
+        """Back-project the depth image and voxel-filter its points.
+
+        Parameters
+        ----------
+        X : array-like of shape (H, W)
+            One depth image with the width seen in :meth:`fit`.
+
+        Returns
+        -------
+        points : ndarray of shape (n_points, 3), dtype float64
+            Voxel means sorted by voxel index (x, then y, then z), or every
+            valid pixel's point in row-major order if ``voxel_size=None``;
+            (0, 3) if the image has no valid pixel.
+        """
+        check_is_fitted(self)
+        X = self._validate_image(X, reset=False)
+        pose, use_pose = self._pose
+        pose = np.array(pose)  # writable even if unpickled as a read-only memmap
+        if self._voxel_size is None:
+            return backproject(X, *self._camera, pose, use_pose)
+        return depth_voxel_means(X, *self._camera, pose, use_pose, self._voxel_size)
+
+    def get_feature_names_out(self, input_features=None):
+        """Names of the output columns: ``["x", "y", "z"]``.
+
+        Parameters
+        ----------
+        input_features : array-like of str or None, default=None
+            Ignored apart from validation against the fitted input.
+
+        Returns
+        -------
+        feature_names_out : ndarray of str objects
+        """
+        check_is_fitted(self)
+        _check_feature_names_in(self, input_features)
+        return np.asarray(["x", "y", "z"], dtype=object)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.allow_nan = True  # NaN (and inf) pixels mean "no measurement"
+        tags.transformer_tags.preserves_dtype = ["float64"]  # points are float64, always
+        # No tag says "output rows are not input rows" (scikit-learn 1.9): the checks
+        # that assume a row-wise mapping are listed as not applicable in the docstring.
+        return tags
+

@@ -1,0 +1,304 @@
+"""Reading 16-bit depth PNGs and TUM RGB-D style folders."""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass
+from numbers import Integral
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, UnidentifiedImageError
+
+__all__ = ["DepthFrame", "read_depth_png", "read_tum_folder", "quaternion_to_matrix"]
+
+_MODES = {
+    "1": "1-bit black and white",
+    "L": "8-bit greyscale",
+    "LA": "8-bit greyscale with alpha",
+    "P": "8-bit palette colour",
+    "RGB": "8-bit RGB colour",
+    "RGBA": "8-bit RGBA colour",
+    "I": "32-bit integer",
+    "F": "32-bit float",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class DepthFrame:
+    """One depth image of a sequence.
+
+    Attributes
+    ----------
+    timestamp : float
+        Time stamp in seconds (TUM), or the number in the file name.
+    depth : ndarray of shape (H, W), dtype uint16
+        Stored depth values, unaltered (0 = no measurement).
+    pose : ndarray of shape (4, 4) or None
+        Camera-to-world pose with the nearest time stamp, if the folder has
+        ground truth.
+    path : str
+        The image file.
+    """
+
+    timestamp: float
+    depth: np.ndarray
+    pose: np.ndarray | None
+    path: str
+
+    def __repr__(self):
+        pose = "None" if self.pose is None else "<4x4>"
+        return (
+            f"DepthFrame(timestamp={self.timestamp!r}, depth=<{self.depth.dtype} "
+            f"{self.depth.shape}>, pose={pose}, path={self.path!r})"
+        )
+
+
+def read_depth_png(path):
+    """Read a 16-bit single-channel depth image, values unaltered.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A 16-bit greyscale PNG (e.g. TUM RGB-D, ICL-NUIM, Redwood depth).
+
+    Returns
+    -------
+    depth : ndarray of shape (H, W), dtype uint16
+        The stored values; divide by the data set's depth scale for metres.
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no file at ``path``.
+    ValueError
+        If the file is not an image, or not a 16-bit single-channel one.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> import numpy as np
+    >>> from PIL import Image
+    >>> from sklearn_ihgmm.io import read_depth_png
+    >>> path = os.path.join(tempfile.mkdtemp(), "d.png")
+    >>> Image.fromarray(np.array([[0, 5000], [65535, 1]], dtype=np.uint16)).save(path)
+    >>> read_depth_png(path)
+    array([[    0,  5000],
+           [65535,     1]], dtype=uint16)
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"No depth image at {path!r}.")
+    try:
+        img = Image.open(path)
+    except UnidentifiedImageError as exc:
+        raise ValueError(
+            f"{path!r} is not an image file Pillow can read; expected a 16-bit "
+            "single-channel depth PNG."
+        ) from exc
+    with img:
+        mode = img.mode
+        if mode.startswith("I;16") or (mode == "I" and _stored_16bit(img)):
+            # I;16B is big-endian; astype gives native uint16, same values
+            return np.asarray(img).astype(np.uint16)
+        kind = _MODES.get(mode, "an image")
+        raise ValueError(
+            f"{path!r} is not a 16-bit single-channel depth image: Pillow reads it as "
+            f"{kind} (mode {mode!r}, {len(img.getbands())} channel(s), format {img.format}). "
+            "Expected mode 'I;16', e.g. depth/*.png of TUM RGB-D rather than rgb/*.png."
+        )
+
+
+def _stored_16bit(img):
+    """Whether an 'I' image comes from 16-bit samples (older Pillow opened 16-bit PNGs so)."""
+    try:
+        args = img.tile[0][3]
+    except (IndexError, TypeError):
+        return False
+    rawmode = args[0] if isinstance(args, tuple) else args
+    return isinstance(rawmode, str) and rawmode.startswith("I;16")
+
+
+def quaternion_to_matrix(t, q):
+    """4x4 homogeneous matrix of a translation and a unit quaternion (qx, qy, qz, qw).
+
+    Parameters
+    ----------
+    t : array-like of shape (3,)
+        Translation.
+    q : array-like of shape (4,)
+        Rotation quaternion in TUM order (qx, qy, qz, qw); normalised here.
+
+    Returns
+    -------
+    matrix : ndarray of shape (4, 4), dtype float64
+
+    Examples
+    --------
+    >>> from sklearn_ihgmm.io import quaternion_to_matrix
+    >>> quaternion_to_matrix([1, 2, 3], [0, 0, 0, 1])
+    array([[1., 0., 0., 1.],
+           [0., 1., 0., 2.],
+           [0., 0., 1., 3.],
+           [0., 0., 0., 1.]])
+    """
+    x, y, z, w = np.asarray(q, dtype=np.float64)
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    if not norm > 0 or not np.isfinite(norm):
+        raise ValueError(f"quaternion must be finite and non-zero, got {list(q)}.")
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    m = np.eye(4)
+    m[:3, :3] = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ]
+    m[:3, 3] = np.asarray(t, dtype=np.float64)
+    return m
+
+
+def _read_listing(listing):
+    """(timestamp, relative file) pairs of a TUM ``depth.txt``."""
+    entries = []
+    with open(listing, encoding="utf-8") as f:
+        for number, line in enumerate(f, start=1):
+            line = line.strip()
+            if not line or line.startswith("#"):
+                continue
+            fields = line.split()
+            try:
+                if len(fields) < 2:
+                    raise ValueError
+                entries.append((float(fields[0]), fields[1]))
+            except ValueError:
+                raise ValueError(
+                    f"{listing}:{number}: expected 'timestamp filename', got {line!r}."
+                ) from None
+    return entries
+
+
+def _read_png_names(root):
+    entries = []
+    for png in (root / "depth").glob("*.png"):
+        try:
+            entries.append((float(png.stem), f"depth/{png.name}"))
+        except ValueError:
+            raise ValueError(
+                f"{png}: the file name is not a timestamp; add a depth.txt listing "
+                "'timestamp filename' lines."
+            ) from None
+    return sorted(entries)
+
+
+def _read_groundtruth(path):
+    """(timestamps, 4x4 poses) of a TUM ``groundtruth.txt``, sorted by time."""
+    try:
+        rows = np.loadtxt(path, comments="#", ndmin=2, dtype=np.float64)
+    except ValueError as exc:
+        raise ValueError(
+            f"{path}: expected rows 'timestamp tx ty tz qx qy qz qw' ({exc})."
+        ) from None
+    if rows.shape[0] == 0 or rows.shape[1] != 8:
+        raise ValueError(
+            f"{path}: expected rows of 8 numbers 'timestamp tx ty tz qx qy qz qw', "
+            f"got an array of shape {rows.shape}."
+        )
+    rows = rows[np.argsort(rows[:, 0], kind="stable")]
+    poses = np.stack([quaternion_to_matrix(r[1:4], r[4:8]) for r in rows])
+    return rows[:, 0], poses
+
+
+def _nearest(times, t):
+    """Index of the time stamp nearest to t (the earlier one on a tie)."""
+    i = int(np.searchsorted(times, t))
+    if i == 0:
+        return 0
+    if i == times.shape[0]:
+        return i - 1
+    return i - 1 if t - times[i - 1] <= times[i] - t else i
+
+
+def read_tum_folder(path, max_frames=None):
+    """Read the depth frames of a TUM RGB-D style folder, with poses if present.
+
+    Frames are those listed in ``depth.txt`` ("timestamp filename" lines,
+    ``#`` comments), in file order (listed images that are absent, as in a
+    partial copy of a sequence, are skipped with a warning), or else the
+    ``depth/*.png`` files whose names are time stamps, in time order. When the folder has a
+    ``groundtruth.txt`` (``timestamp tx ty tz qx qy qz qw``, camera-to-world),
+    each frame gets the pose with the nearest time stamp.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The folder.
+    max_frames : int or None, default=None
+        Read only the first ``max_frames`` frames.
+
+    Returns
+    -------
+    frames : list of DepthFrame
+
+    Raises
+    ------
+    FileNotFoundError
+        If the folder is missing, or has no depth frame at all.
+    ValueError
+        If a listing or the ground truth is malformed, or an image is not a
+        16-bit depth image.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> import numpy as np
+    >>> from PIL import Image
+    >>> from sklearn_ihgmm.io import read_tum_folder
+    >>> root = tempfile.mkdtemp()
+    >>> os.mkdir(os.path.join(root, "depth"))
+    >>> for t in ("1.0", "2.0"):
+    ...     path = os.path.join(root, "depth", t + ".png")
+    ...     Image.fromarray(np.ones((2, 3), np.uint16)).save(path)
+    >>> frames = read_tum_folder(root)
+    >>> [(f.timestamp, f.depth.shape, f.pose) for f in frames]
+    [(1.0, (2, 3), None), (2.0, (2, 3), None)]
+    """
+    root = Path(path)
+    if not root.is_dir():
+        raise FileNotFoundError(f"No TUM folder at {str(root)!r}.")
+    if max_frames is not None and (
+        isinstance(max_frames, bool) or not isinstance(max_frames, Integral) or max_frames < 1
+    ):
+        raise ValueError(f"max_frames must be a positive integer or None, got {max_frames!r}.")
+    listing = root / "depth.txt"
+    entries = _read_listing(listing) if listing.is_file() else _read_png_names(root)
+    if listing.is_file():
+        # a partial copy of a sequence keeps the full listing: skip what is absent
+        present = [(t, name) for t, name in entries if (root / name).is_file()]
+        if entries and len(present) < len(entries):
+            if not present:
+                raise FileNotFoundError(
+                    f"None of the {len(entries)} images listed in {str(listing)!r} exist "
+                    f"(the first is {str(root / entries[0][1])!r})."
+                )
+            warnings.warn(
+                f"{len(entries) - len(present)} of the {len(entries)} images listed in "
+                f"{str(listing)!r} are missing; reading the {len(present)} present.",
+                UserWarning,
+                stacklevel=2,
+            )
+        entries = present
+    if not entries:
+        raise FileNotFoundError(
+            f"No depth frames in {str(root)!r}: expected a depth.txt listing or depth/*.png files."
+        )
+    if max_frames is not None:
+        entries = entries[:max_frames]
+    groundtruth = root / "groundtruth.txt"
+    times, poses = _read_groundtruth(groundtruth) if groundtruth.is_file() else (None, None)
+    frames = []
+    for timestamp, name in entries:
+        file = root / name
+        pose = None if times is None else poses[_nearest(times, timestamp)].copy()
+        frames.append(DepthFrame(timestamp, read_depth_png(file), pose, str(file)))
+    return frames
