@@ -1,12 +1,19 @@
 """Real-time compression of depth maps into Gaussian mixture models (IH-GMM)."""
 
 from ._estimator import IHGaussianMixture
+from .camera import Intrinsics
 from .criteria import AIC, BIC, CandidateModel, Criterion, EvaluationIndex
+from .depth import DepthMapTransformer, depth_to_points, euclidean_segments, voxel_filter
 
 __version__ = "0.1.0.dev0"
 
 __all__ = [
     "IHGaussianMixture",
+    "DepthMapTransformer",
+    "Intrinsics",
+    "depth_to_points",
+    "voxel_filter",
+    "euclidean_segments",
     "Criterion",
     "CandidateModel",
     "EvaluationIndex",

@@ -327,33 +327,6 @@ def render_depth_image(
     return scaled.astype(np.uint16)
 
 
-# --------------------------------------------------------------------------- #
-# Point clouds helpers
-# --------------------------------------------------------------------------- #
-def _depth_to_points(depth, fx, fy, cx, cy, depth_scale=1000.0, pose=None):
-    """Back-project the valid pixels of ``depth`` (camera frame, or world with ``pose``)."""
-    depth = np.asarray(depth)
-    v, u = np.nonzero(depth)
-    z = depth[v, u].astype(np.float64) / depth_scale
-    points = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=-1)
-    if pose is not None:
-        pose = np.asarray(pose, dtype=np.float64)
-        points = points @ pose[:3, :3].T + pose[:3, 3]
-    return points
-
-
-def _voxel_filter(points, voxel_size=0.1):
-    """Mean point of each occupied cell ``floor(p / voxel_size)`` (sorted by cell)."""
-    points = np.asarray(points, dtype=np.float64)
-    cells, inverse = np.unique(np.floor(points / voxel_size).astype(np.int64), axis=0, return_inverse=True)
-    inverse = inverse.ravel()
-    counts = np.bincount(inverse, minlength=len(cells)).astype(np.float64)
-    out = np.empty((len(cells), 3))
-    for k in range(3):
-        out[:, k] = np.bincount(inverse, weights=points[:, k], minlength=len(cells)) / counts
-    return out
-
-
 def _default_intrinsics(width, height):
     sx, sy = width / 640.0, height / 480.0
     return {

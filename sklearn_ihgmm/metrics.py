@@ -20,7 +20,13 @@ import numpy as np
 from ._kernels.gaussian import log_gaussian_and_mahalanobis, precision_cholesky
 from ._kernels.grid import SIGMA2, point_cell_counts, union_cell_count
 
-__all__ = ["VoxelCounts", "voxel_counts", "reconstruction_accuracy", "coverage_rate"]
+__all__ = [
+    "VoxelCounts",
+    "voxel_counts",
+    "reconstruction_accuracy",
+    "coverage_rate",
+    "compression_rate",
+]
 
 VoxelCounts = namedtuple("VoxelCounts", ["overlap", "point_only", "model_only", "exact"])
 VoxelCounts.__doc__ = """Cell counts behind R and the coverage rate.
@@ -184,3 +190,35 @@ def coverage_rate(X, model, grid_size=0.1):
     """
     c = voxel_counts(X, model, grid_size)
     return c.overlap / (c.overlap + c.point_only)
+
+
+def compression_rate(X, model):
+    """Bytes of the mixture over bytes of the points it replaces.
+
+    Both in float32: ``1 + d + d (d + 1) / 2`` values per component (weight, mean,
+    covariance triangle; 10 in 3-D) against ``d`` per point.
+
+    Parameters
+    ----------
+    X : array-like of shape (n_points, n_features)
+        The points the model describes (usually the voxel-filtered cloud).
+    model : fitted mixture
+        Anything with ``means_`` of shape (n_components, n_features).
+
+    Returns
+    -------
+    rate : float
+        0.1 means the mixture takes a tenth of the points' bytes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn.mixture import GaussianMixture
+    >>> from sklearn_ihgmm.metrics import compression_rate
+    >>> X = np.random.default_rng(0).normal(size=(100, 3))
+    >>> float(compression_rate(X, GaussianMixture(3).fit(X)))
+    0.1
+    """
+    n, d = np.shape(X)
+    k = np.shape(model.means_)[0]
+    return k * (1 + d + d * (d + 1) // 2) / (n * d)

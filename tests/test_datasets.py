@@ -9,9 +9,22 @@ import trimesh
 from sklearn_ihgmm import datasets as D
 from sklearn_ihgmm._scene import _CLEARANCE, _track_points
 
+from .conftest import voxel_reference
+
 W, H = 80, 60
 INTR = {"fx": 66.0, "fy": 66.0, "cx": 39.5, "cy": 29.5}  # ~62 deg horizontal FOV, like a Kinect
 KINECT = {"fx": 525.0, "fy": 525.0, "cx": 39.5, "cy": 29.5}  # Kinect focal length (for its noise)
+
+def depth_to_points_reference(depth, fx, fy, cx, cy, depth_scale=1000.0, pose=None):
+    """Back-project the valid pixels of ``depth`` (camera frame, or world with ``pose``)."""
+    depth = np.asarray(depth)
+    v, u = np.nonzero(depth)
+    z = depth[v, u].astype(np.float64) / depth_scale
+    points = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=-1)
+    if pose is not None:
+        pose = np.asarray(pose, dtype=np.float64)
+        points = points @ pose[:3, :3].T + pose[:3, 3]
+    return points
 
 
 @pytest.fixture(scope="module")
@@ -265,7 +278,7 @@ def test_backprojection_lands_on_mesh(scene, poses):
     for pose in poses[2:4]:
         depth = D.render_depth_image(scene, pose, **intr, width=320, height=240)
         assert depth.all()  # a closed room: every ray hits something
-        pts = D._depth_to_points(depth, intr["fx"], intr["fy"], intr["cx"], intr["cy"], 1000.0, pose)
+        pts = depth_to_points_reference(depth, intr["fx"], intr["fy"], intr["cx"], intr["cy"], 1000.0, pose)
         sub = pts[rng.choice(len(pts), 300, replace=False)]
         assert _distance_to_mesh(sub, scene).max() < 1e-3
         if _has_ray_backend():
@@ -372,11 +385,11 @@ def test_depth_sequence_defaults():
     for i, frame in enumerate(data.depth):
         assert (frame > 0).mean() > 0.95
         assert 500 <= frame[frame > 0].min() and frame.max() < 6000
-        pts = D._depth_to_points(frame, data.fx, data.fy, data.cx, data.cy, data.depth_scale)
+        pts = depth_to_points_reference(frame, data.fx, data.fy, data.cx, data.cy, data.depth_scale)
         if i % 2:
             continue
         # a TUM-like number of occupied 0.1 m cells (a real Kinect frame: ~500)
-        filtered = D._voxel_filter(pts)
+        filtered = voxel_reference(pts, 0.1)
         assert 300 <= len(filtered) <= 1500
         if i == 0:
             assert len(filtered) == _n_voxels(pts)
