@@ -249,18 +249,17 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         return euclidean_segments(X, self.segment_distance)
 
     def _store(self, result, n):
-        leaves = result.leaves
-        self.leaf_sizes_ = np.array([leaf.indices.shape[0] for leaf in leaves], dtype=np.int64)
-        self.leaf_depths_ = np.array([leaf.depth for leaf in leaves], dtype=np.int64)
-        self.leaf_segments_ = np.array([leaf.segment for leaf in leaves], dtype=np.int64)
-        self.weights_ = self.leaf_sizes_ / n
-        self.means_ = np.array([leaf.mean for leaf in leaves])
-        self.covariances_ = np.array([leaf.covariance for leaf in leaves])
-        self.precisions_cholesky_ = np.array([leaf.precision_cholesky for leaf in leaves])
+        self.leaf_sizes_ = result.leaf_sizes
+        self.leaf_depths_ = result.leaf_depths
+        self.leaf_segments_ = result.leaf_segments
+        self.weights_ = result.leaf_sizes / n
+        self.means_ = result.means
+        self.covariances_ = result.covariances
+        self.precisions_cholesky_ = result.precisions_cholesky
         self.precisions_ = np.einsum(
             "kij,klj->kil", self.precisions_cholesky_, self.precisions_cholesky_
         )
-        self.n_components_ = len(leaves)
+        self.n_components_ = len(result.leaf_sizes)
         self.n_segments_ = int(self.leaf_segments_.max()) + 1
         self.n_splits_ = result.n_splits_kept
         self.n_splits_rejected_ = result.n_splits_tried - result.n_splits_kept

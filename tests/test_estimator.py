@@ -335,3 +335,35 @@ def test_degenerate_clouds_give_finite_models(rng, case, criterion):
                     [gmm.aic(X), gmm.bic(X)], gmm.sample(10)[0]):
             assert np.all(np.isfinite(out))
     np.testing.assert_allclose(gmm.predict_proba(X).sum(1), 1.0)
+
+
+# ------------------------------------------- the jitted loop equals the Python loop
+class PythonE(EvaluationIndex):
+    """A subclass is not a built-in: it runs through the Python loop over nodes."""
+
+
+class PythonAIC(AIC):
+    pass
+
+
+class PythonBIC(BIC):
+    pass
+
+
+@pytest.mark.parametrize("builtin, python", [
+    ("E", PythonE()), ("aic", PythonAIC()), ("bic", PythonBIC()),
+])
+@pytest.mark.parametrize("init", ["pca", "k-means++"])
+@pytest.mark.parametrize("cloud", ["blobs", "wall", "5d"])
+def test_jitted_and_python_loops_make_identical_fits(rng, builtin, python, init, cloud):
+    X = {"blobs": lambda: blobs(rng), "wall": lambda: wall(rng, n=2000),
+         "5d": lambda: np.vstack([rng.normal(0, 1, (150, 5)), rng.normal(4, 1, (150, 5))])}[cloud]()
+    params = dict(init=init, random_state=0, segment_distance=None if cloud == "5d" else 0.3)
+    fast = IHGaussianMixture(builtin, **params).fit(X)
+    slow = IHGaussianMixture(python, **params).fit(X)
+    assert fast.n_components_ > 1
+    for name in ("means_", "covariances_", "precisions_cholesky_", "weights_",
+                 "leaf_sizes_", "leaf_depths_", "leaf_segments_"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
+    for name in ("n_iter_", "n_splits_", "n_splits_rejected_", "n_em_runs_", "converged_"):
+        assert getattr(fast, name) == getattr(slow, name), name
