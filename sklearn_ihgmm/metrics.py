@@ -18,7 +18,7 @@ from collections import namedtuple
 import numpy as np
 
 from ._kernels.gaussian import log_gaussian_and_mahalanobis, precision_cholesky
-from ._kernels.grid import SIGMA2, point_cell_counts, union_cell_count
+from ._kernels.grid import SIGMA2, cell_ids_packed, point_cell_counts, union_cell_count
 
 __all__ = [
     "VoxelCounts",
@@ -39,19 +39,28 @@ from the ellipsoids' volumes instead of counted.
 
 def point_cells(X, grid_size):
     """Index of each point's cell among the distinct cells, and their centres."""
+    ids, centres, ok = cell_ids_packed(X, float(grid_size))
+    if ok:
+        return ids, centres
+    # cells spread over more than 2**21 per axis: a lexicographic unique
     keys = np.floor(X / grid_size).astype(np.int64)
     cells, ids = np.unique(keys, axis=0, return_inverse=True)
     centres = (cells + 0.5) * grid_size
     return np.ascontiguousarray(ids.ravel(), dtype=np.int64), np.ascontiguousarray(centres)
 
 
-def counts_from_cells(covered, cell_ids, centres, means, covariances, prec_chol, grid_size):
+def counts_from_cells(covered, cell_ids, centres, means, covariances, prec_chol, grid_size,
+                      scratch=None, stamp=0):
     """VoxelCounts of a mixture on points whose cells and coverage are known.
 
     ``covered[i]`` tells whether point ``i`` lies in some 3-sigma ellipsoid.
+    ``scratch`` and ``stamp`` are as for the kernel ``point_cell_counts``; by
+    default a fresh scratch is made.
     """
+    if scratch is None:
+        scratch = np.full((2, centres.shape[0]), -1, dtype=np.int64)
     n_cells, n_overlap, n_centre_in = point_cell_counts(
-        cell_ids, covered, centres, means, prec_chol
+        cell_ids, covered, centres, means, prec_chol, scratch, stamp
     )
     union, exact = union_cell_count(means, covariances, grid_size)
     model_only = max(union - n_centre_in, 0.0)

@@ -66,20 +66,106 @@ def _volume_estimate(covs, g):
 
 
 @njit(cache=True)
+def _axes(a):
+    return (a + 1) % 3, (a + 2) % 3
+
+
+@njit(cache=True)
+def _p_range(mean, cov, g, p):
+    """Cell indices along ``p`` whose centres the ellipsoid's shadow can reach."""
+    r = 3.0 * np.sqrt(cov[p, p])
+    return int(np.ceil((mean[p] - r) / g - 0.5)), int(np.floor((mean[p] + r) / g - 0.5))
+
+
+@njit(cache=True)
+def _q_range(mean, cov, g, p, q, ip):
+    """Cell indices along ``q`` inside the ellipsoid's shadow at column row ``ip``."""
+    ipp, ipq, iqq = _inv_sym2(cov[p, p], cov[p, q], cov[q, q])
+    dp = (ip + 0.5) * g - mean[p]
+    disc = (ipq * dp) ** 2 - iqq * (ipp * dp * dp - SIGMA2)
+    if disc < 0.0:
+        return 0, -1
+    root = np.sqrt(disc)
+    q_lo = (-ipq * dp - root) / iqq + mean[q]
+    q_hi = (-ipq * dp + root) / iqq + mean[q]
+    return int(np.ceil(q_lo / g - 0.5)), int(np.floor(q_hi / g - 0.5))
+
+
+@njit(cache=True)
+def _a_range(mean, P, g, a, p, q, ip, iq):
+    """Cell indices along ``a`` whose centres lie in the ellipsoid, in column (ip, iq)."""
+    dp = (ip + 0.5) * g - mean[p]
+    dq = (iq + 0.5) * g - mean[q]
+    b = P[a, p] * dp + P[a, q] * dq
+    c = P[p, p] * dp * dp + 2.0 * P[p, q] * dp * dq + P[q, q] * dq * dq
+    disc = b * b - P[a, a] * (c - SIGMA2)
+    if disc < 0.0:
+        return 0, -1
+    r = np.sqrt(disc)
+    a_lo = (-b - r) / P[a, a] + mean[a]
+    a_hi = (-b + r) / P[a, a] + mean[a]
+    return int(np.ceil(a_lo / g - 0.5)), int(np.floor(a_hi / g - 0.5))
+
+
+@njit(cache=True)
+def _ellipsoid_count(mean, cov, P, g, a):
+    """Cells whose centre lies in one ellipsoid, counted column by column."""
+    p, q = _axes(a)
+    total = 0
+    i0, i1 = _p_range(mean, cov, g, p)
+    for ip in range(i0, i1 + 1):
+        j0, j1 = _q_range(mean, cov, g, p, q, ip)
+        for iq in range(j0, j1 + 1):
+            l0, l1 = _a_range(mean, P, g, a, p, q, ip, iq)
+            if l1 >= l0:
+                total += l1 - l0 + 1
+    return total
+
+
+@njit(cache=True)
+def _intersection_count(m0, c0, P0, m1, P1, g, a):
+    """Cells whose centre lies in both ellipsoids: ellipsoid 0's columns, clipped by 1."""
+    p, q = _axes(a)
+    total = 0
+    i0, i1 = _p_range(m0, c0, g, p)
+    for ip in range(i0, i1 + 1):
+        j0, j1 = _q_range(m0, c0, g, p, q, ip)
+        for iq in range(j0, j1 + 1):
+            l0, l1 = _a_range(m0, P0, g, a, p, q, ip, iq)
+            if l1 < l0:
+                continue
+            k0, k1 = _a_range(m1, P1, g, a, p, q, ip, iq)
+            lo, hi = max(l0, k0), min(l1, k1)
+            if hi >= lo:
+                total += hi - lo + 1
+    return total
+
+
+@njit(cache=True)
 def union_cell_count(means, covs, g):
     """Number of cells whose centre lies in the union of the 3-sigma ellipsoids.
 
-    Returns ``(count, exact)``. When the ellipsoids span more than
-    ``MAX_COLUMNS`` columns of cells (a grid far finer than the data), the
-    count is estimated as the summed ellipsoid volumes over the cell volume,
-    and ``exact`` is False.
+    Returns ``(count, exact)``. One or two ellipsoids (every node of the
+    hierarchy) are counted without storing anything, as
+    ``|E0| + |E1| - |E0 and E1|``; more are merged column by column. When the
+    ellipsoids span more than ``MAX_COLUMNS`` columns of cells (a grid far
+    finer than the data), the count is estimated as the summed ellipsoid
+    volumes over the cell volume, and ``exact`` is False.
     """
     K = means.shape[0]
     a = _column_axis(covs)
     if _estimated_columns(covs, g, a) > MAX_COLUMNS:
         return _volume_estimate(covs, g), False
-    p = (a + 1) % 3
-    q = (a + 2) % 3
+    if K <= 2:
+        Ps = np.empty_like(covs)
+        total = 0
+        for k in range(K):
+            Ps[k] = np.linalg.inv(covs[k])
+            total += _ellipsoid_count(means[k], covs[k], Ps[k], g, a)
+        if K == 2:
+            total -= _intersection_count(means[0], covs[0], Ps[0], means[1], Ps[1], g, a)
+        return float(total), True
+    p, q = _axes(a)
     cap = int(_estimated_columns(covs, g, a)) + 8 * K
     col_p = np.empty(cap, dtype=np.int64)
     col_q = np.empty(cap, dtype=np.int64)
@@ -87,38 +173,12 @@ def union_cell_count(means, covs, g):
     hi = np.empty(cap, dtype=np.int64)
     m = 0
     for k in range(K):
-        S = covs[k]
-        P = np.linalg.inv(S)
-        # projection on (p, q): an ellipse with the marginal covariance
-        ipp, ipq, iqq = _inv_sym2(S[p, p], S[p, q], S[q, q])
-        rp = 3.0 * np.sqrt(S[p, p])
-        mp, mq, ma = means[k, p], means[k, q], means[k, a]
-        i0 = int(np.ceil((mp - rp) / g - 0.5))
-        i1 = int(np.floor((mp + rp) / g - 0.5))
+        P = np.linalg.inv(covs[k])
+        i0, i1 = _p_range(means[k], covs[k], g, p)
         for ip in range(i0, i1 + 1):
-            dp = (ip + 0.5) * g - mp
-            # q-range of the ellipse at this p: iqq dq^2 + 2 ipq dp dq + ipp dp^2 <= 9
-            disc = (ipq * dp) ** 2 - iqq * (ipp * dp * dp - SIGMA2)
-            if disc < 0.0:
-                continue
-            root = np.sqrt(disc)
-            q_lo = (-ipq * dp - root) / iqq + mq
-            q_hi = (-ipq * dp + root) / iqq + mq
-            j0 = int(np.ceil(q_lo / g - 0.5))
-            j1 = int(np.floor(q_hi / g - 0.5))
+            j0, j1 = _q_range(means[k], covs[k], g, p, q, ip)
             for iq in range(j0, j1 + 1):
-                dq = (iq + 0.5) * g - mq
-                # a-interval: P_aa da^2 + 2 da (P_ap dp + P_aq dq) + rest <= 9
-                b = P[a, p] * dp + P[a, q] * dq
-                c = P[p, p] * dp * dp + 2.0 * P[p, q] * dp * dq + P[q, q] * dq * dq
-                disc3 = b * b - P[a, a] * (c - SIGMA2)
-                if disc3 < 0.0:
-                    continue
-                r3 = np.sqrt(disc3)
-                a_lo = (-b - r3) / P[a, a] + ma
-                a_hi = (-b + r3) / P[a, a] + ma
-                l0 = int(np.ceil(a_lo / g - 0.5))
-                l1 = int(np.floor(a_hi / g - 0.5))
+                l0, l1 = _a_range(means[k], P, g, a, p, q, ip, iq)
                 if l1 < l0:
                     continue
                 if m == cap:  # grow (rare: the estimate is a bound up to rounding)
@@ -132,11 +192,6 @@ def union_cell_count(means, covs, g):
                 lo[m] = l0
                 hi[m] = l1
                 m += 1
-    if K == 1:
-        total = 0
-        for i in range(m):
-            total += hi[i] - lo[i] + 1
-        return float(total), True
     return float(_merged_interval_count(col_p[:m], col_q[:m], lo[:m], hi[:m])), True
 
 
@@ -184,29 +239,35 @@ def _merged_interval_count(col_p, col_q, lo, hi):
 
 
 @njit(cache=True)
-def point_cell_counts(cell_ids, covered, centres, means, prec_chol):
-    """Counts over the distinct cells holding the given points.
+def point_cell_counts(cell_ids, covered, centres, means, prec_chol, scratch, stamp):
+    """Counts over the distinct cells holding the given points, in O(n).
 
     ``cell_ids`` (n,) index rows of ``centres`` (the cells' centre points);
     ``covered`` (n,) tells whether each point lies in some ellipsoid.
+    ``scratch`` (2, n_cells) int64 persists between calls so that nothing
+    of size n_cells is cleared per call: row 0 marks the cells seen, row 1
+    the cells with a covered point, each with ``stamp``, which must differ
+    from every earlier call's and from the initial fill (e.g. -1).
     Returns ``(n_cells, n_overlap, n_cells_with_centre_in_union)``.
     """
     n = cell_ids.shape[0]
-    order = np.argsort(cell_ids)
     K, d = means.shape
+    distinct = np.empty(n, dtype=np.int64)
     n_cells = 0
+    for i in range(n):
+        c = cell_ids[i]
+        if scratch[0, c] != stamp:
+            scratch[0, c] = stamp
+            distinct[n_cells] = c
+            n_cells += 1
+        if covered[i]:
+            scratch[1, c] = stamp
     n_overlap = 0
     n_centre_in = 0
     diff = np.empty(d)
-    t = 0
-    while t < n:
-        cid = cell_ids[order[t]]
-        any_cov = False
-        while t < n and cell_ids[order[t]] == cid:
-            any_cov = any_cov or covered[order[t]]
-            t += 1
-        n_cells += 1
-        if any_cov:
+    for t in range(n_cells):
+        cid = distinct[t]
+        if scratch[1, cid] == stamp:
             n_overlap += 1
         for k in range(K):
             for j in range(d):
@@ -221,3 +282,44 @@ def point_cell_counts(cell_ids, covered, centres, means, prec_chol):
                 n_centre_in += 1
                 break
     return n_cells, n_overlap, n_centre_in
+
+
+@njit(cache=True)
+def cell_ids_packed(X, g):
+    """Cell index of each point among the distinct cells, and the cells' centres.
+
+    Returns ``(ids, centres, ok)``; ``ok`` is False when the cells span more
+    than 2**21 per axis and cannot be packed into one 64-bit key (the caller
+    then falls back to a lexicographic unique).
+    """
+    n = X.shape[0]
+    keys = np.empty((n, 3), dtype=np.int64)
+    lo = np.full(3, np.iinfo(np.int64).max)
+    hi = np.full(3, np.iinfo(np.int64).min)
+    for i in range(n):
+        for j in range(3):
+            k = int(np.floor(X[i, j] / g))
+            keys[i, j] = k
+            lo[j] = min(lo[j], k)
+            hi[j] = max(hi[j], k)
+    for j in range(3):
+        if hi[j] - lo[j] >= 1 << 21:
+            return np.empty(0, dtype=np.int64), np.empty((0, 3)), False
+    packed = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        packed[i] = (((keys[i, 0] - lo[0]) << 42) | ((keys[i, 1] - lo[1]) << 21)
+                     | (keys[i, 2] - lo[2]))
+    order = np.argsort(packed)
+    ids = np.empty(n, dtype=np.int64)
+    centres = np.empty((n, 3))
+    m = -1
+    prev = -1
+    for t in range(n):
+        i = order[t]
+        if packed[i] != prev:
+            m += 1
+            prev = packed[i]
+            for j in range(3):
+                centres[m, j] = (keys[i, j] + 0.5) * g
+        ids[i] = m
+    return ids, centres[: m + 1], True

@@ -39,7 +39,8 @@ def reconstruction_from_counts(n_cells, n_overlap, n_centre_in, union):
 
 
 @njit(cache=True)
-def _score(code, lambdas, n, d, k, log_lik, maha, means, covs, prec, cell_ids, centres, g):
+def _score(code, lambdas, n, d, k, log_lik, maha, means, covs, prec, cell_ids, centres, g,
+           scratch, stamp):
     if code == CRIT_AIC:
         return 2.0 * log_lik - 2.0 * n_parameters(k, d)
     if code == CRIT_BIC:
@@ -53,7 +54,7 @@ def _score(code, lambdas, n, d, k, log_lik, maha, means, covs, prec, cell_ids, c
                 m = min(m, maha[i, j])
             covered[i] = m <= SIGMA2
         n_cells, n_overlap, n_centre_in = point_cell_counts(cell_ids, covered, centres,
-                                                            means, prec)
+                                                            means, prec, scratch, stamp)
         union, _ = union_cell_count(means, covs, g)
         e += lambdas[2] * reconstruction_from_counts(n_cells, n_overlap, n_centre_in, union)
     return e
@@ -116,6 +117,7 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
     counters = np.zeros(5, dtype=np.int64)
     n_uniform = 0
     tmp = np.empty(n, dtype=np.int64)
+    scratch = np.full((2, centres.shape[0]), -1, dtype=np.int64)  # cell marks, by stamp
 
     while sp > 0:
         sp -= 1
@@ -153,9 +155,9 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
                                sequential_sum(pos_logp[start:stop]),
                                pos_maha[start:stop].reshape(m, 1),
                                st_mean[sp:sp + 1], st_cov[sp:sp + 1], st_prec[sp:sp + 1],
-                               node_cells, centres, grid_size)
+                               node_cells, centres, grid_size, scratch, 2 * counters[1])
                 both = _score(code, lambdas, m, d, 2, log_lik, maha, means, covs, prec,
-                              node_cells, centres, grid_size)
+                              node_cells, centres, grid_size, scratch, 2 * counters[1] + 1)
                 split = both > whole
         if not split:
             leaf_start[n_leaves] = start
