@@ -144,3 +144,22 @@ def test_kmeanspp_picks_distinct_points(rng):
     same = np.zeros((5, 3))
     c = init_kmeanspp(same, 0.3, 0.3)  # all points equal: one centre twice
     np.testing.assert_array_equal(c[0], c[1])
+
+
+def test_one_pass_3d_iteration_equals_e_step_plus_m_step(rng):
+    from sklearn_ihgmm._kernels.em import iteration_3d_two
+
+    X = np.vstack([rng.normal(0, 1, (70, 3)), rng.normal(1.5, 0.3, (30, 3))]) + 1e3
+    weights = np.array([0.6, 0.4])
+    means = np.array([[1e3, 1e3, 1e3], [1e3 + 1.0, 1e3 + 1.0, 1e3 + 2.0]])
+    covs = np.stack([random_spd(rng, 3), random_spd(rng, 3, 0.2)])
+    prec = np.stack([precision_cholesky(c.copy(), 0.0) for c in covs])
+    log_resp = np.empty((100, 2))
+    lower = e_step(X, weights, means, prec, log_resp)
+    w_ref, m_ref, c_ref, p_ref = m_step(X, log_resp, 1e-6)
+    lower2, w, m, c, p = iteration_3d_two(X, weights, means, prec, 1e-6)
+    assert lower2 == pytest.approx(lower, rel=1e-13)
+    np.testing.assert_allclose(w, w_ref, rtol=1e-12)
+    np.testing.assert_allclose(m, m_ref, rtol=1e-13)
+    np.testing.assert_allclose(c, c_ref, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(p, p_ref, rtol=1e-8)

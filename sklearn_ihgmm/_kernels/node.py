@@ -39,16 +39,18 @@ def candidate_statistics(X, labels, n_labels, reg_covar):
     n = X.shape[0]
     counts, means, covs, prec = labelled_moments(X, labels, n_labels, reg_covar)
     log_gauss, maha = log_gaussian_and_mahalanobis(X, means, prec)
+    log_w = np.full(n_labels, -np.inf)
+    for k in range(n_labels):
+        if counts[k] > 0:
+            log_w[k] = np.log(counts[k] / n)
     total = 0.0
     for i in range(n):
         m = -np.inf
         for k in range(n_labels):
-            v = log_gauss[i, k] + np.log(counts[k] / n) if counts[k] > 0 else -np.inf
-            if v > m:
-                m = v
+            m = max(m, log_gauss[i, k] + log_w[k])
         s = 0.0
         for k in range(n_labels):
             if counts[k] > 0:
-                s += np.exp(log_gauss[i, k] + np.log(counts[k] / n) - m)
+                s += np.exp(log_gauss[i, k] + log_w[k] - m)
         total += m + np.log(s)
     return counts, means, covs, prec, log_gauss, maha, total
