@@ -135,6 +135,19 @@ def labelled_moments(X, labels, n_labels, reg_covar):
     return counts, means, covs, prec
 
 
+@njit(cache=True, inline="always")
+def mahalanobis_sq(x, mean, U):
+    """Squared Mahalanobis distance of one point, ``||(x - mean) U||^2``."""
+    d = x.shape[0]
+    q = 0.0
+    for j in range(d):
+        y = 0.0
+        for a in range(j + 1):  # U is upper triangular: column j uses rows <= j
+            y += (x[a] - mean[a]) * U[a, j]
+        q += y * y
+    return q
+
+
 @njit(cache=True)
 def log_gaussian_and_mahalanobis(X, means, prec_chol):
     """Per-sample, per-component log N(x | mu_k, Sigma_k) and squared Mahalanobis."""
@@ -142,21 +155,13 @@ def log_gaussian_and_mahalanobis(X, means, prec_chol):
     K = means.shape[0]
     log_prob = np.empty((n, K))
     maha = np.empty((n, K))
-    diff = np.empty(d)
     for k in range(K):
         log_det = 0.0
         for j in range(d):
             log_det += np.log(prec_chol[k, j, j])
         const = -0.5 * d * LOG_2PI + log_det
         for i in range(n):
-            for j in range(d):
-                diff[j] = X[i, j] - means[k, j]
-            q = 0.0
-            for j in range(d):
-                y = 0.0
-                for a in range(j + 1):  # U is upper triangular: column j uses rows <= j
-                    y += diff[a] * prec_chol[k, a, j]
-                q += y * y
+            q = mahalanobis_sq(X[i], means[k], prec_chol[k])
             maha[i, k] = q
             log_prob[i, k] = const - 0.5 * q
     return log_prob, maha

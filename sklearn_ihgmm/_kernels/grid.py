@@ -15,6 +15,8 @@ is ever materialised.
 import numpy as np
 from numba import njit
 
+from .gaussian import mahalanobis_sq
+
 SIGMA2 = 9.0  # squared 3-sigma bound
 MAX_COLUMNS = 4_000_000  # beyond this the count is estimated from volumes
 
@@ -251,7 +253,7 @@ def point_cell_counts(cell_ids, covered, centres, means, prec_chol, scratch, sta
     Returns ``(n_cells, n_overlap, n_cells_with_centre_in_union)``.
     """
     n = cell_ids.shape[0]
-    K, d = means.shape
+    K = means.shape[0]
     distinct = np.empty(n, dtype=np.int64)
     n_cells = 0
     for i in range(n):
@@ -264,21 +266,12 @@ def point_cell_counts(cell_ids, covered, centres, means, prec_chol, scratch, sta
             scratch[1, c] = stamp
     n_overlap = 0
     n_centre_in = 0
-    diff = np.empty(d)
     for t in range(n_cells):
         cid = distinct[t]
         if scratch[1, cid] == stamp:
             n_overlap += 1
         for k in range(K):
-            for j in range(d):
-                diff[j] = centres[cid, j] - means[k, j]
-            q = 0.0
-            for j in range(d):
-                y = 0.0
-                for a in range(j + 1):
-                    y += diff[a] * prec_chol[k, a, j]
-                q += y * y
-            if q <= SIGMA2:
+            if mahalanobis_sq(centres[cid], means[k], prec_chol[k]) <= SIGMA2:
                 n_centre_in += 1
                 break
     return n_cells, n_overlap, n_centre_in
