@@ -4,6 +4,9 @@ from ._estimator import IHGaussianMixture
 from .camera import Intrinsics
 from .criteria import AIC, BIC, CandidateModel, Criterion, EvaluationIndex
 from .depth import DepthMapTransformer, depth_to_points, euclidean_segments, voxel_filter
+from .fusion import GaussianMixtureMap
+from .mesh import to_trimesh
+from .render import render_depth
 
 __version__ = "0.1.0.dev0"
 
@@ -14,6 +17,9 @@ __all__ = [
     "depth_to_points",
     "voxel_filter",
     "euclidean_segments",
+    "GaussianMixtureMap",
+    "render_depth",
+    "to_trimesh",
     "Criterion",
     "CandidateModel",
     "EvaluationIndex",

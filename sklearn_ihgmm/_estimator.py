@@ -16,6 +16,10 @@ from ._kernels.gaussian import mixture_log_prob
 from .criteria import AIC, BIC, Criterion, EvaluationIndex
 
 _CRITERIA = {"aic": AIC, "bic": BIC}
+# fit statistics that a rigid motion does not change
+_POSE_INVARIANT = ("leaf_sizes_", "leaf_depths_", "leaf_segments_", "n_segments_", "n_splits_",
+                   "n_splits_rejected_", "n_iter_", "n_em_runs_", "converged_", "criterion_",
+                   "feature_names_in_")
 
 
 def _as_kernel_array(X):
@@ -449,3 +453,106 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         if hasattr(self, "feature_names_in_"):
             gm.feature_names_in_ = self.feature_names_in_
         return gm
+
+    # ------------------------------------------------------------ exchange
+    def to_bytes(self, precision="float32"):
+        """The fitted mixture in the compact wire format.
+
+        The layout (little-endian, a 16-byte header then the components) is
+        documented in :mod:`sklearn_ihgmm._wire`.
+
+        Parameters
+        ----------
+        precision : {"float32", "float16", "float64"}, default="float32"
+            Storage type of the values.
+
+        Returns
+        -------
+        blob : bytes
+            ``16 + 40 * n_components_`` bytes in float32 (3-D).
+        """
+        from ._wire import to_bytes
+
+        check_is_fitted(self)
+        return to_bytes(self.weights_, self.means_, self.covariances_, precision=precision)
+
+    @classmethod
+    def from_bytes(cls, data, **params):
+        """A fitted estimator from a blob written by :meth:`to_bytes`.
+
+        Parameters
+        ----------
+        data : bytes-like
+            The blob.
+        **params
+            Constructor parameters, e.g. ``random_state`` for :meth:`sample`.
+
+        Returns
+        -------
+        estimator : IHGaussianMixture
+            Fitted; raises ValueError for any malformed or corrupted blob.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_ihgmm import IHGaussianMixture
+        >>> X = np.random.default_rng(0).normal(0, 0.05, (300, 3))
+        >>> gmm = IHGaussianMixture().fit(X)
+        >>> IHGaussianMixture.from_bytes(gmm.to_bytes()).n_components_ == gmm.n_components_
+        True
+        """
+        from ._params import fitted_from_params
+        from ._wire import from_bytes
+
+        return fitted_from_params(cls, *from_bytes(data), **params)
+
+    @classmethod
+    def from_params(cls, weights, means, covariances, **params):
+        """A fitted estimator holding the given full-covariance mixture.
+
+        Parameters
+        ----------
+        weights : array-like of shape (n_components,)
+            Non-negative, summing to one (within 1e-6; renormalised).
+        means : array-like of shape (n_components, n_features)
+            Component means.
+        covariances : array-like of shape (n_components, n_features, n_features)
+            Symmetric positive-definite covariances.
+        **params
+            Constructor parameters (``reg_covar``, ``random_state``...).
+
+        Returns
+        -------
+        estimator : IHGaussianMixture
+            Inference methods work; fit-history attributes (``leaf_sizes_``...)
+            are absent.
+        """
+        from ._params import fitted_from_params
+
+        return fitted_from_params(cls, weights, means, covariances, **params)
+
+    def apply_pose(self, pose):
+        """A new fitted estimator moved by a rigid 4x4 pose (``R x + t``).
+
+        Parameters
+        ----------
+        pose : array-like of shape (4, 4)
+            Rigid transform, e.g. camera-to-world for a camera-frame model.
+
+        Returns
+        -------
+        moved : IHGaussianMixture
+            Means ``R mu + t``, covariances ``R Sigma R^T``; the same parameters
+            and fit statistics (``leaf_sizes_``...).
+        """
+        from ._params import fitted_from_params, transform_params
+
+        check_is_fitted(self)
+        weights, means, covs = transform_params(self.weights_, self.means_,
+                                                self.covariances_, pose)
+        moved = fitted_from_params(type(self), weights, means, covs,
+                                   **self.get_params(deep=False))
+        for name in _POSE_INVARIANT:
+            if hasattr(self, name):
+                setattr(moved, name, getattr(self, name))
+        return moved

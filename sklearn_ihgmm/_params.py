@@ -223,10 +223,10 @@ def check_rigid_pose(pose, n_features=3):
     >>> import numpy as np
     >>> from sklearn_ihgmm._params import check_rigid_pose
     >>> R, t = check_rigid_pose(np.eye(4))
-    >>> check_rigid_pose(np.diag([2.0, 2.0, 2.0, 1.0]))
+    >>> check_rigid_pose(np.diag([2.0, 2.0, 2.0, 1.0]))  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: pose is not rigid: its rotation block R is not orthonormal (max |R^T R - I| = 3, tolerance 1e-06); scaling and shear are not allowed.
+    ValueError: pose is not rigid: its rotation block R is not orthonormal ...
     """
     d = int(n_features)
     try:

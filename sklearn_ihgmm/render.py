@@ -1,0 +1,333 @@
+"""Expected depth images of a Gaussian mixture seen by a pinhole camera.
+
+A robot that receives a mixture map can turn it back into the depth image a camera
+at a given pose would see (for display, for comparison with its own sensor, or for
+planning code that wants images). The ray of pixel ``(u, v)`` (column, row; pixel
+centres at integer coordinates) is ``t ((u - cx) / fx, (v - cy) / fy, 1)`` in the camera
+frame (x right, y down, z forward), so the ray parameter ``t`` *is* the depth ``z``.
+Along it, component ``k`` has the squared Mahalanobis distance
+``q_k(t) = a t^2 - 2 b t + c``, a parabola with minimum ``q*`` at ``t* = b / a``, and the
+ray meets the component's ``n_sigma`` ellipsoid ``q <= n_sigma^2`` on the chord
+``t* -+ sqrt((n_sigma^2 - q*) / a)``.
+
+Methods
+-------
+``"mode"`` (default)
+    The most likely depth on the ray: ``t*`` of the component with the highest
+    peak density on the ray, ``log w_k - log det(Sigma_k) / 2 - q*_k / 2`` (the
+    mixture's mode along the ray, neglecting the overlap of the components'
+    peaks), among the components whose ``n_sigma`` ellipsoid the ray meets.
+``"first"``
+    The ellipsoid the ray enters first (smallest entry depth) is the visible
+    surface, and the depth is that component's most likely depth on the ray,
+    ``t*`` (the middle of its chord): occlusion as in a sensor.
+``"entry"``
+    The depth at which the ray first enters any ellipsoid: the front of the
+    ``n_sigma`` ellipsoids, biased toward the camera by half a chord.
+
+All three cost the same, one pass of a numba kernel. ``"mode"`` is the default
+because it is the most accurate on real and synthetic frames (table below): with
+``"first"`` and ``"entry"`` the outer shell of a component (where its density is
+low) hides the surface behind it wherever ellipsoids overlap at depth
+discontinuities, and the error grows quickly with ``n_sigma``; the density term of
+``"mode"`` hands such pixels to the component that actually lies there. Its weak
+point is a thin, sparse occluder in front of a dense surface.
+
+Each component is only evaluated on the pixels of the exact bounding box of its
+ellipsoid's image (from the planes through the camera centre tangent to the
+ellipsoid); ``n_sigma`` decides how far the ellipsoids reach, and so trades empty
+pixels for overfilled ones. The default 3 is the ellipsoid of
+:func:`~sklearn_ihgmm.metrics.reconstruction_accuracy` and of
+:func:`~sklearn_ihgmm.mesh.to_trimesh`.
+
+Pixels that no ellipsoid covers (in front of ``near``) are **0**, the "no
+measurement" value of depth sensors and of the depth PNGs the package reads, so a
+rendered image goes straight back into :func:`~sklearn_ihgmm.depth.depth_to_points`
+(with ``depth_scale=1``). Components that contain the camera centre are not drawn
+(no visible surface).
+
+Measured
+--------
+640x480, ``IHGaussianMixture()`` fitted on each frame's 0.1 m voxel-filtered
+camera-frame points, rendered from the identity pose with the same intrinsics, and
+compared with the original depth over the pixels valid in both (means over frames;
+"empty" is the share of the original's valid pixels that the render leaves 0,
+"overfilled" the share of the render's valid pixels where the original is 0)::
+
+    data                           method  n_sigma  MAE (m)  RMSE (m)  empty  overfilled
+    TUM fr1/xyz, 30 frames         mode    3        0.0331   0.1060    0.0%   22.5%
+    (27.2 components a frame)      mode    2.5      0.0320   0.1013    0.2%   18.9%
+                                   mode    2        0.0262   0.0809    5.0%   12.7%
+                                   first   3        0.1059   0.2465    0.0%   22.5%
+                                   first   2        0.0335   0.1052    5.0%   12.7%
+                                   entry   3        0.1290   0.2594    0.0%   22.5%
+                                   entry   2        0.0425   0.1120    5.0%   12.7%
+    synthetic, make_depth_sequence mode    3        0.0327   0.1284    0.0%    0.0%
+    (10 frames 640x480, seed 0;    mode    2        0.0294   0.1197    6.7%    0.0%
+    38.1 components a frame)       first   3        0.0912   0.2263    0.0%    0.0%
+                                   entry   3        0.1102   0.2413    0.0%    0.0%
+
+(TUM pixels without a measurement are mostly near depth edges and beyond the
+sensor's range, where the model extends the surfaces; the synthetic room is closed,
+so every pixel is valid.) A 640x480 render at ``n_sigma=3`` takes about 7 ms for the
+59-76 components of a TUM frame fitted with ``lambda_c`` 80-120, 8 ms for a
+36-component synthetic frame whose ellipsoids cover the whole image several times
+(4.5-5 ms at ``n_sigma=2``), on one thread after the numba compilation, which is
+cached on disk.
+
+Examples
+--------
+>>> import numpy as np
+>>> from sklearn_ihgmm import IHGaussianMixture
+>>> from sklearn_ihgmm.render import render_depth
+>>> rng = np.random.default_rng(0)
+>>> wall = np.c_[rng.uniform(-1, 1, (2000, 2)), np.full(2000, 2.0)]  # z = 2 m
+>>> gmm = IHGaussianMixture().fit(wall)
+>>> depth = render_depth(gmm, 50.0, 50.0, 31.5, 23.5, width=64, height=48)
+>>> depth.shape, depth.dtype, round(float(depth[24, 32]), 3)
+((48, 64), dtype('float64'), 2.0)
+"""
+
+import numpy as np
+from numba import njit
+
+from ._params import check_rigid_pose, transform_params, validate_params
+
+__all__ = ["render_depth", "RENDER_METHODS"]
+
+#: Method name -> kernel code.
+RENDER_METHODS = {"first": 0, "entry": 1, "mode": 2}
+
+
+@njit(cache=True)
+def _boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near):
+    """Pixel bounding box (u0, u1, v0, v1), inclusive, of each ellipsoid; u0 > u1 if none."""
+    K = means.shape[0]
+    out = np.empty((K, 4), dtype=np.int64)
+    r2 = n_sigma * n_sigma
+    for k in range(K):
+        mz = means[k, 2]
+        sz = n_sigma * np.sqrt(covs[k, 2, 2])
+        out[k, 0] = 0
+        out[k, 1] = width - 1
+        out[k, 2] = 0
+        out[k, 3] = height - 1
+        if mz + sz <= near:  # entirely behind the camera
+            out[k, 0] = 1
+            out[k, 1] = 0
+            continue
+        A = mz * mz - r2 * covs[k, 2, 2]
+        if mz - sz <= near or A <= 0.0:
+            continue  # straddles the camera plane: every pixel may see it
+        for axis in range(2):
+            m = means[k, axis]
+            B = m * mz - r2 * covs[k, axis, 2]
+            C = m * m - r2 * covs[k, axis, axis]
+            disc = B * B - A * C
+            if disc < 0.0:
+                disc = 0.0
+            root = np.sqrt(disc)
+            s0 = (B - root) / A
+            s1 = (B + root) / A
+            if axis == 0:
+                lo = np.floor(cx + fx * s0)
+                hi = np.ceil(cx + fx * s1)
+                limit = width - 1
+            else:
+                lo = np.floor(cy + fy * s0)
+                hi = np.ceil(cy + fy * s1)
+                limit = height - 1
+            lo = max(lo, 0.0)
+            hi = min(hi, float(limit))
+            if lo > hi:
+                out[k, 0] = 1
+                out[k, 1] = 0
+                break
+            out[k, 2 * axis] = int(lo)
+            out[k, 2 * axis + 1] = int(hi)
+    return out
+
+
+@njit(cache=True)
+def _render(means, precs, scores, boxes, n_sigma, fx, fy, cx, cy, width, height, near, method):
+    """Depth image (0 = empty) of the components; see the module docstring."""
+    K = means.shape[0]
+    depth = np.zeros((height, width))
+    key = np.full((height, width), np.inf)
+    r2 = n_sigma * n_sigma
+    Pm = np.empty(3)
+    for k in range(K):
+        u0, u1, v0, v1 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
+        if u0 > u1 or v0 > v1:
+            continue
+        P = precs[k]
+        for i in range(3):
+            Pm[i] = P[i, 0] * means[k, 0] + P[i, 1] * means[k, 1] + P[i, 2] * means[k, 2]
+        c = means[k, 0] * Pm[0] + means[k, 1] * Pm[1] + means[k, 2] * Pm[2]
+        if c <= r2:
+            continue  # the camera is inside this ellipsoid
+        for v in range(v0, v1 + 1):
+            dy = (v - cy) / fy
+            # a(dx) = P00 dx^2 + 2 (P01 dy + P02) dx + (P11 dy^2 + 2 P12 dy + P22)
+            a1 = 2.0 * (P[0, 1] * dy + P[0, 2])
+            a0 = P[1, 1] * dy * dy + 2.0 * P[1, 2] * dy + P[2, 2]
+            b0 = Pm[1] * dy + Pm[2]
+            for u in range(u0, u1 + 1):
+                dx = (u - cx) / fx
+                a = (P[0, 0] * dx + a1) * dx + a0
+                b = Pm[0] * dx + b0
+                qmin = c - b * b / a
+                if qmin > r2:
+                    continue
+                t_mode = b / a
+                half = np.sqrt((r2 - qmin) / a)
+                t_in = t_mode - half
+                if method == 0:
+                    if t_mode <= near or t_in <= near:
+                        continue
+                    if t_in < key[v, u]:
+                        key[v, u] = t_in
+                        depth[v, u] = t_mode
+                elif method == 1:
+                    if t_in <= near:
+                        continue
+                    if t_in < key[v, u]:
+                        key[v, u] = t_in
+                        depth[v, u] = t_in
+                else:
+                    if t_mode <= near:
+                        continue
+                    s = -(scores[k] - 0.5 * qmin)  # lower key is better
+                    if s < key[v, u]:
+                        key[v, u] = s
+                        depth[v, u] = t_mode
+    return depth
+
+
+def _mixture_arrays(model):
+    for name in ("weights_", "means_", "covariances_"):
+        if not hasattr(model, name):
+            raise TypeError(
+                "model must be a fitted Gaussian mixture with weights_, means_ and "
+                "covariances_ (IHGaussianMixture, GaussianMixture(covariance_type='full'), "
+                f"GaussianMixtureMap); got {type(model).__name__} without {name}."
+            )
+    w = np.asarray(model.weights_, dtype=float)
+    return validate_params(w / w.sum(), model.means_, model.covariances_)
+
+
+def _camera(fx, fy, cx, cy, intrinsics):
+    if intrinsics is not None:
+        from .camera import Intrinsics
+
+        if isinstance(intrinsics, str):
+            intrinsics = Intrinsics.preset(intrinsics)
+        if not isinstance(intrinsics, Intrinsics):
+            raise TypeError(
+                "intrinsics must be an Intrinsics or a preset name, "
+                f"got {type(intrinsics).__name__}."
+            )
+        if any(v is not None for v in (fx, fy, cx, cy)):
+            raise ValueError("Pass either fx, fy, cx, cy or intrinsics, not both.")
+        return intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy
+    if any(v is None for v in (fx, fy, cx, cy)):
+        raise ValueError("Pass the camera: fx, fy, cx and cy, or intrinsics=.")
+    vals = []
+    for name, v in (("fx", fx), ("fy", fy), ("cx", cx), ("cy", cy)):
+        v = float(v)
+        if not np.isfinite(v) or (name in ("fx", "fy") and v <= 0):
+            what = "finite and positive" if name in ("fx", "fy") else "finite"
+            raise ValueError(f"{name} must be {what}; got {v!r}.")
+        vals.append(v)
+    return tuple(vals)
+
+
+def render_depth(
+    model,
+    fx=None,
+    fy=None,
+    cx=None,
+    cy=None,
+    width=640,
+    height=480,
+    pose=None,
+    *,
+    intrinsics=None,
+    n_sigma=3.0,
+    method="mode",
+    near=1e-3,
+):
+    """Expected depth image of a 3-D Gaussian mixture from a pinhole camera.
+
+    Parameters
+    ----------
+    model : fitted mixture
+        An :class:`~sklearn_ihgmm.IHGaussianMixture`, a
+        :class:`sklearn.mixture.GaussianMixture` with full covariances, or a
+        :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap`; 3-D, in the world frame
+        (the camera frame if ``pose`` is None).
+    fx, fy, cx, cy : float
+        Pinhole intrinsics in pixels; or give ``intrinsics`` instead.
+    width, height : int, default=640, 480
+        Image size.
+    pose : array-like of shape (4, 4) or None, default=None
+        Rigid camera-to-world pose of the camera; None renders the model as if in
+        the camera frame.
+    intrinsics : Intrinsics or str, optional
+        Camera intrinsics (or a preset name) instead of ``fx, fy, cx, cy``; its
+        ``depth_scale`` is not used (the output is in metres).
+    n_sigma : float, default=3.0
+        Extent of each component, in standard deviations (the ``n_sigma``
+        ellipsoids are what the camera sees).
+    method : {"mode", "first", "entry"}, default="mode"
+        Depth along each ray; see the module docstring.
+    near : float, default=1e-3
+        Depths at or below this (metres) are not drawn.
+
+    Returns
+    -------
+    depth : ndarray of shape (height, width), dtype float64
+        Depth ``z`` in the camera frame, metres; 0 where the model leaves the
+        pixel empty.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm import IHGaussianMixture
+    >>> from sklearn_ihgmm._params import fitted_from_params
+    >>> from sklearn_ihgmm.render import render_depth
+    >>> gmm = fitted_from_params(IHGaussianMixture, [1.0], [[0.0, 0.0, 2.0]],
+    ...                          [np.diag([0.01, 0.01, 0.0025])])  # sigma_z = 5 cm
+    >>> d = render_depth(gmm, 20.0, 20.0, 10.0, 10.0, width=21, height=21, n_sigma=3.0,
+    ...                  method="entry")
+    >>> round(float(d[10, 10]), 6), float(d[0, 0])  # 2 - 3 x 0.05 on the central ray
+    (1.85, 0.0)
+    """
+    if method not in RENDER_METHODS:
+        raise ValueError(f"method must be one of {sorted(RENDER_METHODS)}; got {method!r}.")
+    fx, fy, cx, cy = _camera(fx, fy, cx, cy, intrinsics)
+    for name, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or int(v) != v or int(v) < 1:
+            raise ValueError(f"{name} must be a positive integer; got {v!r}.")
+    width, height = int(width), int(height)
+    n_sigma, near = float(n_sigma), float(near)
+    if not (np.isfinite(n_sigma) and n_sigma > 0):
+        raise ValueError(f"n_sigma must be positive; got {n_sigma!r}.")
+    if not (np.isfinite(near) and near >= 0):
+        raise ValueError(f"near must be >= 0; got {near!r}.")
+    weights, means, covs = _mixture_arrays(model)
+    if means.shape[1] != 3:
+        raise ValueError(f"render_depth needs a 3-D model; this one has {means.shape[1]} features.")
+    if pose is not None:
+        R, t = check_rigid_pose(pose)
+        inverse = np.eye(4)
+        inverse[:3, :3] = R.T
+        inverse[:3, 3] = -R.T @ t
+        weights, means, covs = transform_params(weights, means, covs, inverse)
+    precs = np.ascontiguousarray(np.linalg.inv(covs))
+    precs = 0.5 * (precs + np.swapaxes(precs, 1, 2))
+    with np.errstate(divide="ignore"):
+        scores = np.log(weights) - 0.5 * np.linalg.slogdet(covs)[1]
+    boxes = _boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near)
+    return _render(means, np.ascontiguousarray(precs), scores, boxes, n_sigma,
+                   fx, fy, cx, cy, width, height, near, RENDER_METHODS[method])

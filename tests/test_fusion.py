@@ -1,0 +1,231 @@
+"""Fusing per-frame mixtures into a global map."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from sklearn.exceptions import NotFittedError
+
+from sklearn_ihgmm import IHGaussianMixture
+from sklearn_ihgmm._params import fitted_from_params, transform_params
+from sklearn_ihgmm._wire import from_bytes
+from sklearn_ihgmm.fusion import GaussianMixtureMap, gaussian_distance, merge_moments
+
+from .conftest import shared_data_dir
+
+DATA = shared_data_dir()
+
+
+def wall_points(rng, origin, n=800, size=(1.5, 1.0), noise=0.003):
+    uv = rng.uniform(0, 1, (n, 2)) * size
+    return np.c_[uv, rng.normal(0, noise, n)] + origin
+
+
+def random_components(rng, k, spread=3.0):
+    means = rng.uniform(-spread, spread, (k, 3))
+    covs = []
+    for _ in range(k):
+        R = Rotation.random(random_state=int(rng.integers(1 << 31))).as_matrix()
+        covs.append(R @ np.diag(rng.uniform(0.02, 0.3, 3) ** 2) @ R.T)
+    return rng.uniform(10, 100, k), means, np.array(covs)
+
+
+# ---------------------------------------------------------------- merging
+def test_merge_preserves_the_pair_mean_and_covariance(rng):
+    _, mu, cov = random_components(rng, 2)
+    m = np.array([30.0, 70.0])
+    M, mean, C = merge_moments(m, mu, cov)
+    # reference from raw second moments E[x x^T] = sum w (Sigma + mu mu^T)
+    w = m / m.sum()
+    ref_mean = w @ mu
+    second = sum(wi * (ci + np.outer(mi, mi)) for wi, mi, ci in zip(w, mu, cov))
+    assert M == 100.0
+    np.testing.assert_allclose(mean, ref_mean, rtol=1e-12)
+    np.testing.assert_allclose(C, second - np.outer(ref_mean, ref_mean), atol=1e-12)
+    # and from samples of the mixture
+    n = np.array([60_000, 140_000])
+    S = np.vstack([rng.multivariate_normal(mi, ci, ni) for mi, ci, ni in zip(mu, cov, n)])
+    np.testing.assert_allclose(S.mean(axis=0), mean, atol=0.03)
+    np.testing.assert_allclose(np.cov(S.T), C, atol=0.05)
+
+
+def test_distances_against_numerical_bhattacharyya_coefficient():
+    m1, m2 = np.array([0.0, 0.0]), np.array([0.4, -0.2])
+    c1 = np.array([[0.2, 0.05], [0.05, 0.1]])
+    c2 = np.array([[0.1, -0.02], [-0.02, 0.3]])
+    g = np.linspace(-4, 4, 801)
+    X, Y = np.meshgrid(g, g)
+    P = np.c_[X.ravel(), Y.ravel()]
+
+    def pdf(m, c):
+        d = P - m
+        q = np.einsum("ni,ij,nj->n", d, np.linalg.inv(c), d)
+        return np.exp(-0.5 * q) / (2 * np.pi * np.sqrt(np.linalg.det(c)))
+
+    bc = np.sum(np.sqrt(pdf(m1, c1) * pdf(m2, c2))) * (g[1] - g[0]) ** 2
+    db = gaussian_distance(m1, c1, m2, c2, "bhattacharyya")
+    assert db == pytest.approx(-np.log(bc), rel=1e-4)
+    assert gaussian_distance(m1, c1, m2, c2) == pytest.approx(np.sqrt(1 - bc), rel=1e-4)
+    assert gaussian_distance(m1, c1, m1, c1) == 0.0
+    with pytest.raises(ValueError, match="distance must be one of"):
+        gaussian_distance(m1, c1, m2, c2, "kl")
+
+
+# ------------------------------------------------------------------- the map
+def test_same_frame_twice_keeps_components_and_weights(rng):
+    X = np.vstack([wall_points(rng, (0, 0, 2)), wall_points(rng, (2, 0, 2.5))])
+    frame = IHGaussianMixture().fit(X)
+    gmap = GaussianMixtureMap().add(frame)
+    gmap.add(frame)
+    assert gmap.n_frames_ == 2
+    assert gmap.n_components_ == frame.n_components_
+    np.testing.assert_allclose(gmap.weights_, frame.weights_, rtol=1e-12)
+    np.testing.assert_allclose(gmap.means_, frame.means_, atol=1e-12)
+    np.testing.assert_allclose(gmap.covariances_, frame.covariances_, atol=1e-12)
+    np.testing.assert_allclose(gmap.masses_, 2 * frame.leaf_sizes_)
+    assert gmap.n_merged_ == frame.n_components_
+
+
+def test_disjoint_frames_keep_all_components(rng):
+    a = IHGaussianMixture().fit(wall_points(rng, (0, 0, 2)))
+    b = IHGaussianMixture().fit(wall_points(rng, (5, 5, 2)))
+    gmap = GaussianMixtureMap().add(a).add(b)
+    assert gmap.n_components_ == a.n_components_ + b.n_components_
+    assert gmap.n_merged_ == 0
+    n = a.leaf_sizes_.sum() + b.leaf_sizes_.sum()
+    np.testing.assert_allclose(gmap.weights_, np.r_[a.leaf_sizes_, b.leaf_sizes_] / n)
+
+
+def test_overlapping_frames_merge_mass_weighted(rng):
+    a = fitted_from_params(IHGaussianMixture, [1.0], [[0, 0, 2.0]], [np.diag([0.1, 0.1, 1e-4])])
+    b = fitted_from_params(IHGaussianMixture, [1.0], [[0, 0, 2.002]], [np.diag([0.1, 0.1, 1e-4])])
+    gmap = GaussianMixtureMap().add(a, n_points=100).add(b, n_points=300)
+    assert gmap.n_components_ == 1
+    M, mean, cov = merge_moments([100, 300], [a.means_[0], b.means_[0]],
+                                 [a.covariances_[0], b.covariances_[0]])
+    np.testing.assert_allclose(gmap.means_[0], mean)
+    np.testing.assert_allclose(gmap.covariances_[0], cov)
+    assert gmap.masses_[0] == M == 400
+    # a stricter threshold keeps them apart
+    strict = GaussianMixtureMap(merge_threshold=0.01).add(a).add(b)
+    assert strict.n_components_ == 2
+
+
+def brute_force_targets(map_means, map_covs, means, covs, threshold):
+    """Nearest map component within the Bhattacharyya threshold, by full search."""
+    target = []
+    for m, c in zip(means, covs):
+        d = np.array([gaussian_distance(m, c, mm, mc, "bhattacharyya")
+                      for mm, mc in zip(map_means, map_covs)])
+        j = int(np.argmin(d))
+        target.append(j if d[j] <= threshold else -1)
+    return np.array(target)
+
+
+@pytest.mark.parametrize("threshold", [0.2, 1.0, 5.0])
+def test_kdtree_candidates_miss_no_pair(rng, threshold):
+    m1, mu1, c1 = random_components(rng, 60)
+    m2, mu2, c2 = random_components(rng, 40)
+    gmap = GaussianMixtureMap(threshold, distance="bhattacharyya")
+    gmap.add_components(m1, mu1, c1).add_components(m2, mu2, c2)
+    target = brute_force_targets(mu1, c1, mu2, c2, threshold)
+    assert gmap.n_components_ == 60 + np.sum(target < 0)
+    ref_masses = m1.copy()
+    for j, t in enumerate(target):
+        if t >= 0:
+            ref_masses[t] += m2[j]
+    np.testing.assert_allclose(gmap.masses_[:60], ref_masses)
+    np.testing.assert_allclose(gmap.masses_[60:], m2[target < 0])
+
+
+def test_pose_is_applied_to_models(rng):
+    X = wall_points(rng, (0, 0, 2))
+    frame = IHGaussianMixture().fit(X)
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_euler("z", 30, degrees=True).as_matrix()
+    pose[:3, 3] = [1.0, 2.0, 0.5]
+    gmap = GaussianMixtureMap().add(frame, pose=pose)
+    _, m, c = transform_params(frame.weights_, frame.means_, frame.covariances_, pose)
+    np.testing.assert_allclose(gmap.means_, m)
+    np.testing.assert_allclose(gmap.covariances_, c)
+
+
+def test_depth_images_are_fitted_in_the_world_frame():
+    depth = np.full((48, 64), 2000, dtype=np.uint16)
+    pose = np.eye(4)
+    pose[:3, 3] = [0.0, 0.0, 1.0]
+    gmap = GaussianMixtureMap(intrinsics="kinect").add(depth, pose=pose)
+    np.testing.assert_allclose(gmap.means_[:, 2], 3.0, atol=1e-6)
+    with pytest.raises(ValueError, match="needs camera intrinsics"):
+        GaussianMixtureMap().add(depth)
+    other = GaussianMixtureMap().add(depth, intrinsics="kinect")
+    assert other.n_components_ >= 1
+
+
+def test_model_bytes_and_sizes(rng):
+    X = np.vstack([wall_points(rng, (0, 0, 2)), wall_points(rng, (3, 0, 2))])
+    gmap = GaussianMixtureMap().add(IHGaussianMixture().fit(X))
+    model = gmap.model_
+    assert isinstance(model, IHGaussianMixture)
+    assert model.score_samples(X).shape == (X.shape[0],)
+    assert model.sample(10)[0].shape == (10, 3)
+    blob = gmap.to_bytes()
+    assert len(blob) == gmap.nbytes_ == 16 + 40 * gmap.n_components_
+    w, m, c = from_bytes(blob)
+    np.testing.assert_allclose(w, gmap.weights_, rtol=1e-6)
+    assert gmap.model_ is model  # cached until the next add
+    gmap.add(model)
+    assert gmap.model_ is not model
+
+
+def test_models_without_leaf_sizes_count_as_average_frames(rng):
+    a = IHGaussianMixture().fit(wall_points(rng, (0, 0, 2), n=500))
+    b = fitted_from_params(IHGaussianMixture, [1.0], [[9.0, 9.0, 9.0]], [np.eye(3) * 0.01])
+    gmap = GaussianMixtureMap().add(a).add(b)
+    assert gmap.masses_[-1] == pytest.approx(500.0)
+    first = GaussianMixtureMap().add(b)
+    assert first.masses_[0] == 1.0
+    both = GaussianMixtureMap().add(gmap)  # another map: its masses
+    np.testing.assert_allclose(both.masses_, gmap.masses_)
+
+
+def test_errors(rng):
+    gmap = GaussianMixtureMap()
+    with pytest.raises(NotFittedError, match="add"):
+        _ = gmap.model_
+    assert not hasattr(gmap, "n_components_")
+    frame = IHGaussianMixture().fit(wall_points(rng, (0, 0, 2)))
+    for bad, match in ((1.0, "below 1"), (-0.1, ">= 0"), ("x", "finite number")):
+        with pytest.raises(ValueError, match=match):
+            GaussianMixtureMap(bad).add(frame)
+    with pytest.raises(ValueError, match="distance must be one of"):
+        GaussianMixtureMap(distance="kl").add(frame)
+    GaussianMixtureMap(5.0, distance="bhattacharyya").add(frame)  # no upper bound
+    with pytest.raises(ValueError, match="n_points must be a positive"):
+        GaussianMixtureMap().add(frame, n_points=0)
+    with pytest.raises(ValueError, match="masses must be"):
+        GaussianMixtureMap().add_components([-1.0], [[0, 0, 0]], [np.eye(3)])
+    two_d = fitted_from_params(IHGaussianMixture, [1.0], [[0.0, 0.0]], [np.eye(2)])
+    with pytest.raises(ValueError, match="2 features; the map has 3"):
+        GaussianMixtureMap().add(frame).add(two_d)
+
+
+@pytest.mark.skipif(DATA is None or not (DATA / "tum_fr1_xyz").is_dir(),
+                    reason="shared TUM frames not found (set IHGMM_DATA)")
+def test_tum_sequence_grows_sublinearly():
+    from sklearn_ihgmm.camera import Intrinsics
+    from sklearn_ihgmm.depth import DepthMapTransformer
+    from sklearn_ihgmm.io import read_tum_folder
+
+    with pytest.warns(UserWarning, match="missing"):
+        frames = read_tum_folder(DATA / "tum_fr1_xyz")
+    assert len(frames) == 30
+    cam = Intrinsics.preset("tum_fr1")
+    gmap = GaussianMixtureMap()
+    total, counts = 0, []
+    for f in frames:
+        points = DepthMapTransformer.from_intrinsics(cam, pose=f.pose).fit_transform(f.depth)
+        frame = IHGaussianMixture().fit(points)
+        total += frame.n_components_
+        counts.append(gmap.add(frame).n_components_)
+    assert gmap.n_components_ < 0.6 * total
+    assert counts[-1] - counts[19] < counts[9]  # the last 10 frames add less than the first 10
