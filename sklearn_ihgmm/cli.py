@@ -155,6 +155,144 @@ def write_picture(path, depth, model, camera):
     print(f"picture of the last frame: {Path(path).resolve()}")
 
 
+# ---------------------------------------------------------------- exchange
+def progress(items, label):
+    """Yield ``items``, drawing a progress bar on stderr when it is a terminal."""
+    items = list(items)
+    show = sys.stderr.isatty() and len(items) > 1
+    for i, item in enumerate(items):
+        if show:
+            done = int(30 * i / len(items))
+            print(f"\r{label} [{'#' * done}{'.' * (30 - done)}] {i}/{len(items)}",
+                  end="", file=sys.stderr, flush=True)
+        yield item
+    if show:
+        print(f"\r{label} [{'#' * 30}] {len(items)}/{len(items)}", file=sys.stderr)
+
+
+def write_atomic(path, data):
+    """Write bytes to a temporary name beside ``path``, then rename: never half a file."""
+    path = Path(path)
+    if path.parent and not path.parent.is_dir():
+        raise CommandError(f"{path.parent}: no such folder for the output.")
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        tmp.write_bytes(data)
+        tmp.replace(path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise CommandError(f"{path}: cannot write ({exc.strerror or exc}).") from exc
+
+
+def read_model(path):
+    """A fitted IHGaussianMixture from a file written by ``ihgmm compress``."""
+    from ._estimator import IHGaussianMixture
+
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError as exc:
+        raise CommandError(f"{path}: no such file.") from exc
+    except OSError as exc:
+        raise CommandError(f"{path}: cannot read ({exc.strerror or exc}).") from exc
+    try:
+        return IHGaussianMixture.from_bytes(data)
+    except ValueError as exc:
+        raise CommandError(f"{path}: not a valid mixture file: {exc}") from exc
+
+
+def run_compress(args):
+    camera = camera_from_args(args)
+    frames = read_frames(args.input)
+    many = len(frames) > 1 or Path(args.input).is_dir()
+    out = Path(args.output)
+    if many:
+        out.mkdir(parents=True, exist_ok=True)
+    total_in = total_out = 0
+    for i, frame in enumerate(progress(frames, "compress")):
+        points, model, _ = compress_frame(frame.depth, camera, args.criterion)
+        blob = model.to_bytes(args.precision)
+        target = out / f"{Path(frame.path).stem}.ihgm" if many else out
+        write_atomic(target, blob)
+        total_in += frame.depth.nbytes
+        total_out += len(blob)
+        if not many:
+            print(f"{frame.path}: {len(points)} points -> {model.n_components_} components, "
+                  f"{len(blob)} bytes -> {target}")
+    if many:
+        print(f"{len(frames)} frames -> {out}/ ({total_out} bytes, "
+              f"{100 * total_out / total_in:.2f} % of the depth images' {total_in} bytes)")
+    return EXIT_OK
+
+
+def run_info(args):
+    model = read_model(args.model)
+    lo = (model.means_ - 3 * np.sqrt(np.einsum("kii->ki", model.covariances_))).min(0)
+    hi = (model.means_ + 3 * np.sqrt(np.einsum("kii->ki", model.covariances_))).max(0)
+    size = Path(args.model).stat().st_size
+    print(f"file        {args.model} ({size} bytes)")
+    print(f"components  {model.n_components_}")
+    print(f"dimension   {model.n_features_in_}")
+    print(f"weights     min {model.weights_.min():.4g}  max {model.weights_.max():.4g}")
+    print("extent      " + "  ".join(f"[{a:.3f}, {b:.3f}]" for a, b in zip(lo, hi))
+          + "  (3-sigma boxes)")
+    return EXIT_OK
+
+
+def run_render(args):
+    from PIL import Image
+
+    from .render import render_depth
+
+    model = read_model(args.model)
+    camera = camera_from_args(args)
+    depth = render_depth(model, camera.fx, camera.fy, camera.cx, camera.cy,
+                         args.width, args.height, n_sigma=args.n_sigma)
+    stored = np.clip(np.rint(depth * camera.depth_scale), 0, 65535).astype(np.uint16)
+    import io
+
+    buffer = io.BytesIO()
+    Image.fromarray(stored).save(buffer, format="PNG")
+    write_atomic(args.output, buffer.getvalue())
+    filled = np.count_nonzero(stored)
+    print(f"rendered {args.width}x{args.height} depth ({filled} pixels filled, "
+          f"{camera.depth_scale:g} units per metre) -> {args.output}")
+    return EXIT_OK
+
+
+def run_mesh(args):
+    from .mesh import to_trimesh
+
+    model = read_model(args.model)
+    suffix = Path(args.output).suffix.lower().lstrip(".")
+    if suffix not in ("ply", "glb", "obj", "stl"):
+        raise CommandError(f"{args.output}: the output must end in .ply, .glb, .obj or .stl.")
+    mesh = to_trimesh(model, n_sigma=args.n_sigma)
+    write_atomic(args.output, mesh.export(file_type=suffix))
+    print(f"{model.n_components_} ellipsoids ({len(mesh.faces)} faces) -> {args.output}")
+    return EXIT_OK
+
+
+def run_fuse(args):
+    from .fusion import GaussianMixtureMap
+
+    camera = camera_from_args(args)
+    frames = read_frames(args.input, max_frames=args.frames)
+    if any(f.pose is None for f in frames):
+        raise CommandError(f"{args.input}: fusing needs a pose for every frame "
+                           "(groundtruth.txt in a TUM-style folder).")
+    fused = GaussianMixtureMap(args.threshold, intrinsics=camera)
+    n_components = 0
+    for frame in progress(frames, "fuse"):
+        fused.add(frame.depth, pose=frame.pose)
+        n_components = fused.n_components_
+    blob = fused.to_bytes(args.precision)
+    write_atomic(args.output, blob)
+    print(f"{len(frames)} frames fused into {n_components} components, {len(blob)} bytes "
+          f"-> {args.output}")
+    return EXIT_OK
+
+
 # ------------------------------------------------------------------ parser
 def build_parser():
     parser = argparse.ArgumentParser(
@@ -179,6 +317,60 @@ def build_parser():
                            "(default ihgmm_demo.png; '' for none)")
     add_camera_arguments(demo)
     demo.set_defaults(run=run_demo)
+
+    compress = sub.add_parser(
+        "compress", help="depth PNG or TUM-style folder to mixture file(s)",
+        description="Compress a 16-bit depth PNG into one mixture file, or every frame of "
+                    "a TUM-style folder into one file per frame in the output folder.")
+    compress.add_argument("input", help="a 16-bit depth PNG or a TUM-style folder")
+    compress.add_argument("-o", "--output", required=True,
+                          help="output file (PNG input) or folder (folder input)")
+    compress.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
+    compress.add_argument("--precision", choices=["float32", "float16", "float64"],
+                          default="float32")
+    add_camera_arguments(compress)
+    compress.set_defaults(run=run_compress)
+
+    info = sub.add_parser("info", help="describe a mixture file",
+                          description="Print the size, components and extent of a mixture file.")
+    info.add_argument("model", help="a file written by ihgmm compress or ihgmm fuse")
+    info.set_defaults(run=run_info)
+
+    render = sub.add_parser(
+        "render", help="a mixture file back to a 16-bit depth PNG",
+        description="Render the most likely depth along each pixel's ray (camera frame of "
+                    "the model) into a 16-bit PNG.")
+    render.add_argument("model", help="a mixture file")
+    render.add_argument("-o", "--output", required=True, help="output PNG")
+    render.add_argument("--width", type=positive_int, default=640)
+    render.add_argument("--height", type=positive_int, default=480)
+    render.add_argument("--n-sigma", type=float, default=3.0,
+                        help="ellipsoid bound of each component (default 3)")
+    add_camera_arguments(render)
+    render.set_defaults(run=run_render)
+
+    mesh = sub.add_parser("mesh", help="a mixture file to ellipsoid meshes (PLY, GLB...)",
+                          description="Export each component's n-sigma ellipsoid as a mesh.")
+    mesh.add_argument("model", help="a mixture file")
+    mesh.add_argument("-o", "--output", required=True, help="output .ply, .glb, .obj or .stl")
+    mesh.add_argument("--n-sigma", type=float, default=3.0)
+    mesh.set_defaults(run=run_mesh)
+
+    fuse = sub.add_parser(
+        "fuse", help="a TUM-style folder with poses to one global mixture",
+        description="Compress every frame of a TUM-style folder with ground-truth poses and "
+                    "fuse them into one world-frame mixture, merging components that "
+                    "describe the same surface.")
+    fuse.add_argument("input", help="a TUM-style folder with groundtruth.txt")
+    fuse.add_argument("-o", "--output", required=True, help="output mixture file")
+    fuse.add_argument("--frames", type=positive_int, default=None,
+                      help="use only the first N frames")
+    fuse.add_argument("--threshold", type=float, default=None,
+                      help="merge distance (Hellinger, default 0.9)")
+    fuse.add_argument("--precision", choices=["float32", "float16", "float64"],
+                      default="float32")
+    add_camera_arguments(fuse)
+    fuse.set_defaults(run=run_fuse)
     return parser
 
 

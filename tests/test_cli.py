@@ -83,3 +83,106 @@ def test_module_entry_point_and_help():
     out = subprocess.run([sys.executable, "-m", "sklearn_ihgmm", "demo", "--help"],
                          capture_output=True, text=True, check=True).stdout
     assert "--intrinsics" in out and "built-in" in out
+
+
+# ------------------------------------------------------- compress, info, render, mesh, fuse
+@pytest.fixture(scope="module")
+def tum_like_folder(tmp_path_factory):
+    """A TUM-style folder of the built-in scene: depth/<stamp>.png and groundtruth.txt."""
+    import numpy as np
+    from PIL import Image
+    from scipy.spatial.transform import Rotation
+
+    from sklearn_ihgmm.datasets import make_depth_sequence
+
+    seq = make_depth_sequence(3, seed=4)
+    root = tmp_path_factory.mktemp("tum_like")
+    (root / "depth").mkdir()
+    lines = []
+    for t, depth, pose in zip(seq.timestamps, seq.depth, seq.poses):
+        Image.fromarray(depth).save(root / "depth" / f"{100 + t:.6f}.png")
+        q = Rotation.from_matrix(pose[:3, :3]).as_quat()
+        lines.append(f"{100 + t:.6f} " + " ".join(f"{v:.9f}" for v in (*pose[:3, 3], *q)))
+    (root / "groundtruth.txt").write_text("# timestamp tx ty tz qx qy qz qw\n"
+                                          + "\n".join(lines) + "\n")
+    camera = ["--fx", str(seq.fx), "--fy", str(seq.fy), "--cx", str(seq.cx), "--cy",
+              str(seq.cy), "--depth-scale", str(seq.depth_scale)]
+    return root, camera, seq
+
+
+def test_compress_info_render_mesh_round_trip(capsys, tmp_path, tum_like_folder):
+    import numpy as np
+    import trimesh
+
+    from sklearn_ihgmm import IHGaussianMixture
+    from sklearn_ihgmm.io import read_depth_png
+
+    root, camera, seq = tum_like_folder
+    png = sorted((root / "depth").glob("*.png"))[0]
+    blob = tmp_path / "frame.ihgm"
+    code, out, _ = run(capsys, "compress", str(png), "-o", str(blob), *camera)
+    assert code == 0 and "components" in out
+    model = IHGaussianMixture.from_bytes(blob.read_bytes())
+    assert blob.stat().st_size == 16 + 40 * model.n_components_
+
+    code, out, _ = run(capsys, "info", str(blob))
+    assert code == 0 and f"components  {model.n_components_}" in out
+
+    rendered = tmp_path / "rendered.png"
+    code, out, _ = run(capsys, "render", str(blob), "-o", str(rendered), *camera,
+                       "--width", str(seq.width), "--height", str(seq.height))
+    assert code == 0
+    back = read_depth_png(rendered).astype(float) / seq.depth_scale
+    orig = seq.depth[0].astype(float) / seq.depth_scale
+    both = (back > 0) & (orig > 0)
+    assert both.mean() > 0.8
+    assert np.median(np.abs(back[both] - orig[both])) < 0.1  # metres
+
+    ply = tmp_path / "model.ply"
+    code, out, _ = run(capsys, "mesh", str(blob), "-o", str(ply))
+    assert code == 0 and len(trimesh.load(ply).vertices) > 0
+
+
+def test_compress_folder_and_fuse(capsys, tmp_path, tum_like_folder):
+    from sklearn_ihgmm import IHGaussianMixture
+
+    root, camera, _ = tum_like_folder
+    out_dir = tmp_path / "frames"
+    code, out, _ = run(capsys, "compress", str(root), "-o", str(out_dir), *camera)
+    assert code == 0 and "3 frames" in out
+    blobs = sorted(out_dir.glob("*.ihgm"))
+    assert len(blobs) == 3 and not list(out_dir.glob(".*tmp"))
+    per_frame = sum(IHGaussianMixture.from_bytes(b.read_bytes()).n_components_ for b in blobs)
+
+    fused = tmp_path / "map.ihgm"
+    code, out, _ = run(capsys, "fuse", str(root), "-o", str(fused), *camera)
+    assert code == 0 and "3 frames fused" in out
+    world = IHGaussianMixture.from_bytes(fused.read_bytes())
+    assert world.n_components_ < per_frame  # overlapping frames share components
+
+
+def test_exchange_command_errors(capsys, tmp_path, tum_like_folder):
+    root, camera, _ = tum_like_folder
+    code, _, err = run(capsys, "info", str(tmp_path / "missing.ihgm"))
+    assert code == 1 and "missing.ihgm: no such file" in err
+    junk = tmp_path / "junk.ihgm"
+    junk.write_bytes(b"IHGM" + bytes(40))
+    code, _, err = run(capsys, "render", str(junk), "-o", str(tmp_path / "x.png"),
+                       "--intrinsics", "kinect")
+    assert code == 1 and "not a valid mixture file" in err
+    code, _, err = run(capsys, "mesh", str(junk), "-o", str(tmp_path / "x.txt"))
+    assert code == 1 and "not a valid mixture file" in err
+    png = sorted((root / "depth").glob("*.png"))[0]
+    code, _, err = run(capsys, "compress", str(png), "-o", str(tmp_path / "no" / "x.ihgm"),
+                       *camera)
+    assert code == 1 and "no such folder" in err
+    no_poses = tmp_path / "no_poses"
+    (no_poses / "depth").mkdir(parents=True)
+    (no_poses / "depth" / png.name).write_bytes(png.read_bytes())
+    code, _, err = run(capsys, "fuse", str(no_poses), "-o", str(tmp_path / "m.ihgm"), *camera)
+    assert code == 1 and "needs a pose for every frame" in err
+    for command in ("compress", "info", "render", "mesh", "fuse"):
+        with pytest.raises(SystemExit) as exc:
+            main([command, "--help"])
+        assert exc.value.code == 0
+        assert "usage: ihgmm " + command in capsys.readouterr().out
