@@ -28,6 +28,24 @@ def _as_kernel_array(X):
     return X if X.flags.writeable else X.copy()
 
 
+def _validated(estimator, X, *, reset):
+    """``validate_data`` with a fast lane for clean float arrays.
+
+    A 2-D float64/float32 ndarray of finite values with enough rows (what the
+    depth transformer produces, frame after frame) skips ``check_array``'s
+    conversions; anything else takes the full path, which also produces
+    scikit-learn's standard error messages.
+    """
+    min_samples = 2 if reset else 1
+    if (type(X) is np.ndarray and X.ndim == 2 and X.dtype in (np.float64, np.float32)
+            and X.shape[0] >= min_samples and X.shape[1] >= 1 and np.isfinite(X).all()):
+        X = validate_data(estimator, X, reset=reset, skip_check_array=True)
+    else:
+        X = validate_data(estimator, X, dtype=[np.float64, np.float32], reset=reset,
+                          ensure_min_samples=min_samples)
+    return _as_kernel_array(X)
+
+
 class IHGaussianMixture(DensityMixin, BaseEstimator):
     """Gaussian mixture fitted by integrated hierarchical clustering (IH-GMM).
 
@@ -219,9 +237,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         self : IHGaussianMixture
             The fitted estimator.
         """
-        X = _as_kernel_array(
-            validate_data(self, X, dtype=[np.float64, np.float32], ensure_min_samples=2)
-        )
+        X = _validated(self, X, reset=True)
         rng = check_random_state(self.random_state)
         self.criterion_ = self._make_criterion()
         segments = self._segments(X)
@@ -274,9 +290,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
     # ------------------------------------------------------------ inference
     def _validate_X(self, X):
         check_is_fitted(self)
-        return _as_kernel_array(
-            validate_data(self, X, dtype=[np.float64, np.float32], reset=False)
-        )
+        return _validated(self, X, reset=False)
 
     def _log_prob(self, X):
         return mixture_log_prob(X, self.weights_, self.means_, self.precisions_cholesky_)
