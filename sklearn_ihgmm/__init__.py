@@ -1,5 +1,9 @@
 """Real-time compression of depth maps into Gaussian mixture models (IH-GMM)."""
 
+from ._numba_config import configure_numba_cache
+
+configure_numba_cache()  # before any kernel is decorated: each picks its cache folder then
+
 from ._estimator import IHGaussianMixture
 from .camera import Intrinsics
 from .criteria import AIC, BIC, CandidateModel, Criterion, EvaluationIndex

@@ -20,6 +20,7 @@ imported by the package right after anyway).
 import functools
 import hashlib
 import os
+import pickle
 import sys
 import tempfile
 import warnings
@@ -158,7 +159,7 @@ def _warn_corrupt(path, exc):
 
 # what unpickling garbage or a truncated file raises
 _CORRUPT = (EOFError, ValueError, TypeError, AttributeError, IndexError, KeyError,
-            ImportError, OSError, __import__("pickle").UnpicklingError)
+            ImportError, OSError, pickle.UnpicklingError)
 
 
 def _guard_corrupt_cache_files(package_dir):
@@ -194,7 +195,11 @@ def _guard_corrupt_cache_files(package_dir):
             if not ours(self) or isinstance(exc, FileNotFoundError):
                 raise
             _warn_corrupt(self._index_path, exc)
-            return {}  # as for a stale index: the next save rewrites it
+            try:  # the next save then writes a fresh index, without a second warning
+                os.unlink(self._index_path)
+            except OSError:
+                pass
+            return {}
 
     @functools.wraps(load_data)
     def _load_data(self, name):
