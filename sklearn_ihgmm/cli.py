@@ -156,20 +156,6 @@ def write_picture(path, depth, model, camera):
 
 
 # ---------------------------------------------------------------- exchange
-def progress(items, label):
-    """Yield ``items``, drawing a progress bar on stderr when it is a terminal."""
-    items = list(items)
-    show = sys.stderr.isatty() and len(items) > 1
-    for i, item in enumerate(items):
-        if show:
-            done = int(30 * i / len(items))
-            print(f"\r{label} [{'#' * done}{'.' * (30 - done)}] {i}/{len(items)}",
-                  end="", file=sys.stderr, flush=True)
-        yield item
-    if show:
-        print(f"\r{label} [{'#' * 30}] {len(items)}/{len(items)}", file=sys.stderr)
-
-
 def write_atomic(path, data):
     """Write bytes to a temporary name beside ``path``, then rename: never half a file."""
     path = Path(path)
@@ -202,23 +188,30 @@ def read_model(path):
 
 
 def run_compress(args):
+    from ._estimator import IHGaussianMixture
+    from .sequence import compress_frames
+
     camera = camera_from_args(args)
     frames = read_frames(args.input)
     many = len(frames) > 1 or Path(args.input).is_dir()
     out = Path(args.output)
     if many:
         out.mkdir(parents=True, exist_ok=True)
+    try:
+        results = compress_frames(frames, camera, estimator=IHGaussianMixture(args.criterion),
+                                  n_jobs=args.jobs)
+    except ValueError as exc:  # e.g. a frame with no valid pixel
+        raise CommandError(str(exc)) from exc
     total_in = total_out = 0
-    for i, frame in enumerate(progress(frames, "compress")):
-        points, model, _ = compress_frame(frame.depth, camera, args.criterion)
-        blob = model.to_bytes(args.precision)
+    for frame, result in zip(frames, results):
+        blob = result.model.to_bytes(args.precision)
         target = out / f"{Path(frame.path).stem}.ihgm" if many else out
         write_atomic(target, blob)
         total_in += frame.depth.nbytes
         total_out += len(blob)
         if not many:
-            print(f"{frame.path}: {len(points)} points -> {model.n_components_} components, "
-                  f"{len(blob)} bytes -> {target}")
+            print(f"{frame.path}: {result.n_points} points -> {result.model.n_components_} "
+                  f"components, {len(blob)} bytes -> {target}")
     if many:
         print(f"{len(frames)} frames -> {out}/ ({total_out} bytes, "
               f"{100 * total_out / total_in:.2f} % of the depth images' {total_in} bytes)")
@@ -275,6 +268,7 @@ def run_mesh(args):
 
 def run_fuse(args):
     from .fusion import GaussianMixtureMap
+    from .sequence import progress
 
     camera = camera_from_args(args)
     frames = read_frames(args.input, max_frames=args.frames)
@@ -328,6 +322,8 @@ def build_parser():
     compress.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
     compress.add_argument("--precision", choices=["float32", "float16", "float64"],
                           default="float32")
+    compress.add_argument("--jobs", type=int, default=None,
+                          help="frames compressed at once (-1: all cores)")
     add_camera_arguments(compress)
     compress.set_defaults(run=run_compress)
 

@@ -60,7 +60,7 @@ def _score(code, lambdas, n, d, k, log_lik, maha, means, covs, prec, cell_ids, c
     return e
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # threads can run frames side by side
 def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
                   min_samples_leaf, reg_covar, max_iter, tol, use_pca, uniforms,
                   cell_ids, centres, grid_size):

@@ -108,7 +108,7 @@ def _link_cells(X, order, starts, cells, k, j, side, parent, d2, first_only, buf
                     return
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # threads can run frames side by side
 def euclidean_labels(X, distance):
     """Segment labels of the points X (n, 3), numbered by their lowest point index.
 

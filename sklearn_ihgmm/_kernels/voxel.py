@@ -283,7 +283,7 @@ def voxel_means(points, size):
         bits += 3
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # threads can run frames side by side
 def depth_voxel_means(
     depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose, size
 ):
