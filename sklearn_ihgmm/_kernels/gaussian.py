@@ -14,13 +14,22 @@ LOG_2PI = np.log(2.0 * np.pi)
 
 @njit(cache=True)
 def _cholesky_lower(A, L):
-    """Write the lower Cholesky factor of ``A`` into ``L``; False if not PD."""
+    """Write the lower Cholesky factor of ``A`` into ``L``; False if not PD.
+
+    A pivot must exceed rounding of the largest diagonal entry, not just zero:
+    at coordinates of 1e6 a covariance of 1e11 plus ``reg_covar`` = 1e-6 is
+    singular in floating point although every pivot is positive.
+    """
     d = A.shape[0]
+    scale = 0.0
+    for j in range(d):
+        scale = max(scale, abs(A[j, j]))
+    tiny = 64.0 * np.finfo(np.float64).eps * scale
     for j in range(d):
         s = A[j, j]
         for k in range(j):
             s -= L[j, k] * L[j, k]
-        if not s > 0.0:  # also catches NaN
+        if not s > tiny:  # also catches NaN
             return False
         ljj = np.sqrt(s)
         L[j, j] = ljj
