@@ -169,6 +169,18 @@ def log_gaussian_and_mahalanobis(X, means, prec_chol):
         for j in range(d):
             log_det += np.log(prec_chol[k, j, j])
         const = -0.5 * d * LOG_2PI + log_det
+        if d == 3:  # the hot case, written out so the compiler keeps it in registers
+            U = prec_chol[k]
+            m0, m1, m2 = means[k, 0], means[k, 1], means[k, 2]
+            for i in range(n):
+                u, v, w = X[i, 0] - m0, X[i, 1] - m1, X[i, 2] - m2
+                t0 = u * U[0, 0]
+                t1 = u * U[0, 1] + v * U[1, 1]
+                t2 = u * U[0, 2] + v * U[1, 2] + w * U[2, 2]
+                q = t0 * t0 + t1 * t1 + t2 * t2
+                maha[i, k] = q
+                log_prob[i, k] = const - 0.5 * q
+            continue
         for i in range(n):
             q = mahalanobis_sq(X[i], means[k], prec_chol[k])
             maha[i, k] = q
