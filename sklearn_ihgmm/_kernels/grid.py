@@ -29,6 +29,25 @@ def _inv_sym2(a, b, c):
 
 
 @njit(cache=True)
+def _inv3(S):
+    """Inverse of a symmetric 3x3 matrix by cofactors (no LAPACK call per node)."""
+    a, b, c = S[0, 0], S[0, 1], S[0, 2]
+    d, e, f = S[1, 1], S[1, 2], S[2, 2]
+    A = d * f - e * e
+    B = c * e - b * f
+    C = b * e - c * d
+    det = a * A + b * B + c * C
+    P = np.empty((3, 3))
+    P[0, 0] = A / det
+    P[0, 1] = P[1, 0] = B / det
+    P[0, 2] = P[2, 0] = C / det
+    P[1, 1] = (a * f - c * c) / det
+    P[1, 2] = P[2, 1] = (b * c - a * e) / det
+    P[2, 2] = (a * d - b * b) / det
+    return P
+
+
+@njit(cache=True)
 def _column_axis(covs):
     """Axis whose columns are fewest: the smallest summed projected area."""
     best = 0
@@ -162,7 +181,7 @@ def union_cell_count(means, covs, g):
         Ps = np.empty_like(covs)
         total = 0
         for k in range(K):
-            Ps[k] = np.linalg.inv(covs[k])
+            Ps[k] = _inv3(covs[k])
             total += _ellipsoid_count(means[k], covs[k], Ps[k], g, a)
         if K == 2:
             total -= _intersection_count(means[0], covs[0], Ps[0], means[1], Ps[1], g, a)
@@ -175,7 +194,7 @@ def union_cell_count(means, covs, g):
     hi = np.empty(cap, dtype=np.int64)
     m = 0
     for k in range(K):
-        P = np.linalg.inv(covs[k])
+        P = _inv3(covs[k])
         i0, i1 = _p_range(means[k], covs[k], g, p)
         for ip in range(i0, i1 + 1):
             j0, j1 = _q_range(means[k], covs[k], g, p, q, ip)
