@@ -109,26 +109,26 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
 
     Attributes
     ----------
-    weights_ : ndarray of shape (n_components_,)
+    weights_ : ndarray of shape (n_components,)
         Share of the training points in each component.
-    means_ : ndarray of shape (n_components_, n_features)
+    means_ : ndarray of shape (n_components, n_features)
         Mean of each component.
-    covariances_ : ndarray of shape (n_components_, n_features, n_features)
+    covariances_ : ndarray of shape (n_components, n_features, n_features)
         Maximum-likelihood covariance of each component plus ``reg_covar``.
-    precisions_ : ndarray of shape (n_components_, n_features, n_features)
+    precisions_ : ndarray of shape (n_components, n_features, n_features)
         Inverse covariances.
-    precisions_cholesky_ : ndarray of shape (n_components_, n_features, n_features)
+    precisions_cholesky_ : ndarray of shape (n_components, n_features, n_features)
         Upper-triangular ``U`` with ``precisions_[k] = U @ U.T``, as in
         :class:`sklearn.mixture.GaussianMixture`.
     n_components_ : int
         Number of components the hierarchy produced.
     criterion_ : Criterion
         The criterion instance used in the fit.
-    leaf_sizes_ : ndarray of shape (n_components_,)
+    leaf_sizes_ : ndarray of shape (n_components,)
         Training points in each component's leaf.
-    leaf_depths_ : ndarray of shape (n_components_,)
+    leaf_depths_ : ndarray of shape (n_components,)
         Depth of each leaf in its segment's hierarchy (0: the segment itself).
-    leaf_segments_ : ndarray of shape (n_components_,)
+    leaf_segments_ : ndarray of shape (n_components,)
         Segment of each component.
     n_segments_ : int
         Number of Euclidean segments.
@@ -144,7 +144,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         True when every K-means and EM run converged within ``max_iter``.
     n_features_in_ : int
         Number of features seen during fit.
-    feature_names_in_ : ndarray of shape (n_features_in_,)
+    feature_names_in_ : ndarray of shape (n_features_in,)
         Names of features seen during fit, when ``X`` has string column names.
 
     See Also
@@ -337,7 +337,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
 
         Returns
         -------
-        resp : ndarray of shape (n_samples, n_components_)
+        resp : ndarray of shape (n_samples, n_components)
             Rows sum to one.
         """
         return np.exp(self._log_prob(self._validate_X(X))[1])
@@ -473,7 +473,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         """The fitted mixture in the compact wire format.
 
         The layout (little-endian, a 16-byte header then the components) is
-        documented in :mod:`sklearn_ihgmm._wire`.
+        documented in the user guide (:ref:`exchange`).
 
         Parameters
         ----------

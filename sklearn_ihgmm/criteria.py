@@ -124,6 +124,14 @@ class Criterion:
     Subclasses implement :meth:`score`. A split is kept when the split
     candidate's score is strictly higher than the unsplit one's.
 
+    Attributes
+    ----------
+    needs_voxels : bool, default=True
+        Class attribute. When True the fit prepares the voxel grid once so
+        that ``candidate.reconstruction_accuracy`` and ``coverage_rate`` are
+        cheap; set it to False in a criterion that never reads them (the grid
+        is then built on first use only).
+
     Examples
     --------
     A criterion that keeps splitting while the mean log-likelihood per point
@@ -137,6 +145,8 @@ class Criterion:
     ...         return (candidate.mean_log_likelihood
     ...                 - self.margin * (candidate.n_components - 1))
     """
+
+    needs_voxels = True
 
     def score(self, candidate):
         """Score a candidate model of a node; higher is better.
@@ -199,12 +209,16 @@ class EvaluationIndex(Criterion):
 class AIC(Criterion):
     """Akaike information criterion, ``-2 log L + 2 p``; the score is its negative."""
 
+    needs_voxels = False
+
     def score(self, candidate):
         return 2.0 * candidate.log_likelihood - 2.0 * candidate.n_parameters
 
 
 class BIC(Criterion):
     """Bayesian information criterion, ``-2 log L + p log n``; the score is its negative."""
+
+    needs_voxels = False
 
     def score(self, candidate):
         return 2.0 * candidate.log_likelihood - candidate.n_parameters * np.log(

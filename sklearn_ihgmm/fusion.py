@@ -212,12 +212,12 @@ class GaussianMixtureMap(BaseEstimator):
 
     Attributes
     ----------
-    masses_ : ndarray of shape (n_components_,)
+    masses_ : ndarray of shape (n_components,)
         Points each component stands for.
-    weights_ : ndarray of shape (n_components_,)
+    weights_ : ndarray of shape (n_components,)
         ``masses_ / masses_.sum()``.
-    means_ : ndarray of shape (n_components_, 3)
-    covariances_ : ndarray of shape (n_components_, 3, 3)
+    means_ : ndarray of shape (n_components, 3)
+    covariances_ : ndarray of shape (n_components, 3, 3)
     n_components_ : int
     n_frames_ : int
         Frames added.
@@ -225,7 +225,7 @@ class GaussianMixtureMap(BaseEstimator):
         New components merged into map components so far.
     model_ : IHGaussianMixture
         The map as a fitted estimator (built by
-        :func:`~sklearn_ihgmm._params.fitted_from_params`): ``score_samples``,
+        :meth:`~sklearn_ihgmm.IHGaussianMixture.from_params`): ``score_samples``,
         ``sample``, ``predict`` work on it.
     nbytes_ : int
         Size of the map in the float32 wire format (:meth:`to_bytes`).
@@ -327,7 +327,7 @@ class GaussianMixtureMap(BaseEstimator):
         return self._model
 
     def to_bytes(self, precision="float32"):
-        """The map in the wire format of :func:`sklearn_ihgmm._wire.to_bytes`.
+        """The map in the wire format of :meth:`~sklearn_ihgmm.IHGaussianMixture.to_bytes`.
 
         Parameters
         ----------
