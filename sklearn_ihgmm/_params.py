@@ -23,7 +23,8 @@ import numpy as np
 
 from ._kernels.gaussian import precision_cholesky
 
-__all__ = ["validate_params", "fitted_from_params", "transform_params", "check_rigid_pose"]
+__all__ = ["validate_params", "fitted_from_params", "transform_params", "check_rigid_pose",
+           "to_camera_frame"]
 
 #: Relative tolerance of the symmetry check of covariances.
 SYMMETRY_RTOL = 1e-8
@@ -301,3 +302,16 @@ def transform_params(weights, means, covariances, pose):
     new_covs = np.einsum("ij,kjl,ml->kim", R, covariances, R)
     new_covs = 0.5 * (new_covs + np.swapaxes(new_covs, 1, 2))
     return weights, np.ascontiguousarray(new_means), np.ascontiguousarray(new_covs)
+
+
+def to_camera_frame(weights, means, covariances, pose):
+    """World-frame parameters seen from a camera with camera-to-world ``pose``.
+
+    Applies the inverse rigid transform ``R^T (x - t)``; the pose is checked
+    as in :func:`transform_params`.
+    """
+    R, t = check_rigid_pose(pose)
+    inverse = np.eye(4)
+    inverse[:3, :3] = R.T
+    inverse[:3, 3] = -R.T @ t
+    return transform_params(weights, means, covariances, inverse)

@@ -88,6 +88,33 @@ class Intrinsics:
             )
         return PRESETS[key]
 
+    @classmethod
+    def coerce(cls, intrinsics):
+        """An Intrinsics from an Intrinsics or a preset name.
+
+        Parameters
+        ----------
+        intrinsics : Intrinsics or str
+            The camera, or a key of :data:`PRESETS`.
+
+        Returns
+        -------
+        intrinsics : Intrinsics
+
+        Raises
+        ------
+        TypeError
+            For anything else.
+        """
+        if isinstance(intrinsics, str):
+            return cls.preset(intrinsics)
+        if not isinstance(intrinsics, cls):
+            raise TypeError(
+                "intrinsics must be an Intrinsics or a preset name, "
+                f"got {type(intrinsics).__name__}."
+            )
+        return intrinsics
+
 
 #: Intrinsics of common RGB-D data sets, by name. TUM values are those of the
 #: RGB camera, to which TUM depth images are registered; ``"kinect"`` is the

@@ -424,13 +424,7 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         """
         from .camera import Intrinsics
 
-        if isinstance(intrinsics, str):
-            intrinsics = Intrinsics.preset(intrinsics)
-        if not isinstance(intrinsics, Intrinsics):
-            raise TypeError(
-                "intrinsics must be an Intrinsics or a preset name, "
-                f"got {type(intrinsics).__name__}."
-            )
+        intrinsics = Intrinsics.coerce(intrinsics)
         return cls(
             intrinsics.fx,
             intrinsics.fy,

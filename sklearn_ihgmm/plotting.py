@@ -32,7 +32,7 @@ True
 
 import numpy as np
 
-from ._params import check_rigid_pose, transform_params, validate_params
+from ._params import to_camera_frame, validate_params
 
 __all__ = ["plot_depth_and_model", "plot_depth_comparison", "projected_ellipses"]
 
@@ -51,13 +51,7 @@ def _pyplot():
 def _intrinsics(intrinsics):
     from .camera import Intrinsics
 
-    if isinstance(intrinsics, str):
-        intrinsics = Intrinsics.preset(intrinsics)
-    if not isinstance(intrinsics, Intrinsics):
-        raise TypeError(
-            f"intrinsics must be an Intrinsics or a preset name, got {type(intrinsics).__name__}."
-        )
-    return intrinsics
+    return Intrinsics.coerce(intrinsics)
 
 
 def _metres(depth, scale, name):
@@ -117,11 +111,7 @@ def projected_ellipses(model, intrinsics, pose=None, n_sigma=3.0, near=1e-3):
     if means.shape[1] != 3:
         raise ValueError(f"The model must be 3-D; it has {means.shape[1]} features.")
     if pose is not None:
-        R, t = check_rigid_pose(pose)
-        inverse = np.eye(4)
-        inverse[:3, :3] = R.T
-        inverse[:3, 3] = -R.T @ t
-        weights, means, covs = transform_params(weights, means, covs, inverse)
+        weights, means, covs = to_camera_frame(weights, means, covs, pose)
     index = np.nonzero(means[:, 2] > near)[0]
     x, y, z = means[index].T
     J = np.zeros((index.shape[0], 2, 3))

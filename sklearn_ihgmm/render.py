@@ -91,7 +91,7 @@ Examples
 import numpy as np
 from numba import njit
 
-from ._params import check_rigid_pose, transform_params, validate_params
+from ._params import to_camera_frame, validate_params
 
 __all__ = ["render_depth", "RENDER_METHODS"]
 
@@ -220,13 +220,7 @@ def _camera(fx, fy, cx, cy, intrinsics):
     if intrinsics is not None:
         from .camera import Intrinsics
 
-        if isinstance(intrinsics, str):
-            intrinsics = Intrinsics.preset(intrinsics)
-        if not isinstance(intrinsics, Intrinsics):
-            raise TypeError(
-                "intrinsics must be an Intrinsics or a preset name, "
-                f"got {type(intrinsics).__name__}."
-            )
+        intrinsics = Intrinsics.coerce(intrinsics)
         if any(v is not None for v in (fx, fy, cx, cy)):
             raise ValueError("Pass either fx, fy, cx, cy or intrinsics, not both.")
         return intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy
@@ -319,11 +313,7 @@ def render_depth(
     if means.shape[1] != 3:
         raise ValueError(f"render_depth needs a 3-D model; this one has {means.shape[1]} features.")
     if pose is not None:
-        R, t = check_rigid_pose(pose)
-        inverse = np.eye(4)
-        inverse[:3, :3] = R.T
-        inverse[:3, 3] = -R.T @ t
-        weights, means, covs = transform_params(weights, means, covs, inverse)
+        weights, means, covs = to_camera_frame(weights, means, covs, pose)
     precs = np.ascontiguousarray(np.linalg.inv(covs))
     precs = 0.5 * (precs + np.swapaxes(precs, 1, 2))
     with np.errstate(divide="ignore"):

@@ -115,7 +115,7 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, n_job
     from .camera import Intrinsics
     from .depth import DepthMapTransformer
 
-    camera = Intrinsics.preset(intrinsics) if isinstance(intrinsics, str) else intrinsics
+    camera = Intrinsics.coerce(intrinsics)
     transformer = DepthMapTransformer.from_intrinsics(camera, voxel_size=voxel_size)
     estimator = IHGaussianMixture() if estimator is None else estimator
     images = [getattr(d, "depth", d) for d in depths]

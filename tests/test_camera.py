@@ -77,3 +77,13 @@ def test_non_numbers_raise_type_errors(bad):
 
 def test_negative_principal_point_is_allowed():
     assert Intrinsics(525.0, 525.0, -10.0, -20.0).cx == -10.0
+
+
+def test_coerce_accepts_instances_and_preset_names():
+    from sklearn_ihgmm.camera import Intrinsics
+
+    kinect = Intrinsics.preset("kinect")
+    assert Intrinsics.coerce(kinect) is kinect
+    assert Intrinsics.coerce("KINECT") == kinect
+    with pytest.raises(TypeError, match="must be an Intrinsics or a preset name, got dict"):
+        Intrinsics.coerce({"fx": 1.0})

@@ -178,3 +178,18 @@ def test_check_rigid_pose_tolerance(rng):
     np.testing.assert_array_equal(t, T[:3, 3])
     with pytest.raises(ValueError, match=r"3x3 .* 2-D"):
         check_rigid_pose(np.eye(4), n_features=2)
+
+
+def test_to_camera_frame_inverts_the_pose(rng):
+    from sklearn_ihgmm._params import to_camera_frame
+
+    w, m, c = mixture(rng, 3, 3)
+    pose = np.eye(4)
+    pose[:3, :3] = np.linalg.qr(rng.normal(size=(3, 3)))[0] * [1, 1, 1]
+    if np.linalg.det(pose[:3, :3]) < 0:
+        pose[:3, 0] *= -1
+    pose[:3, 3] = rng.normal(size=3)
+    world = transform_params(w, m, c, pose)
+    _, m2, c2 = to_camera_frame(*world, pose)
+    np.testing.assert_allclose(m2, m, atol=1e-12)
+    np.testing.assert_allclose(c2, c, atol=1e-12)
