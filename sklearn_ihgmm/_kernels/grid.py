@@ -163,29 +163,58 @@ def _intersection_count(m0, c0, P0, m1, P1, g, a):
 
 
 @njit(cache=True)
+def ellipsoid_cell_count(mean, cov, g):
+    """``(count, exact)``: cells whose centre lies in one 3-sigma ellipsoid.
+
+    A pure function of the one Gaussian (its own column axis), so that a
+    node's count computed inside its parent's split equals the one computed
+    for the node itself, and the hierarchy can reuse it.
+    """
+    covs = cov.reshape(1, 3, 3)
+    a = _column_axis(covs)
+    if _estimated_columns(covs, g, a) > MAX_COLUMNS:
+        return _volume_estimate(covs, g), False
+    return float(_ellipsoid_count(mean, cov, _inv3(cov), g, a)), True
+
+
+@njit(cache=True)
+def pair_intersection_count(means, covs, g):
+    """Cells whose centre lies in both of two 3-sigma ellipsoids (exact)."""
+    a = _column_axis(covs)
+    # sweep the columns of the ellipsoid with the smaller shadow, clip by the other
+    p, q = _axes(a)
+    area0 = covs[0, p, p] * covs[0, q, q] - covs[0, p, q] ** 2
+    area1 = covs[1, p, p] * covs[1, q, q] - covs[1, p, q] ** 2
+    i, j = (0, 1) if area0 <= area1 else (1, 0)
+    return float(_intersection_count(means[i], covs[i], _inv3(covs[i]), means[j],
+                                     _inv3(covs[j]), g, a))
+
+
+@njit(cache=True)
 def union_cell_count(means, covs, g):
     """Number of cells whose centre lies in the union of the 3-sigma ellipsoids.
 
     Returns ``(count, exact)``. One or two ellipsoids (every node of the
     hierarchy) are counted without storing anything, as
-    ``|E0| + |E1| - |E0 and E1|``; more are merged column by column. When the
-    ellipsoids span more than ``MAX_COLUMNS`` columns of cells (a grid far
-    finer than the data), the count is estimated as the summed ellipsoid
-    volumes over the cell volume, and ``exact`` is False.
+    ``|E0| + |E1| - |E0 and E1|``; more are merged column by column. When an
+    ellipsoid spans more than ``MAX_COLUMNS`` columns of cells (a grid far
+    finer than the data), its count is estimated as its volume over the cell
+    volume (overlaps then ignored), and ``exact`` is False.
     """
     K = means.shape[0]
+    if K <= 2:
+        total = 0.0
+        exact = True
+        for k in range(K):
+            count, ok = ellipsoid_cell_count(means[k], covs[k], g)
+            total += count
+            exact = exact and ok
+        if K == 2 and exact:
+            total -= pair_intersection_count(means, covs, g)
+        return total, exact
     a = _column_axis(covs)
     if _estimated_columns(covs, g, a) > MAX_COLUMNS:
         return _volume_estimate(covs, g), False
-    if K <= 2:
-        Ps = np.empty_like(covs)
-        total = 0
-        for k in range(K):
-            Ps[k] = _inv3(covs[k])
-            total += _ellipsoid_count(means[k], covs[k], Ps[k], g, a)
-        if K == 2:
-            total -= _intersection_count(means[0], covs[0], Ps[0], means[1], Ps[1], g, a)
-        return float(total), True
     p, q = _axes(a)
     cap = int(_estimated_columns(covs, g, a)) + 8 * K
     col_p = np.empty(cap, dtype=np.int64)

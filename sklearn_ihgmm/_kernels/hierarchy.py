@@ -9,7 +9,7 @@ partitions its range stably, child 0 first.
 import numpy as np
 from numba import njit
 
-from .grid import SIGMA2, point_cell_counts, union_cell_count
+from .grid import SIGMA2, ellipsoid_cell_count, pair_intersection_count, point_cell_counts
 from .kmeans import init_kmeanspp, init_pca
 from .node import candidate_statistics, split_labels
 
@@ -39,14 +39,20 @@ def reconstruction_from_counts(n_cells, n_overlap, n_centre_in, union):
 
 
 @njit(cache=True)
-def _score(code, lambdas, n, d, k, log_lik, maha, means, covs, prec, cell_ids, centres, g,
+def _uses_voxels(code, d, lambdas):
+    return code == CRIT_E and d == 3 and lambdas[2] != 0.0
+
+
+@njit(cache=True)
+def _score(code, lambdas, n, d, k, log_lik, maha, means, prec, union, cell_ids, centres,
            scratch, stamp):
+    """The criterion of one candidate; ``union`` is its cell count (E in 3-D only)."""
     if code == CRIT_AIC:
         return 2.0 * log_lik - 2.0 * n_parameters(k, d)
     if code == CRIT_BIC:
         return 2.0 * log_lik - n_parameters(k, d) * np.log(n)
     e = lambdas[0] * (log_lik / n) - lambdas[1] * k / n
-    if d == 3 and lambdas[2] != 0.0:
+    if _uses_voxels(code, d, lambdas):
         covered = np.empty(n, dtype=np.bool_)
         for i in range(n):
             m = maha[i, 0]
@@ -55,7 +61,6 @@ def _score(code, lambdas, n, d, k, log_lik, maha, means, covs, prec, cell_ids, c
             covered[i] = m <= SIGMA2
         n_cells, n_overlap, n_centre_in = point_cell_counts(cell_ids, covered, centres,
                                                             means, prec, scratch, stamp)
-        union, _ = union_cell_count(means, covs, g)
         e += lambdas[2] * reconstruction_from_counts(n_cells, n_overlap, n_centre_in, union)
     return e
 
@@ -93,6 +98,7 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
     st_mean = np.empty((cap, d))
     st_cov = np.empty((cap, d, d))
     st_prec = np.empty((cap, d, d))
+    st_cells = np.empty(cap)  # cells in the node's own ellipsoid (E in 3-D), or -1
     # one-Gaussian fit of each point's current node, by position in perm
     pos_logp = np.empty(n)
     pos_maha = np.empty(n)
@@ -132,6 +138,7 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
             st_mean[sp] = mu1[0]
             st_cov[sp] = cov1[0]
             st_prec[sp] = prec1[0]
+            st_cells[sp] = -1.0
             pos_logp[start:stop] = lg1[:, 0]
             pos_maha[start:stop] = mh1[:, 0]
         split = False
@@ -151,13 +158,26 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
             if min(counts[0], counts[1]) >= min_samples_leaf:
                 counters[1] += 1
                 node_cells = cell_ids[perm[start:stop]]
+                union_whole = union_both = 0.0
+                child_cells = (-1.0, -1.0)
+                if _uses_voxels(code, d, lambdas):
+                    if st_cells[sp] < 0.0:
+                        st_cells[sp] = ellipsoid_cell_count(st_mean[sp], st_cov[sp],
+                                                            grid_size)[0]
+                    union_whole = st_cells[sp]
+                    cells0, ok0 = ellipsoid_cell_count(means[0], covs[0], grid_size)
+                    cells1, ok1 = ellipsoid_cell_count(means[1], covs[1], grid_size)
+                    child_cells = (cells0, cells1)
+                    union_both = cells0 + cells1
+                    if ok0 and ok1:
+                        union_both -= pair_intersection_count(means, covs, grid_size)
                 whole = _score(code, lambdas, m, d, 1,
                                sequential_sum(pos_logp[start:stop]),
                                pos_maha[start:stop].reshape(m, 1),
-                               st_mean[sp:sp + 1], st_cov[sp:sp + 1], st_prec[sp:sp + 1],
-                               node_cells, centres, grid_size, scratch, 2 * counters[1])
-                both = _score(code, lambdas, m, d, 2, log_lik, maha, means, covs, prec,
-                              node_cells, centres, grid_size, scratch, 2 * counters[1] + 1)
+                               st_mean[sp:sp + 1], st_prec[sp:sp + 1], union_whole,
+                               node_cells, centres, scratch, 2 * counters[1])
+                both = _score(code, lambdas, m, d, 2, log_lik, maha, means, prec, union_both,
+                              node_cells, centres, scratch, 2 * counters[1] + 1)
                 split = both > whole
         if not split:
             leaf_start[n_leaves] = start
@@ -193,6 +213,7 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
             st_mean[sp] = means[k]
             st_cov[sp] = covs[k]
             st_prec[sp] = prec[k]
+            st_cells[sp] = child_cells[k] if _uses_voxels(code, d, lambdas) else -1.0
             sp += 1
     return (perm, leaf_start[:n_leaves], leaf_stop[:n_leaves], leaf_depth[:n_leaves],
             leaf_seg[:n_leaves], leaf_mean[:n_leaves], leaf_cov[:n_leaves],
