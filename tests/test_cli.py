@@ -89,7 +89,6 @@ def test_module_entry_point_and_help():
 @pytest.fixture(scope="module")
 def tum_like_folder(tmp_path_factory):
     """A TUM-style folder of the built-in scene: depth/<stamp>.png and groundtruth.txt."""
-    import numpy as np
     from PIL import Image
     from scipy.spatial.transform import Rotation
 

@@ -1,8 +1,6 @@
 """Depth-image pretreatment against independent references."""
 
-import os
 import pickle
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,13 +23,9 @@ from sklearn_ihgmm.io import read_depth_png
 TUM = dict(fx=517.3, fy=516.5, cx=318.6, cy=255.3, depth_scale=5000.0)
 
 
-def data_dir():
-    env = os.environ.get("IHGMM_DATA")
-    path = Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
-    return path if path.is_dir() else None
+from .conftest import shared_data_dir
 
-
-DATA = data_dir()
+DATA = shared_data_dir()
 needs_tum = pytest.mark.skipif(
     DATA is None or not (DATA / "tum_fr1_xyz").is_dir(),
     reason="shared TUM frames not found (set IHGMM_DATA)",

@@ -1,7 +1,5 @@
 """Reading depth PNGs and TUM-style folders."""
 
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,13 +9,9 @@ from scipy.spatial.transform import Rotation
 from sklearn_ihgmm.io import DepthFrame, quaternion_to_matrix, read_depth_png, read_tum_folder
 
 
-def data_dir():
-    env = os.environ.get("IHGMM_DATA")
-    path = Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
-    return path if path.is_dir() else None
+from .conftest import shared_data_dir
 
-
-DATA = data_dir()
+DATA = shared_data_dir()
 needs_data = pytest.mark.skipif(
     DATA is None or not (DATA / "tum_fr1_xyz").is_dir(),
     reason="shared depth frames not found (set IHGMM_DATA)",
