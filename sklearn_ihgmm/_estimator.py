@@ -12,7 +12,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from ._hierarchy import build_hierarchy
-from ._kernels.gaussian import mixture_log_prob
+from ._kernels.gaussian import mixture_log_prob, n_parameters
 from .criteria import AIC, BIC, Criterion, EvaluationIndex
 
 _CRITERIA = {"aic": AIC, "bic": BIC}
@@ -405,8 +405,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         return X, y
 
     def _n_parameters(self):
-        k, d = self.means_.shape
-        return k * d + k * d * (d + 1) // 2 + k - 1
+        return n_parameters(*self.means_.shape)
 
     def bic(self, X):
         """Bayesian information criterion of the model on ``X``; lower is better.

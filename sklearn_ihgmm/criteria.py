@@ -14,6 +14,7 @@ cloned and pickled.
 
 import numpy as np
 
+from ._kernels.gaussian import n_parameters
 from ._kernels.grid import SIGMA2
 from .metrics import counts_from_cells, point_cells
 
@@ -76,8 +77,7 @@ class CandidateModel:
     @property
     def n_parameters(self):
         """Free parameters of a full-covariance mixture: weights, means, covariances."""
-        k, d = self.n_components, self.n_features
-        return k * d + k * d * (d + 1) // 2 + k - 1
+        return n_parameters(self.n_components, self.n_features)
 
     @property
     def mean_log_likelihood(self):
@@ -108,14 +108,12 @@ class CandidateModel:
     @property
     def reconstruction_accuracy(self):
         """R = 2A / (2A + A_model + A_point) on the node's points (3-D only)."""
-        a, a_point, a_model, _ = self.voxel_counts
-        return 2.0 * a / (2.0 * a + a_model + a_point)
+        return self.voxel_counts.reconstruction_accuracy
 
     @property
     def coverage_rate(self):
         """A / (A + A_point) on the node's points (3-D only)."""
-        a, a_point, _, _ = self.voxel_counts
-        return a / (a + a_point)
+        return self.voxel_counts.coverage_rate
 
 
 class Criterion:

@@ -28,13 +28,25 @@ __all__ = [
     "compression_rate",
 ]
 
-VoxelCounts = namedtuple("VoxelCounts", ["overlap", "point_only", "model_only", "exact"])
-VoxelCounts.__doc__ = """Cell counts behind R and the coverage rate.
+class VoxelCounts(namedtuple("VoxelCounts", ["overlap", "point_only", "model_only", "exact"])):
+    """Cell counts behind R and the coverage rate.
 
-``exact`` is False when the ellipsoids span more than four million columns
-of cells (a grid far finer than the model), where ``model_only`` is estimated
-from the ellipsoids' volumes instead of counted.
-"""
+    ``exact`` is False when the ellipsoids span more than four million columns
+    of cells (a grid far finer than the model), where ``model_only`` is
+    estimated from the ellipsoids' volumes instead of counted.
+    """
+
+    __slots__ = ()
+
+    @property
+    def reconstruction_accuracy(self):
+        """``R = 2A / (2A + A_model + A_point)``."""
+        return 2.0 * self.overlap / (2.0 * self.overlap + self.model_only + self.point_only)
+
+    @property
+    def coverage_rate(self):
+        """``A / (A + A_point)``."""
+        return self.overlap / (self.overlap + self.point_only)
 
 
 def point_cells(X, grid_size):
@@ -164,8 +176,7 @@ def reconstruction_accuracy(X, model, grid_size=0.1):
     >>> 0.0 < reconstruction_accuracy(X, gm) <= 1.0
     True
     """
-    c = voxel_counts(X, model, grid_size)
-    return 2.0 * c.overlap / (2.0 * c.overlap + c.model_only + c.point_only)
+    return voxel_counts(X, model, grid_size).reconstruction_accuracy
 
 
 def coverage_rate(X, model, grid_size=0.1):
@@ -197,8 +208,7 @@ def coverage_rate(X, model, grid_size=0.1):
     >>> round(float(coverage_rate(X, GaussianMixture(1).fit(X))), 2)
     0.97
     """
-    c = voxel_counts(X, model, grid_size)
-    return c.overlap / (c.overlap + c.point_only)
+    return voxel_counts(X, model, grid_size).coverage_rate
 
 
 def compression_rate(X, model):

@@ -13,6 +13,12 @@ LOG_2PI = np.log(2.0 * np.pi)
 
 
 @njit(cache=True)
+def n_parameters(k, d):
+    """Free parameters of a full-covariance mixture: weights, means, covariances."""
+    return k * d + k * d * (d + 1) // 2 + k - 1
+
+
+@njit(cache=True)
 def _cholesky_lower(A, L):
     """Write the lower Cholesky factor of ``A`` into ``L``; False if not PD.
 

@@ -9,6 +9,7 @@ partitions its range stably, child 0 first.
 import numpy as np
 from numba import njit
 
+from .gaussian import n_parameters
 from .grid import SIGMA2, ellipsoid_cell_count, pair_intersection_count, point_cell_counts
 from .kmeans import init_kmeanspp, init_pca
 from .node import candidate_statistics, split_labels
@@ -23,11 +24,6 @@ def sequential_sum(a):
     for v in a:
         s += v
     return s
-
-
-@njit(cache=True)
-def n_parameters(k, d):
-    return k * d + k * d * (d + 1) // 2 + k - 1
 
 
 @njit(cache=True)
