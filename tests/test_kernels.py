@@ -157,7 +157,11 @@ def test_one_pass_3d_iteration_equals_e_step_plus_m_step(rng):
     log_resp = np.empty((100, 2))
     lower = e_step(X, weights, means, prec, log_resp)
     w_ref, m_ref, c_ref, p_ref = m_step(X, log_resp, 1e-6)
-    lower2, w, m, c, p = iteration_3d_two(X, weights, means, prec, 1e-6)
+    w, m, p = weights.copy(), means.copy(), prec.copy()
+    c = np.empty((2, 3, 3))
+    x, y, z = (np.ascontiguousarray(X[:, j]) for j in range(3))
+    lower2 = iteration_3d_two(x, y, z, w, m, c, p, 1e-6, np.empty((3, 100)),
+                              np.empty(100, dtype=np.int64), np.empty(10), np.empty((3, 3)))
     assert lower2 == pytest.approx(lower, rel=1e-13)
     np.testing.assert_allclose(w, w_ref, rtol=1e-12)
     np.testing.assert_allclose(m, m_ref, rtol=1e-13)

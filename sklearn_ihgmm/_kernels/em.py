@@ -5,9 +5,12 @@ from numba import njit
 
 from .gaussian import (
     LOG_2PI,
+    exp_neg_abs,
     labelled_moments,
+    log1p_sum,
     log_gaussian_and_mahalanobis,
     precision_cholesky,
+    precision_cholesky_into,
     weighted_log_prob_norm,
 )
 
@@ -65,93 +68,149 @@ def m_step(X, log_resp, reg_covar):
     return weights, means, covs, prec
 
 
-@njit(cache=True)
-def _log_norm_const(w, U):
-    """log w + log det U - 1.5 log(2 pi) for one 3-D component."""
-    return np.log(w) + np.log(U[0, 0] * U[1, 1] * U[2, 2]) - 1.5 * LOG_2PI
+# The 3-D two-component kernels may reorder sums (so that they vectorise) and
+# fuse multiply-adds; they assume nothing about NaN or inf.
+_FASTMATH = {"reassoc", "contract", "nsz"}
 
 
-@njit(cache=True)
-def iteration_3d_two(X, weights, means, prec, reg_covar):
-    """One EM iteration for two 3-D components, in one pass over the points.
-
-    The hot case of the hierarchy, written out in scalars: the E-step's
-    responsibilities and the M-step's sufficient statistics come from the same
-    pass. Second moments are taken about the current means and shifted to the
-    new ones exactly, so the result equals ``e_step`` + ``m_step`` up to
-    rounding. Returns ``(mean log-likelihood, weights, means, covs, prec)``.
-    """
-    n = X.shape[0]
-    U0, U1 = prec[0], prec[1]
-    c0 = _log_norm_const(weights[0], U0)
-    c1 = _log_norm_const(weights[1], U1)
+@njit(cache=True, fastmath=_FASTMATH)
+def _log_density_gap(x, y, z, weights, means, prec, gap):
+    """``gap[i] = l0 - l1`` for ``lk = log(w_k N(x_i | k))``; returns ``sum max(l0, l1)``."""
+    U, V = prec[0], prec[1]
+    c0 = np.log(weights[0]) + np.log(U[0, 0] * U[1, 1] * U[2, 2]) - 1.5 * LOG_2PI
+    c1 = np.log(weights[1]) + np.log(V[0, 0] * V[1, 1] * V[2, 2]) - 1.5 * LOG_2PI
     a0, a1, a2 = means[0, 0], means[0, 1], means[0, 2]
     b0, b1, b2 = means[1, 0], means[1, 1], means[1, 2]
-    n0 = n1 = _EPS
-    s0 = np.zeros(3)
-    s1 = np.zeros(3)
-    q0 = np.zeros(6)  # xx, xy, xz, yy, yz, zz about the old mean
-    q1 = np.zeros(6)
+    u00, u01, u02, u11, u12, u22 = U[0, 0], U[0, 1], U[0, 2], U[1, 1], U[1, 2], U[2, 2]
+    v00, v01, v02, v11, v12, v22 = V[0, 0], V[0, 1], V[0, 2], V[1, 1], V[1, 2], V[2, 2]
     total = 0.0
-    for i in range(n):
-        x, y, z = X[i, 0], X[i, 1], X[i, 2]
-        u, v, w = x - a0, y - a1, z - a2
-        t0 = u * U0[0, 0]
-        t1 = u * U0[0, 1] + v * U0[1, 1]
-        t2 = u * U0[0, 2] + v * U0[1, 2] + w * U0[2, 2]
+    for i in range(x.shape[0]):
+        p, q, r = x[i] - a0, y[i] - a1, z[i] - a2
+        t0, t1, t2 = p * u00, p * u01 + q * u11, p * u02 + q * u12 + r * u22
         l0 = c0 - 0.5 * (t0 * t0 + t1 * t1 + t2 * t2)
-        p, q, r = x - b0, y - b1, z - b2
-        t0 = p * U1[0, 0]
-        t1 = p * U1[0, 1] + q * U1[1, 1]
-        t2 = p * U1[0, 2] + q * U1[1, 2] + r * U1[2, 2]
+        p, q, r = x[i] - b0, y[i] - b1, z[i] - b2
+        t0, t1, t2 = p * v00, p * v01 + q * v11, p * v02 + q * v12 + r * v22
         l1 = c1 - 0.5 * (t0 * t0 + t1 * t1 + t2 * t2)
-        # two components: one exp and one log1p give both responsibilities
-        e = np.exp(-abs(l0 - l1))
-        total += max(l0, l1) + np.log1p(e)
+        gap[i] = l0 - l1
+        total += max(l0, l1)
+    return total
+
+
+@njit(cache=True, fastmath=_FASTMATH)
+def _responsibilities(gap, resp0, resp1, bits):
+    """Both responsibilities from the gap; returns ``sum log(1 + exp(-|gap|))``.
+
+    Two components need one ``exp`` a point; the ``log1p`` terms are summed
+    as the log of chunked products (:func:`log1p_sum`).
+    """
+    exp_neg_abs(gap, resp1, bits)  # resp1 holds exp(-|gap|) until overwritten
+    total = log1p_sum(resp1)
+    for i in range(gap.shape[0]):
+        e = resp1[i]
         big = 1.0 / (1.0 + e)
-        if l0 >= l1:
-            r0, r1 = big, e * big
-        else:
-            r0, r1 = e * big, big
-        n0 += r0
-        n1 += r1
-        s0[0] += r0 * u
-        s0[1] += r0 * v
-        s0[2] += r0 * w
-        s1[0] += r1 * p
-        s1[1] += r1 * q
-        s1[2] += r1 * r
-        q0[0] += r0 * u * u
-        q0[1] += r0 * u * v
-        q0[2] += r0 * u * w
-        q0[3] += r0 * v * v
-        q0[4] += r0 * v * w
-        q0[5] += r0 * w * w
-        q1[0] += r1 * p * p
-        q1[1] += r1 * p * q
-        q1[2] += r1 * p * r
-        q1[3] += r1 * q * q
-        q1[4] += r1 * q * r
-        q1[5] += r1 * r * r
-    new_means = np.empty((2, 3))
-    covs = np.empty((2, 3, 3))
-    new_prec = np.empty((2, 3, 3))
-    for k, nk, sk, qk in ((0, n0, s0, q0), (1, n1, s1, q1)):
-        d = sk / nk
-        new_means[k] = means[k] + d
-        t = 0
-        for a in range(3):
-            for b in range(a, 3):
-                c = qk[t] / nk - d[a] * d[b]
-                covs[k, a, b] = c
-                covs[k, b, a] = c
-                t += 1
-            covs[k, a, a] += reg_covar
-        new_prec[k] = precision_cholesky(covs[k], reg_covar)
-    w = np.empty(2)
-    w[0] = n0 / n
-    w[1] = n1 / n
-    return total / n, w, new_means, covs, new_prec
+        small = e * big
+        resp0[i] = big if gap[i] >= 0.0 else small
+        resp1[i] = small if gap[i] >= 0.0 else big
+    return total
+
+
+@njit(cache=True, fastmath=_FASTMATH)
+def _weighted_moments(x, y, z, resp, mean, acc):
+    """``acc = [sum r, sum r d (3), sum r d d^T (xx xy xz yy yz zz)]``, ``d = x - mean``."""
+    m0, m1, m2 = mean[0], mean[1], mean[2]
+    n = s0 = s1 = s2 = 0.0
+    q00 = q01 = q02 = q11 = q12 = q22 = 0.0
+    for i in range(x.shape[0]):
+        r = resp[i]
+        p, q, t = x[i] - m0, y[i] - m1, z[i] - m2
+        rp, rq, rt = r * p, r * q, r * t
+        n += r
+        s0 += rp
+        s1 += rq
+        s2 += rt
+        q00 += rp * p
+        q01 += rp * q
+        q02 += rp * t
+        q11 += rq * q
+        q12 += rq * t
+        q22 += rt * t
+    acc[0], acc[1], acc[2], acc[3] = n, s0, s1, s2
+    acc[4], acc[5], acc[6], acc[7], acc[8], acc[9] = q00, q01, q02, q11, q12, q22
+
+
+@njit(cache=True)
+def _update_component(acc, k, n, weights, means, covs, prec, reg_covar, L):
+    """M-step of component ``k`` from its moments about its old mean, in place.
+
+    ``nk`` gets ``10 eps`` added as in :func:`m_step`; the second moments are
+    shifted to the new mean exactly (``E[d d^T] - E[d] E[d]^T``).
+    """
+    nk = acc[0] + _EPS
+    d0, d1, d2 = acc[1] / nk, acc[2] / nk, acc[3] / nk
+    means[k, 0] += d0
+    means[k, 1] += d1
+    means[k, 2] += d2
+    c = covs[k]
+    c[0, 0] = acc[4] / nk - d0 * d0 + reg_covar
+    c[0, 1] = c[1, 0] = acc[5] / nk - d0 * d1
+    c[0, 2] = c[2, 0] = acc[6] / nk - d0 * d2
+    c[1, 1] = acc[7] / nk - d1 * d1 + reg_covar
+    c[1, 2] = c[2, 1] = acc[8] / nk - d1 * d2
+    c[2, 2] = acc[9] / nk - d2 * d2 + reg_covar
+    precision_cholesky_into(c, reg_covar, L, prec[k])
+    weights[k] = nk / n
+
+
+@njit(cache=True)
+def iteration_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, L):
+    """One EM iteration for two 3-D components, updating the parameters in place.
+
+    The hot case of the hierarchy: points as columns ``x, y, z`` so that every
+    pass vectorises, and no allocation: ``work`` (3, n), ``bits`` (n,) int64,
+    ``acc`` (10,) and ``L`` (3, 3) are scratch.
+    Second moments are taken about the current means and shifted to the new
+    ones exactly, so the result equals ``e_step`` + ``m_step`` up to rounding.
+    Returns the mean log-likelihood before the update (the E-step's bound).
+    """
+    n = x.shape[0]
+    gap, resp0, resp1 = work[0], work[1], work[2]
+    total = _log_density_gap(x, y, z, weights, means, prec, gap)
+    total += _responsibilities(gap, resp0, resp1, bits)
+    _weighted_moments(x, y, z, resp0, means[0], acc)
+    _update_component(acc, 0, n, weights, means, covs, prec, reg_covar, L)
+    _weighted_moments(x, y, z, resp1, means[1], acc)
+    _update_component(acc, 1, n, weights, means, covs, prec, reg_covar, L)
+    return total / n
+
+
+@njit(cache=True)
+def _em_3d_two(X, weights, means, covs, prec, reg_covar, max_iter, tol):
+    """EM loop of :func:`em_from_labels` for two 3-D components."""
+    n = X.shape[0]
+    x = np.ascontiguousarray(X[:, 0])
+    y = np.ascontiguousarray(X[:, 1])
+    z = np.ascontiguousarray(X[:, 2])
+    work = np.empty((3, n))
+    bits = np.empty(n, dtype=np.int64)
+    acc = np.empty(10)
+    L = np.empty((3, 3))
+    lower = -np.inf
+    converged = False
+    n_iter = 0
+    for it in range(max_iter):
+        n_iter = it + 1
+        prev = lower
+        lower = iteration_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work,
+                                 bits, acc, L)
+        if abs(lower - prev) < tol:
+            converged = True
+            break
+    gap = work[0]
+    _log_density_gap(x, y, z, weights, means, prec, gap)
+    out = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        out[i] = 0 if gap[i] >= 0.0 else 1  # ties to the first, as argmax
+    return out, n_iter, converged
 
 
 @njit(cache=True)
@@ -162,7 +221,7 @@ def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
     groups, each iteration is an E-step then an M-step, convergence is a change
     of the mean log-likelihood below ``tol``, and a last E-step gives labels
     consistent with the final parameters (largest responsibility). Two
-    components in 3-D take the one-pass :func:`iteration_3d_two`.
+    components in 3-D take the vectorised :func:`iteration_3d_two`.
     Returns ``(labels, n_iter, converged)``.
     """
     n, d = X.shape
@@ -170,7 +229,8 @@ def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
     weights = counts.astype(np.float64) / n
     for k in range(n_components):
         weights[k] = max(weights[k], _EPS)
-    fast = d == 3 and n_components == 2
+    if d == 3 and n_components == 2:
+        return _em_3d_two(X, weights, means, covs, prec, reg_covar, max_iter, tol)
     log_resp = np.empty((n, n_components))
     lower = -np.inf
     converged = False
@@ -178,12 +238,8 @@ def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
     for it in range(max_iter):
         n_iter = it + 1
         prev = lower
-        if fast:
-            lower, weights, means, covs, prec = iteration_3d_two(X, weights, means, prec,
-                                                                 reg_covar)
-        else:
-            lower = e_step(X, weights, means, prec, log_resp)
-            weights, means, covs, prec = m_step(X, log_resp, reg_covar)
+        lower = e_step(X, weights, means, prec, log_resp)
+        weights, means, covs, prec = m_step(X, log_resp, reg_covar)
         if abs(lower - prev) < tol:
             converged = True
             break

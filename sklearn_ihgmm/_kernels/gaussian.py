@@ -12,6 +12,64 @@ from numba import njit
 LOG_2PI = np.log(2.0 * np.pi)
 
 
+# exp(-|x|) without a libm call, so that loops over it vectorise: Cody-Waite
+# reduction x = k ln2 + r (|r| <= ln2 / 2), a degree-13 Taylor polynomial
+# (truncation below 1e-17), and 2**k built from its exponent bits. Only
+# contraction is allowed: reassociation would undo the two-part ln2.
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01  # low bits zero: k * _LN2_HI is exact
+_LN2_LO = 1.90821492927058770002e-10
+_EXP_MIN = -708.0  # exp(-708) ~ 3e-308, the smallest normal result
+
+
+@njit(cache=True, fastmath={"contract"})
+def exp_neg_abs(x, out, bits):
+    """``out[i] = exp(-|x[i]|)`` within 1 ulp; ``bits`` is int64 scratch.
+
+    Values below ``exp(-708)`` come out as ``exp(-708)`` instead of smaller
+    or zero: harmless where they are weights added to terms of order one.
+    """
+    for i in range(x.shape[0]):
+        t = max(-abs(x[i]), _EXP_MIN)
+        k = np.floor(t * _LOG2E + 0.5)
+        r = (t - k * _LN2_HI) - k * _LN2_LO
+        p = 1.0 / 6227020800.0
+        p = p * r + 1.0 / 479001600.0
+        p = p * r + 1.0 / 39916800.0
+        p = p * r + 1.0 / 3628800.0
+        p = p * r + 1.0 / 362880.0
+        p = p * r + 1.0 / 40320.0
+        p = p * r + 1.0 / 5040.0
+        p = p * r + 1.0 / 720.0
+        p = p * r + 1.0 / 120.0
+        p = p * r + 1.0 / 24.0
+        p = p * r + 1.0 / 6.0
+        p = p * r + 0.5
+        p = p * r + 1.0
+        p = p * r + 1.0
+        out[i] = p
+        bits[i] = (np.int64(k) + 1023) << 52
+    scale = bits[: x.shape[0]].view(np.float64)
+    for i in range(x.shape[0]):
+        out[i] *= scale[i]
+
+
+@njit(cache=True, fastmath={"reassoc"})
+def log1p_sum(e):
+    """``sum log(1 + e_i)`` for ``e_i`` in [0, 1]: one ``log`` per 512 terms.
+
+    Each factor ``1 + e_i`` is in [1, 2], so a product of 512 stays below 2**512.
+    """
+    n = e.shape[0]
+    total = 0.0
+    for lo in range(0, n, 512):
+        prod = 1.0
+        for i in range(lo, min(lo + 512, n)):
+            prod *= 1.0 + e[i]
+        total += np.log(prod)
+    return total
+
+
 @njit(cache=True)
 def n_parameters(k, d):
     """Free parameters of a full-covariance mixture: weights, means, covariances."""
@@ -50,8 +108,8 @@ def _cholesky_lower(A, L):
 
 
 @njit(cache=True)
-def precision_cholesky(cov, reg_covar):
-    """Upper ``U`` with ``inv(cov) = U U^T``.
+def precision_cholesky_into(cov, reg_covar, L, U):
+    """Write the upper ``U`` with ``inv(cov) = U U^T`` into ``U`` (``L`` is scratch).
 
     A covariance that is not positive definite in floating point (rounding on
     a perfectly flat or collinear cluster) gets its diagonal raised by ten
@@ -59,7 +117,6 @@ def precision_cholesky(cov, reg_covar):
     that the stored covariance and its precision always agree.
     """
     d = cov.shape[0]
-    L = np.zeros((d, d))
     bump = max(reg_covar, 1e-12) * 10.0
     scale = 0.0
     for i in range(d):
@@ -74,13 +131,24 @@ def precision_cholesky(cov, reg_covar):
                     cov[i, j] = 0.0
                 cov[i, i] = 1.0
     # invert the lower factor by forward substitution, U = inv(L)^T
-    U = np.zeros((d, d))
     for j in range(d):
         for i in range(j, d):
             s = 1.0 if i == j else 0.0
             for k in range(j, i):
                 s -= L[i, k] * U[j, k]
             U[j, i] = s / L[i, i]
+    for j in range(d):  # U is upper triangular
+        for i in range(j + 1, d):
+            U[i, j] = 0.0
+
+
+@njit(cache=True)
+def precision_cholesky(cov, reg_covar):
+    """Upper ``U`` with ``inv(cov) = U U^T``; see :func:`precision_cholesky_into`."""
+    d = cov.shape[0]
+    L = np.zeros((d, d))
+    U = np.zeros((d, d))
+    precision_cholesky_into(cov, reg_covar, L, U)
     return U
 
 

@@ -5,6 +5,48 @@ from numba import njit
 
 
 @njit(cache=True)
+def principal_axis_3d(c):
+    """Unit eigenvector of the largest eigenvalue of a symmetric 3x3 ``c``, and that value.
+
+    Closed form (Smith, 1961): the eigenvalue from the trigonometric solution
+    of the characteristic cubic, the vector as the longest cross product of
+    two rows of ``c - lambda I``. Returns a zero vector when that is not well
+    conditioned (top eigenvalue nearly repeated); the caller then asks LAPACK.
+    """
+    a00, a11, a22 = c[0, 0], c[1, 1], c[2, 2]
+    a01, a02, a12 = c[0, 1], c[0, 2], c[1, 2]
+    axis = np.zeros(3)
+    q = (a00 + a11 + a22) / 3.0
+    off = a01 * a01 + a02 * a02 + a12 * a12
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * off) / 6.0)
+    if not p > 0.0:
+        return axis, q
+    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
+           + a02 * (a01 * a12 - b11 * a02))
+    r = min(max(det / (2.0 * p * p * p), -1.0), 1.0)
+    lam = q + 2.0 * p * np.cos(np.arccos(r) / 3.0)
+    r0 = (a00 - lam, a01, a02)
+    r1 = (a01, a11 - lam, a12)
+    r2 = (a02, a12, a22 - lam)
+    best = 0.0
+    for u, v in ((r0, r1), (r0, r2), (r1, r2)):
+        w0 = u[1] * v[2] - u[2] * v[1]
+        w1 = u[2] * v[0] - u[0] * v[2]
+        w2 = u[0] * v[1] - u[1] * v[0]
+        norm2 = w0 * w0 + w1 * w1 + w2 * w2
+        if norm2 > best:
+            best = norm2
+            axis[0], axis[1], axis[2] = w0, w1, w2
+    # |cross| ~ (gap to the 2nd eigenvalue) x (spread): demand a clear gap
+    if not best > 1e-8 * (2.0 * p) ** 4:
+        axis[:] = 0.0
+        return axis, lam
+    axis /= np.sqrt(best)
+    return axis, lam
+
+
+@njit(cache=True)
 def init_pca(X):
     """Centres at the mean +- one standard deviation along the principal axis.
 
@@ -25,12 +67,25 @@ def init_pca(X):
             for b in range(d):
                 cov[a, b] += da * (X[i, b] - mean[b])
     cov /= n
-    vals, vecs = np.linalg.eigh(cov)
-    step = np.sqrt(max(vals[d - 1], 0.0))
+    axis = np.zeros(d)
+    top = 0.0
+    if d == 3:
+        axis, top = principal_axis_3d(cov)
+    if not np.any(axis != 0.0):
+        vals, vecs = np.linalg.eigh(cov)
+        axis, top = vecs[:, d - 1].copy(), vals[d - 1]
+    # a sign fixed by the data, not by the eigensolver: largest entry positive
+    big = 0
+    for j in range(1, d):
+        if abs(axis[j]) > abs(axis[big]):
+            big = j
+    if axis[big] < 0.0:
+        axis = -axis
+    step = np.sqrt(max(top, 0.0))
     centres = np.empty((2, d))
     for j in range(d):
-        centres[0, j] = mean[j] - step * vecs[j, d - 1]
-        centres[1, j] = mean[j] + step * vecs[j, d - 1]
+        centres[0, j] = mean[j] - step * axis[j]
+        centres[1, j] = mean[j] + step * axis[j]
     return centres
 
 

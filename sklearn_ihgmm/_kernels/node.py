@@ -4,7 +4,7 @@ import numpy as np
 from numba import njit
 
 from .em import em_from_labels
-from .gaussian import labelled_moments, log_gaussian_and_mahalanobis
+from .gaussian import exp_neg_abs, labelled_moments, log1p_sum, log_gaussian_and_mahalanobis
 from .kmeans import two_means
 
 KMEANS_TOL = 1e-4  # scikit-learn's KMeans default
@@ -43,6 +43,8 @@ def candidate_statistics(X, labels, n_labels, reg_covar):
     for k in range(n_labels):
         if counts[k] > 0:
             log_w[k] = np.log(counts[k] / n)
+    if n_labels == 2 and counts[0] > 0 and counts[1] > 0:
+        return counts, means, covs, prec, log_gauss, maha, _two_log_likelihood(log_gauss, log_w)
     total = 0.0
     for i in range(n):
         m = -np.inf
@@ -54,3 +56,19 @@ def candidate_statistics(X, labels, n_labels, reg_covar):
                 s += np.exp(log_gauss[i, k] + log_w[k] - m)
         total += m + np.log(s)
     return counts, means, covs, prec, log_gauss, maha, total
+
+
+@njit(cache=True)
+def _two_log_likelihood(log_gauss, log_w):
+    """``sum_i log(w0 N0 + w1 N1)`` as ``max + log(1 + exp(-|gap|))``: one exp a point."""
+    n = log_gauss.shape[0]
+    gap = np.empty(n)
+    total = 0.0
+    for i in range(n):
+        a = log_gauss[i, 0] + log_w[0]
+        b = log_gauss[i, 1] + log_w[1]
+        gap[i] = a - b
+        total += max(a, b)
+    e = np.empty(n)
+    exp_neg_abs(gap, e, np.empty(n, dtype=np.int64))
+    return total + log1p_sum(e)

@@ -7,8 +7,10 @@ shorter than ``distance``, so a cell's points are all linked to its first
 point (checked, not assumed) and each cell joins in one union-find step. Two
 points closer than ``distance`` lie at most 2 cells apart on every axis, so
 each cell is compared with the 62 cells after it in the 5x5x5 block around
-it, and a pair of cells is skipped as soon as their points share a segment:
-the work stays near linear even for dense raw clouds.
+it (found in a dense grid of cell numbers when the cloud is compact, as a
+depth frame is, else by merging sorted cell lists), and a pair of cells is
+skipped as soon as their points share a segment: the work stays near linear
+even for dense raw clouds.
 """
 
 import numpy as np
@@ -168,23 +170,47 @@ def euclidean_labels(X, distance):
                     gaps[no] = max(abs(dx), abs(dy), abs(dz)) + g
                     no += 1
     offsets = offsets[np.argsort(gaps[:no], kind="mergesort")]
-    for o in range(no):
-        # cells + offset stay in lexicographic order, so one merge pass finds them all
-        j = 0
+    dims = np.empty(3, np.int64)
+    lo = np.empty(3, np.int64)
+    for a in range(3):
+        lo[a] = cells[:, a].min() - 2  # two cells of margin: offsets never leave the grid
+        dims[a] = cells[:, a].max() - lo[a] + 3
+    if float(dims[0]) * float(dims[1]) * float(dims[2]) <= 64.0 * m + 4096.0:
+        # compact clouds (a depth frame): a dense grid of cell numbers
+        grid = np.full(dims[0] * dims[1] * dims[2], -1, np.int64)
+        base = np.empty(m, np.int64)
         for k in range(m):
-            a = cells[k, 0] + offsets[o, 0]
-            b = cells[k, 1] + offsets[o, 1]
-            cz = cells[k, 2] + offsets[o, 2]
-            while j < m and _lex_less(cells, j, a, b, cz):
-                j += 1
-            if j == m:
-                break
-            if cells[j, 0] != a or cells[j, 1] != b or cells[j, 2] != cz:
-                continue
-            both = whole[k] and whole[j]
-            if both and _find(parent, order[starts[k]]) == _find(parent, order[starts[j]]):
-                continue
-            _link_cells(X, order, starts, cells, k, j, side, parent, d2, both, buf0, buf1)
+            base[k] = ((cells[k, 0] - lo[0]) * dims[1] + cells[k, 1] - lo[1]) * dims[2] \
+                + cells[k, 2] - lo[2]
+            grid[base[k]] = k
+        for o in range(no):  # nearest offsets first: they link most cells already
+            step = (offsets[o, 0] * dims[1] + offsets[o, 1]) * dims[2] + offsets[o, 2]
+            for k in range(m):
+                j = grid[base[k] + step]
+                if j < 0:
+                    continue
+                both = whole[k] and whole[j]
+                if both and _find(parent, order[starts[k]]) == _find(parent, order[starts[j]]):
+                    continue
+                _link_cells(X, order, starts, cells, k, j, side, parent, d2, both, buf0, buf1)
+    else:
+        for o in range(no):
+            # cells + offset stay in lexicographic order, so one merge pass finds them all
+            j = 0
+            for k in range(m):
+                a = cells[k, 0] + offsets[o, 0]
+                b = cells[k, 1] + offsets[o, 1]
+                cz = cells[k, 2] + offsets[o, 2]
+                while j < m and _lex_less(cells, j, a, b, cz):
+                    j += 1
+                if j == m:
+                    break
+                if cells[j, 0] != a or cells[j, 1] != b or cells[j, 2] != cz:
+                    continue
+                both = whole[k] and whole[j]
+                if both and _find(parent, order[starts[k]]) == _find(parent, order[starts[j]]):
+                    continue
+                _link_cells(X, order, starts, cells, k, j, side, parent, d2, both, buf0, buf1)
     root_label = np.full(n, -1, np.int64)
     s = 0
     for i in range(n):
