@@ -187,13 +187,14 @@ def iteration_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits,
 def _em_3d_two(X, weights, means, covs, prec, reg_covar, max_iter, tol):
     """EM loop of :func:`em_from_labels` for two 3-D components."""
     n = X.shape[0]
-    x = np.ascontiguousarray(X[:, 0])
-    y = np.ascontiguousarray(X[:, 1])
-    z = np.ascontiguousarray(X[:, 2])
-    work = np.empty((3, n))
+    # one block for the columns and the scratch: few allocations per node
+    block = np.empty((6, n))
+    x, y, z, work = block[0], block[1], block[2], block[3:]
+    for i in range(n):
+        x[i], y[i], z[i] = X[i, 0], X[i, 1], X[i, 2]
     bits = np.empty(n, dtype=np.int64)
-    acc = np.empty(10)
-    L = np.empty((3, 3))
+    small = np.empty(19)
+    acc, L = small[:10], small[10:].reshape(3, 3)
     lower = -np.inf
     converged = False
     n_iter = 0
@@ -207,7 +208,7 @@ def _em_3d_two(X, weights, means, covs, prec, reg_covar, max_iter, tol):
             break
     gap = work[0]
     _log_density_gap(x, y, z, weights, means, prec, gap)
-    out = np.empty(n, dtype=np.int64)
+    out = bits  # scratch no longer needed
     for i in range(n):
         out[i] = 0 if gap[i] >= 0.0 else 1  # ties to the first, as argmax
     return out, n_iter, converged

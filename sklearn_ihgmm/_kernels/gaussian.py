@@ -108,6 +108,40 @@ def _cholesky_lower(A, L):
 
 
 @njit(cache=True)
+def _precision_cholesky_3d(A, U):
+    """:func:`precision_cholesky_into` for 3x3, written out; False if a pivot is too small.
+
+    The same operations in the same order as the general loops, so the same
+    bits; the caller falls back to them (and their diagonal raises) on False.
+    """
+    tiny = 64.0 * np.finfo(np.float64).eps * max(abs(A[0, 0]), abs(A[1, 1]), abs(A[2, 2]))
+    s = A[0, 0]
+    if not s > tiny:
+        return False
+    l00 = np.sqrt(s)
+    l10 = A[1, 0] / l00
+    l20 = A[2, 0] / l00
+    s = A[1, 1] - l10 * l10
+    if not s > tiny:
+        return False
+    l11 = np.sqrt(s)
+    l21 = (A[2, 1] - l20 * l10) / l11
+    s = A[2, 2] - l20 * l20 - l21 * l21
+    if not s > tiny:
+        return False
+    l22 = np.sqrt(s)
+    u00 = 1.0 / l00
+    u01 = (0.0 - l10 * u00) / l11
+    u02 = (0.0 - l20 * u00 - l21 * u01) / l22
+    u11 = 1.0 / l11
+    u12 = (0.0 - l21 * u11) / l22
+    U[0, 0], U[0, 1], U[0, 2] = u00, u01, u02
+    U[1, 0], U[1, 1], U[1, 2] = 0.0, u11, u12
+    U[2, 0], U[2, 1], U[2, 2] = 0.0, 0.0, 1.0 / l22
+    return True
+
+
+@njit(cache=True)
 def precision_cholesky_into(cov, reg_covar, L, U):
     """Write the upper ``U`` with ``inv(cov) = U U^T`` into ``U`` (``L`` is scratch).
 
@@ -117,6 +151,8 @@ def precision_cholesky_into(cov, reg_covar, L, U):
     that the stored covariance and its precision always agree.
     """
     d = cov.shape[0]
+    if d == 3 and _precision_cholesky_3d(cov, U):
+        return
     bump = max(reg_covar, 1e-12) * 10.0
     scale = 0.0
     for i in range(d):
@@ -179,6 +215,55 @@ def mean_and_covariance(X, reg_covar):
 
 
 @njit(cache=True)
+def _labelled_moments_3d(X, labels, n_labels, reg_covar):
+    """:func:`labelled_moments` for one or two groups in 3-D, with sums in registers.
+
+    The same additions in the same order as the general loops, so the same bits.
+    """
+    n = X.shape[0]
+    counts = np.zeros(n_labels, dtype=np.int64)
+    means = np.zeros((n_labels, 3))
+    covs = np.zeros((n_labels, 3, 3))
+    prec = np.zeros((n_labels, 3, 3))
+    L = np.empty((3, 3))
+    for k in range(n_labels):
+        c = 0
+        s0 = s1 = s2 = 0.0
+        for i in range(n):
+            if labels[i] == k:
+                c += 1
+                s0 += X[i, 0]
+                s1 += X[i, 1]
+                s2 += X[i, 2]
+        if c > 0:
+            s0 /= c
+            s1 /= c
+            s2 /= c
+        counts[k] = c
+        means[k, 0], means[k, 1], means[k, 2] = s0, s1, s2
+        q00 = q10 = q11 = q20 = q21 = q22 = 0.0
+        for i in range(n):
+            if labels[i] == k:
+                u, v, w = X[i, 0] - s0, X[i, 1] - s1, X[i, 2] - s2
+                q00 += u * u
+                q10 += v * u
+                q11 += v * v
+                q20 += w * u
+                q21 += w * v
+                q22 += w * w
+        c = max(c, 1)
+        cov = covs[k]
+        cov[0, 0] = q00 / c + reg_covar
+        cov[1, 0] = cov[0, 1] = q10 / c
+        cov[1, 1] = q11 / c + reg_covar
+        cov[2, 0] = cov[0, 2] = q20 / c
+        cov[2, 1] = cov[1, 2] = q21 / c
+        cov[2, 2] = q22 / c + reg_covar
+        precision_cholesky_into(cov, reg_covar, L, prec[k])
+    return counts, means, covs, prec
+
+
+@njit(cache=True)
 def labelled_moments(X, labels, n_labels, reg_covar):
     """Counts, means, covariances and precision factors of each labelled group.
 
@@ -186,6 +271,8 @@ def labelled_moments(X, labels, n_labels, reg_covar):
     such splits before using them.
     """
     n, d = X.shape
+    if d == 3 and n_labels <= 2:
+        return _labelled_moments_3d(X, labels, n_labels, reg_covar)
     counts = np.zeros(n_labels, dtype=np.int64)
     means = np.zeros((n_labels, d))
     for i in range(n):

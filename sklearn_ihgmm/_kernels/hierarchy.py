@@ -61,6 +61,17 @@ def _score(code, lambdas, n, d, k, log_lik, maha, means, prec, union, cell_ids, 
     return e
 
 
+@njit(cache=True)
+def _put_gaussian(means, covs, precs, i, src_means, src_covs, src_precs, j):
+    """Copy Gaussian ``j`` of the source arrays to slot ``i``, element by element."""
+    d = means.shape[1]
+    for a in range(d):
+        means[i, a] = src_means[j, a]
+        for b in range(d):
+            covs[i, a, b] = src_covs[j, a, b]
+            precs[i, a, b] = src_precs[j, a, b]
+
+
 @njit(cache=True, nogil=True)  # threads can run frames side by side
 def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
                   min_samples_leaf, reg_covar, max_iter, tol, use_pca, uniforms,
@@ -127,13 +138,13 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
         m = stop - start
         Xn = np.empty((m, d))
         for t in range(m):
-            Xn[t] = X[perm[start + t]]
+            i = perm[start + t]
+            for j in range(d):  # element by element: a row view per point costs more
+                Xn[t, j] = X[i, j]
         if not st_has[sp]:
             zeros = np.zeros(m, dtype=np.int64)
             _, mu1, cov1, prec1, lg1, mh1, _ = candidate_statistics(Xn, zeros, 1, reg_covar)
-            st_mean[sp] = mu1[0]
-            st_cov[sp] = cov1[0]
-            st_prec[sp] = prec1[0]
+            _put_gaussian(st_mean, st_cov, st_prec, sp, mu1, cov1, prec1, 0)
             st_cells[sp] = -1.0
             pos_logp[start:stop] = lg1[:, 0]
             pos_maha[start:stop] = mh1[:, 0]
@@ -180,9 +191,7 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
             leaf_stop[n_leaves] = stop
             leaf_depth[n_leaves] = depth
             leaf_seg[n_leaves] = seg
-            leaf_mean[n_leaves] = st_mean[sp]
-            leaf_cov[n_leaves] = st_cov[sp]
-            leaf_prec[n_leaves] = st_prec[sp]
+            _put_gaussian(leaf_mean, leaf_cov, leaf_prec, n_leaves, st_mean, st_cov, st_prec, sp)
             n_leaves += 1
             continue
         counters[2] += 1
@@ -206,9 +215,7 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
             st_depth[sp] = depth + 1
             st_seg[sp] = seg
             st_has[sp] = True
-            st_mean[sp] = means[k]
-            st_cov[sp] = covs[k]
-            st_prec[sp] = prec[k]
+            _put_gaussian(st_mean, st_cov, st_prec, sp, means, covs, prec, k)
             st_cells[sp] = child_cells[k] if _uses_voxels(code, d, lambdas) else -1.0
             sp += 1
     return (perm, leaf_start[:n_leaves], leaf_stop[:n_leaves], leaf_depth[:n_leaves],

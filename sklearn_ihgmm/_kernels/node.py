@@ -62,13 +62,13 @@ def candidate_statistics(X, labels, n_labels, reg_covar):
 def _two_log_likelihood(log_gauss, log_w):
     """``sum_i log(w0 N0 + w1 N1)`` as ``max + log(1 + exp(-|gap|))``: one exp a point."""
     n = log_gauss.shape[0]
-    gap = np.empty(n)
+    block = np.empty((2, n))
+    gap, e = block[0], block[1]
     total = 0.0
     for i in range(n):
         a = log_gauss[i, 0] + log_w[0]
         b = log_gauss[i, 1] + log_w[1]
         gap[i] = a - b
         total += max(a, b)
-    e = np.empty(n)
     exp_neg_abs(gap, e, np.empty(n, dtype=np.int64))
     return total + log1p_sum(e)

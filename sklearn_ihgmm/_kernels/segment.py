@@ -132,7 +132,7 @@ def euclidean_labels(X, distance):
         if m == 0 or (
             c[i, 0] != cells[m - 1, 0] or c[i, 1] != cells[m - 1, 1] or c[i, 2] != cells[m - 1, 2]
         ):
-            cells[m] = c[i]
+            cells[m, 0], cells[m, 1], cells[m, 2] = c[i, 0], c[i, 1], c[i, 2]
             starts[m] = t
             m += 1
     starts[m] = n

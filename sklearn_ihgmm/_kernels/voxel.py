@@ -93,30 +93,22 @@ def _hash(key, bits):
     return np.int64((np.uint64(key) * MULT) >> np.uint64(64 - bits))
 
 
-@njit(cache=True, inline="always")
-def _exact_cell(x, size, inv):
-    """``floor(x / size)`` from a multiply; NaN when too near a face to be sure.
-
-    ``x * inv`` is within 2**-30 voxels of ``x / size`` while |x / size| < 2**21,
-    so the floors can differ only within TOL of an integer.
-    """
-    q = x * inv
-    f = np.floor(q)
-    return f if (q - f >= TOL) & (q - f <= 1.0 - TOL) else np.nan
-
-
 @njit(cache=True)
 def _keys(bx, by, bz, n, size, inv, keys):
     """Packed voxel keys of the points (bx, by, bz)[:n]; branch-free, so it vectorises.
 
-    -1 marks an invalid point (NaN), -2 one whose voxel needs the division
-    (near a face, or beyond +-2**20 voxels).
+    The voxel index is ``floor(x * (1 / size))``: within 2**-30 voxels of
+    ``x / size`` while |x / size| < 2**21, so the two floors can differ only
+    within TOL of a face. -1 marks an invalid point (NaN, in all three
+    coordinates), -2 one whose voxel needs the division (near a face, or
+    beyond +-2**20 voxels).
     """
     for u in range(n):
-        fx = _exact_cell(bx[u], size, inv)
-        fy = _exact_cell(by[u], size, inv)
-        fz = _exact_cell(bz[u], size, inv)
-        sure = (np.abs(fx) < B) & (np.abs(fy) < B) & (np.abs(fz) < B)  # False for NaN
+        qx, qy, qz = bx[u] * inv, by[u] * inv, bz[u] * inv
+        fx, fy, fz = np.floor(qx), np.floor(qy), np.floor(qz)
+        # |fraction - 1/2| > 1/2 - TOL: within TOL of a face (one test for three axes)
+        dev = max(abs(qx - fx - 0.5), abs(qy - fy - 0.5), abs(qz - fz - 0.5))
+        sure = (dev <= 0.5 - TOL) & (max(abs(fx), abs(fy), abs(fz)) < B)  # False for NaN
         ix = np.int64(fx if sure else 0.0) + B
         iy = np.int64(fy if sure else 0.0) + B
         iz = np.int64(fz if sure else 0.0) + B
