@@ -15,7 +15,6 @@ is ever materialised.
 import numpy as np
 from numba import njit
 
-from .gaussian import mahalanobis_sq
 
 SIGMA2 = 9.0  # squared 3-sigma bound
 MAX_COLUMNS = 4_000_000  # beyond this the count is estimated from volumes
@@ -318,8 +317,16 @@ def point_cell_counts(cell_ids, covered, centres, means, prec_chol, scratch, sta
         cid = distinct[t]
         if scratch[1, cid] == stamp:
             n_overlap += 1
+        x, y, z = centres[cid, 0], centres[cid, 1], centres[cid, 2]
         for k in range(K):
-            if mahalanobis_sq(centres[cid], means[k], prec_chol[k]) <= SIGMA2:
+            # written out: row views of the arrays here would cost two atomic
+            # reference-count updates each, per cell and component
+            u, v, w = x - means[k, 0], y - means[k, 1], z - means[k, 2]
+            U = prec_chol
+            t0 = u * U[k, 0, 0]
+            t1 = u * U[k, 0, 1] + v * U[k, 1, 1]
+            t2 = u * U[k, 0, 2] + v * U[k, 1, 2] + w * U[k, 2, 2]
+            if t0 * t0 + t1 * t1 + t2 * t2 <= SIGMA2:
                 n_centre_in += 1
                 break
     return n_cells, n_overlap, n_centre_in

@@ -22,9 +22,11 @@ def principal_axis_3d(c):
     p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * off) / 6.0)
     if not p > 0.0:
         return axis, q
-    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
-           + a02 * (a01 * a12 - b11 * a02))
-    r = min(max(det / (2.0 * p * p * p), -1.0), 1.0)
+    # det((c - q I) / p) / 2, scaled first: p**3 itself underflows for spreads ~1e-54
+    s00, s11, s22, s01, s02, s12 = b00 / p, b11 / p, b22 / p, a01 / p, a02 / p, a12 / p
+    det = (s00 * (s11 * s22 - s12 * s12) - s01 * (s01 * s22 - s12 * s02)
+           + s02 * (s01 * s12 - s11 * s02))
+    r = min(max(det / 2.0, -1.0), 1.0)
     lam = q + 2.0 * p * np.cos(np.arccos(r) / 3.0)
     r0 = (a00 - lam, a01, a02)
     r1 = (a01, a11 - lam, a12)
@@ -125,6 +127,65 @@ def init_kmeanspp(X, u0, u1):
 
 
 @njit(cache=True)
+def _assign(X, centres, labels, sums, first):
+    """One Lloyd assignment: labels, per-cluster sums; returns (changed, count of 0)."""
+    n, d = X.shape
+    sums[:] = 0.0
+    changed = 0
+    c0 = 0
+    for i in range(n):
+        d0 = 0.0
+        d1 = 0.0
+        for j in range(d):
+            t0 = X[i, j] - centres[0, j]
+            t1 = X[i, j] - centres[1, j]
+            d0 += t0 * t0
+            d1 += t1 * t1
+        lab = 1 if d1 < d0 else 0
+        if lab != labels[i] or first:
+            changed += 1
+        labels[i] = lab
+        if lab == 0:
+            c0 += 1
+        for j in range(d):
+            sums[lab, j] += X[i, j]
+    return changed, c0
+
+
+@njit(cache=True)
+def _assign_3d(X, centres, labels, sums, first):
+    """:func:`_assign` in 3-D with the sums in registers (same additions, same bits)."""
+    n = X.shape[0]
+    a0, a1, a2 = centres[0, 0], centres[0, 1], centres[0, 2]
+    b0, b1, b2 = centres[1, 0], centres[1, 1], centres[1, 2]
+    p0 = p1 = p2 = q0 = q1 = q2 = 0.0
+    changed = 0
+    c0 = 0
+    for i in range(n):
+        x, y, z = X[i, 0], X[i, 1], X[i, 2]
+        u, v, w = x - a0, y - a1, z - a2
+        d0 = u * u + v * v + w * w
+        u, v, w = x - b0, y - b1, z - b2
+        d1 = u * u + v * v + w * w
+        lab = 1 if d1 < d0 else 0
+        if lab != labels[i] or first:
+            changed += 1
+        labels[i] = lab
+        if lab == 0:
+            c0 += 1
+            p0 += x
+            p1 += y
+            p2 += z
+        else:
+            q0 += x
+            q1 += y
+            q2 += z
+    sums[0, 0], sums[0, 1], sums[0, 2] = p0, p1, p2
+    sums[1, 0], sums[1, 1], sums[1, 2] = q0, q1, q2
+    return changed, c0
+
+
+@njit(cache=True)
 def two_means(X, centres, max_iter, tol):
     """Lloyd's algorithm for k = 2 from the given centres.
 
@@ -154,25 +215,10 @@ def two_means(X, centres, max_iter, tol):
     n_iter = 0
     for it in range(max_iter):
         n_iter = it + 1
-        changed = 0
-        sums[:] = 0.0
-        c0 = 0
-        for i in range(n):
-            d0 = 0.0
-            d1 = 0.0
-            for j in range(d):
-                t0 = X[i, j] - centres[0, j]
-                t1 = X[i, j] - centres[1, j]
-                d0 += t0 * t0
-                d1 += t1 * t1
-            lab = 1 if d1 < d0 else 0
-            if lab != labels[i] or it == 0:
-                changed += 1
-            labels[i] = lab
-            if lab == 0:
-                c0 += 1
-            for j in range(d):
-                sums[lab, j] += X[i, j]
+        if d == 3:
+            changed, c0 = _assign_3d(X, centres, labels, sums, it == 0)
+        else:
+            changed, c0 = _assign(X, centres, labels, sums, it == 0)
         if c0 == 0 or c0 == n:
             converged = True
             break
