@@ -27,6 +27,14 @@ class Intrinsics:
         ICL-NUIM PNGs, 1000 for millimetre images (Kinect, Redwood), 1 for
         images already in metres.
 
+    Raises
+    ------
+    TypeError
+        If a field is not a real number (e.g. a string, None or a bool).
+    ValueError
+        If a field is NaN, infinite or beyond float64 (e.g. ``10**400``), or
+        if ``fx``, ``fy`` or ``depth_scale`` is not positive.
+
     See Also
     --------
     sklearn_ihgmm.depth.DepthMapTransformer.from_intrinsics : a transformer for a camera.
@@ -52,7 +60,12 @@ class Intrinsics:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, Real):
                 raise TypeError(f"Intrinsics.{name} must be a real number, got {value!r}.")
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:  # an int beyond float64, e.g. 10**400
+                raise ValueError(
+                    f"Intrinsics.{name} must be finite, got {value!r:.25}... (beyond float64)."
+                ) from None
             if not math.isfinite(value):
                 raise ValueError(f"Intrinsics.{name} must be finite, got {value!r}.")
             if name in ("fx", "fy", "depth_scale") and value <= 0:

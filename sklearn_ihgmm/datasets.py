@@ -36,7 +36,8 @@ import numba
 import numpy as np
 from sklearn.utils import Bunch
 
-from ._scene import camera_path, make_indoor_scene
+from . import _scene
+from ._scene import make_indoor_scene
 
 __all__ = [
     "camera_path",
@@ -56,6 +57,7 @@ KINECT_DISPARITY_STEP = 1.0 / 8.0
 DEFAULT_INTRINSICS = {"fx": 525.0, "fy": 525.0, "cx": 319.5, "cy": 239.5}
 
 _NEAR = 0.01  # near clipping plane of the rasteriser, metres
+_MIN_FOCAL = 1e-3  # pixels; below, triangles fall under the rasteriser's 1e-12 px^2 area cut
 
 
 def kinect_sigma(z):
@@ -171,10 +173,113 @@ def _raster_mesh(tris, fx, fy, cx, cy, near, zbuf, fbuf):
 
 
 def _check_pose(pose):
-    pose = np.asarray(pose, dtype=np.float64)
+    """A finite 4x4 rigid camera-to-world pose, or a ValueError saying what is wrong."""
+    try:
+        pose = np.asarray(pose, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"pose must be a 4x4 camera-to-world matrix of numbers ({exc})") from None
     if pose.shape != (4, 4):
         raise ValueError(f"pose must be a 4x4 camera-to-world matrix, got shape {pose.shape}")
+    if not np.all(np.isfinite(pose)):
+        raise ValueError("pose must be finite; it contains NaN or inf")
+    if not np.allclose(pose[3], [0.0, 0.0, 0.0, 1.0]):
+        raise ValueError(f"pose must have the last row [0, 0, 0, 1], got {pose[3].tolist()}")
+    R = pose[:3, :3]
+    with np.errstate(all="ignore"):  # huge entries: R^T R overflows, and is no identity
+        rigid = np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0
+    if not rigid:
+        raise ValueError(
+            "pose must be rigid: its 3x3 block R must be a rotation (R^T R = I, det R = +1); "
+            "the renderer inverts it as R^T. Re-orthonormalise it, e.g. with "
+            "scipy.spatial.transform.Rotation.from_matrix(R).as_matrix()"
+        )
     return pose
+
+
+def _check_real(value, name, *, positive=False, allow_none=False):
+    """``value`` as a finite float (or None), or a ValueError naming ``name``."""
+    if value is None and allow_none:
+        return None
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a real number, got {value!r:.60}")
+    try:
+        value = float(value)
+    except OverflowError:
+        value = np.inf
+    if not np.isfinite(value) or (positive and value <= 0):
+        raise ValueError(f"{name} must be a finite{' positive' if positive else ''} number, got {value!r}")
+    return value
+
+
+def _check_size(value, name):
+    """A positive image side as int: integers, or floats holding an integer."""
+    ok = isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+    if isinstance(value, numbers.Real) and not ok and not isinstance(value, (bool, np.bool_)):
+        ok = np.isfinite(float(value)) and float(value).is_integer()
+    if not ok or value <= 0:
+        raise ValueError(f"{name} must be a positive integer (pixels), got {value!r:.60}")
+    return int(value)
+
+
+def _check_mesh(mesh):
+    """(vertices float64, faces int64) of a mesh, finite and with valid face indices."""
+    try:
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        faces = np.asarray(mesh.faces)
+    except AttributeError:
+        raise TypeError(
+            f"mesh must be a trimesh.Trimesh (with vertices and faces), got {type(mesh).__name__}"
+        ) from None
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
+        raise ValueError(
+            f"mesh must have vertices (n, 3) and faces (m, 3), got {vertices.shape} and {faces.shape}"
+        )
+    if faces.size and (faces.dtype.kind not in "iu" or faces.min() < 0 or faces.max() >= len(vertices)):
+        raise ValueError("mesh faces must be integer indices into its vertices")
+    if not np.all(np.isfinite(vertices)):
+        raise ValueError("mesh vertices must be finite; the mesh contains NaN or inf")
+    return vertices, faces.astype(np.int64)
+
+
+def _check_seed(seed):
+    if seed is None or isinstance(seed, (np.random.Generator, np.random.SeedSequence)):
+        return seed
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ValueError(
+            f"seed must be a non-negative integer, a numpy.random.Generator or None, got {seed!r:.60}"
+        )
+    return int(seed)
+
+
+def camera_path(n_frames, *, room_size=(6.0, 5.0, 3.0), bounds=None, seed=0, fps=30.0,
+                height=None, speed=0.25, pitch=-20.0):
+    # validation only; the trajectory is _scene.camera_path (docstring below)
+    if bounds is not None:
+        try:
+            b = np.asarray(bounds, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"bounds must be a (2, 3) array of numbers ({exc})") from None
+        if not np.all(np.isfinite(b)):
+            raise ValueError(f"bounds must be finite, got {b.tolist()!r}")
+    _check_real(fps, "fps", positive=True)
+    height = _check_real(height, "height", allow_none=True)
+    speed = _check_real(speed, "speed")
+    pitch = _check_real(pitch, "pitch")
+    with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+        poses = _scene.camera_path(
+            n_frames, room_size=room_size, bounds=bounds, seed=seed, fps=fps,
+            height=height, speed=speed, pitch=pitch,
+        )
+    if not np.all(np.isfinite(poses)):  # e.g. speed=1e308 or fps=1e-320: angles overflow
+        raise ValueError(
+            f"camera_path overflows float64 for speed={speed!r}, fps={fps!r}, height={height!r}, "
+            f"pitch={pitch!r} and room bounds {_scene._room_bounds(room_size, bounds).tolist()}; "
+            "use values of a hand-held camera (speed ~0.25 m/s, fps ~30 Hz)."
+        )
+    return poses
+
+
+camera_path.__doc__ = _scene.camera_path.__doc__
 
 
 def _pixel_rays(pose, fx, fy, cx, cy, width, height):
@@ -189,16 +294,20 @@ def _pixel_rays(pose, fx, fy, cx, cy, width, height):
 def _render_float(mesh, pose, *, fx, fy, cx, cy, width, height, backend="raster"):
     """Exact depth along the optical axis (0 = no hit) and hit face index (-1)."""
     pose = _check_pose(pose)
-    width, height = int(width), int(height)
-    if width <= 0 or height <= 0:
-        raise ValueError(f"width and height must be positive, got {width}x{height}")
-    fx, fy, cx, cy = (float(a) for a in (fx, fy, cx, cy))
-    if not (fx > 0 and fy > 0):
-        raise ValueError("fx and fy must be positive")
+    width, height = _check_size(width, "width"), _check_size(height, "height")
+    fx, fy = _check_real(fx, "fx", positive=True), _check_real(fy, "fy", positive=True)
+    if min(fx, fy) < _MIN_FOCAL:
+        raise ValueError(
+            f"fx and fy must be at least {_MIN_FOCAL:g} pixels (focal lengths in pixels, e.g. 525 "
+            f"for a 640x480 Kinect), got fx={fx!r}, fy={fy!r}: below that every triangle "
+            "projects to a speck the rasteriser cannot resolve"
+        )
+    cx, cy = _check_real(cx, "cx"), _check_real(cy, "cy")
+    if backend not in ("raster", "trimesh"):
+        raise ValueError(f"backend must be 'raster' or 'trimesh', got {backend!r}")
+    vertices, faces = _check_mesh(mesh)
     R, t = pose[:3, :3], pose[:3, 3]
     if backend == "raster":
-        vertices = np.asarray(mesh.vertices, dtype=np.float64)
-        faces = np.asarray(mesh.faces, dtype=np.int64)
         v_cam = (vertices - t) @ R  # R^T (p - t), row-wise
         tris = np.ascontiguousarray(v_cam[faces])
         zbuf = np.full((height, width), np.inf)
@@ -266,7 +375,8 @@ def render_depth_image(
     pose : array-like of shape (4, 4)
         Camera-to-world transform; camera frame x right, y down, z forward.
     fx, fy, cx, cy : float
-        Pinhole intrinsics in pixels (pixel centres at integer coordinates).
+        Pinhole intrinsics in pixels (pixel centres at integer coordinates);
+        finite, with ``fx, fy >= 1e-3``.
     width, height : int
         Image size.
     depth_scale : float, default=1000.0
@@ -300,6 +410,16 @@ def render_depth_image(
         ``round(z * depth_scale)`` with ``z`` the depth along the optical
         axis; 0 where the pixel's ray hits nothing (or is out of range).
 
+    Raises
+    ------
+    ValueError
+        If a camera parameter is not finite (or not positive where it must
+        be), ``width`` or ``height`` is not a positive integer, the pose is
+        not a finite rigid 4x4 transform (rotation within 1e-6), the mesh has
+        NaN/inf vertices or bad faces, or ``noise``/``backend`` is unknown.
+    TypeError
+        If ``mesh`` has no ``vertices`` and ``faces``.
+
     Examples
     --------
     >>> import numpy as np, trimesh
@@ -313,8 +433,11 @@ def render_depth_image(
     """
     if noise not in (None, "kinect"):
         raise ValueError(f"noise must be None or 'kinect', got {noise!r}")
-    if not depth_scale > 0:
+    if isinstance(depth_scale, numbers.Real) and not depth_scale > 0:
         raise ValueError(f"depth_scale must be positive, got {depth_scale!r}")
+    depth_scale = _check_real(depth_scale, "depth_scale", positive=True)
+    max_depth = _check_real(max_depth, "max_depth", allow_none=True)
+    disparity_focal = _check_real(disparity_focal, "disparity_focal", positive=True, allow_none=True)
     z, _ = _render_float(mesh, pose, fx=fx, fy=fy, cx=cx, cy=cy, width=width, height=height, backend=backend)
     if noise == "kinect":
         focal = float(fx if disparity_focal is None else disparity_focal)
@@ -406,6 +529,14 @@ def make_depth_sequence(
     """
     if isinstance(n_frames, (bool, np.bool_)) or not isinstance(n_frames, numbers.Integral) or n_frames < 0:
         raise ValueError(f"n_frames must be a non-negative integer, got {n_frames!r}")
+    width, height = _check_size(width, "width"), _check_size(height, "height")
+    if noise not in (None, "kinect"):
+        raise ValueError(f"noise must be None or 'kinect', got {noise!r}")
+    depth_scale = _check_real(depth_scale, "depth_scale", positive=True)
+    fps = _check_real(fps, "fps", positive=True)
+    seed = _check_seed(seed)
+    if isinstance(seed, np.random.SeedSequence):
+        raise ValueError("seed must be an int, a numpy.random.Generator or None here")
     if isinstance(seed, np.random.Generator) or seed is None:
         seed = int(np.random.default_rng(seed).integers(2**63))
     mesh = make_indoor_scene(seed=seed) if scene is None else scene
@@ -472,6 +603,7 @@ def make_scene_points(n_points=100_000, *, seed=0, scene=None):
     """
     if isinstance(n_points, (bool, np.bool_)) or not isinstance(n_points, numbers.Integral) or n_points < 0:
         raise ValueError(f"n_points must be a non-negative integer, got {n_points!r}")
+    seed = _check_seed(seed)
     mesh = make_indoor_scene(seed=seed) if scene is None else scene
     rng = _child_rng(seed, 3)
     tris = np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces)]
@@ -560,6 +692,7 @@ def make_dense_cloud(*, seed=0, scene=None, resolution=256, return_pose=False):
         or resolution < 2
     ):
         raise ValueError(f"resolution must be an integer >= 2, got {resolution!r}")
+    seed = _check_seed(seed)
     mesh = make_indoor_scene(seed=seed) if scene is None else scene
     position = camera_path(1, bounds=np.asarray(mesh.bounds), seed=seed)[0, :3, 3]
     f = resolution / 2.0

@@ -29,7 +29,10 @@ def _real(value, name, *, positive=False, nonnegative=False):
     """``value`` as a finite float, or a ValueError naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, Real):
         raise ValueError(f"{name} must be a real number, got {value!r}.")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # e.g. an int beyond float64: 10**400
+        raise ValueError(f"{name} must be finite, got {value!r:.25}... (beyond float64).") from None
     if not np.isfinite(value):
         raise ValueError(f"{name} must be finite, got {value!r}.")
     if positive and value <= 0:
@@ -68,7 +71,16 @@ def _check_pose(pose):
     """(4x4 float64 pose, whether to apply it); None means the camera frame."""
     if pose is None:
         return np.eye(4), False
-    arr = np.asarray(pose, dtype=np.float64)
+    try:
+        arr = np.asarray(pose)
+        if arr.dtype.kind not in "iufO":
+            raise TypeError(f"dtype {arr.dtype}")
+        arr = arr.astype(np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            "pose must be a 4x4 camera-to-world matrix of real numbers [[R, t], [0, 0, 0, 1]]; "
+            f"could not read {type(pose).__name__} {pose!r:.80} as one ({exc})."
+        ) from None
     if arr.shape != (4, 4):
         raise ValueError(
             f"pose must be a 4x4 camera-to-world matrix [[R, t], [0, 0, 0, 1]]; "
@@ -82,6 +94,46 @@ def _check_pose(pose):
             f"got {arr[3].tolist()}."
         )
     return np.array(arr, dtype=np.float64, order="C"), True  # a writable copy
+
+
+_RAY_LIMIT = 1e300  # pixel rays (and their sums in the kernels) stay far from overflow
+
+
+def _check_rays(shape, camera, pose):
+    """A clear error unless every pixel ray ``R ((u - cx) / fx, (v - cy) / fy, 1)`` is finite.
+
+    The kernels compute the rays in float64; a focal length near 0 (e.g. a subnormal),
+    a huge principal point or huge pose entries would overflow them into inf and NaN
+    points. Costs O(H + W).
+    """
+    h, w = shape
+    fx, fy, cx, cy = camera[:4]
+    with np.errstate(all="ignore"):
+        xf = np.max(np.abs((np.array([0.0, w - 1.0]) - cx) / fx))
+        yf = np.max(np.abs((np.array([0.0, h - 1.0]) - cy) / fy))
+        r = np.max(np.abs(pose[:3, :3]), axis=0)  # per column of R (identity without a pose)
+        bound = xf * r[0] + yf * r[1] + r[2]
+    if not bound < _RAY_LIMIT:
+        raise ValueError(
+            f"The camera parameters give pixel rays too large for float64: |(u - cx) / fx| "
+            f"reaches {xf:.3g} and |(v - cy) / fy| {yf:.3g} for an image of shape {shape} "
+            f"(fx={fx!r}, fy={fy!r}, cx={cx!r}, cy={cy!r}), with pose entries up to "
+            f"{np.max(np.abs(pose[:3, :3])):.3g}. Check the intrinsics (focal lengths in "
+            "pixels, e.g. 525 for a 640x480 Kinect) and the pose."
+        )
+
+
+def _check_finite_points(points, camera):
+    """``points`` unless back-projection overflowed float64 (a clear ValueError then)."""
+    if not np.all(np.isfinite(points)):
+        fx, fy, cx, cy, scale, min_depth, max_depth = camera
+        raise ValueError(
+            "Back-projecting the depth image overflows float64 (points beyond 1.8e308): "
+            f"depth values divided by depth_scale={scale!r} give absurd depths for "
+            f"fx={fx!r}, fy={fy!r}, cx={cx!r}, cy={cy!r} and the pose. Check depth_scale "
+            "and the camera parameters, or drop such values with max_depth."
+        )
+    return points
 
 
 def _check_rank(shape, name):
@@ -115,6 +167,8 @@ def _check_depth_image(depth, name="depth"):
         )
     if arr.size == 0:
         raise ValueError(f"{name} is empty (shape {arr.shape}).")
+    if arr.dtype == np.uint16 and arr.flags.c_contiguous and arr.flags.writeable:
+        return arr  # sensors' own format: the kernels read it as is (exact in float64)
     return _kernel_array(arr)
 
 
@@ -170,14 +224,28 @@ def depth_to_points(
     max_depth : float or None, default=None
         Pixels with ``z > max_depth`` metres are dropped; None keeps all.
     pose : array-like of shape (4, 4) or None, default=None
-        Camera-to-world transform ``[[R, t], [0, 0, 0, 1]]`` applied to the points.
+        Camera-to-world transform ``[[R, t], [0, 0, 0, 1]]`` applied to the
+        points, finite, with that last row. ``R`` is applied as given (it is
+        not checked to be a rotation), so an affine map also works.
 
     Returns
     -------
     points : ndarray of shape (n_valid, 3), dtype float64
-        One row per valid pixel, in row-major pixel order. Pixels holding 0,
-        NaN or +-inf, or outside ``(min_depth, max_depth]``, are dropped (never
-        turned into points at the camera centre).
+        One row per valid pixel, in row-major pixel order; always finite.
+        Pixels holding 0, a negative value, NaN or +-inf, or whose depth
+        ``z`` is outside ``(min_depth, max_depth]`` or not finite (e.g.
+        ``value / depth_scale`` overflowing), are dropped (never turned into
+        points at the camera centre).
+
+    Raises
+    ------
+    ValueError
+        If the image is not one non-empty (H, W) array of integers or floats
+        (colour images, stacks, booleans and object arrays are refused), if a
+        camera parameter is not a finite real number in its range, if the
+        pose is not a finite 4x4 homogeneous matrix, or if the parameters are
+        so extreme that the rays or points overflow float64 (e.g. a focal
+        length of 1e-300 pixels).
 
     Examples
     --------
@@ -188,12 +256,43 @@ def depth_to_points(
     array([[0.004, 0.   , 2.   ],
            [0.   , 0.002, 1.   ]])
     """
-    fx, fy, cx, cy, scale, min_depth, max_depth = _check_camera(
-        fx, fy, cx, cy, depth_scale, min_depth, max_depth
-    )
+    camera = _check_camera(fx, fy, cx, cy, depth_scale, min_depth, max_depth)
     pose, use_pose = _check_pose(pose)
     depth = _check_depth_image(depth)
-    return backproject(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose)
+    _check_rays(depth.shape, camera, pose)
+    return _check_finite_points(backproject(depth, *camera, pose, use_pose), camera)
+
+
+def _voxel_means(points, size):
+    """``voxel_means`` of finite points, safe at the ends of the float64 range.
+
+    The voxel index ``floor(p / size)`` must be finite: a ValueError otherwise. When the
+    sum of a voxel's points overflows (coordinates near 1e308; the points of one voxel
+    share their signs, so the kernel's mean is then inf), numpy redoes the filter with
+    means summed as ``p / count``, which cannot overflow.
+    """
+    n = points.shape[0]
+    if n == 0:
+        return voxel_means(points, size)
+    top = float(np.max(np.abs(points)))
+    with np.errstate(over="ignore"):
+        cells_ok = np.isfinite(top / size)
+    if not cells_ok:
+        raise ValueError(
+            f"voxel_size={size!r} is too small for points of magnitude up to {top:.3g}: "
+            "the voxel indices floor(p / voxel_size) overflow float64. Use a larger "
+            "voxel_size, or points in sensible units (metres)."
+        )
+    out = voxel_means(points, size)
+    if np.all(np.isfinite(out)):
+        return out
+    cells = np.floor(points / size) + 0.0  # + 0.0: -0.0 is cell 0, as for the kernel
+    _, inv, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    share = counts[inv]
+    return np.stack(
+        [np.bincount(inv, points[:, j] / share, minlength=counts.size) for j in range(3)], axis=1
+    )
 
 
 def voxel_filter(points, voxel_size=0.1):
@@ -213,7 +312,15 @@ def voxel_filter(points, voxel_size=0.1):
     -------
     means : ndarray of shape (n_voxels, 3), dtype float64
         The mean point of each occupied voxel, sorted by voxel index
-        lexicographically (x index, then y, then z).
+        lexicographically (x index, then y, then z). Finite, for any finite
+        points (also near the ends of the float64 range).
+
+    Raises
+    ------
+    ValueError
+        If ``points`` is not a finite (n, 3) numeric array, ``voxel_size`` is
+        not a positive finite number, or ``voxel_size`` is so small that a
+        voxel index ``|p| / voxel_size`` overflows float64.
 
     Examples
     --------
@@ -225,7 +332,7 @@ def voxel_filter(points, voxel_size=0.1):
     """
     size = _real(voxel_size, "voxel_size", positive=True)
     points = _check_points(points, "points", n_features=3)
-    return voxel_means(points, size)
+    return _voxel_means(points, size)
 
 
 def _first_seen(labels):
@@ -236,13 +343,14 @@ def _first_seen(labels):
     return rank[labels]
 
 
-def _segments_kdtree(X, distance):
+def _segments_kdtree(X, distance, p=2.0):
     """Any dimension: pairs from a k-d tree, kept when strictly closer than distance."""
     n = X.shape[0]
     # a hair wider than distance, so rounding in the tree never loses a pair
-    pairs = cKDTree(X).query_pairs(r=distance * (1 + 1e-9), output_type="ndarray")
-    diff = X[pairs[:, 0]] - X[pairs[:, 1]]
-    pairs = pairs[np.einsum("ij,ij->i", diff, diff) < distance * distance]
+    pairs = cKDTree(X).query_pairs(r=distance * (1 + 1e-9), p=p, output_type="ndarray")
+    with np.errstate(over="ignore"):  # differences of huge coordinates: inf, never close
+        diff = X[pairs[:, 0]] - X[pairs[:, 1]]
+        pairs = pairs[np.einsum("ij,ij->i", diff, diff) < distance * distance]
     graph = sparse.coo_matrix(
         (np.ones(pairs.shape[0], dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n)
     )
@@ -269,11 +377,21 @@ def euclidean_segments(X, distance=0.3):
         Segment of each point, numbered 0..S-1 in order of each segment's
         lowest point index (segment 0 holds point 0).
 
+    Raises
+    ------
+    ValueError
+        If ``X`` is not a finite 2-D numeric array with at least one feature,
+        if ``distance`` is not a positive finite number, or if ``distance`` is
+        so small that ``|X| / distance`` overflows float64.
+
     Notes
     -----
-    Up to 3 features (and coordinates below 1e7 distances) a numba grid kernel
-    runs in near-linear time; otherwise a k-d tree lists the close pairs,
-    which for dense data at a large distance can need much memory.
+    Any distance and coordinates in the float64 range are handled (a distance
+    outside (1e-150, 1e150) is first brought near 1 by an exact power-of-two
+    scaling of the problem). Up to 3 features (and coordinates below 1e7
+    distances) a numba grid kernel runs in near-linear time; otherwise a k-d
+    tree lists the close pairs, which for dense data at a large distance can
+    need much memory.
 
     Examples
     --------
@@ -286,11 +404,37 @@ def euclidean_segments(X, distance=0.3):
     n, d = X.shape
     if n == 0:
         return np.empty(0, dtype=np.int64)
-    if d <= 3 and np.max(np.abs(X)) < _GRID_LIMIT * distance:
+    if not 1e-150 < distance < 1e150:
+        # distance**2 would underflow (or overflow): scale the problem by a power of
+        # two, which is exact, so that the distance is about 1
+        X, distance = _rescaled(X, distance)
+    top = np.max(np.abs(X))
+    if top > 1e300:  # the k-d tree's box widths would overflow: scale down, exactly
+        k = int(np.frexp(top)[1]) - 996
+        with np.errstate(under="ignore"):
+            X, distance = np.ldexp(X, -k), float(np.ldexp(distance, -k))
+        top = np.max(np.abs(X))
+    if d <= 3 and top < _GRID_LIMIT * distance:
         if d < 3:  # zero coordinates change no distance
             X = np.concatenate([X, np.zeros((n, 3 - d))], axis=1)
         return euclidean_labels(X, distance)
-    return _segments_kdtree(X, distance)
+    # beyond 1e150 the k-d tree's squared distances would overflow: use the max-norm
+    # there (never larger than the Euclidean one, so no close pair is lost)
+    return _segments_kdtree(X, distance, p=2.0 if top < 1e150 else np.inf)
+
+
+def _rescaled(X, distance):
+    """``(X, distance)`` times the power of two that brings distance into [0.5, 1)."""
+    e = int(np.frexp(distance)[1])
+    with np.errstate(over="ignore", under="ignore"):
+        scaled = np.ldexp(X, -e)
+    if not np.all(np.isfinite(scaled)):
+        raise ValueError(
+            f"distance={distance!r} is too small for coordinates up to "
+            f"{np.max(np.abs(X)):.3g}: |X| / distance must stay below about 1e308 "
+            "(float64). Use a larger distance, or coordinates in sensible units."
+        )
+    return scaled, float(np.ldexp(distance, -e))
 
 
 class DepthMapTransformer(TransformerMixin, BaseEstimator):
@@ -435,9 +579,14 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         )
 
     def _validate_image(self, X, reset):
-        if type(X) is np.ndarray and X.ndim == 2 and X.dtype.kind in "iuf" and X.size:
+        if (type(X) is np.ndarray and X.ndim == 2 and X.dtype.kind in "iuf" and X.size
+                and getattr(self, "feature_names_in_", None) is None
+                and (reset or X.shape[1] == getattr(self, "n_features_in_", None))):
             # the common case, per frame: only the width check of check_array matters
-            validate_data(self, X, reset=reset, skip_check_array=True)
+            # (done here: validate_data's dataframe detection costs 0.03 ms a frame);
+            # a wrong width takes the path below, for scikit-learn's own message
+            if reset:
+                self.n_features_in_ = X.shape[1]
             return _check_depth_image(X, "X")
         if not sparse.issparse(X):  # explain a wrong rank before scikit-learn does
             _check_rank(X.shape if isinstance(X, np.ndarray) else np.asarray(X).shape, "X")
@@ -465,8 +614,9 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
             self.fx, self.fy, self.cx, self.cy, self.depth_scale, self.min_depth, self.max_depth
         )
         pose, use_pose = _check_pose(self.pose)
+        _check_rays(X.shape, camera, pose)
         _, _, _, _, scale, min_depth, max_depth = camera
-        with np.errstate(invalid="ignore"):
+        with np.errstate(invalid="ignore", over="ignore"):  # inf and NaN pixels: invalid
             z = X / scale
             valid = (X > 0) & (z > min_depth) & (z <= max_depth) & np.isfinite(z)
         if not valid.any():
@@ -478,7 +628,10 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         # parameters are taken at fit, as in scikit-learn
         self._camera = camera
         self._pose = (pose, use_pose)
-        self._voxel_size = None if self.voxel_size is None else float(self.voxel_size)
+        self._voxel_size = (
+            None if self.voxel_size is None
+            else _real(self.voxel_size, "voxel_size (metres)", positive=True)  # e.g. 10**400
+        )
         self.image_shape_ = X.shape
         return self
 
@@ -495,15 +648,36 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         points : ndarray of shape (n_points, 3), dtype float64
             Voxel means sorted by voxel index (x, then y, then z), or every
             valid pixel's point in row-major order if ``voxel_size=None``;
-            (0, 3) if the image has no valid pixel.
+            (0, 3) if the image has no valid pixel. Always finite.
+
+        Raises
+        ------
+        ValueError
+            For an image that is not one (H, W) numeric array of the fitted
+            width, or when the points (or their voxel indices) overflow
+            float64, as in :func:`depth_to_points` and :func:`voxel_filter`.
         """
         check_is_fitted(self)
         X = self._validate_image(X, reset=False)
         pose, use_pose = self._pose
         pose = np.array(pose)  # writable even if unpickled as a read-only memmap
+        if X.shape != self.image_shape_:  # fit checked its own shape; the height may differ
+            _check_rays(X.shape, self._camera, pose)
+        camera = self._camera
         if self._voxel_size is None:
-            return backproject(X, *self._camera, pose, use_pose)
-        return depth_voxel_means(X, *self._camera, pose, use_pose, self._voxel_size)
+            return _check_finite_points(backproject(X, *camera, pose, use_pose), camera)
+        size = self._voxel_size
+        out = depth_voxel_means(X, *camera, pose, use_pose, size)
+        with np.errstate(over="ignore"):
+            ok = np.all(np.isfinite(out)) and (
+                out.size == 0 or np.isfinite(np.max(np.abs(out)) / size)
+            )
+        if not ok:
+            # rare: points, voxel sums or voxel indices overflow float64; the two-step
+            # path then raises a clear error, or scales the sums safely
+            points = _check_finite_points(backproject(X, *camera, pose, use_pose), camera)
+            out = _voxel_means(points, size)
+        return out
 
     def get_feature_names_out(self, input_features=None):
         """Names of the output columns: ``["x", "y", "z"]``.

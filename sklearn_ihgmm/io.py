@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import os
+import struct
 import warnings
+import zlib
 from dataclasses import dataclass
 from numbers import Integral
 from pathlib import Path
@@ -71,9 +73,13 @@ def read_depth_png(path):
     Raises
     ------
     FileNotFoundError
-        If there is no file at ``path``.
+        If there is no file at ``path`` (also if it is a directory, or
+        vanishes while being opened).
     ValueError
-        If the file is not an image, or not a 16-bit single-channel one.
+        If the file is not an image, is a damaged or truncated one, or is not
+        a 16-bit single-channel one.
+    OSError
+        If the file exists but cannot be read (e.g. no read permission).
 
     Examples
     --------
@@ -89,25 +95,50 @@ def read_depth_png(path):
     """
     path = os.fspath(path)
     if not os.path.isfile(path):
-        raise FileNotFoundError(f"No depth image at {path!r}.")
+        what = " (it is a directory)" if os.path.isdir(path) else ""
+        raise FileNotFoundError(f"No depth image at {path!r}{what}.")
     try:
         img = Image.open(path)
+    except FileNotFoundError:  # removed since the check above
+        raise FileNotFoundError(f"No depth image at {path!r} (the file vanished).") from None
     except UnidentifiedImageError as exc:
         raise ValueError(
             f"{path!r} is not an image file Pillow can read; expected a 16-bit "
             "single-channel depth PNG."
         ) from exc
+    except _DAMAGED as exc:
+        _raise_damaged(path, exc)
     with img:
         mode = img.mode
         if mode.startswith("I;16") or (mode == "I" and _stored_16bit(img)):
-            # I;16B is big-endian; astype gives native uint16, same values
-            return np.asarray(img).astype(np.uint16)
+            try:
+                img.load()
+                # I;16B is big-endian; astype gives native uint16, same values
+                return np.asarray(img).astype(np.uint16)
+            except _DAMAGED as exc:
+                _raise_damaged(path, exc)
         kind = _MODES.get(mode, "an image")
         raise ValueError(
             f"{path!r} is not a 16-bit single-channel depth image: Pillow reads it as "
             f"{kind} (mode {mode!r}, {len(img.getbands())} channel(s), format {img.format}). "
             "Expected mode 'I;16', e.g. depth/*.png of TUM RGB-D rather than rgb/*.png."
         )
+
+
+# what Pillow raises for a damaged file: OSError ("image file is truncated", "broken
+# data stream"), SyntaxError ("broken PNG file"), zlib and struct errors, ...
+_DAMAGED = (OSError, SyntaxError, ValueError, EOFError, struct.error, zlib.error,
+            Image.DecompressionBombError)
+
+
+def _raise_damaged(path, exc):
+    """A ValueError for a damaged image; system errors (permissions, ...) as they are."""
+    if isinstance(exc, OSError) and exc.errno is not None:
+        raise exc  # a real I/O error: PermissionError, EIO, ...
+    raise ValueError(
+        f"{path!r} is a damaged or truncated image file ({type(exc).__name__}: {exc}); "
+        "re-copy or re-export it as a 16-bit single-channel PNG."
+    ) from exc
 
 
 def _stored_16bit(img):
@@ -133,6 +164,13 @@ def quaternion_to_matrix(t, q):
     Returns
     -------
     matrix : ndarray of shape (4, 4), dtype float64
+        A rigid transform (finite; rotation part orthonormal, determinant +1).
+
+    Raises
+    ------
+    ValueError
+        If ``t`` is not 3 finite real numbers, or ``q`` not 4 finite real
+        numbers that are not all zero.
 
     Examples
     --------
@@ -143,10 +181,20 @@ def quaternion_to_matrix(t, q):
            [0., 0., 1., 3.],
            [0., 0., 0., 1.]])
     """
-    x, y, z, w = np.asarray(q, dtype=np.float64)
+    t = _real_vector(t, 3, "t (translation tx, ty, tz)")
+    q = _real_vector(q, 4, "q (quaternion qx, qy, qz, qw)")
+    with np.errstate(over="ignore", under="ignore"):
+        norm2 = float(q @ q)
+    if not 1e-300 < norm2 < 1e300:  # the squares would under- or overflow: rescale first
+        top = np.max(np.abs(q))
+        if top == 0:
+            raise ValueError(
+                f"quaternion must be finite and non-zero, got {q.tolist()}; the identity "
+                "is [0, 0, 0, 1]."
+            )
+        q = q / top
+    x, y, z, w = q
     norm = np.sqrt(x * x + y * y + z * z + w * w)
-    if not norm > 0 or not np.isfinite(norm):
-        raise ValueError(f"quaternion must be finite and non-zero, got {list(q)}.")
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
     m = np.eye(4)
     m[:3, :3] = [
@@ -154,35 +202,70 @@ def quaternion_to_matrix(t, q):
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
     ]
-    m[:3, 3] = np.asarray(t, dtype=np.float64)
+    m[:3, 3] = t
     return m
+
+
+def _real_vector(value, n, name):
+    """``value`` as n finite float64 numbers, or a ValueError naming ``name``."""
+    try:
+        arr = np.asarray(value)
+        if arr.dtype.kind not in "iufO":
+            raise TypeError(f"dtype {arr.dtype}")
+        arr = arr.astype(np.float64)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"{name} must be {n} real numbers, got {value!r:.80} ({exc}).") from None
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be {n} real numbers, got shape {arr.shape}: {value!r:.80}.")
+    if not np.all(np.isfinite(arr)):
+        what = "quaternion" if n == 4 else name
+        raise ValueError(f"{what} must be finite and non-zero, got {arr.tolist()}." if n == 4
+                         else f"{name} must be finite, got {arr.tolist()}.")
+    return arr
 
 
 def _read_listing(listing):
     """(timestamp, relative file) pairs of a TUM ``depth.txt``."""
     entries = []
-    with open(listing, encoding="utf-8") as f:
-        for number, line in enumerate(f, start=1):
-            line = line.strip()
-            if not line or line.startswith("#"):
-                continue
-            fields = line.split()
-            try:
-                if len(fields) < 2:
-                    raise ValueError
-                entries.append((float(fields[0]), fields[1]))
-            except ValueError:
-                raise ValueError(
-                    f"{listing}:{number}: expected 'timestamp filename', got {line!r}."
-                ) from None
+    try:
+        with open(listing, encoding="utf-8") as f:
+            lines = f.read().splitlines()
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{listing}: not a UTF-8 text file ({exc}); expected 'timestamp filename' lines."
+        ) from None
+    for number, line in enumerate(lines, start=1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        fields = line.split()
+        try:
+            if len(fields) < 2:
+                raise ValueError
+            timestamp = float(fields[0])
+        except ValueError:
+            raise ValueError(
+                f"{listing}:{number}: expected 'timestamp filename', got {line!r}."
+            ) from None
+        if not np.isfinite(timestamp):
+            raise ValueError(
+                f"{listing}:{number}: the timestamp {fields[0]!r} is not a finite number "
+                "of seconds."
+            )
+        entries.append((timestamp, fields[1]))
     return entries
 
 
 def _read_png_names(root):
     entries = []
     for png in (root / "depth").glob("*.png"):
+        if not png.is_file():  # e.g. a directory named 1.0.png
+            continue
         try:
-            entries.append((float(png.stem), f"depth/{png.name}"))
+            timestamp = float(png.stem)
+            if not np.isfinite(timestamp):  # nan.png, inf.png
+                raise ValueError
+            entries.append((timestamp, f"depth/{png.name}"))
         except ValueError:
             raise ValueError(
                 f"{png}: the file name is not a timestamp; add a depth.txt listing "
@@ -194,7 +277,9 @@ def _read_png_names(root):
 def _read_groundtruth(path):
     """(timestamps, 4x4 poses) of a TUM ``groundtruth.txt``, sorted by time."""
     try:
-        rows = np.loadtxt(path, comments="#", ndmin=2, dtype=np.float64)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data": below
+            rows = np.loadtxt(path, comments="#", ndmin=2, dtype=np.float64)
     except ValueError as exc:
         raise ValueError(
             f"{path}: expected rows 'timestamp tx ty tz qx qy qz qw' ({exc})."
@@ -204,8 +289,17 @@ def _read_groundtruth(path):
             f"{path}: expected rows of 8 numbers 'timestamp tx ty tz qx qy qz qw', "
             f"got an array of shape {rows.shape}."
         )
+    bad = np.flatnonzero(~np.all(np.isfinite(rows), axis=1))
+    if bad.size:
+        raise ValueError(
+            f"{path}: data row {bad[0] + 1} holds NaN or inf ({rows[bad[0]].tolist()}); "
+            "expected finite 'timestamp tx ty tz qx qy qz qw'."
+        )
     rows = rows[np.argsort(rows[:, 0], kind="stable")]
-    poses = np.stack([quaternion_to_matrix(r[1:4], r[4:8]) for r in rows])
+    try:
+        poses = np.stack([quaternion_to_matrix(r[1:4], r[4:8]) for r in rows])
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
     return rows[:, 0], poses
 
 
@@ -243,10 +337,15 @@ def read_tum_folder(path, max_frames=None):
     Raises
     ------
     FileNotFoundError
-        If the folder is missing, or has no depth frame at all.
+        If the folder is missing, has no depth frame at all, or an image
+        vanishes between the listing and its reading.
     ValueError
-        If a listing or the ground truth is malformed, or an image is not a
-        16-bit depth image.
+        If a listing or the ground truth is malformed (not UTF-8 text, a
+        line that is not 'timestamp filename', a timestamp or pose value that
+        is NaN or inf, an all-zero quaternion), a ``depth/*.png`` name is not
+        a finite timestamp, or an image is damaged or not a 16-bit depth image.
+    OSError
+        If a file exists but cannot be read (e.g. no read permission).
 
     Examples
     --------
