@@ -22,6 +22,69 @@ _POSE_INVARIANT = ("leaf_sizes_", "leaf_depths_", "leaf_segments_", "n_segments_
                    "feature_names_in_")
 
 
+#: Largest coordinate magnitude ``fit`` accepts: squared distances and the
+#: covariance sums of larger values overflow float64 (inf, then NaN).
+MAX_ABS_COORDINATE = 1e150
+_INT64_MAX = int(np.iinfo(np.int64).max)
+
+
+_PLAIN_TYPES = (int, float, str, bool, type(None), np.integer, np.floating)
+_VALID_PARAMS = set()  # keys of parameter sets that passed validation
+
+
+def _plain_params_key(estimator):
+    """A hashable key of the constrained parameters, or None if one is not a plain value."""
+    key = [type(estimator)]
+    for name in estimator._parameter_constraints:
+        value = getattr(estimator, name, None)
+        if not isinstance(value, _PLAIN_TYPES):
+            return None
+        key.append((name, type(value), value))
+    return tuple(key)
+
+
+def _kernel_int(value):
+    """An int parameter for the kernels: Python ints beyond int64 mean "unbounded"."""
+    return min(int(value), _INT64_MAX)
+
+
+class _CheckedCriterion:
+    """A user criterion whose scores are checked to be real numbers (not NaN).
+
+    Forwards every attribute to the wrapped criterion; ``score`` raises a
+    ValueError naming the criterion for a NaN score and a TypeError for
+    anything that is not a real number, instead of a NaN silently meaning
+    "never split" or an obscure comparison error deep in the fit.
+    """
+
+    def __init__(self, criterion):
+        self._criterion = criterion
+
+    def __getattr__(self, name):
+        return getattr(self._criterion, name)
+
+    def score(self, candidate):
+        value = self._criterion.score(candidate)
+        name = type(self._criterion).__name__
+        if isinstance(value, np.ndarray) and value.shape == ():
+            value = value[()]
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (Real, np.number)) \
+                or isinstance(value, np.complexfloating):
+            raise TypeError(
+                f"{name}.score(candidate) must return a real number (higher is better); "
+                f"got {type(value).__name__} {str(value)[:60]!r}."
+            )
+        value = float(value)
+        if np.isnan(value):
+            raise ValueError(
+                f"{name}.score(candidate) returned NaN for a {candidate.n_components}-"
+                f"component candidate of {candidate.n_samples} points; a score must be a "
+                "real number (+-inf allowed). Guard the criterion against degenerate "
+                "nodes (e.g. duplicate or collinear points)."
+            )
+        return value
+
+
 def _as_kernel_array(X):
     """Writeable C-contiguous float64, the one array type the kernels compile for."""
     X = np.ascontiguousarray(X, dtype=np.float64)
@@ -38,12 +101,28 @@ def _validated(estimator, X, *, reset):
     """
     min_samples = 2 if reset else 1
     if (type(X) is np.ndarray and X.ndim == 2 and X.dtype in (np.float64, np.float32)
-            and X.shape[0] >= min_samples and X.shape[1] >= 1 and np.isfinite(X).all()):
-        X = validate_data(estimator, X, reset=reset, skip_check_array=True)
+            and X.shape[0] >= min_samples and X.shape[1] >= 1 and np.isfinite(X).all()
+            and getattr(estimator, "feature_names_in_", None) is None
+            and (reset or X.shape[1] == getattr(estimator, "n_features_in_", None))):
+        # what validate_data does for a bare array, without its dataframe
+        # detection (about 0.03 ms a call); mismatches take the full path
+        # below for scikit-learn's own messages
+        if reset:
+            estimator.n_features_in_ = X.shape[1]
     else:
         X = validate_data(estimator, X, dtype=[np.float64, np.float32], reset=reset,
                           ensure_min_samples=min_samples)
-    return _as_kernel_array(X)
+    X = _as_kernel_array(X)
+    if reset:
+        largest = max(float(X.max()), -float(X.min()))
+        if largest > MAX_ABS_COORDINATE:
+            raise ValueError(
+                f"X holds a coordinate of magnitude {largest:.3g}, beyond the "
+                f"{MAX_ABS_COORDINATE:g} that IHGaussianMixture can fit: squared distances "
+                "and covariances would overflow float64. Rescale X (e.g. to metres) or "
+                "drop the outliers."
+            )
+    return X
 
 
 class IHGaussianMixture(DensityMixin, BaseEstimator):
@@ -238,19 +317,21 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
             The fitted estimator.
         """
         X = _validated(self, X, reset=True)
-        rng = check_random_state(self.random_state)
         self.criterion_ = self._make_criterion()
+        criterion = self.criterion_
+        if type(criterion) not in (EvaluationIndex, AIC, BIC):
+            criterion = _CheckedCriterion(criterion)
         segments = self._segments(X)
         result = build_hierarchy(
-            X, segments, self.criterion_,
-            split_threshold=self.split_threshold,
-            min_samples_leaf=self.min_samples_leaf,
+            X, segments, criterion,
+            split_threshold=_kernel_int(self.split_threshold),
+            min_samples_leaf=_kernel_int(self.min_samples_leaf),
             reg_covar=self.reg_covar,
-            max_iter=self.max_iter,
+            max_iter=_kernel_int(self.max_iter),
             tol=self.tol,
             init=self.init,
             grid_size=self.grid_size,
-            rng=np.random.default_rng(rng.randint(np.iinfo(np.int32).max)),
+            rng=self._kmeanspp_rng(),
         )
         self._store(result, X.shape[0])
         if result.n_unconverged:
@@ -261,12 +342,32 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
             )
         return self
 
+    def _kmeanspp_rng(self):
+        """The generator of the k-means++ draws; None for the deterministic "pca" init."""
+        if self.init != "k-means++":
+            return None
+        seed = check_random_state(self.random_state).randint(np.iinfo(np.int32).max)
+        return np.random.default_rng(seed)
+
+    def _validate_params(self):
+        # Checking 13 parameters against their constraints costs about 0.1 ms,
+        # 5 % of a TUM frame's budget: a set of plain values (numbers, strings,
+        # None) once found valid is not checked again.
+        key = _plain_params_key(self)
+        if key is not None and key in _VALID_PARAMS:
+            return
+        super()._validate_params()
+        if key is not None:
+            if len(_VALID_PARAMS) >= 256:
+                _VALID_PARAMS.clear()
+            _VALID_PARAMS.add(key)
+
     def _segments(self, X):
         if self.segment_distance is None:
             return np.zeros(X.shape[0], dtype=np.int64)
         from .depth import euclidean_segments
 
-        return euclidean_segments(X, self.segment_distance)
+        return euclidean_segments(X, float(self.segment_distance))  # True is 1.0, as elsewhere
 
     def _store(self, result, n):
         self.leaf_sizes_ = result.leaf_sizes
@@ -394,6 +495,11 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
             raise ValueError(
                 f"Invalid value for 'n_samples': {n_samples!r}. The sampling requires "
                 "at least one sample."
+            )
+        if n_samples > _INT64_MAX:
+            raise ValueError(
+                f"Invalid value for 'n_samples': {n_samples!r}. At most {_INT64_MAX} "
+                "samples can be drawn at once."
             )
         rng = check_random_state(self.random_state)
         counts = rng.multinomial(n_samples, self.weights_)

@@ -151,7 +151,9 @@ def fitted_from_params(cls, weights, means, covariances, reg_covar=None, **param
         class default). The covariances are used as given: ``reg_covar`` is
         *not* added to them.
     **params
-        Other constructor parameters, e.g. ``random_state`` for :meth:`sample`.
+        Other constructor parameters, e.g. ``random_state`` for :meth:`sample`;
+        checked like those of a fit (an invalid value raises scikit-learn's
+        ``InvalidParameterError``, a ValueError).
 
     Returns
     -------
@@ -178,6 +180,8 @@ def fitted_from_params(cls, weights, means, covariances, reg_covar=None, **param
     if reg_covar is not None:
         params["reg_covar"] = reg_covar
     est = cls(**params)
+    if hasattr(est, "_validate_params"):  # scikit-learn's check of the constructor parameters
+        est._validate_params()
     reg = float(getattr(est, "reg_covar", 1e-6))
     k, d = means.shape
     prec_chol = np.empty((k, d, d))

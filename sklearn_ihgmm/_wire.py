@@ -142,7 +142,7 @@ def nbytes(n_components, n_features=3, precision="float32"):
 
 
 def _precision_code(precision):
-    if precision not in PRECISIONS:
+    if not isinstance(precision, str) or precision not in PRECISIONS:
         raise ValueError(
             f"precision must be one of {sorted(PRECISIONS)}; got {precision!r}."
         )
@@ -337,9 +337,10 @@ def from_bytes(data):
     payload = data[HEADER_SIZE:]
     if _crc(data[:12], payload) != crc:
         raise ValueError("Corrupt GMM blob: CRC-32 mismatch (a byte was changed in transit).")
-    records = np.frombuffer(payload, dtype=dtype).reshape(k, _record_size(d)).astype(np.float64)
     iu = np.triu_indices(d)
     factors = np.zeros((k, d, d))
-    factors[:, iu[0], iu[1]] = records[:, 1 + d:]
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"):  # corrupt values are reported, not warned about
+        records = np.frombuffer(payload, dtype=dtype).reshape(k, _record_size(d))
+        records = records.astype(np.float64)
+        factors[:, iu[0], iu[1]] = records[:, 1 + d:]
         return _check_decoded(records[:, 0], records[:, 1:1 + d], factors)

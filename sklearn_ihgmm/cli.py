@@ -1,10 +1,16 @@
 """The ``ihgmm`` command (also ``python -m sklearn_ihgmm``).
 
 Exit codes: 0 success, 1 a file or its data could not be used (the message
-says which and why), 2 wrong command-line usage.
+says which and why), 2 wrong command-line usage, 130 interrupted (Ctrl-C, SIGINT;
+``ihgmm compress`` keeps the frames finished so far, see ``--resume``). Errors are one line on
+stderr (``ihgmm: error: ...``), never a traceback; output files are written
+to a temporary name and renamed, so a failure never leaves half a file.
 """
 
 import argparse
+import os
+import re
+import secrets
 import sys
 import time
 from pathlib import Path
@@ -12,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 EXIT_OK, EXIT_DATA, EXIT_USAGE = 0, 1, 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention
 
 
 class CommandError(Exception):
@@ -23,6 +30,28 @@ def positive_int(text):
     value = int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def nonnegative_int(text):
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
+    return value
+
+
+def positive_float(text):
+    value = float(text)
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number above 0, got {text!r}")
+    return value
+
+
+def hellinger_threshold(text):
+    value = float(text)
+    if not 0 <= value < 1:
+        raise argparse.ArgumentTypeError(
+            f"must be a Hellinger distance in [0, 1), got {text!r}")
     return value
 
 
@@ -150,24 +179,81 @@ def write_picture(path, depth, model, camera):
         print("picture skipped: matplotlib is not installed "
               "(pip install 'sklearn-ihgmm[plot]')")
         return
+    import io
+
+    path = Path(path)
     fig = plot_depth_and_model(depth, model, camera)
-    fig.savefig(path, dpi=100)
-    print(f"picture of the last frame: {Path(path).resolve()}")
+    buffer = io.BytesIO()
+    try:
+        fig.savefig(buffer, dpi=100, format=path.suffix.lstrip(".").lower() or "png")
+    except ValueError as exc:  # an unknown format
+        raise CommandError(f"{path}: cannot write the picture ({exc}).") from exc
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    write_atomic(path, buffer.getvalue())
+    print(f"picture of the last frame: {path.resolve()}")
 
 
 # ---------------------------------------------------------------- exchange
 def write_atomic(path, data):
     """Write bytes to a temporary name beside ``path``, then rename: never half a file."""
     path = Path(path)
+    if not path.name or path.is_dir():
+        raise CommandError(f"{str(path) or repr('')}: the output must be a file name, "
+                           "not a folder.")
     if path.parent and not path.parent.is_dir():
         raise CommandError(f"{path.parent}: no such folder for the output.")
-    tmp = path.with_name(f".{path.name}.tmp")
+    # a name of its own (process id + random), so that processes writing the same output
+    # at once never write into each other's temporary file: the last rename wins whole
+    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
     try:
-        tmp.write_bytes(data)
-        tmp.replace(path)
+        with open(tmp, "xb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())  # the bytes are on disk before the name points at them
+        os.replace(tmp, path)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
         raise CommandError(f"{path}: cannot write ({exc.strerror or exc}).") from exc
+    except BaseException:  # KeyboardInterrupt, ...: no temporary file left behind
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+_TEMP_NAME = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)-[0-9a-f]{8}\.tmp$")
+
+
+def _process_alive(pid):
+    if os.name != "posix":
+        return True  # no safe probe here: keep the file
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # PermissionError: someone else's live process
+        return True
+    return True
+
+
+def remove_stale_temps(folder, names):
+    """Delete temporary files of :func:`write_atomic` for ``names`` left by dead processes.
+
+    A run killed (SIGKILL, power cut) while writing leaves ``.NAME.PID-XXXXXXXX.tmp``;
+    files of processes still running (another ``ihgmm`` writing there now) are kept.
+    """
+    try:
+        entries = list(Path(folder).iterdir())
+    except OSError:
+        return
+    for entry in entries:
+        match = _TEMP_NAME.match(entry.name)
+        if match and match["name"] in names and not _process_alive(int(match["pid"])):
+            try:
+                entry.unlink()
+            except OSError:
+                pass  # gone already, or not ours to delete
 
 
 def read_model(path):
@@ -187,34 +273,72 @@ def read_model(path):
         raise CommandError(f"{path}: not a valid mixture file: {exc}") from exc
 
 
+def _decodes(path):
+    """Whether ``path`` holds a valid mixture file (what ``--resume`` keeps)."""
+    from ._estimator import IHGaussianMixture
+
+    try:
+        IHGaussianMixture.from_bytes(Path(path).read_bytes())
+    except (OSError, ValueError):
+        return False
+    return True
+
+
 def run_compress(args):
     from ._estimator import IHGaussianMixture
-    from .sequence import compress_frames
+    from .sequence import FrameError, compress_frames
 
     camera = camera_from_args(args)
     frames = read_frames(args.input)
     many = len(frames) > 1 or Path(args.input).is_dir()
     out = Path(args.output)
     if many:
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise CommandError(f"{out}: cannot create the output folder "
+                               f"({exc.strerror or exc}).") from exc
+    targets = [out / f"{Path(frame.path).stem}.ihgm" if many else out for frame in frames]
+    remove_stale_temps(out if many else out.parent, {t.name for t in targets})
+    # --resume: a frame whose output exists and decodes is done (its settings are not checked)
+    todo = [i for i, t in enumerate(targets) if not (args.resume and _decodes(t))]
+    total_in = sum(frame.depth.nbytes for frame in frames)
+    total_out = sum(targets[i].stat().st_size for i in set(range(len(frames))) - set(todo))
+    written = 0
+    where = f"{out}/" if many else str(out)
+
+    def so_far():
+        return (f"{written + len(frames) - len(todo)} of {len(frames)} frame(s) done in "
+                f"{where}; the same command with --resume finishes the rest")
+
+    results = compress_frames([frames[i] for i in todo], camera,
+                              estimator=IHGaussianMixture(args.criterion), n_jobs=args.jobs,
+                              return_as="generator")
     try:
-        results = compress_frames(frames, camera, estimator=IHGaussianMixture(args.criterion),
-                                  n_jobs=args.jobs)
-    except ValueError as exc:  # e.g. a frame with no valid pixel
-        raise CommandError(str(exc)) from exc
-    total_in = total_out = 0
-    for frame, result in zip(frames, results):
-        blob = result.model.to_bytes(args.precision)
-        target = out / f"{Path(frame.path).stem}.ihgm" if many else out
-        write_atomic(target, blob)
-        total_in += frame.depth.nbytes
-        total_out += len(blob)
-        if not many:
-            print(f"{frame.path}: {result.n_points} points -> {result.model.n_components_} "
-                  f"components, {len(blob)} bytes -> {target}")
+        for i, result in zip(todo, results):  # each frame saved as soon as it is done
+            blob = result.model.to_bytes(args.precision)
+            write_atomic(targets[i], blob)
+            written += 1
+            total_out += len(blob)
+            if not many:
+                print(f"{frames[i].path}: {result.n_points} points -> "
+                      f"{result.model.n_components_} components, {len(blob)} bytes -> "
+                      f"{targets[i]}")
+    except FrameError as exc:  # e.g. a frame with no valid pixel
+        done = f" ({so_far()})" if many else ""
+        raise CommandError(f"{exc.path or exc}: {exc.reason}{done}") from exc
+    except KeyboardInterrupt:
+        print(f"ihgmm: interrupted: {so_far()}.", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        results.close()
     if many:
-        print(f"{len(frames)} frames -> {out}/ ({total_out} bytes, "
+        kept = len(frames) - len(todo)
+        resumed = f"{kept} done before, {written} now; " if args.resume else ""
+        print(f"{len(frames)} frames -> {out}/ ({resumed}{total_out} bytes, "
               f"{100 * total_out / total_in:.2f} % of the depth images' {total_in} bytes)")
+    elif not todo:
+        print(f"{out}: already done (--resume), {total_out} bytes")
     return EXIT_OK
 
 
@@ -260,7 +384,16 @@ def run_mesh(args):
     suffix = Path(args.output).suffix.lower().lstrip(".")
     if suffix not in ("ply", "glb", "obj", "stl"):
         raise CommandError(f"{args.output}: the output must end in .ply, .glb, .obj or .stl.")
-    mesh = to_trimesh(model, n_sigma=args.n_sigma)
+    try:
+        mesh = to_trimesh(model, n_sigma=args.n_sigma)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from exc
+    largest = float(np.abs(mesh.vertices).max())
+    if suffix != "obj" and largest > float(np.finfo(np.float32).max):
+        raise CommandError(
+            f"{args.output}: a vertex at {largest:.3g} exceeds the float32 range of "
+            f"{suffix.upper()} files; use a smaller --n-sigma."
+        )
     write_atomic(args.output, mesh.export(file_type=suffix))
     print(f"{model.n_components_} ellipsoids ({len(mesh.faces)} faces) -> {args.output}")
     return EXIT_OK
@@ -304,7 +437,7 @@ def build_parser():
                       help="a 16-bit depth PNG or a TUM-style folder instead of the "
                            "built-in scene")
     demo.add_argument("--frames", type=positive_int, default=5, help="number of frames (default 5)")
-    demo.add_argument("--seed", type=int, default=0, help="seed of the built-in scene")
+    demo.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the built-in scene")
     demo.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
     demo.add_argument("--picture", metavar="PNG", default="ihgmm_demo.png",
                       help="where to write the picture of the last frame "
@@ -324,6 +457,10 @@ def build_parser():
                           default="float32")
     compress.add_argument("--jobs", type=int, default=None,
                           help="frames compressed at once (-1: all cores)")
+    compress.add_argument("--resume", action="store_true",
+                          help="skip frames whose output file exists and is a valid mixture "
+                               "(e.g. after an interrupted run; the settings they were made "
+                               "with are not checked)")
     add_camera_arguments(compress)
     compress.set_defaults(run=run_compress)
 
@@ -340,7 +477,7 @@ def build_parser():
     render.add_argument("-o", "--output", required=True, help="output PNG")
     render.add_argument("--width", type=positive_int, default=640)
     render.add_argument("--height", type=positive_int, default=480)
-    render.add_argument("--n-sigma", type=float, default=3.0,
+    render.add_argument("--n-sigma", type=positive_float, default=3.0,
                         help="ellipsoid bound of each component (default 3)")
     add_camera_arguments(render)
     render.set_defaults(run=run_render)
@@ -349,7 +486,7 @@ def build_parser():
                           description="Export each component's n-sigma ellipsoid as a mesh.")
     mesh.add_argument("model", help="a mixture file")
     mesh.add_argument("-o", "--output", required=True, help="output .ply, .glb, .obj or .stl")
-    mesh.add_argument("--n-sigma", type=float, default=3.0)
+    mesh.add_argument("--n-sigma", type=positive_float, default=3.0)
     mesh.set_defaults(run=run_mesh)
 
     fuse = sub.add_parser(
@@ -361,7 +498,7 @@ def build_parser():
     fuse.add_argument("-o", "--output", required=True, help="output mixture file")
     fuse.add_argument("--frames", type=positive_int, default=None,
                       help="use only the first N frames")
-    fuse.add_argument("--threshold", type=float, default=None,
+    fuse.add_argument("--threshold", type=hellinger_threshold, default=None,
                       help="merge distance (Hellinger, default 0.9)")
     fuse.add_argument("--precision", choices=["float32", "float16", "float64"],
                       default="float32")
@@ -377,4 +514,10 @@ def main(argv=None):
         return args.run(args)
     except CommandError as exc:
         print(f"ihgmm: error: {exc}", file=sys.stderr)
+        return EXIT_DATA
+    except KeyboardInterrupt:
+        print("ihgmm: interrupted.", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except (ValueError, OSError, MemoryError) as exc:  # a safety net: never a traceback
+        print(f"ihgmm: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_DATA

@@ -157,6 +157,10 @@ class Criterion:
         Returns
         -------
         score : float
+            A real number; ``+inf`` and ``-inf`` are allowed (always / never
+            preferred). The fit raises a ValueError naming the criterion for
+            a NaN score and a TypeError for a value that is not a real number;
+            an exception raised by ``score`` itself propagates unchanged.
         """
         raise NotImplementedError(f"{type(self).__name__} must implement score(candidate).")
 

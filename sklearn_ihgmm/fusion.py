@@ -110,6 +110,21 @@ def _bhattacharyya(m1, c1, m2, c2):
     return np.maximum(maha / 8.0 + 0.5 * logdet - 0.25 * (logdet1 + logdet2), 0.0)
 
 
+def _gaussians(means, covariances, which):
+    """(n, d) means and (n, d, d) positive-definite covariances, or a ValueError."""
+    m = np.asarray(means, dtype=float)
+    c = np.asarray(covariances, dtype=float)
+    m = m[None] if m.ndim == 1 else m
+    c = c[None] if c.ndim == 2 else c
+    if m.ndim != 2 or m.shape[0] == 0:
+        raise ValueError(f"means{which} must have shape (n_pairs, d) or (d,); got {m.shape}.")
+    try:
+        _, m, c = validate_params(np.full(m.shape[0], 1.0 / m.shape[0]), m, c)
+    except ValueError as exc:
+        raise ValueError(f"Gaussians {which}: {exc}") from None
+    return m, c
+
+
 def gaussian_distance(means1, covariances1, means2, covariances2, distance="hellinger"):
     """Hellinger or Bhattacharyya distance between pairs of Gaussians.
 
@@ -137,12 +152,14 @@ def gaussian_distance(means1, covariances1, means2, covariances2, distance="hell
     """
     if distance not in _DISTANCES:
         raise ValueError(f"distance must be one of {_DISTANCES}; got {distance!r}.")
-    m1, m2 = np.asarray(means1, dtype=float), np.asarray(means2, dtype=float)
-    c1, c2 = np.asarray(covariances1, dtype=float), np.asarray(covariances2, dtype=float)
-    single = m1.ndim == 1
-    m1, m2 = np.atleast_2d(m1), np.atleast_2d(m2)
-    c1 = c1[None] if c1.ndim == 2 else c1
-    c2 = c2[None] if c2.ndim == 2 else c2
+    single = np.ndim(means1) == 1
+    m1, c1 = _gaussians(means1, covariances1, "1")
+    m2, c2 = _gaussians(means2, covariances2, "2")
+    if m1.shape != m2.shape:
+        raise ValueError(
+            f"means1 and means2 must have the same shape (n_pairs, d); got {m1.shape} "
+            f"and {m2.shape}."
+        )
     d = _bhattacharyya(m1, c1, m2, c2)
     if distance == "hellinger":
         d = np.sqrt(-np.expm1(-d))
@@ -176,8 +193,19 @@ def merge_moments(masses, means, covariances):
     (2.0, [0.0, 0.0], [[2.0, 0.0], [0.0, 1.0]])
     """
     m = np.asarray(masses, dtype=float)
-    mu_i = np.asarray(means, dtype=float)
-    c_i = np.asarray(covariances, dtype=float)
+    if m.ndim != 1 or m.shape[0] == 0 or not np.all(np.isfinite(m)) or np.any(m <= 0):
+        raise ValueError(f"masses must be a non-empty 1-D array of finite positive numbers; "
+                         f"got {np.asarray(masses)!r:.80}.")
+    with np.errstate(over="ignore"):
+        total = m.sum()
+    if not np.isfinite(total):
+        raise ValueError("masses overflow: their sum is not finite.")
+    _, mu_i, c_i = validate_params(m / total, means, covariances)
+    return _merge_moments(m, mu_i, c_i)
+
+
+def _merge_moments(m, mu_i, c_i):
+    """merge_moments of already checked float arrays (the map's hot loop)."""
     total = m.sum()
     mu = m @ mu_i / total
     dev = mu_i - mu
@@ -382,7 +410,11 @@ class GaussianMixtureMap(BaseEstimator):
         if pose is not None:
             weights, means, covs = transform_params(weights, means, covs, pose)
         masses = self._frame_masses(model, weights, n_points)
-        self._add_components(masses, means, covs, threshold)
+        keep = masses > 0  # a zero-weight component stands for no point: nothing to add
+        if not keep.any():
+            raise ValueError("The frame's components all have zero mass (weights times "
+                             "n_points); there is nothing to add.")
+        self._add_components(masses[keep], means[keep], covs[keep], threshold)
         return self
 
     def _fit_depth(self, depth, pose, intrinsics):
@@ -479,7 +511,7 @@ class GaussianMixtureMap(BaseEstimator):
         merged = target >= 0
         for t in np.unique(target[merged]):
             js = np.nonzero(target == t)[0]
-            self._masses[t], self._means[t], self._covs[t] = merge_moments(
+            self._masses[t], self._means[t], self._covs[t] = _merge_moments(
                 np.r_[self._masses[t], masses[js]],
                 np.vstack([self._means[t][None], means[js]]),
                 np.concatenate([self._covs[t][None], covs[js]]),

@@ -156,8 +156,14 @@ def to_trimesh(model, n_sigma=3.0, color_by="weight", subdivisions=2):
     unit /= np.linalg.norm(unit, axis=1, keepdims=True)  # exactly on the unit sphere
     faces = np.asarray(sphere.faces, dtype=np.int64)
     k, nv = means.shape[0], unit.shape[0]
-    A = float(n_sigma) * _sqrtm(covs)
-    vertices = (means[:, None, :] + np.einsum("vj,kij->kvi", unit, A)).reshape(-1, 3)
+    with np.errstate(over="ignore", invalid="ignore"):
+        A = float(n_sigma) * _sqrtm(covs)
+        vertices = (means[:, None, :] + np.einsum("vj,kij->kvi", unit, A)).reshape(-1, 3)
+    if not np.all(np.isfinite(vertices)):
+        raise ValueError(
+            f"The n_sigma={n_sigma!r} ellipsoids overflow float64 (a vertex is not finite); "
+            "use a smaller n_sigma or a model with smaller covariances or means."
+        )
     all_faces = (faces[None] + (np.arange(k) * nv)[:, None, None]).reshape(-1, 3)
     colors = _weight_colors(weights) if color_by == "weight" else _component_colors(k)
     mesh = trimesh.Trimesh(vertices=vertices, faces=all_faces, process=False)

@@ -14,6 +14,7 @@ These are 3-D measures: ``X`` must have three columns.
 """
 
 from collections import namedtuple
+from numbers import Real
 
 import numpy as np
 
@@ -90,12 +91,23 @@ def _mixture_arrays(model):
             "(IHGaussianMixture, or GaussianMixture with covariance_type='full'); "
             f"got {type(model).__name__}. Fit it first."
         ) from exc
+    if means.ndim != 2 or means.shape[0] == 0 or means.shape[1] == 0:
+        raise ValueError(
+            f"model.means_ must have shape (n_components, n_features); got {means.shape}."
+        )
     if covs.ndim != 3 or covs.shape[1:] != (means.shape[1], means.shape[1]):
         raise ValueError(
             "model.covariances_ must have shape (n_components, n_features, n_features); "
             f"got {covs.shape}. Use covariance_type='full'."
         )
-    covs = np.ascontiguousarray(covs.copy())
+    from ._params import validate_params
+
+    k = means.shape[0]
+    try:  # finite, symmetric, positive definite: the kernels assume it
+        _, means, covs = validate_params(np.full(k, 1.0 / k), means, covs)
+    except ValueError as exc:
+        raise ValueError(f"model is not a valid Gaussian mixture: {exc}") from None
+    covs = np.ascontiguousarray(covs)
     prec = np.empty_like(covs)
     for k in range(covs.shape[0]):
         prec[k] = precision_cholesky(covs[k], 0.0)
@@ -111,7 +123,8 @@ def _validate_points(X, model, grid_size):
         )
     if not np.all(np.isfinite(X)):
         raise ValueError("X contains NaN or infinity; drop invalid points first.")
-    if not (np.isfinite(grid_size) and grid_size > 0):
+    if isinstance(grid_size, bool) or not isinstance(grid_size, Real) or not (
+            np.isfinite(grid_size) and grid_size > 0):
         raise ValueError(f"grid_size must be a positive number of metres; got {grid_size!r}.")
     means, covs, prec = _mixture_arrays(model)
     if means.shape[1] != 3:
@@ -238,6 +251,23 @@ def compression_rate(X, model):
     >>> float(compression_rate(X, GaussianMixture(3).fit(X)))
     0.1
     """
-    n, d = np.shape(X)
-    k = np.shape(model.means_)[0]
+    shape = np.shape(X)
+    if len(shape) != 2 or shape[0] == 0 or shape[1] == 0:
+        raise ValueError(
+            f"X must be a non-empty (n_points, n_features) array; got shape {shape}."
+        )
+    n, d = shape
+    try:
+        means_shape = np.shape(model.means_)
+    except AttributeError as exc:
+        raise TypeError(
+            f"model must be a fitted mixture with means_; got {type(model).__name__}. "
+            "Fit it first."
+        ) from exc
+    if len(means_shape) != 2 or means_shape[1] != d:
+        raise ValueError(
+            f"model.means_ must have shape (n_components, {d}) to match X; "
+            f"got {means_shape}."
+        )
+    k = means_shape[0]
     return k * (1 + d + d * (d + 1) // 2) / (n * d)

@@ -173,7 +173,14 @@ class FrameGridSearch:
                 f"compression rate was {results['mean_compression'].min():.3f}. Raise the "
                 "budget or add settings with larger lambda_c."
             )
-        key = np.where(eligible, results["mean_score"], -np.inf)
+        scored = eligible & ~np.isnan(results["mean_score"])
+        if not scored.any():
+            raise ValueError(
+                "scoring returned NaN for every setting"
+                + (" within max_compression" if self.max_compression is not None else "")
+                + "; check the scoring function on these frames."
+            )
+        key = np.where(scored, results["mean_score"], -np.inf)
         order = np.argsort(-key, kind="stable")
         rank = np.empty(len(settings), dtype=np.int64)
         rank[order] = np.arange(1, len(settings) + 1)

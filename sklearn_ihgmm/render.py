@@ -88,6 +88,9 @@ Examples
 ((48, 64), dtype('float64'), 2.0)
 """
 
+import math
+from numbers import Real
+
 import numpy as np
 from numba import njit
 
@@ -215,6 +218,19 @@ def _mixture_arrays(model):
     w = np.asarray(model.weights_, dtype=float)
     return validate_params(w / w.sum(), model.means_, model.covariances_)
 
+#: Largest image render_depth allocates (two float64 buffers of this many pixels).
+MAX_PIXELS = 2**28
+
+
+def _real(name, value):
+    """``float(value)`` for a real number, else a ValueError naming the argument."""
+    if isinstance(value, bool) or not isinstance(value, (Real, str)):
+        raise ValueError(f"{name} must be a real number; got {value!r}.")
+    try:
+        return float(value)
+    except ValueError:
+        raise ValueError(f"{name} must be a real number; got {value!r}.") from None
+
 
 def _camera(fx, fy, cx, cy, intrinsics):
     if intrinsics is not None:
@@ -228,7 +244,7 @@ def _camera(fx, fy, cx, cy, intrinsics):
         raise ValueError("Pass the camera: fx, fy, cx and cy, or intrinsics=.")
     vals = []
     for name, v in (("fx", fx), ("fy", fy), ("cx", cx), ("cy", cy)):
-        v = float(v)
+        v = _real(name, v)
         if not np.isfinite(v) or (name in ("fx", "fy") and v <= 0):
             what = "finite and positive" if name in ("fx", "fy") else "finite"
             raise ValueError(f"{name} must be {what}; got {v!r}.")
@@ -301,10 +317,16 @@ def render_depth(
         raise ValueError(f"method must be one of {sorted(RENDER_METHODS)}; got {method!r}.")
     fx, fy, cx, cy = _camera(fx, fy, cx, cy, intrinsics)
     for name, v in (("width", width), ("height", height)):
-        if isinstance(v, bool) or int(v) != v or int(v) < 1:
+        if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v) \
+                or int(v) != v or int(v) < 1:
             raise ValueError(f"{name} must be a positive integer; got {v!r}.")
     width, height = int(width), int(height)
-    n_sigma, near = float(n_sigma), float(near)
+    if width * height > MAX_PIXELS:
+        raise ValueError(
+            f"A {width}x{height} image is too large to render ({width * height} pixels, "
+            f"at most {MAX_PIXELS}); render it in tiles (cx, cy shifted) instead."
+        )
+    n_sigma, near = _real("n_sigma", n_sigma), _real("near", near)
     if not (np.isfinite(n_sigma) and n_sigma > 0):
         raise ValueError(f"n_sigma must be positive; got {n_sigma!r}.")
     if not (np.isfinite(near) and near >= 0):

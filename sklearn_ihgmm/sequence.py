@@ -4,6 +4,11 @@ The kernels release the GIL, so frames run side by side in threads with no
 copying of depth images between processes; joblib's other backends (loky
 processes, or dask for a cluster via ``joblib.parallel_config(backend="dask")``)
 work too.
+
+A frame that cannot be compressed (no valid pixel, wrong shape, ...) stops the
+run with a :class:`FrameError` that names the frame's index (and file, for
+frames read from disk) and the cause; with ``return_as="generator"`` the frames
+before it have been yielded already, so a caller can keep them.
 """
 
 import sys
@@ -14,7 +19,7 @@ import numpy as np
 from joblib import Parallel, delayed
 from sklearn.base import clone
 
-__all__ = ["CompressedFrame", "compress_frames", "progress"]
+__all__ = ["CompressedFrame", "FrameError", "compress_frames", "progress"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,6 +42,29 @@ class CompressedFrame:
     model: object
     n_points: int
     seconds: float
+
+
+class FrameError(ValueError):
+    """A frame of :func:`compress_frames` could not be compressed.
+
+    Attributes
+    ----------
+    index : int
+        Position of the frame in the input.
+    path : str or None
+        The frame's file, when the input was a ``DepthFrame``.
+    reason : str
+        What went wrong (the message of the original error, which is chained
+        as ``__cause__``).
+    """
+
+    def __init__(self, index, path, reason):
+        where = f"frame {index}" + (f" ({path})" if path else "")
+        super().__init__(f"{where}: {reason}")
+        self.index, self.path, self.reason = index, path, reason
+
+    def __reduce__(self):  # picklable, so it crosses process boundaries (loky)
+        return type(self), (self.index, self.path, self.reason)
 
 
 def progress(items, label, *, total=None, enabled=None):
@@ -66,15 +94,22 @@ def progress(items, label, *, total=None, enabled=None):
         print(f"\r{label} [{'#' * 30}] {done}/{total}", file=sys.stderr)
 
 
-def _compress_one(index, depth, transformer, estimator):
+def _compress_one(index, path, depth, transformer, estimator):
     start = time.perf_counter()
-    points = transformer.fit_transform(depth)
-    model = estimator.fit(points)
+    try:
+        points = transformer.fit_transform(np.asarray(depth))
+        model = estimator.fit(points)
+    except ValueError as exc:
+        raise FrameError(index, path, str(exc)) from exc
+    except Exception as exc:  # MemoryError, ...: keep the type, say which frame
+        if hasattr(exc, "add_note"):  # Python 3.11+
+            exc.add_note(f"while compressing frame {index}" + (f" ({path})" if path else ""))
+        raise
     return CompressedFrame(index, model, points.shape[0], time.perf_counter() - start)
 
 
 def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, n_jobs=None,
-                    prefer="threads", show_progress=None):
+                    prefer="threads", show_progress=None, return_as="list"):
     """Compress a sequence of depth images, each into its own mixture.
 
     Parameters
@@ -94,11 +129,25 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, n_job
         joblib's backend hint; threads suit the GIL-free kernels.
     show_progress : bool, default=None
         Progress bar on stderr; by default when stderr is a terminal.
+    return_as : {"list", "generator"}, default="list"
+        ``"generator"`` yields each frame, in input order, as soon as it and
+        the frames before it are done (e.g. to save every result at once, so
+        that an interrupted run keeps its finished frames).
 
     Returns
     -------
-    frames : list of CompressedFrame
-        In input order.
+    frames : list of CompressedFrame, or a generator of them
+        In input order. With several jobs the results are bitwise identical
+        to ``n_jobs=1`` (threads or processes): every frame gets its own
+        clones of the transformer and estimator.
+
+    Raises
+    ------
+    FrameError
+        A ``ValueError`` naming the first frame (index, and file for
+        ``DepthFrame`` input) that could not be compressed, and why, e.g. an
+        image without a valid pixel. Other errors (``MemoryError``...) keep
+        their type, with a note naming the frame (Python 3.11+).
 
     Examples
     --------
@@ -115,11 +164,26 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, n_job
     from .camera import Intrinsics
     from .depth import DepthMapTransformer
 
+    if return_as not in ("list", "generator"):
+        raise ValueError(f"return_as must be 'list' or 'generator', got {return_as!r}.")
     camera = Intrinsics.coerce(intrinsics)
     transformer = DepthMapTransformer.from_intrinsics(camera, voxel_size=voxel_size)
     estimator = IHGaussianMixture() if estimator is None else estimator
-    images = [getattr(d, "depth", d) for d in depths]
-    jobs = (delayed(_compress_one)(i, np.asarray(d), clone(transformer), clone(estimator))
-            for i, d in enumerate(images))
+    frames = list(depths)
+    jobs = (delayed(_compress_one)(i, getattr(d, "path", None), getattr(d, "depth", d),
+                                   clone(transformer), clone(estimator))
+            for i, d in enumerate(frames))
     results = Parallel(n_jobs=n_jobs, prefer=prefer, return_as="generator")(jobs)
-    return list(progress(results, "compress", total=len(images), enabled=show_progress))
+    shown = progress(results, "compress", total=len(frames), enabled=show_progress)
+    if return_as == "list":
+        return list(shown)
+    return _closing(shown, results)
+
+
+def _closing(shown, results):
+    """Yield from ``shown``; if the caller stops early, cancel the pending jobs."""
+    try:
+        yield from shown
+    finally:
+        shown.close()
+        results.close()  # joblib aborts the frames not started yet
