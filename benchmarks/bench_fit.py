@@ -8,27 +8,18 @@ filter (skipped when ../shared/data is absent; IHGMM_DATA overrides), and the
 package's dense synthetic cloud (about 13,000 points after the same filter).
 """
 
-import os
 
-for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-    os.environ[var] = "1"
+from _common import TUM, shared_data  # noqa: I001  (first: one thread)
 
 import argparse  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 from sklearn.mixture import GaussianMixture  # noqa: E402
 
 from sklearn_ihgmm import IHGaussianMixture  # noqa: E402
 from sklearn_ihgmm.metrics import coverage_rate, reconstruction_accuracy  # noqa: E402
-
-
-def shared_data():
-    env = os.environ.get("IHGMM_DATA")
-    path = Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
-    return path if path.is_dir() else None
 
 
 def tum_clouds():
@@ -39,8 +30,7 @@ def tum_clouds():
     if data is None:
         return []
     paths = sorted((data / "tum_fr1_xyz" / "depth").glob("*.png"))
-    return [voxel_filter(depth_to_points(read_depth_png(p), 517.3, 516.5, 318.6, 255.3,
-                                         depth_scale=5000.0), 0.1) for p in paths]
+    return [voxel_filter(depth_to_points(read_depth_png(p), **TUM), 0.1) for p in paths]
 
 
 def dense_clouds():

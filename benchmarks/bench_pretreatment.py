@@ -10,29 +10,17 @@ imported), after a warm-up call that also compiles the kernels. Needs the
 shared frames (../shared/data, or IHGMM_DATA).
 """
 
-import os
 
-for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-    os.environ[var] = "1"
+from _common import TUM, shared_data  # noqa: I001  (first: one thread)
 
 import argparse  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 from sklearn_ihgmm.depth import DepthMapTransformer, depth_to_points, voxel_filter  # noqa: E402
 from sklearn_ihgmm.io import read_depth_png  # noqa: E402
-
-TUM = dict(fx=517.3, fy=516.5, cx=318.6, cy=255.3, depth_scale=5000.0)
-
-
-def shared_data():
-    env = os.environ.get("IHGMM_DATA")
-    path = Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
-    return path if path.is_dir() else None
-
 
 def median_ms(fn, frames, repeats):
     for depth in frames[:2]:

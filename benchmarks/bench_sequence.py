@@ -5,23 +5,18 @@
 Data: the shared TUM fr1/xyz frames (30), repeated 4 times; else the built-in scene.
 """
 
-import os
-
-for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-    os.environ[var] = "1"
+from _common import shared_data  # noqa: I001  (first: one thread)
 
 import time  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 from sklearn_ihgmm.camera import Intrinsics  # noqa: E402
 from sklearn_ihgmm.sequence import compress_frames  # noqa: E402
 
 
 def frames():
-    env = os.environ.get("IHGMM_DATA")
-    data = Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
-    tum = data / "tum_fr1_xyz"
-    if tum.is_dir():
+    data = shared_data()
+    tum = data / "tum_fr1_xyz" if data else None
+    if tum is not None and tum.is_dir():
         from sklearn_ihgmm.io import read_depth_png
 
         depths = [read_depth_png(p) for p in sorted((tum / "depth").glob("*.png"))]

@@ -1,0 +1,23 @@
+"""What the benchmark scripts share: one thread everywhere, and the shared frames.
+
+Import it before numpy (``import _common``; a script's own folder is on the
+path): it sets the thread counts of BLAS, OpenMP and numba to 1.
+"""
+
+import os
+from pathlib import Path
+
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+               "NUMBA_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+for _var in THREAD_VARS:
+    os.environ[_var] = "1"
+
+#: The TUM fr1 camera (pixels) and depth scale (PNG units per metre).
+TUM = dict(fx=517.3, fy=516.5, cx=318.6, cy=255.3, depth_scale=5000.0)
+
+
+def shared_data():
+    """``$IHGMM_DATA``, else ``../shared/data`` beside the repository, or None if absent."""
+    env = os.environ.get("IHGMM_DATA")
+    path = Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
+    return path if path.is_dir() else None
