@@ -18,7 +18,7 @@ from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, validate_data
 
 from ._kernels.segment import euclidean_labels
-from ._kernels.voxel import backproject, depth_voxel_means, voxel_means
+from ._kernels.voxel import backproject, depth_voxel_means, has_valid_pixel, voxel_means
 
 __all__ = ["depth_to_points", "voxel_filter", "euclidean_segments", "DepthMapTransformer"]
 
@@ -616,10 +616,8 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         pose, use_pose = _check_pose(self.pose)
         _check_rays(X.shape, camera, pose)
         _, _, _, _, scale, min_depth, max_depth = camera
-        with np.errstate(invalid="ignore", over="ignore"):  # inf and NaN pixels: invalid
-            z = X / scale
-            valid = (X > 0) & (z > min_depth) & (z <= max_depth) & np.isfinite(z)
-        if not valid.any():
+        # a kernel that stops at the first valid pixel: no image-sized temporaries
+        if not has_valid_pixel(X, scale, min_depth, max_depth):
             raise ValueError(
                 f"The depth image has no valid pixel: every value is 0, NaN, inf or outside "
                 f"(min_depth, max_depth] = ({min_depth}, {max_depth}] metres after dividing by "

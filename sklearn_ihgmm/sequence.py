@@ -94,10 +94,30 @@ def progress(items, label, *, total=None, enabled=None):
         print(f"\r{label} [{'#' * 30}] {done}/{total}", file=sys.stderr)
 
 
-def _compress_one(index, path, depth, transformer, estimator):
+def _points(depth, transformer, fitted):
+    """Voxel means of ``depth``; ``fitted`` holds transformers fitted per image width.
+
+    Fitting only checks the parameters and the image, so one fitted transformer
+    serves every frame of its width (transform only reads it, from any
+    thread): about 0.2 ms of Python less per frame, which threads would
+    otherwise take turns at.
+    """
+    depth = np.asarray(depth)
+    width = depth.shape[1] if depth.ndim == 2 else None
+    fitted_one = fitted.get(width)
+    if fitted_one is None:
+        fitted_one = clone(transformer).fit(depth)  # the clear errors of fit, if any
+        fitted[width] = fitted_one
+    points = fitted_one.transform(depth)
+    if points.shape[0] == 0:  # no valid pixel: let fit say so
+        clone(transformer).fit(depth)
+    return points
+
+
+def _compress_one(index, path, depth, transformer, estimator, fitted):
     start = time.perf_counter()
     try:
-        points = transformer.fit_transform(np.asarray(depth))
+        points = _points(depth, transformer, fitted)
         model = estimator.fit(points)
     except ValueError as exc:
         raise FrameError(index, path, str(exc)) from exc
@@ -170,8 +190,9 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, n_job
     transformer = DepthMapTransformer.from_intrinsics(camera, voxel_size=voxel_size)
     estimator = IHGaussianMixture() if estimator is None else estimator
     frames = list(depths)
+    fitted = {}  # image width -> fitted transformer (shared by threads; per process otherwise)
     jobs = (delayed(_compress_one)(i, getattr(d, "path", None), getattr(d, "depth", d),
-                                   clone(transformer), clone(estimator))
+                                   transformer, clone(estimator), fitted)
             for i, d in enumerate(frames))
     results = Parallel(n_jobs=n_jobs, prefer=prefer, return_as="generator")(jobs)
     shown = progress(results, "compress", total=len(frames), enabled=show_progress)

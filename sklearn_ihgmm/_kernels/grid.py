@@ -332,7 +332,7 @@ def point_cell_counts(cell_ids, covered, centres, means, prec_chol, scratch, sta
     return n_cells, n_overlap, n_centre_in
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # threads can run frames side by side
 def cell_ids_packed(X, g):
     """Cell index of each point among the distinct cells, and the cells' centres.
 

@@ -53,6 +53,18 @@ def _valid(z, min_depth, max_depth):
     return z > min_depth and z <= max_depth and z < np.inf
 
 
+@njit(cache=True, nogil=True)
+def has_valid_pixel(depth, scale, min_depth, max_depth):
+    """Whether some pixel is valid (as in :func:`backproject`); stops at the first."""
+    h, w = depth.shape
+    for v in range(h):
+        for u in range(w):
+            d = depth[v, u]
+            if d > 0.0 and _valid(d / scale, min_depth, max_depth):
+                return True
+    return False
+
+
 @njit(cache=True)
 def backproject(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose):
     """Valid pixels of ``depth`` (H, W) as points (n, 3), in row-major pixel order.
