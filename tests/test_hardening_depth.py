@@ -774,6 +774,11 @@ def wall():
     return mesh
 
 
+def is_rotation(R):
+    with np.errstate(all="ignore"):  # huge entries: R^T R overflows, and is no rotation
+        return bool(np.allclose(R.T @ R, np.eye(3)))
+
+
 @settings(max_examples=EXAMPLES, **SETTINGS)
 @given(st.one_of(st.floats(5.0, 100.0), param), st.floats(5.0, 100.0),
        st.one_of(st.floats(0.0, 20.0), param), st.floats(0.0, 20.0),
@@ -794,9 +799,7 @@ def test_render_depth_image_gives_uint16_depth_or_a_clear_error(
                       "max_depth", "noise")
         assert (not real(fx) or fx < 1e-3 or not real(cx) or not real(scale) or not scale > 0
                 or noise not in (None, "kinect") or max_depth is not None and not real(max_depth)
-                or pose_problem(pose) or not np.allclose(np.asarray(pose, float)[:3, :3].T
-                                                         @ np.asarray(pose, float)[:3, :3],
-                                                         np.eye(3))
+                or pose_problem(pose) or not is_rotation(np.asarray(pose, float)[:3, :3])
                 or not (isinstance(width, numbers.Real) and real(width) and width > 0
                         and float(width).is_integer())), exc
         return
