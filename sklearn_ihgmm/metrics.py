@@ -55,8 +55,10 @@ def point_cells(X, grid_size):
     ids, centres, ok = cell_ids_packed(X, float(grid_size))
     if ok:
         return ids, centres
-    # cells spread over more than 2**21 per axis: a lexicographic unique
-    keys = np.floor(X / grid_size).astype(np.int64)
+    # cells spread over more than 2**21 per axis: a lexicographic unique (of the
+    # float indices: they may be beyond int64)
+    with np.errstate(over="ignore"):
+        keys = np.floor(X / grid_size)
     cells, ids = np.unique(keys, axis=0, return_inverse=True)
     centres = (cells + 0.5) * grid_size
     return np.ascontiguousarray(ids.ravel(), dtype=np.int64), np.ascontiguousarray(centres)

@@ -250,6 +250,19 @@ def test_extreme_valid_parameter_combinations_give_valid_fits(params, X):
     assert_inference_is_valid(gmm, X)
 
 
+@pytest.mark.parametrize("params", [
+    dict(grid_size=1e-300),  # the volume estimate's g**3 underflowed: ZeroDivisionError
+    dict(reg_covar=1e-300),  # singleton leaves' covariance singular to rounding: the same
+    dict(grid_size=1e-300, reg_covar=1e-300, lambda_h=0.0, lambda_c=0.0, lambda_r=1e-300),
+])
+def test_tiny_grid_or_regularisation_give_a_valid_fit(params):
+    X = np.array([[0.0, 1e-9, 1e-9], [1e-9, 1e-9, 1e-9]])
+    gmm = fit_quietly(X, split_threshold=0, min_samples_leaf=1, segment_distance=None,
+                      max_iter=1, tol=0.0, **params)
+    assert_valid_model(gmm)
+    assert 0.0 <= reconstruction_accuracy(X, gmm, grid_size=params.get("grid_size", 0.1)) <= 1
+
+
 @pytest.mark.parametrize("name", ["max_iter", "split_threshold", "min_samples_leaf"])
 def test_integer_parameters_beyond_int64_mean_unbounded(name):
     X = np.random.default_rng(0).normal(size=(30, 3))

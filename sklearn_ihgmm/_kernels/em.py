@@ -203,6 +203,8 @@ def _em_3d_two(X, weights, means, covs, prec, reg_covar, max_iter, tol):
         prev = lower
         lower = iteration_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work,
                                  bits, acc, L)
+        if not np.isfinite(lower):  # overflow (a collapsed component): no use going on
+            break
         if abs(lower - prev) < tol:
             converged = True
             break
@@ -240,6 +242,8 @@ def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
         n_iter = it + 1
         prev = lower
         lower = e_step(X, weights, means, prec, log_resp)
+        if not np.isfinite(lower):  # overflow (a collapsed component): no use going on
+            break
         weights, means, covs, prec = m_step(X, log_resp, reg_covar)
         if abs(lower - prev) < tol:
             converged = True

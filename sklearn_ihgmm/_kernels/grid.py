@@ -28,6 +28,14 @@ def _inv_sym2(a, b, c):
 
 
 @njit(cache=True)
+def _det3(S):
+    """Determinant of a symmetric 3x3 matrix, by the cofactors :func:`_inv3` uses."""
+    a, b, c = S[0, 0], S[0, 1], S[0, 2]
+    d, e, f = S[1, 1], S[1, 2], S[2, 2]
+    return a * (d * f - e * e) + b * (c * e - b * f) + c * (b * e - c * d)
+
+
+@njit(cache=True)
 def _inv3(S):
     """Inverse of a symmetric 3x3 matrix by cofactors (no LAPACK call per node)."""
     a, b, c = S[0, 0], S[0, 1], S[0, 2]
@@ -81,7 +89,8 @@ def _volume_estimate(covs, g):
     total = 0.0
     for k in range(covs.shape[0]):
         det = np.linalg.det(covs[k])
-        total += 4.0 / 3.0 * np.pi * SIGMA2**1.5 * np.sqrt(max(det, 0.0)) / g**3
+        # (det^(1/6) / g)^3 rather than sqrt(det) / g^3: g^3 underflows for tiny g
+        total += 4.0 / 3.0 * np.pi * SIGMA2**1.5 * (np.cbrt(np.sqrt(max(det, 0.0))) / g) ** 3
     return total
 
 
@@ -100,6 +109,8 @@ def _p_range(mean, cov, g, p):
 @njit(cache=True)
 def _q_range(mean, cov, g, p, q, ip):
     """Cell indices along ``q`` inside the ellipsoid's shadow at column row ``ip``."""
+    if not cov[p, p] * cov[q, q] - cov[p, q] ** 2 > 0.0:  # flat to rounding: no centre
+        return 0, -1
     ipp, ipq, iqq = _inv_sym2(cov[p, p], cov[p, q], cov[q, q])
     dp = (ip + 0.5) * g - mean[p]
     disc = (ipq * dp) ** 2 - iqq * (ipp * dp * dp - SIGMA2)
@@ -173,6 +184,8 @@ def ellipsoid_cell_count(mean, cov, g):
     a = _column_axis(covs)
     if _estimated_columns(covs, g, a) > MAX_COLUMNS:
         return _volume_estimate(covs, g), False
+    if not _det3(cov) > 0.0:  # singular to rounding (e.g. reg_covar 1e-300): no volume
+        return 0.0, True
     return float(_ellipsoid_count(mean, cov, _inv3(cov), g, a)), True
 
 
@@ -185,6 +198,8 @@ def pair_intersection_count(means, covs, g):
     area0 = covs[0, p, p] * covs[0, q, q] - covs[0, p, q] ** 2
     area1 = covs[1, p, p] * covs[1, q, q] - covs[1, p, q] ** 2
     i, j = (0, 1) if area0 <= area1 else (1, 0)
+    if not (_det3(covs[0]) > 0.0 and _det3(covs[1]) > 0.0):
+        return 0.0
     return float(_intersection_count(means[i], covs[i], _inv3(covs[i]), means[j],
                                      _inv3(covs[j]), g, a))
 
@@ -222,6 +237,8 @@ def union_cell_count(means, covs, g):
     hi = np.empty(cap, dtype=np.int64)
     m = 0
     for k in range(K):
+        if not _det3(covs[k]) > 0.0:
+            continue
         P = _inv3(covs[k])
         i0, i1 = _p_range(means[k], covs[k], g, p)
         for ip in range(i0, i1 + 1):
@@ -346,7 +363,10 @@ def cell_ids_packed(X, g):
     hi = np.full(3, np.iinfo(np.int64).min)
     for i in range(n):
         for j in range(3):
-            k = int(np.floor(X[i, j] / g))
+            q = np.floor(X[i, j] / g)
+            if not abs(q) < 2.0**62:  # beyond int64: the caller's float fallback
+                return np.empty(0, dtype=np.int64), np.empty((0, 3)), False
+            k = int(q)
             keys[i, j] = k
             lo[j] = min(lo[j], k)
             hi[j] = max(hi[j], k)
