@@ -24,3 +24,23 @@ def voxel_reference(points, size):
     inv = inv.ravel()
     counts = np.bincount(inv)
     return np.stack([np.bincount(inv, points[:, j]) / counts for j in range(3)], axis=1)
+
+
+def write_tum_folder(root, seq):
+    """``root/depth/<stamp>.png`` and ``root/groundtruth.txt`` of a rendered sequence.
+
+    Returns the camera as ``ihgmm`` command-line options.
+    """
+    from PIL import Image
+    from scipy.spatial.transform import Rotation
+
+    (root / "depth").mkdir()
+    lines = []
+    for t, depth, pose in zip(seq.timestamps, seq.depth, seq.poses):
+        Image.fromarray(depth).save(root / "depth" / f"{100 + t:.6f}.png")
+        q = Rotation.from_matrix(pose[:3, :3]).as_quat()
+        lines.append(f"{100 + t:.6f} " + " ".join(f"{v:.9f}" for v in (*pose[:3, 3], *q)))
+    (root / "groundtruth.txt").write_text("# timestamp tx ty tz qx qy qz qw\n"
+                                          + "\n".join(lines) + "\n")
+    return ["--fx", str(seq.fx), "--fy", str(seq.fy), "--cx", str(seq.cx), "--cy",
+            str(seq.cy), "--depth-scale", str(seq.depth_scale)]

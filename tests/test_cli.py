@@ -7,7 +7,7 @@ import pytest
 
 from sklearn_ihgmm.cli import main
 
-from .conftest import shared_data_dir
+from .conftest import shared_data_dir, write_tum_folder
 
 DATA = shared_data_dir()
 
@@ -89,23 +89,11 @@ def test_module_entry_point_and_help():
 @pytest.fixture(scope="module")
 def tum_like_folder(tmp_path_factory):
     """A TUM-style folder of the built-in scene: depth/<stamp>.png and groundtruth.txt."""
-    from PIL import Image
-    from scipy.spatial.transform import Rotation
-
     from sklearn_ihgmm.datasets import make_depth_sequence
 
     seq = make_depth_sequence(3, seed=4)
     root = tmp_path_factory.mktemp("tum_like")
-    (root / "depth").mkdir()
-    lines = []
-    for t, depth, pose in zip(seq.timestamps, seq.depth, seq.poses):
-        Image.fromarray(depth).save(root / "depth" / f"{100 + t:.6f}.png")
-        q = Rotation.from_matrix(pose[:3, :3]).as_quat()
-        lines.append(f"{100 + t:.6f} " + " ".join(f"{v:.9f}" for v in (*pose[:3, 3], *q)))
-    (root / "groundtruth.txt").write_text("# timestamp tx ty tz qx qy qz qw\n"
-                                          + "\n".join(lines) + "\n")
-    camera = ["--fx", str(seq.fx), "--fy", str(seq.fy), "--cx", str(seq.cx), "--cy",
-              str(seq.cy), "--depth-scale", str(seq.depth_scale)]
+    camera = write_tum_folder(root, seq)
     return root, camera, seq
 
 

@@ -19,6 +19,8 @@ from sklearn_ihgmm.datasets import make_depth_sequence
 from sklearn_ihgmm.io import DepthFrame
 from sklearn_ihgmm.sequence import FrameError, compress_frames
 
+from .conftest import write_tum_folder
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -39,20 +41,9 @@ def sequence():
 @pytest.fixture(scope="module")
 def tum_like(tmp_path_factory):
     """A TUM-style folder: 6 frames depth/<stamp>.png with groundtruth.txt."""
-    from PIL import Image
-    from scipy.spatial.transform import Rotation
-
     seq = make_depth_sequence(6, width=160, height=120, seed=2)
     root = tmp_path_factory.mktemp("tum_faults")
-    (root / "depth").mkdir()
-    lines = []
-    for t, depth, pose in zip(seq.timestamps, seq.depth, seq.poses):
-        Image.fromarray(depth).save(root / "depth" / f"{100 + t:.6f}.png")
-        q = Rotation.from_matrix(pose[:3, :3]).as_quat()
-        lines.append(f"{100 + t:.6f} " + " ".join(f"{v:.9f}" for v in (*pose[:3, 3], *q)))
-    (root / "groundtruth.txt").write_text("\n".join(lines) + "\n")
-    camera = ["--fx", str(seq.fx), "--fy", str(seq.fy), "--cx", str(seq.cx), "--cy",
-              str(seq.cy), "--depth-scale", str(seq.depth_scale)]
+    camera = write_tum_folder(root, seq)
     return root, camera
 
 
