@@ -184,46 +184,14 @@ def iteration_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits,
 
 
 @njit(cache=True)
-def _em_3d_two(X, weights, means, covs, prec, reg_covar, max_iter, tol):
-    """EM loop of :func:`em_from_labels` for two 3-D components."""
-    n = X.shape[0]
-    # one block for the columns and the scratch: few allocations per node
-    block = np.empty((6, n))
-    x, y, z, work = block[0], block[1], block[2], block[3:]
-    for i in range(n):
-        x[i], y[i], z[i] = X[i, 0], X[i, 1], X[i, 2]
-    bits = np.empty(n, dtype=np.int64)
-    small = np.empty(19)
-    acc, L = small[:10], small[10:].reshape(3, 3)
-    lower = -np.inf
-    converged = False
-    n_iter = 0
-    for it in range(max_iter):
-        n_iter = it + 1
-        prev = lower
-        lower = iteration_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work,
-                                 bits, acc, L)
-        if not np.isfinite(lower):  # overflow (a collapsed component): no use going on
-            break
-        if abs(lower - prev) < tol:
-            converged = True
-            break
-    gap = work[0]
-    _log_density_gap(x, y, z, weights, means, prec, gap)
-    out = bits  # scratch no longer needed
-    for i in range(n):
-        out[i] = 0 if gap[i] >= 0.0 else 1  # ties to the first, as argmax
-    return out, n_iter, converged
-
-
-@njit(cache=True)
 def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
     """Run EM from a hard partition; return the final hard labels.
 
     Mirrors ``GaussianMixture.fit_predict``: parameters start from the labelled
     groups, each iteration is an E-step then an M-step, convergence is a change
     of the mean log-likelihood below ``tol``, and a last E-step gives labels
-    consistent with the final parameters (largest responsibility). Two
+    consistent with the final parameters (largest responsibility). A bound that
+    is no longer finite (a collapsed component) ends the run unconverged. Two
     components in 3-D take the vectorised :func:`iteration_3d_two`.
     Returns ``(labels, n_iter, converged)``.
     """
@@ -232,24 +200,43 @@ def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
     weights = counts.astype(np.float64) / n
     for k in range(n_components):
         weights[k] = max(weights[k], _EPS)
-    if d == 3 and n_components == 2:
-        return _em_3d_two(X, weights, means, covs, prec, reg_covar, max_iter, tol)
-    log_resp = np.empty((n, n_components))
+    fast = d == 3 and n_components == 2
+    # the fast path's columns and scratch in one block (few allocations per node);
+    # the general path's responsibilities: each is empty for the other path
+    block = np.empty((6, n if fast else 0))
+    x, y, z, work = block[0], block[1], block[2], block[3:]
+    for i in range(block.shape[1]):
+        x[i], y[i], z[i] = X[i, 0], X[i, 1], X[i, 2]
+    bits = np.empty(block.shape[1], dtype=np.int64)
+    small = np.empty(19)
+    acc, L = small[:10], small[10:].reshape(3, 3)
+    log_resp = np.empty((0 if fast else n, n_components))
     lower = -np.inf
     converged = False
     n_iter = 0
     for it in range(max_iter):
         n_iter = it + 1
         prev = lower
-        lower = e_step(X, weights, means, prec, log_resp)
+        if fast:
+            lower = iteration_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work,
+                                     bits, acc, L)
+        else:
+            lower = e_step(X, weights, means, prec, log_resp)
+            if np.isfinite(lower):  # else keep the last finite parameters
+                weights, means, covs, prec = m_step(X, log_resp, reg_covar)
         if not np.isfinite(lower):  # overflow (a collapsed component): no use going on
             break
-        weights, means, covs, prec = m_step(X, log_resp, reg_covar)
         if abs(lower - prev) < tol:
             converged = True
             break
-    e_step(X, weights, means, prec, log_resp)
     out = np.empty(n, dtype=np.int64)
+    if fast:
+        gap = work[0]
+        _log_density_gap(x, y, z, weights, means, prec, gap)
+        for i in range(n):
+            out[i] = 0 if gap[i] >= 0.0 else 1  # ties to the first, as argmax
+        return out, n_iter, converged
+    e_step(X, weights, means, prec, log_resp)
     for i in range(n):
         best = 0
         for k in range(1, n_components):
