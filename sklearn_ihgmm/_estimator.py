@@ -13,6 +13,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from ._hierarchy import build_hierarchy
 from ._kernels.gaussian import mixture_log_prob, n_parameters
+from ._validation import bare_array_checked
 from .criteria import AIC, BIC, Criterion, EvaluationIndex
 
 _CRITERIA = {"aic": AIC, "bic": BIC}
@@ -100,16 +101,9 @@ def _validated(estimator, X, *, reset):
     scikit-learn's standard error messages.
     """
     min_samples = 2 if reset else 1
-    if (type(X) is np.ndarray and X.ndim == 2 and X.dtype in (np.float64, np.float32)
+    if not (type(X) is np.ndarray and X.ndim == 2 and X.dtype in (np.float64, np.float32)
             and X.shape[0] >= min_samples and X.shape[1] >= 1 and np.isfinite(X).all()
-            and getattr(estimator, "feature_names_in_", None) is None
-            and (reset or X.shape[1] == getattr(estimator, "n_features_in_", None))):
-        # what validate_data does for a bare array, without its dataframe
-        # detection (about 0.03 ms a call); mismatches take the full path
-        # below for scikit-learn's own messages
-        if reset:
-            estimator.n_features_in_ = X.shape[1]
-    else:
+            and bare_array_checked(estimator, X, reset=reset)):
         X = validate_data(estimator, X, dtype=[np.float64, np.float32], reset=reset,
                           ensure_min_samples=min_samples)
     X = _as_kernel_array(X)

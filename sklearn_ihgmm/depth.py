@@ -19,6 +19,7 @@ from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, v
 
 from ._kernels.segment import euclidean_labels
 from ._kernels.voxel import backproject, depth_voxel_means, has_valid_pixel, voxel_means
+from ._validation import bare_array_checked
 
 __all__ = ["depth_to_points", "voxel_filter", "euclidean_segments", "DepthMapTransformer"]
 
@@ -580,13 +581,8 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
 
     def _validate_image(self, X, reset):
         if (type(X) is np.ndarray and X.ndim == 2 and X.dtype.kind in "iuf" and X.size
-                and getattr(self, "feature_names_in_", None) is None
-                and (reset or X.shape[1] == getattr(self, "n_features_in_", None))):
+                and bare_array_checked(self, X, reset=reset)):
             # the common case, per frame: only the width check of check_array matters
-            # (done here: validate_data's dataframe detection costs 0.03 ms a frame);
-            # a wrong width takes the path below, for scikit-learn's own message
-            if reset:
-                self.n_features_in_ = X.shape[1]
             return _check_depth_image(X, "X")
         if not sparse.issparse(X):  # explain a wrong rank before scikit-learn does
             _check_rank(X.shape if isinstance(X, np.ndarray) else np.asarray(X).shape, "X")
