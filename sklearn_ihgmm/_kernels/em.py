@@ -9,8 +9,8 @@ from .gaussian import (
     labelled_moments,
     log1p_sum,
     log_gaussian_and_mahalanobis,
-    precision_cholesky,
-    precision_cholesky_into,
+    precision_cholesky_3d,
+    precision_cholesky_at,
     weighted_log_prob_norm,
 )
 
@@ -57,13 +57,14 @@ def m_step(X, log_resp, reg_covar):
                 for b in range(a + 1):
                     covs[k, a, b] += r * diff[a] * diff[b]
     prec = np.zeros((K, d, d))
+    L = np.zeros((d, d))
     for k in range(K):
         for a in range(d):
             for b in range(a + 1):
                 covs[k, a, b] /= nk[k]
                 covs[k, b, a] = covs[k, a, b]
             covs[k, a, a] += reg_covar
-        prec[k] = precision_cholesky(covs[k], reg_covar)
+        precision_cholesky_at(covs, k, reg_covar, L, prec)
     weights = nk / n
     return weights, means, covs, prec
 
@@ -97,27 +98,23 @@ def _log_density_gap(x, y, z, weights, means, prec, gap):
 
 
 @njit(cache=True, fastmath=_FASTMATH)
-def _responsibilities(gap, resp0, resp1, bits):
-    """Both responsibilities from the gap; returns ``sum log(1 + exp(-|gap|))``.
+def _responsibilities(gap, resp0, resp1):
+    """Both responsibilities from the gap, with ``resp1`` holding ``exp(-|gap|)`` on entry.
 
-    Two components need one ``exp`` a point; the ``log1p`` terms are summed
-    as the log of chunked products (:func:`log1p_sum`).
+    Two components need one ``exp`` a point (:func:`exp_neg_abs`).
     """
-    exp_neg_abs(gap, resp1, bits)  # resp1 holds exp(-|gap|) until overwritten
-    total = log1p_sum(resp1)
     for i in range(gap.shape[0]):
         e = resp1[i]
         big = 1.0 / (1.0 + e)
         small = e * big
         resp0[i] = big if gap[i] >= 0.0 else small
         resp1[i] = small if gap[i] >= 0.0 else big
-    return total
 
 
 @njit(cache=True, fastmath=_FASTMATH)
-def _weighted_moments(x, y, z, resp, mean, acc):
-    """``acc = [sum r, sum r d (3), sum r d d^T (xx xy xz yy yz zz)]``, ``d = x - mean``."""
-    m0, m1, m2 = mean[0], mean[1], mean[2]
+def _weighted_moments(x, y, z, resp, means, k, acc):
+    """``acc = [sum r, sum r d (3), sum r d d^T (xx xy xz yy yz zz)]``, ``d = x - means[k]``."""
+    m0, m1, m2 = means[k, 0], means[k, 1], means[k, 2]
     n = s0 = s1 = s2 = 0.0
     q00 = q01 = q02 = q11 = q12 = q22 = 0.0
     for i in range(x.shape[0]):
@@ -138,49 +135,82 @@ def _weighted_moments(x, y, z, resp, mean, acc):
     acc[4], acc[5], acc[6], acc[7], acc[8], acc[9] = q00, q01, q02, q11, q12, q22
 
 
-@njit(cache=True)
-def _update_component(acc, k, n, weights, means, covs, prec, reg_covar, L):
+@njit(cache=True, error_model="numpy")  # see precision_cholesky_3d; nk > 0, n > 0
+def _update_component(acc, k, n, weights, means, covs, prec, reg_covar):
     """M-step of component ``k`` from its moments about its old mean, in place.
 
     ``nk`` gets ``10 eps`` added as in :func:`m_step`; the second moments are
-    shifted to the new mean exactly (``E[d d^T] - E[d] E[d]^T``).
+    shifted to the new mean exactly (``E[d d^T] - E[d] E[d]^T``). Returns
+    False when the written-out 3x3 precision factor fails, and the caller
+    must then call :func:`precision_cholesky_at` (kept out of here so that
+    this kernel calls nothing and costs no reference counting).
     """
     nk = acc[0] + _EPS
     d0, d1, d2 = acc[1] / nk, acc[2] / nk, acc[3] / nk
     means[k, 0] += d0
     means[k, 1] += d1
     means[k, 2] += d2
-    c = covs[k]
-    c[0, 0] = acc[4] / nk - d0 * d0 + reg_covar
-    c[0, 1] = c[1, 0] = acc[5] / nk - d0 * d1
-    c[0, 2] = c[2, 0] = acc[6] / nk - d0 * d2
-    c[1, 1] = acc[7] / nk - d1 * d1 + reg_covar
-    c[1, 2] = c[2, 1] = acc[8] / nk - d1 * d2
-    c[2, 2] = acc[9] / nk - d2 * d2 + reg_covar
-    precision_cholesky_into(c, reg_covar, L, prec[k])
+    covs[k, 0, 0] = acc[4] / nk - d0 * d0 + reg_covar
+    covs[k, 0, 1] = covs[k, 1, 0] = acc[5] / nk - d0 * d1
+    covs[k, 0, 2] = covs[k, 2, 0] = acc[6] / nk - d0 * d2
+    covs[k, 1, 1] = acc[7] / nk - d1 * d1 + reg_covar
+    covs[k, 1, 2] = covs[k, 2, 1] = acc[8] / nk - d1 * d2
+    covs[k, 2, 2] = acc[9] / nk - d2 * d2 + reg_covar
     weights[k] = nk / n
+    return precision_cholesky_3d(covs, k, prec)
+
+
+@njit(cache=True)
+def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, L,
+               max_iter, tol):
+    """EM iterations for two 3-D components, updating the parameters in place.
+
+    The hot case of the hierarchy: points as columns ``x, y, z`` so that every
+    pass vectorises, and no allocation: ``work`` (3, n), ``bits`` (n,) int64,
+    ``acc`` (10,) and ``L`` (3, 3) are scratch. The loop calls only kernels
+    that call nothing themselves, and takes no view: a kernel that holds an
+    array across a call, or a view, costs two atomic reference-count updates
+    per array and call, and this loop runs some 500 times per frame.
+    Second moments are taken about the current means and shifted to the new
+    ones exactly, so each iteration equals ``e_step`` + ``m_step`` up to
+    rounding. Stops as :func:`em_from_labels` says, after the update of the
+    iteration whose bound ends the run; returns ``(lower, n_iter, converged)``
+    with ``lower`` the last E-step's mean log-likelihood.
+    """
+    n = x.shape[0]
+    gap, resp0, resp1 = work[0], work[1], work[2]
+    scale = bits.view(np.float64)
+    lower = -np.inf
+    converged = False
+    n_iter = 0
+    for it in range(max_iter):
+        n_iter = it + 1
+        prev = lower
+        total = _log_density_gap(x, y, z, weights, means, prec, gap)
+        # the log1p terms of log(w0 N0 + w1 N1) = max + log(1 + exp(-|gap|))
+        exp_neg_abs(gap, resp1, bits, scale)  # resp1 holds exp(-|gap|) until overwritten
+        total += log1p_sum(resp1)
+        lower = total / n
+        _responsibilities(gap, resp0, resp1)
+        _weighted_moments(x, y, z, resp0, means, 0, acc)
+        if not _update_component(acc, 0, n, weights, means, covs, prec, reg_covar):
+            precision_cholesky_at(covs, 0, reg_covar, L, prec)
+        _weighted_moments(x, y, z, resp1, means, 1, acc)
+        if not _update_component(acc, 1, n, weights, means, covs, prec, reg_covar):
+            precision_cholesky_at(covs, 1, reg_covar, L, prec)
+        if not np.isfinite(lower):  # overflow (a collapsed component): no use going on
+            break
+        if abs(lower - prev) < tol:
+            converged = True
+            break
+    return lower, n_iter, converged
 
 
 @njit(cache=True)
 def iteration_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, L):
-    """One EM iteration for two 3-D components, updating the parameters in place.
-
-    The hot case of the hierarchy: points as columns ``x, y, z`` so that every
-    pass vectorises, and no allocation: ``work`` (3, n), ``bits`` (n,) int64,
-    ``acc`` (10,) and ``L`` (3, 3) are scratch.
-    Second moments are taken about the current means and shifted to the new
-    ones exactly, so the result equals ``e_step`` + ``m_step`` up to rounding.
-    Returns the mean log-likelihood before the update (the E-step's bound).
-    """
-    n = x.shape[0]
-    gap, resp0, resp1 = work[0], work[1], work[2]
-    total = _log_density_gap(x, y, z, weights, means, prec, gap)
-    total += _responsibilities(gap, resp0, resp1, bits)
-    _weighted_moments(x, y, z, resp0, means[0], acc)
-    _update_component(acc, 0, n, weights, means, covs, prec, reg_covar, L)
-    _weighted_moments(x, y, z, resp1, means[1], acc)
-    _update_component(acc, 1, n, weights, means, covs, prec, reg_covar, L)
-    return total / n
+    """One EM iteration of :func:`_em_3d_two`; returns the E-step's mean log-likelihood."""
+    return _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, L,
+                      1, 0.0)[0]
 
 
 @njit(cache=True)
@@ -192,7 +222,7 @@ def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
     of the mean log-likelihood below ``tol``, and a last E-step gives labels
     consistent with the final parameters (largest responsibility). A bound that
     is no longer finite (a collapsed component) ends the run unconverged. Two
-    components in 3-D take the vectorised :func:`iteration_3d_two`.
+    components in 3-D take the vectorised :func:`_em_3d_two`.
     Returns ``(labels, n_iter, converged)``.
     """
     n, d = X.shape
@@ -200,42 +230,37 @@ def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
     weights = counts.astype(np.float64) / n
     for k in range(n_components):
         weights[k] = max(weights[k], _EPS)
-    fast = d == 3 and n_components == 2
-    # the fast path's columns and scratch in one block (few allocations per node);
-    # the general path's responsibilities: each is empty for the other path
-    block = np.empty((6, n if fast else 0))
-    x, y, z, work = block[0], block[1], block[2], block[3:]
-    for i in range(block.shape[1]):
-        x[i], y[i], z[i] = X[i, 0], X[i, 1], X[i, 2]
-    bits = np.empty(block.shape[1], dtype=np.int64)
-    small = np.empty(19)
-    acc, L = small[:10], small[10:].reshape(3, 3)
-    log_resp = np.empty((0 if fast else n, n_components))
+    out = np.empty(n, dtype=np.int64)
+    if d == 3 and n_components == 2:
+        # the columns and scratch in one block (few allocations per node)
+        block = np.empty((6, n))
+        for i in range(n):
+            block[0, i], block[1, i], block[2, i] = X[i, 0], X[i, 1], X[i, 2]
+        x, y, z, work = block[0], block[1], block[2], block[3:]
+        bits = np.empty(n, dtype=np.int64)
+        small = np.empty(19)
+        acc, L = small[:10], small[10:].reshape(3, 3)
+        _, n_iter, converged = _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar,
+                                          work, bits, acc, L, max_iter, tol)
+        gap = work[0]
+        _log_density_gap(x, y, z, weights, means, prec, gap)
+        for i in range(n):
+            out[i] = 0 if gap[i] >= 0.0 else 1  # ties to the first, as argmax
+        return out, n_iter, converged
+    log_resp = np.empty((n, n_components))
     lower = -np.inf
     converged = False
     n_iter = 0
     for it in range(max_iter):
         n_iter = it + 1
         prev = lower
-        if fast:
-            lower = iteration_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work,
-                                     bits, acc, L)
-        else:
-            lower = e_step(X, weights, means, prec, log_resp)
-            if np.isfinite(lower):  # else keep the last finite parameters
-                weights, means, covs, prec = m_step(X, log_resp, reg_covar)
+        lower = e_step(X, weights, means, prec, log_resp)
         if not np.isfinite(lower):  # overflow (a collapsed component): no use going on
-            break
+            break  # and keep the last finite parameters
+        weights, means, covs, prec = m_step(X, log_resp, reg_covar)
         if abs(lower - prev) < tol:
             converged = True
             break
-    out = np.empty(n, dtype=np.int64)
-    if fast:
-        gap = work[0]
-        _log_density_gap(x, y, z, weights, means, prec, gap)
-        for i in range(n):
-            out[i] = 0 if gap[i] >= 0.0 else 1  # ties to the first, as argmax
-        return out, n_iter, converged
     e_step(X, weights, means, prec, log_resp)
     for i in range(n):
         best = 0

@@ -23,9 +23,11 @@ _EXP_MIN = -708.0  # exp(-708) ~ 3e-308, the smallest normal result
 
 
 @njit(cache=True, fastmath={"contract"})
-def exp_neg_abs(x, out, bits):
+def exp_neg_abs(x, out, bits, scale):
     """``out[i] = exp(-|x[i]|)`` within 1 ulp; ``bits`` is int64 scratch.
 
+    ``scale`` is ``bits.view(np.float64)``, made once by the caller: a view
+    taken here would cost two atomic reference-count updates per call.
     Values below ``exp(-708)`` come out as ``exp(-708)`` instead of smaller
     or zero: harmless where they are weights added to terms of order one.
     """
@@ -49,7 +51,6 @@ def exp_neg_abs(x, out, bits):
         p = p * r + 1.0
         out[i] = p
         bits[i] = (np.int64(k) + 1023) << 52
-    scale = bits[: x.shape[0]].view(np.float64)
     for i in range(x.shape[0]):
         out[i] *= scale[i]
 
@@ -76,116 +77,126 @@ def n_parameters(k, d):
     return k * d + k * d * (d + 1) // 2 + k - 1
 
 
+# The factorisations below take the stacked (K, d, d) arrays and an index and
+# read or write them element by element: a view ``covs[k]`` would cost two
+# atomic reference-count updates per call, and they run per EM iteration.
+
+
 @njit(cache=True)
-def _cholesky_lower(A, L):
-    """Write the lower Cholesky factor of ``A`` into ``L``; False if not PD.
+def _cholesky_lower(covs, k, L):
+    """Write the lower Cholesky factor of ``covs[k]`` into ``L``; False if not PD.
 
     A pivot must exceed rounding of the largest diagonal entry, not just zero:
     at coordinates of 1e6 a covariance of 1e11 plus ``reg_covar`` = 1e-6 is
     singular in floating point although every pivot is positive.
     """
-    d = A.shape[0]
+    d = covs.shape[1]
     scale = 0.0
     for j in range(d):
-        scale = max(scale, abs(A[j, j]))
+        scale = max(scale, abs(covs[k, j, j]))
     tiny = 64.0 * np.finfo(np.float64).eps * scale
     for j in range(d):
-        s = A[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
+        s = covs[k, j, j]
+        for m in range(j):
+            s -= L[j, m] * L[j, m]
         if not s > tiny:  # also catches NaN
             return False
         ljj = np.sqrt(s)
         L[j, j] = ljj
         for i in range(j + 1, d):
-            t = A[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
+            t = covs[k, i, j]
+            for m in range(j):
+                t -= L[i, m] * L[j, m]
             L[i, j] = t / ljj
         for i in range(j):
             L[i, j] = 0.0
     return True
 
 
-@njit(cache=True)
-def _precision_cholesky_3d(A, U):
-    """:func:`precision_cholesky_into` for 3x3, written out; False if a pivot is too small.
+# numpy's error model: a zero pivot gives inf, not a raise, as no branch
+# precedes the divisions; a kernel with branches out (raises, early returns)
+# keeps the reference counts of its arrays, and this one runs per EM iteration
+@njit(cache=True, error_model="numpy")
+def precision_cholesky_3d(covs, k, precs):
+    """:func:`precision_cholesky_at` for 3x3, written out; False if a pivot is too small.
 
     The same operations in the same order as the general loops, so the same
-    bits; the caller falls back to them (and their diagonal raises) on False.
+    bits. On False ``precs[k]`` holds garbage and the caller must fall back
+    to the general loops (whose diagonal raises fix the pivots).
     """
-    tiny = 64.0 * np.finfo(np.float64).eps * max(abs(A[0, 0]), abs(A[1, 1]), abs(A[2, 2]))
-    s = A[0, 0]
-    if not s > tiny:
-        return False
-    l00 = np.sqrt(s)
-    l10 = A[1, 0] / l00
-    l20 = A[2, 0] / l00
-    s = A[1, 1] - l10 * l10
-    if not s > tiny:
-        return False
-    l11 = np.sqrt(s)
-    l21 = (A[2, 1] - l20 * l10) / l11
-    s = A[2, 2] - l20 * l20 - l21 * l21
-    if not s > tiny:
-        return False
-    l22 = np.sqrt(s)
+    a00, a11, a22 = covs[k, 0, 0], covs[k, 1, 1], covs[k, 2, 2]
+    tiny = 64.0 * np.finfo(np.float64).eps * max(abs(a00), abs(a11), abs(a22))
+    s0 = a00
+    l00 = np.sqrt(s0)
+    l10 = covs[k, 1, 0] / l00
+    l20 = covs[k, 2, 0] / l00
+    s1 = a11 - l10 * l10
+    l11 = np.sqrt(s1)
+    l21 = (covs[k, 2, 1] - l20 * l10) / l11
+    s2 = a22 - l20 * l20 - l21 * l21
+    l22 = np.sqrt(s2)
     u00 = 1.0 / l00
     u01 = (0.0 - l10 * u00) / l11
     u02 = (0.0 - l20 * u00 - l21 * u01) / l22
     u11 = 1.0 / l11
     u12 = (0.0 - l21 * u11) / l22
-    U[0, 0], U[0, 1], U[0, 2] = u00, u01, u02
-    U[1, 0], U[1, 1], U[1, 2] = 0.0, u11, u12
-    U[2, 0], U[2, 1], U[2, 2] = 0.0, 0.0, 1.0 / l22
-    return True
+    precs[k, 0, 0], precs[k, 0, 1], precs[k, 0, 2] = u00, u01, u02
+    precs[k, 1, 0], precs[k, 1, 1], precs[k, 1, 2] = 0.0, u11, u12
+    precs[k, 2, 0], precs[k, 2, 1], precs[k, 2, 2] = 0.0, 0.0, 1.0 / l22
+    return s0 > tiny and s1 > tiny and s2 > tiny  # also False on NaN
 
 
 @njit(cache=True)
-def precision_cholesky_into(cov, reg_covar, L, U):
-    """Write the upper ``U`` with ``inv(cov) = U U^T`` into ``U`` (``L`` is scratch).
+def precision_cholesky_at(covs, k, reg_covar, L, precs):
+    """Write the upper ``U`` with ``inv(covs[k]) = U U^T`` into ``precs[k]`` (``L`` is scratch).
 
     A covariance that is not positive definite in floating point (rounding on
     a perfectly flat or collinear cluster) gets its diagonal raised by ten
-    times ``reg_covar`` at a time until it is; ``cov`` is updated in place so
-    that the stored covariance and its precision always agree.
+    times ``reg_covar`` at a time until it is; ``covs[k]`` is updated in place
+    so that the stored covariance and its precision always agree.
     """
-    d = cov.shape[0]
-    if d == 3 and _precision_cholesky_3d(cov, U):
+    d = covs.shape[1]
+    if d == 3 and precision_cholesky_3d(covs, k, precs):
         return
     bump = max(reg_covar, 1e-12) * 10.0
     scale = 0.0
     for i in range(d):
-        scale = max(scale, abs(cov[i, i]))
-    while not _cholesky_lower(cov, L):
+        scale = max(scale, abs(covs[k, i, i]))
+    while not _cholesky_lower(covs, k, L):
         for i in range(d):
-            cov[i, i] += bump
+            covs[k, i, i] += bump
         bump *= 10.0
         if bump > 1e6 * (scale + 1.0):  # hopeless input (NaN); caller validated
             for i in range(d):
                 for j in range(d):
-                    cov[i, j] = 0.0
-                cov[i, i] = 1.0
+                    covs[k, i, j] = 0.0
+                covs[k, i, i] = 1.0
     # invert the lower factor by forward substitution, U = inv(L)^T
     for j in range(d):
         for i in range(j, d):
             s = 1.0 if i == j else 0.0
-            for k in range(j, i):
-                s -= L[i, k] * U[j, k]
-            U[j, i] = s / L[i, i]
+            for m in range(j, i):
+                s -= L[i, m] * precs[k, j, m]
+            precs[k, j, i] = s / L[i, i]
     for j in range(d):  # U is upper triangular
         for i in range(j + 1, d):
-            U[i, j] = 0.0
+            precs[k, i, j] = 0.0
 
 
 @njit(cache=True)
 def precision_cholesky(cov, reg_covar):
-    """Upper ``U`` with ``inv(cov) = U U^T``; see :func:`precision_cholesky_into`."""
+    """Upper ``U`` with ``inv(cov) = U U^T``; see :func:`precision_cholesky_at`.
+
+    ``cov`` is updated in place as there.
+    """
     d = cov.shape[0]
+    covs = np.empty((1, d, d))
+    covs[0] = cov
     L = np.zeros((d, d))
-    U = np.zeros((d, d))
-    precision_cholesky_into(cov, reg_covar, L, U)
-    return U
+    precs = np.zeros((1, d, d))
+    precision_cholesky_at(covs, 0, reg_covar, L, precs)
+    cov[:] = covs[0]
+    return precs[0]
 
 
 @njit(cache=True)
@@ -252,14 +263,14 @@ def _labelled_moments_3d(X, labels, n_labels, reg_covar):
                 q21 += w * v
                 q22 += w * w
         c = max(c, 1)
-        cov = covs[k]
-        cov[0, 0] = q00 / c + reg_covar
-        cov[1, 0] = cov[0, 1] = q10 / c
-        cov[1, 1] = q11 / c + reg_covar
-        cov[2, 0] = cov[0, 2] = q20 / c
-        cov[2, 1] = cov[1, 2] = q21 / c
-        cov[2, 2] = q22 / c + reg_covar
-        precision_cholesky_into(cov, reg_covar, L, prec[k])
+        covs[k, 0, 0] = q00 / c + reg_covar
+        covs[k, 1, 0] = covs[k, 0, 1] = q10 / c
+        covs[k, 1, 1] = q11 / c + reg_covar
+        covs[k, 2, 0] = covs[k, 0, 2] = q20 / c
+        covs[k, 2, 1] = covs[k, 1, 2] = q21 / c
+        covs[k, 2, 2] = q22 / c + reg_covar
+        if not precision_cholesky_3d(covs, k, prec):  # no call, so no refcounts, mostly
+            precision_cholesky_at(covs, k, reg_covar, L, prec)
     return counts, means, covs, prec
 
 
@@ -294,6 +305,7 @@ def labelled_moments(X, labels, n_labels, reg_covar):
             for b in range(a + 1):
                 covs[k, a, b] += diff[a] * diff[b]
     prec = np.zeros((n_labels, d, d))
+    L = np.zeros((d, d))
     for k in range(n_labels):
         c = max(counts[k], 1)
         for a in range(d):
@@ -301,7 +313,7 @@ def labelled_moments(X, labels, n_labels, reg_covar):
                 covs[k, a, b] /= c
                 covs[k, b, a] = covs[k, a, b]
             covs[k, a, a] += reg_covar
-        prec[k] = precision_cholesky(covs[k], reg_covar)
+        precision_cholesky_at(covs, k, reg_covar, L, prec)
     return counts, means, covs, prec
 
 

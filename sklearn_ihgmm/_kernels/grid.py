@@ -107,18 +107,23 @@ def _p_range(mean, cov, g, p):
 
 
 @njit(cache=True)
-def _q_range(mean, cov, g, p, q, ip):
-    """Cell indices along ``q`` inside the ellipsoid's shadow at column row ``ip``."""
-    if not cov[p, p] * cov[q, q] - cov[p, q] ** 2 > 0.0:  # flat to rounding: no centre
+def _q_range(mp, mq, cpp, cpq, cqq, g, ip):
+    """Cell indices along ``q`` inside the ellipsoid's shadow at column row ``ip``.
+
+    ``mp, mq`` and ``cpp, cpq, cqq`` are the mean and covariance entries on the
+    axes ``p, q``: scalars, since array arguments would cost two atomic
+    reference-count updates per call (one call per row of columns).
+    """
+    if not cpp * cqq - cpq ** 2 > 0.0:  # flat to rounding: no centre
         return 0, -1
-    ipp, ipq, iqq = _inv_sym2(cov[p, p], cov[p, q], cov[q, q])
-    dp = (ip + 0.5) * g - mean[p]
+    ipp, ipq, iqq = _inv_sym2(cpp, cpq, cqq)
+    dp = (ip + 0.5) * g - mp
     disc = (ipq * dp) ** 2 - iqq * (ipp * dp * dp - SIGMA2)
     if disc < 0.0:
         return 0, -1
     root = np.sqrt(disc)
-    q_lo = (-ipq * dp - root) / iqq + mean[q]
-    q_hi = (-ipq * dp + root) / iqq + mean[q]
+    q_lo = (-ipq * dp - root) / iqq + mq
+    q_hi = (-ipq * dp + root) / iqq + mq
     return int(np.ceil(q_lo / g - 0.5)), int(np.floor(q_hi / g - 0.5))
 
 
@@ -145,7 +150,7 @@ def _ellipsoid_count(mean, cov, P, g, a):
     total = 0
     i0, i1 = _p_range(mean, cov, g, p)
     for ip in range(i0, i1 + 1):
-        j0, j1 = _q_range(mean, cov, g, p, q, ip)
+        j0, j1 = _q_range(mean[p], mean[q], cov[p, p], cov[p, q], cov[q, q], g, ip)
         for iq in range(j0, j1 + 1):
             l0, l1 = _a_range(mean, P, g, a, p, q, ip, iq)
             if l1 >= l0:
@@ -160,7 +165,7 @@ def _intersection_count(m0, c0, P0, m1, P1, g, a):
     total = 0
     i0, i1 = _p_range(m0, c0, g, p)
     for ip in range(i0, i1 + 1):
-        j0, j1 = _q_range(m0, c0, g, p, q, ip)
+        j0, j1 = _q_range(m0[p], m0[q], c0[p, p], c0[p, q], c0[q, q], g, ip)
         for iq in range(j0, j1 + 1):
             l0, l1 = _a_range(m0, P0, g, a, p, q, ip, iq)
             if l1 < l0:
@@ -242,7 +247,8 @@ def union_cell_count(means, covs, g):
         P = _inv3(covs[k])
         i0, i1 = _p_range(means[k], covs[k], g, p)
         for ip in range(i0, i1 + 1):
-            j0, j1 = _q_range(means[k], covs[k], g, p, q, ip)
+            j0, j1 = _q_range(means[k, p], means[k, q], covs[k, p, p], covs[k, p, q],
+                              covs[k, q, q], g, ip)
             for iq in range(j0, j1 + 1):
                 l0, l1 = _a_range(means[k], P, g, a, p, q, ip, iq)
                 if l1 < l0:

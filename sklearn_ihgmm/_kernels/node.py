@@ -70,5 +70,6 @@ def _two_log_likelihood(log_gauss, log_w):
         b = log_gauss[i, 1] + log_w[1]
         gap[i] = a - b
         total += max(a, b)
-    exp_neg_abs(gap, e, np.empty(n, dtype=np.int64))
+    bits = np.empty(n, dtype=np.int64)
+    exp_neg_abs(gap, e, bits, bits.view(np.float64))
     return total + log1p_sum(e)
