@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 
 from sklearn_ihgmm import IHGaussianMixture  # noqa: E402
 from sklearn_ihgmm._hierarchy import build_hierarchy  # noqa: E402
-from sklearn_ihgmm._kernels.voxel import depth_voxel_means  # noqa: E402
+from sklearn_ihgmm._kernels.voxel import depth_voxel_means, uint16_reciprocal  # noqa: E402
 from sklearn_ihgmm.depth import DepthMapTransformer, euclidean_segments  # noqa: E402
 from sklearn_ihgmm.io import read_depth_png  # noqa: E402
 from sklearn_ihgmm.metrics import point_cells  # noqa: E402
@@ -69,8 +69,9 @@ def main():
                             init="pca", grid_size=0.1, rng=None)
 
         rows["transform"].append(best_ms(lambda: transformer.transform(depth), r))
+        inv_scale = uint16_reciprocal(camera[4]) if depth.dtype == np.uint16 else 0.0
         rows["voxel kernel"].append(best_ms(
-            lambda: depth_voxel_means(depth, *camera, pose, False, 0.1), r))
+            lambda: depth_voxel_means(depth, *camera, pose, False, 0.1, inv_scale), r))
         rows["fit"].append(best_ms(lambda: IHGaussianMixture().fit(X), r))
         rows["segmentation"].append(best_ms(lambda: euclidean_segments(X, 0.3), r))
         rows["R cell ids"].append(best_ms(lambda: point_cells(X, 0.1), r))

@@ -12,6 +12,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from ._hierarchy import build_hierarchy
+from ._kernels.checks import max_abs_if_finite
 from ._kernels.gaussian import mixture_log_prob, n_parameters
 from ._validation import bare_array_checked
 from .criteria import AIC, BIC, Criterion, EvaluationIndex
@@ -101,21 +102,22 @@ def _validated(estimator, X, *, reset):
     scikit-learn's standard error messages.
     """
     min_samples = 2 if reset else 1
-    if not (type(X) is np.ndarray and X.ndim == 2 and X.dtype in (np.float64, np.float32)
-            and X.shape[0] >= min_samples and X.shape[1] >= 1 and np.isfinite(X).all()
-            and bare_array_checked(estimator, X, reset=reset)):
+    largest = np.nan
+    if (type(X) is np.ndarray and X.ndim == 2 and X.dtype in (np.float64, np.float32)
+            and X.shape[0] >= min_samples and X.shape[1] >= 1):
+        largest = max_abs_if_finite(X)  # NaN if some value is not finite
+    if not (largest == largest and bare_array_checked(estimator, X, reset=reset)):
         X = validate_data(estimator, X, dtype=[np.float64, np.float32], reset=reset,
                           ensure_min_samples=min_samples)
+        largest = max(float(X.max()), -float(X.min())) if reset else 0.0
     X = _as_kernel_array(X)
-    if reset:
-        largest = max(float(X.max()), -float(X.min()))
-        if largest > MAX_ABS_COORDINATE:
-            raise ValueError(
-                f"X holds a coordinate of magnitude {largest:.3g}, beyond the "
-                f"{MAX_ABS_COORDINATE:g} that IHGaussianMixture can fit: squared distances "
-                "and covariances would overflow float64. Rescale X (e.g. to metres) or "
-                "drop the outliers."
-            )
+    if reset and largest > MAX_ABS_COORDINATE:
+        raise ValueError(
+            f"X holds a coordinate of magnitude {largest:.3g}, beyond the "
+            f"{MAX_ABS_COORDINATE:g} that IHGaussianMixture can fit: squared distances "
+            "and covariances would overflow float64. Rescale X (e.g. to metres) or "
+            "drop the outliers."
+        )
     return X
 
 
@@ -359,9 +361,10 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
     def _segments(self, X):
         if self.segment_distance is None:
             return np.zeros(X.shape[0], dtype=np.int64)
-        from .depth import euclidean_segments
+        from .depth import _real, _segment_labels
 
-        return euclidean_segments(X, float(self.segment_distance))  # True is 1.0, as elsewhere
+        # X is checked already; True is 1.0, as elsewhere
+        return _segment_labels(X, _real(float(self.segment_distance), "distance", positive=True))
 
     def _store(self, result, n):
         self.leaf_sizes_ = result.leaf_sizes

@@ -17,8 +17,15 @@ from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, validate_data
 
+from ._kernels.checks import indexable, max_abs_if_finite
 from ._kernels.segment import euclidean_labels
-from ._kernels.voxel import backproject, depth_voxel_means, has_valid_pixel, voxel_means
+from ._kernels.voxel import (
+    backproject,
+    depth_voxel_means,
+    has_valid_pixel,
+    uint16_reciprocal,
+    voxel_means,
+)
 from ._validation import bare_array_checked
 
 __all__ = ["depth_to_points", "voxel_filter", "euclidean_segments", "DepthMapTransformer"]
@@ -401,7 +408,11 @@ def euclidean_segments(X, distance=0.3):
     array([0, 1, 0, 1])
     """
     distance = _real(distance, "distance", positive=True)
-    X = _check_points(X, "X")
+    return _segment_labels(_check_points(X, "X"), distance)
+
+
+def _segment_labels(X, distance):
+    """:func:`euclidean_segments` of points and a distance that are already checked."""
     n, d = X.shape
     if n == 0:
         return np.empty(0, dtype=np.int64)
@@ -409,12 +420,12 @@ def euclidean_segments(X, distance=0.3):
         # distance**2 would underflow (or overflow): scale the problem by a power of
         # two, which is exact, so that the distance is about 1
         X, distance = _rescaled(X, distance)
-    top = np.max(np.abs(X))
+    top = max_abs_if_finite(X)  # X is finite here
     if top > 1e300:  # the k-d tree's box widths would overflow: scale down, exactly
         k = int(np.frexp(top)[1]) - 996
         with np.errstate(under="ignore"):
             X, distance = np.ldexp(X, -k), float(np.ldexp(distance, -k))
-        top = np.max(np.abs(X))
+        top = max_abs_if_finite(X)
     if d <= 3 and top < _GRID_LIMIT * distance:
         if d < 3:  # zero coordinates change no distance
             X = np.concatenate([X, np.zeros((n, 3 - d))], axis=1)
@@ -651,7 +662,8 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
             width, or when the points (or their voxel indices) overflow
             float64, as in :func:`depth_to_points` and :func:`voxel_filter`.
         """
-        check_is_fitted(self)
+        if not hasattr(self, "image_shape_"):  # the quick test; scikit-learn's raises
+            check_is_fitted(self)
         X = self._validate_image(X, reset=False)
         pose, use_pose = self._pose
         pose = np.array(pose)  # writable even if unpickled as a read-only memmap
@@ -661,12 +673,9 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         if self._voxel_size is None:
             return _check_finite_points(backproject(X, *camera, pose, use_pose), camera)
         size = self._voxel_size
-        out = depth_voxel_means(X, *camera, pose, use_pose, size)
-        with np.errstate(over="ignore"):
-            ok = np.all(np.isfinite(out)) and (
-                out.size == 0 or np.isfinite(np.max(np.abs(out)) / size)
-            )
-        if not ok:
+        inv_scale = uint16_reciprocal(camera[4]) if X.dtype == np.uint16 else 0.0
+        out = depth_voxel_means(X, *camera, pose, use_pose, size, inv_scale)
+        if not indexable(out, size):
             # rare: points, voxel sums or voxel indices overflow float64; the two-step
             # path then raises a clear error, or scales the sums safely
             points = _check_finite_points(backproject(X, *camera, pose, use_pose), camera)

@@ -7,22 +7,35 @@ lexicographically (x, then y, then z).
 The main kernel, ``_run_means``, reads points in order (from an array, or
 straight from a depth image, row by row) and keeps a running sum while
 consecutive points stay in one voxel, as they mostly do in a depth image; only
-when the voxel changes does it touch a hash table of voxels. Voxel indices come
-from a multiply, vectorised; the few points within rounding distance of a
-voxel face are decided by the division. Both entry points share the kernel, so
-the fused depth-image path and the two-step path return bitwise identical
-means. Voxel indices beyond +-2**20 per axis (e.g. 1e6 m at 0.1 m voxels, or
-tiny sizes) go to a stable lexicographic sort of the float indices instead,
+when the voxel changes does it touch a hash table of voxels. Both entry points
+share the kernel, so the fused depth-image path and the two-step path return
+bitwise identical means.
+
+The per-point loops avoid division (slow, and poorly vectorised) wherever
+that stays exact. A voxel index ``floor(x / size)`` comes from the correctly
+rounded quotient, computed as ``x * (1 / size)`` refined by one fused
+multiply-add step (Markstein's theorem), for voxel sizes in [2**-900, 1]; for
+other sizes from the multiply alone, with the few points within rounding
+distance of a voxel face decided by the division. A uint16 image's
+``depth / scale`` takes the same refined multiply once a check over all
+65,536 values has shown it exact for that scale (other images divide). Voxel
+indices beyond +-2**20 per axis (e.g. 1e6 m at 0.1 m voxels, or tiny sizes)
+go to a stable lexicographic sort of the float indices instead,
 which cannot overflow.
 """
 
+import functools
+
 import numpy as np
 from numba import njit
+
+from .fma import fma
 
 B = 1 << 20  # voxel index offset: 21 bits per axis in a packed key
 TOL = 2.0**-25  # margin (in voxels) far above the rounding of x * (1 / size)
 MULT = np.uint64(11400714819323198485)  # Fibonacci hashing
 EMPTY = -1
+NO_RUN = -3  # no run yet: equals no key (invalid pixels are -1, undecided ones -2)
 OK, OUT_OF_RANGE, TABLE_FULL = 0, 1, 2
 INITIAL_BITS = 14  # room for 8192 voxels; a 0.1 m TUM frame has about 800
 
@@ -51,6 +64,39 @@ def _rays(h, w, fx, fy, cx, cy, pose):
 @njit(cache=True, inline="always")
 def _valid(z, min_depth, max_depth):
     return z > min_depth and z <= max_depth and z < np.inf
+
+
+@njit(cache=True, inline="always")
+def _z_or_nan(d, z, min_depth, max_depth):
+    """``z`` for a valid pixel (value > 0, ``min_depth < z <= max_depth``), else NaN."""
+    ok = (d > 0.0) & (z > min_depth) & (z <= max_depth) & (z < np.inf)  # branch-free
+    return z if ok else np.nan
+
+
+@njit(cache=True, inline="always")
+def _fma_quotient(d, scale, inv):
+    """``d / scale`` refined from ``d * inv``: exact where :func:`uint16_reciprocal` says so."""
+    q = d * inv
+    return fma(fma(-q, scale, d), inv, q)  # one Newton step on the exact residual
+
+
+@njit(cache=True)
+def _quotients_exact(scale, inv):
+    for d in range(65536):
+        if _fma_quotient(float(d), scale, inv) != d / scale:
+            return False
+    return True
+
+
+@functools.lru_cache(maxsize=64)
+def uint16_reciprocal(scale):
+    """``1 / scale`` if :func:`_fma_quotient` equals ``d / scale`` for every uint16 ``d``, else 0.
+
+    The kernels then take the quotient of a uint16 image without dividing;
+    0 makes them divide. Checked once per scale (about 0.2 ms).
+    """
+    inv = 1.0 / scale
+    return inv if np.isfinite(inv) and inv > 0.0 and _quotients_exact(scale, inv) else 0.0
 
 
 @njit(cache=True, nogil=True)
@@ -129,15 +175,40 @@ def _keys(bx, by, bz, n, size, inv, keys):
 
 
 @njit(cache=True)
+def _keys_by_quotient(bx, by, bz, n, size, inv, keys):
+    """:func:`_keys` from the correctly rounded quotients ``x / size``: no face test.
+
+    ``x * inv`` refined by one fused multiply-add step on its exact residual
+    is the correctly rounded quotient when ``inv`` is the correctly rounded
+    ``1 / size`` and nothing underflows (Markstein's theorem; Muller et al.,
+    Handbook of Floating-Point Arithmetic, 2018, sec. 4.9). The caller keeps
+    ``2**-900 <= size <= 1``: then |x / size| >= |x| and, below 2**20 voxels,
+    no step underflows or overflows. -2 marks a point beyond +-2**20 voxels.
+    """
+    for u in range(n):
+        qx = _fma_quotient(bx[u], size, inv)
+        qy = _fma_quotient(by[u], size, inv)
+        qz = _fma_quotient(bz[u], size, inv)
+        fx, fy, fz = np.floor(qx), np.floor(qy), np.floor(qz)
+        sure = max(abs(fx), abs(fy), abs(fz)) < B  # False for NaN
+        ix = np.int64(fx if sure else 0.0) + B
+        iy = np.int64(fy if sure else 0.0) + B
+        iz = np.int64(fz if sure else 0.0) + B
+        key = (ix << 42) | (iy << 21) | iz
+        keys[u] = key if sure else (-1 if bz[u] != bz[u] else -2)
+
+
+@njit(cache=True)
 def _run_means(
-    depth, points, use_image, fx, fy, cx, cy, scale, min_depth, max_depth,
+    depth, points, use_image, fx, fy, cx, cy, scale, inv_scale, min_depth, max_depth,
     pose, use_pose, size, bits,
 ):
     """Voxel means of ``points`` or of ``depth``'s points; returns (means, status).
 
     Rows (image rows, or chunks of points) are first turned into coordinates
     and voxel keys by branch-free loops; a scalar loop then follows runs of
-    equal keys. The hash table has ``2**bits`` entries and holds up to half as
+    equal keys. ``inv_scale`` > 0 (from :func:`uint16_reciprocal`) replaces the
+    division by ``scale``. The hash table has ``2**bits`` entries and holds up to half as
     many voxels: status TABLE_FULL asks for a retry with more bits (arrays are
     never reallocated inside the loop: numba would then refcount them per pixel).
     """
@@ -146,6 +217,7 @@ def _run_means(
     xf, yf, col, row = _rays(depth.shape[0], depth.shape[1], fx, fy, cx, cy, pose)
     t0, t1, t2 = pose[0, 3], pose[1, 3], pose[2, 3]
     inv = 1.0 / size
+    by_quotient = 2.0**-900 <= size <= 1.0
     bx, by, bz = np.empty(chunk), np.empty(chunk), np.empty(chunk)
     rkeys = np.empty(chunk, np.int64)
     cap = 1 << bits
@@ -155,7 +227,7 @@ def _run_means(
     counts = np.empty(cap // 2, np.int64)
     keys = np.empty(cap // 2, np.int64)
     m = 0
-    cur = EMPTY  # key of the current run's voxel
+    cur = NO_RUN  # key of the current run's voxel
     sx = sy = sz = 0.0
     cnt = 0
     for v in range(nrows + 1):
@@ -163,11 +235,14 @@ def _run_means(
         n = 1
         if not final and use_image:
             n = depth.shape[1]
-            for u in range(n):
-                d = depth[v, u]
-                z = d / scale
-                ok = (d > 0.0) & (z > min_depth) & (z <= max_depth) & (z < np.inf)
-                bz[u] = z if ok else np.nan  # NaN marks an invalid pixel
+            if inv_scale > 0.0:  # NaN marks an invalid pixel
+                for u in range(n):
+                    d = np.float64(depth[v, u])
+                    bz[u] = _z_or_nan(d, _fma_quotient(d, scale, inv_scale), min_depth, max_depth)
+            else:
+                for u in range(n):
+                    d = depth[v, u]
+                    bz[u] = _z_or_nan(d, d / scale, min_depth, max_depth)
             if use_pose:
                 r0, r1, r2 = row[v, 0], row[v, 1], row[v, 2]
                 for u in range(n):
@@ -186,12 +261,20 @@ def _run_means(
             for u in range(n):
                 i = start + u
                 bx[u], by[u], bz[u] = points[i, 0], points[i, 1], points[i, 2]
-        if not final:
+        if not final and by_quotient:
+            _keys_by_quotient(bx, by, bz, n, size, inv, rkeys)
+        elif not final:
             _keys(bx, by, bz, n, size, inv, rkeys)
         for u in range(n):
             key = EMPTY
             if not final:
                 key = rkeys[u]
+                if key == cur:  # first, as most pixels continue a run (cur is never < 0)
+                    sx += bx[u]
+                    sy += by[u]
+                    sz += bz[u]
+                    cnt += 1
+                    continue
                 if key == -1:
                     continue
                 if key == -2:  # rare: decide by the division
@@ -278,7 +361,8 @@ def voxel_means(points, size):
     bits = np.int64(INITIAL_BITS)  # not a literal: one compiled variant per path
     while True:
         out, status = _run_means(
-            dummy, points, False, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0, np.inf, pose, False, size, bits
+            dummy, points, False, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, np.inf, pose, False, size,
+            bits,
         )
         if status == OK:
             return out
@@ -289,14 +373,18 @@ def voxel_means(points, size):
 
 @njit(cache=True, nogil=True)  # threads can run frames side by side
 def depth_voxel_means(
-    depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose, size
+    depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose, size, inv_scale=0.0
 ):
-    """``voxel_means(backproject(...), size)`` without the (n, 3) intermediate."""
+    """``voxel_means(backproject(...), size)`` without the (n, 3) intermediate.
+
+    ``inv_scale``: :func:`uint16_reciprocal` of ``scale`` for a uint16 image
+    (faster, same result), else 0.
+    """
     bits = np.int64(INITIAL_BITS)  # not a literal: one compiled variant per path
     dummy = np.zeros((0, 3))
     while True:
         out, status = _run_means(
-            depth, dummy, True, fx, fy, cx, cy, scale, min_depth, max_depth,
+            depth, dummy, True, fx, fy, cx, cy, scale, inv_scale, min_depth, max_depth,
             pose, use_pose, size, bits,
         )
         if status == OK:
