@@ -119,7 +119,7 @@ def rst_table(columns):
             cells = [label]
             for rows in columns.values():
                 k, _, r, _, _, rate, ms = rows[(name, value)]
-                cells += [f"{k:.1f}", f"{r:.3f}", f"{100 * rate:.1f}", f"{ms:.1f}"]
+                cells += [f"{k:.1f}", f"{r:.3f}", f"{100 * rate:.1f}", f"{ms:.2f}"]
             out.append(line(cells))
     return "\n".join(out + [rule])
 
