@@ -333,7 +333,9 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         if result.n_unconverged:
             warnings.warn(
                 f"{result.n_unconverged} K-means or EM run(s) did not converge within "
-                f"max_iter={self.max_iter}; increase max_iter or tol.",
+                f"max_iter={self.max_iter}, or stopped as EM's likelihood overflowed or "
+                "cycled (nearly equal points with a tiny reg_covar); increase max_iter, tol "
+                "or reg_covar.",
                 ConvergenceWarning,
             )
         return self

@@ -23,6 +23,7 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, assume, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from hypothesis.extra.numpy import arrays  # noqa: E402
+from sklearn.exceptions import ConvergenceWarning  # noqa: E402
 from sklearn.utils._param_validation import InvalidParameterError  # noqa: E402
 
 from sklearn_ihgmm import AIC, BIC, Criterion, EvaluationIndex, IHGaussianMixture  # noqa: E402
@@ -261,6 +262,50 @@ def test_tiny_grid_or_regularisation_give_a_valid_fit(params):
                       max_iter=1, tol=0.0, **params)
     assert_valid_model(gmm)
     assert 0.0 <= reconstruction_accuracy(X, gmm, grid_size=params.get("grid_size", 0.1)) <= 1
+
+
+# 24 nearly equal 5-D points (hypothesis, in CI): with reg_covar=1e-300 the diagonal
+# raise of a degenerate covariance made EM's bound alternate between two values 0.9
+# apart, so with an unbounded max_iter and tol=1e-3 the fit never returned
+_CYCLING_ENTRIES = [
+    (0, 0, 3.3946336871584594e-10), (1, 3, 1.6715559678132404e-140),
+    (2, 1, 9.999999999999999e-10), (2, 2, 8.571378352137043e-10),
+    (8, 1, -6.638610709286047e-10), (9, 3, -7.932021251957378e-11),
+    (10, 1, 1.4284805476421325e-10), (11, 0, 5.588612774036927e-10),
+    (11, 4, 9.290118604383336e-11), (15, 1, -4.0692823347369156e-10),
+    (16, 3, 7.072105119292776e-10), (17, 4, -3.9260999107435827e-10),
+    (20, 1, 5.014736973813272e-11), (20, 2, -9.059000478644479e-10),
+    (21, 2, 1.9082149292705878e-19), (22, 1, 5.860021274110273e-10),
+]
+
+
+def test_em_whose_bound_cycles_stops_at_the_repeat():
+    X = np.zeros((24, 5))
+    for i, j, v in _CYCLING_ENTRIES:
+        X[i, j] = v
+    # a bounded max_iter, so that a regression fails instead of hanging the suite
+    with pytest.warns(ConvergenceWarning, match="EM's likelihood overflowed or cycled"):
+        gmm = IHGaussianMixture("bic", lambda_h=1e300, lambda_c=1.0, lambda_r=1e-300,
+                                min_samples_leaf=1, segment_distance=1e300,
+                                reg_covar=1e-300, max_iter=10**6, tol=1e-3).fit(X)
+    assert gmm.n_iter_ < 1000  # was 10**6 iterations in one EM run: the cycle
+    assert_valid_model(gmm, 5)
+    assert not gmm.converged_
+
+
+def test_em_run_ends_on_convergence_a_cycle_or_overflow():
+    from sklearn_ihgmm._kernels.em import _run_ends
+
+    nan = np.nan
+    assert _run_ends(1.0, 1.0 - 1e-4, nan, nan, nan, 1e-3) == (True, True)  # < tol
+    assert _run_ends(1.0, 1.0 - 1e-2, nan, nan, nan, 1e-3) == (False, False)  # rising
+    assert _run_ends(1.0, 1.0 + 1e-2, 0.5, nan, nan, 1e-3) == (False, False)  # fell: goes on
+    assert _run_ends(1.0, -np.inf, nan, nan, nan, 1e-3) == (False, False)  # the first one
+    for back in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)):  # periods 2, 3, 4
+        assert _run_ends(1.0, 2.0, *back, 1e-3) == (True, False)
+    for bad in (np.inf, -np.inf, np.nan):
+        assert _run_ends(bad, 1.0, nan, nan, nan, 1e-3) == (True, False)
+    assert _run_ends(2.0, 2.0, nan, nan, nan, 0.0) == (True, True)  # tol=0: a fixed point
 
 
 @pytest.mark.parametrize("name", ["max_iter", "split_threshold", "min_samples_leaf"])

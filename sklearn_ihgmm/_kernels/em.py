@@ -69,6 +69,27 @@ def m_step(X, log_resp, reg_covar):
     return weights, means, covs, prec
 
 
+@njit(cache=True)
+def _run_ends(lower, prev, back2, back3, back4, tol):
+    """``(stop, converged)`` after an iteration whose E-step bound is ``lower``.
+
+    ``prev``, ``back2``, ``back3`` and ``back4`` are the bounds of the four
+    iterations before (NaN for none). Converged when the bound moved less than
+    ``tol``, or not at all (a fixed point, also for ``tol=0``). A bound that is
+    not finite (overflow: a collapsed component) ends the run unconverged, and
+    so does one equal to a bound two to four iterations back: the run is in a
+    cycle and would repeat it up to ``max_iter`` (seen: two bounds alternating
+    0.9 apart, from the diagonal raise of degenerate covariances, on 24 nearly
+    equal 5-D points with ``reg_covar=1e-300``). Runs that merely fall and
+    rise again, as EM with ``reg_covar`` can, go on as in scikit-learn.
+    """
+    if not np.isfinite(lower):
+        return True, False
+    if abs(lower - prev) < tol or lower == prev:
+        return True, True
+    return lower == back2 or lower == back3 or lower == back4, False
+
+
 # The 3-D two-component kernels may reorder sums (so that they vectorise) and
 # fuse multiply-adds; they assume nothing about NaN or inf.
 _FASTMATH = {"reassoc", "contract", "nsz"}
@@ -173,7 +194,7 @@ def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, 
     per array and call, and this loop runs some 500 times per frame.
     Second moments are taken about the current means and shifted to the new
     ones exactly, so each iteration equals ``e_step`` + ``m_step`` up to
-    rounding. Stops as :func:`em_from_labels` says, after the update of the
+    rounding. Stops as :func:`_run_ends` says, after the update of the
     iteration whose bound ends the run; returns ``(lower, n_iter, converged)``
     with ``lower`` the last E-step's mean log-likelihood.
     """
@@ -181,11 +202,12 @@ def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, 
     gap, resp0, resp1 = work[0], work[1], work[2]
     scale = bits.view(np.float64)
     lower = -np.inf
+    prev = back2 = back3 = np.nan
     converged = False
     n_iter = 0
     for it in range(max_iter):
         n_iter = it + 1
-        prev = lower
+        back4, back3, back2, prev = back3, back2, prev, lower
         total = _log_density_gap(x, y, z, weights, means, prec, gap)
         # the log1p terms of log(w0 N0 + w1 N1) = max + log(1 + exp(-|gap|))
         exp_neg_abs(gap, resp1, bits, scale)  # resp1 holds exp(-|gap|) until overwritten
@@ -198,10 +220,8 @@ def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, 
         _weighted_moments(x, y, z, resp1, means, 1, acc)
         if not _update_component(acc, 1, n, weights, means, covs, prec, reg_covar):
             precision_cholesky_at(covs, 1, reg_covar, L, prec)
-        if not np.isfinite(lower):  # overflow (a collapsed component): no use going on
-            break
-        if abs(lower - prev) < tol:
-            converged = True
+        stop, converged = _run_ends(lower, prev, back2, back3, back4, tol)
+        if stop:
             break
     return lower, n_iter, converged
 
@@ -221,8 +241,9 @@ def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
     groups, each iteration is an E-step then an M-step, convergence is a change
     of the mean log-likelihood below ``tol``, and a last E-step gives labels
     consistent with the final parameters (largest responsibility). A bound that
-    is no longer finite (a collapsed component) ends the run unconverged. Two
-    components in 3-D take the vectorised :func:`_em_3d_two`.
+    is no longer finite, or that repeats a cycle, ends the run unconverged
+    (:func:`_run_ends`).
+    Two components in 3-D take the vectorised :func:`_em_3d_two`.
     Returns ``(labels, n_iter, converged)``.
     """
     n, d = X.shape
@@ -249,17 +270,18 @@ def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
         return out, n_iter, converged
     log_resp = np.empty((n, n_components))
     lower = -np.inf
+    prev = back2 = back3 = np.nan
     converged = False
     n_iter = 0
     for it in range(max_iter):
         n_iter = it + 1
-        prev = lower
+        back4, back3, back2, prev = back3, back2, prev, lower
         lower = e_step(X, weights, means, prec, log_resp)
-        if not np.isfinite(lower):  # overflow (a collapsed component): no use going on
-            break  # and keep the last finite parameters
+        if not np.isfinite(lower):  # keep the last finite parameters
+            break
         weights, means, covs, prec = m_step(X, log_resp, reg_covar)
-        if abs(lower - prev) < tol:
-            converged = True
+        stop, converged = _run_ends(lower, prev, back2, back3, back4, tol)
+        if stop:
             break
     e_step(X, weights, means, prec, log_resp)
     for i in range(n):
