@@ -4,6 +4,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+try:  # the property-based tests: the same examples on every run, unless soaking
+    from hypothesis import settings
+
+    # A plain run (CI) is reproducible: a failure is a regression, never the luck of the
+    # draw. The soak (IHGMM_SOAK_EXAMPLES, docs/limits.rst) draws new examples each time.
+    settings.register_profile("ihgmm", derandomize="IHGMM_SOAK_EXAMPLES" not in os.environ)
+    settings.load_profile("ihgmm")
+except ImportError:  # hypothesis is a test extra; those tests skip without it
+    pass
+
 
 @pytest.fixture
 def rng():
