@@ -93,7 +93,7 @@ def uint16_reciprocal(scale):
     """``1 / scale`` if :func:`_fma_quotient` equals ``d / scale`` for every uint16 ``d``, else 0.
 
     The kernels then take the quotient of a uint16 image without dividing;
-    0 makes them divide. Checked once per scale (about 0.2 ms).
+    0 makes them divide. Checked once per scale (about 0.04 ms).
     """
     inv = 1.0 / scale
     return inv if np.isfinite(inv) and inv > 0.0 and _quotients_exact(scale, inv) else 0.0
@@ -180,10 +180,11 @@ def _keys_by_quotient(bx, by, bz, n, size, inv, keys):
 
     ``x * inv`` refined by one fused multiply-add step on its exact residual
     is the correctly rounded quotient when ``inv`` is the correctly rounded
-    ``1 / size`` and nothing underflows (Markstein's theorem; Muller et al.,
-    Handbook of Floating-Point Arithmetic, 2018, sec. 4.9). The caller keeps
-    ``2**-900 <= size <= 1``: then |x / size| >= |x| and, below 2**20 voxels,
-    no step underflows or overflows. -2 marks a point beyond +-2**20 voxels.
+    ``1 / size`` and nothing underflows (Markstein's theorem, IBM J. Res.
+    Dev. 34, 1990; see Muller et al., Handbook of Floating-Point
+    Arithmetic). The caller keeps ``2**-900 <= size <= 1``: then
+    |x / size| >= |x| and, below 2**20 voxels, no step underflows or
+    overflows. -2 marks a point beyond +-2**20 voxels.
     """
     for u in range(n):
         qx = _fma_quotient(bx[u], size, inv)
@@ -207,10 +208,11 @@ def _run_means(
 
     Rows (image rows, or chunks of points) are first turned into coordinates
     and voxel keys by branch-free loops; a scalar loop then follows runs of
-    equal keys. ``inv_scale`` > 0 (from :func:`uint16_reciprocal`) replaces the
-    division by ``scale``. The hash table has ``2**bits`` entries and holds up to half as
-    many voxels: status TABLE_FULL asks for a retry with more bits (arrays are
-    never reallocated inside the loop: numba would then refcount them per pixel).
+    equal keys. ``inv_scale`` > 0 (from :func:`uint16_reciprocal`) replaces
+    the division by ``scale``. The hash table has ``2**bits`` entries and holds
+    up to half as many voxels: status TABLE_FULL asks for a retry with more
+    bits (arrays are never reallocated inside the loop: numba would then
+    refcount them per pixel).
     """
     chunk = depth.shape[1] if use_image else 4096
     nrows = depth.shape[0] if use_image else (points.shape[0] + chunk - 1) // chunk
