@@ -7,7 +7,7 @@ are public for users who hold point clouds already; :class:`DepthMapTransformer`
 does the first two steps in one fused pass for pipelines.
 """
 
-from numbers import Real
+from numbers import Integral, Real
 
 import numpy as np
 from scipy import sparse
@@ -268,7 +268,7 @@ def depth_to_points(
     pose, use_pose = _check_pose(pose)
     depth = _check_depth_image(depth)
     _check_rays(depth.shape, camera, pose)
-    return _check_finite_points(backproject(depth, *camera, pose, use_pose), camera)
+    return _check_finite_points(backproject(depth, *camera, pose, use_pose, 1), camera)
 
 
 def _voxel_means(points, size):
@@ -449,6 +449,12 @@ def _rescaled(X, distance):
     return scaled, float(np.ldexp(distance, -e))
 
 
+def _pixels_read(depth, stride):
+    """The pixels a ``stride`` reads, as an array the kernels take (no copy for 1)."""
+    return depth if stride == 1 else _check_depth_image(
+        np.ascontiguousarray(depth[::stride, ::stride]))
+
+
 class DepthMapTransformer(TransformerMixin, BaseEstimator):
     """Turn one depth image into voxel-filtered 3-D points.
 
@@ -476,6 +482,14 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
     pose : array-like of shape (4, 4) or None, default=None
         Camera-to-world transform applied to the points; None keeps them in
         the camera frame (x right, y down, z forward).
+    pixel_stride : int, default=1
+        Read only every ``pixel_stride``-th pixel of every ``pixel_stride``-th
+        row (rows and columns 0, s, 2s, ...); 1 reads every pixel. Each pixel
+        read becomes exactly the point it gives without a stride. A speed
+        option: 2 reads a quarter of the pixels, and the pretreatment takes
+        about a third of the time; a 0.1 m voxel still gets many pixels at
+        indoor depths, so the fit and R change little (measured in the
+        :ref:`user guide <speed_options>`).
 
     Attributes
     ----------
@@ -531,6 +545,7 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         "max_depth": [Interval(Real, 0, None, closed="right"), None],
         "voxel_size": [Interval(Real, 0, None, closed="neither"), None],
         "pose": ["array-like", None],
+        "pixel_stride": [Interval(Integral, 1, None, closed="left")],
     }
 
     def __init__(
@@ -545,6 +560,7 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         max_depth=None,
         voxel_size=0.1,
         pose=None,
+        pixel_stride=1,
     ):
         self.fx = fx
         self.fy = fy
@@ -555,6 +571,7 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         self.max_depth = max_depth
         self.voxel_size = voxel_size
         self.pose = pose
+        self.pixel_stride = pixel_stride
 
     @classmethod
     def from_intrinsics(cls, intrinsics, **kwargs):
@@ -565,7 +582,8 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         intrinsics : Intrinsics or str
             Camera intrinsics, or the name of a preset (e.g. ``"tum_fr1"``).
         **kwargs
-            Other parameters (``min_depth``, ``max_depth``, ``voxel_size``, ``pose``).
+            Other parameters (``min_depth``, ``max_depth``, ``voxel_size``, ``pose``,
+            ``pixel_stride``).
 
         Returns
         -------
@@ -623,8 +641,10 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         pose, use_pose = _check_pose(self.pose)
         _check_rays(X.shape, camera, pose)
         _, _, _, _, scale, min_depth, max_depth = camera
+        # beyond any image the same as infinite (pixel (0, 0) only), and no int64 overflow
+        stride = min(int(self.pixel_stride), 2**40)
         # a kernel that stops at the first valid pixel: no image-sized temporaries
-        if not has_valid_pixel(X, scale, min_depth, max_depth):
+        if not has_valid_pixel(_pixels_read(X, stride), scale, min_depth, max_depth):
             raise ValueError(
                 f"The depth image has no valid pixel: every value is 0, NaN, inf or outside "
                 f"(min_depth, max_depth] = ({min_depth}, {max_depth}] metres after dividing by "
@@ -633,6 +653,7 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         # parameters are taken at fit, as in scikit-learn
         self._camera = camera
         self._pose = (pose, use_pose)
+        self._stride = stride
         self._voxel_size = (
             None if self.voxel_size is None
             else _real(self.voxel_size, "voxel_size (metres)", positive=True)  # e.g. 10**400
@@ -669,16 +690,18 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         pose = np.array(pose)  # writable even if unpickled as a read-only memmap
         if X.shape != self.image_shape_:  # fit checked its own shape; the height may differ
             _check_rays(X.shape, self._camera, pose)
-        camera = self._camera
+        camera, stride = self._camera, self._stride
+        X = _pixels_read(X, stride)
         if self._voxel_size is None:
-            return _check_finite_points(backproject(X, *camera, pose, use_pose), camera)
+            return _check_finite_points(backproject(X, *camera, pose, use_pose, stride), camera)
         size = self._voxel_size
         inv_scale = uint16_reciprocal(camera[4]) if X.dtype == np.uint16 else 0.0
-        out = depth_voxel_means(X, *camera, pose, use_pose, size, inv_scale)
+        out = depth_voxel_means(X, *camera, pose, use_pose, size, inv_scale, stride)
         if not indexable(out, size):
             # rare: points, voxel sums or voxel indices overflow float64; the two-step
             # path then raises a clear error, or scales the sums safely
-            points = _check_finite_points(backproject(X, *camera, pose, use_pose), camera)
+            points = _check_finite_points(
+                backproject(X, *camera, pose, use_pose, stride), camera)
             out = _voxel_means(points, size)
         return out
 

@@ -128,8 +128,8 @@ def _compress_one(index, path, depth, transformer, estimator, fitted):
     return CompressedFrame(index, model, points.shape[0], time.perf_counter() - start)
 
 
-def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, n_jobs=None,
-                    prefer="threads", show_progress=None, return_as="list"):
+def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, pixel_stride=1,
+                    n_jobs=None, prefer="threads", show_progress=None, return_as="list"):
     """Compress a sequence of depth images, each into its own mixture.
 
     Parameters
@@ -143,6 +143,9 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, n_job
         Cloned for every frame; ``IHGaussianMixture()`` when None.
     voxel_size : float, default=0.1
         Voxel filter, metres.
+    pixel_stride : int, default=1
+        Read every ``pixel_stride``-th pixel of every ``pixel_stride``-th row
+        (a speed option, see :class:`~sklearn_ihgmm.depth.DepthMapTransformer`).
     n_jobs : int, default=None
         Frames compressed at once (joblib; -1 for all cores).
     prefer : {"threads", "processes"}, default="threads"
@@ -187,7 +190,9 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, n_job
     if return_as not in ("list", "generator"):
         raise ValueError(f"return_as must be 'list' or 'generator', got {return_as!r}.")
     camera = Intrinsics.coerce(intrinsics)
-    transformer = DepthMapTransformer.from_intrinsics(camera, voxel_size=voxel_size)
+    transformer = DepthMapTransformer.from_intrinsics(camera, voxel_size=voxel_size,
+                                                      pixel_stride=pixel_stride)
+    transformer._validate_params()  # a bad voxel_size or pixel_stride fails here, not per frame
     estimator = IHGaussianMixture() if estimator is None else estimator
     frames = list(depths)
     fitted = {}  # image width -> fitted transformer (shared by threads; per process otherwise)

@@ -148,6 +148,25 @@ def test_compress_folder_and_fuse(capsys, tmp_path, tum_like_folder):
     assert world.n_components_ < per_frame  # overlapping frames share components
 
 
+def test_compress_with_a_pixel_stride(capsys, tmp_path, tum_like_folder):
+    from sklearn_ihgmm import DepthMapTransformer, IHGaussianMixture
+    from sklearn_ihgmm.io import read_depth_png
+
+    root, camera, seq = tum_like_folder
+    png = sorted((root / "depth").glob("*.png"))[0]
+    blob = tmp_path / "frame.ihgm"
+    code, out, _ = run(capsys, "compress", str(png), "-o", str(blob), *camera,
+                       "--pixel-stride", "2")
+    assert code == 0
+    points = DepthMapTransformer(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale,
+                                 pixel_stride=2).fit_transform(read_depth_png(png))
+    expected = IHGaussianMixture().fit(points).n_components_
+    assert IHGaussianMixture.from_bytes(blob.read_bytes()).n_components_ == expected
+    with pytest.raises(SystemExit) as stop:
+        run(capsys, "compress", str(png), "-o", str(blob), *camera, "--pixel-stride", "0")
+    assert stop.value.code == 2 and "must be at least 1" in capsys.readouterr().err
+
+
 def test_exchange_command_errors(capsys, tmp_path, tum_like_folder):
     root, camera, _ = tum_like_folder
     code, _, err = run(capsys, "info", str(tmp_path / "missing.ihgm"))

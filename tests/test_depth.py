@@ -519,3 +519,42 @@ def test_real_frame_back_projection_and_segments(tum_depths):
 )
 def test_sklearn_estimator_checks(estimator, check):
     check(estimator)
+
+
+# ------------------------------------------------------------------- pixel_stride
+@pytest.mark.parametrize("stride", [2, 3, 7])
+@pytest.mark.parametrize("with_pose", [False, True])
+@pytest.mark.parametrize("dtype", [np.uint16, np.float64])
+def test_pixel_stride_reads_every_s_th_pixel_exactly(rng, stride, with_pose, dtype):
+    depth = rng.integers(0, 20000, size=(61, 83)).astype(dtype)
+    depth[rng.random(depth.shape) < 0.2] = 0
+    pose = random_pose(rng) if with_pose else None
+    cam = dict(fx=80.0, fy=82.0, cx=40.5, cy=30.2, depth_scale=5000.0)
+    # reference: the pixels read, left in their place in the full image
+    read = np.zeros_like(depth)
+    read[::stride, ::stride] = depth[::stride, ::stride]
+    points = depth_to_points(read, **cam, pose=pose)
+    tr = DepthMapTransformer(**cam, pose=pose, pixel_stride=stride).fit(depth)
+    np.testing.assert_array_equal(tr.transform(depth), voxel_filter(points, 0.1))
+    raw = DepthMapTransformer(**cam, pose=pose, pixel_stride=stride, voxel_size=None)
+    np.testing.assert_array_equal(raw.fit_transform(depth), points)
+    assert tr.image_shape_ == depth.shape  # the image as given, not the pixels read
+
+
+def test_pixel_stride_beyond_the_image_reads_the_first_pixel():
+    depth = np.zeros((5, 4), dtype=np.uint16)
+    depth[0, 0], depth[0, 1], depth[1, 0] = 1000, 2000, 3000
+    cam = dict(fx=10.0, fy=10.0, cx=2.0, cy=2.0)
+    for stride in (5, 2**70):
+        got = DepthMapTransformer(**cam, pixel_stride=stride, voxel_size=None).fit_transform(depth)
+        np.testing.assert_array_equal(got, [[-0.2, -0.2, 1.0]])
+    depth[0, 0] = 0
+    with pytest.raises(ValueError, match="no valid pixel"):
+        DepthMapTransformer(**cam, pixel_stride=5).fit(depth)
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, "2", None])
+def test_pixel_stride_must_be_a_positive_integer(bad):
+    depth = np.full((4, 4), 1000, dtype=np.uint16)
+    with pytest.raises(InvalidParameterError, match="pixel_stride"):
+        DepthMapTransformer(10.0, 10.0, 2.0, 2.0, pixel_stride=bad).fit(depth)

@@ -45,3 +45,18 @@ def test_progress_bar(capsys):
     assert "work [" in err and "3/3" in err
     assert list(progress(iter([1, 2]), "quiet", total=2, enabled=False)) == [1, 2]
     assert capsys.readouterr().err == ""
+
+
+def test_compress_frames_reads_with_a_pixel_stride():
+    from sklearn.utils._param_validation import InvalidParameterError
+
+    seq = make_depth_sequence(2, width=160, height=120, seed=1)
+    camera = Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale)
+    out = compress_frames(seq.depth, camera, pixel_stride=2)
+    for frame, depth in zip(out, seq.depth):
+        points = DepthMapTransformer.from_intrinsics(camera, pixel_stride=2).fit_transform(depth)
+        assert frame.n_points == len(points)
+        np.testing.assert_array_equal(frame.model.means_,
+                                      IHGaussianMixture().fit(points).means_)
+    with pytest.raises(InvalidParameterError, match="pixel_stride"):  # at once, not per frame
+        compress_frames(seq.depth, camera, pixel_stride=0)

@@ -41,21 +41,23 @@ INITIAL_BITS = 14  # room for 8192 voxels; a 0.1 m TUM frame has about 800
 
 
 @njit(cache=True)
-def _rays(h, w, fx, fy, cx, cy, pose):
+def _rays(h, w, fx, fy, cx, cy, pose, stride):
     """Per-column and per-row parts of each pixel's ray ``((u-cx)/fx, (v-cy)/fy, 1)``.
 
-    With a pose, the world ray ``R ray`` is ``col[u] + row[v]``.
+    With a pose, the world ray ``R ray`` is ``col[u] + row[v]``. Pixel
+    ``(v, u)`` of an image read with ``stride`` is pixel ``(stride v, stride u)``
+    of the full one, and gets that pixel's ray.
     """
     xf = np.empty(w)
     yf = np.empty(h)
     col = np.empty((w, 3))
     row = np.empty((h, 3))
     for u in range(w):
-        xf[u] = (u - cx) / fx
+        xf[u] = (u * stride - cx) / fx
         for a in range(3):
             col[u, a] = xf[u] * pose[a, 0]
     for v in range(h):
-        yf[v] = (v - cy) / fy
+        yf[v] = (v * stride - cy) / fy
         for a in range(3):
             row[v, a] = yf[v] * pose[a, 1] + pose[a, 2]
     return xf, yf, col, row
@@ -112,15 +114,17 @@ def has_valid_pixel(depth, scale, min_depth, max_depth):
 
 
 @njit(cache=True)
-def backproject(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose):
+def backproject(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose, stride):
     """Valid pixels of ``depth`` (H, W) as points (n, 3), in row-major pixel order.
 
     ``z = depth / scale``, point ``z ((u - cx) / fx, (v - cy) / fy, 1)``; with
     ``use_pose``, ``z R ray + t`` for the 4x4 camera-to-world ``pose``. A pixel
     is valid when its value is > 0 and ``min_depth < z <= max_depth``, z finite.
+    ``depth`` holds every ``stride``-th pixel of every ``stride``-th row of
+    the image the camera took (1: all of them; see :func:`_rays`).
     """
     h, w = depth.shape
-    xf, yf, col, row = _rays(h, w, fx, fy, cx, cy, pose)
+    xf, yf, col, row = _rays(h, w, fx, fy, cx, cy, pose, stride)
     n = 0
     for v in range(h):
         for u in range(w):
@@ -202,7 +206,7 @@ def _keys_by_quotient(bx, by, bz, n, size, inv, keys):
 @njit(cache=True)
 def _run_means(
     depth, points, use_image, fx, fy, cx, cy, scale, inv_scale, min_depth, max_depth,
-    pose, use_pose, size, bits,
+    pose, use_pose, size, bits, stride,
 ):
     """Voxel means of ``points`` or of ``depth``'s points; returns (means, status).
 
@@ -216,7 +220,7 @@ def _run_means(
     """
     chunk = depth.shape[1] if use_image else 4096
     nrows = depth.shape[0] if use_image else (points.shape[0] + chunk - 1) // chunk
-    xf, yf, col, row = _rays(depth.shape[0], depth.shape[1], fx, fy, cx, cy, pose)
+    xf, yf, col, row = _rays(depth.shape[0], depth.shape[1], fx, fy, cx, cy, pose, stride)
     t0, t1, t2 = pose[0, 3], pose[1, 3], pose[2, 3]
     inv = 1.0 / size
     by_quotient = 2.0**-900 <= size <= 1.0
@@ -364,7 +368,7 @@ def voxel_means(points, size):
     while True:
         out, status = _run_means(
             dummy, points, False, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, np.inf, pose, False, size,
-            bits,
+            bits, np.int64(1),
         )
         if status == OK:
             return out
@@ -375,25 +379,25 @@ def voxel_means(points, size):
 
 @njit(cache=True, nogil=True)  # threads can run frames side by side
 def depth_voxel_means(
-    depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose, size, inv_scale=0.0
+    depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose, size, inv_scale, stride
 ):
     """``voxel_means(backproject(...), size)`` without the (n, 3) intermediate.
 
     ``inv_scale``: :func:`uint16_reciprocal` of ``scale`` for a uint16 image
-    (faster, same result), else 0.
+    (faster, same result), else 0; ``stride`` as for :func:`backproject`.
     """
     bits = np.int64(INITIAL_BITS)  # not a literal: one compiled variant per path
     dummy = np.zeros((0, 3))
     while True:
         out, status = _run_means(
             depth, dummy, True, fx, fy, cx, cy, scale, inv_scale, min_depth, max_depth,
-            pose, use_pose, size, bits,
+            pose, use_pose, size, bits, stride,
         )
         if status == OK:
             return out
         if status == OUT_OF_RANGE:
             points = backproject(
-                depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose
+                depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose, stride
             )
             return _sorted_means(points, size)
         bits += 3
