@@ -39,7 +39,8 @@ from sklearn_ihgmm.io import quaternion_to_matrix, read_depth_png, read_tum_fold
 
 EXAMPLES = int(os.environ.get("IHGMM_SOAK_EXAMPLES", "40"))
 FEW = max(5, EXAMPLES // 4)  # for the slow cases (files, GMM fits, rendering)
-SETTINGS = dict(deadline=None, suppress_health_check=list(HealthCheck), derandomize=False)
+# derandomised unless soaking: tests/conftest.py
+SETTINGS = dict(deadline=None, suppress_health_check=list(HealthCheck))
 
 INT_DTYPES = [np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16, np.uint32, np.uint64]
 FLOAT_DTYPES = [np.float16, np.float32, np.float64]
@@ -339,6 +340,38 @@ def test_transformer_fit_transform_match_the_two_step_references(
                 ref = reference_voxels(depth_to_points(image, fx, fy, cx, cy, scale),
                                        voxel_size)
                 assert_close_points(out, ref)
+
+
+_TILTED = np.eye(4)
+_TILTED[:3, :3] = Rotation.from_euler("xyz", [0.3, -0.2, 1.1]).as_matrix()
+_TILTED[:3, 3] = [1.5, -2.0, 0.25]
+
+
+@settings(max_examples=EXAMPLES, **SETTINGS)
+@given(arrays(st.sampled_from([np.uint16, np.int32, np.float32, np.float64]),
+              st.tuples(st.integers(1, 30), st.integers(1, 30))),
+       st.sampled_from([1, 2, 3, 5, 2**70]), st.sampled_from([None, _TILTED]),
+       st.sampled_from([None, 0.1, 1e-3]))
+def test_pixel_stride_equals_the_two_step_path_on_the_pixels_read(depth, stride, pose,
+                                                                 voxel_size):
+    read = np.zeros_like(depth)  # the pixels read, in their place: the reference
+    read[::stride, ::stride] = depth[::stride, ::stride]
+    cam = dict(fx=40.0, fy=41.0, cx=14.5, cy=15.2, depth_scale=1000.0, pose=pose)
+    tr = DepthMapTransformer(**cam, voxel_size=voxel_size, pixel_stride=stride)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            out = tr.fit_transform(depth)
+    except ValueError as exc:
+        check_message(exc, "valid pixel", "float64")
+        try:
+            assert len(depth_to_points(read, **cam)) == 0  # the reference has no point
+        except ValueError:
+            pass  # or fails as well
+        return
+    points = depth_to_points(read, **cam)
+    expected = points if voxel_size is None else voxel_filter(points, voxel_size)
+    np.testing.assert_array_equal(out, expected)
 
 
 @settings(max_examples=EXAMPLES, **SETTINGS)
