@@ -21,3 +21,22 @@ def shared_data():
     env = os.environ.get("IHGMM_DATA")
     path = Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
     return path if path.is_dir() else None
+
+
+def best_ms(fn, repeats):
+    """The best of ``repeats`` calls of ``fn()``, in milliseconds."""
+    import time
+
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return 1e3 * best
+
+
+def tum_depths(data):
+    """The shared TUM fr1/xyz depth images below ``data``, in time order."""
+    from sklearn_ihgmm.io import read_depth_png
+
+    return [read_depth_png(p) for p in sorted((data / "tum_fr1_xyz" / "depth").glob("*.png"))]

@@ -17,10 +17,9 @@ splits), which bounds what each part costs.
 """
 
 
-from _common import TUM, shared_data  # noqa: I001  (first: one thread)
+from _common import TUM, best_ms, shared_data, tum_depths  # noqa: I001  (first: one thread)
 
 import argparse  # noqa: E402
-import time  # noqa: E402
 import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -29,17 +28,7 @@ from sklearn_ihgmm import IHGaussianMixture  # noqa: E402
 from sklearn_ihgmm._hierarchy import build_hierarchy  # noqa: E402
 from sklearn_ihgmm._kernels.voxel import depth_voxel_means, uint16_reciprocal  # noqa: E402
 from sklearn_ihgmm.depth import DepthMapTransformer, euclidean_segments  # noqa: E402
-from sklearn_ihgmm.io import read_depth_png  # noqa: E402
 from sklearn_ihgmm.metrics import point_cells  # noqa: E402
-
-def best_ms(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * min(times)
-
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -50,7 +39,7 @@ def main():
         print("no shared data: nothing to profile")
         return
     warnings.simplefilter("ignore")  # ConvergenceWarning of the variants
-    depths = [read_depth_png(p) for p in sorted((data / "tum_fr1_xyz" / "depth").glob("*.png"))]
+    depths = tum_depths(data)
     transformer = DepthMapTransformer(**TUM).fit(depths[0])
     clouds = [transformer.transform(d) for d in depths]
     IHGaussianMixture().fit(clouds[0])  # warm-up: load the numba cache

@@ -11,27 +11,16 @@ of the full image (every pixel), so that a stride is charged for what it
 does not read.
 """
 
-from _common import TUM, shared_data  # noqa: I001  (first: one thread)
+from _common import TUM, best_ms, shared_data, tum_depths  # noqa: I001  (first: one thread)
 
 import argparse  # noqa: E402
-import time  # noqa: E402
 import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 from sklearn_ihgmm import IHGaussianMixture  # noqa: E402
 from sklearn_ihgmm.depth import DepthMapTransformer  # noqa: E402
-from sklearn_ihgmm.io import read_depth_png  # noqa: E402
 from sklearn_ihgmm.metrics import reconstruction_accuracy  # noqa: E402
-
-
-def best_ms(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * min(times)
 
 
 def measure(depths, full, transformer_params, estimator_params, repeats):
@@ -58,7 +47,7 @@ def main():
         print("no shared data: nothing to measure")
         return
     warnings.simplefilter("ignore")  # ConvergenceWarning with a small max_iter
-    depths = [read_depth_png(p) for p in sorted((data / "tum_fr1_xyz" / "depth").glob("*.png"))]
+    depths = tum_depths(data)
     full = [DepthMapTransformer(**TUM).fit_transform(d) for d in depths]
     IHGaussianMixture().fit(full[0])  # warm-up: load the numba cache
     DepthMapTransformer(**TUM, pixel_stride=2).fit_transform(depths[0])
