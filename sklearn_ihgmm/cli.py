@@ -293,6 +293,8 @@ def run_compress(args):
     many = len(frames) > 1 or Path(args.input).is_dir()
     out = Path(args.output)
     if many:
+        if not str(args.output).strip():  # Path("") is ".": files would land in the cwd
+            raise CommandError("'': the output must be a folder name (one file per frame).")
         try:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:

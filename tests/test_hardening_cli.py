@@ -237,9 +237,12 @@ def test_bad_numbers_are_usage_errors(files, tmp_path, argv, message):
      "cannot write the picture"),  # was a matplotlib ValueError traceback
     (["compress", "{tum}", "-o", "{model}", "--intrinsics", "kinect"],
      "cannot create the output folder"),  # was FileExistsError traceback
+    (["compress", "{tum}", "-o", "", "--intrinsics", "kinect"],
+     "the output must be a folder name"),  # wrote the frames into the current folder
 ])
-def test_runtime_failures_exit_1_with_a_message(files, tmp_path, argv, message):
+def test_runtime_failures_exit_1_with_a_message(files, tmp_path, monkeypatch, argv, message):
     pytest.importorskip("matplotlib")
+    monkeypatch.chdir(tmp_path)  # relative outputs ('' is '.') would land here
     argv = [a.format(model=files["model.ihgm"], tum=files["tum"], png=files["depth.png"],
                      out=tmp_path) for a in argv]
     before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
