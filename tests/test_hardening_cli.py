@@ -173,6 +173,8 @@ def command_lines(draw, files):
 def test_random_command_lines_exit_cleanly(files, data):
     argv, output = data.draw(command_lines(files))
     out_dir = Path(tempfile.mkdtemp(prefix="ihgmm_cli_"))
+    cwd, here = Path.cwd(), Path(tempfile.mkdtemp(prefix="ihgmm_cwd_"))
+    os.chdir(here)  # every path given is absolute: nothing may land in the current folder
     target, existed = None, False
     try:
         if output is not None:
@@ -197,8 +199,11 @@ def test_random_command_lines_exit_cleanly(files, data):
                 if argv[0] in ("fuse",) or (argv[0] == "compress" and
                                             Path(argv[1]).is_file()):
                     IHGaussianMixture.from_bytes(written.read_bytes())
+        assert not list(here.iterdir()), list(here.iterdir())
     finally:
+        os.chdir(cwd)
         shutil.rmtree(out_dir, ignore_errors=True)
+        shutil.rmtree(here, ignore_errors=True)
 
 
 # ---------------------------------------------------------- targeted cases
