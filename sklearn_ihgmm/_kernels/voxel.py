@@ -64,15 +64,15 @@ def _rays(h, w, fx, fy, cx, cy, pose, stride):
 
 
 @njit(cache=True, inline="always")
-def _valid(z, min_depth, max_depth):
-    return z > min_depth and z <= max_depth and z < np.inf
+def _valid(d, z, min_depth, max_depth):
+    """Whether a pixel of value ``d`` and depth ``z`` is a measurement (branch-free)."""
+    return (d > 0.0) & (z > min_depth) & (z <= max_depth) & (z < np.inf)  # False for NaN
 
 
 @njit(cache=True, inline="always")
 def _z_or_nan(d, z, min_depth, max_depth):
-    """``z`` for a valid pixel (value > 0, ``min_depth < z <= max_depth``), else NaN."""
-    ok = (d > 0.0) & (z > min_depth) & (z <= max_depth) & (z < np.inf)  # branch-free
-    return z if ok else np.nan
+    """``z`` for a valid pixel (:func:`_valid`), else NaN."""
+    return z if _valid(d, z, min_depth, max_depth) else np.nan
 
 
 @njit(cache=True, inline="always")
@@ -108,7 +108,7 @@ def has_valid_pixel(depth, scale, min_depth, max_depth):
     for v in range(h):
         for u in range(w):
             d = depth[v, u]
-            if d > 0.0 and _valid(d / scale, min_depth, max_depth):
+            if _valid(d, d / scale, min_depth, max_depth):
                 return True
     return False
 
@@ -129,17 +129,15 @@ def backproject(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_po
     for v in range(h):
         for u in range(w):
             d = depth[v, u]
-            if d > 0.0 and _valid(d / scale, min_depth, max_depth):
+            if _valid(d, d / scale, min_depth, max_depth):
                 n += 1
     out = np.empty((n, 3))
     k = 0
     for v in range(h):
         for u in range(w):
             d = depth[v, u]
-            if not d > 0.0:  # 0 and NaN: no measurement
-                continue
             z = d / scale
-            if not _valid(z, min_depth, max_depth):
+            if not _valid(d, z, min_depth, max_depth):  # 0 and NaN: no measurement
                 continue
             if use_pose:
                 for a in range(3):
@@ -153,6 +151,17 @@ def backproject(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_po
 @njit(cache=True, inline="always")
 def _hash(key, bits):
     return np.int64((np.uint64(key) * MULT) >> np.uint64(64 - bits))
+
+
+@njit(cache=True, inline="always")
+def _key(fx, fy, fz, sure, z):
+    """The packed key of the voxel with float indices ``(fx, fy, fz)`` if ``sure``, else
+    -1 for an invalid point (``z`` is NaN) or -2 for one the caller decides; branch-free."""
+    ix = np.int64(fx if sure else 0.0) + B
+    iy = np.int64(fy if sure else 0.0) + B
+    iz = np.int64(fz if sure else 0.0) + B
+    key = (ix << 42) | (iy << 21) | iz
+    return key if sure else (-1 if z != z else -2)
 
 
 @njit(cache=True)
@@ -171,11 +180,7 @@ def _keys(bx, by, bz, n, size, inv, keys):
         # |fraction - 1/2| > 1/2 - TOL: within TOL of a face (one test for three axes)
         dev = max(abs(qx - fx - 0.5), abs(qy - fy - 0.5), abs(qz - fz - 0.5))
         sure = (dev <= 0.5 - TOL) & (max(abs(fx), abs(fy), abs(fz)) < B)  # False for NaN
-        ix = np.int64(fx if sure else 0.0) + B
-        iy = np.int64(fy if sure else 0.0) + B
-        iz = np.int64(fz if sure else 0.0) + B
-        key = (ix << 42) | (iy << 21) | iz
-        keys[u] = key if sure else (-1 if bz[u] != bz[u] else -2)
+        keys[u] = _key(fx, fy, fz, sure, bz[u])
 
 
 @njit(cache=True)
@@ -196,11 +201,7 @@ def _keys_by_quotient(bx, by, bz, n, size, inv, keys):
         qz = _fma_quotient(bz[u], size, inv)
         fx, fy, fz = np.floor(qx), np.floor(qy), np.floor(qz)
         sure = max(abs(fx), abs(fy), abs(fz)) < B  # False for NaN
-        ix = np.int64(fx if sure else 0.0) + B
-        iy = np.int64(fy if sure else 0.0) + B
-        iz = np.int64(fz if sure else 0.0) + B
-        key = (ix << 42) | (iy << 21) | iz
-        keys[u] = key if sure else (-1 if bz[u] != bz[u] else -2)
+        keys[u] = _key(fx, fy, fz, sure, bz[u])
 
 
 @njit(cache=True)
@@ -289,8 +290,7 @@ def _run_means(
                     qz = np.floor(bz[u] / size)
                     if not (abs(qx) < B and abs(qy) < B and abs(qz) < B):
                         return np.empty((0, 3)), OUT_OF_RANGE
-                    ix, iy, iz = np.int64(qx) + B, np.int64(qy) + B, np.int64(qz) + B
-                    key = (ix << 42) | (iy << 21) | iz
+                    key = _key(qx, qy, qz, True, 0.0)
                 if key == cur:
                     sx += bx[u]
                     sy += by[u]
