@@ -147,7 +147,7 @@ def test_kmeanspp_picks_distinct_points(rng):
 
 
 def test_one_pass_3d_iteration_equals_e_step_plus_m_step(rng):
-    from sklearn_ihgmm._kernels.em import iteration_3d_two
+    from sklearn_ihgmm._kernels.em import _em_3d_two
 
     X = np.vstack([rng.normal(0, 1, (70, 3)), rng.normal(1.5, 0.3, (30, 3))]) + 1e3
     weights = np.array([0.6, 0.4])
@@ -160,8 +160,10 @@ def test_one_pass_3d_iteration_equals_e_step_plus_m_step(rng):
     w, m, p = weights.copy(), means.copy(), prec.copy()
     c = np.empty((2, 3, 3))
     x, y, z = (np.ascontiguousarray(X[:, j]) for j in range(3))
-    lower2 = iteration_3d_two(x, y, z, w, m, c, p, 1e-6, np.empty((3, 100)),
-                              np.empty(100, dtype=np.int64), np.empty(10), np.empty((3, 3)))
+    lower2, n_iter, _ = _em_3d_two(x, y, z, w, m, c, p, 1e-6, np.empty((3, 100)),
+                                   np.empty(100, dtype=np.int64), np.empty(10),
+                                   np.empty((3, 3)), 1, 0.0)  # one iteration
+    assert n_iter == 1
     assert lower2 == pytest.approx(lower, rel=1e-13)
     np.testing.assert_allclose(w, w_ref, rtol=1e-12)
     np.testing.assert_allclose(m, m_ref, rtol=1e-13)

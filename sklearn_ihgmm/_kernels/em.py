@@ -227,13 +227,6 @@ def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, 
 
 
 @njit(cache=True)
-def iteration_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, L):
-    """One EM iteration of :func:`_em_3d_two`; returns the E-step's mean log-likelihood."""
-    return _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, L,
-                      1, 0.0)[0]
-
-
-@njit(cache=True)
 def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
     """Run EM from a hard partition; return the final hard labels.
 
