@@ -573,26 +573,31 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         return gm
 
     # ------------------------------------------------------------ exchange
-    def to_bytes(self, precision="float32"):
+    def to_bytes(self, precision="float32", camera=None):
         """The fitted mixture in the compact wire format.
 
-        The layout (little-endian, a 16-byte header then the components) is
+        The layout (little-endian, a header then the components) is
         documented in the user guide (:ref:`exchange`).
 
         Parameters
         ----------
-        precision : {"float32", "float16", "float64"}, default="float32"
-            Storage type of the values.
+        precision : {"float32", "float16", "float64", "quantized"}, default="float32"
+            Storage of the values; ``"quantized"`` is 16 bytes a component (3-D).
+        camera : CameraInfo or None, default=None
+            The camera the model was made with (intrinsics, image size, pose
+            frame), stored in the blob for ``ihgmm info`` and ``ihgmm render``.
 
         Returns
         -------
         blob : bytes
-            ``16 + 40 * n_components_`` bytes in float32 (3-D).
+            ``16 + 40 * n_components_`` bytes in float32 (3-D) without a camera,
+            ``24 + 52 + 16 * n_components_`` quantized (``+ 48`` with a camera).
         """
         from ._wire import to_bytes
 
         check_is_fitted(self)
-        return to_bytes(self.weights_, self.means_, self.covariances_, precision=precision)
+        return to_bytes(self.weights_, self.means_, self.covariances_, precision=precision,
+                        camera=camera)
 
     @classmethod
     def from_bytes(cls, data, **params):

@@ -1,9 +1,77 @@
-"""Compact, versioned binary encoding of a Gaussian mixture for thin radio links.
+"""Compact, versioned binary encoding of Gaussian mixtures for thin radio links.
 
-Layout (version 1, every field little-endian)
----------------------------------------------
+Every version starts with the 4-byte magic ``b"IHGM"`` and a version byte, and
+every reader checks the version before anything else: a reader of version 1 that
+meets a version-2 blob raises ``ValueError("Unknown GMM blob format version 2;
+this reader knows version 1.")``, and this reader says of a version-3 blob that it
+is newer and that a newer sklearn-ihgmm reads it.
 
-The blob is a 16-byte header followed by ``K`` fixed-size component records.
+:func:`to_bytes` writes the **oldest version that holds the record**: version 1
+for a float16/float32/float64 mixture without a camera (so every deployed reader
+keeps reading it), version 2 for the quantised precision, a camera block or a
+record kind other than a mixture. :func:`from_bytes` reads both.
+
+Layout of version 2 (every field little-endian)
+-----------------------------------------------
+
+A 24-byte header, an optional 48-byte camera block, then the body.
+
+======  =====  =====================================================================
+offset  type   field
+======  =====  =====================================================================
+0       4s     magic ``b"IHGM"``
+4       u8     format version, ``2``
+5       u8     record kind: ``1`` mixture, ``2`` map delta (body defined by
+               :meth:`~sklearn_ihgmm.GaussianMixtureMap.delta`)
+6       u8     precision code: ``1`` float16, ``2`` float32, ``3`` float64,
+               ``4`` quantized (3-D only)
+7       u8     dimension ``d``, ``1 <= d <= 255``
+8       u8     flags: bit 0 set = a camera block follows the header; the other
+               bits are ``0``
+9       3x     reserved, ``0``
+12      u32    component count ``K`` (component records in the body)
+16      u32    body length in bytes
+20      u32    CRC-32 (``zlib.crc32``) of bytes 0-19 followed by every byte
+               from offset 24 to the end (camera block and body)
+24      ...    camera block (if flag bit 0), then the body
+======  =====  =====================================================================
+
+Camera block (48 bytes): the camera the record's frame was taken with, and the
+frame its coordinates are in.
+
+======  =====  =====================================================================
+offset  type   field
+======  =====  =====================================================================
+0       5 f64  ``fx``, ``fy``, ``cx``, ``cy`` (pixels), depth scale (stored units
+               per metre): an :class:`~sklearn_ihgmm.Intrinsics`
+40      u16    image width (pixels, >= 1)
+42      u16    image height (pixels, >= 1)
+44      u8     pose frame of the coordinates: ``0`` camera (the model renders at
+               the identity pose), ``1`` world
+45      3x     reserved, ``0``
+======  =====  =====================================================================
+
+Body of a mixture (kind 1): the components (:func:`encode_components`).
+With a float precision, ``K`` records of ``1 + d + d (d + 1) / 2`` floats
+exactly as in version 1 (weight, mean, upper triangle of the covariance's upper
+Cholesky factor). With ``quantized``: a 52-byte quantisation block (``lo`` and
+``step`` of the mean grid, 3 float32 each; the log-eigenvalue ranges
+``log_lo``, ``log_hi``, 3 float32 each, by ascending rank; ``mass_step``, one
+float32), then ``K`` records of 16 bytes, a 128-bit little-endian integer whose
+bit fields, least significant first, are: mean x, y, z (14 bits each, grid
+codes), mass (10), log-eigenvalues by ascending rank (10, 11, 11), index of the
+quaternion's largest component (2), the other three quaternion components
+(14 each, code 8191 is 0). :mod:`sklearn_ihgmm._quantized` explains the choices; a mixture of
+``K`` components takes ``24 + 52 + 16 K`` bytes (``+ 48`` with a camera).
+
+Body of a map delta (kind 2): defined by the map's ``delta`` method; it frames
+its body with :func:`pack_record` and reads it back with :func:`unpack_record`,
+and encodes its components with :func:`encode_components`.
+
+Layout of version 1 (every field little-endian)
+-----------------------------------------------
+
+A 16-byte header followed by ``K`` fixed-size component records.
 
 ======  =====  =====================================================================
 offset  type   field
@@ -82,63 +150,116 @@ Examples
 >>> import numpy as np
 >>> from sklearn_ihgmm._wire import to_bytes, from_bytes
 >>> blob = to_bytes([1.0], [[0.0, 0.0, 2.0]], [np.diag([0.04, 0.01, 1e-6])])
->>> len(blob), blob[:4]
-(56, b'IHGM')
+>>> len(blob), blob[:4], blob[4]
+(56, b'IHGM', 1)
 >>> w, m, c = from_bytes(blob)
 >>> w.tolist(), m.tolist()
 ([1.0], [[0.0, 0.0, 2.0]])
 >>> bool(np.allclose(c[0], np.diag([0.04, 0.01, 1e-6]), rtol=1e-6))
 True
+>>> q = to_bytes([1.0], [[0.0, 0.0, 2.0]], [np.diag([0.04, 0.01, 1e-6])], "quantized")
+>>> len(q), q[4]
+(92, 2)
 """
-
 import struct
 import zlib
+from collections import namedtuple
 
 import numpy as np
 
+from . import _quantized
 from ._params import validate_params
+from .camera import CameraInfo, Intrinsics
 
-__all__ = ["to_bytes", "from_bytes", "nbytes", "MAGIC", "VERSION", "PRECISIONS", "HEADER_SIZE"]
+__all__ = [
+    "CAMERA_SIZE",
+    "HEADER_SIZE",
+    "HEADER_SIZE_V2",
+    "KINDS",
+    "MAGIC",
+    "PRECISIONS",
+    "VERSION",
+    "BlobHeader",
+    "decode_components",
+    "encode_components",
+    "from_bytes",
+    "nbytes",
+    "pack_record",
+    "read_header",
+    "to_bytes",
+    "unpack_record",
+]
 
 MAGIC = b"IHGM"
-VERSION = 1
-HEADER_SIZE = 16
-_HEADER = struct.Struct("<4sBBBBII")  # magic, version, precision, d, reserved, K, crc
-#: Precision name -> code in the header.
-PRECISIONS = {"float16": 1, "float32": 2, "float64": 3}
+#: The newest version this module reads and writes (it also reads version 1).
+VERSION = 2
+HEADER_SIZE = 16  # version 1
+HEADER_SIZE_V2 = 24
+CAMERA_SIZE = 48
+_HEADER = struct.Struct("<4sBBBBII")  # v1: magic, version, precision, d, reserved, K, crc
+_HEADER_V2 = struct.Struct("<4sBBBBB3sIII")  # magic version kind precision d flags - K len crc
+_CAMERA = struct.Struct("<5dHHB3s")
+#: Precision name -> code in the header (``quantized`` is version 2 and 3-D only).
+PRECISIONS = {"float16": 1, "float32": 2, "float64": 3, "quantized": 4}
+#: Record kind name -> code in a version-2 header.
+KINDS = {"mixture": 1, "delta": 2}
+_FRAMES = {"camera": 0, "world": 1}
 _DTYPES = {1: np.dtype("<f2"), 2: np.dtype("<f4"), 3: np.dtype("<f8")}
+_QUANTIZED = 4
 _NAMES = {code: name for name, code in PRECISIONS.items()}
+_KIND_NAMES = {code: name for name, code in KINDS.items()}
+_FRAME_NAMES = {code: name for name, code in _FRAMES.items()}
+_FLAG_CAMERA = 1
 _DIAG_RTOL = 1e-7  # diagonal floor of U relative to its row, see the module docstring
 
-assert _HEADER.size == HEADER_SIZE
+assert _HEADER.size == HEADER_SIZE and _HEADER_V2.size == HEADER_SIZE_V2
+assert _CAMERA.size == CAMERA_SIZE
+
+#: What a blob's header says (:func:`read_header`); ``camera`` is a
+#: :class:`~sklearn_ihgmm.camera.CameraInfo` or None, ``nbytes`` the blob's length.
+BlobHeader = namedtuple("BlobHeader", "version kind precision n_features n_components camera "
+                                      "nbytes")
 
 
 def _record_size(d):
     return 1 + d + d * (d + 1) // 2
 
 
-def nbytes(n_components, n_features=3, precision="float32"):
+def _body_size(n_components, n_features, code):
+    if code == _QUANTIZED:
+        return _quantized.BLOCK_SIZE + n_components * _quantized.RECORD_SIZE
+    return n_components * _record_size(n_features) * _DTYPES[code].itemsize
+
+
+def nbytes(n_components, n_features=3, precision="float32", camera=False):
     """Size in bytes of the encoding of a mixture.
 
     Parameters
     ----------
     n_components : int
     n_features : int, default=3
-    precision : {"float16", "float32", "float64"}, default="float32"
+    precision : {"float16", "float32", "float64", "quantized"}, default="float32"
+    camera : bool, default=False
+        Whether the blob carries a camera block.
 
     Returns
     -------
     size : int
-        ``16 + n_components (1 + d + d (d + 1) / 2) itemsize``.
+        Version 1 (float precision, no camera): ``16 + K (1 + d + d (d + 1) / 2)
+        itemsize``; version 2: ``24`` (``+ 48`` with a camera) plus the body,
+        ``52 + 16 K`` when quantized.
 
     Examples
     --------
     >>> from sklearn_ihgmm._wire import nbytes
-    >>> nbytes(50), nbytes(50, precision="float16")
-    (2016, 1016)
+    >>> nbytes(50), nbytes(50, precision="float16"), nbytes(50, precision="quantized")
+    (2016, 1016, 876)
     """
     code = _precision_code(precision)
-    return HEADER_SIZE + int(n_components) * _record_size(int(n_features)) * _DTYPES[code].itemsize
+    body = _body_size(int(n_components), int(n_features), code)
+    if code != _QUANTIZED and not camera:
+        return HEADER_SIZE + body
+    return HEADER_SIZE_V2 + (CAMERA_SIZE if camera else 0) + body
 
 
 def _precision_code(precision):
@@ -149,8 +270,8 @@ def _precision_code(precision):
     return PRECISIONS[precision]
 
 
-def _crc(head12, payload):
-    return zlib.crc32(payload, zlib.crc32(head12)) & 0xFFFFFFFF
+def _crc(head, payload):
+    return zlib.crc32(payload, zlib.crc32(head)) & 0xFFFFFFFF
 
 
 def _upper_factors(covariances):
@@ -159,19 +280,27 @@ def _upper_factors(covariances):
     return np.swapaxes(L, 1, 2)
 
 
-def _check_decoded(weights, means, factors):
-    """(weights renormalised, means, covariances) of decoded float64 values, or ValueError."""
-    if not (np.all(np.isfinite(weights)) and np.all(np.isfinite(means))
-            and np.all(np.isfinite(factors))):
+def _check_components(masses, means, covariances):
+    """(masses, means, covariances) of decoded float64 values, or ValueError."""
+    if not (np.all(np.isfinite(masses)) and np.all(np.isfinite(means))
+            and np.all(np.isfinite(covariances))):
         raise ValueError("Corrupt GMM blob: it holds non-finite values (NaN or inf).")
-    if np.any(weights < 0):
+    if np.any(masses < 0):
         raise ValueError(
-            f"Corrupt GMM blob: negative weight {weights.min()!r} "
-            f"(component {int(np.argmin(weights))})."
+            f"Corrupt GMM blob: negative weight {masses.min()!r} "
+            f"(component {int(np.argmin(masses))})."
         )
-    total = weights.sum()
+    total = masses.sum()
     if not total > 0:
         raise ValueError("Corrupt GMM blob: the weights sum to zero.")
+    try:
+        _, means, covariances = validate_params(masses / total, means, covariances)
+    except ValueError as exc:
+        raise ValueError(f"Corrupt GMM blob: {exc}") from None
+    return masses.copy(), means, covariances
+
+
+def _covariances_from_factors(factors):
     diag = np.diagonal(factors, axis1=1, axis2=2)
     if np.any(diag <= 0):
         k = int(np.argwhere(diag <= 0)[0, 0])
@@ -179,55 +308,54 @@ def _check_decoded(weights, means, factors):
             f"Corrupt GMM blob: covariance {k} is not positive definite (its Cholesky "
             "factor has a diagonal entry <= 0)."
         )
-    covariances = np.einsum("kji,kjl->kil", factors, factors)  # U^T U
-    try:
-        return validate_params(weights / total, means, covariances)
-    except ValueError as exc:
-        raise ValueError(f"Corrupt GMM blob: {exc}") from None
+    return np.einsum("kji,kjl->kil", factors, factors)  # U^T U
 
 
-def to_bytes(weights, means, covariances, precision="float32"):
-    """Encode a Gaussian mixture in the documented little-endian layout.
+# ------------------------------------------------------------------ components
+def encode_components(weights, means, covariances, precision="float32"):
+    """The component records of a body (version-1 records or the quantised block).
 
     Parameters
     ----------
     weights : array-like of shape (n_components,)
-        Non-negative, summing to one within 1e-6.
+        Non-negative masses; any positive scale (a map delta's point counts, a
+        mixture's weights). They are stored as given, not renormalised.
     means : array-like of shape (n_components, n_features)
     covariances : array-like of shape (n_components, n_features, n_features)
         Symmetric positive definite.
-    precision : {"float32", "float16", "float64"}, default="float32"
-        Floating-point type of the stored values (see the module docstring
-        for its effect on accuracy).
+    precision : {"float32", "float16", "float64", "quantized"}, default="float32"
 
     Returns
     -------
-    blob : bytes
-        ``16 + n_components * (1 + d + d (d + 1) / 2) * itemsize`` bytes.
+    body : bytes
+        ``K (1 + d + d (d + 1) / 2) itemsize`` bytes, or ``52 + 16 K`` when quantized.
 
     Raises
     ------
     ValueError
-        Invalid parameters (see :func:`~sklearn_ihgmm._params.validate_params`),
-        an unknown precision, more than 255 features, values that overflow the
-        precision (float16 stops at 65504), or a covariance too
-        ill-conditioned to survive the rounding.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from sklearn_ihgmm._wire import to_bytes
-    >>> len(to_bytes([0.5, 0.5], np.zeros((2, 3)), [np.eye(3)] * 2, precision="float16"))
-    56
+        As :func:`to_bytes`.
     """
     code = _precision_code(precision)
-    dtype = _DTYPES[code]
-    weights, means, covariances = validate_params(weights, means, covariances)
+    weights = np.array(weights, dtype=np.float64)  # any scale: check the shares
+    if weights.ndim == 1 and weights.size and np.all(np.isfinite(weights)) and weights.sum() > 0:
+        shares = weights / weights.sum()
+    else:
+        shares = weights
+    _, means, covariances = validate_params(shares, means, covariances)
+    weights = np.asarray(weights, dtype=np.float64)
     k, d = means.shape
     if d > 255:
         raise ValueError(f"The wire format holds at most 255 features; got {d}.")
     if k > 0xFFFFFFFF:  # pragma: no cover - would not fit in memory anyway
         raise ValueError(f"Too many components for the wire format: {k}.")
+    if code == _QUANTIZED:
+        if d != 3:
+            raise ValueError(f"precision='quantized' holds 3-D mixtures only; got {d}-D "
+                             "(use float32).")
+        body = _quantized.encode(weights, means, covariances)
+        decode_components(body, k, d, precision)  # the receiver must be able to decode it
+        return body
+    dtype = _DTYPES[code]
     U = _upper_factors(covariances)
     # floor the diagonal so that the rounded factor stays well conditioned
     info = np.finfo(dtype)
@@ -249,72 +377,165 @@ def to_bytes(weights, means, covariances, precision="float32"):
     # a positive weight must not round to zero
     smallest = np.array(info.smallest_subnormal, dtype=dtype)
     stored[:, 0] = np.where((records[:, 0] > 0) & (stored[:, 0] == 0), smallest, stored[:, 0])
-    # the receiver must be able to decode what we send
-    decoded = stored.astype(np.float64)
-    factors = np.zeros((k, d, d))
-    factors[:, iu[0], iu[1]] = decoded[:, 1 + d:]
-    try:
-        _check_decoded(decoded[:, 0], decoded[:, 1:1 + d], factors)
+    body = stored.tobytes()
+    try:  # the receiver must be able to decode what we send
+        decode_components(body, k, d, precision)
     except ValueError:
         raise ValueError(
             f"A covariance is too ill-conditioned to be encoded in {precision}; "
             "use a higher precision or a larger reg_covar."
         ) from None
-    payload = stored.tobytes()
-    head12 = _HEADER.pack(MAGIC, VERSION, code, d, 0, k, 0)[:12]
-    return head12 + struct.pack("<I", _crc(head12, payload)) + payload
+    return body
 
 
-def from_bytes(data):
-    """Decode a blob written by :func:`to_bytes`.
+def decode_components(body, n_components, n_features, precision):
+    """(masses, means, covariances) of a body written by :func:`encode_components`.
 
     Parameters
     ----------
-    data : bytes-like
-        The blob (bytes, bytearray or memoryview).
+    body : bytes
+        Exactly the encoded records (the caller has checked its length, e.g. with
+        :func:`unpack_record`).
+    n_components, n_features : int
+    precision : str
+        A key of :data:`PRECISIONS`.
 
     Returns
     -------
-    weights : ndarray of shape (n_components,)
-        Renormalised to sum to one.
+    masses : ndarray of shape (n_components,)
+        As stored (not renormalised), non-negative, summing to more than 0.
     means : ndarray of shape (n_components, n_features)
     covariances : ndarray of shape (n_components, n_features, n_features)
-        ``U^T U`` of the stored factors: symmetric positive definite.
-        All float64.
+        Symmetric positive definite; all float64.
 
     Raises
     ------
     ValueError
-        For any malformed or corrupted blob, with the reason (see the module
-        docstring); never another exception type for bad bytes.
-    TypeError
-        If ``data`` is not bytes-like.
-
-    Examples
-    --------
-    >>> from sklearn_ihgmm._wire import from_bytes
-    >>> from_bytes(b"IHGM")
-    Traceback (most recent call last):
-    ...
-    ValueError: Truncated GMM blob: 4 bytes, shorter than the 16-byte header.
+        For a body of the wrong length or values that do not make a mixture.
     """
+    code = _precision_code(precision)
+    k, d = int(n_components), int(n_features)
+    expected = _body_size(k, d, code)
+    if len(body) != expected:
+        raise ValueError(f"Corrupt GMM blob: {len(body)} bytes of components, {k} components "
+                         f"of dimension {d} in {precision} need {expected}.")
+    with np.errstate(all="ignore"):  # corrupt values are reported, not warned about
+        if code == _QUANTIZED:
+            if d != 3:
+                raise ValueError(f"Corrupt GMM blob: a quantized record of dimension {d} "
+                                 "(it holds 3-D mixtures only).")
+            try:
+                masses, means, covariances = _quantized.decode(body, k)
+            except ValueError as exc:
+                raise ValueError(f"Corrupt GMM blob: {exc}") from None
+        else:
+            records = np.frombuffer(body, dtype=_DTYPES[code]).reshape(k, _record_size(d))
+            records = records.astype(np.float64)
+            iu = np.triu_indices(d)
+            factors = np.zeros((k, d, d))
+            factors[:, iu[0], iu[1]] = records[:, 1 + d:]
+            masses, means = records[:, 0], records[:, 1:1 + d]
+            if not np.all(np.isfinite(records)):
+                raise ValueError("Corrupt GMM blob: it holds non-finite values (NaN or inf).")
+            covariances = _covariances_from_factors(factors)
+        return _check_components(masses, means, covariances)
+
+
+# ------------------------------------------------------------------ camera block
+def _pack_camera(camera):
+    if not isinstance(camera, CameraInfo):
+        raise TypeError(f"camera must be a CameraInfo or None; got {type(camera).__name__}.")
+    c = camera.intrinsics
+    return _CAMERA.pack(c.fx, c.fy, c.cx, c.cy, c.depth_scale, camera.width, camera.height,
+                        _FRAMES[camera.frame], b"\0\0\0")
+
+
+def _unpack_camera(block):
+    fx, fy, cx, cy, scale, width, height, frame, reserved = _CAMERA.unpack(block)
+    if reserved != b"\0\0\0":
+        raise ValueError("Corrupt GMM blob: camera block: reserved bytes are not 0.")
+    if frame not in _FRAME_NAMES:
+        raise ValueError(f"Corrupt GMM blob: camera block: unknown pose frame code {frame} "
+                         "(0 camera, 1 world).")
     try:
-        data = bytes(memoryview(data))
+        return CameraInfo(Intrinsics(fx, fy, cx, cy, scale), width, height, _FRAME_NAMES[frame])
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"Corrupt GMM blob: camera block: {exc}") from None
+
+
+# ------------------------------------------------------------------ framing
+def pack_record(kind, body, *, precision, n_features, n_components, camera=None):
+    """A version-2 blob: header, optional camera block, ``body``, CRC-32 over all.
+
+    This is the framing every version-2 record shares (the mixture of
+    :func:`to_bytes`; the map delta of ``GaussianMixtureMap.delta``, whose body
+    its own method defines); :func:`unpack_record` checks it and returns the body.
+
+    Parameters
+    ----------
+    kind : {"mixture", "delta"}
+    body : bytes-like
+        The record's body, at most ``2**32 - 1`` bytes.
+    precision : str
+        A key of :data:`PRECISIONS`: how the body's components are stored.
+    n_features : int
+        Dimension, 1 to 255.
+    n_components : int
+        Number of component records in the body, 0 to ``2**32 - 1``.
+    camera : CameraInfo or None, default=None
+
+    Returns
+    -------
+    blob : bytes
+    """
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {sorted(KINDS)}; got {kind!r}.")
+    code = _precision_code(precision)
+    if not 1 <= int(n_features) <= 255:
+        raise ValueError(f"n_features must be in [1, 255]; got {n_features}.")
+    if not 0 <= int(n_components) <= 0xFFFFFFFF:
+        raise ValueError(f"n_components must be in [0, 2**32 - 1]; got {n_components}.")
+    body = bytes(body)
+    if len(body) > 0xFFFFFFFF:  # pragma: no cover - 4 GB
+        raise ValueError(f"The body is too long for the wire format: {len(body)} bytes.")
+    extra = b"" if camera is None else _pack_camera(camera)
+    flags = _FLAG_CAMERA if camera is not None else 0
+    head = _HEADER_V2.pack(MAGIC, 2, KINDS[kind], code, int(n_features), flags, b"\0\0\0",
+                           int(n_components), len(body), 0)[:20]
+    rest = extra + body
+    return head + struct.pack("<I", _crc(head, rest)) + rest
+
+
+def _as_bytes(data):
+    try:
+        return bytes(memoryview(data))
     except TypeError:
         raise TypeError(
             f"data must be bytes-like (bytes, bytearray, memoryview); got {type(data).__name__}."
         ) from None
+
+
+def _check_magic_and_version(data):
     if len(data) < HEADER_SIZE:
         raise ValueError(
             f"Truncated GMM blob: {len(data)} bytes, shorter than the {HEADER_SIZE}-byte header."
         )
-    magic, version, code, d, reserved, k, crc = _HEADER.unpack_from(data)
-    if magic != MAGIC:
-        raise ValueError(f"Not a GMM blob: magic {magic!r}, expected {MAGIC!r}.")
-    if version != VERSION:
+    if data[:4] != MAGIC:
+        raise ValueError(f"Not a GMM blob: magic {data[:4]!r}, expected {MAGIC!r}.")
+    version = data[4]
+    if version > VERSION:
         raise ValueError(
-            f"Unknown GMM blob format version {version}; this reader knows version {VERSION}."
+            f"GMM blob format version {version} is newer than this reader, which reads "
+            f"versions 1 to {VERSION}: upgrade sklearn-ihgmm to read it."
         )
+    if version == 0:
+        raise ValueError("Unknown GMM blob format version 0; this reader knows versions 1 "
+                         f"to {VERSION}.")
+    return version
+
+
+def _unpack_v1(data):
+    _, _, code, d, reserved, k, crc = _HEADER.unpack_from(data)
     if code not in _DTYPES:
         raise ValueError(
             f"Unknown precision code {code} in GMM blob; known codes: "
@@ -326,8 +547,7 @@ def from_bytes(data):
         raise ValueError("Corrupt GMM blob: dimension 0.")
     if k == 0:
         raise ValueError("Corrupt GMM blob: component count 0 (a mixture needs one or more).")
-    dtype = _DTYPES[code]
-    expected = HEADER_SIZE + k * _record_size(d) * dtype.itemsize
+    expected = HEADER_SIZE + _body_size(k, d, code)
     if len(data) != expected:
         what = "truncated" if len(data) < expected else "trailing bytes"
         raise ValueError(
@@ -337,10 +557,205 @@ def from_bytes(data):
     payload = data[HEADER_SIZE:]
     if _crc(data[:12], payload) != crc:
         raise ValueError("Corrupt GMM blob: CRC-32 mismatch (a byte was changed in transit).")
-    iu = np.triu_indices(d)
-    factors = np.zeros((k, d, d))
-    with np.errstate(all="ignore"):  # corrupt values are reported, not warned about
-        records = np.frombuffer(payload, dtype=dtype).reshape(k, _record_size(d))
-        records = records.astype(np.float64)
-        factors[:, iu[0], iu[1]] = records[:, 1 + d:]
-        return _check_decoded(records[:, 0], records[:, 1:1 + d], factors)
+    return BlobHeader(1, "mixture", _NAMES[code], d, k, None, len(data)), payload
+
+
+def _unpack_v2(data):
+    if len(data) < HEADER_SIZE_V2:
+        raise ValueError(f"Truncated GMM blob: {len(data)} bytes, shorter than the "
+                         f"{HEADER_SIZE_V2}-byte header of version 2.")
+    _, _, kind, code, d, flags, reserved, k, length, crc = _HEADER_V2.unpack_from(data)
+    # lengths and CRC first: a damaged byte is reported as damage, wherever it is
+    extra = CAMERA_SIZE if flags & _FLAG_CAMERA else 0
+    expected = HEADER_SIZE_V2 + extra + length
+    if len(data) != expected:
+        what = "truncated" if len(data) < expected else "trailing bytes"
+        raise ValueError(f"GMM blob length {len(data)} does not match its header ({what}): "
+                         f"it announces {expected} bytes.")
+    if _crc(data[:20], data[HEADER_SIZE_V2:]) != crc:
+        raise ValueError("Corrupt GMM blob: CRC-32 mismatch (a byte was changed in transit).")
+    if kind not in _KIND_NAMES:
+        raise ValueError(f"Unknown record kind {kind} in GMM blob; known kinds: "
+                         + ", ".join(f"{c} ({n})" for c, n in sorted(_KIND_NAMES.items())) + ".")
+    if code not in _NAMES:
+        raise ValueError(
+            f"Unknown precision code {code} in GMM blob; known codes: "
+            + ", ".join(f"{c} ({_NAMES[c]})" for c in sorted(_NAMES)) + "."
+        )
+    if flags & ~_FLAG_CAMERA or reserved != b"\0\0\0":
+        raise ValueError(f"Corrupt GMM blob: unknown header flags {flags:#04x} or reserved "
+                         "bytes not 0.")
+    if d == 0:
+        raise ValueError("Corrupt GMM blob: dimension 0.")
+    camera = _unpack_camera(data[HEADER_SIZE_V2:HEADER_SIZE_V2 + extra]) if extra else None
+    header = BlobHeader(2, _KIND_NAMES[kind], _NAMES[code], d, k, camera, len(data))
+    return header, data[HEADER_SIZE_V2 + extra:]
+
+
+def unpack_record(data, kind=None):
+    """Check a blob's framing (any version) and return its header and body.
+
+    Parameters
+    ----------
+    data : bytes-like
+    kind : {"mixture", "delta"} or None, default=None
+        The kind the caller expects; another kind is refused.
+
+    Returns
+    -------
+    header : BlobHeader
+    body : bytes
+        The bytes after the header and camera block (version 1: the records).
+
+    Raises
+    ------
+    ValueError
+        Truncated, wrong magic, newer or unknown version, unknown kind or
+        precision, bad flags, a length that does not match the header, a CRC
+        mismatch, a bad camera block, or a kind other than ``kind``.
+    TypeError
+        If ``data`` is not bytes-like.
+    """
+    data = _as_bytes(data)
+    version = _check_magic_and_version(data)
+    header, body = _unpack_v1(data) if version == 1 else _unpack_v2(data)
+    if kind is not None and header.kind != kind:
+        raise ValueError(f"The blob holds a {header.kind} record, not a {kind} record.")
+    return header, body
+
+
+def read_header(data):
+    """What a blob holds, without decoding its components.
+
+    Parameters
+    ----------
+    data : bytes-like
+        A blob written by :func:`to_bytes` (or a map delta).
+
+    Returns
+    -------
+    header : BlobHeader
+        ``version``, ``kind`` ("mixture" or "delta"), ``precision``,
+        ``n_features``, ``n_components``, ``camera`` (a
+        :class:`~sklearn_ihgmm.camera.CameraInfo` or None) and ``nbytes``.
+
+    Raises
+    ------
+    ValueError
+        As :func:`unpack_record` (the CRC is checked).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm.camera import CameraInfo
+    >>> from sklearn_ihgmm._wire import read_header, to_bytes
+    >>> cam = CameraInfo("tum_fr1", 640, 480)
+    >>> h = read_header(to_bytes([1.0], [[0, 0, 1.0]], [np.eye(3)], camera=cam))
+    >>> h.version, h.precision, h.n_components, h.camera.intrinsics.fx
+    (2, 'float32', 1, 517.3)
+    """
+    return unpack_record(data)[0]
+
+
+# ------------------------------------------------------------------ mixtures
+def to_bytes(weights, means, covariances, precision="float32", camera=None):
+    """Encode a Gaussian mixture in the documented little-endian layout.
+
+    Parameters
+    ----------
+    weights : array-like of shape (n_components,)
+        Non-negative, summing to one within 1e-6.
+    means : array-like of shape (n_components, n_features)
+    covariances : array-like of shape (n_components, n_features, n_features)
+        Symmetric positive definite.
+    precision : {"float32", "float16", "float64", "quantized"}, default="float32"
+        Storage of the values (see the module docstring for its effect on
+        accuracy); ``"quantized"``, 16 bytes a component, is 3-D only.
+    camera : CameraInfo or None, default=None
+        The camera the mixture was made with, stored in a camera block.
+
+    Returns
+    -------
+    blob : bytes
+        Version 1 (float precision, no camera): ``16 + n_components * (1 + d +
+        d (d + 1) / 2) * itemsize`` bytes; else version 2 (:func:`nbytes`).
+
+    Raises
+    ------
+    ValueError
+        Invalid parameters (see :func:`~sklearn_ihgmm._params.validate_params`),
+        an unknown precision, more than 255 features, values that overflow the
+        precision (float16 stops at 65504), or a covariance too
+        ill-conditioned to survive the rounding.
+    TypeError
+        If ``camera`` is not a CameraInfo.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm._wire import to_bytes
+    >>> len(to_bytes([0.5, 0.5], np.zeros((2, 3)), [np.eye(3)] * 2, precision="float16"))
+    56
+    """
+    code = _precision_code(precision)
+    if camera is not None and not isinstance(camera, CameraInfo):
+        raise TypeError(f"camera must be a CameraInfo or None; got {type(camera).__name__}.")
+    weights, means, covariances = validate_params(weights, means, covariances)
+    body = encode_components(weights, means, covariances, precision)
+    k, d = means.shape
+    if code == _QUANTIZED or camera is not None:
+        return pack_record("mixture", body, precision=precision, n_features=d,
+                           n_components=k, camera=camera)
+    head12 = _HEADER.pack(MAGIC, 1, code, d, 0, k, 0)[:12]
+    return head12 + struct.pack("<I", _crc(head12, body)) + body
+
+
+def from_bytes(data, return_header=False):
+    """Decode a mixture blob written by :func:`to_bytes` (version 1 or 2).
+
+    Parameters
+    ----------
+    data : bytes-like
+        The blob (bytes, bytearray or memoryview).
+    return_header : bool, default=False
+        Also return the :class:`BlobHeader` (camera, precision, version).
+
+    Returns
+    -------
+    weights : ndarray of shape (n_components,)
+        Renormalised to sum to one.
+    means : ndarray of shape (n_components, n_features)
+    covariances : ndarray of shape (n_components, n_features, n_features)
+        Symmetric positive definite. All float64.
+    header : BlobHeader
+        Only if ``return_header``.
+
+    Raises
+    ------
+    ValueError
+        For any malformed or corrupted blob, with the reason (see the module
+        docstring), and for a record that is not a mixture (a map delta); never
+        another exception type for bad bytes.
+    TypeError
+        If ``data`` is not bytes-like.
+
+    Examples
+    --------
+    >>> from sklearn_ihgmm._wire import from_bytes
+    >>> from_bytes(b"IHGM")
+    Traceback (most recent call last):
+    ...
+    ValueError: Truncated GMM blob: 4 bytes, shorter than the 16-byte header.
+    """
+    header, body = unpack_record(data)
+    if header.kind != "mixture":
+        raise ValueError(f"The blob holds a {header.kind} record, not a mixture: apply it to "
+                         "its map with GaussianMixtureMap.apply_delta.")
+    if header.n_components == 0:
+        raise ValueError("Corrupt GMM blob: component count 0 (a mixture needs one or more).")
+    masses, means, covariances = decode_components(body, header.n_components,
+                                                   header.n_features, header.precision)
+    weights = masses / masses.sum()
+    weights /= weights.sum()
+    return (weights, means, covariances, header) if return_header else (weights, means,
+                                                                        covariances)

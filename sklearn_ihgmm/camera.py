@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from numbers import Real
+from numbers import Integral, Real
 
-__all__ = ["Intrinsics", "PRESETS"]
+__all__ = ["PRESETS", "CameraInfo", "Intrinsics"]
 
 
 @dataclass(frozen=True)
@@ -140,3 +140,56 @@ PRESETS = {
     "icl_nuim": Intrinsics(481.2, 480.0, 319.5, 239.5, 5000),
     "redwood": Intrinsics(525.0, 525.0, 319.5, 239.5, 1000),
 }
+
+
+#: Pose frames a model's coordinates can be in (:attr:`CameraInfo.frame`).
+POSE_FRAMES = ("camera", "world")
+
+
+@dataclass(frozen=True)
+class CameraInfo:
+    """The camera a mixture was made with, as a mixture file stores it.
+
+    Like ROS's ``sensor_msgs/CameraInfo``: the intrinsics and the image size,
+    plus the frame the model's coordinates are in, so that a receiver can show
+    which camera made a file and render it back without being told again
+    (``ihgmm info``, ``ihgmm render``).
+
+    Parameters
+    ----------
+    intrinsics : Intrinsics or str
+        The camera, or a preset name (see :data:`PRESETS`).
+    width, height : int
+        Image size in pixels, 1 to 65535.
+    frame : {"camera", "world"}, default="camera"
+        ``"camera"``: the model is in this camera's frame (a frame's model; it
+        renders at the identity pose). ``"world"``: in a world frame (a fused map).
+
+    Raises
+    ------
+    TypeError, ValueError
+        For a field of the wrong type or out of range, naming it.
+
+    Examples
+    --------
+    >>> from sklearn_ihgmm.camera import CameraInfo
+    >>> CameraInfo("tum_fr1", 640, 480).intrinsics.fx
+    517.3
+    """
+
+    intrinsics: Intrinsics
+    width: int
+    height: int
+    frame: str = "camera"
+
+    def __post_init__(self):
+        object.__setattr__(self, "intrinsics", Intrinsics.coerce(self.intrinsics))
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, Integral):
+                raise TypeError(f"CameraInfo.{name} must be an integer, got {value!r}.")
+            if not 1 <= value <= 65535:
+                raise ValueError(f"CameraInfo.{name} must be in [1, 65535] pixels, got {value}.")
+            object.__setattr__(self, name, int(value))
+        if self.frame not in POSE_FRAMES:
+            raise ValueError(f"CameraInfo.frame must be one of {POSE_FRAMES}, got {self.frame!r}.")

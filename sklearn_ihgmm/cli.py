@@ -66,13 +66,17 @@ def add_camera_arguments(parser):
                        help="stored depth units per metre (TUM 5000, most sensors 1000)")
 
 
-def camera_from_args(args):
-    """Intrinsics from a preset, explicit values, or a preset with overrides."""
+def camera_from_args(args, default=None):
+    """Intrinsics from a preset, explicit values, or a preset with overrides.
+
+    ``default`` (e.g. the camera stored in a mixture file) stands in for the preset
+    when none is given.
+    """
     from .camera import Intrinsics
 
     values = {k: getattr(args, k) for k in ("fx", "fy", "cx", "cy", "depth_scale")}
     try:
-        base = Intrinsics.preset(args.intrinsics) if args.intrinsics else None
+        base = Intrinsics.preset(args.intrinsics) if args.intrinsics else default
     except ValueError as exc:
         raise CommandError(str(exc)) from exc
     if base is not None:
@@ -256,9 +260,14 @@ def remove_stale_temps(folder, names):
                 pass  # gone already, or not ours to delete
 
 
-def read_model(path):
-    """A fitted IHGaussianMixture from a file written by ``ihgmm compress``."""
+def read_model(path, return_header=False):
+    """A fitted IHGaussianMixture from a file written by ``ihgmm compress``.
+
+    With ``return_header``, also the file's header (camera, precision, version).
+    """
     from ._estimator import IHGaussianMixture
+    from ._params import fitted_from_params
+    from ._wire import from_bytes
 
     path = Path(path)
     try:
@@ -268,9 +277,11 @@ def read_model(path):
     except OSError as exc:
         raise CommandError(f"{path}: cannot read ({exc.strerror or exc}).") from exc
     try:
-        return IHGaussianMixture.from_bytes(data)
+        *params, header = from_bytes(data, return_header=True)
+        model = fitted_from_params(IHGaussianMixture, *params)
     except ValueError as exc:
         raise CommandError(f"{path}: not a valid mixture file: {exc}") from exc
+    return (model, header) if return_header else model
 
 
 def _decodes(path):
@@ -286,6 +297,7 @@ def _decodes(path):
 
 def run_compress(args):
     from ._estimator import IHGaussianMixture
+    from .camera import CameraInfo
     from .sequence import FrameError, compress_frames
 
     camera = camera_from_args(args)
@@ -318,7 +330,9 @@ def run_compress(args):
                               pixel_stride=args.pixel_stride, return_as="generator")
     try:
         for i, result in zip(todo, results):  # each frame saved as soon as it is done
-            blob = result.model.to_bytes(args.precision)
+            height, width = frames[i].depth.shape
+            stored = None if args.no_camera else CameraInfo(camera, width, height, "camera")
+            blob = result.model.to_bytes(args.precision, camera=stored)
             write_atomic(targets[i], blob)
             written += 1
             total_out += len(blob)
@@ -344,17 +358,31 @@ def run_compress(args):
     return EXIT_OK
 
 
+def describe_camera(camera):
+    """The lines of ``ihgmm info`` about a stored camera."""
+    c = camera.intrinsics
+    return [(f"camera      fx {c.fx:g}  fy {c.fy:g}  cx {c.cx:g}  cy {c.cy:g}  "
+             f"depth scale {c.depth_scale:g} units/m"),
+            f"image       {camera.width}x{camera.height} pixels",
+            f"frame       {camera.frame}" + ("  (model in the camera's frame)"
+                                             if camera.frame == "camera" else "")]
+
+
 def run_info(args):
-    model = read_model(args.model)
+    model, header = read_model(args.model, return_header=True)
     lo = (model.means_ - 3 * np.sqrt(np.einsum("kii->ki", model.covariances_))).min(0)
     hi = (model.means_ + 3 * np.sqrt(np.einsum("kii->ki", model.covariances_))).max(0)
     size = Path(args.model).stat().st_size
     print(f"file        {args.model} ({size} bytes)")
+    print(f"format      version {header.version}, {header.precision}")
     print(f"components  {model.n_components_}")
     print(f"dimension   {model.n_features_in_}")
     print(f"weights     min {model.weights_.min():.4g}  max {model.weights_.max():.4g}")
     print("extent      " + "  ".join(f"[{a:.3f}, {b:.3f}]" for a, b in zip(lo, hi))
           + "  (3-sigma boxes)")
+    for line in (describe_camera(header.camera) if header.camera else
+                 ["camera      not stored (render needs --intrinsics or --fx --fy --cx --cy)"]):
+        print(line)
     return EXIT_OK
 
 
@@ -363,10 +391,18 @@ def run_render(args):
 
     from .render import render_depth
 
-    model = read_model(args.model)
-    camera = camera_from_args(args)
+    model, header = read_model(args.model, return_header=True)
+    stored = header.camera  # the file's camera is the default; options override it
+    try:
+        camera = camera_from_args(args, stored.intrinsics if stored else None)
+    except CommandError as exc:
+        raise CommandError(f"{args.model} stores no camera, so {exc}") from exc
+    width = args.width or (stored.width if stored else 640)
+    height = args.height or (stored.height if stored else 480)
+    if stored and stored.frame == "world":
+        print(f"note: {args.model} is in a world frame; rendered from the world origin")
     depth = render_depth(model, camera.fx, camera.fy, camera.cx, camera.cy,
-                         args.width, args.height, n_sigma=args.n_sigma)
+                         width, height, n_sigma=args.n_sigma)
     stored = np.clip(np.rint(depth * camera.depth_scale), 0, 65535).astype(np.uint16)
     import io
 
@@ -374,7 +410,7 @@ def run_render(args):
     Image.fromarray(stored).save(buffer, format="PNG")
     write_atomic(args.output, buffer.getvalue())
     filled = np.count_nonzero(stored)
-    print(f"rendered {args.width}x{args.height} depth ({filled} pixels filled, "
+    print(f"rendered {width}x{height} depth ({filled} pixels filled, "
           f"{camera.depth_scale:g} units per metre) -> {args.output}")
     return EXIT_OK
 
@@ -455,8 +491,13 @@ def build_parser():
     compress.add_argument("-o", "--output", required=True,
                           help="output file (PNG input) or folder (folder input)")
     compress.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
-    compress.add_argument("--precision", choices=["float32", "float16", "float64"],
-                          default="float32")
+    compress.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
+                          default="float32",
+                          help="float32 (40 bytes a component), float16 (20) or quantized "
+                               "(16, plus 52 per file); default float32")
+    compress.add_argument("--no-camera", action="store_true",
+                          help="do not store the camera in the files (they are then format "
+                               "version 1, which older readers read, unless quantized)")
     compress.add_argument("--jobs", type=int, default=None,
                           help="frames compressed at once (-1: all cores)")
     compress.add_argument("--pixel-stride", type=positive_int, default=1, metavar="N",
@@ -470,18 +511,23 @@ def build_parser():
     compress.set_defaults(run=run_compress)
 
     info = sub.add_parser("info", help="describe a mixture file",
-                          description="Print the size, components and extent of a mixture file.")
+                          description="Print the size, format, components, extent and stored "
+                                      "camera of a mixture file.")
     info.add_argument("model", help="a file written by ihgmm compress or ihgmm fuse")
     info.set_defaults(run=run_info)
 
     render = sub.add_parser(
         "render", help="a mixture file back to a 16-bit depth PNG",
         description="Render the most likely depth along each pixel's ray (camera frame of "
-                    "the model) into a 16-bit PNG.")
+                    "the model) into a 16-bit PNG. The camera and image size default to "
+                    "those stored in the file (ihgmm compress stores them); options "
+                    "override them one by one.")
     render.add_argument("model", help="a mixture file")
     render.add_argument("-o", "--output", required=True, help="output PNG")
-    render.add_argument("--width", type=positive_int, default=640)
-    render.add_argument("--height", type=positive_int, default=480)
+    render.add_argument("--width", type=positive_int, default=None,
+                        help="image width (default: the file's camera, else 640)")
+    render.add_argument("--height", type=positive_int, default=None,
+                        help="image height (default: the file's camera, else 480)")
     render.add_argument("--n-sigma", type=positive_float, default=3.0,
                         help="ellipsoid bound of each component (default 3)")
     add_camera_arguments(render)

@@ -110,7 +110,7 @@ def test_compress_info_render_mesh_round_trip(capsys, tmp_path, tum_like_folder)
     code, out, _ = run(capsys, "compress", str(png), "-o", str(blob), *camera)
     assert code == 0 and "components" in out
     model = IHGaussianMixture.from_bytes(blob.read_bytes())
-    assert blob.stat().st_size == 16 + 40 * model.n_components_
+    assert blob.stat().st_size == 24 + 48 + 40 * model.n_components_  # v2, with the camera
 
     code, out, _ = run(capsys, "info", str(blob))
     assert code == 0 and f"components  {model.n_components_}" in out

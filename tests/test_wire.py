@@ -181,9 +181,11 @@ def test_wrong_magic(blob):
         from_bytes(b"PNG!" + blob[4:])
 
 
-def test_unknown_version(blob):
-    with pytest.raises(ValueError, match="Unknown GMM blob format version 2"):
-        from_bytes(blob[:4] + b"\x02" + blob[5:])
+def test_newer_and_unknown_version(blob):
+    with pytest.raises(ValueError, match="format version 3 is newer than this reader.*upgrade"):
+        from_bytes(blob[:4] + b"\x03" + blob[5:])
+    with pytest.raises(ValueError, match="Unknown GMM blob format version 0"):
+        from_bytes(blob[:4] + b"\x00" + blob[5:])
 
 
 def test_unknown_precision_code(blob):
