@@ -25,14 +25,31 @@ equal covariances offset by ``delta`` along an axis of standard deviation ``sigm
 Merging
 -------
 Each component of the map carries a **mass**, the number of points it stands for (a
-fitted component's leaf size). A new component is compared with the map's components
-as they were before the frame, and goes to the nearest one (by the chosen distance) if
-that distance is at most ``merge_threshold``. A map component and the new components
-sent to it are replaced by their moment-matched merge, which has exactly the mean and
-covariance of their mass-weighted mixture:
+fitted component's leaf size), with its mean and covariance: together the sufficient
+statistics (mass, sum, scatter) of those points, so that every merge is exact. A merge
+replaces Gaussians by their moment-matched merge, which has exactly the mean and
+covariance of their mass-weighted mixture (of all the points they stand for):
 
     M = sum m_i,   mu = sum m_i mu_i / M,
     Sigma = sum m_i (Sigma_i + (mu_i - mu)(mu_i - mu)^T) / M.
+
+Which pairs merge is the ``merge`` rule:
+
+``"criterion"`` (default)
+    Each new component is tried against the map components within the gate
+    ``merge_threshold`` (Hellinger 0.999 by default), nearest first, and merged into
+    the first one for which the hierarchy's own criterion (the ``estimator``'s: E with
+    its lambdas, AIC, BIC or the user's) scores the merged Gaussian at least as high as
+    the pair: the split test of :class:`~sklearn_ihgmm.IHGaussianMixture` the other way
+    round (:func:`criterion_prefers_merge`). The map never sees points, so the
+    criterion scores fixed proxy points with exactly each part's moments. Two copies of
+    one surface merge; two parallel surfaces a few noise widths apart, which the
+    nearest rule thickens into one, stay apart.
+``"nearest"``
+    GMMap's rule: a new component goes to the nearest map component (by the chosen
+    distance, as the map was before the frame) if that distance is at most
+    ``merge_threshold`` (Hellinger 0.9 by default). Several times faster, but
+    components offset by pose error and sensor noise merge into thick Gaussians.
 
 New components are never merged with each other, nor map components among themselves,
 so adding the same frame twice leaves the map's components where they are (each new
@@ -43,30 +60,18 @@ on the map's means: ``D_B <= t`` implies
 (the log-determinant term is never negative), so the ball query of that radius misses
 no pair.
 
-The global weights are the masses over their total.
+The global weights are the masses over their total. Accuracy, size, growth and the
+cost of ``add`` of both rules on real and synthetic sequences are measured by
+``benchmarks/bench_fusion.py`` and tabulated in the user guide.
 
-Measured on TUM fr1/xyz
------------------------
-The 30 shared frames with their ground-truth poses (``read_tum_folder``, intrinsics
-preset ``"tum_fr1"``, depth scale 5000); each frame is voxel filtered at 0.1 m in the
-world frame and fitted with ``IHGaussianMixture()``; R is
-:func:`~sklearn_ihgmm.metrics.reconstruction_accuracy` on all 30 frames' points together
-(world frame, voxel filtered at 0.1 m: 1052 points) and H their mean log-likelihood::
-
-    model                                  components  float32 bytes   R       H
-    sum over the 30 frames (concatenated)  668         26 736          0.7177  0.531
-    GaussianMixtureMap() (Hellinger 0.9)    90          3 616          0.7724  0.300
-    GaussianMixtureMap(0.5)                376         15 056          0.7347  0.515
-    GaussianMixtureMap(0.99)                46          1 856          0.8509  0.089
-    one IHGaussianMixture on all points     60          2 416          0.9776  1.017
-
-The default map holds 13% of the components of the frames, and its growth flattens as
-the camera revisits the same surfaces: 43, 61, 79, 85 and 90 components after 1, 5, 10,
-20 and 30 frames (Hellinger 0.5: 43, 164, 272, 349, 376). Its R is above that of the
-concatenated frames but below a refit on all the points: merging components that are
-offset by pose and sensor noise makes them thicker, and their 3-sigma ellipsoids reach
-into empty cells. Adding the 30 fitted models takes about 60 ms in total (2 ms a
-frame); adding the 30 depth images, fits included, 0.25 s.
+Versions and deltas
+-------------------
+Every ``add`` makes a new ``version_``; :meth:`GaussianMixtureMap.delta` returns the
+components added or changed since an older version (float64, CRC-checked, with digests
+of the base and new states; layout in :mod:`sklearn_ihgmm._delta`), and
+:meth:`GaussianMixtureMap.apply_delta` on a copy of the older map reproduces the newer
+one bit for bit, or refuses a damaged, replayed, out-of-order or wrong-base delta and
+leaves the map unchanged.
 
 Examples
 --------
@@ -83,13 +88,14 @@ Examples
 True
 """
 
-from numbers import Real
+from numbers import Integral, Real
 
 import numpy as np
 from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
 
+from . import _delta
 from ._params import fitted_from_params, transform_params, validate_params
 from ._wire import nbytes as _wire_nbytes
 from ._wire import to_bytes as _wire_to_bytes
@@ -97,7 +103,10 @@ from ._wire import to_bytes as _wire_to_bytes
 __all__ = ["GaussianMixtureMap", "gaussian_distance", "merge_moments"]
 
 _DISTANCES = ("hellinger", "bhattacharyya")
-_DEFAULT_HELLINGER = 0.9
+_DEFAULT_HELLINGER = {"nearest": 0.9, "criterion": 0.999}
+_MERGES = ("criterion", "nearest")
+_EMPTY_DIGEST = _delta.state_digest(np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)),
+                                    np.zeros((0, 3, 3)), 0, 0, 0.0)
 
 
 def _bhattacharyya(m1, c1, m2, c2):
@@ -213,21 +222,136 @@ def _merge_moments(m, mu_i, c_i):
     return float(total), mu, 0.5 * (cov + cov.T)
 
 
+# ------------------------------------------------ criterion-gated merges
+_PROXY_PAIR = 128  # proxy points of a pair at most (a cost cap; see _proxy_counts)
+_PATTERNS = {}
+
+
+def _unit_pattern(n):
+    """``n`` fixed points, uniform in a ball, whose mean is 0 and covariance exactly I.
+
+    Scaled by a covariance's Cholesky factor and shifted by a mean, they are points
+    with exactly that component's moments (its sufficient statistics), inside its
+    2.3-sigma ellipsoid: what the criterion scores in place of the unseen points.
+    """
+    pattern = _PATTERNS.get(n)
+    if pattern is None:
+        rng = np.random.default_rng(n)
+        p = rng.normal(size=(n, 3))
+        p *= (rng.uniform(0.0, 1.0, (n, 1)) ** (1.0 / 3.0)) / np.linalg.norm(p, axis=1)[:, None]
+        p -= p.mean(axis=0)
+        pattern = p @ np.linalg.inv(np.linalg.cholesky(p.T @ p / n)).T
+        pattern.flags.writeable = False
+        _PATTERNS[n] = pattern
+    return pattern
+
+
+def _proxy_counts(ma, mb):
+    scale = min(1.0, _PROXY_PAIR / (ma + mb))
+    return max(4, int(round(ma * scale))), max(4, int(round(mb * scale)))
+
+
+def _candidate(X, counts, means, covs, grid_size, mass=None):
+    from ._kernels.gaussian import precision_cholesky
+    from .criteria import CandidateModel
+
+    k = counts.shape[0]
+    weights = counts / counts.sum()
+    prec = np.array([precision_cholesky(covs[j], 0.0) for j in range(k)])
+    maha = np.empty((X.shape[0], k))
+    logp = np.empty((X.shape[0], k))
+    for j in range(k):
+        y = (X - means[j]) @ prec[j]
+        maha[:, j] = np.einsum("ij,ij->i", y, y)
+        logp[:, j] = (np.log(weights[j]) + np.log(np.diagonal(prec[j])).sum()
+                      - 0.5 * (X.shape[1] * np.log(2 * np.pi) + maha[:, j]))
+    top = logp.max(axis=1)
+    log_lik = np.sum(top + np.log(np.exp(logp - top[:, None]).sum(axis=1)))
+    labels = np.repeat(np.arange(k), counts)
+    if mass is None:
+        return CandidateModel(X, labels, weights, means, covs, prec, log_lik, maha, grid_size)
+    cand = _MassCandidate(X, labels, weights, means, covs, prec,
+                          log_lik * mass / X.shape[0], maha, grid_size)
+    cand.mass = mass
+    return cand
+
+
+
+def _mass_candidate_class():
+    from .criteria import CandidateModel
+
+    class MassCandidate(CandidateModel):
+        """Proxy points standing for ``mass`` points: n_samples and log_likelihood scaled."""
+
+        @property
+        def n_samples(self):
+            return self.mass
+
+    return MassCandidate
+
+
+def criterion_prefers_merge(criterion, masses, means, covariances, grid_size=0.1):
+    """Whether ``criterion`` scores two Gaussians merged at least as high as the pair.
+
+    The hierarchy of :class:`~sklearn_ihgmm.IHGaussianMixture` keeps a split only
+    when the criterion scores it strictly higher than the node kept whole; this is
+    the same test the other way round, on points that have exactly the moments of
+    each part (a fixed pattern scaled by the part's covariance, as many as its share
+    of the masses, at most 128 together), since the map never sees the points. The
+    candidates stand for the parts' masses: ``n_samples`` is the total mass and
+    ``log_likelihood`` the proxies' total scaled to it, so that the complexity term
+    of E (components over points) and AIC/BIC count the points the parts stand for.
+
+    Parameters
+    ----------
+    criterion : Criterion
+    masses : array-like of shape (2,)
+    means : array-like of shape (2, 3)
+    covariances : array-like of shape (2, 3, 3)
+    grid_size : float, default=0.1
+        Cell size of the criterion's reconstruction accuracy.
+
+    Returns
+    -------
+    prefers : bool
+    merged : tuple (mass, mean, covariance)
+        The moment-matched merge (:func:`merge_moments`).
+    """
+    masses = np.asarray(masses, dtype=float)
+    merged = _merge_moments(masses, means, covariances)
+    na, nb = _proxy_counts(masses[0], masses[1])
+    X = np.vstack([means[0] + _unit_pattern(na) @ np.linalg.cholesky(covariances[0]).T,
+                   means[1] + _unit_pattern(nb) @ np.linalg.cholesky(covariances[1]).T])
+    split = _candidate(X, np.array([na, nb]), means, covariances, grid_size, merged[0])
+    whole = _candidate(X, np.array([na + nb]), merged[1][None], merged[2][None], grid_size,
+                       merged[0])
+    return not criterion.score(split) > criterion.score(whole), merged
+
+
+_MassCandidate = _mass_candidate_class()
+
+
 class GaussianMixtureMap(BaseEstimator):
     """A global Gaussian mixture map accumulated from frames.
 
     Parameters
     ----------
     merge_threshold : float or None, default=None
-        Largest distance at which a new component is merged into a map component.
+        Largest distance at which a new component is merged into a map component
+        (``merge="nearest"``), or tried for a merge (``"criterion"``).
         For ``distance="hellinger"`` a number in (0, 1); for ``"bhattacharyya"`` a
-        positive number. None means Hellinger 0.9, that is Bhattacharyya
-        ``-ln(1 - 0.81) = 1.66``.
+        positive number. None means Hellinger 0.999 for ``"criterion"`` and 0.9 for
+        ``"nearest"`` (Bhattacharyya ``-ln(1 - h^2)``: 6.2 and 1.66).
     distance : {"hellinger", "bhattacharyya"}, default="hellinger"
         Distance between two Gaussians; see the module docstring.
+    merge : {"criterion", "nearest"}, default="criterion"
+        Which pairs merge: those within ``merge_threshold`` that the estimator's
+        criterion prefers merged (the nearest first), or GMMap's nearest map
+        component within ``merge_threshold``. See the module docstring.
     estimator : IHGaussianMixture or None, default=None
-        Fits depth images passed to :meth:`add` (cloned per frame); None means
-        ``IHGaussianMixture()``.
+        Fits depth images passed to :meth:`add` (cloned per frame), and its
+        criterion and ``grid_size`` decide the merges of ``merge="criterion"``;
+        None means ``IHGaussianMixture()``.
     intrinsics : Intrinsics, str or None, default=None
         Camera of depth images passed to :meth:`add` (an
         :class:`~sklearn_ihgmm.camera.Intrinsics` or a preset name such as
@@ -257,6 +381,8 @@ class GaussianMixtureMap(BaseEstimator):
         ``sample``, ``predict`` work on it.
     nbytes_ : int
         Size of the map in the float32 wire format (:meth:`to_bytes`).
+    version_ : int
+        One more after every :meth:`add` (and as :meth:`apply_delta` says).
 
     Examples
     --------
@@ -276,6 +402,7 @@ class GaussianMixtureMap(BaseEstimator):
         merge_threshold=None,
         distance="hellinger",
         *,
+        merge="criterion",
         estimator=None,
         intrinsics=None,
         voxel_size=0.1,
@@ -284,6 +411,7 @@ class GaussianMixtureMap(BaseEstimator):
     ):
         self.merge_threshold = merge_threshold
         self.distance = distance
+        self.merge = merge
         self.estimator = estimator
         self.intrinsics = intrinsics
         self.voxel_size = voxel_size
@@ -294,9 +422,12 @@ class GaussianMixtureMap(BaseEstimator):
     def _bhattacharyya_threshold(self):
         if self.distance not in _DISTANCES:
             raise ValueError(f"distance must be one of {_DISTANCES}; got {self.distance!r}.")
+        if self.merge not in _MERGES:
+            raise ValueError(f"merge must be one of {_MERGES}; got {self.merge!r}.")
         t = self.merge_threshold
         if t is None:
-            t = _DEFAULT_HELLINGER if self.distance == "hellinger" else -np.log1p(-0.81)
+            h = _DEFAULT_HELLINGER[self.merge]
+            t = h if self.distance == "hellinger" else -np.log1p(-h * h)
         if isinstance(t, bool) or not isinstance(t, Real) or not np.isfinite(t) or t < 0:
             raise ValueError(f"merge_threshold must be a finite number >= 0; got {t!r}.")
         if self.distance == "hellinger":
@@ -367,6 +498,135 @@ class GaussianMixtureMap(BaseEstimator):
         """
         self._check_started()
         return _wire_to_bytes(self.weights_, self._means, self._covs, precision=precision)
+
+    # --------------------------------------------------------------- deltas
+    @property
+    def version_(self):
+        """Map version: 0 before the first frame, then one more per ``add``."""
+        self._check_started()
+        return self._version
+
+    def delta(self, since):
+        """What changed since version ``since``, as bytes for a receiver's copy.
+
+        Parameters
+        ----------
+        since : int
+            A version this map went through (``version_`` when the receiver's copy
+            was taken); 0 is the empty map, so ``delta(0)`` is the whole map.
+
+        Returns
+        -------
+        blob : bytes
+            The components added or changed since then (id, mass, mean,
+            covariance in float64), the ids removed, the base and new versions and
+            digests of the map's state, CRC-checked (layout in
+            :mod:`sklearn_ihgmm._delta`): 52 + 84 bytes a component in 3-D.
+            :meth:`apply_delta` on the older map reproduces this one bit for bit.
+        """
+        self._check_started()
+        if isinstance(since, bool) or not isinstance(since, Integral) or not (
+                0 <= since <= self._version):
+            raise ValueError(f"since must be a version between 0 and version_ = "
+                             f"{self._version}; got {since!r}.")
+        if since not in self._digests:
+            raise ValueError(f"This map has no record of version {since} (it received "
+                             "that version range as one delta); use a version it was at.")
+        if since == self._version:
+            raise ValueError(f"since = version_ = {since}: nothing changed; send nothing.")
+        rows = np.flatnonzero(self._changed > since)
+        removed = sorted(i for i, v in self._removed.items() if v > since)
+        return _delta.encode(
+            base_version=since, new_version=self._version, base_digest=self._digests[since],
+            new_digest=self._digests[self._version], n_frames=self._n_frames,
+            n_merged=self._n_merged, mass_total=self._frame_mass_total, ids=self._ids[rows],
+            masses=self._masses[rows], means=self._means[rows], covariances=self._covs[rows],
+            removed=removed)
+
+    def apply_delta(self, blob):
+        """Apply a :meth:`delta` of the map this one is a copy of.
+
+        Parameters
+        ----------
+        blob : bytes
+            A delta whose base is this map's current version and state.
+
+        Returns
+        -------
+        self : GaussianMixtureMap
+            Now equal to the sender's map at the delta's new version.
+
+        Raises
+        ------
+        ValueError
+            A damaged blob (CRC, length, values), a delta for another version (one
+            already applied, or with a gap before it) or for another map (the base
+            digest differs). The map is unchanged after a refusal.
+        """
+        f = _delta.decode(blob)
+        version = getattr(self, "_version", 0)
+        digest = self._digests[version] if hasattr(self, "_digests") else _EMPTY_DIGEST
+        if f["base_version"] != version:
+            why = ("it was applied already, or an older delta arrived late"
+                   if f["base_version"] < version else "an earlier delta is missing")
+            raise ValueError(f"Map delta out of order: it applies to version "
+                             f"{f['base_version']}, this map is at version {version} ({why}).")
+        if f["base_digest"] != digest:
+            raise ValueError(f"Map delta for another map: its base (version "
+                             f"{f['base_version']}) has digest {f['base_digest']:#010x}, this "
+                             f"map's state has {digest:#010x}.")
+        d = f["d"]
+        if hasattr(self, "_masses") and self._means.shape[1] != d:
+            raise ValueError(f"Map delta has {d} features; the map has {self._means.shape[1]}.")
+        old = (self._ids, self._masses, self._means, self._covs) if hasattr(self, "_masses") \
+            else (np.zeros(0, np.int64), np.zeros(0), np.zeros((0, d)), np.zeros((0, d, d)))
+        ids, masses, means, covs = (a.copy() for a in old)
+        changed = self._changed.copy() if hasattr(self, "_changed") else np.zeros(0, np.int64)
+        if f["removed"].shape[0]:
+            gone = np.isin(ids, f["removed"])
+            if gone.sum() != f["removed"].shape[0]:
+                raise ValueError("Map delta removes a component this map does not hold.")
+            ids, masses, means, covs, changed = (a[~gone] for a in (ids, masses, means, covs,
+                                                                    changed))
+        pos = np.searchsorted(ids, f["ids"])
+        known = (pos < ids.shape[0]) & (ids[np.minimum(pos, max(ids.shape[0] - 1, 0))]
+                                        == f["ids"]) if ids.shape[0] else np.zeros(0, bool)
+        known = known if ids.shape[0] else np.zeros(f["ids"].shape[0], dtype=bool)
+        masses[pos[known]] = f["masses"][known]
+        means[pos[known]] = f["means"][known]
+        covs[pos[known]] = f["covariances"][known]
+        changed[pos[known]] = f["new_version"]
+        fresh = ~known
+        if fresh.any() and ids.shape[0] and f["ids"][fresh].min() <= ids.max():
+            raise ValueError("Map delta adds a component id that this map already used.")
+        ids = np.r_[ids, f["ids"][fresh]]
+        order = np.argsort(ids, kind="stable")
+        ids = ids[order]
+        masses = np.r_[masses, f["masses"][fresh]][order]
+        means = np.concatenate([means, f["means"][fresh]])[order]
+        covs = np.concatenate([covs, f["covariances"][fresh]])[order]
+        changed = np.r_[changed, np.full(int(fresh.sum()), f["new_version"])][order]
+        if ids.shape[0] == 0:
+            raise ValueError("Map delta would leave the map without components.")
+        new_digest = _delta.state_digest(ids, masses, means, covs, f["n_frames"],
+                                         f["n_merged"], f["mass_total"])
+        if new_digest != f["new_digest"]:
+            raise ValueError("Map delta does not reproduce the sender's map (digest "
+                             f"{new_digest:#010x}, expected {f['new_digest']:#010x}).")
+        # every check passed: commit
+        if not hasattr(self, "_masses"):
+            self._reset_state(d)
+        self._ids, self._masses, self._means, self._covs, self._changed = (
+            ids, masses, means, covs, changed)
+        for i in f["removed"]:
+            self._removed[int(i)] = f["new_version"]
+        self._next_id = max(self._next_id, int(ids.max()) + 1)
+        self._version = f["new_version"]
+        self._n_frames, self._n_merged = f["n_frames"], f["n_merged"]
+        self._frame_mass_total = f["mass_total"]
+        self._digests[self._version] = new_digest
+        self._model = None
+        return self
 
     # ------------------------------------------------------------------ add
     def add(self, model_or_depth, pose=None, *, intrinsics=None, n_points=None):
@@ -473,23 +733,58 @@ class GaussianMixtureMap(BaseEstimator):
         if masses.ndim != 1 or not np.all(np.isfinite(masses)) or np.any(masses <= 0):
             raise ValueError("masses must be a 1-D array of finite positive numbers.")
         _, means, covs = validate_params(masses / masses.sum(), means, covariances)
+        covs = 0.5 * (covs + np.swapaxes(covs, 1, 2))  # exactly symmetric, as deltas store it
         if not hasattr(self, "_masses"):
-            self._masses, self._means, self._covs = masses, means, covs
-            self._n_frames, self._frame_mass_total, self._n_merged = 0, 0.0, 0
+            self._reset_state(means.shape[1])
         elif means.shape[1] != self._means.shape[1]:
             raise ValueError(
                 f"The frame has {means.shape[1]} features; "
                 f"the map has {self._means.shape[1]}."
             )
-        else:
-            self._merge(masses, means, covs, threshold)
+        saved = (self._masses.copy(), self._means.copy(), self._covs.copy())
+        try:  # a criterion that raises leaves the map as it was
+            if self._masses.shape[0] == 0:
+                target = np.full(masses.shape[0], -1, dtype=np.int64)
+            elif self.merge == "nearest":
+                target = self._merge(masses, means, covs, threshold)
+            else:
+                target = self._merge_by_criterion(masses, means, covs, threshold)
+        except BaseException:
+            self._masses, self._means, self._covs = saved
+            raise
+        new = target < 0
+        n_new = int(new.sum())
+        self._version += 1
+        self._changed[np.unique(target[~new])] = self._version
+        self._masses = np.concatenate([self._masses, masses[new]])
+        self._means = np.concatenate([self._means, means[new]])
+        self._covs = np.concatenate([self._covs, covs[new]])
+        self._ids = np.r_[self._ids, np.arange(self._next_id, self._next_id + n_new)]
+        self._changed = np.r_[self._changed, np.full(n_new, self._version)]
+        self._next_id += n_new
+        self._n_merged += int((~new).sum())
         self._n_frames += 1
         self._frame_mass_total += float(masses.sum())
+        self._digests[self._version] = self._digest()
         self._model = None
         return self
 
+    def _reset_state(self, d):
+        self._masses, self._means, self._covs = np.zeros(0), np.zeros((0, d)), np.zeros((0, d, d))
+        self._ids = np.zeros(0, dtype=np.int64)  # stable id of each component, ascending
+        self._changed = np.zeros(0, dtype=np.int64)  # version that last wrote each one
+        self._next_id, self._version = 0, 0
+        self._n_frames, self._frame_mass_total, self._n_merged = 0, 0.0, 0
+        self._removed = {}  # id -> version that removed it
+        self._digests = {0: self._digest()}
+        self._model = None
+
+    def _digest(self):
+        return _delta.state_digest(self._ids, self._masses, self._means, self._covs,
+                                   self._n_frames, self._n_merged, self._frame_mass_total)
+
     def _merge(self, masses, means, covs, threshold):
-        n_map, n_new = self._masses.shape[0], masses.shape[0]
+        n_new = masses.shape[0]
         lam_map = np.linalg.eigvalsh(self._covs)[:, -1]
         lam_new = np.linalg.eigvalsh(covs)[:, -1]
         radii = np.sqrt(4.0 * threshold * (lam_new + lam_map.max())) * (1 + 1e-9)
@@ -516,12 +811,48 @@ class GaussianMixtureMap(BaseEstimator):
                 np.vstack([self._means[t][None], means[js]]),
                 np.concatenate([self._covs[t][None], covs[js]]),
             )
-        new = ~merged
-        self._masses = np.concatenate([self._masses, masses[new]])
-        self._means = np.concatenate([self._means, means[new]])
-        self._covs = np.concatenate([self._covs, covs[new]])
-        self._n_merged += int(merged.sum())
-        assert self._masses.shape[0] == n_map + int(new.sum())
+        return target
+
+    def _criterion(self):
+        from ._estimator import IHGaussianMixture
+
+        est = self.estimator if self.estimator is not None else IHGaussianMixture()
+        return est._make_criterion(), float(est.grid_size)
+
+    def _neighbours(self, means, covs, threshold, exclude=None):
+        """Map components within the Bhattacharyya threshold of each Gaussian, nearest first."""
+        lam_map = np.linalg.eigvalsh(self._covs)[:, -1]
+        lam = np.linalg.eigvalsh(covs)[:, -1]
+        radii = np.sqrt(4.0 * threshold * (lam + lam_map.max())) * (1 + 1e-9)
+        lists = cKDTree(self._means).query_ball_point(means, radii)
+        out = []
+        for j, idx in enumerate(lists):
+            idx = np.array(sorted(i for i in idx if i != (exclude[j] if exclude is not None
+                                                         else -1)), dtype=np.int64)
+            if idx.shape[0]:
+                d = _bhattacharyya(self._means[idx], self._covs[idx],
+                                   np.broadcast_to(means[j], (idx.shape[0], means.shape[1])),
+                                   np.broadcast_to(covs[j], (idx.shape[0],) + covs.shape[1:]))
+                keep = d <= threshold
+                idx = idx[keep][np.argsort(d[keep], kind="stable")]
+            out.append(idx)
+        return out
+
+    def _merge_by_criterion(self, masses, means, covs, threshold):
+        """Merge each new Gaussian into the nearest map component the criterion accepts."""
+        criterion, grid = self._criterion()
+        target = np.full(masses.shape[0], -1, dtype=np.int64)
+        for j, cands in enumerate(self._neighbours(means, covs, threshold)):
+            for t in cands:
+                ok, (M, mu, C) = criterion_prefers_merge(
+                    criterion, np.r_[self._masses[t], masses[j]],
+                    np.stack([self._means[t], means[j]]), np.stack([self._covs[t], covs[j]]),
+                    grid)
+                if ok:
+                    self._masses[t], self._means[t], self._covs[t] = M, mu, C
+                    target[j] = t
+                    break
+        return target
 
     @property
     def n_frames_(self):

@@ -71,10 +71,11 @@ def test_distances_against_numerical_bhattacharyya_coefficient():
 
 
 # ------------------------------------------------------------------- the map
-def test_same_frame_twice_keeps_components_and_weights(rng):
+@pytest.mark.parametrize("merge", ["criterion", "nearest"])
+def test_same_frame_twice_keeps_components_and_weights(rng, merge):
     X = np.vstack([wall_points(rng, (0, 0, 2)), wall_points(rng, (2, 0, 2.5))])
     frame = IHGaussianMixture().fit(X)
-    gmap = GaussianMixtureMap().add(frame)
+    gmap = GaussianMixtureMap(merge=merge).add(frame)
     gmap.add(frame)
     assert gmap.n_frames_ == 2
     assert gmap.n_components_ == frame.n_components_
@@ -98,7 +99,7 @@ def test_disjoint_frames_keep_all_components(rng):
 def test_overlapping_frames_merge_mass_weighted(rng):
     a = fitted_from_params(IHGaussianMixture, [1.0], [[0, 0, 2.0]], [np.diag([0.1, 0.1, 1e-4])])
     b = fitted_from_params(IHGaussianMixture, [1.0], [[0, 0, 2.002]], [np.diag([0.1, 0.1, 1e-4])])
-    gmap = GaussianMixtureMap().add(a, n_points=100).add(b, n_points=300)
+    gmap = GaussianMixtureMap(merge="nearest").add(a, n_points=100).add(b, n_points=300)
     assert gmap.n_components_ == 1
     M, mean, cov = merge_moments([100, 300], [a.means_[0], b.means_[0]],
                                  [a.covariances_[0], b.covariances_[0]])
@@ -106,7 +107,7 @@ def test_overlapping_frames_merge_mass_weighted(rng):
     np.testing.assert_allclose(gmap.covariances_[0], cov)
     assert gmap.masses_[0] == M == 400
     # a stricter threshold keeps them apart
-    strict = GaussianMixtureMap(merge_threshold=0.01).add(a).add(b)
+    strict = GaussianMixtureMap(merge_threshold=0.01, merge="nearest").add(a).add(b)
     assert strict.n_components_ == 2
 
 
@@ -125,7 +126,7 @@ def brute_force_targets(map_means, map_covs, means, covs, threshold):
 def test_kdtree_candidates_miss_no_pair(rng, threshold):
     m1, mu1, c1 = random_components(rng, 60)
     m2, mu2, c2 = random_components(rng, 40)
-    gmap = GaussianMixtureMap(threshold, distance="bhattacharyya")
+    gmap = GaussianMixtureMap(threshold, distance="bhattacharyya", merge="nearest")
     gmap.add_components(m1, mu1, c1).add_components(m2, mu2, c2)
     target = brute_force_targets(mu1, c1, mu2, c2, threshold)
     assert gmap.n_components_ == 60 + np.sum(target < 0)
@@ -229,3 +230,125 @@ def test_tum_sequence_grows_sublinearly():
         counts.append(gmap.add(frame).n_components_)
     assert gmap.n_components_ < 0.6 * total
     assert counts[-1] - counts[19] < counts[9]  # the last 10 frames add less than the first 10
+
+
+# ------------------------------------------------------- criterion-gated merges
+def exact_model(X):
+    """One Gaussian with the exact (biased) moments of X, and its point count."""
+    model = fitted_from_params(IHGaussianMixture, [1.0], [X.mean(axis=0)],
+                               [np.cov(X.T, bias=True)])
+    return model, X.shape[0]
+
+
+def test_criterion_merge_is_the_moments_of_all_points(rng):
+    # two frames of one wall, seen half overlapping: the criterion merges them, and the
+    # merged Gaussian has exactly the mean and covariance of the two frames' points
+    A = wall_points(rng, (0, 0, 2), n=400, size=(1.0, 1.0))
+    B = wall_points(rng, (0.5, 0, 2), n=300, size=(1.0, 1.0))
+    gmap = GaussianMixtureMap()
+    for X in (A, B):
+        model, n = exact_model(X)
+        gmap.add(model, n_points=n)
+    assert gmap.n_components_ == 1 and gmap.n_merged_ == 1
+    both = np.vstack([A, B])
+    np.testing.assert_allclose(gmap.means_[0], both.mean(axis=0), atol=1e-12)
+    np.testing.assert_allclose(gmap.covariances_[0], np.cov(both.T, bias=True), atol=1e-12)
+    assert gmap.masses_[0] == 700
+
+
+def test_criterion_keeps_parallel_walls_apart(rng):
+    # the same 3 mm thin wall seen again 1.5 cm (5 sigma) further: within the gate
+    # (Hellinger 0.98), but E prefers two thin Gaussians to one 8 mm thick one
+    walls = [exact_model(wall_points(rng, (0, 0, z), n=400, size=(1.0, 1.0)))[0]
+             for z in (2.0, 2.015)]
+    assert gaussian_distance(walls[0].means_[0], walls[0].covariances_[0],
+                             walls[1].means_[0], walls[1].covariances_[0]) < 0.99
+    gmap = GaussianMixtureMap().add(walls[0], n_points=400).add(walls[1], n_points=400)
+    assert gmap.n_components_ == 2
+    old = GaussianMixtureMap(0.99, merge="nearest").add(walls[0]).add(walls[1])
+    assert old.n_components_ == 1
+
+
+def test_a_criterion_that_raises_leaves_the_map_unchanged(rng):
+    from sklearn_ihgmm.criteria import Criterion
+
+    class Fails(Criterion):
+        def score(self, candidate):
+            raise RuntimeError("boom")
+
+    frame = IHGaussianMixture().fit(wall_points(rng, (0, 0, 2)))
+    gmap = GaussianMixtureMap(estimator=IHGaussianMixture(criterion=Fails())).add(frame)
+    before = (gmap.masses_, gmap.means_, gmap.covariances_, gmap.version_)
+    with pytest.raises(RuntimeError, match="boom"):
+        gmap.add(frame)
+    for a, b in zip(before, (gmap.masses_, gmap.means_, gmap.covariances_, gmap.version_)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_merge_parameter_is_checked(rng):
+    frame = IHGaussianMixture().fit(wall_points(rng, (0, 0, 2)))
+    with pytest.raises(ValueError, match="merge must be one of"):
+        GaussianMixtureMap(merge="mean").add(frame)
+
+
+@pytest.fixture(scope="module")
+def tum_world():
+    """The 30 shared TUM frames fitted in the camera frame, posed; the world points."""
+    if DATA is None or not (DATA / "tum_fr1_xyz").is_dir():
+        pytest.skip("shared TUM frames not found (set IHGMM_DATA)")
+    from sklearn_ihgmm.camera import Intrinsics
+    from sklearn_ihgmm.depth import DepthMapTransformer, voxel_filter
+    from sklearn_ihgmm.io import read_tum_folder
+
+    with pytest.warns(UserWarning, match="missing"):
+        frames = read_tum_folder(DATA / "tum_fr1_xyz")
+    cam = Intrinsics.preset("tum_fr1")
+    posed = [IHGaussianMixture().fit(DepthMapTransformer.from_intrinsics(cam)
+                                     .fit_transform(f.depth)).apply_pose(f.pose)
+             for f in frames]
+    world = voxel_filter(np.vstack([
+        DepthMapTransformer.from_intrinsics(cam, voxel_size=None, pose=f.pose)
+        .fit_transform(f.depth) for f in frames]), 0.1)
+    return posed, world
+
+
+def tum_map(posed, order=None, **kwargs):
+    gmap = GaussianMixtureMap(**kwargs)
+    for i in (range(len(posed)) if order is None else order):
+        gmap.add(posed[i])
+    return gmap
+
+
+@pytest.mark.slow
+def test_tum_order_changes_r_by_at_most_001(tum_world):
+    from sklearn_ihgmm.metrics import reconstruction_accuracy
+
+    posed, world = tum_world
+    r = [reconstruction_accuracy(world, tum_map(posed, order).model_) for order in
+         (None, np.arange(30)[::-1], np.random.default_rng(1).permutation(30))]
+    assert max(r) - min(r) <= 0.01, r
+
+
+@pytest.mark.slow
+def test_tum_criterion_map_beats_the_gmmap_rule(tum_world):
+    from sklearn_ihgmm.metrics import reconstruction_accuracy
+
+    posed, world = tum_world
+    new, old = tum_map(posed), tum_map(posed, merge="nearest")
+    assert reconstruction_accuracy(world, new.model_) > \
+        reconstruction_accuracy(world, old.model_) + 0.01
+    assert new.model_.score(world) > old.model_.score(world)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 12 target not met: measured R 0.918 and "
+                   "0.29 nats/point against the refit's 0.978 and 1.02 (bench_fusion.py)")
+def test_tum_map_is_within_the_targets_of_a_refit(tum_world):
+    from sklearn_ihgmm.metrics import reconstruction_accuracy
+
+    posed, world = tum_world
+    gmap, refit = tum_map(posed), IHGaussianMixture().fit(world)
+    assert gmap.n_components_ <= 1.5 * refit.n_components_
+    assert reconstruction_accuracy(world, gmap.model_) >= \
+        reconstruction_accuracy(world, refit) - 0.02
+    assert gmap.model_.score(world) >= refit.score(world) - 0.15

@@ -1,0 +1,232 @@
+"""Fusion accuracy, map size, growth, add time and map deltas; JSON out.
+
+For every data set (the shared TUM fr1/xyz 30 frames, ICL-NUIM 5 and Redwood 5 frames
+with their poses, and a 100-frame sequence of the synthetic room whose camera path
+passes the room twice), each frame is fitted with ``IHGaussianMixture()`` on its
+0.1 m voxel-filtered camera-frame points, moved with its camera-to-world pose and
+added to a :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap` (models only, never
+points). The yardstick: all frames' world points together, voxel filtered at 0.1 m,
+scored with ``reconstruction_accuracy`` and the mean log-likelihood (``score``), and
+one ``IHGaussianMixture()`` refitted on them.
+
+Run from the repository root::
+
+    PYTHONPATH=$PWD python benchmarks/bench_fusion.py [--quick] [-o results/fusion.json]
+"""
+
+import _common  # noqa: F401  (one thread everywhere; before numpy)
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sklearn_ihgmm import IHGaussianMixture
+from sklearn_ihgmm.camera import Intrinsics
+from sklearn_ihgmm.depth import DepthMapTransformer, voxel_filter
+from sklearn_ihgmm.io import quaternion_to_matrix, read_depth_png
+from sklearn_ihgmm.metrics import reconstruction_accuracy
+
+ROOT = Path(__file__).resolve().parent
+_FLIP_Y = np.diag([1.0, -1.0, 1.0])  # ICL-NUIM's poses are for fy = -480
+
+
+def _cpu():
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
+        for line in out.splitlines():
+            if line.startswith("Model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def _frames(depths, poses, intr, flip_y=False):
+    """(camera-frame fitted models, poses, world points of all frames voxel filtered)."""
+    models, world = [], []
+    for depth, pose in zip(depths, poses):
+        cam = DepthMapTransformer.from_intrinsics(intr).fit_transform(depth)
+        if flip_y:
+            cam = cam @ _FLIP_Y
+        models.append(IHGaussianMixture().fit(cam))
+        raw = DepthMapTransformer.from_intrinsics(intr, voxel_size=None).fit_transform(depth)
+        if flip_y:
+            raw = raw @ _FLIP_Y
+        world.append(raw @ pose[:3, :3].T + pose[:3, 3])
+    return models, np.asarray(poses), voxel_filter(np.vstack(world), 0.1)
+
+
+def load_tum(data):
+    from sklearn_ihgmm.io import read_tum_folder
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the shared copy lists absent images
+        frames = read_tum_folder(data / "tum_fr1_xyz")
+    return _frames([f.depth for f in frames], [f.pose for f in frames],
+                   Intrinsics.preset("tum_fr1"))
+
+
+def load_icl(data):
+    root = data / "synthetic_iclnuim_slambook2"
+    rows = np.loadtxt(root / "pose.txt")
+    poses = [quaternion_to_matrix(r[:3], r[3:]) for r in rows]
+    depths = [read_depth_png(root / "depth" / f"{i + 1}.png") for i in range(len(rows))]
+    return _frames(depths, poses, Intrinsics.preset("icl_nuim"), flip_y=True)
+
+
+def read_redwood_log(path):
+    lines = [ln.split() for ln in Path(path).read_text().splitlines() if ln.strip()]
+    return [np.array(lines[i + 1:i + 5], dtype=float) for i in range(0, len(lines), 5)]
+
+
+def load_redwood(data):
+    root = data / "synthetic_redwood_livingroom1_open3d"
+    poses = read_redwood_log(root / "trajectory.log")
+    depths = [read_depth_png(p) for p in sorted((root / "depth").glob("*.png"))]
+    return _frames(depths, poses[:len(depths)], Intrinsics.preset("redwood"))
+
+
+def synthetic_room(n_frames=100, laps=2.0, seed=0):
+    """The synthetic room, its camera path going round ``laps`` times in ``n_frames``."""
+    from sklearn_ihgmm import _scene
+    from sklearn_ihgmm.datasets import make_depth_sequence, make_indoor_scene
+
+    bounds = np.asarray(make_indoor_scene(seed=seed).bounds)
+    _, (ea, eb) = _scene._camera_track(bounds)
+    lap = 2 * np.pi * max(0.5 * (ea + eb), 0.25) / 0.25  # seconds at 0.25 m/s
+    seq = make_depth_sequence(n_frames, seed=seed, fps=n_frames / (laps * lap))
+    intr = Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale)
+    return _frames(seq.depth, seq.poses, intr)
+
+
+DATASETS = {"tum_fr1_xyz": load_tum, "icl_nuim": load_icl, "redwood": load_redwood,
+            "synthetic_room_100": lambda data: synthetic_room()}
+
+
+def _ll(model, X):
+    return float(np.mean(model.score_samples(X)))
+
+
+#: (label, GaussianMixtureMap keyword arguments) of the candidates; merge_threshold 0
+#: merges only identical Gaussians, i.e. all frames' components side by side.
+CANDIDATES = [
+    ("side by side (nearest, 0)", dict(merge="nearest", merge_threshold=0.0)),
+    ("nearest, Hellinger 0.5", dict(merge="nearest", merge_threshold=0.5)),
+    ("nearest, Hellinger 0.9 (GMMap rule)", dict(merge="nearest", merge_threshold=0.9)),
+    ("nearest, Hellinger 0.99", dict(merge="nearest", merge_threshold=0.99)),
+    ("criterion, gate 0.99", dict(merge="criterion", merge_threshold=0.99)),
+    ("criterion, gate 0.999 (default)", dict(merge="criterion")),
+]
+
+
+def fuse(models, poses, **kwargs):
+    """The map of the posed models, its size after each frame, and seconds per add."""
+    from sklearn_ihgmm.fusion import GaussianMixtureMap
+
+    posed = [m.apply_pose(p) for m, p in zip(models, poses)]
+    gmap, sizes, start = GaussianMixtureMap(**kwargs), [], time.perf_counter()
+    for model in posed:
+        sizes.append(gmap.add(model).n_components_)
+    return gmap, sizes, (time.perf_counter() - start) / len(posed)
+
+
+def accuracy(name, models, poses, world, order_seed=None):
+    refit = IHGaussianMixture().fit(world)
+    rows = [dict(method="one IHGaussianMixture() refit on all world points",
+                 components=refit.n_components_, R=reconstruction_accuracy(world, refit),
+                 ll=_ll(refit, world), refit=True)]
+    for label, kwargs in CANDIDATES:
+        gmap, sizes, seconds = fuse(models, poses, **kwargs)
+        half = len(sizes) // 2
+        row = dict(method=label, kwargs=kwargs, components=gmap.n_components_,
+                   bytes=gmap.nbytes_, R=reconstruction_accuracy(world, gmap.model_),
+                   ll=_ll(gmap.model_, world), sizes=sizes,
+                   second_half_growth=sizes[-1] / sizes[half - 1] - 1.0,
+                   ms_per_add=1e3 * seconds)
+        if order_seed is not None:  # the same frames added in a shuffled order
+            perm = np.random.default_rng(order_seed).permutation(len(models))
+            other, _, _ = fuse([models[i] for i in perm], [poses[i] for i in perm], **kwargs)
+            row["R_shuffled"] = reconstruction_accuracy(world, other.model_)
+        rows.append(row)
+        print(f"  {name:<20} {label:<36} {row['components']:>5} R {row['R']:.3f} "
+              f"LL {row['ll']:+.2f} growth {row['second_half_growth']:+.1%} "
+              f"{row['ms_per_add']:.1f} ms/add", file=sys.stderr, flush=True)
+    return dict(n_frames=len(models), n_points=int(world.shape[0]), rows=rows)
+
+
+def add_time(models, poses, repeats):
+    """Best time of one add to a map of a few hundred components, per merge rule."""
+    from sklearn_ihgmm.fusion import GaussianMixtureMap
+    import copy
+
+    posed = [m.apply_pose(p) for m, p in zip(models, poses)]
+    out = {}
+    for label, kwargs in (("nearest", dict(merge="nearest")),
+                          ("criterion", dict(merge="criterion"))):
+        base = GaussianMixtureMap(**kwargs)
+        for model in posed[:-1]:
+            base.add(model)
+        times = []
+        for _ in range(repeats):  # interleaved with the other rule by the caller's loop
+            gmap = copy.deepcopy(base)
+            start = time.perf_counter()
+            gmap.add(posed[-1])
+            times.append(time.perf_counter() - start)
+        out[label] = dict(map_components=base.n_components_,
+                          frame_components=posed[-1].n_components_,
+                          best_ms=1e3 * min(times), median_ms=1e3 * float(np.median(times)))
+    out["criterion_over_nearest"] = out["criterion"]["best_ms"] / out["nearest"]["best_ms"]
+    return out
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true",
+                        help="TUM only, 10 frames; no shuffled order")
+    parser.add_argument("-o", "--output", default=str(ROOT / "results" / "fusion.json"))
+    parser.add_argument("--repeats", type=int, default=20, help="add timings (best of)")
+    args = parser.parse_args(argv)
+    data = _common.shared_data()
+    names = ["tum_fr1_xyz"] if args.quick else list(DATASETS)
+    result = dict(cpu=_cpu(), python=platform.python_version(), quick=args.quick,
+                  datasets={}, command=" ".join(["python", "benchmarks/bench_fusion.py"]
+                                                + (argv if argv is not None else sys.argv[1:])))
+    loaded = {}
+    for name in names:
+        if data is None and name != "synthetic_room_100":
+            print(f"{name}: shared data not found, skipped", file=sys.stderr)
+            continue
+        start = time.perf_counter()
+        models, poses, world = DATASETS[name](data)
+        if args.quick:
+            models, poses = models[:10], poses[:10]
+        loaded[name] = models, poses
+        print(f"{name}: {len(models)} frames, {len(world)} world points "
+              f"({time.perf_counter() - start:.0f} s to load and fit)", file=sys.stderr)
+        result["datasets"][name] = accuracy(name, models, poses, world,
+                                            order_seed=None if args.quick else 1)
+    big = "synthetic_room_100" if "synthetic_room_100" in loaded else names[0]
+    if big in loaded:
+        result["add_time"] = dict(dataset=big, **add_time(*loaded[big], args.repeats))
+    for part, fn in EXTRA_PARTS:
+        if "tum_fr1_xyz" in loaded:
+            result[part] = fn(*loaded["tum_fr1_xyz"], data)
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".tmp")
+    tmp.write_text(json.dumps(result, indent=1, default=float))
+    tmp.replace(out)
+    print(f"-> {out}", file=sys.stderr)
+
+
+EXTRA_PARTS = []  # (key, fn(models, poses, data)) appended below
+
+if __name__ == "__main__":
+    main()

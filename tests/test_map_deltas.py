@@ -1,0 +1,103 @@
+"""Map versions and deltas: a receiver's copy follows the sender's map bit for bit."""
+
+import copy
+import struct
+
+import numpy as np
+import pytest
+
+from sklearn_ihgmm import IHGaussianMixture
+from sklearn_ihgmm.fusion import GaussianMixtureMap
+
+from .test_fusion import wall_points
+
+
+def frames(rng, n=4):
+    """Fitted frames of walls that overlap from frame to frame."""
+    return [IHGaussianMixture().fit(np.vstack([wall_points(rng, (0.4 * i, 0, 2), n=300),
+                                               wall_points(rng, (0.4 * i, 1.2, 2.5), n=300)]))
+            for i in range(n)]
+
+
+def same_state(a, b):
+    for name in ("_ids", "_masses", "_means", "_covs", "_changed"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), name
+    assert (a._version, a._n_frames, a._n_merged, a._frame_mass_total) == \
+           (b._version, b._n_frames, b._n_merged, b._frame_mass_total)
+
+
+@pytest.fixture
+def sender_and_deltas(rng):
+    sender, deltas = GaussianMixtureMap(merge="nearest"), []
+    for frame in frames(rng):
+        since = sender.version_ if hasattr(sender, "_version") else 0
+        deltas.append(sender.add(frame).delta(since))
+    return sender, deltas
+
+
+def test_deltas_reproduce_the_map_bit_for_bit(sender_and_deltas):
+    sender, deltas = sender_and_deltas
+    assert sender.version_ == len(deltas) == 4
+    receiver = GaussianMixtureMap(merge="nearest")
+    for blob in deltas:
+        receiver.apply_delta(blob)
+    same_state(receiver, sender)
+    assert receiver.to_bytes() == sender.to_bytes()
+    # one delta from the empty map, and one spanning two versions, give the same map
+    same_state(GaussianMixtureMap().apply_delta(sender.delta(0)), sender)
+    two = GaussianMixtureMap().apply_delta(deltas[0]).apply_delta(deltas[1])
+    same_state(two.apply_delta(sender.delta(2)), sender)
+    # a delta holds the changed components only: 52 header bytes + 84 a component
+    changed = int(np.sum(sender._changed > 3))
+    assert len(deltas[-1]) == 52 + 84 * changed <= len(sender.delta(0))
+    # and the receiver can relay: its own delta from version 2 is the sender's
+    assert two.delta(2) == sender.delta(2)
+
+
+def refused(receiver, blob, match):
+    before = copy.deepcopy(receiver)
+    with pytest.raises(ValueError, match=match):
+        receiver.apply_delta(blob)
+    same_state(receiver, before)
+
+
+def test_bad_deltas_are_refused_and_leave_the_map_unchanged(sender_and_deltas, rng):
+    sender, deltas = sender_and_deltas
+    receiver = GaussianMixtureMap().apply_delta(deltas[0]).apply_delta(deltas[1])
+    blob = deltas[2]
+    flipped = bytearray(blob)
+    flipped[60] ^= 0x01
+    refused(receiver, bytes(flipped), "CRC-32 mismatch")
+    refused(receiver, blob[:-3], "does not match its header \\(truncated\\)")
+    refused(receiver, blob[:20], "Truncated map delta")
+    refused(receiver, blob + b"\0", "trailing bytes")
+    refused(receiver, b"IHGM" + blob[4:], "magic .* a model blob")
+    refused(receiver, blob[:4] + b"\x02" + blob[5:], "Unknown map delta format version 2")
+    refused(receiver, deltas[1], "out of order: .*version 1, this map is at version 2 "
+                                 "\\(it was applied already")  # replayed
+    refused(receiver, deltas[3], "out of order: .*version 3, .*an earlier delta is missing")
+    # another robot's map at the same version: the base digest differs
+    other = GaussianMixtureMap(merge="nearest")
+    for frame in frames(np.random.default_rng(7), 3):
+        other.add(frame)
+    refused(receiver, other.delta(2), "for another map")
+    # a well-formed delta whose records do not reproduce the declared state
+    forged = bytearray(blob)
+    struct.pack_into("<I", forged, 20, (struct.unpack_from("<I", forged, 20)[0] + 1) % 2**32)
+    import zlib
+    struct.pack_into("<I", forged, 48, zlib.crc32(bytes(forged[52:]), zlib.crc32(bytes(forged[:48]))))
+    refused(receiver, bytes(forged), "does not reproduce the sender's map")
+    receiver.apply_delta(blob).apply_delta(deltas[3])
+    same_state(receiver, sender)
+
+
+def test_delta_arguments(sender_and_deltas):
+    sender, _ = sender_and_deltas
+    for bad in (-1, 5, 1.0, True):
+        with pytest.raises(ValueError, match="since must be a version between 0 and"):
+            sender.delta(bad)
+    with pytest.raises(ValueError, match="nothing changed"):
+        sender.delta(4)
+    with pytest.raises(TypeError, match="bytes-like"):
+        sender.apply_delta("not bytes")
