@@ -29,7 +29,9 @@ def exp_neg_abs(x, out, bits, scale):
     ``scale`` is ``bits.view(np.float64)``, made once by the caller: a view
     taken here would cost two atomic reference-count updates per call.
     Values below ``exp(-708)`` come out as ``exp(-708)`` instead of smaller
-    or zero: harmless where they are weights added to terms of order one.
+    or zero (also for ``|x| = inf``): harmless where they are weights added to
+    terms of order one. NaN gives NaN. (tests/test_numerics.py: within 1 ulp of
+    ``np.exp`` and, measured, 0.88 ulp of the exact value over the domain.)
     """
     for i in range(x.shape[0]):
         t = max(-abs(x[i]), _EXP_MIN)
@@ -60,6 +62,12 @@ def log1p_sum(e):
     """``sum log(1 + e_i)`` for ``e_i`` in [0, 1]: one ``log`` per 512 terms.
 
     Each factor ``1 + e_i`` is in [1, 2], so a product of 512 stays below 2**512.
+    Error bound, with ``n = len(e)``, ``b = ceil(n / 512)`` blocks and ``eps``
+    the float64 epsilon: at most ``n eps + b (ulp(512 ln 2) + eps total)``. The
+    ``2n`` roundings of the sums and products are each a relative error of at
+    most ``eps / 2`` of a block's product, so an absolute one of its log; each
+    block's ``log`` is within an ulp of at most ``512 ln 2``; the block sum is
+    reordered. (tests/test_numerics.py checks it against ``np.log1p``.)
     """
     n = e.shape[0]
     total = 0.0
