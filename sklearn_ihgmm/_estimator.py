@@ -14,7 +14,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from ._hierarchy import build_hierarchy
 from ._kernels.checks import max_abs_if_finite
 from ._kernels.gaussian import mixture_log_prob, n_parameters
-from ._validation import bare_array_checked
+from ._validation import bare_array_checked, validate_params_once
 from .criteria import AIC, BIC, Criterion, EvaluationIndex
 
 _CRITERIA = {"aic": AIC, "bic": BIC}
@@ -28,21 +28,6 @@ _POSE_INVARIANT = ("leaf_sizes_", "leaf_depths_", "leaf_segments_", "n_segments_
 #: covariance sums of larger values overflow float64 (inf, then NaN).
 MAX_ABS_COORDINATE = 1e150
 _INT64_MAX = int(np.iinfo(np.int64).max)
-
-
-_PLAIN_TYPES = (int, float, str, bool, type(None), np.integer, np.floating)
-_VALID_PARAMS = set()  # keys of parameter sets that passed validation
-
-
-def _plain_params_key(estimator):
-    """A hashable key of the constrained parameters, or None if one is not a plain value."""
-    key = [type(estimator)]
-    for name in estimator._parameter_constraints:
-        value = getattr(estimator, name, None)
-        if not isinstance(value, _PLAIN_TYPES):
-            return None
-        key.append((name, type(value), value))
-    return tuple(key)
 
 
 def _kernel_int(value):
@@ -348,17 +333,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         return np.random.default_rng(seed)
 
     def _validate_params(self):
-        # Checking 13 parameters against their constraints costs about 0.1 ms,
-        # 5 % of a TUM frame's budget: a set of plain values (numbers, strings,
-        # None) once found valid is not checked again.
-        key = _plain_params_key(self)
-        if key is not None and key in _VALID_PARAMS:
-            return
-        super()._validate_params()
-        if key is not None:
-            if len(_VALID_PARAMS) >= 256:
-                _VALID_PARAMS.clear()
-            _VALID_PARAMS.add(key)
+        validate_params_once(self, super()._validate_params)  # 0.1 ms a frame otherwise
 
     def _segments(self, X):
         if self.segment_distance is None:

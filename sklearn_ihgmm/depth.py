@@ -26,7 +26,7 @@ from ._kernels.voxel import (
     uint16_reciprocal,
     voxel_means,
 )
-from ._validation import bare_array_checked
+from ._validation import bare_array_checked, plain_params_key, validate_params_once
 
 __all__ = ["depth_to_points", "voxel_filter", "euclidean_segments", "DepthMapTransformer"]
 
@@ -635,14 +635,14 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
             The fitted transformer.
         """
         X = self._validate_image(X, reset=True)
-        camera = _check_camera(
-            self.fx, self.fy, self.cx, self.cy, self.depth_scale, self.min_depth, self.max_depth
-        )
-        pose, use_pose = _check_pose(self.pose)
-        _check_rays(X.shape, camera, pose)
+        # a re-fit with the same plain parameters on an image of the same shape and
+        # dtype (a Pipeline's, every frame) reuses the checked parameters: about 0.1 ms
+        fit_key = (plain_params_key(self), X.shape, X.dtype)
+        checked = getattr(self, "_checked", None)
+        if fit_key[0] is None or checked is None or checked[0] != fit_key:
+            checked = (fit_key, *self._checked_parameters(X.shape))
+        _, camera, pose, stride, voxel_size = checked
         _, _, _, _, scale, min_depth, max_depth = camera
-        # beyond any image the same as infinite (pixel (0, 0) only), and no int64 overflow
-        stride = min(int(self.pixel_stride), 2**40)
         # a kernel that stops at the first valid pixel: no image-sized temporaries
         if not has_valid_pixel(_pixels_read(X, stride), scale, min_depth, max_depth):
             raise ValueError(
@@ -651,15 +651,31 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
                 f"depth_scale={scale}. Check depth_scale and the depth range."
             )
         # parameters are taken at fit, as in scikit-learn
+        self._checked = checked
         self._camera = camera
-        self._pose = (pose, use_pose)
+        self._pose = pose
         self._stride = stride
-        self._voxel_size = (
+        self._voxel_size = voxel_size
+        self.image_shape_ = X.shape
+        return self
+
+    def _checked_parameters(self, shape):
+        """(camera, (pose, use_pose), stride, voxel size), validated for images of ``shape``."""
+        camera = _check_camera(
+            self.fx, self.fy, self.cx, self.cy, self.depth_scale, self.min_depth, self.max_depth
+        )
+        pose, use_pose = _check_pose(self.pose)
+        _check_rays(shape, camera, pose)
+        # beyond any image the same as infinite (pixel (0, 0) only), and no int64 overflow
+        stride = min(int(self.pixel_stride), 2**40)
+        voxel_size = (
             None if self.voxel_size is None
             else _real(self.voxel_size, "voxel_size (metres)", positive=True)  # e.g. 10**400
         )
-        self.image_shape_ = X.shape
-        return self
+        return camera, (pose, use_pose), stride, voxel_size
+
+    def _validate_params(self):
+        validate_params_once(self, super()._validate_params)  # 0.05 ms a frame otherwise
 
     def transform(self, X):
         """Back-project the depth image and voxel-filter its points.
