@@ -45,9 +45,9 @@ def test_refit_checks_every_image():
     with pytest.raises(ValueError, match="colour image"):
         t.fit(np.zeros((48, 64, 3), np.uint16))
     # another shape: the rays are checked again (huge for a tiny focal length)
-    t.set_params(fx=1e-300, cx=0.0).fit(wall((2, 1)))  # column 0 only: its ray is 0
+    t.set_params(fx=1e-305, cx=0.0).fit(np.full((2, 1), 2000, np.uint16))  # its ray is 0
     with pytest.raises(ValueError, match="pixel rays too large"):
-        t.fit(wall((2, 2)))
+        t.fit(np.full((2, 2), 2000, np.uint16))
 
 
 def test_refit_sets_the_fitted_attributes_of_the_image():
