@@ -137,9 +137,10 @@ def test_docs_build_without_warnings(tmp_path):
         "_build", "auto_examples", "generated", "sg_execution_times.rst"))
     shutil.copytree(EXAMPLES, repo / "examples",
                     ignore=shutil.ignore_patterns("__pycache__"))
-    if REFERENCE_JSON.is_file():
-        (repo / "benchmarks" / "results").mkdir(parents=True)
-        shutil.copy2(REFERENCE_JSON, repo / "benchmarks" / "results" / "reference.json")
+    (repo / "benchmarks" / "results").mkdir(parents=True)
+    for results in (REFERENCE_JSON, REFERENCE_JSON.with_name("bytes.json")):
+        if results.is_file():
+            shutil.copy2(results, repo / "benchmarks" / "results" / results.name)
     out = tmp_path / "html"
     result = subprocess.run(
         [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-b", "html",
