@@ -7,10 +7,11 @@ configure_numba_cache()  # before any kernel is decorated: each picks its cache 
 from ._estimator import IHGaussianMixture
 from .camera import Intrinsics
 from .criteria import AIC, BIC, CandidateModel, Criterion, EvaluationIndex
-from .depth import DepthMapTransformer, depth_to_points, euclidean_segments, voxel_filter
+from .depth import DepthMapTransformer, depth_to_points, voxel_filter
 from .fusion import GaussianMixtureMap
 from .mesh import to_trimesh
 from .render import render_depth
+from .segmentation import euclidean_segments
 
 __version__ = "0.1.0.dev0"
 

@@ -1,23 +1,23 @@
 """IHGaussianMixture: the IH-GMM estimator with a scikit-learn interface."""
 
-import copy
 import warnings
 from numbers import Integral, Real
 
 import numpy as np
-from sklearn.base import BaseEstimator, DensityMixin, _fit_context
+from sklearn.base import BaseEstimator, DensityMixin
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.utils import check_random_state
-from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from ._checks import check_real, kernel_array
+from ._compat import Interval, StrOptions, fit_context
 from ._hierarchy import build_hierarchy
 from ._kernels.checks import max_abs_if_finite
 from ._kernels.gaussian import mixture_log_prob, n_parameters
 from ._validation import bare_array_checked
-from .criteria import AIC, BIC, Criterion, EvaluationIndex
+from .criteria import BUILTIN_CRITERIA, Criterion, kernel_code, make_criterion
+from .segmentation import segment_labels
 
-_CRITERIA = {"aic": AIC, "bic": BIC}
 # fit statistics that a rigid motion does not change
 _POSE_INVARIANT = ("leaf_sizes_", "leaf_depths_", "leaf_segments_", "n_segments_", "n_splits_",
                    "n_splits_rejected_", "n_iter_", "n_em_runs_", "converged_", "criterion_",
@@ -87,12 +87,6 @@ class _CheckedCriterion:
         return value
 
 
-def _as_kernel_array(X):
-    """Writeable C-contiguous float64, the one array type the kernels compile for."""
-    X = np.ascontiguousarray(X, dtype=np.float64)
-    return X if X.flags.writeable else X.copy()
-
-
 def _validated(estimator, X, *, reset):
     """``validate_data`` with a fast lane for clean float arrays.
 
@@ -110,7 +104,7 @@ def _validated(estimator, X, *, reset):
         X = validate_data(estimator, X, dtype=[np.float64, np.float32], reset=reset,
                           ensure_min_samples=min_samples)
         largest = max(float(X.max()), -float(X.min())) if reset else 0.0
-    X = _as_kernel_array(X)
+    X = kernel_array(X)
     if reset and largest > MAX_ABS_COORDINATE:
         raise ValueError(
             f"X holds a coordinate of magnitude {largest:.3g}, beyond the "
@@ -242,7 +236,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
     """
 
     _parameter_constraints: dict = {
-        "criterion": [StrOptions({"E", "aic", "bic"}), Criterion],
+        "criterion": [StrOptions(set(BUILTIN_CRITERIA)), Criterion],
         "lambda_h": [Interval(Real, 0, None, closed="left")],
         "lambda_c": [Interval(Real, 0, None, closed="left")],
         "lambda_r": [Interval(Real, 0, None, closed="left")],
@@ -290,13 +284,9 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
 
     # ------------------------------------------------------------------ fit
     def _make_criterion(self):
-        if isinstance(self.criterion, Criterion):
-            return copy.deepcopy(self.criterion)
-        if self.criterion == "E":
-            return EvaluationIndex(self.lambda_h, self.lambda_c, self.lambda_r)
-        return _CRITERIA[self.criterion]()
+        return make_criterion(self.criterion, self.lambda_h, self.lambda_c, self.lambda_r)
 
-    @_fit_context(prefer_skip_nested_validation=True)
+    @fit_context(prefer_skip_nested_validation=True)
     def fit(self, X, y=None):
         """Fit the mixture by integrated hierarchical clustering.
 
@@ -315,7 +305,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         X = _validated(self, X, reset=True)
         self.criterion_ = self._make_criterion()
         criterion = self.criterion_
-        if type(criterion) not in (EvaluationIndex, AIC, BIC):
+        if kernel_code(criterion) is None:  # a user's: check its scores
             criterion = _CheckedCriterion(criterion)
         segments = self._segments(X)
         result = build_hierarchy(
@@ -363,10 +353,9 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
     def _segments(self, X):
         if self.segment_distance is None:
             return np.zeros(X.shape[0], dtype=np.int64)
-        from .depth import _real, _segment_labels
-
         # X is checked already; True is 1.0, as elsewhere
-        return _segment_labels(X, _real(float(self.segment_distance), "distance", positive=True))
+        return segment_labels(X, check_real(float(self.segment_distance), "distance",
+                                            positive=True))
 
     def _store(self, result, n):
         self.leaf_sizes_ = result.leaf_sizes
@@ -619,7 +608,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         >>> IHGaussianMixture.from_bytes(gmm.to_bytes()).n_components_ == gmm.n_components_
         True
         """
-        from ._params import fitted_from_params
+        from ._mixture import fitted_from_params
         from ._wire import from_bytes
 
         return fitted_from_params(cls, *from_bytes(data), **params)
@@ -645,7 +634,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
             Inference methods work; fit-history attributes (``leaf_sizes_``...)
             are absent.
         """
-        from ._params import fitted_from_params
+        from ._mixture import fitted_from_params
 
         return fitted_from_params(cls, weights, means, covariances, **params)
 
@@ -656,6 +645,10 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         ----------
         pose : array-like of shape (4, 4)
             Rigid transform, e.g. camera-to-world for a camera-frame model.
+            Poses as files store them (4 to 8 digits) are accepted: a rotation
+            block within ``max |R^T R - I| <= 1e-3`` is replaced by the nearest
+            rotation, so the covariances stay exactly symmetric; a scaling,
+            shear or reflection raises a ValueError.
 
         Returns
         -------
@@ -663,7 +656,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
             Means ``R mu + t``, covariances ``R Sigma R^T``; the same parameters
             and fit statistics (``leaf_sizes_``...).
         """
-        from ._params import fitted_from_params, transform_params
+        from ._mixture import fitted_from_params, transform_params
 
         check_is_fitted(self)
         weights, means, covs = transform_params(self.weights_, self.means_,

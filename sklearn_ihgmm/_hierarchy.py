@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels.hierarchy import CRIT_AIC, CRIT_BIC, CRIT_E, fit_hierarchy, sequential_sum
+from ._kernels.hierarchy import COUNTER_NAMES, CRIT_E, fit_hierarchy, sequential_sum
 from ._kernels.kmeans import init_kmeanspp, init_pca
 from ._kernels.node import candidate_statistics, split_labels
-from .criteria import AIC, BIC, CandidateModel, EvaluationIndex
+from .criteria import CandidateModel, kernel_code
 from .metrics import point_cells
 
 
@@ -44,9 +44,6 @@ class _Node:
     stats: tuple = None  # (mean, cov, prec_chol, log_gauss (n,), maha (n,))
 
 
-_BUILTIN_CODES = {EvaluationIndex: CRIT_E, AIC: CRIT_AIC, BIC: CRIT_BIC}
-
-
 def build_hierarchy(X, segment_labels, criterion, *, split_threshold, min_samples_leaf,
                     reg_covar, max_iter, tol, init, grid_size, rng):
     """Run the hierarchy on every segment of ``X``; return a HierarchyResult.
@@ -58,7 +55,7 @@ def build_hierarchy(X, segment_labels, criterion, *, split_threshold, min_sample
     n, d = X.shape
     # k-means++ draws two numbers a node; there are fewer than n nodes
     uniforms = rng.random(2 * n + 2) if init == "k-means++" else np.zeros(0)
-    code = _BUILTIN_CODES.get(type(criterion))
+    code = kernel_code(criterion)
     voxels = d == 3 and (code == CRIT_E or (code is None and
                                              getattr(criterion, "needs_voxels", True)))
     cells = point_cells(X, grid_size) if voxels else None
@@ -84,7 +81,7 @@ def _jitted_hierarchy(X, segment_labels, code, criterion, cells, *, split_thresh
         init == "pca", uniforms, cells[0], cells[1], float(grid_size),
     )
     return HierarchyResult(stop - start, depth, segment, means, covs, prec,
-                           *(int(c) for c in counters))
+                           **{name: int(c) for name, c in zip(COUNTER_NAMES, counters)})
 
 
 class _Uniforms:
@@ -101,8 +98,7 @@ class _Uniforms:
 def _python_hierarchy(X, segment_labels, criterion, cells, *, split_threshold,
                       min_samples_leaf, reg_covar, max_iter, tol, init, grid_size,
                       uniforms):
-    counters = {"n_iter": 0, "n_splits_tried": 0, "n_splits_kept": 0, "n_em_runs": 0,
-                "n_unconverged": 0}
+    counters = dict.fromkeys(COUNTER_NAMES, 0)
     draws = _Uniforms(uniforms)
     order = np.argsort(segment_labels, kind="stable")
     bounds = np.flatnonzero(np.diff(segment_labels[order])) + 1

@@ -21,9 +21,10 @@ import functools
 import hashlib
 import os
 import pickle
-import sys
 import tempfile
 import warnings
+
+from ._compat import numba_cache_file_class, reload_numba_config
 
 __all__ = ["configure_numba_cache"]
 
@@ -118,8 +119,8 @@ def configure_numba_cache(package_dir=None, environ=None):
             )
             if chosen is not None:
                 environ["NUMBA_CACHE_DIR"] = chosen
-                if "numba.core.config" in sys.modules and environ is os.environ:
-                    sys.modules["numba.core.config"].reload_config()
+                if environ is os.environ:
+                    reload_numba_config()
     _guard_corrupt_cache_files(package_dir)
     return chosen
 
@@ -147,7 +148,7 @@ def _package_cache_names(package_dir):
 
 
 def _warn_corrupt(path, exc):
-    from numba.core.errors import NumbaWarning
+    from numba import NumbaWarning
 
     warnings.warn(
         f"sklearn-ihgmm: ignoring the unreadable numba cache file {path!r} "
@@ -169,9 +170,8 @@ def _guard_corrupt_cache_files(package_dir):
     user sees numba's behaviour unchanged. A missing or renamed internal (a
     future numba) leaves numba alone.
     """
-    try:
-        from numba.core.caching import IndexDataCacheFile
-    except ImportError:
+    IndexDataCacheFile = numba_cache_file_class()
+    if IndexDataCacheFile is None:
         return
     load_index = getattr(IndexDataCacheFile, "_load_index", None)
     load_data = getattr(IndexDataCacheFile, "_load_data", None)

@@ -374,10 +374,7 @@ def camera_path(
     >>> bool(poses[0, 2, 2] < 0)  # the optical axis points down
     True
     """
-    if isinstance(n_frames, (bool, np.bool_)) or not isinstance(n_frames, (int, np.integer)) or n_frames < 0:
-        raise ValueError(f"n_frames must be a non-negative integer, got {n_frames!r}")
-    if not (np.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be positive, got {fps!r}")
+    # the arguments are checked by datasets.camera_path, the public entry (this docstring)
     b = _room_bounds(room_size, bounds)
     extent = b[1] - b[0]
     centre, (ea, eb) = _camera_track(b)

@@ -55,7 +55,7 @@ Decoding
 Effect of the precision (measured)
     Per frame, ``IHGaussianMixture()`` fitted on the 0.1 m voxel-filtered
     camera-frame points, encoded, decoded and rebuilt with
-    :func:`~sklearn_ihgmm._params.fitted_from_params`; R is
+    :func:`~sklearn_ihgmm._mixture.fitted_from_params`; R is
     :func:`~sklearn_ihgmm.metrics.reconstruction_accuracy` and H the mean
     log-likelihood of the frame's points, averaged over the frames::
 
@@ -96,7 +96,7 @@ import zlib
 
 import numpy as np
 
-from ._params import validate_params
+from ._checks import check_mixture
 
 __all__ = ["to_bytes", "from_bytes", "nbytes", "MAGIC", "VERSION", "PRECISIONS", "HEADER_SIZE"]
 
@@ -181,7 +181,7 @@ def _check_decoded(weights, means, factors):
         )
     covariances = np.einsum("kji,kjl->kil", factors, factors)  # U^T U
     try:
-        return validate_params(weights / total, means, covariances)
+        return check_mixture(weights / total, means, covariances)
     except ValueError as exc:
         raise ValueError(f"Corrupt GMM blob: {exc}") from None
 
@@ -208,7 +208,7 @@ def to_bytes(weights, means, covariances, precision="float32"):
     Raises
     ------
     ValueError
-        Invalid parameters (see :func:`~sklearn_ihgmm._params.validate_params`),
+        Invalid parameters (see :func:`~sklearn_ihgmm._checks.check_mixture`),
         an unknown precision, more than 255 features, values that overflow the
         precision (float16 stops at 65504), or a covariance too
         ill-conditioned to survive the rounding.
@@ -222,7 +222,7 @@ def to_bytes(weights, means, covariances, precision="float32"):
     """
     code = _precision_code(precision)
     dtype = _DTYPES[code]
-    weights, means, covariances = validate_params(weights, means, covariances)
+    weights, means, covariances = check_mixture(weights, means, covariances)
     k, d = means.shape
     if d > 255:
         raise ValueError(f"The wire format holds at most 255 features; got {d}.")

@@ -8,14 +8,14 @@ to a temporary name and renamed, so a failure never leaves half a file.
 """
 
 import argparse
-import os
-import re
-import secrets
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from . import _atomic
+from ._atomic import remove_stale_temps
 
 EXIT_OK, EXIT_DATA, EXIT_USAGE = 0, 1, 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention
@@ -122,8 +122,11 @@ def synthetic_frames(n_frames, seed):
 
 
 # -------------------------------------------------------------------- demo
-def compress_frame(depth, camera, criterion="E"):
-    """Depth image -> (filtered points, fitted model, seconds end to end)."""
+def fit_demo_frame(depth, camera, criterion="E"):
+    """Depth image -> (filtered points, fitted model, seconds end to end), for ``demo``.
+
+    One frame, timed; many frames are :func:`sklearn_ihgmm.sequence.compress_frames`.
+    """
     from ._estimator import IHGaussianMixture
     from .depth import DepthMapTransformer
 
@@ -138,6 +141,9 @@ def compress_frame(depth, camera, criterion="E"):
     return points, model, time.perf_counter() - start
 
 
+compress_frame = fit_demo_frame  # its former name, read like sequence.compress_frames
+
+
 def run_demo(args):
     from .metrics import compression_rate, coverage_rate, reconstruction_accuracy
 
@@ -149,14 +155,14 @@ def run_demo(args):
         frames = read_frames(args.input, max_frames=args.frames)
         source = str(args.input)
     print(f"IH-GMM demo: {len(frames)} frame(s) from {source}, criterion {args.criterion}")
-    compress_frame(frames[0].depth, camera, args.criterion)  # warm-up: numba cache load
+    fit_demo_frame(frames[0].depth, camera, args.criterion)  # warm-up: numba cache load
     header = (f"{'frame':>5} {'valid px':>9} {'points':>7} {'comps':>6} {'R':>6} "
               f"{'cover':>6} {'bytes %':>8} {'ms':>7}")
     print(header)
     last = None
     for i, frame in enumerate(frames):
         valid = int(np.count_nonzero(frame.depth))
-        points, model, seconds = compress_frame(frame.depth, camera, args.criterion)
+        points, model, seconds = fit_demo_frame(frame.depth, camera, args.criterion)
         r = reconstruction_accuracy(points, model)
         c = coverage_rate(points, model)
         rate = compression_rate(points, model)
@@ -198,62 +204,11 @@ def write_picture(path, depth, model, camera):
 
 # ---------------------------------------------------------------- exchange
 def write_atomic(path, data):
-    """Write bytes to a temporary name beside ``path``, then rename: never half a file."""
-    path = Path(path)
-    if not path.name or path.is_dir():
-        raise CommandError(f"{str(path) or repr('')}: the output must be a file name, "
-                           "not a folder.")
-    if path.parent and not path.parent.is_dir():
-        raise CommandError(f"{path.parent}: no such folder for the output.")
-    # a name of its own (process id + random), so that processes writing the same output
-    # at once never write into each other's temporary file: the last rename wins whole
-    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+    """:func:`sklearn_ihgmm._atomic.write_atomic`, its refusals as :class:`CommandError`."""
     try:
-        with open(tmp, "xb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())  # the bytes are on disk before the name points at them
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise CommandError(f"{path}: cannot write ({exc.strerror or exc}).") from exc
-    except BaseException:  # KeyboardInterrupt, ...: no temporary file left behind
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-_TEMP_NAME = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)-[0-9a-f]{8}\.tmp$")
-
-
-def _process_alive(pid):
-    if os.name != "posix":
-        return True  # no safe probe here: keep the file
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # PermissionError: someone else's live process
-        return True
-    return True
-
-
-def remove_stale_temps(folder, names):
-    """Delete temporary files of :func:`write_atomic` for ``names`` left by dead processes.
-
-    A run killed (SIGKILL, power cut) while writing leaves ``.NAME.PID-XXXXXXXX.tmp``;
-    files of processes still running (another ``ihgmm`` writing there now) are kept.
-    """
-    try:
-        entries = list(Path(folder).iterdir())
-    except OSError:
-        return
-    for entry in entries:
-        match = _TEMP_NAME.match(entry.name)
-        if match and match["name"] in names and not _process_alive(int(match["pid"])):
-            try:
-                entry.unlink()
-            except OSError:
-                pass  # gone already, or not ours to delete
+        _atomic.write_atomic(path, data)
+    except _atomic.WriteError as exc:
+        raise CommandError(str(exc)) from exc
 
 
 def read_model(path):

@@ -12,9 +12,12 @@ class with no state changed by ``score``, so that estimators using it can be
 cloned and pickled.
 """
 
+import copy
+
 import numpy as np
 
 from ._kernels.gaussian import n_parameters
+from ._kernels.hierarchy import CRIT_AIC, CRIT_BIC, CRIT_E
 from ._kernels.grid import SIGMA2
 from .metrics import counts_from_cells, point_cells
 
@@ -228,4 +231,27 @@ class BIC(Criterion):
         )
 
 
-BUILTIN_CRITERIA = {"aic": AIC, "bic": BIC}
+# The built-in criteria in one table: the name ``IHGaussianMixture(criterion=...)``
+# takes, the class, and the code of the hierarchy kernel that runs exactly that class
+# without a Python call per node (a subclass takes the Python loop: it may override score).
+_BUILTINS = (("E", EvaluationIndex, CRIT_E), ("aic", AIC, CRIT_AIC), ("bic", BIC, CRIT_BIC))
+#: Name -> class of the built-in criteria.
+BUILTIN_CRITERIA = {name: cls for name, cls, _ in _BUILTINS}
+_KERNEL_CODES = {cls: code for _, cls, code in _BUILTINS}
+
+
+def make_criterion(criterion, lambda_h=1.0, lambda_c=150.0, lambda_r=100.0):
+    """The criterion instance of a fit: a copy of a user's, or a built-in by name.
+
+    The lambdas weigh the terms of ``"E"`` (:class:`EvaluationIndex`); AIC and BIC
+    have no weights.
+    """
+    if isinstance(criterion, Criterion):
+        return copy.deepcopy(criterion)
+    cls = BUILTIN_CRITERIA[criterion]
+    return cls(lambda_h, lambda_c, lambda_r) if cls is EvaluationIndex else cls()
+
+
+def kernel_code(criterion):
+    """The hierarchy kernel's code of a built-in criterion (exactly its class), else None."""
+    return _KERNEL_CODES.get(type(criterion))

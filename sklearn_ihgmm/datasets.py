@@ -32,11 +32,12 @@ from __future__ import annotations
 
 import numbers
 
-import numba
 import numpy as np
 from sklearn.utils import Bunch
 
 from . import _scene
+from ._checks import check_real, check_rigid_pose
+from ._kernels.raster import raster_mesh
 from ._scene import make_indoor_scene
 
 __all__ = [
@@ -86,129 +87,14 @@ def _child_rng(seed, key):
     return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(key,)))
 
 
-# --------------------------------------------------------------------------- #
-# Rasteriser
-# --------------------------------------------------------------------------- #
-@numba.njit(cache=True)
-def _raster_triangle(p, face, fx, fy, cx, cy, zbuf, fbuf):
-    """Z-buffer one triangle ``p`` (3, 3) in camera coordinates, all z >= near."""
-    height, width = zbuf.shape
-    u0 = fx * p[0, 0] / p[0, 2] + cx
-    v0 = fy * p[0, 1] / p[0, 2] + cy
-    u1 = fx * p[1, 0] / p[1, 2] + cx
-    v1 = fy * p[1, 1] / p[1, 2] + cy
-    u2 = fx * p[2, 0] / p[2, 2] + cx
-    v2 = fy * p[2, 1] / p[2, 2] + cy
-    umin = max(0.0, np.ceil(min(u0, min(u1, u2))))
-    umax = min(width - 1.0, np.floor(max(u0, max(u1, u2))))
-    vmin = max(0.0, np.ceil(min(v0, min(v1, v2))))
-    vmax = min(height - 1.0, np.floor(max(v0, max(v1, v2))))
-    if umin > umax or vmin > vmax:
-        return
-    area = (u1 - u0) * (v2 - v0) - (v1 - v0) * (u2 - u0)
-    if abs(area) < 1e-12:
-        return
-    inv_area = 1.0 / area
-    iz0 = 1.0 / p[0, 2]
-    iz1 = 1.0 / p[1, 2]
-    iz2 = 1.0 / p[2, 2]
-    for v in range(int(vmin), int(vmax) + 1):
-        for u in range(int(umin), int(umax) + 1):
-            # barycentric coordinates in the image (1/z is affine there)
-            w0 = ((u1 - u) * (v2 - v) - (v1 - v) * (u2 - u)) * inv_area
-            if w0 < 0.0:
-                continue
-            w1 = ((u2 - u) * (v0 - v) - (v2 - v) * (u0 - u)) * inv_area
-            if w1 < 0.0:
-                continue
-            w2 = ((u0 - u) * (v1 - v) - (v0 - v) * (u1 - u)) * inv_area
-            if w2 < 0.0:
-                continue
-            iz = (w0 * iz0 + w1 * iz1 + w2 * iz2) / (w0 + w1 + w2)
-            if iz <= 0.0:
-                continue
-            z = 1.0 / iz
-            if z < zbuf[v, u]:
-                zbuf[v, u] = z
-                fbuf[v, u] = face
-
-
-@numba.njit(cache=True)
-def _raster_mesh(tris, fx, fy, cx, cy, near, zbuf, fbuf):
-    """Rasterise all triangles ``tris`` (T, 3, 3, camera frame) with near clipping."""
-    poly = np.empty((4, 3))
-    sub = np.empty((3, 3))
-    for f in range(tris.shape[0]):
-        tri = tris[f]
-        n_in = 0
-        for i in range(3):
-            if tri[i, 2] >= near:
-                n_in += 1
-        if n_in == 0:
-            continue
-        if n_in == 3:
-            _raster_triangle(tri, f, fx, fy, cx, cy, zbuf, fbuf)
-            continue
-        # Sutherland-Hodgman against the plane z = near (3 or 4 vertices out)
-        n = 0
-        for i in range(3):
-            a = tri[i]
-            b = tri[(i + 1) % 3]
-            a_in = a[2] >= near
-            b_in = b[2] >= near
-            if a_in:
-                poly[n] = a
-                n += 1
-            if a_in != b_in:
-                s = (near - a[2]) / (b[2] - a[2])
-                for k in range(3):
-                    poly[n, k] = a[k] + s * (b[k] - a[k])
-                poly[n, 2] = near
-                n += 1
-        for j in range(1, n - 1):
-            sub[0] = poly[0]
-            sub[1] = poly[j]
-            sub[2] = poly[j + 1]
-            _raster_triangle(sub, f, fx, fy, cx, cy, zbuf, fbuf)
-
-
-def _check_pose(pose):
-    """A finite 4x4 rigid camera-to-world pose, or a ValueError saying what is wrong."""
-    try:
-        pose = np.asarray(pose, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"pose must be a 4x4 camera-to-world matrix of numbers ({exc})") from None
-    if pose.shape != (4, 4):
-        raise ValueError(f"pose must be a 4x4 camera-to-world matrix, got shape {pose.shape}")
-    if not np.all(np.isfinite(pose)):
-        raise ValueError("pose must be finite; it contains NaN or inf")
-    if not np.allclose(pose[3], [0.0, 0.0, 0.0, 1.0]):
-        raise ValueError(f"pose must have the last row [0, 0, 0, 1], got {pose[3].tolist()}")
-    R = pose[:3, :3]
-    with np.errstate(all="ignore"):  # huge entries: R^T R overflows, and is no identity
-        rigid = np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0
-    if not rigid:
-        raise ValueError(
-            "pose must be rigid: its 3x3 block R must be a rotation (R^T R = I, det R = +1); "
-            "the renderer inverts it as R^T. Re-orthonormalise it, e.g. with "
-            "scipy.spatial.transform.Rotation.from_matrix(R).as_matrix()"
-        )
-    return pose
-
-
-def _check_real(value, name, *, positive=False, allow_none=False):
-    """``value`` as a finite float (or None), or a ValueError naming ``name``."""
-    if value is None and allow_none:
-        return None
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a real number, got {value!r:.60}")
-    try:
-        value = float(value)
-    except OverflowError:
-        value = np.inf
-    if not np.isfinite(value) or (positive and value <= 0):
-        raise ValueError(f"{name} must be a finite{' positive' if positive else ''} number, got {value!r}")
-    return value
+def _rigid_pose(pose):
+    """A rigid 4x4 camera-to-world pose (see ``_checks.check_rigid_pose``): the renderer
+    inverts it as ``R^T``."""
+    R, t = check_rigid_pose(pose)
+    out = np.eye(4)
+    out[:3, :3] = R
+    out[:3, 3] = t
+    return out
 
 
 def _check_size(value, name):
@@ -254,6 +140,9 @@ def _check_seed(seed):
 def camera_path(n_frames, *, room_size=(6.0, 5.0, 3.0), bounds=None, seed=0, fps=30.0,
                 height=None, speed=0.25, pitch=-20.0):
     # validation only; the trajectory is _scene.camera_path (docstring below)
+    if isinstance(n_frames, (bool, np.bool_)) or not isinstance(n_frames, numbers.Integral) \
+            or n_frames < 0:
+        raise ValueError(f"n_frames must be a non-negative integer, got {n_frames!r}")
     if bounds is not None:
         try:
             b = np.asarray(bounds, dtype=np.float64)
@@ -261,10 +150,10 @@ def camera_path(n_frames, *, room_size=(6.0, 5.0, 3.0), bounds=None, seed=0, fps
             raise ValueError(f"bounds must be a (2, 3) array of numbers ({exc})") from None
         if not np.all(np.isfinite(b)):
             raise ValueError(f"bounds must be finite, got {b.tolist()!r}")
-    _check_real(fps, "fps", positive=True)
-    height = _check_real(height, "height", allow_none=True)
-    speed = _check_real(speed, "speed")
-    pitch = _check_real(pitch, "pitch")
+    fps = check_real(fps, "fps", positive=True)
+    height = check_real(height, "height", allow_none=True)
+    speed = check_real(speed, "speed")
+    pitch = check_real(pitch, "pitch")
     with np.errstate(over="ignore", invalid="ignore"):  # checked just below
         poses = _scene.camera_path(
             n_frames, room_size=room_size, bounds=bounds, seed=seed, fps=fps,
@@ -293,16 +182,16 @@ def _pixel_rays(pose, fx, fy, cx, cy, width, height):
 
 def _render_float(mesh, pose, *, fx, fy, cx, cy, width, height, backend="raster"):
     """Exact depth along the optical axis (0 = no hit) and hit face index (-1)."""
-    pose = _check_pose(pose)
+    pose = _rigid_pose(pose)
     width, height = _check_size(width, "width"), _check_size(height, "height")
-    fx, fy = _check_real(fx, "fx", positive=True), _check_real(fy, "fy", positive=True)
+    fx, fy = check_real(fx, "fx", positive=True), check_real(fy, "fy", positive=True)
     if min(fx, fy) < _MIN_FOCAL:
         raise ValueError(
             f"fx and fy must be at least {_MIN_FOCAL:g} pixels (focal lengths in pixels, e.g. 525 "
             f"for a 640x480 Kinect), got fx={fx!r}, fy={fy!r}: below that every triangle "
             "projects to a speck the rasteriser cannot resolve"
         )
-    cx, cy = _check_real(cx, "cx"), _check_real(cy, "cy")
+    cx, cy = check_real(cx, "cx"), check_real(cy, "cy")
     if backend not in ("raster", "trimesh"):
         raise ValueError(f"backend must be 'raster' or 'trimesh', got {backend!r}")
     vertices, faces = _check_mesh(mesh)
@@ -312,7 +201,7 @@ def _render_float(mesh, pose, *, fx, fy, cx, cy, width, height, backend="raster"
         tris = np.ascontiguousarray(v_cam[faces])
         zbuf = np.full((height, width), np.inf)
         fbuf = np.full((height, width), -1, dtype=np.int64)
-        _raster_mesh(tris, fx, fy, cx, cy, _NEAR, zbuf, fbuf)
+        raster_mesh(tris, fx, fy, cx, cy, _NEAR, zbuf, fbuf)
         zbuf[fbuf < 0] = 0.0
         return zbuf, fbuf
     if backend == "trimesh":
@@ -415,10 +304,16 @@ def render_depth_image(
     ValueError
         If a camera parameter is not finite (or not positive where it must
         be), ``width`` or ``height`` is not a positive integer, the pose is
-        not a finite rigid 4x4 transform (rotation within 1e-6), the mesh has
+        not a finite rigid 4x4 transform (rotation within 1e-3, then made exact,
+        as in :func:`sklearn_ihgmm._checks.check_rigid_pose`), the mesh has
         NaN/inf vertices or bad faces, or ``noise``/``backend`` is unknown.
     TypeError
         If ``mesh`` has no ``vertices`` and ``faces``.
+
+    See Also
+    --------
+    sklearn_ihgmm.render_depth : the expected depth image of a fitted Gaussian
+        *mixture* (float metres), the receiving side's view of a map.
 
     Examples
     --------
@@ -433,11 +328,9 @@ def render_depth_image(
     """
     if noise not in (None, "kinect"):
         raise ValueError(f"noise must be None or 'kinect', got {noise!r}")
-    if isinstance(depth_scale, numbers.Real) and not depth_scale > 0:
-        raise ValueError(f"depth_scale must be positive, got {depth_scale!r}")
-    depth_scale = _check_real(depth_scale, "depth_scale", positive=True)
-    max_depth = _check_real(max_depth, "max_depth", allow_none=True)
-    disparity_focal = _check_real(disparity_focal, "disparity_focal", positive=True, allow_none=True)
+    depth_scale = check_real(depth_scale, "depth_scale", positive=True)
+    max_depth = check_real(max_depth, "max_depth", allow_none=True)
+    disparity_focal = check_real(disparity_focal, "disparity_focal", positive=True, allow_none=True)
     z, _ = _render_float(mesh, pose, fx=fx, fy=fy, cx=cx, cy=cy, width=width, height=height, backend=backend)
     if noise == "kinect":
         focal = float(fx if disparity_focal is None else disparity_focal)
@@ -532,8 +425,8 @@ def make_depth_sequence(
     width, height = _check_size(width, "width"), _check_size(height, "height")
     if noise not in (None, "kinect"):
         raise ValueError(f"noise must be None or 'kinect', got {noise!r}")
-    depth_scale = _check_real(depth_scale, "depth_scale", positive=True)
-    fps = _check_real(fps, "fps", positive=True)
+    depth_scale = check_real(depth_scale, "depth_scale", positive=True)
+    fps = check_real(fps, "fps", positive=True)
     seed = _check_seed(seed)
     if isinstance(seed, np.random.SeedSequence):
         raise ValueError("seed must be an int, a numpy.random.Generator or None here")

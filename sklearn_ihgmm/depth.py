@@ -1,24 +1,23 @@
-"""Depth-image pretreatment: back-projection, voxel filter, Euclidean segmentation.
+"""Depth-image pretreatment: back-projection and voxel filter (a frame -> points).
 
 The paper's pretreatment (section IV-A) turns a depth image into a point
-cloud, keeps the mean point of every occupied voxel, and splits the result
-into Euclidean segments that are compressed separately. The functions here
-are public for users who hold point clouds already; :class:`DepthMapTransformer`
-does the first two steps in one fused pass for pipelines.
+cloud and keeps the mean point of every occupied voxel; the Euclidean
+segmentation that follows is :mod:`sklearn_ihgmm.segmentation` (its
+:func:`euclidean_segments` is also importable from here, as before). The
+functions here are public for users who hold point clouds already;
+:class:`DepthMapTransformer` does both steps in one fused pass for pipelines.
 """
 
 from numbers import Integral, Real
 
 import numpy as np
 from scipy import sparse
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
-from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
-from sklearn.utils._param_validation import Interval
-from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, validate_data
+from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.utils.validation import check_is_fitted, validate_data
 
-from ._kernels.checks import indexable, max_abs_if_finite
-from ._kernels.segment import euclidean_labels
+from ._checks import check_affine_pose, check_points, check_real, kernel_array
+from ._compat import Interval, check_feature_names_in, fit_context
+from ._kernels.checks import indexable
 from ._kernels.voxel import (
     backproject,
     depth_voxel_means,
@@ -27,46 +26,30 @@ from ._kernels.voxel import (
     voxel_means,
 )
 from ._validation import bare_array_checked
+from .segmentation import (
+    euclidean_segments,  # re-exported: it was defined here at first
+)
 
 __all__ = ["depth_to_points", "voxel_filter", "euclidean_segments", "DepthMapTransformer"]
-
-_GRID_LIMIT = 1e7  # the 3-D grid kernel needs |X| / distance below this
-
-
-def _real(value, name, *, positive=False, nonnegative=False):
-    """``value`` as a finite float, or a ValueError naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise ValueError(f"{name} must be a real number, got {value!r}.")
-    try:
-        value = float(value)
-    except OverflowError:  # e.g. an int beyond float64: 10**400
-        raise ValueError(f"{name} must be finite, got {value!r:.25}... (beyond float64).") from None
-    if not np.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}.")
-    if positive and value <= 0:
-        raise ValueError(f"{name} must be positive, got {value!r}.")
-    if nonnegative and value < 0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}.")
-    return value
 
 
 def _check_camera(fx, fy, cx, cy, depth_scale, min_depth, max_depth):
     """Validated floats (fx, fy, cx, cy, depth_scale, min_depth, max_depth)."""
-    fx = _real(fx, "fx (focal length in pixels)", positive=True)
-    fy = _real(fy, "fy (focal length in pixels)", positive=True)
-    cx = _real(cx, "cx (principal point column)")
-    cy = _real(cy, "cy (principal point row)")
-    depth_scale = _real(
+    fx = check_real(fx, "fx (focal length in pixels)", positive=True)
+    fy = check_real(fy, "fy (focal length in pixels)", positive=True)
+    cx = check_real(cx, "cx (principal point column)")
+    cy = check_real(cy, "cy (principal point row)")
+    depth_scale = check_real(
         depth_scale,
         "depth_scale (stored depth units per metre: 1000 for millimetres, 5000 for TUM, "
         "1 for metres)",
         positive=True,
     )
-    min_depth = _real(min_depth, "min_depth (metres)", nonnegative=True)
+    min_depth = check_real(min_depth, "min_depth (metres)", nonnegative=True)
     if max_depth is None or (isinstance(max_depth, Real) and max_depth == np.inf):
         max_depth = np.inf
     else:
-        max_depth = _real(max_depth, "max_depth (metres)", positive=True)
+        max_depth = check_real(max_depth, "max_depth (metres)", positive=True)
         if max_depth <= min_depth:
             raise ValueError(
                 f"max_depth={max_depth!r} must be greater than min_depth={min_depth!r}; "
@@ -79,29 +62,7 @@ def _check_pose(pose):
     """(4x4 float64 pose, whether to apply it); None means the camera frame."""
     if pose is None:
         return np.eye(4), False
-    try:
-        arr = np.asarray(pose)
-        if arr.dtype.kind not in "iufO":
-            raise TypeError(f"dtype {arr.dtype}")
-        arr = arr.astype(np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(
-            "pose must be a 4x4 camera-to-world matrix of real numbers [[R, t], [0, 0, 0, 1]]; "
-            f"could not read {type(pose).__name__} {pose!r:.80} as one ({exc})."
-        ) from None
-    if arr.shape != (4, 4):
-        raise ValueError(
-            f"pose must be a 4x4 camera-to-world matrix [[R, t], [0, 0, 0, 1]]; "
-            f"got shape {arr.shape}."
-        )
-    if not np.all(np.isfinite(arr)):
-        raise ValueError("pose must hold finite values; it contains NaN or inf.")
-    if not np.allclose(arr[3], [0.0, 0.0, 0.0, 1.0]):
-        raise ValueError(
-            f"pose must be a homogeneous transform with last row [0, 0, 0, 1]; "
-            f"got {arr[3].tolist()}."
-        )
-    return np.array(arr, dtype=np.float64, order="C"), True  # a writable copy
+    return check_affine_pose(pose), True
 
 
 _RAY_LIMIT = 1e300  # pixel rays (and their sums in the kernels) stay far from overflow
@@ -177,33 +138,7 @@ def _check_depth_image(depth, name="depth"):
         raise ValueError(f"{name} is empty (shape {arr.shape}).")
     if arr.dtype == np.uint16 and arr.flags.c_contiguous and arr.flags.writeable:
         return arr  # sensors' own format: the kernels read it as is (exact in float64)
-    return _kernel_array(arr)
-
-
-def _kernel_array(arr):
-    """A C-contiguous, writable float64 array: the one layout the kernels are compiled for."""
-    arr = np.ascontiguousarray(arr, dtype=np.float64)
-    return arr if arr.flags.writeable else arr.copy()  # numba types read-only arrays apart
-
-
-def _check_points(X, name, *, n_features=None):
-    arr = np.asarray(X)
-    if arr.ndim != 2:
-        raise ValueError(
-            f"{name} must be a 2-D array (n_points, n_features); got shape {arr.shape}."
-        )
-    if n_features is not None and arr.shape[1] != n_features:
-        raise ValueError(
-            f"{name} must have {n_features} columns (x, y, z); got shape {arr.shape}."
-        )
-    if arr.shape[1] == 0:
-        raise ValueError(f"{name} must have at least one feature; got shape {arr.shape}.")
-    if arr.dtype.kind not in "iuf":
-        raise ValueError(f"{name} must be numeric; got dtype {arr.dtype}.")
-    arr = _kernel_array(arr)
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite; it contains NaN or inf.")
-    return arr
+    return kernel_array(arr)
 
 
 def depth_to_points(
@@ -338,115 +273,9 @@ def voxel_filter(points, voxel_size=0.1):
     array([[0.5 , 0.25, 0.  ],
            [1.5 , 0.  , 0.  ]])
     """
-    size = _real(voxel_size, "voxel_size", positive=True)
-    points = _check_points(points, "points", n_features=3)
+    size = check_real(voxel_size, "voxel_size", positive=True)
+    points = check_points(points, "points", n_features=3)
     return _voxel_means(points, size)
-
-
-def _first_seen(labels):
-    """Renumber labels 0..S-1 in order of each label's first occurrence."""
-    _, first = np.unique(labels, return_index=True)
-    rank = np.empty(first.shape[0], dtype=np.int64)
-    rank[np.argsort(first)] = np.arange(first.shape[0])
-    return rank[labels]
-
-
-def _segments_kdtree(X, distance, p=2.0):
-    """Any dimension: pairs from a k-d tree, kept when strictly closer than distance."""
-    n = X.shape[0]
-    # a hair wider than distance, so rounding in the tree never loses a pair
-    pairs = cKDTree(X).query_pairs(r=distance * (1 + 1e-9), p=p, output_type="ndarray")
-    with np.errstate(over="ignore"):  # differences of huge coordinates: inf, never close
-        diff = X[pairs[:, 0]] - X[pairs[:, 1]]
-        pairs = pairs[np.einsum("ij,ij->i", diff, diff) < distance * distance]
-    graph = sparse.coo_matrix(
-        (np.ones(pairs.shape[0], dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n)
-    )
-    _, labels = connected_components(graph, directed=False)
-    return _first_seen(labels)
-
-
-def euclidean_segments(X, distance=0.3):
-    """Label the connected components of points closer than ``distance``.
-
-    Two points are linked when their Euclidean distance is strictly less than
-    ``distance``; a segment is a connected component of that graph.
-
-    Parameters
-    ----------
-    X : array-like of shape (n_points, n_features)
-        Finite points, any number of features.
-    distance : float, default=0.3
-        Link distance, positive (metres for depth-map points).
-
-    Returns
-    -------
-    labels : ndarray of shape (n_points,), dtype int64
-        Segment of each point, numbered 0..S-1 in order of each segment's
-        lowest point index (segment 0 holds point 0).
-
-    Raises
-    ------
-    ValueError
-        If ``X`` is not a finite 2-D numeric array with at least one feature,
-        if ``distance`` is not a positive finite number, or if ``distance`` is
-        so small that ``|X| / distance`` overflows float64.
-
-    Notes
-    -----
-    Any distance and coordinates in the float64 range are handled (a distance
-    outside (1e-150, 1e150) is first brought near 1 by an exact power-of-two
-    scaling of the problem). Up to 3 features (and coordinates below 1e7
-    distances) a numba grid kernel runs in near-linear time; otherwise a k-d
-    tree lists the close pairs, which for dense data at a large distance can
-    need much memory.
-
-    Examples
-    --------
-    >>> from sklearn_ihgmm.depth import euclidean_segments
-    >>> euclidean_segments([[0.0, 0.0], [5.0, 0.0], [0.2, 0.0], [5.1, 0.0]], distance=0.3)
-    array([0, 1, 0, 1])
-    """
-    distance = _real(distance, "distance", positive=True)
-    return _segment_labels(_check_points(X, "X"), distance)
-
-
-def _segment_labels(X, distance):
-    """:func:`euclidean_segments` of points and a distance that are already checked."""
-    n, d = X.shape
-    if n == 0:
-        return np.empty(0, dtype=np.int64)
-    if not 1e-150 < distance < 1e150:
-        # distance**2 would underflow (or overflow): scale the problem by a power of
-        # two, which is exact, so that the distance is about 1
-        X, distance = _rescaled(X, distance)
-    top = max_abs_if_finite(X)  # X is finite here
-    if top > 1e300:  # the k-d tree's box widths would overflow: scale down, exactly
-        k = int(np.frexp(top)[1]) - 996
-        with np.errstate(under="ignore"):
-            X, distance = np.ldexp(X, -k), float(np.ldexp(distance, -k))
-        top = max_abs_if_finite(X)
-    if d <= 3 and top < _GRID_LIMIT * distance:
-        if d < 3:  # zero coordinates change no distance
-            X = np.concatenate([X, np.zeros((n, 3 - d))], axis=1)
-        return euclidean_labels(X, distance)
-    # beyond 1e150 the k-d tree's squared distances would overflow: use the max-norm
-    # there (never larger than the Euclidean one, so no close pair is lost)
-    return _segments_kdtree(X, distance, p=2.0 if top < 1e150 else np.inf)
-
-
-def _rescaled(X, distance):
-    """``(X, distance)`` times the power of two that brings distance into [0.5, 1)."""
-    e = int(np.frexp(distance)[1])
-    with np.errstate(over="ignore", under="ignore"):
-        scaled = np.ldexp(X, -e)
-    if not np.all(np.isfinite(scaled)):
-        raise ValueError(
-            f"distance={distance!r} is too small for coordinates up to "
-            f"{np.max(np.abs(X)):.3g}: |X| / distance must stay below about 1e308 "
-            "(float64). Use a larger distance, or coordinates in sensible units."
-        )
-    return scaled, float(np.ldexp(distance, -e))
 
 
 def _pixels_read(depth, stride):
@@ -618,7 +447,7 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         X = validate_data(self, X, reset=reset, dtype="numeric", ensure_all_finite=False)
         return _check_depth_image(X, "X")
 
-    @_fit_context(prefer_skip_nested_validation=True)
+    @fit_context(prefer_skip_nested_validation=True)
     def fit(self, X, y=None):
         """Check the parameters and the depth image.
 
@@ -656,7 +485,7 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         self._stride = stride
         self._voxel_size = (
             None if self.voxel_size is None
-            else _real(self.voxel_size, "voxel_size (metres)", positive=True)  # e.g. 10**400
+            else check_real(self.voxel_size, "voxel_size (metres)", positive=True)  # e.g. 10**400
         )
         self.image_shape_ = X.shape
         return self
@@ -718,7 +547,7 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         feature_names_out : ndarray of str objects
         """
         check_is_fitted(self)
-        _check_feature_names_in(self, input_features)
+        check_feature_names_in(self, input_features)
         return np.asarray(["x", "y", "z"], dtype=object)
 
     def __sklearn_tags__(self):

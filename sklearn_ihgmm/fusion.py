@@ -90,7 +90,8 @@ from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
 
-from ._params import fitted_from_params, transform_params, validate_params
+from ._checks import check_mixture
+from ._mixture import fitted_from_params, transform_params
 from ._wire import nbytes as _wire_nbytes
 from ._wire import to_bytes as _wire_to_bytes
 
@@ -119,7 +120,7 @@ def _gaussians(means, covariances, which):
     if m.ndim != 2 or m.shape[0] == 0:
         raise ValueError(f"means{which} must have shape (n_pairs, d) or (d,); got {m.shape}.")
     try:
-        _, m, c = validate_params(np.full(m.shape[0], 1.0 / m.shape[0]), m, c)
+        _, m, c = check_mixture(np.full(m.shape[0], 1.0 / m.shape[0]), m, c)
     except ValueError as exc:
         raise ValueError(f"Gaussians {which}: {exc}") from None
     return m, c
@@ -200,7 +201,7 @@ def merge_moments(masses, means, covariances):
         total = m.sum()
     if not np.isfinite(total):
         raise ValueError("masses overflow: their sum is not finite.")
-    _, mu_i, c_i = validate_params(m / total, means, covariances)
+    _, mu_i, c_i = check_mixture(m / total, means, covariances)
     return _merge_moments(m, mu_i, c_i)
 
 
@@ -403,7 +404,7 @@ class GaussianMixtureMap(BaseEstimator):
         else:
             model = self._fit_depth(model_or_depth, pose, intrinsics)
             pose = None  # the points were posed already
-        weights, means, covs = validate_params(
+        weights, means, covs = check_mixture(
             np.asarray(model.weights_, dtype=float) / np.sum(model.weights_),
             model.means_, model.covariances_,
         )
@@ -472,7 +473,7 @@ class GaussianMixtureMap(BaseEstimator):
         masses = np.array(masses, dtype=float)
         if masses.ndim != 1 or not np.all(np.isfinite(masses)) or np.any(masses <= 0):
             raise ValueError("masses must be a 1-D array of finite positive numbers.")
-        _, means, covs = validate_params(masses / masses.sum(), means, covariances)
+        _, means, covs = check_mixture(masses / masses.sum(), means, covariances)
         if not hasattr(self, "_masses"):
             self._masses, self._means, self._covs = masses, means, covs
             self._n_frames, self._frame_mass_total, self._n_merged = 0, 0.0, 0

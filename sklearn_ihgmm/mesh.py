@@ -29,7 +29,7 @@ from numbers import Integral, Real
 
 import numpy as np
 
-from ._params import validate_params
+from ._checks import mixture_arrays
 
 __all__ = ["to_trimesh", "ellipsoid_vertices"]
 
@@ -120,7 +120,7 @@ def to_trimesh(model, n_sigma=3.0, color_by="weight", subdivisions=2):
     --------
     >>> import numpy as np
     >>> from sklearn_ihgmm import IHGaussianMixture
-    >>> from sklearn_ihgmm._params import fitted_from_params
+    >>> from sklearn_ihgmm._mixture import fitted_from_params
     >>> from sklearn_ihgmm.mesh import to_trimesh
     >>> gmm = fitted_from_params(IHGaussianMixture, [1.0], [[0.0, 0.0, 2.0]],
     ...                          [np.diag([0.04, 0.01, 1e-4])])
@@ -131,12 +131,6 @@ def to_trimesh(model, n_sigma=3.0, color_by="weight", subdivisions=2):
     """
     import trimesh
 
-    for name in ("weights_", "means_", "covariances_"):
-        if not hasattr(model, name):
-            raise TypeError(
-                "model must be a fitted Gaussian mixture with weights_, means_ and "
-                f"covariances_; got {type(model).__name__} without {name}."
-            )
     if isinstance(n_sigma, bool) or not isinstance(n_sigma, Real) or not (
         np.isfinite(n_sigma) and n_sigma > 0
     ):
@@ -147,8 +141,7 @@ def to_trimesh(model, n_sigma=3.0, color_by="weight", subdivisions=2):
         0 <= subdivisions <= 5
     ):
         raise ValueError(f"subdivisions must be an integer in 0..5; got {subdivisions!r}.")
-    w = np.asarray(model.weights_, dtype=float)
-    weights, means, covs = validate_params(w / w.sum(), model.means_, model.covariances_)
+    weights, means, covs = mixture_arrays(model)
     if means.shape[1] != 3:
         raise ValueError(f"to_trimesh needs a 3-D model; this one has {means.shape[1]} features.")
     sphere = trimesh.creation.icosphere(subdivisions=int(subdivisions), radius=1.0)

@@ -18,6 +18,7 @@ from numbers import Real
 
 import numpy as np
 
+from ._checks import mixture_arrays
 from ._kernels.gaussian import log_gaussian_and_mahalanobis, precision_cholesky
 from ._kernels.grid import SIGMA2, cell_ids_packed, point_cell_counts, union_cell_count
 
@@ -84,36 +85,11 @@ def counts_from_cells(covered, cell_ids, centres, means, covariances, prec_chol,
 
 def _mixture_arrays(model):
     """(means, covariances, precisions_cholesky) of a fitted full-covariance mixture."""
-    try:
-        means = np.asarray(model.means_, dtype=np.float64)
-        covs = np.asarray(model.covariances_, dtype=np.float64)
-    except AttributeError as exc:
-        raise TypeError(
-            "model must be a fitted mixture with means_ and covariances_ "
-            "(IHGaussianMixture, or GaussianMixture with covariance_type='full'); "
-            f"got {type(model).__name__}. Fit it first."
-        ) from exc
-    if means.ndim != 2 or means.shape[0] == 0 or means.shape[1] == 0:
-        raise ValueError(
-            f"model.means_ must have shape (n_components, n_features); got {means.shape}."
-        )
-    if covs.ndim != 3 or covs.shape[1:] != (means.shape[1], means.shape[1]):
-        raise ValueError(
-            "model.covariances_ must have shape (n_components, n_features, n_features); "
-            f"got {covs.shape}. Use covariance_type='full'."
-        )
-    from ._params import validate_params
-
-    k = means.shape[0]
-    try:  # finite, symmetric, positive definite: the kernels assume it
-        _, means, covs = validate_params(np.full(k, 1.0 / k), means, covs)
-    except ValueError as exc:
-        raise ValueError(f"model is not a valid Gaussian mixture: {exc}") from None
-    covs = np.ascontiguousarray(covs)
+    _, means, covs = mixture_arrays(model, weighted=False)  # finite, symmetric, PD: the kernels assume it
     prec = np.empty_like(covs)
     for k in range(covs.shape[0]):
         prec[k] = precision_cholesky(covs[k], 0.0)
-    return np.ascontiguousarray(means), covs, prec
+    return means, covs, prec
 
 
 def _validate_points(X, model, grid_size):

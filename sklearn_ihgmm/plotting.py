@@ -32,7 +32,8 @@ True
 
 import numpy as np
 
-from ._params import to_camera_frame, validate_params
+from ._checks import mixture_arrays
+from ._mixture import to_camera_frame
 
 __all__ = ["plot_depth_and_model", "plot_depth_comparison", "projected_ellipses"]
 
@@ -96,7 +97,7 @@ def projected_ellipses(model, intrinsics, pose=None, n_sigma=3.0, near=1e-3):
     --------
     >>> import numpy as np
     >>> from sklearn_ihgmm import IHGaussianMixture
-    >>> from sklearn_ihgmm._params import fitted_from_params
+    >>> from sklearn_ihgmm._mixture import fitted_from_params
     >>> from sklearn_ihgmm.camera import Intrinsics
     >>> from sklearn_ihgmm.plotting import projected_ellipses
     >>> gmm = fitted_from_params(IHGaussianMixture, [1.0], [[0.0, 0.0, 2.0]],
@@ -106,8 +107,7 @@ def projected_ellipses(model, intrinsics, pose=None, n_sigma=3.0, near=1e-3):
     ([[50.0, 40.0]], 20.0, 10.0, 0.0)
     """
     intr = _intrinsics(intrinsics)
-    w = np.asarray(model.weights_, dtype=float)
-    weights, means, covs = validate_params(w / w.sum(), model.means_, model.covariances_)
+    weights, means, covs = mixture_arrays(model)
     if means.shape[1] != 3:
         raise ValueError(f"The model must be 3-D; it has {means.shape[1]} features.")
     if pose is not None:

@@ -92,9 +92,10 @@ import math
 from numbers import Real
 
 import numpy as np
-from numba import njit
 
-from ._params import to_camera_frame, validate_params
+from ._checks import check_real, mixture_arrays
+from ._kernels.render import ellipsoid_boxes, render_components
+from ._mixture import to_camera_frame
 
 __all__ = ["render_depth", "RENDER_METHODS"]
 
@@ -102,134 +103,8 @@ __all__ = ["render_depth", "RENDER_METHODS"]
 RENDER_METHODS = {"first": 0, "entry": 1, "mode": 2}
 
 
-@njit(cache=True)
-def _boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near):
-    """Pixel bounding box (u0, u1, v0, v1), inclusive, of each ellipsoid; u0 > u1 if none."""
-    K = means.shape[0]
-    out = np.empty((K, 4), dtype=np.int64)
-    r2 = n_sigma * n_sigma
-    for k in range(K):
-        mz = means[k, 2]
-        sz = n_sigma * np.sqrt(covs[k, 2, 2])
-        out[k, 0] = 0
-        out[k, 1] = width - 1
-        out[k, 2] = 0
-        out[k, 3] = height - 1
-        if mz + sz <= near:  # entirely behind the camera
-            out[k, 0] = 1
-            out[k, 1] = 0
-            continue
-        A = mz * mz - r2 * covs[k, 2, 2]
-        if mz - sz <= near or A <= 0.0:
-            continue  # straddles the camera plane: every pixel may see it
-        for axis in range(2):
-            m = means[k, axis]
-            B = m * mz - r2 * covs[k, axis, 2]
-            C = m * m - r2 * covs[k, axis, axis]
-            disc = B * B - A * C
-            if disc < 0.0:
-                disc = 0.0
-            root = np.sqrt(disc)
-            s0 = (B - root) / A
-            s1 = (B + root) / A
-            if axis == 0:
-                lo = np.floor(cx + fx * s0)
-                hi = np.ceil(cx + fx * s1)
-                limit = width - 1
-            else:
-                lo = np.floor(cy + fy * s0)
-                hi = np.ceil(cy + fy * s1)
-                limit = height - 1
-            lo = max(lo, 0.0)
-            hi = min(hi, float(limit))
-            if lo > hi:
-                out[k, 0] = 1
-                out[k, 1] = 0
-                break
-            out[k, 2 * axis] = int(lo)
-            out[k, 2 * axis + 1] = int(hi)
-    return out
-
-
-@njit(cache=True)
-def _render(means, precs, scores, boxes, n_sigma, fx, fy, cx, cy, width, height, near, method):
-    """Depth image (0 = empty) of the components; see the module docstring."""
-    K = means.shape[0]
-    depth = np.zeros((height, width))
-    key = np.full((height, width), np.inf)
-    r2 = n_sigma * n_sigma
-    Pm = np.empty(3)
-    for k in range(K):
-        u0, u1, v0, v1 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
-        if u0 > u1 or v0 > v1:
-            continue
-        P = precs[k]
-        for i in range(3):
-            Pm[i] = P[i, 0] * means[k, 0] + P[i, 1] * means[k, 1] + P[i, 2] * means[k, 2]
-        c = means[k, 0] * Pm[0] + means[k, 1] * Pm[1] + means[k, 2] * Pm[2]
-        if c <= r2:
-            continue  # the camera is inside this ellipsoid
-        for v in range(v0, v1 + 1):
-            dy = (v - cy) / fy
-            # a(dx) = P00 dx^2 + 2 (P01 dy + P02) dx + (P11 dy^2 + 2 P12 dy + P22)
-            a1 = 2.0 * (P[0, 1] * dy + P[0, 2])
-            a0 = P[1, 1] * dy * dy + 2.0 * P[1, 2] * dy + P[2, 2]
-            b0 = Pm[1] * dy + Pm[2]
-            for u in range(u0, u1 + 1):
-                dx = (u - cx) / fx
-                a = (P[0, 0] * dx + a1) * dx + a0
-                b = Pm[0] * dx + b0
-                qmin = c - b * b / a
-                if qmin > r2:
-                    continue
-                t_mode = b / a
-                half = np.sqrt((r2 - qmin) / a)
-                t_in = t_mode - half
-                if method == 0:
-                    if t_mode <= near or t_in <= near:
-                        continue
-                    if t_in < key[v, u]:
-                        key[v, u] = t_in
-                        depth[v, u] = t_mode
-                elif method == 1:
-                    if t_in <= near:
-                        continue
-                    if t_in < key[v, u]:
-                        key[v, u] = t_in
-                        depth[v, u] = t_in
-                else:
-                    if t_mode <= near:
-                        continue
-                    s = -(scores[k] - 0.5 * qmin)  # lower key is better
-                    if s < key[v, u]:
-                        key[v, u] = s
-                        depth[v, u] = t_mode
-    return depth
-
-
-def _mixture_arrays(model):
-    for name in ("weights_", "means_", "covariances_"):
-        if not hasattr(model, name):
-            raise TypeError(
-                "model must be a fitted Gaussian mixture with weights_, means_ and "
-                "covariances_ (IHGaussianMixture, GaussianMixture(covariance_type='full'), "
-                f"GaussianMixtureMap); got {type(model).__name__} without {name}."
-            )
-    w = np.asarray(model.weights_, dtype=float)
-    return validate_params(w / w.sum(), model.means_, model.covariances_)
-
 #: Largest image render_depth allocates (two float64 buffers of this many pixels).
 MAX_PIXELS = 2**28
-
-
-def _real(name, value):
-    """``float(value)`` for a real number, else a ValueError naming the argument."""
-    if isinstance(value, bool) or not isinstance(value, (Real, str)):
-        raise ValueError(f"{name} must be a real number; got {value!r}.")
-    try:
-        return float(value)
-    except ValueError:
-        raise ValueError(f"{name} must be a real number; got {value!r}.") from None
 
 
 def _camera(fx, fy, cx, cy, intrinsics):
@@ -242,14 +117,8 @@ def _camera(fx, fy, cx, cy, intrinsics):
         return intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy
     if any(v is None for v in (fx, fy, cx, cy)):
         raise ValueError("Pass the camera: fx, fy, cx and cy, or intrinsics=.")
-    vals = []
-    for name, v in (("fx", fx), ("fy", fy), ("cx", cx), ("cy", cy)):
-        v = _real(name, v)
-        if not np.isfinite(v) or (name in ("fx", "fy") and v <= 0):
-            what = "finite and positive" if name in ("fx", "fy") else "finite"
-            raise ValueError(f"{name} must be {what}; got {v!r}.")
-        vals.append(v)
-    return tuple(vals)
+    return (check_real(fx, "fx", positive=True), check_real(fy, "fy", positive=True),
+            check_real(cx, "cx"), check_real(cy, "cy"))
 
 
 def render_depth(
@@ -300,11 +169,16 @@ def render_depth(
         Depth ``z`` in the camera frame, metres; 0 where the model leaves the
         pixel empty.
 
+    See Also
+    --------
+    sklearn_ihgmm.datasets.render_depth_image : the depth image of a triangle *mesh*
+        (synthetic sensor data, uint16 in sensor units), not of a mixture.
+
     Examples
     --------
     >>> import numpy as np
     >>> from sklearn_ihgmm import IHGaussianMixture
-    >>> from sklearn_ihgmm._params import fitted_from_params
+    >>> from sklearn_ihgmm._mixture import fitted_from_params
     >>> from sklearn_ihgmm.render import render_depth
     >>> gmm = fitted_from_params(IHGaussianMixture, [1.0], [[0.0, 0.0, 2.0]],
     ...                          [np.diag([0.01, 0.01, 0.0025])])  # sigma_z = 5 cm
@@ -326,12 +200,9 @@ def render_depth(
             f"A {width}x{height} image is too large to render ({width * height} pixels, "
             f"at most {MAX_PIXELS}); render it in tiles (cx, cy shifted) instead."
         )
-    n_sigma, near = _real("n_sigma", n_sigma), _real("near", near)
-    if not (np.isfinite(n_sigma) and n_sigma > 0):
-        raise ValueError(f"n_sigma must be positive; got {n_sigma!r}.")
-    if not (np.isfinite(near) and near >= 0):
-        raise ValueError(f"near must be >= 0; got {near!r}.")
-    weights, means, covs = _mixture_arrays(model)
+    n_sigma = check_real(n_sigma, "n_sigma", positive=True)
+    near = check_real(near, "near", nonnegative=True)
+    weights, means, covs = mixture_arrays(model)
     if means.shape[1] != 3:
         raise ValueError(f"render_depth needs a 3-D model; this one has {means.shape[1]} features.")
     if pose is not None:
@@ -340,6 +211,6 @@ def render_depth(
     precs = 0.5 * (precs + np.swapaxes(precs, 1, 2))
     with np.errstate(divide="ignore"):
         scores = np.log(weights) - 0.5 * np.linalg.slogdet(covs)[1]
-    boxes = _boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near)
-    return _render(means, np.ascontiguousarray(precs), scores, boxes, n_sigma,
+    boxes = ellipsoid_boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near)
+    return render_components(means, np.ascontiguousarray(precs), scores, boxes, n_sigma,
                    fx, fy, cx, cy, width, height, near, RENDER_METHODS[method])

@@ -183,6 +183,7 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, pixel
     >>> [f.index for f in out]
     [0, 1]
     """
+    from ._compat import check_parameters
     from ._estimator import IHGaussianMixture
     from .camera import Intrinsics
     from .depth import DepthMapTransformer
@@ -192,7 +193,7 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, pixel
     camera = Intrinsics.coerce(intrinsics)
     transformer = DepthMapTransformer.from_intrinsics(camera, voxel_size=voxel_size,
                                                       pixel_stride=pixel_stride)
-    transformer._validate_params()  # a bad voxel_size or pixel_stride fails here, not per frame
+    check_parameters(transformer)  # a bad voxel_size or pixel_stride fails here, not per frame
     estimator = IHGaussianMixture() if estimator is None else estimator
     frames = list(depths)
     fitted = {}  # image width -> fitted transformer (shared by threads; per process otherwise)

@@ -22,7 +22,7 @@ DOCS = ROOT / "docs"
 EXAMPLES = ROOT / "examples"
 REFERENCE_JSON = ROOT / "benchmarks" / "results" / "reference.json"
 
-PUBLIC_MODULES = ["criteria", "metrics", "depth", "camera", "io", "datasets",
+PUBLIC_MODULES = ["criteria", "metrics", "depth", "segmentation", "camera", "io", "datasets",
                   "model_selection", "sequence", "fusion", "render", "mesh", "plotting"]
 TOP_LEVEL = [name for name in sklearn_ihgmm.__all__ if not name.startswith("_")]
 

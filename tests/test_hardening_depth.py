@@ -1112,18 +1112,18 @@ def test_png_names_that_are_not_finite_timestamps_or_are_directories(tmp_path):
 def test_render_refuses_non_finite_parameters_and_non_rigid_poses(wall):
     cam = dict(fx=50.0, fy=50.0, cx=31.5, cy=23.5, width=64, height=48)
     for kwargs, match in [
-        (dict(cx=np.nan), r"cx must be a finite number, got nan"),
-        (dict(fx=np.inf), r"fx must be a finite positive number, got inf"),
+        (dict(cx=np.nan), r"cx must be finite, got nan"),
+        (dict(fx=np.inf), r"fx must be finite, got inf"),
         (dict(width=2.5), r"width must be a positive integer \(pixels\), got 2.5"),
         (dict(height=np.nan), r"height must be a positive integer"),
-        (dict(depth_scale=np.inf), r"depth_scale must be a finite positive number"),
-        (dict(max_depth=np.nan), r"max_depth must be a finite number"),
+        (dict(depth_scale=np.inf), r"depth_scale must be finite"),
+        (dict(max_depth=np.nan), r"max_depth must be finite"),
     ]:
         with pytest.raises(ValueError, match=match):
             datasets.render_depth_image(wall, np.eye(4), **(cam | kwargs))
-    for pose, match in [(np.full((4, 4), np.nan), r"pose must be finite"),
-                        (np.diag([2.0, 2.0, 2.0, 1.0]), r"pose must be rigid"),
-                        (np.diag([1.0, 1.0, -1.0, 1.0]), r"pose must be rigid"),
+    for pose, match in [(np.full((4, 4), np.nan), r"pose must hold finite values"),
+                        (np.diag([2.0, 2.0, 2.0, 1.0]), r"pose is not rigid"),
+                        (np.diag([1.0, 1.0, -1.0, 1.0]), r"pose is a reflection"),
                         (np.ones((4, 4)), r"last row \[0, 0, 0, 1\]")]:
         with pytest.raises(ValueError, match=match):
             datasets.render_depth_image(wall, pose, **cam)
@@ -1141,7 +1141,7 @@ def test_dataset_arguments_are_validated_before_use():
     with pytest.raises(ValueError, match=r"bounds must be finite"):
         datasets.camera_path(2, bounds=[[0, 0, 0], [np.nan, 1, 1]])
     for name in ("speed", "pitch", "height"):
-        with pytest.raises(ValueError, match=rf"{name} must be a finite number, got nan"):
+        with pytest.raises(ValueError, match=rf"{name} must be finite, got nan"):
             datasets.camera_path(2, **{name: np.nan})
     with pytest.raises(ValueError, match=r"width must be a positive integer"):
         datasets.make_depth_sequence(0, width=-5, height=4)  # was numpy's "negative dimensions"

@@ -10,7 +10,9 @@ from sklearn_ihgmm import IHGaussianMixture
 from sklearn_ihgmm._params import fitted_from_params, transform_params
 from sklearn_ihgmm.camera import Intrinsics
 from sklearn_ihgmm.depth import DepthMapTransformer
-from sklearn_ihgmm.render import _boxes, _render, render_depth
+from sklearn_ihgmm._kernels.render import ellipsoid_boxes as _boxes
+from sklearn_ihgmm._kernels.render import render_components as _render
+from sklearn_ihgmm.render import render_depth
 
 from .conftest import shared_data_dir
 
@@ -122,7 +124,7 @@ def test_intrinsics_argument_and_errors(rng):
         render_depth(gmm, 40.0)
     with pytest.raises(ValueError, match="method must be one of"):
         render_depth(gmm, **CAM, method="max")
-    with pytest.raises(ValueError, match="fx must be finite and positive"):
+    with pytest.raises(ValueError, match="fx must be positive"):
         render_depth(gmm, -1.0, 40.0, 16.0, 12.0)
     with pytest.raises(ValueError, match="width must be a positive integer"):
         render_depth(gmm, 40.0, 40.0, 16.0, 12.0, width=0)

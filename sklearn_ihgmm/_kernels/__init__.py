@@ -1,0 +1,31 @@
+"""Every numba kernel of the package: plain float64 C-contiguous arrays in and out.
+
+One module per job: ``checks`` (finiteness and magnitude scans), ``fma`` (fused
+multiply-add), ``gaussian`` (log-densities, 3x3 Cholesky, moments), ``em`` and
+``kmeans`` (the two-way splits), ``node`` (a node's candidate statistics),
+``hierarchy`` (the split loop of the built-in criteria), ``grid`` (cells behind R),
+``segment`` (Euclidean segmentation), ``voxel`` (back-projection and voxel means),
+``raster`` (the z-buffer of synthetic depth images) and ``render`` (depth images of a
+mixture). The kernels know nothing about estimators and import no scikit-learn.
+
+Why the hot kernels look the way they do: reference counts
+----------------------------------------------------------
+numba keeps a reference count on every array. Each call of a kernel that is not
+inlined, and each view taken (``covs[k]``, ``X[i]``, a slice, ``a.view(...)``),
+costs two **atomic** reference-count updates per array involved (one increment, one
+decrement), which is tens of nanoseconds each on a busy two-core machine. In loops
+that run per EM iteration, per point or per cell, that is most of the time. So,
+throughout this package:
+
+- kernels take stacked arrays plus an index (``covs, k``) and read or write them
+  element by element rather than taking a view ``covs[k]``;
+- small helpers called per row or per cell take scalars, not arrays;
+- scratch arrays (and views such as ``bits.view(np.float64)``) are made once by the
+  caller and passed in;
+- the innermost loops call only kernels that call nothing themselves.
+
+Splitting a long kernel into named steps is fine when a step runs once per node or
+per frame (a handful of calls); measure with ``benchmarks/bench_profile.py`` when a
+step would run per point. Comments in the modules refer to this note as
+"(refcounts: see _kernels)".
+"""

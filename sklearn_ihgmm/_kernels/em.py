@@ -164,7 +164,7 @@ def _update_component(acc, k, n, weights, means, covs, prec, reg_covar):
     shifted to the new mean exactly (``E[d d^T] - E[d] E[d]^T``). Returns
     False when the written-out 3x3 precision factor fails, and the caller
     must then call :func:`precision_cholesky_at` (kept out of here so that
-    this kernel calls nothing and costs no reference counting).
+    this kernel calls nothing; refcounts: see ``_kernels``).
     """
     nk = acc[0] + _EPS
     d0, d1, d2 = acc[1] / nk, acc[2] / nk, acc[3] / nk
@@ -189,9 +189,8 @@ def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, 
     The hot case of the hierarchy: points as columns ``x, y, z`` so that every
     pass vectorises, and no allocation: ``work`` (3, n), ``bits`` (n,) int64,
     ``acc`` (10,) and ``L`` (3, 3) are scratch. The loop calls only kernels
-    that call nothing themselves, and takes no view: a kernel that holds an
-    array across a call, or a view, costs two atomic reference-count updates
-    per array and call, and this loop runs some 500 times per frame.
+    that call nothing themselves, and takes no view, as it runs some 500 times
+    per frame (refcounts: see ``_kernels``).
     Second moments are taken about the current means and shifted to the new
     ones exactly, so each iteration equals ``e_step`` + ``m_step`` up to
     rounding. Stops as :func:`_run_ends` says, after the update of the

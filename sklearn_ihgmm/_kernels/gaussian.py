@@ -26,8 +26,8 @@ _EXP_MIN = -708.0  # exp(-708) ~ 3e-308, the smallest normal result
 def exp_neg_abs(x, out, bits, scale):
     """``out[i] = exp(-|x[i]|)`` within 1 ulp; ``bits`` is int64 scratch.
 
-    ``scale`` is ``bits.view(np.float64)``, made once by the caller: a view
-    taken here would cost two atomic reference-count updates per call.
+    ``scale`` is ``bits.view(np.float64)``, made once by the caller (a view
+    taken here costs reference counts per call: see ``_kernels``).
     Values below ``exp(-708)`` come out as ``exp(-708)`` instead of smaller
     or zero: harmless where they are weights added to terms of order one.
     """
@@ -78,8 +78,8 @@ def n_parameters(k, d):
 
 
 # The factorisations below take the stacked (K, d, d) arrays and an index and
-# read or write them element by element: a view ``covs[k]`` would cost two
-# atomic reference-count updates per call, and they run per EM iteration.
+# read or write them element by element, as they run per EM iteration
+# (refcounts: see _kernels).
 
 
 @njit(cache=True)
@@ -115,7 +115,7 @@ def _cholesky_lower(covs, k, L):
 
 # numpy's error model: a zero pivot gives inf, not a raise, as no branch
 # precedes the divisions; a kernel with branches out (raises, early returns)
-# keeps the reference counts of its arrays, and this one runs per EM iteration
+# keeps its arrays' reference counts (refcounts: see _kernels)
 @njit(cache=True, error_model="numpy")
 def precision_cholesky_3d(covs, k, precs):
     """:func:`precision_cholesky_at` for 3x3, written out; False if a pivot is too small.
@@ -269,7 +269,7 @@ def _labelled_moments_3d(X, labels, n_labels, reg_covar):
         covs[k, 2, 0] = covs[k, 0, 2] = q20 / c
         covs[k, 2, 1] = covs[k, 1, 2] = q21 / c
         covs[k, 2, 2] = q22 / c + reg_covar
-        if not precision_cholesky_3d(covs, k, prec):  # no call, so no refcounts, mostly
+        if not precision_cholesky_3d(covs, k, prec):  # no call mostly (refcounts: see _kernels)
             precision_cholesky_at(covs, k, reg_covar, L, prec)
     return counts, means, covs, prec
 

@@ -111,8 +111,8 @@ def _q_range(mp, mq, cpp, cpq, cqq, g, ip):
     """Cell indices along ``q`` inside the ellipsoid's shadow at column row ``ip``.
 
     ``mp, mq`` and ``cpp, cpq, cqq`` are the mean and covariance entries on the
-    axes ``p, q``: scalars, since array arguments would cost two atomic
-    reference-count updates per call (one call per row of columns).
+    axes ``p, q``: scalars, as it runs once per row of columns (refcounts: see
+    ``_kernels``).
     """
     if not cpp * cqq - cpq ** 2 > 0.0:  # flat to rounding: no centre
         return 0, -1
@@ -342,8 +342,7 @@ def point_cell_counts(cell_ids, covered, centres, means, prec_chol, scratch, sta
             n_overlap += 1
         x, y, z = centres[cid, 0], centres[cid, 1], centres[cid, 2]
         for k in range(K):
-            # written out: row views of the arrays here would cost two atomic
-            # reference-count updates each, per cell and component
+            # written out, no row views: per cell and component (refcounts: see _kernels)
             u, v, w = x - means[k, 0], y - means[k, 1], z - means[k, 2]
             U = prec_chol
             t0 = u * U[k, 0, 0]

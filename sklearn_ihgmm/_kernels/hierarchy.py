@@ -72,6 +72,71 @@ def _put_gaussian(means, covs, precs, i, src_means, src_covs, src_precs, j):
             precs[i, a, b] = src_precs[j, a, b]
 
 
+@njit(cache=True, inline="always")
+def _roots_by_segment(segment_labels, n_segments):
+    """(perm, first): a stable counting sort of the points by segment; segment ``s``
+    holds ``perm[first[s]:first[s + 1]]``."""
+    n = segment_labels.shape[0]
+    first = np.zeros(n_segments + 1, dtype=np.int64)
+    for i in range(n):
+        first[segment_labels[i] + 1] += 1
+    for s in range(n_segments):
+        first[s + 1] += first[s]
+    perm = np.empty(n, dtype=np.int64)
+    fill = first[:-1].copy()
+    for i in range(n):
+        s = segment_labels[i]
+        perm[fill[s]] = i
+        fill[s] += 1
+    return perm, first
+
+
+@njit(cache=True, inline="always")
+def _gather(X, perm, start, stop):
+    """The points ``X[perm[start:stop]]`` of a node, as a new array."""
+    m, d = stop - start, X.shape[1]
+    Xn = np.empty((m, d))
+    for t in range(m):
+        i = perm[start + t]
+        for j in range(d):  # element by element, no row views (refcounts: see _kernels)
+            Xn[t, j] = X[i, j]
+    return Xn
+
+
+@njit(cache=True, inline="always")
+def _partition(perm, start, labels, log_gauss, maha, n_first, tmp, node_logp, node_maha):
+    """Reorder ``perm[start:start + m]`` stably, child 0 first, with the points' one-Gaussian
+    terms of their new node."""
+    m = labels.shape[0]
+    a, b = start, start + n_first
+    for t in range(m):
+        if labels[t] == 0:
+            tmp[a] = perm[start + t]
+            node_logp[a], node_maha[a] = log_gauss[t, 0], maha[t, 0]
+            a += 1
+        else:
+            tmp[b] = perm[start + t]
+            node_logp[b], node_maha[b] = log_gauss[t, 1], maha[t, 1]
+            b += 1
+    perm[start:start + m] = tmp[start:start + m]
+
+
+@njit(cache=True, inline="always")
+def _cells_of_children(means, covs, grid_size):
+    """(cells in the union of the two children's ellipsoids, (cells of each)) for R."""
+    cells0, ok0 = ellipsoid_cell_count(means[0], covs[0], grid_size)
+    cells1, ok1 = ellipsoid_cell_count(means[1], covs[1], grid_size)
+    union = cells0 + cells1
+    if ok0 and ok1:
+        union -= pair_intersection_count(means, covs, grid_size)
+    return union, (cells0, cells1)
+
+
+# the counters fit_hierarchy returns, by position
+N_ITER, N_SPLITS_TRIED, N_SPLITS_KEPT, N_EM_RUNS, N_UNCONVERGED = 0, 1, 2, 3, 4
+COUNTER_NAMES = ("n_iter", "n_splits_tried", "n_splits_kept", "n_em_runs", "n_unconverged")
+
+
 @njit(cache=True, nogil=True)  # threads can run frames side by side
 def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
                   min_samples_leaf, reg_covar, max_iter, tol, use_pca, uniforms,
@@ -80,44 +145,38 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
 
     Returns ``(perm, leaf_start, leaf_stop, leaf_depth, leaf_segment, means,
     covs, prec, counters)`` with leaf ``i`` holding ``perm[start:stop]`` and
-    ``counters = [n_iter, n_tried, n_kept, n_em_runs, n_unconverged]``.
+    ``counters`` indexed by ``N_ITER``, ``N_SPLITS_TRIED``, ``N_SPLITS_KEPT``,
+    ``N_EM_RUNS``, ``N_UNCONVERGED`` (names in ``COUNTER_NAMES``).
+
+    Nodes wait on a stack of parallel arrays ``stack_*`` (``n_stacked`` of them);
+    a node that comes from a split carries its one-Gaussian fit from the
+    parent's candidate (``stack_has_fit``), a root gets it computed.
     """
     n, d = X.shape
-    # roots: a stable counting sort of the points by segment
-    seg_count = np.zeros(n_segments + 1, dtype=np.int64)
-    for i in range(n):
-        seg_count[segment_labels[i] + 1] += 1
-    for s in range(n_segments):
-        seg_count[s + 1] += seg_count[s]
-    perm = np.empty(n, dtype=np.int64)
-    fill = seg_count[:-1].copy()
-    for i in range(n):
-        s = segment_labels[i]
-        perm[fill[s]] = i
-        fill[s] += 1
+    perm, segment_first = _roots_by_segment(segment_labels, n_segments)
 
     cap = n + n_segments + 1
-    st_start = np.empty(cap, dtype=np.int64)
-    st_stop = np.empty(cap, dtype=np.int64)
-    st_depth = np.empty(cap, dtype=np.int64)
-    st_seg = np.empty(cap, dtype=np.int64)
-    st_has = np.zeros(cap, dtype=np.bool_)
-    st_mean = np.empty((cap, d))
-    st_cov = np.empty((cap, d, d))
-    st_prec = np.empty((cap, d, d))
-    st_cells = np.empty(cap)  # cells in the node's own ellipsoid (E in 3-D), or -1
+    stack_start = np.empty(cap, dtype=np.int64)
+    stack_stop = np.empty(cap, dtype=np.int64)
+    stack_depth = np.empty(cap, dtype=np.int64)
+    stack_segment = np.empty(cap, dtype=np.int64)
+    stack_has_fit = np.zeros(cap, dtype=np.bool_)
+    stack_mean = np.empty((cap, d))
+    stack_cov = np.empty((cap, d, d))
+    stack_prec = np.empty((cap, d, d))
+    stack_cells = np.empty(cap)  # cells in the node's own ellipsoid (E in 3-D), or -1
     # one-Gaussian fit of each point's current node, by position in perm
-    pos_logp = np.empty(n)
-    pos_maha = np.empty(n)
+    node_logp = np.empty(n)
+    node_maha = np.empty(n)
 
-    sp = 0
+    n_stacked = 0
     for s in range(n_segments - 1, -1, -1):
-        st_start[sp] = seg_count[s]
-        st_stop[sp] = seg_count[s + 1]
-        st_depth[sp] = 0
-        st_seg[sp] = s
-        st_has[sp] = False
-        sp += 1
+        stack_start[n_stacked] = segment_first[s]
+        stack_stop[n_stacked] = segment_first[s + 1]
+        stack_depth[n_stacked] = 0
+        stack_segment[n_stacked] = s
+        stack_has_fit[n_stacked] = False
+        n_stacked += 1
 
     leaf_start = np.empty(n, dtype=np.int64)
     leaf_stop = np.empty(n, dtype=np.int64)
@@ -132,22 +191,22 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
     tmp = np.empty(n, dtype=np.int64)
     scratch = np.full((2, centres.shape[0]), -1, dtype=np.int64)  # cell marks, by stamp
 
-    while sp > 0:
-        sp -= 1
-        start, stop, depth, seg = st_start[sp], st_stop[sp], st_depth[sp], st_seg[sp]
+    while n_stacked > 0:
+        n_stacked -= 1
+        top = n_stacked
+        start, stop = stack_start[top], stack_stop[top]
+        depth, seg = stack_depth[top], stack_segment[top]
         m = stop - start
-        Xn = np.empty((m, d))
-        for t in range(m):
-            i = perm[start + t]
-            for j in range(d):  # element by element: a row view per point costs more
-                Xn[t, j] = X[i, j]
-        if not st_has[sp]:
+        Xn = _gather(X, perm, start, stop)
+        if not stack_has_fit[top]:
             zeros = np.zeros(m, dtype=np.int64)
-            _, mu1, cov1, prec1, lg1, mh1, _ = candidate_statistics(Xn, zeros, 1, reg_covar)
-            _put_gaussian(st_mean, st_cov, st_prec, sp, mu1, cov1, prec1, 0)
-            st_cells[sp] = -1.0
-            pos_logp[start:stop] = lg1[:, 0]
-            pos_maha[start:stop] = mh1[:, 0]
+            _, mean_whole, cov_whole, prec_whole, log_gauss_whole, maha_whole, _ = \
+                candidate_statistics(Xn, zeros, 1, reg_covar)
+            _put_gaussian(stack_mean, stack_cov, stack_prec, top,
+                          mean_whole, cov_whole, prec_whole, 0)
+            stack_cells[top] = -1.0
+            node_logp[start:stop] = log_gauss_whole[:, 0]
+            node_maha[start:stop] = maha_whole[:, 0]
         split = False
         if m >= 2 * min_samples_leaf:
             if use_pca:
@@ -157,67 +216,53 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
                 n_uniform += 2
             labels, km_iter, km_conv, em_iter, em_conv = split_labels(
                 Xn, init, m <= split_threshold, reg_covar, max_iter, tol)
-            counters[0] += km_iter + em_iter
-            counters[3] += em_iter > 0
-            counters[4] += (not km_conv) + (not em_conv)
+            counters[N_ITER] += km_iter + em_iter
+            counters[N_EM_RUNS] += em_iter > 0
+            counters[N_UNCONVERGED] += (not km_conv) + (not em_conv)
             counts, means, covs, prec, log_gauss, maha, log_lik = candidate_statistics(
                 Xn, labels, 2, reg_covar)
             if min(counts[0], counts[1]) >= min_samples_leaf:
-                counters[1] += 1
+                counters[N_SPLITS_TRIED] += 1
                 node_cells = cell_ids[perm[start:stop]]
-                union_whole = union_both = 0.0
+                cells_whole = cells_both = 0.0
                 child_cells = (-1.0, -1.0)
                 if _uses_voxels(code, d, lambdas):
-                    if st_cells[sp] < 0.0:
-                        st_cells[sp] = ellipsoid_cell_count(st_mean[sp], st_cov[sp],
-                                                            grid_size)[0]
-                    union_whole = st_cells[sp]
-                    cells0, ok0 = ellipsoid_cell_count(means[0], covs[0], grid_size)
-                    cells1, ok1 = ellipsoid_cell_count(means[1], covs[1], grid_size)
-                    child_cells = (cells0, cells1)
-                    union_both = cells0 + cells1
-                    if ok0 and ok1:
-                        union_both -= pair_intersection_count(means, covs, grid_size)
+                    if stack_cells[top] < 0.0:
+                        stack_cells[top] = ellipsoid_cell_count(stack_mean[top], stack_cov[top],
+                                                                grid_size)[0]
+                    cells_whole = stack_cells[top]
+                    cells_both, child_cells = _cells_of_children(means, covs, grid_size)
+                stamp = 2 * counters[N_SPLITS_TRIED]  # fresh cell marks for each score
                 whole = _score(code, lambdas, m, d, 1,
-                               sequential_sum(pos_logp[start:stop]),
-                               pos_maha[start:stop].reshape(m, 1),
-                               st_mean[sp:sp + 1], st_prec[sp:sp + 1], union_whole,
-                               node_cells, centres, scratch, 2 * counters[1])
-                both = _score(code, lambdas, m, d, 2, log_lik, maha, means, prec, union_both,
-                              node_cells, centres, scratch, 2 * counters[1] + 1)
+                               sequential_sum(node_logp[start:stop]),
+                               node_maha[start:stop].reshape(m, 1),
+                               stack_mean[top:top + 1], stack_prec[top:top + 1], cells_whole,
+                               node_cells, centres, scratch, stamp)
+                both = _score(code, lambdas, m, d, 2, log_lik, maha, means, prec, cells_both,
+                              node_cells, centres, scratch, stamp + 1)
                 split = both > whole
         if not split:
             leaf_start[n_leaves] = start
             leaf_stop[n_leaves] = stop
             leaf_depth[n_leaves] = depth
             leaf_seg[n_leaves] = seg
-            _put_gaussian(leaf_mean, leaf_cov, leaf_prec, n_leaves, st_mean, st_cov, st_prec, sp)
+            _put_gaussian(leaf_mean, leaf_cov, leaf_prec, n_leaves,
+                          stack_mean, stack_cov, stack_prec, top)
             n_leaves += 1
             continue
-        counters[2] += 1
-        # stable partition of the node's range: child 0 first, then child 1
+        counters[N_SPLITS_KEPT] += 1
+        _partition(perm, start, labels, log_gauss, maha, counts[0], tmp, node_logp, node_maha)
         mid = start + counts[0]
-        a, b = start, mid
-        for t in range(m):
-            if labels[t] == 0:
-                tmp[a] = perm[start + t]
-                pos_logp[a], pos_maha[a] = log_gauss[t, 0], maha[t, 0]
-                a += 1
-            else:
-                tmp[b] = perm[start + t]
-                pos_logp[b], pos_maha[b] = log_gauss[t, 1], maha[t, 1]
-                b += 1
-        perm[start:stop] = tmp[start:stop]
         # push child 1 below child 0, so child 0 is processed first
         for k, lo, hi in ((1, mid, stop), (0, start, mid)):
-            st_start[sp] = lo
-            st_stop[sp] = hi
-            st_depth[sp] = depth + 1
-            st_seg[sp] = seg
-            st_has[sp] = True
-            _put_gaussian(st_mean, st_cov, st_prec, sp, means, covs, prec, k)
-            st_cells[sp] = child_cells[k] if _uses_voxels(code, d, lambdas) else -1.0
-            sp += 1
+            stack_start[n_stacked] = lo
+            stack_stop[n_stacked] = hi
+            stack_depth[n_stacked] = depth + 1
+            stack_segment[n_stacked] = seg
+            stack_has_fit[n_stacked] = True
+            _put_gaussian(stack_mean, stack_cov, stack_prec, n_stacked, means, covs, prec, k)
+            stack_cells[n_stacked] = child_cells[k] if _uses_voxels(code, d, lambdas) else -1.0
+            n_stacked += 1
     return (perm, leaf_start[:n_leaves], leaf_stop[:n_leaves], leaf_depth[:n_leaves],
             leaf_seg[:n_leaves], leaf_mean[:n_leaves], leaf_cov[:n_leaves],
             leaf_prec[:n_leaves], counters)

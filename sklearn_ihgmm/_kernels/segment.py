@@ -110,18 +110,11 @@ def _link_cells(X, order, starts, cells, k, j, side, parent, d2, first_only, buf
                     return
 
 
-@njit(cache=True, nogil=True)  # threads can run frames side by side
-def euclidean_labels(X, distance):
-    """Segment labels of the points X (n, 3), numbered by their lowest point index.
-
-    The caller guarantees finite X and |X| / distance far below 2**52.
-    """
+@njit(cache=True, inline="always")
+def _sorted_cells(X, side):
+    """(order, starts, cells): the points sorted by cell, cell ``k`` (its integer index in
+    ``cells[k]``) holding ``order[starts[k]:starts[k + 1]]``."""
     n = X.shape[0]
-    labels = np.empty(n, np.int64)
-    if n == 0:
-        return labels
-    side = distance / np.sqrt(3.0) * SHRINK
-    d2 = distance * distance
     c = np.floor(X / side).astype(np.int64)
     order = _lex_order(c)
     starts = np.empty(n + 1, np.int64)
@@ -136,9 +129,13 @@ def euclidean_labels(X, distance):
             starts[m] = t
             m += 1
     starts[m] = n
-    cells = cells[:m]
-    parent = np.arange(n)
-    whole = np.ones(m, np.bool_)  # every point of the cell is linked to its first
+    return order, starts, cells[:m]
+
+
+@njit(cache=True, inline="always")
+def _link_within_cells(X, order, starts, m, parent, d2):
+    """Link the points of each cell; ``whole[k]``: every point of cell k is linked to its first."""
+    whole = np.ones(m, np.bool_)
     for k in range(m):
         first = order[starts[k]]
         for t in range(starts[k] + 1, starts[k + 1]):
@@ -151,10 +148,16 @@ def euclidean_labels(X, distance):
                 for q in range(p + 1, starts[k + 1]):
                     if _close(X, order[p], order[q], d2):
                         _union(parent, order[p], order[q])
-    buf0 = np.empty(n, np.int64)
-    buf1 = np.empty(n, np.int64)
-    # the 62 later cells of the 5x5x5 block, nearest first (adjacent cells
-    # usually link the rest already); offsets whose cells are >= distance apart dropped
+    return whole
+
+
+@njit(cache=True, inline="always")
+def _neighbour_offsets(side, d2):
+    """The later cells of the 5x5x5 block that can hold a close point, nearest first.
+
+    Of the 62 cells after the centre one, those whose gap to it is below the distance;
+    adjacent cells come first (they usually link the rest already).
+    """
     offsets = np.empty((62, 3), np.int64)
     gaps = np.empty(62)
     no = 0
@@ -169,14 +172,31 @@ def euclidean_labels(X, distance):
                     offsets[no, 0], offsets[no, 1], offsets[no, 2] = dx, dy, dz
                     gaps[no] = max(abs(dx), abs(dy), abs(dz)) + g
                     no += 1
-    offsets = offsets[np.argsort(gaps[:no], kind="mergesort")]
+    return offsets[np.argsort(gaps[:no], kind="mergesort")]
+
+
+@njit(cache=True, inline="always")
+def _link_pair(X, order, starts, cells, whole, k, j, side, parent, d2, buf0, buf1):
+    """Link cells k and j unless both are whole and already share a segment."""
+    both = whole[k] and whole[j]
+    if both and _find(parent, order[starts[k]]) == _find(parent, order[starts[j]]):
+        return
+    _link_cells(X, order, starts, cells, k, j, side, parent, d2, both, buf0, buf1)
+
+
+@njit(cache=True, inline="always")
+def _link_neighbours(X, order, starts, cells, whole, offsets, side, parent, d2):
+    """Link every cell with its neighbours at ``offsets``: through a dense grid of cell
+    numbers when the cloud is compact (a depth frame), else by merging sorted cell lists."""
+    n, m, no = X.shape[0], cells.shape[0], offsets.shape[0]
+    buf0 = np.empty(n, np.int64)
+    buf1 = np.empty(n, np.int64)
     dims = np.empty(3, np.int64)
     lo = np.empty(3, np.int64)
     for a in range(3):
         lo[a] = cells[:, a].min() - 2  # two cells of margin: offsets never leave the grid
         dims[a] = cells[:, a].max() - lo[a] + 3
     if float(dims[0]) * float(dims[1]) * float(dims[2]) <= 64.0 * m + 4096.0:
-        # compact clouds (a depth frame): a dense grid of cell numbers
         grid = np.full(dims[0] * dims[1] * dims[2], -1, np.int64)
         base = np.empty(m, np.int64)
         for k in range(m):
@@ -187,30 +207,31 @@ def euclidean_labels(X, distance):
             step = (offsets[o, 0] * dims[1] + offsets[o, 1]) * dims[2] + offsets[o, 2]
             for k in range(m):
                 j = grid[base[k] + step]
-                if j < 0:
-                    continue
-                both = whole[k] and whole[j]
-                if both and _find(parent, order[starts[k]]) == _find(parent, order[starts[j]]):
-                    continue
-                _link_cells(X, order, starts, cells, k, j, side, parent, d2, both, buf0, buf1)
-    else:
-        for o in range(no):
-            # cells + offset stay in lexicographic order, so one merge pass finds them all
-            j = 0
-            for k in range(m):
-                a = cells[k, 0] + offsets[o, 0]
-                b = cells[k, 1] + offsets[o, 1]
-                cz = cells[k, 2] + offsets[o, 2]
-                while j < m and _lex_less(cells, j, a, b, cz):
-                    j += 1
-                if j == m:
-                    break
-                if cells[j, 0] != a or cells[j, 1] != b or cells[j, 2] != cz:
-                    continue
-                both = whole[k] and whole[j]
-                if both and _find(parent, order[starts[k]]) == _find(parent, order[starts[j]]):
-                    continue
-                _link_cells(X, order, starts, cells, k, j, side, parent, d2, both, buf0, buf1)
+                if j >= 0:
+                    _link_pair(X, order, starts, cells, whole, k, j, side, parent, d2,
+                               buf0, buf1)
+        return
+    for o in range(no):
+        # cells + offset stay in lexicographic order, so one merge pass finds them all
+        j = 0
+        for k in range(m):
+            a = cells[k, 0] + offsets[o, 0]
+            b = cells[k, 1] + offsets[o, 1]
+            cz = cells[k, 2] + offsets[o, 2]
+            while j < m and _lex_less(cells, j, a, b, cz):
+                j += 1
+            if j == m:
+                break
+            if cells[j, 0] != a or cells[j, 1] != b or cells[j, 2] != cz:
+                continue
+            _link_pair(X, order, starts, cells, whole, k, j, side, parent, d2, buf0, buf1)
+
+
+@njit(cache=True, inline="always")
+def _labels_by_first_point(parent):
+    """Segment of each point, numbered in order of each segment's lowest point index."""
+    n = parent.shape[0]
+    labels = np.empty(n, np.int64)
     root_label = np.full(n, -1, np.int64)
     s = 0
     for i in range(n):
@@ -220,3 +241,24 @@ def euclidean_labels(X, distance):
             s += 1
         labels[i] = root_label[r]
     return labels
+
+
+@njit(cache=True, nogil=True)  # threads can run frames side by side
+def euclidean_labels(X, distance):
+    """Segment labels of the points X (n, 3), numbered by their lowest point index.
+
+    The caller guarantees finite X and |X| / distance far below 2**52. The steps:
+    bin the points into cells whose diagonal is below the distance, link each cell's
+    points, link the points of neighbouring cells, then number the segments.
+    """
+    n = X.shape[0]
+    if n == 0:
+        return np.empty(n, np.int64)
+    side = distance / np.sqrt(3.0) * SHRINK
+    d2 = distance * distance
+    order, starts, cells = _sorted_cells(X, side)
+    parent = np.arange(n)
+    whole = _link_within_cells(X, order, starts, cells.shape[0], parent, d2)
+    offsets = _neighbour_offsets(side, d2)
+    _link_neighbours(X, order, starts, cells, whole, offsets, side, parent, d2)
+    return _labels_by_first_point(parent)

@@ -1,0 +1,130 @@
+"""The private scikit-learn and numba API the package relies on, in one place.
+
+Every use of a private name of scikit-learn or numba goes through this module, so
+that a release that moves one needs a change here only. The versions these names
+are tested with are the ranges of ``scikit-learn`` and ``numba`` in
+``pyproject.toml`` (upper bounds included: the next minor release is untested);
+``tests/test_compat.py`` fails, naming the range, when the installed versions lie
+outside it. Where a name has a public equivalent or a safe fallback, the shim
+uses it when the private one is missing; otherwise the import fails with a message
+naming the supported range.
+
+scikit-learn
+    ``_fit_context`` (parameter validation around ``fit``), ``_param_validation``
+    (``Interval``, ``StrOptions``, ``InvalidParameterError``: the constraint
+    language of ``_parameter_constraints``), ``_check_feature_names_in``, and the
+    ``BaseEstimator._validate_params`` method (called through
+    :func:`check_parameters`; ``IHGaussianMixture`` overrides it to remember valid
+    parameter sets, which ``_fit_context`` then calls).
+numba (imported lazily: :mod:`sklearn_ihgmm._numba_config` runs before numba is)
+    ``numba.core.caching.IndexDataCacheFile`` (its ``_load_index`` and
+    ``_load_data`` are wrapped to treat corrupt cache files as misses) and
+    ``numba.core.config.reload_config``.
+"""
+
+import sys
+
+import numpy as np
+
+__all__ = [
+    "Interval",
+    "InvalidParameterError",
+    "StrOptions",
+    "check_feature_names_in",
+    "check_parameters",
+    "fit_context",
+    "numba_cache_file_class",
+    "reload_numba_config",
+]
+
+#: Where the supported ranges are written (and tested).
+SUPPORTED = "the ranges of scikit-learn and numba in sklearn-ihgmm's pyproject.toml"
+
+
+def _missing(what, exc):
+    import sklearn
+
+    return ImportError(
+        f"sklearn-ihgmm needs {what}, which scikit-learn {sklearn.__version__} does not "
+        f"provide ({exc}); install a scikit-learn within {SUPPORTED}."
+    )
+
+
+# -------------------------------------------------------------- scikit-learn
+try:
+    from sklearn.utils._param_validation import (
+        Interval,
+        InvalidParameterError,
+        StrOptions,
+    )
+except ImportError as exc:  # pragma: no cover - outside the supported range
+    raise _missing("sklearn.utils._param_validation (Interval, StrOptions)", exc) from None
+
+try:
+    from sklearn.base import _fit_context as fit_context
+except ImportError:  # pragma: no cover - outside the supported range
+    import functools
+
+    def fit_context(*, prefer_skip_nested_validation):
+        """Fallback of scikit-learn's ``_fit_context``: validate the parameters, then fit."""
+        del prefer_skip_nested_validation  # nested validation is always on here
+
+        def decorator(fit_method):
+            @functools.wraps(fit_method)
+            def wrapper(estimator, *args, **kwargs):
+                estimator._validate_params()
+                return fit_method(estimator, *args, **kwargs)
+
+            return wrapper
+
+        return decorator
+
+try:
+    from sklearn.utils.validation import (
+        _check_feature_names_in as check_feature_names_in,
+    )
+except ImportError:  # pragma: no cover - outside the supported range
+
+    def check_feature_names_in(estimator, input_features=None):
+        """Fallback of scikit-learn's ``_check_feature_names_in`` (its documented rules)."""
+        names = getattr(estimator, "feature_names_in_", None)
+        if input_features is not None:
+            input_features = np.asarray(input_features, dtype=object)
+            if names is not None and not np.array_equal(names, input_features):
+                raise ValueError("input_features is not equal to feature_names_in_")
+            n = getattr(estimator, "n_features_in_", None)
+            if n is not None and len(input_features) != n:
+                raise ValueError(
+                    f"input_features should have length equal to number of features ({n}), "
+                    f"got {len(input_features)}"
+                )
+            return input_features
+        if names is not None:
+            return names
+        n = getattr(estimator, "n_features_in_", None)
+        if n is None:
+            raise ValueError("Unable to generate feature names without n_features_in_")
+        return np.asarray([f"x{i}" for i in range(n)], dtype=object)
+
+
+def check_parameters(estimator):
+    """Check an estimator's constructor parameters against its ``_parameter_constraints``
+    (scikit-learn's ``InvalidParameterError``, a ValueError, if one is wrong)."""
+    estimator._validate_params()
+
+
+# --------------------------------------------------------------------- numba
+def numba_cache_file_class():
+    """``numba.core.caching.IndexDataCacheFile``, or None when numba moved it."""
+    try:
+        from numba.core.caching import IndexDataCacheFile
+    except ImportError:
+        return None
+    return IndexDataCacheFile
+
+
+def reload_numba_config():
+    """Make an imported numba re-read its ``NUMBA_*`` environment variables (else no-op)."""
+    config = sys.modules.get("numba.core.config")
+    if config is not None and hasattr(config, "reload_config"):
+        config.reload_config()
