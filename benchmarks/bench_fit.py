@@ -71,7 +71,8 @@ def run(name, clouds, repeats, criteria=("E", "aic", "bic")):
             rates.append(k * 10 / (3 * len(X)))
             ratios.append(t_em / t)
         ms = 1e3 * np.array(times)
-        print(f"{'IH-GMM ' + crit:<24}{np.median(ms):>10.2f}{f'({ms.min():.1f}-{ms.max():.1f})':>16}"
+        spread = f"({ms.min():.1f}-{ms.max():.1f})"
+        print(f"{'IH-GMM ' + crit:<24}{np.median(ms):>10.2f}{spread:>16}"
               f"{np.mean(ks):>7.1f}{np.mean(rs):>7.3f}{np.mean(cs):>7.3f}"
               f"{100 * np.mean(rates):>9.1f}{np.median(ratios):>9.1f}")
 

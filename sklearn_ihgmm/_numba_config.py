@@ -136,7 +136,7 @@ def _is_package_cache(cache_path, package_dir):
     return cache_path in names[0] or os.path.basename(cache_path) in names[1]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _package_cache_names(package_dir):
     dirs = _source_dirs(package_dir)
     in_tree = frozenset(os.path.join(d, "__pycache__") for d in dirs)

@@ -57,17 +57,8 @@ Effect of the precision (measured)
     camera-frame points, encoded, decoded and rebuilt with
     :func:`~sklearn_ihgmm._params.fitted_from_params`; R is
     :func:`~sklearn_ihgmm.metrics.reconstruction_accuracy` and H the mean
-    log-likelihood of the frame's points, averaged over the frames::
-
-        data                              precision  bytes/model  R       H
-        TUM fr1/xyz, 30 frames            fitted     -            0.9635  2.4531
-        (27.2 components, 439 points)     float64    2189         0.9635  2.4531
-                                          float32    1103         0.9635  2.4531
-                                          float16     559         0.9634  2.4518
-        synthetic, make_depth_sequence    fitted     -            0.9686  2.1867
-        (10 frames 640x480, seed 0;       float64    3064         0.9686  2.1867
-        38.1 components, 804 points)      float32    1540         0.9686  2.1867
-                                          float16     778         0.9687  2.1817
+    log-likelihood of the frame's points, averaged over the frames (the table
+    is in docs/exchange.rst, from ``benchmarks/bench_exchange.py``).
 
     float32 changes H by at most 3.4e-7 and R not at all on any frame.
     float16 halves the size for a mean loss of 0.001-0.005 nats of H per

@@ -51,14 +51,8 @@ The 30 shared frames with their ground-truth poses (``read_tum_folder``, intrins
 preset ``"tum_fr1"``, depth scale 5000); each frame is voxel filtered at 0.1 m in the
 world frame and fitted with ``IHGaussianMixture()``; R is
 :func:`~sklearn_ihgmm.metrics.reconstruction_accuracy` on all 30 frames' points together
-(world frame, voxel filtered at 0.1 m: 1052 points) and H their mean log-likelihood::
-
-    model                                  components  float32 bytes   R       H
-    sum over the 30 frames (concatenated)  668         26 736          0.7177  0.531
-    GaussianMixtureMap() (Hellinger 0.9)    90          3 616          0.7724  0.300
-    GaussianMixtureMap(0.5)                376         15 056          0.7347  0.515
-    GaussianMixtureMap(0.99)                46          1 856          0.8509  0.089
-    one IHGaussianMixture on all points     60          2 416          0.9776  1.017
+(world frame, voxel filtered at 0.1 m) and H their mean log-likelihood: the table is in
+the documentation (docs/exchange.rst, from ``benchmarks/bench_exchange.py``).
 
 The default map holds 13% of the components of the frames, and its growth flattens as
 the camera revisits the same surfaces: 43, 61, 79, 85 and 90 components after 1, 5, 10,

@@ -48,32 +48,12 @@ rendered image goes straight back into :func:`~sklearn_ihgmm.depth.depth_to_poin
 
 Measured
 --------
-640x480, ``IHGaussianMixture()`` fitted on each frame's 0.1 m voxel-filtered
-camera-frame points, rendered from the identity pose with the same intrinsics, and
-compared with the original depth over the pixels valid in both (means over frames;
-"empty" is the share of the original's valid pixels that the render leaves 0,
-"overfilled" the share of the render's valid pixels where the original is 0)::
-
-    data                           method  n_sigma  MAE (m)  RMSE (m)  empty  overfilled
-    TUM fr1/xyz, 30 frames         mode    3        0.0331   0.1060    0.0%   22.5%
-    (27.2 components a frame)      mode    2.5      0.0320   0.1013    0.2%   18.9%
-                                   mode    2        0.0262   0.0809    5.0%   12.7%
-                                   first   3        0.1059   0.2465    0.0%   22.5%
-                                   first   2        0.0335   0.1052    5.0%   12.7%
-                                   entry   3        0.1290   0.2594    0.0%   22.5%
-                                   entry   2        0.0425   0.1120    5.0%   12.7%
-    synthetic, make_depth_sequence mode    3        0.0327   0.1284    0.0%    0.0%
-    (10 frames 640x480, seed 0;    mode    2        0.0294   0.1197    6.7%    0.0%
-    38.1 components a frame)       first   3        0.0912   0.2263    0.0%    0.0%
-                                   entry   3        0.1102   0.2413    0.0%    0.0%
-
-(TUM pixels without a measurement are mostly near depth edges and beyond the
-sensor's range, where the model extends the surfaces; the synthetic room is closed,
-so every pixel is valid.) A 640x480 render at ``n_sigma=3`` takes about 7 ms for the
-59-76 components of a TUM frame fitted with ``lambda_c`` 80-120, 8 ms for a
-36-component synthetic frame whose ellipsoids cover the whole image several times
-(4.5-5 ms at ``n_sigma=2``), on one thread after the numba compilation, which is
-cached on disk.
+The error against the original frames (MAE, RMSE, pixels left empty or overfilled)
+for every method and ``n_sigma`` on TUM and synthetic frames, and the render time,
+are measured by ``benchmarks/bench_exchange.py`` and tabled in the documentation
+(docs/exchange.rst). TUM pixels without a measurement are mostly near depth edges and
+beyond the sensor's range, where the model extends the surfaces; the synthetic room is
+closed, so every pixel is valid.
 
 Examples
 --------

@@ -30,7 +30,7 @@ def test_demo_on_the_built_in_scene(capsys, tmp_path):
     assert "built-in synthetic room" in out
     rows = table_rows(out)
     assert len(rows) == 2
-    for frame, valid, points, comps, r, cover, rate, ms in rows:
+    for _frame, valid, points, comps, r, cover, rate, ms in rows:
         assert int(valid) > int(points) > int(comps) > 0
         assert 0.5 < float(r) <= 1 and 0.5 < float(cover) <= 1
         assert 0 < float(rate) < 100 and float(ms) > 0

@@ -20,10 +20,9 @@ from sklearn_ihgmm.depth import (
 )
 from sklearn_ihgmm.io import read_depth_png
 
-TUM = dict(fx=517.3, fy=516.5, cx=318.6, cy=255.3, depth_scale=5000.0)
-
-
 from .conftest import shared_data_dir
+
+TUM = dict(fx=517.3, fy=516.5, cx=318.6, cy=255.3, depth_scale=5000.0)
 
 DATA = shared_data_dir()
 needs_tum = pytest.mark.skipif(

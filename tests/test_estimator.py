@@ -53,7 +53,11 @@ def test_leaves_account_for_every_point(rng):
     assert gmm.leaf_sizes_.sum() == len(X)
     np.testing.assert_allclose(gmm.weights_, gmm.leaf_sizes_ / len(X))
     assert gmm.n_splits_ == gmm.n_components_ - gmm.n_segments_
-    assert gmm.leaf_depths_.max() >= 0
+    # each segment's leaves are those of a full binary tree (every split makes two
+    # children): Kraft's equality, sum of 2**-depth over its leaves is exactly one
+    assert gmm.n_splits_ > 0 and gmm.leaf_depths_.max() >= 1
+    kraft = np.bincount(gmm.leaf_segments_, weights=2.0 ** -gmm.leaf_depths_)
+    np.testing.assert_array_equal(kraft, np.ones(gmm.n_segments_))
 
 
 def test_leaf_parameters_are_ml_estimates_of_leaf_points(rng):

@@ -8,7 +8,6 @@ from scipy.spatial.transform import Rotation
 
 from sklearn_ihgmm.io import DepthFrame, quaternion_to_matrix, read_depth_png, read_tum_folder
 
-
 from .conftest import shared_data_dir
 
 DATA = shared_data_dir()

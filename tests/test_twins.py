@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 from numba import njit
 
-from sklearn_ihgmm._kernels import gaussian
 from sklearn_ihgmm._kernels.em import _em_3d_two, e_step, m_step
 from sklearn_ihgmm._kernels.gaussian import (
     _labelled_moments_3d,

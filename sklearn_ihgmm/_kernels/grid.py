@@ -15,7 +15,6 @@ is ever materialised.
 import numpy as np
 from numba import njit
 
-
 SIGMA2 = 9.0  # squared 3-sigma bound
 MAX_COLUMNS = 4_000_000  # beyond this the count is estimated from volumes
 

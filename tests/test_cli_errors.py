@@ -1,11 +1,11 @@
-"""Hardening (#7): the ihgmm command on random and hostile command lines.
+"""The ihgmm command on random and hostile command lines: exit codes, messages, outputs.
 
 Exit codes (see ``sklearn_ihgmm.cli``): 0 success, 1 a file or its data
 could not be used, 2 usage. Every failure prints ``ihgmm: error: ...`` (or
 argparse's usage error) on stderr, never a traceback, and an output file is
 never left half-written: it is either absent, unchanged, or complete.
 
-For a soak: ``IHGMM_SOAK_EXAMPLES=20000 python -m pytest tests/test_hardening_cli.py``.
+For a soak: ``IHGMM_SOAK_EXAMPLES=20000 python -m pytest tests/test_cli_errors.py``.
 """
 
 import contextlib
@@ -24,8 +24,7 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from sklearn_ihgmm import IHGaussianMixture  # noqa: E402
-from sklearn_ihgmm import cli  # noqa: E402
+from sklearn_ihgmm import IHGaussianMixture, cli  # noqa: E402
 from sklearn_ihgmm.cli import main  # noqa: E402
 
 EXAMPLES = int(os.environ.get("IHGMM_SOAK_EXAMPLES", "25"))
