@@ -119,6 +119,7 @@ def measure_fusion(frames):
     rows = {}
 
     def row(model, n_components, nbytes):
+        model = getattr(model, "model_", model)  # a map scores as its mixture
         return {"components": int(n_components), "bytes_float32": int(nbytes),
                 "R": float(reconstruction_accuracy(points, model)),
                 "H": float(model.score(points))}

@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 EXAMPLES = ROOT / "examples"
 REFERENCE_JSON = ROOT / "benchmarks" / "results" / "reference.json"
+EXCHANGE_JSON = ROOT / "benchmarks" / "results" / "exchange.json"
 
 PUBLIC_MODULES = ["criteria", "metrics", "depth", "camera", "io", "datasets",
                   "model_selection", "sequence", "fusion", "render", "mesh", "plotting"]
@@ -100,6 +101,42 @@ def test_perf_table_renders_results(tmp_path):
     assert "test CPU" in text and "850 ms" in text
     if REFERENCE_JSON.is_file():  # the real file, as the docs build reads it
         assert "list-table" in "\n".join(perf.render(REFERENCE_JSON))
+
+
+def test_exchange_tables_render_results_or_a_note(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(DOCS / "_ext"))  # it reuses perf_table's helpers
+    tables = _load(DOCS / "_ext" / "exchange_tables.py")
+    assert "bench_exchange.py" in "\n".join(tables.render(tmp_path / "absent.json", "wire"))
+    meta = {"title": "toy frames", "n_frames": 2, "components_mean": 27.0,
+            "points_mean": 439.0}
+    results = {
+        "machine": {"cpu": "test CPU", "numpy": "2.0"},
+        "wire": {"toy": {**meta, "rows": {
+            "fitted": {"bytes_mean": None, "R_mean": 0.96354, "H_mean": 2.4531},
+            "float16": {"bytes_mean": 559.0, "R_mean": 0.9634, "H_mean": 2.4518,
+                        "H_max_loss": 0.003}}}},
+        "render": {"toy": {**meta, "rows": {"mode 3": {
+            "method": "mode", "n_sigma": 3.0, "MAE": 0.0331, "RMSE": 0.106, "empty": 0.0,
+            "overfilled": 0.225, "ms_median": 7.25}}}},
+        "fusion": {"title": "toy", "n_frames": 2, "n_points": 1052,
+                   "rows": {"GaussianMixtureMap(0.9)": {"components": 90,
+                                                        "bytes_float32": 3616,
+                                                        "R": 0.7724, "H": 0.3}},
+                   "growth": {"0.9": {"1": 43, "2": 61}}},
+    }
+    path = tmp_path / "exchange.json"
+    path.write_text(json.dumps(results), encoding="utf-8")
+    wire = "\n".join(tables.render(path, "wire"))
+    assert "list-table" in wire and "0.9635" in wire and "559" in wire and "test CPU" in wire
+    render = "\n".join(tables.render(path, "render"))
+    assert "0.0331" in render and "22.5 %" in render and "7.2" in render
+    fusion = "\n".join(tables.render(path, "fusion"))
+    assert "3,616" in fusion and "1052" in fusion and "61 after 2" in fusion
+    with pytest.raises(ValueError, match="table must be one of"):
+        tables.render(path, "speed")
+    if EXCHANGE_JSON.is_file():  # the real file, as the docs build reads it
+        for table in tables.TABLES:
+            assert "list-table" in "\n".join(tables.render(EXCHANGE_JSON, table))
 
 
 def test_perf_directive_builds_without_results(tmp_path):
