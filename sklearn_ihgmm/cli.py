@@ -422,6 +422,73 @@ def run_fuse(args):
     return EXIT_OK
 
 
+def run_map(args):
+    from ._estimator import IHGaussianMixture
+    from .depth import DepthMapTransformer, voxel_filter
+    from .fusion import GaussianMixtureMap
+    from .metrics import reconstruction_accuracy
+    from .sequence import progress
+
+    camera = camera_from_args(args)
+    frames = read_frames(args.input, max_frames=args.frames)
+    missing = [i for i, f in enumerate(frames) if f.pose is None]
+    if missing:
+        raise CommandError(
+            f"{args.input}: {len(missing)} of {len(frames)} frames have no pose (the first "
+            f"is frame {missing[0]}); ihgmm map needs a camera-to-world pose for every "
+            "frame: a groundtruth.txt (timestamp tx ty tz qx qy qz qw) in the folder. "
+            "Building maps of folders without poses (odometry) is not available yet.")
+    gmap = GaussianMixtureMap(args.threshold, merge=args.merge)
+    world, n_world, keep_world = [], 0, not args.no_refit
+    start = time.perf_counter()
+    for frame in progress(frames, "map"):
+        try:
+            points = DepthMapTransformer.from_intrinsics(camera).fit_transform(frame.depth)
+            model = IHGaussianMixture().fit(points)
+        except ValueError as exc:
+            raise CommandError(f"{frame.path}: {exc}") from exc
+        gmap.add(model.apply_pose(frame.pose))
+        if keep_world:  # the frame's points in the world frame, for the refit's R
+            posed = DepthMapTransformer.from_intrinsics(camera, pose=frame.pose)
+            world.append(posed.fit_transform(frame.depth))
+            n_world += world[-1].shape[0]
+            if n_world > args.max_refit_points:
+                keep_world, world = False, []
+    seconds = time.perf_counter() - start
+    blob = gmap.to_bytes(args.precision)
+    write_atomic(args.output, blob)
+    print(f"{len(frames)} frames -> {gmap.n_components_} components, {len(blob)} bytes "
+          f"({args.precision}) in {seconds:.1f} s -> {args.output}")
+    if world:
+        X = voxel_filter(np.vstack(world), 0.1)
+        refit = IHGaussianMixture().fit(X)
+        print(f"R on the sequence's {len(X)} world points (0.1 m voxels): map "
+              f"{reconstruction_accuracy(X, gmap.model_):.3f}, one refit on all of them "
+              f"{reconstruction_accuracy(X, refit):.3f} ({refit.n_components_} components)")
+    elif not args.no_refit:
+        print(f"R not measured: the sequence has more than {args.max_refit_points} "
+              "filtered points (--max-refit-points)")
+    picture = args.picture if args.picture is not None else \
+        str(Path(args.output).with_suffix(".png"))
+    if picture:
+        import io
+
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from .plotting import plot_map_from_above
+
+        fig = plot_map_from_above(gmap, np.array([f.pose for f in frames]))
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png", dpi=110)
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+        write_atomic(picture, buffer.getvalue())
+        print(f"picture of the map from above: {picture}")
+    return EXIT_OK
+
+
 # ------------------------------------------------------------------ parser
 def build_parser():
     parser = argparse.ArgumentParser(
@@ -504,11 +571,38 @@ def build_parser():
     fuse.add_argument("--frames", type=positive_int, default=None,
                       help="use only the first N frames")
     fuse.add_argument("--threshold", type=hellinger_threshold, default=None,
-                      help="merge distance (Hellinger, default 0.9)")
+                      help="merge gate (Hellinger, default 0.999; see ihgmm map)")
     fuse.add_argument("--precision", choices=["float32", "float16", "float64"],
                       default="float32")
     add_camera_arguments(fuse)
     fuse.set_defaults(run=run_fuse)
+    gmap = sub.add_parser(
+        "map", help="a TUM-style folder with poses to one global map, with a picture",
+        description="Compress every frame of a TUM-style folder with ground-truth poses in "
+                    "its camera frame, move it by its pose and add it to one "
+                    "GaussianMixtureMap; print frames, components, bytes and R against "
+                    "one refit on all the sequence's points; draw the map from above with "
+                    "the camera path.")
+    gmap.add_argument("input", help="a TUM-style folder with groundtruth.txt")
+    gmap.add_argument("-o", "--output", required=True, help="output map file (.ihgm)")
+    gmap.add_argument("--frames", type=positive_int, default=None,
+                      help="use only the first N frames")
+    gmap.add_argument("--merge", choices=["criterion", "nearest"], default="criterion",
+                      help="merge rule (default criterion; nearest is GMMap's)")
+    gmap.add_argument("--threshold", type=hellinger_threshold, default=None,
+                      help="merge gate (Hellinger; default 0.999 for criterion, 0.9 for "
+                           "nearest)")
+    gmap.add_argument("--precision", choices=["float32", "float16", "float64"],
+                      default="float32")
+    gmap.add_argument("--picture", default=None, metavar="PNG",
+                      help="where to draw the map from above (default: the output with "
+                           ".png; '' for none)")
+    gmap.add_argument("--no-refit", action="store_true",
+                      help="do not refit all points to measure R (saves time and memory)")
+    gmap.add_argument("--max-refit-points", type=positive_int, default=2_000_000,
+                      help="skip the refit beyond this many filtered points (default 2e6)")
+    add_camera_arguments(gmap)
+    gmap.set_defaults(run=run_map)
     return parser
 
 

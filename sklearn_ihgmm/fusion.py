@@ -94,10 +94,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
+from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 
 from . import _delta
 from ._params import fitted_from_params, transform_params, validate_params
 from ._wire import nbytes as _wire_nbytes
+from .camera import Intrinsics
 from ._wire import to_bytes as _wire_to_bytes
 
 __all__ = ["GaussianMixtureMap", "gaussian_distance", "merge_moments"]
@@ -397,6 +399,17 @@ class GaussianMixtureMap(BaseEstimator):
     (2, True)
     """
 
+    _parameter_constraints: dict = {
+        "merge_threshold": [Interval(Real, 0, None, closed="left"), None],
+        "distance": [StrOptions(set(_DISTANCES))],
+        "merge": [StrOptions(set(_MERGES))],
+        "estimator": [HasMethods(["fit"]), None],
+        "intrinsics": [Intrinsics, str, None],
+        "voxel_size": [Interval(Real, 0, None, closed="neither"), None],
+        "min_depth": [Interval(Real, 0, None, closed="left")],
+        "max_depth": [Interval(Real, 0, None, closed="neither"), None],
+    }
+
     def __init__(
         self,
         merge_threshold=None,
@@ -420,6 +433,7 @@ class GaussianMixtureMap(BaseEstimator):
 
     # ----------------------------------------------------------- parameters
     def _bhattacharyya_threshold(self):
+        self._validate_params()
         if self.distance not in _DISTANCES:
             raise ValueError(f"distance must be one of {_DISTANCES}; got {self.distance!r}.")
         if self.merge not in _MERGES:
@@ -676,6 +690,24 @@ class GaussianMixtureMap(BaseEstimator):
                              "n_points); there is nothing to add.")
         self._add_components(masses[keep], means[keep], covs[keep], threshold)
         return self
+
+    def partial_fit(self, X, y=None, *, pose=None, intrinsics=None, n_points=None):
+        """Add one frame: the scikit-learn spelling of :meth:`add`.
+
+        Parameters
+        ----------
+        X : fitted mixture or array-like of shape (H, W)
+            A fitted model of the frame or its depth image, as for :meth:`add`.
+        y : None
+            Ignored.
+        pose, intrinsics, n_points
+            As for :meth:`add`.
+
+        Returns
+        -------
+        self : GaussianMixtureMap
+        """
+        return self.add(X, pose, intrinsics=intrinsics, n_points=n_points)
 
     def _fit_depth(self, depth, pose, intrinsics):
         from ._estimator import IHGaussianMixture

@@ -34,7 +34,8 @@ import numpy as np
 
 from ._params import to_camera_frame, validate_params
 
-__all__ = ["plot_depth_and_model", "plot_depth_comparison", "projected_ellipses"]
+__all__ = ["plot_depth_and_model", "plot_depth_comparison", "plot_map_from_above",
+           "projected_ellipses"]
 
 
 def _pyplot():
@@ -263,4 +264,66 @@ def plot_depth_comparison(original, rendered, *, depth_scale=1.0, ax=None, max_e
     for axis in axes[:3]:
         axis.set_xlabel("u (pixels)")
         axis.set_ylabel("v (pixels)")
+    return fig
+
+
+def plot_map_from_above(model, poses=None, ax=None, *, n_sigma=2.0, points=None):
+    """A 3-D mixture seen from above (world z up): ellipses and the camera path.
+
+    Parameters
+    ----------
+    model : fitted mixture
+        An :class:`~sklearn_ihgmm.GaussianMixtureMap`, an
+        :class:`~sklearn_ihgmm.IHGaussianMixture` or any 3-D mixture with
+        ``weights_``, ``means_`` and ``covariances_``, in the world frame.
+    poses : array-like of shape (n_frames, 4, 4) or None, default=None
+        Camera-to-world poses; their positions are drawn as the camera path.
+    ax : matplotlib Axes or None, default=None
+    n_sigma : float, default=2.0
+        Each component is drawn as the ``n_sigma`` ellipse of its x-y marginal,
+        shaded by its height (mean z).
+    points : array-like of shape (n, 3) or None, default=None
+        Points to draw underneath (e.g. the world points), in grey.
+
+    Returns
+    -------
+    fig : matplotlib Figure
+    """
+    from matplotlib.collections import EllipseCollection
+
+    weights, means, covs = validate_params(
+        np.asarray(model.weights_, dtype=float) / np.sum(model.weights_),
+        model.means_, model.covariances_)
+    if means.shape[1] != 3:
+        raise ValueError(f"plot_map_from_above needs a 3-D model; this one has "
+                         f"{means.shape[1]} features.")
+    fig, (ax,) = _axes(ax, 1, (7, 6))
+    if points is not None:
+        P = np.asarray(points, dtype=float)
+        ax.scatter(P[:, 0], P[:, 1], s=1, c="0.8", zorder=0)
+    vals, vecs = np.linalg.eigh(covs[:, :2, :2])
+    widths = 2 * n_sigma * np.sqrt(np.maximum(vals[:, 1], 0.0))
+    heights = 2 * n_sigma * np.sqrt(np.maximum(vals[:, 0], 0.0))
+    angles = np.degrees(np.arctan2(vecs[:, 1, 1], vecs[:, 0, 1]))
+    ellipses = EllipseCollection(widths, heights, angles, units="xy", offsets=means[:, :2],
+                                 offset_transform=ax.transData, cmap="viridis",
+                                 alpha=0.45, edgecolors="k", linewidths=0.3)
+    ellipses.set_array(means[:, 2])
+    ax.add_collection(ellipses)
+    fig.colorbar(ellipses, ax=ax, label="component height z (m)", shrink=0.8)
+    reach = np.c_[widths, heights].max(axis=1) / 2
+    lo, hi = (means[:, :2] - reach[:, None]).min(0), (means[:, :2] + reach[:, None]).max(0)
+    if poses is not None:
+        t = np.asarray(poses, dtype=float)[:, :3, 3]
+        ax.plot(t[:, 0], t[:, 1], "r.-", lw=1, ms=3, label="camera path")
+        ax.plot(t[:1, 0], t[:1, 1], "ro", ms=6, mfc="none", label="first frame")
+        lo, hi = np.minimum(lo, t[:, :2].min(0)), np.maximum(hi, t[:, :2].max(0))
+        ax.legend(loc="upper right", fontsize="small")
+    pad = 0.05 * float(np.max(hi - lo)) + 1e-3
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"{means.shape[0]} components from above ({n_sigma:g}-sigma ellipses)")
     return fig

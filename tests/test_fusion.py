@@ -195,10 +195,11 @@ def test_errors(rng):
         _ = gmap.model_
     assert not hasattr(gmap, "n_components_")
     frame = IHGaussianMixture().fit(wall_points(rng, (0, 0, 2)))
-    for bad, match in ((1.0, "below 1"), (-0.1, ">= 0"), ("x", "finite number")):
+    for bad, match in ((1.0, "below 1"), (-0.1, "'merge_threshold' parameter .* must be a "
+                       "float in the range \\[0.0, inf\\)"), ("x", "'merge_threshold' parameter")):
         with pytest.raises(ValueError, match=match):
             GaussianMixtureMap(bad).add(frame)
-    with pytest.raises(ValueError, match="distance must be one of"):
+    with pytest.raises(ValueError, match="'distance' parameter .* must be a str among"):
         GaussianMixtureMap(distance="kl").add(frame)
     GaussianMixtureMap(5.0, distance="bhattacharyya").add(frame)  # no upper bound
     with pytest.raises(ValueError, match="n_points must be a positive"):
@@ -287,8 +288,21 @@ def test_a_criterion_that_raises_leaves_the_map_unchanged(rng):
 
 def test_merge_parameter_is_checked(rng):
     frame = IHGaussianMixture().fit(wall_points(rng, (0, 0, 2)))
-    with pytest.raises(ValueError, match="merge must be one of"):
+    with pytest.raises(ValueError, match="'merge' parameter .* must be a str among"):
         GaussianMixtureMap(merge="mean").add(frame)
+    with pytest.raises(ValueError, match="'voxel_size' parameter"):
+        GaussianMixtureMap(voxel_size=0).partial_fit(frame)
+
+
+def test_partial_fit_is_add(rng):
+    frames = [IHGaussianMixture().fit(wall_points(rng, (0.3 * i, 0, 2))) for i in range(3)]
+    a, b = GaussianMixtureMap(), GaussianMixtureMap()
+    for f in frames:
+        a.add(f)
+        assert b.partial_fit(f) is b
+    np.testing.assert_array_equal(a.means_, b.means_)
+    np.testing.assert_array_equal(a.covariances_, b.covariances_)
+    assert a.version_ == b.version_ == 3
 
 
 @pytest.fixture(scope="module")
