@@ -226,7 +226,64 @@ def main(argv=None):
     print(f"-> {out}", file=sys.stderr)
 
 
-EXTRA_PARTS = []  # (key, fn(models, poses, data)) appended below
+def delta_bytes(models, poses, data):
+    """Bytes a robot sends per frame of TUM: the full map, a delta, the frame's model."""
+    from sklearn_ihgmm.fusion import GaussianMixtureMap
+
+    out = {}
+    for merge in ("criterion", "nearest"):
+        gmap, receiver, full, deltas = GaussianMixtureMap(merge=merge), GaussianMixtureMap(), [], []
+        for model, pose in zip(models, poses):
+            since = gmap.version_ if hasattr(gmap, "_version") else 0
+            gmap.add(model.apply_pose(pose))
+            full.append(len(gmap.to_bytes("float32")))
+            deltas.append(len(gmap.delta(since)))
+            receiver.apply_delta(gmap.delta(since))
+        assert receiver.to_bytes("float64") == gmap.to_bytes("float64")
+        out[merge] = dict(full_map_float32=float(np.mean(full)),
+                          full_map_float32_last=full[-1], delta=float(np.mean(deltas)),
+                          delta_first=deltas[0], delta_rest=float(np.mean(deltas[1:])),
+                          components=gmap.n_components_)
+    out["frame_model_float32"] = float(np.mean([len(m.to_bytes()) for m in models]))
+    out["frame_model_float16"] = float(np.mean([len(m.to_bytes(precision="float16"))
+                                                for m in models]))
+    out["n_frames"] = len(models)
+    return out
+
+
+def render_errors(models, poses, data):
+    """MAE and RMSE of the map rendered at each TUM frame's pose, against its depth."""
+    import warnings
+
+    from sklearn_ihgmm.io import read_tum_folder
+    from sklearn_ihgmm.render import render_depth
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        depths = [f.depth / 5000.0 for f in read_tum_folder(data / "tum_fr1_xyz")]
+    depths = depths[:len(models)]
+    maps = {merge: fuse(models, poses, merge=merge)[0] for merge in ("criterion", "nearest")}
+    cam = Intrinsics.preset("tum_fr1")
+
+    def errors(rendered, depth):
+        both = (rendered > 0) & (depth > 0)
+        e = rendered[both] - depth[both]
+        return (float(np.mean(np.abs(e))), float(np.sqrt(np.mean(e * e))),
+                float(np.mean(rendered[depth > 0] == 0)), float(np.mean(depth[rendered > 0] == 0)))
+
+    rows = {}
+    for label, render in [("frame's own model", lambda i: render_depth(models[i], intrinsics=cam))] + [
+            (f"map ({merge}) at the frame's pose",
+             (lambda g: lambda i: render_depth(g, intrinsics=cam, pose=poses[i]))(g))
+            for merge, g in maps.items()]:
+        e = np.array([errors(render(i), depths[i]) for i in range(len(models))])
+        rows[label] = dict(zip(("mae_m", "rmse_m", "empty", "overfilled"), e.mean(axis=0)))
+        print(f"  render {label:<36} MAE {rows[label]['mae_m']:.4f} m "
+              f"RMSE {rows[label]['rmse_m']:.4f} m", file=sys.stderr, flush=True)
+    return dict(n_frames=len(models), rows=rows)
+
+
+EXTRA_PARTS = [("deltas", delta_bytes), ("render", render_errors)]
 
 if __name__ == "__main__":
     main()

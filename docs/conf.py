@@ -30,6 +30,7 @@ extensions = [
     "numpydoc",
     "sphinx_gallery.gen_gallery",
     "perf_table",  # docs/_ext/perf_table.py: the tables of docs/performance.rst
+    "fusion_table",  # docs/_ext/fusion_table.py: the tables of the fusion section
 ]
 # Links to the Python, NumPy, SciPy, scikit-learn, matplotlib and trimesh docs need
 # their inventories from the internet; build with IHGMM_DOCS_INTERSPHINX=1 to use them.

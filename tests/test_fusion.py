@@ -366,3 +366,18 @@ def test_tum_map_is_within_the_targets_of_a_refit(tum_world):
     assert reconstruction_accuracy(world, gmap.model_) >= \
         reconstruction_accuracy(world, refit) - 0.02
     assert gmap.model_.score(world) >= refit.score(world) - 0.15
+
+
+def test_render_the_map_at_a_frame_pose(rng):
+    from sklearn_ihgmm.render import render_depth
+
+    frame = IHGaussianMixture().fit(wall_points(rng, (-0.7, -0.5, 2.0)))
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_euler("y", 20, degrees=True).as_matrix()
+    pose[:3, 3] = [0.5, -0.2, 0.3]
+    gmap = GaussianMixtureMap().add(frame, pose=pose)
+    cam = dict(fx=60.0, fy=60.0, cx=31.5, cy=23.5, width=64, height=48)
+    at_pose = render_depth(gmap, **cam, pose=pose)
+    own = render_depth(frame, **cam)  # the frame's model in its camera frame
+    assert (own > 0).mean() > 0.3
+    np.testing.assert_allclose(at_pose, own, atol=1e-9)
