@@ -10,6 +10,7 @@ from .criteria import AIC, BIC, CandidateModel, Criterion, EvaluationIndex
 from .depth import DepthMapTransformer, depth_to_points, euclidean_segments, voxel_filter
 from .fusion import GaussianMixtureMap
 from .mesh import to_trimesh
+from .registration import register, track
 from .render import render_depth
 
 __version__ = "0.1.0.dev0"
@@ -23,6 +24,8 @@ __all__ = [
     "euclidean_segments",
     "GaussianMixtureMap",
     "render_depth",
+    "register",
+    "track",
     "to_trimesh",
     "Criterion",
     "CandidateModel",

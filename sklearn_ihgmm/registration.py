@@ -1,0 +1,645 @@
+"""Rigid registration of Gaussian mixtures: align frames and maps without known poses.
+
+:func:`register` finds the rigid motion ``x -> R x + t`` that carries a source
+mixture onto a target mixture; :func:`track` chains it over a sequence of frames
+(odometry). Either side may be a fitted :class:`~sklearn_ihgmm.IHGaussianMixture`,
+a :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap`, any object with full-covariance
+``weights_``, ``means_`` and ``covariances_``, or an ``(n, 3)`` point array (each
+point becomes a Gaussian with the covariance of its 20 nearest neighbours, as in
+generalized ICP).
+
+The objective
+-------------
+For ``p = sum_i w_i N(mu_i, S_i)`` moved by the pose and ``q = sum_j v_j N(nu_j, T_j)``,
+the L2 distance ``integral (p - q)^2`` has a closed form, as the product of two
+Gaussians integrates to a Gaussian of the difference of their means::
+
+    ||p - q||^2 = <p, p> + <q, q> - 2 <p, q>,
+    <p, q> = sum_ij w_i v_j N(R mu_i + t - nu_j; 0, R S_i R^T + T_j).
+
+``<p, p>`` and ``<q, q>`` do not change with a rigid motion, so minimising the L2
+distance is maximising the cross term ``<p, q>`` (``method="l2"``, the default).
+It is symmetric (``register(b, a)`` is the inverse of ``register(a, b)``), has its
+global maximum at the true motion for two copies of one mixture, and needs no
+correspondences: every pair of components closer than 3 standard deviations (plus a
+margin) contributes, found with a k-d tree (:class:`scipy.spatial.cKDTree`) on the
+target's means. ``method="likelihood"`` instead maximises the expected
+log-likelihood ``sum_i w_i log(sum_j v_j N(...) + outlier_density)`` of the source
+under the target (each source component counts by its weight; the uniform outlier
+density bounds the pull of components that have no partner), measured as the
+alternative in the registration benchmark.
+
+Optimisation: Levenberg-Marquardt on SE(3) with left perturbations
+``exp(xi) [R | t]``, the exact gradient (including the rotation of the source
+covariances) and the Gauss-Newton curvature ``sum_ij f_ij J^T (C_ij)^-1 J``, in numba
+(:mod:`sklearn_ihgmm._kernels.registration`). Coarse to fine: every pair covariance
+is first widened by ``scales[0]^2 I`` (a wider basin), then by the next scale, down
+to 0 (the exact objective).
+
+``fitness`` is the normalised overlap ``<p, q> / sqrt(<p, p> <q, q>)`` at the
+returned pose, in [0, 1] (Cauchy-Schwarz): 1 for identical mixtures, 0 without any
+overlap. ``1 - fitness`` is the squared L2 distance of the two mixtures scaled to
+unit norm, divided by two.
+
+Without a guess (``global_search=True``, e.g. two robots' maps): both mixtures are
+merged into coarse ones (components moment-matched per cell of ``coarse_size``
+metres); a deterministic set of rotations spread evenly over SO(3) (a
+super-Fibonacci spiral, Alexa 2022), each with the translation that aligns the
+centroids, is refined on the coarse mixtures at a wide scale; the best few
+candidates by overlap are refined on the full mixtures, and the best of those
+is returned.
+"""
+
+import time
+import warnings
+from numbers import Integral, Real
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ._kernels import registration as _k
+
+__all__ = ["register", "track", "RegistrationResult", "RegistrationWarning",
+           "rotation_grid"]
+
+_METHODS = ("l2", "likelihood")
+#: Pairs further apart than this many standard deviations (of the widest axes) are
+#: left out: their terms are below exp(-4.5) = 1 % of their peak.
+_N_SIGMA = 3.0
+#: How far the source may move before its candidate pairs are searched again (metres).
+_MARGIN = 0.1
+#: Step tolerance of the widened stages (radians and metres).
+_COARSE_TOL = 1e-4
+#: Up to this many component pairs, all are checked directly instead of by a k-d tree.
+_BRUTE_FORCE = 65536
+#: Smallest curvature of -log <p, q> per point, in units of 1 / extent^2 of the source
+#: (rotations scaled by the extent), below which a direction counts as undetermined.
+#: Measured: a single plane or a two-wall corridor 0.27-0.29, a cube corner 170, the
+#: weakest of the shared TUM frames 1.5.
+_DEGENERATE_CURVATURE = 0.75
+
+
+class RegistrationWarning(UserWarning):
+    """The registration did not determine the pose (no overlap, too little structure)."""
+
+
+class RegistrationResult:
+    """The outcome of :func:`register`.
+
+    Attributes
+    ----------
+    pose : ndarray of shape (4, 4)
+        Rigid transform ``[[R, t], [0, 1]]`` carrying source coordinates to target
+        coordinates; ``R`` is orthonormal to rounding with ``det R = +1``.
+    fitness : float
+        Normalised overlap ``<p, q> / sqrt(<p, p> <q, q>)`` of the moved source and
+        the target in [0, 1] (1: identical; 0: no overlap).
+    objective : float
+        The value of the optimised objective at ``pose`` (the L2 cross term
+        ``<p, q>`` for ``method="l2"``, the expected log-likelihood for
+        ``"likelihood"``).
+    converged : bool
+        True when the optimiser stopped on a step below ``tol`` and the pose is
+        determined (enough overlap, all six directions constrained).
+    n_iter : int
+        Accepted Levenberg-Marquardt steps, over all stages (and candidates of a
+        global search).
+    information : ndarray of shape (6, 6)
+        Curvature of ``-log <p, q>`` at the pose (Gauss-Newton, the weighted mean of
+        ``J^T C_ij^-1 J`` over the pairs), times the number of points the source
+        stands for (the sum of its ``leaf_sizes_`` or ``masses_`` if it has them,
+        else its number of components). Parameters are ``(rx, ry, rz, tx, ty, tz)``
+        of a left perturbation ``exp(xi) pose`` (radians, metres; rotation about the
+        target's origin). Treating points as independent, it overstates the
+        information of real, correlated measurements.
+    covariance : ndarray of shape (6, 6)
+        Pseudo-inverse of ``information``.
+    n_pairs : int
+        Candidate component pairs at the last stage.
+    message : str
+        Why the optimiser stopped, or why the pose is not determined.
+    time : float
+        Seconds spent.
+    """
+
+    def __init__(self, pose, fitness, objective, converged, n_iter, information, n_pairs,
+                 message, seconds):
+        self.pose = pose
+        self.fitness = float(fitness)
+        self.objective = float(objective)
+        self.converged = bool(converged)
+        self.n_iter = int(n_iter)
+        self.information = information
+        self.covariance = np.linalg.pinv(information, hermitian=True)
+        self.n_pairs = int(n_pairs)
+        self.message = message
+        self.time = float(seconds)
+
+    def __repr__(self):
+        return (f"RegistrationResult(fitness={self.fitness:.4f}, converged={self.converged}, "
+                f"n_iter={self.n_iter}, message={self.message!r})")
+
+
+# ------------------------------------------------------------------ inputs
+class _Mixture:
+    """Float64 C-contiguous arrays of a 3-D full-covariance mixture, plus what the
+    optimiser reuses: the largest eigenvalue of each covariance, the centroid, the
+    number of points it stands for."""
+
+    def __init__(self, weights, means, covs, n_points):
+        self.w, self.m, self.c = weights, means, covs
+        self.lmax = np.linalg.eigvalsh(covs)[:, -1]
+        self.centroid = weights @ means
+        self.n_points = float(n_points)
+        self._tree = None
+
+    @property
+    def tree(self):
+        if self._tree is None:
+            self._tree = cKDTree(self.m)
+        return self._tree
+
+    @property
+    def n(self):
+        return self.w.shape[0]
+
+
+def _point_gaussians(points, name, n_neighbors=20):
+    n = points.shape[0]
+    if n < 4:
+        raise ValueError(f"{name}: a point array needs at least 4 points to estimate local "
+                         f"covariances; got {n}.")
+    k = min(n_neighbors, n)
+    _, idx = cKDTree(points).query(points, k=k)
+    nb = points[idx]
+    dev = nb - nb.mean(axis=1, keepdims=True)
+    covs = np.einsum("nki,nkj->nij", dev, dev) / k
+    covs += 1e-6 * np.eye(3)  # 1 mm: a flat or repeated neighbourhood stays positive definite
+    return _Mixture(np.full(n, 1.0 / n), points.copy(), np.ascontiguousarray(covs), n)
+
+
+def _as_mixture(obj, name):
+    """A :class:`_Mixture` from a fitted mixture (duck-typed) or an (n, 3) point array."""
+    if hasattr(obj, "weights_") and hasattr(obj, "means_") and hasattr(obj, "covariances_"):
+        try:
+            w = np.array(obj.weights_, dtype=np.float64)
+            m = np.ascontiguousarray(obj.means_, dtype=np.float64)
+            c = np.ascontiguousarray(obj.covariances_, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name}: its weights_, means_ and covariances_ must be numeric "
+                             f"arrays ({exc}).") from None
+        if w.ndim != 1 or w.shape[0] == 0 or m.shape != (w.shape[0], 3):
+            raise ValueError(f"{name} must be a non-empty 3-D mixture: weights_ (k,), means_ "
+                             f"(k, 3); got {w.shape} and {m.shape}.")
+        if c.shape != (w.shape[0], 3, 3):
+            raise ValueError(f"{name} must have full covariances_ of shape ({w.shape[0]}, 3, 3) "
+                             f"(covariance_type='full'); got {c.shape}.")
+        if not (np.isfinite(w).all() and np.isfinite(m).all() and np.isfinite(c).all()):
+            raise ValueError(f"{name}: its parameters contain NaN or inf.")
+        if np.any(w < 0) or not w.sum() > 0:
+            raise ValueError(f"{name}: its weights_ must be non-negative with a positive sum.")
+        try:
+            np.linalg.cholesky(c)
+        except np.linalg.LinAlgError:
+            raise ValueError(f"{name}: a covariance is not positive definite.") from None
+        sizes = getattr(obj, "masses_", None)
+        if sizes is None:
+            sizes = getattr(obj, "leaf_sizes_", None)
+        n_points = float(np.sum(sizes)) if sizes is not None else float(w.shape[0])
+        return _Mixture(w / w.sum(), m, c, n_points)
+    try:
+        points = np.array(obj, dtype=np.float64, order="C")
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a fitted mixture (weights_, means_, covariances_) "
+                        f"or an (n, 3) point array; got {type(obj).__name__}.") from None
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"{name} must be a fitted mixture or an (n, 3) point array; got an "
+                         f"array of shape {points.shape}.")
+    if not np.isfinite(points).all():
+        raise ValueError(f"{name}: the points contain NaN or inf.")
+    return _point_gaussians(points, name)
+
+
+def _check_pose(init):
+    if init is None:
+        return np.eye(3), np.zeros(3)
+    arr = np.array(init, dtype=np.float64)
+    if arr.shape != (4, 4) or not np.isfinite(arr).all():
+        raise ValueError(f"init must be a finite 4x4 rigid transform; got shape {arr.shape}.")
+    R = arr[:3, :3]
+    if np.max(np.abs(R.T @ R - np.eye(3))) > 1e-6 or np.linalg.det(R) < 0 or \
+            np.max(np.abs(arr[3] - [0, 0, 0, 1])) > 1e-6:
+        raise ValueError("init must be rigid: [[R, t], [0, 0, 0, 1]] with R orthonormal "
+                         "(within 1e-6) and det R = +1.")
+    return _orthonormal(R), arr[:3, 3].copy()
+
+
+def _orthonormal(R):
+    """The rotation nearest to ``R`` (SVD), so that ``R^T R = I`` to rounding."""
+    u, _, vt = np.linalg.svd(R)
+    d = np.sign(np.linalg.det(u @ vt))
+    return np.ascontiguousarray(u @ np.diag([1.0, 1.0, d]) @ vt)
+
+
+def _pose(R, t):
+    T = np.eye(4)
+    T[:3, :3] = _orthonormal(R)
+    T[:3, 3] = t
+    return T
+
+
+def _check_scales(scales):
+    try:
+        arr = np.array(scales, dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        arr = np.array([np.nan])
+    if arr.shape[0] == 0 or not np.isfinite(arr).all() or np.any(arr < 0):
+        raise ValueError(f"scales must be a non-empty sequence of finite numbers >= 0 "
+                         f"(metres); got {scales!r}.")
+    return arr
+
+
+# ---------------------------------------------------------------- the core
+def _pairs(src, tgt, R, t, s2, margin=_MARGIN):
+    """Candidate pairs (CSR) of the source moved by ``(R, t)``: those closer than
+    ``3 sqrt(l_i + l_j + s2) + margin`` (``l`` the largest covariance eigenvalues).
+
+    Large mixtures take the candidates within the largest such radius from a k-d tree
+    on the target's means (:meth:`scipy.spatial.cKDTree.sparse_distance_matrix`);
+    below ``_BRUTE_FORCE`` pairs, checking every pair in numba is faster.
+    """
+    moved = np.ascontiguousarray(src.m @ R.T + t)
+    if src.n * tgt.n <= _BRUTE_FORCE:
+        return _k.all_pairs(moved, src.lmax, tgt.m, tgt.lmax, s2, _N_SIGMA, margin)
+    radius = _N_SIGMA * np.sqrt(src.lmax.max() + tgt.lmax.max() + s2) + margin
+    found = cKDTree(moved).sparse_distance_matrix(tgt.tree, radius, output_type="ndarray")
+    order = np.lexsort((found["j"], found["i"]))
+    ii = found["i"][order].astype(np.int64)
+    indices = np.ascontiguousarray(found["j"][order], dtype=np.int64)
+    indptr = np.zeros(src.n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(ii, minlength=src.n), out=indptr[1:])
+    return _k.prune_pairs(moved, src.lmax, tgt.m, tgt.lmax, indptr, indices, s2, _N_SIGMA,
+                          margin)
+
+
+def _refine(src, tgt, R, t, scales, outlier, max_iter, tol):
+    """Coarse-to-fine optimisation from ``(R, t)`` (updated in place).
+
+    Returns ``(objective, n_iter, status, hess, n_pairs)`` of the last stage.
+    """
+    work_m = np.empty_like(src.m)
+    work_c = np.empty_like(src.c)
+    grad = np.zeros(6)
+    hess = np.zeros((6, 6))
+    n_iter, f, status, n_pairs = 0, 0.0, 3, 0
+    for stage, scale in enumerate(scales):
+        s2 = float(scale) ** 2
+        # a widened stage only brings the pose into the basin of the next one
+        stage_tol = tol if stage == len(scales) - 1 else max(tol, _COARSE_TOL)
+        for _ in range(50):  # pair refreshes; each after a move of _MARGIN
+            indptr, indices = _pairs(src, tgt, R, t, s2)
+            n_pairs = indices.shape[0]
+            if n_pairs == 0:
+                return 0.0, n_iter, 3, np.zeros((6, 6)), 0
+            f, n, status = _k.optimise(R, t, src.w, src.m, src.c, tgt.w, tgt.m, tgt.c, indptr,
+                                       indices, s2, outlier, max(max_iter - n_iter, 1), stage_tol,
+                                       src.centroid, _MARGIN, work_m, work_c, grad, hess)
+            n_iter += n
+            if status != 2:
+                break
+    return f, n_iter, status, hess, n_pairs
+
+
+def _overlap(src, tgt, R, t):
+    """``<p, q>``, ``<p, p>``, ``<q, q>`` (exact objective, s = 0) at ``(R, t)``."""
+    g, h = np.empty(6), np.empty((6, 6))
+    ip, ix = _pairs(src, tgt, R, t, 0.0, 0.0)
+    work_m, work_c = np.empty_like(src.m), np.empty_like(src.c)
+    _k.move_mixture(R, t, src.m, src.c, work_m, work_c)
+    pq = _k.cross_term(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, ip, ix, 0.0, -1.0, False,
+                       g, h)
+    out = []
+    for mix in (src, tgt):
+        ip, ix = _pairs(mix, mix, np.eye(3), np.zeros(3), 0.0, 0.0)
+        out.append(_k.self_term(mix.w, mix.m, mix.c, ip, ix))
+    return pq, out[0], out[1]
+
+
+def _information(src, tgt, R, t):
+    """Curvature of ``-log <p, q>`` at the pose, per point, and ``<p, q>``."""
+    g, h = np.empty(6), np.empty((6, 6))
+    ip, ix = _pairs(src, tgt, R, t, 0.0, 0.0)
+    work_m, work_c = np.empty_like(src.m), np.empty_like(src.c)
+    _k.move_mixture(R, t, src.m, src.c, work_m, work_c)
+    f = _k.cross_term(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, ip, ix, 0.0, -1.0, True, g, h)
+    if not f > 0:
+        return np.zeros((6, 6))
+    info = h / f
+    return 0.5 * (info + info.T)
+
+
+def _degeneracy(src, info):
+    """Why the pose is not determined by ``info`` (a message), or None."""
+    # rotation scaled by the source's extent, so that both blocks are in 1/m^2
+    spread = np.sum((src.m - src.centroid) ** 2, axis=1) + np.einsum("kii->k", src.c)
+    extent = np.sqrt(max(float(src.w @ spread), 1e-12))
+    D = np.r_[np.full(3, 1.0 / extent), np.ones(3)]
+    lam = np.linalg.eigvalsh(info / np.outer(D, D)) * extent**2
+    if not lam[-1] > 0:
+        return "the two mixtures do not overlap at the pose"
+    if lam[0] < _DEGENERATE_CURVATURE:
+        return (f"the overlap does not constrain all six degrees of freedom (weakest "
+                f"curvature {max(lam[0], 0.0):.2g} / extent^2 < {_DEGENERATE_CURVATURE:g}; "
+                "e.g. a single plane or a corridor)")
+    return None
+
+
+def _check_options(method, scales, outlier_density, max_iter, tol):
+    if method not in _METHODS:
+        raise ValueError(f"method must be one of {_METHODS}; got {method!r}.")
+    scales = _check_scales(scales)
+    if isinstance(outlier_density, bool) or not isinstance(outlier_density, Real) or \
+            not np.isfinite(outlier_density) or outlier_density <= 0:
+        raise ValueError(f"outlier_density must be a finite number > 0 (per cubic metre); "
+                         f"got {outlier_density!r}.")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, Integral) or max_iter < 1:
+        raise ValueError(f"max_iter must be a positive integer; got {max_iter!r}.")
+    if isinstance(tol, bool) or not isinstance(tol, Real) or not np.isfinite(tol) or tol <= 0:
+        raise ValueError(f"tol must be a finite number > 0; got {tol!r}.")
+    outlier = -1.0 if method == "l2" else float(outlier_density)
+    return scales, outlier, int(max_iter), float(tol)
+
+
+def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
+             global_search=False, outlier_density=1.0, max_iter=100, tol=1e-7,
+             coarse_size=0.5, n_rotations=256):
+    """The rigid motion that carries ``source`` onto ``target``.
+
+    Parameters
+    ----------
+    source, target : fitted mixture or array-like of shape (n, 3)
+        A fitted :class:`~sklearn_ihgmm.IHGaussianMixture`, a
+        :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap`, any object with 3-D
+        full-covariance ``weights_``, ``means_`` and ``covariances_``, or a point
+        array (each point becomes a Gaussian with the covariance of its 20 nearest
+        neighbours plus 1 mm^2).
+    init : array-like of shape (4, 4) or None, default=None
+        Initial guess of the pose (source to target); None is the identity.
+        Ignored by a global search except as one more candidate.
+    method : {"l2", "likelihood"}, default="l2"
+        Maximise the L2 cross term ``<p, q>`` (minimise the L2 distance) or the
+        expected log-likelihood of the source under the target; see the module
+        docstring.
+    scales : sequence of float, default=(0.02, 0.0)
+        Coarse-to-fine widening of every pair covariance (standard deviations in
+        metres, added as ``s^2 I``); the last should be 0 (the exact objective).
+    global_search : bool, default=False
+        Search over rotations for a pose without a guess (e.g. two robots' maps of
+        the same place); see the module docstring. Costs about 0.1-0.3 s.
+    outlier_density : float, default=1.0
+        Uniform outlier density (per cubic metre) of ``method="likelihood"``.
+    max_iter : int, default=100
+        Largest number of accepted optimiser steps per candidate.
+    tol : float, default=1e-7
+        Convergence: a step below ``tol`` (radians and metres) at the last scale.
+    coarse_size : float, default=0.5
+        Cell size (metres) of the coarse mixtures of a global search.
+    n_rotations : int, default=256
+        Rotations tried by a global search (evenly spread over SO(3)).
+
+    Returns
+    -------
+    result : RegistrationResult
+        ``pose``, ``fitness``, ``converged``, ``n_iter``, ``information``,
+        ``covariance``...; when the pose is not determined (no overlap, a single
+        component, a single plane...) ``converged`` is False, a
+        :class:`RegistrationWarning` says why, and ``pose`` is the best found (the
+        initial guess if nothing was found); it is never NaN.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm import IHGaussianMixture
+    >>> from sklearn_ihgmm.registration import register
+    >>> rng = np.random.default_rng(0)
+    >>> corner = np.vstack([rng.uniform(0, 1, (400, 3)) * s for s in
+    ...                     ([1, 1, 0.01], [1, 0.01, 1], [0.01, 1, 1])])
+    >>> target = IHGaussianMixture().fit(corner)
+    >>> motion = np.eye(4)
+    >>> motion[:3, 3] = [0.03, -0.02, 0.01]
+    >>> result = register(target.apply_pose(motion), target)
+    >>> result.converged, bool(np.allclose(result.pose @ motion, np.eye(4), atol=1e-6))
+    (True, True)
+    """
+    start = time.perf_counter()
+    scales, outlier, max_iter, tol = _check_options(method, scales, outlier_density,
+                                                    max_iter, tol)
+    src = _as_mixture(source, "source")
+    tgt = _as_mixture(target, "target")
+    R, t = _check_pose(init)
+    if global_search:
+        R, t, n_iter = _global(src, tgt, R, t, outlier, scales, max_iter, tol, coarse_size,
+                               n_rotations)
+        f, n, status, _, n_pairs = _refine(src, tgt, R, t, scales[-1:], outlier, max_iter, tol)
+        n_iter += n
+    else:
+        f, n_iter, status, _, n_pairs = _refine(src, tgt, R, t, scales, outlier, max_iter, tol)
+    if not (np.isfinite(R).all() and np.isfinite(t).all()):  # pragma: no cover - guard
+        R, t = _check_pose(init)
+        status = 3
+    return _result(src, tgt, R, t, f, n_iter, status, n_pairs, start)
+
+
+_STATUS = {0: "converged", 1: "max_iter reached", 2: "moved beyond the pair search",
+           3: "no step increases the objective", -1: "a pair covariance is not positive definite"}
+
+
+def _result(src, tgt, R, t, f, n_iter, status, n_pairs, start):
+    R = _orthonormal(R)
+    pq, pp, qq = _overlap(src, tgt, R, t)
+    fitness = float(np.clip(pq / np.sqrt(pp * qq), 0.0, 1.0)) if pp > 0 and qq > 0 else 0.0
+    info = _information(src, tgt, R, t)
+    message = _STATUS[status]
+    problem = None
+    if src.n < 2 or tgt.n < 2:
+        problem = (f"the {'source' if src.n < 2 else 'target'} has a single component: one "
+                   "Gaussian does not determine a pose")
+    elif n_pairs == 0 or not pq > 0:
+        problem = "the two mixtures do not overlap (no component pair within 3 sigma)"
+    else:
+        problem = _degeneracy(src, info)
+    if problem is not None:
+        warnings.warn(f"register: {problem}; the pose is not determined (converged=False).",
+                      RegistrationWarning, stacklevel=3)
+        message = problem
+    converged = status == 0 and problem is None
+    if not np.isfinite(f):
+        f = 0.0
+    return RegistrationResult(_pose(R, t), fitness, f, converged, n_iter, info * src.n_points,
+                              n_pairs, message, time.perf_counter() - start)
+
+
+# ----------------------------------------------------------- global search
+def rotation_grid(n):
+    """``n`` rotations spread evenly over SO(3) (super-Fibonacci spiral, Alexa 2022).
+
+    Parameters
+    ----------
+    n : int
+        Number of rotations.
+
+    Returns
+    -------
+    rotations : ndarray of shape (n, 3, 3)
+
+    Examples
+    --------
+    >>> from sklearn_ihgmm.registration import rotation_grid
+    >>> R = rotation_grid(64)
+    >>> R.shape, bool(abs(np.linalg.det(R) - 1).max() < 1e-12)
+    ((64, 3, 3), True)
+    """
+    phi = np.sqrt(2.0)
+    psi = 1.533751168755204288118041
+    s = np.arange(n) + 0.5
+    r = np.sqrt(s / n)
+    big = np.sqrt(1.0 - s / n)
+    alpha = 2.0 * np.pi * s / phi
+    beta = 2.0 * np.pi * s / psi
+    x, y = r * np.sin(alpha), r * np.cos(alpha)
+    z, w = big * np.sin(beta), big * np.cos(beta)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+    ], 1)
+
+
+def _coarse(mix, size):
+    """The mixture with its components moment-matched per cell of ``size`` metres."""
+    keys = np.floor(mix.m / size).astype(np.int64)
+    _, inv = np.unique(keys, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    w = np.bincount(inv, mix.w)
+    mean = np.stack([np.bincount(inv, mix.w * mix.m[:, a]) for a in range(3)], 1) / w[:, None]
+    second = mix.c + mix.m[:, :, None] * mix.m[:, None, :]
+    cov = np.stack([np.bincount(inv, mix.w * second[:, a, b])
+                    for a in range(3) for b in range(3)], 1).reshape(-1, 3, 3) / w[:, None, None]
+    cov -= mean[:, :, None] * mean[:, None, :]
+    cov = 0.5 * (cov + np.swapaxes(cov, 1, 2)) + 1e-6 * np.eye(3)
+    return _Mixture(w, np.ascontiguousarray(mean), np.ascontiguousarray(cov), mix.n_points)
+
+
+def _global(src, tgt, R0, t0, outlier, scales, max_iter, tol, coarse_size, n_rotations):
+    """The best pose over a rotation grid: coarse candidates, then the full refinement."""
+    if isinstance(coarse_size, bool) or not isinstance(coarse_size, Real) or \
+            not coarse_size > 0 or not np.isfinite(coarse_size):
+        raise ValueError(f"coarse_size must be a finite number > 0; got {coarse_size!r}.")
+    if isinstance(n_rotations, bool) or not isinstance(n_rotations, Integral) or \
+            n_rotations < 1:
+        raise ValueError(f"n_rotations must be a positive integer; got {n_rotations!r}.")
+    cs, ct = _coarse(src, coarse_size), _coarse(tgt, coarse_size)
+    wide = (coarse_size / 2.0,)
+    candidates = [(R0, t0)] + [(Rc, ct.centroid - Rc @ cs.centroid)
+                               for Rc in rotation_grid(int(n_rotations))]
+    scored = []
+    n_iter = 0
+    for Rc, tc in candidates:
+        R, t = Rc.copy(), tc.copy()
+        f, n, _, _, _ = _refine(cs, ct, R, t, wide, -1.0, 10, 1e-4)
+        n_iter += n
+        scored.append((f if np.isfinite(f) else -np.inf, R, t))
+    scored.sort(key=lambda x: -x[0])
+    best = None
+    for _, R, t in scored[:4]:
+        f, n, _, _, _ = _refine(src, tgt, R, t, (coarse_size / 4.0,) + tuple(scales[:-1]),
+                                outlier, max_iter, 1e-6)
+        n_iter += n
+        pq, pp, qq = _overlap(src, tgt, R, t)
+        score = pq / np.sqrt(pp * qq) if pp > 0 and qq > 0 else 0.0
+        if best is None or score > best[0]:
+            best = (score, R, t)
+    return best[1], best[2], n_iter
+
+
+# ---------------------------------------------------------------- odometry
+def track(frames, *, map=None, initial_pose=None, return_results=False, **options):
+    """Odometry: the camera-to-world pose of every frame, by registering each to the last.
+
+    Each frame is registered to the previous one (``map=None``), from the
+    constant-velocity prediction (the previous relative motion), or to a growing
+    map in the world frame: ``map`` is then an empty
+    :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap` (or any object with
+    ``add(model, pose=...)`` and the mixture attributes), to which every frame
+    is added at its pose.
+
+    Parameters
+    ----------
+    frames : iterable of fitted mixtures or (n, 3) point arrays
+        Frames in their camera coordinates, in time order (e.g. one
+        ``IHGaussianMixture`` per depth image).
+    map : GaussianMixtureMap or None, default=None
+        Frame-to-map tracking into this (empty) map, which holds the fused frames
+        afterwards; None tracks frame to frame.
+    initial_pose : array-like of shape (4, 4) or None, default=None
+        Pose of the first frame; None is the identity.
+    return_results : bool, default=False
+        Also return the :class:`RegistrationResult` of every frame after the first.
+    **options
+        Passed to :func:`register` (``method``, ``scales``, ``tol``...).
+
+    Returns
+    -------
+    poses : ndarray of shape (n_frames, 4, 4)
+        Camera-to-world poses (the world frame is the first camera's, or
+        ``initial_pose``).
+    results : list of RegistrationResult
+        Only with ``return_results=True``. A registration that did not converge
+        warns (:class:`RegistrationWarning`) and keeps its best pose.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm import IHGaussianMixture
+    >>> from sklearn_ihgmm.registration import track
+    >>> rng = np.random.default_rng(0)
+    >>> room = np.vstack([rng.uniform(0, 1, (400, 3)) * s for s in
+    ...                   ([1, 1, 0.01], [1, 0.01, 1], [0.01, 1, 1])])
+    >>> first = IHGaussianMixture().fit(room)
+    >>> step = np.eye(4)
+    >>> step[:3, 3] = [0.02, 0.0, 0.01]  # the camera moves 2 cm, 1 cm per frame
+    >>> frames = [first, first.apply_pose(np.linalg.inv(step)),
+    ...           first.apply_pose(np.linalg.inv(step @ step))]
+    >>> poses = track(frames)
+    >>> np.round(poses[:, :3, 3], 6).tolist()
+    [[0.0, 0.0, 0.0], [0.02, 0.0, 0.01], [0.04, 0.0, 0.02]]
+    """
+    if "init" in options or "global_search" in options:
+        raise TypeError("track() chooses each registration's init itself; init and "
+                        "global_search are not options of track().")
+    current = np.eye(4) if initial_pose is None else _pose(*_check_pose(initial_pose))
+    poses, results = [current], []
+    previous, motion = None, np.eye(4)
+    for k, frame in enumerate(frames):
+        if k == 0:
+            if map is not None:
+                map.add(frame, pose=current)
+            previous = frame
+            continue
+        if map is None:  # frame to previous frame, from the constant-velocity guess
+            result = register(frame, previous, init=motion, **options)
+            motion = result.pose
+            current = poses[-1] @ motion
+        else:  # frame to map, in world coordinates
+            guess = poses[-1] @ motion
+            result = register(frame, map, init=guess, **options)
+            current = result.pose
+            motion = np.linalg.inv(poses[-1]) @ current
+            map.add(frame, pose=current)
+        poses.append(current)
+        results.append(result)
+        previous = frame
+    if previous is None:
+        raise ValueError("track() needs at least one frame.")
+    poses = np.stack(poses)
+    return (poses, results) if return_results else poses
