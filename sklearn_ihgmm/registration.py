@@ -72,6 +72,10 @@ _MARGIN = 0.1
 _COARSE_TOL = 1e-4
 #: Up to this many component pairs, all are checked directly instead of by a k-d tree.
 _BRUTE_FORCE = 65536
+#: A mixture whose smallest standard deviation is below this fraction of its largest
+#: is one plane (a wall, a floor): measured 0.004-0.009 for fitted planes, at least
+#: 0.11 on the shared TUM frames.
+_FLAT = 0.05
 #: Smallest curvature of -log <p, q> per point, in units of 1 / extent^2 of the source
 #: (rotations scaled by the extent), below which a direction counts as undetermined.
 #: Measured: a single plane or a two-wall corridor 0.27-0.29, a cube corner 170, the
@@ -338,6 +342,14 @@ def _information(src, tgt, R, t):
     return 0.5 * (info + info.T)
 
 
+def _flatness(mix):
+    """Smallest over largest standard deviation of the whole mixture (0 for a plane)."""
+    dev = mix.m - mix.centroid
+    cov = np.einsum("k,kij->ij", mix.w, mix.c + dev[:, :, None] * dev[:, None, :])
+    lam = np.linalg.eigvalsh(cov)
+    return float(np.sqrt(max(lam[0], 0.0) / lam[-1])) if lam[-1] > 0 else 0.0
+
+
 def _degeneracy(src, info):
     """Why the pose is not determined by ``info`` (a message), or None."""
     # rotation scaled by the source's extent, so that both blocks are in 1/m^2
@@ -466,6 +478,11 @@ def _result(src, tgt, R, t, f, n_iter, status, n_pairs, start):
                    "Gaussian does not determine a pose")
     elif n_pairs == 0 or not pq > 0:
         problem = "the two mixtures do not overlap (no component pair within 3 sigma)"
+    elif min(_flatness(src), _flatness(tgt)) < _FLAT:
+        which = "source" if _flatness(src) <= _flatness(tgt) else "target"
+        problem = (f"the {which} is a single plane (thickness / extent "
+                   f"{min(_flatness(src), _flatness(tgt)):.2g} < {_FLAT:g}): sliding and "
+                   "turning in the plane are not determined")
     else:
         problem = _degeneracy(src, info)
     if problem is not None:
