@@ -10,6 +10,7 @@ from .criteria import AIC, BIC, CandidateModel, Criterion, EvaluationIndex
 from .depth import DepthMapTransformer, depth_to_points, voxel_filter
 from .fusion import GaussianMixtureMap
 from .mesh import to_trimesh
+from .registration import register, track
 from .render import render_depth
 from .segmentation import euclidean_segments
 
@@ -24,6 +25,8 @@ __all__ = [
     "euclidean_segments",
     "GaussianMixtureMap",
     "render_depth",
+    "register",
+    "track",
     "to_trimesh",
     "Criterion",
     "CandidateModel",
