@@ -47,6 +47,22 @@ def positive_float(text):
     return value
 
 
+def n_jobs(text):
+    value = int(text)
+    if value == 0:
+        raise argparse.ArgumentTypeError(
+            "must be a number of frames at once (1, 2, ...) or -1 for all cores "
+            "(-2: all but one), got 0")
+    return value
+
+
+def nonnegative_float(text):
+    value = float(text)
+    if not (np.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number, 0 or more, got {text!r}")
+    return value
+
+
 def hellinger_threshold(text):
     value = float(text)
     if not 0 <= value < 1:
@@ -55,8 +71,8 @@ def hellinger_threshold(text):
     return value
 
 
-def add_camera_arguments(parser):
-    group = parser.add_argument_group("camera (needed with --input)")
+def add_camera_arguments(parser, title="camera"):
+    group = parser.add_argument_group(title)
     group.add_argument("--intrinsics", metavar="PRESET",
                        help="named intrinsics: tum_fr1, tum_fr2, tum_fr3, kinect, icl_nuim, "
                             "redwood")
@@ -64,6 +80,22 @@ def add_camera_arguments(parser):
         group.add_argument(f"--{name}", type=float, help=f"{name} in pixels")
     group.add_argument("--depth-scale", type=float,
                        help="stored depth units per metre (TUM 5000, most sensors 1000)")
+
+
+def add_depth_arguments(parser):
+    group = parser.add_argument_group("depth filter")
+    group.add_argument("--voxel-size", type=positive_float, default=0.1, metavar="M",
+                       help="voxel filter cell, metres (default 0.1)")
+    group.add_argument("--min-depth", type=nonnegative_float, default=0.0, metavar="M",
+                       help="drop pixels at or nearer than this depth, metres (default 0)")
+    group.add_argument("--max-depth", type=positive_float, default=None, metavar="M",
+                       help="drop pixels farther than this depth, metres (default: none)")
+
+
+def check_depth_range(args):
+    if args.max_depth is not None and args.max_depth <= args.min_depth:
+        raise CommandError(f"--max-depth {args.max_depth:g} must be greater than "
+                           f"--min-depth {args.min_depth:g}.")
 
 
 def camera_from_args(args):
@@ -122,14 +154,20 @@ def synthetic_frames(n_frames, seed):
 
 
 # -------------------------------------------------------------------- demo
-def compress_frame(depth, camera, criterion="E"):
+def depth_options(args):
+    """The depth-filter keywords of the transformer from --voxel-size/--min-depth/--max-depth."""
+    check_depth_range(args)
+    return dict(voxel_size=args.voxel_size, min_depth=args.min_depth, max_depth=args.max_depth)
+
+
+def compress_frame(depth, camera, criterion="E", **depth_kw):
     """Depth image -> (filtered points, fitted model, seconds end to end)."""
     from ._estimator import IHGaussianMixture
     from .depth import DepthMapTransformer
 
     start = time.perf_counter()
     try:
-        points = DepthMapTransformer.from_intrinsics(camera).fit_transform(depth)
+        points = DepthMapTransformer.from_intrinsics(camera, **depth_kw).fit_transform(depth)
     except ValueError as exc:  # e.g. no valid pixel, wrong image shape
         raise CommandError(str(exc)) from exc
     if points.shape[0] < 2:
@@ -149,14 +187,15 @@ def run_demo(args):
         frames = read_frames(args.input, max_frames=args.frames)
         source = str(args.input)
     print(f"IH-GMM demo: {len(frames)} frame(s) from {source}, criterion {args.criterion}")
-    compress_frame(frames[0].depth, camera, args.criterion)  # warm-up: numba cache load
+    depth_kw = depth_options(args)
+    compress_frame(frames[0].depth, camera, args.criterion, **depth_kw)  # warm-up: numba
     header = (f"{'frame':>5} {'valid px':>9} {'points':>7} {'comps':>6} {'R':>6} "
               f"{'cover':>6} {'bytes %':>8} {'ms':>7}")
     print(header)
     last = None
     for i, frame in enumerate(frames):
         valid = int(np.count_nonzero(frame.depth))
-        points, model, seconds = compress_frame(frame.depth, camera, args.criterion)
+        points, model, seconds = compress_frame(frame.depth, camera, args.criterion, **depth_kw)
         r = reconstruction_accuracy(points, model)
         c = coverage_rate(points, model)
         rate = compression_rate(points, model)
@@ -289,6 +328,7 @@ def run_compress(args):
     from .sequence import FrameError, compress_frames
 
     camera = camera_from_args(args)
+    depth_kw = depth_options(args)
     frames = read_frames(args.input)
     many = len(frames) > 1 or Path(args.input).is_dir()
     out = Path(args.output)
@@ -315,9 +355,13 @@ def run_compress(args):
 
     results = compress_frames([frames[i] for i in todo], camera,
                               estimator=IHGaussianMixture(args.criterion), n_jobs=args.jobs,
-                              pixel_stride=args.pixel_stride, return_as="generator")
+                              pixel_stride=args.pixel_stride, return_as="generator",
+                              **depth_kw)
     try:
-        for i, result in zip(todo, results):  # each frame saved as soon as it is done
+        # not zip(todo, results): zip stops before the generator ends, so the progress
+        # bar never got its last update (29/30, and the summary on the bar's line)
+        for result in results:  # each frame saved as soon as it is done
+            i = todo[result.index]
             blob = result.model.to_bytes(args.precision)
             write_atomic(targets[i], blob)
             written += 1
@@ -372,11 +416,30 @@ def run_render(args):
 
     buffer = io.BytesIO()
     Image.fromarray(stored).save(buffer, format="PNG")
+    preview = preview_path(args)
+    if preview is not None and preview.resolve() == Path(args.output).resolve():
+        raise CommandError(f"{preview}: the preview would overwrite the depth image; "
+                           "pass another --preview name.")
     write_atomic(args.output, buffer.getvalue())
     filled = np.count_nonzero(stored)
     print(f"rendered {args.width}x{args.height} depth ({filled} pixels filled, "
           f"{camera.depth_scale:g} units per metre) -> {args.output}")
+    if preview is not None:
+        from .render import depth_preview
+
+        buffer = io.BytesIO()
+        Image.fromarray(depth_preview(depth)).save(buffer, format="PNG")
+        write_atomic(preview, buffer.getvalue())
+        print(f"colour preview (near red, far blue, empty black) -> {preview}")
     return EXIT_OK
+
+
+def preview_path(args):
+    """Where ``render`` writes its colour preview: --preview, else NAME_preview.png."""
+    if args.preview is None:
+        out = Path(args.output)
+        return out.with_name(f"{out.stem}_preview.png") if out.name else None
+    return Path(args.preview) if args.preview else None
 
 
 def run_mesh(args):
@@ -406,11 +469,12 @@ def run_fuse(args):
     from .sequence import progress
 
     camera = camera_from_args(args)
+    depth_kw = depth_options(args)
     frames = read_frames(args.input, max_frames=args.frames)
     if any(f.pose is None for f in frames):
         raise CommandError(f"{args.input}: fusing needs a pose for every frame "
                            "(groundtruth.txt in a TUM-style folder).")
-    fused = GaussianMixtureMap(args.threshold, intrinsics=camera)
+    fused = GaussianMixtureMap(args.threshold, intrinsics=camera, **depth_kw)
     n_components = 0
     for frame in progress(frames, "fuse"):
         fused.add(frame.depth, pose=frame.pose)
@@ -444,7 +508,8 @@ def build_parser():
     demo.add_argument("--picture", metavar="PNG", default="ihgmm_demo.png",
                       help="where to write the picture of the last frame "
                            "(default ihgmm_demo.png; '' for none)")
-    add_camera_arguments(demo)
+    add_camera_arguments(demo, "camera (needed with --input)")
+    add_depth_arguments(demo)
     demo.set_defaults(run=run_demo)
 
     compress = sub.add_parser(
@@ -457,7 +522,7 @@ def build_parser():
     compress.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
     compress.add_argument("--precision", choices=["float32", "float16", "float64"],
                           default="float32")
-    compress.add_argument("--jobs", type=int, default=None,
+    compress.add_argument("--jobs", type=n_jobs, default=None,
                           help="frames compressed at once (-1: all cores)")
     compress.add_argument("--pixel-stride", type=positive_int, default=1, metavar="N",
                           help="read every N-th pixel of every N-th row (default 1: all; "
@@ -467,6 +532,7 @@ def build_parser():
                                "(e.g. after an interrupted run; the settings they were made "
                                "with are not checked)")
     add_camera_arguments(compress)
+    add_depth_arguments(compress)
     compress.set_defaults(run=run_compress)
 
     info = sub.add_parser("info", help="describe a mixture file",
@@ -484,6 +550,9 @@ def build_parser():
     render.add_argument("--height", type=positive_int, default=480)
     render.add_argument("--n-sigma", type=positive_float, default=3.0,
                         help="ellipsoid bound of each component (default 3)")
+    render.add_argument("--preview", metavar="PNG", default=None,
+                        help="colour-mapped picture of the depth for an image viewer "
+                             "(default: OUTPUT_preview.png beside the output; '' for none)")
     add_camera_arguments(render)
     render.set_defaults(run=run_render)
 
@@ -508,13 +577,31 @@ def build_parser():
     fuse.add_argument("--precision", choices=["float32", "float16", "float64"],
                       default="float32")
     add_camera_arguments(fuse)
+    add_depth_arguments(fuse)
     fuse.set_defaults(run=run_fuse)
     return parser
+
+
+def _one_line_warning(message, category, filename, lineno, line=None):
+    """Python warnings as ``ihgmm: warning: ...`` (no source file, no code line)."""
+    return f"ihgmm: warning: {message}\n"
 
 
 def main(argv=None):
     """Entry point of the ``ihgmm`` console script."""
     args = build_parser().parse_args(argv)
+    import warnings
+
+    # formatwarning, not showwarning: warnings that are recorded (pytest.warns,
+    # catch_warnings(record=True)) are still recorded, only their display changes
+    formatwarning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
+    try:
+        return _run(args)
+    finally:
+        warnings.formatwarning = formatwarning
+
+
+def _run(args):
     try:
         return args.run(args)
     except CommandError as exc:

@@ -26,6 +26,7 @@ from ._kernels.voxel import (
     uint16_reciprocal,
     voxel_means,
 )
+from ._plausible import warn_if_implausible
 from ._validation import bare_array_checked
 
 __all__ = ["depth_to_points", "voxel_filter", "euclidean_segments", "DepthMapTransformer"]
@@ -650,6 +651,7 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
                 f"(min_depth, max_depth] = ({min_depth}, {max_depth}] metres after dividing by "
                 f"depth_scale={scale}. Check depth_scale and the depth range."
             )
+        warn_if_implausible(X, *camera[:5])  # a valid camera that does not fit the image
         # parameters are taken at fit, as in scikit-learn
         self._camera = camera
         self._pose = (pose, use_pose)

@@ -96,7 +96,7 @@ from numba import njit
 
 from ._params import to_camera_frame, validate_params
 
-__all__ = ["render_depth", "RENDER_METHODS"]
+__all__ = ["render_depth", "depth_preview", "RENDER_METHODS"]
 
 #: Method name -> kernel code.
 RENDER_METHODS = {"first": 0, "entry": 1, "mode": 2}
@@ -343,3 +343,51 @@ def render_depth(
     boxes = _boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near)
     return _render(means, np.ascontiguousarray(precs), scores, boxes, n_sigma,
                    fx, fy, cx, cy, width, height, near, RENDER_METHODS[method])
+
+
+# Turbo colour map (Mikhailov, Google AI blog 2019, Apache 2.0): its polynomial fit,
+# coefficients of 1, x, ..., x^5 for red, green and blue
+_TURBO = np.array([
+    [0.13572138, 4.61539260, -42.66032258, 132.13108234, -152.94239396, 59.28637943],
+    [0.09140261, 2.19418839, 4.84296658, -14.18503333, 4.27729857, 2.82956604],
+    [0.10667330, 12.64194608, -60.58204836, 110.36276771, -89.90310912, 27.34824973],
+])
+
+
+def depth_preview(depth):
+    """A colour picture of a depth image, for people: near red, far blue, empty black.
+
+    A 16-bit depth PNG looks black in an image viewer (its values are small
+    next to 65535); this maps the filled pixels' depths, from their 1st to
+    their 99th percentile, onto the Turbo colour map.
+
+    Parameters
+    ----------
+    depth : array-like of shape (H, W)
+        Depths in any unit; 0, negative and non-finite values are empty.
+
+    Returns
+    -------
+    rgb : ndarray of shape (H, W, 3), dtype uint8
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm.render import depth_preview
+    >>> rgb = depth_preview(np.array([[0.0, 1.0], [2.0, 3.0]]))
+    >>> rgb.shape, rgb.dtype, rgb[0, 0].tolist()
+    ((2, 2, 3), dtype('uint8'), [0, 0, 0])
+    """
+    z = np.asarray(depth, dtype=np.float64)
+    if z.ndim != 2:
+        raise ValueError(f"depth must be one image of shape (H, W); got shape {z.shape}.")
+    filled = np.isfinite(z) & (z > 0)
+    rgb = np.zeros(z.shape + (3,), np.uint8)
+    if not filled.any():
+        return rgb
+    lo, hi = np.percentile(z[filled], [1, 99])
+    x = (hi - z[filled]) / (hi - lo) if hi > lo else np.full(int(filled.sum()), 0.5)
+    x = np.clip(x, 0.0, 1.0)  # 1 (red) near, 0 (blue) far
+    powers = x[:, None] ** np.arange(6)
+    rgb[filled] = np.rint(255 * np.clip(powers @ _TURBO.T, 0.0, 1.0)).astype(np.uint8)
+    return rgb

@@ -129,7 +129,8 @@ def _compress_one(index, path, depth, transformer, estimator, fitted):
 
 
 def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, pixel_stride=1,
-                    n_jobs=None, prefer="threads", show_progress=None, return_as="list"):
+                    n_jobs=None, prefer="threads", show_progress=None, return_as="list",
+                    min_depth=0.0, max_depth=None):
     """Compress a sequence of depth images, each into its own mixture.
 
     Parameters
@@ -156,6 +157,9 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, pixel
         ``"generator"`` yields each frame, in input order, as soon as it and
         the frames before it are done (e.g. to save every result at once, so
         that an interrupted run keeps its finished frames).
+    min_depth, max_depth : float, float or None, default=0.0, None
+        Depth range kept, metres (as in
+        :class:`~sklearn_ihgmm.depth.DepthMapTransformer`).
 
     Returns
     -------
@@ -191,7 +195,8 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, pixel
         raise ValueError(f"return_as must be 'list' or 'generator', got {return_as!r}.")
     camera = Intrinsics.coerce(intrinsics)
     transformer = DepthMapTransformer.from_intrinsics(camera, voxel_size=voxel_size,
-                                                      pixel_stride=pixel_stride)
+                                                      pixel_stride=pixel_stride,
+                                                      min_depth=min_depth, max_depth=max_depth)
     transformer._validate_params()  # a bad voxel_size or pixel_stride fails here, not per frame
     estimator = IHGaussianMixture() if estimator is None else estimator
     frames = list(depths)

@@ -1,0 +1,114 @@
+"""Warnings for a camera that does not fit the image (wrong depth scale, wrong image size)."""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from sklearn_ihgmm.camera import Intrinsics
+from sklearn_ihgmm.datasets import make_depth_sequence
+from sklearn_ihgmm.depth import DepthMapTransformer
+from sklearn_ihgmm.io import read_depth_png
+
+from .conftest import shared_data_dir
+
+DATA = shared_data_dir()
+needs_data = pytest.mark.skipif(DATA is None, reason="shared data not found (set IHGMM_DATA)")
+
+
+def shared_sets():
+    """(folder, Intrinsics) of every shared data set, from its datasets.json."""
+    spec = json.loads((DATA / "datasets.json").read_text())
+    for key, s in spec.items():
+        folder = DATA / s.get("dir", key)
+        yield folder, Intrinsics(s["fx"], s["fy"], s["cx"], s["cy"], s["depth_units_per_metre"])
+
+
+def fit_warnings(depth, camera):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        DepthMapTransformer.from_intrinsics(camera).fit(depth)
+    return [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
+
+
+@needs_data
+def test_no_warning_on_any_shared_frame():
+    n = 0
+    for folder, camera in shared_sets():
+        for png in sorted((folder / "depth").glob("*.png")):
+            assert fit_warnings(read_depth_png(png), camera) == [], png
+            n += 1
+    assert n == 40  # 30 TUM, 5 ICL-NUIM, 5 Redwood
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_no_warning_on_the_synthetic_scenes(seed):
+    for width, height in ((640, 480), (320, 240), (160, 120)):
+        seq = make_depth_sequence(3, width=width, height=height, seed=seed)
+        camera = Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale)
+        for depth in seq.depth:
+            assert fit_warnings(depth, camera) == []
+
+
+@needs_data
+def test_redwood_millimetres_read_with_the_tum_preset():
+    png = sorted((DATA / "synthetic_redwood_livingroom1_open3d" / "depth").glob("*.png"))[0]
+    depth = read_depth_png(png)
+    messages = fit_warnings(depth, Intrinsics.preset("tum_fr1"))
+    assert len(messages) == 1
+    # the true median (plain numpy on the whole image) is what the message reports
+    median = np.median(depth[depth > 0]) / 5000
+    assert f"median depth is {median:.2g}" in messages[0]
+    assert "depth_scale=5000" in messages[0] and "depth_scale=1000 it would be" in messages[0]
+
+
+@needs_data
+def test_half_size_image_with_full_size_intrinsics():
+    png = sorted((DATA / "tum_fr1_xyz" / "depth").glob("*.png"))[0]
+    small = read_depth_png(png)[::2, ::2]  # 320x240
+    assert small.shape == (240, 320)
+    messages = fit_warnings(small, Intrinsics.preset("tum_fr1"))
+    assert len(messages) == 1
+    assert "outside the 320x240 depth image" in messages[0]
+    assert "another image size (they look like those of a 638x512 image)" in messages[0]
+    # the Kinect preset's principal point (319.5, 239.5) is the corner: inside, far off centre
+    messages = fit_warnings(small, Intrinsics.preset("kinect"))
+    assert len(messages) == 1 and "far from the centre of the 320x240" in messages[0]
+    assert "640x480 image" in messages[0]
+
+
+def test_depth_scale_thresholds():
+    depth = np.full((48, 64), 2000, np.uint16)  # 2 m in millimetres
+    cam = dict(fx=50.0, fy=50.0, cx=31.5, cy=23.5)
+    assert fit_warnings(depth, Intrinsics(**cam, depth_scale=1000)) == []
+    # metres read as millimetres, and millimetres as metres: a factor 1000 either way
+    (msg,) = fit_warnings(depth, Intrinsics(**cam, depth_scale=1e6))
+    assert "0.002 m" in msg and "depth_scale=1000 it would be 2 m" in msg
+    (msg,) = fit_warnings(depth, Intrinsics(**cam, depth_scale=1))
+    assert "2e+03 m" in msg and "depth_scale=1000 it would be 2 m" in msg
+    # 5000 units per metre on millimetres: 0.4 m is still typical, 0.3 m is not
+    assert fit_warnings(np.full((48, 64), 2000, np.uint16), Intrinsics(**cam, depth_scale=5000)) == []
+    (msg,) = fit_warnings(np.full((48, 64), 1500, np.uint16), Intrinsics(**cam, depth_scale=5000))
+    assert "0.3 m" in msg and "depth_scale=1000 it would be 1.5 m" in msg
+    # a close-range camera at 0.3 m in millimetres: unusual, but 5000 would be worse
+    assert fit_warnings(np.full((48, 64), 300, np.uint16), Intrinsics(**cam, depth_scale=1000)) == []
+    # another scale than the common two: only the hard range counts
+    assert fit_warnings(np.full((48, 64), 3000, np.uint16), Intrinsics(**cam, depth_scale=10000)) == []
+    # the median ignores min_depth / max_depth (a deliberate crop is no sign of a wrong scale)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        DepthMapTransformer(**cam, depth_scale=1000, max_depth=0.3).fit(
+            np.where(np.arange(64) < 8, 250, 2000).astype(np.uint16)[None].repeat(48, 0))
+
+
+def test_principal_point_thresholds():
+    depth = np.full((480, 640), 2000, np.uint16)
+    ok = dict(fx=525.0, fy=525.0, depth_scale=1000)
+    for cx, cy in ((319.5, 239.5), (160.0, 120.0), (480.0, 360.0)):
+        assert fit_warnings(depth, Intrinsics(cx=cx, cy=cy, **ok)) == []
+    for cx, cy in ((100.0, 239.5), (319.5, 400.0), (-5.0, 239.5), (700.0, 500.0)):
+        (msg,) = fit_warnings(depth, Intrinsics(cx=cx, cy=cy, **ok))
+        assert f"({cx:g}, {cy:g})" in msg and "another image size" in msg
+    # tiny images (unit tests, thumbnails) are not judged
+    assert fit_warnings(np.full((4, 4), 2000, np.uint16), Intrinsics(cx=100.0, cy=100.0, **ok)) == []
