@@ -284,6 +284,19 @@ def _decodes(path):
     return True
 
 
+def _scheduler(args):
+    """The Dask scheduler address of ``--scheduler`` (None: run here); a clear error
+    when dask.distributed is missing."""
+    if not getattr(args, "scheduler", None):
+        return None
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        raise CommandError("--scheduler needs dask.distributed: pip install "
+                           "'sklearn-ihgmm[dask]'.") from None
+    return args.scheduler
+
+
 def run_compress(args):
     from ._estimator import IHGaussianMixture
     from .sequence import FrameError, compress_frames
@@ -313,9 +326,13 @@ def run_compress(args):
         return (f"{written + len(frames) - len(todo)} of {len(frames)} frame(s) done in "
                 f"{where}; the same command with --resume finishes the rest")
 
-    results = compress_frames([frames[i] for i in todo], camera,
-                              estimator=IHGaussianMixture(args.criterion), n_jobs=args.jobs,
-                              pixel_stride=args.pixel_stride, return_as="generator")
+    try:
+        results = compress_frames([frames[i] for i in todo], camera,
+                                  estimator=IHGaussianMixture(args.criterion), n_jobs=args.jobs,
+                                  pixel_stride=args.pixel_stride, return_as="generator",
+                                  scheduler=_scheduler(args))
+    except ValueError as exc:  # an unreachable --scheduler
+        raise CommandError(str(exc)) from exc
     try:
         for i, result in zip(todo, results):  # each frame saved as soon as it is done
             blob = result.model.to_bytes(args.precision)
@@ -459,6 +476,10 @@ def build_parser():
                           default="float32")
     compress.add_argument("--jobs", type=int, default=None,
                           help="frames compressed at once (-1: all cores)")
+    compress.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                          help="run the frames on the workers of a Dask cluster, e.g. "
+                               "tcp://10.0.0.1:8786 (every worker thread takes frames; "
+                               "--jobs is then not used; needs the dask extra)")
     compress.add_argument("--pixel-stride", type=positive_int, default=1, metavar="N",
                           help="read every N-th pixel of every N-th row (default 1: all; "
                                "2: about 1.6 times faster end to end, R 0.004 lower on TUM frames)")

@@ -2,8 +2,9 @@
 
 The kernels release the GIL, so frames run side by side in threads with no
 copying of depth images between processes; joblib's other backends (loky
-processes, or dask for a cluster via ``joblib.parallel_config(backend="dask")``)
-work too.
+processes) work too. Past one machine, ``scheduler=`` runs the frames on the
+workers of a Dask cluster (``dask.distributed``, through joblib's dask backend);
+frames given as file paths are then read by the workers themselves.
 
 A frame that cannot be compressed (no valid pixel, wrong shape, ...) stops the
 run with a :class:`FrameError` that names the frame's index (and file, for
@@ -11,12 +12,14 @@ frames read from disk) and the cause; with ``return_as="generator"`` the frames
 before it have been yielded already, so a caller can keep them.
 """
 
+import contextlib
+import os
 import sys
 import time
 from dataclasses import dataclass
 
 import numpy as np
-from joblib import Parallel, delayed
+from joblib import Parallel, delayed, parallel_config
 from sklearn.base import clone
 
 __all__ = ["CompressedFrame", "FrameError", "compress_frames", "progress"]
@@ -117,6 +120,10 @@ def _points(depth, transformer, fitted):
 def _compress_one(index, path, depth, transformer, estimator, fitted):
     start = time.perf_counter()
     try:
+        if depth is None:  # a file path: read where the frame runs (a Dask worker, say)
+            from .io import read_depth_png
+
+            depth = read_depth_png(path)
         points = _points(depth, transformer, fitted)
         model = estimator.fit(points)
     except ValueError as exc:
@@ -128,15 +135,54 @@ def _compress_one(index, path, depth, transformer, estimator, fitted):
     return CompressedFrame(index, model, points.shape[0], time.perf_counter() - start)
 
 
+def _frame_source(item):
+    """(path or None, depth image or None) of one input item; a path is read later."""
+    if isinstance(item, (str, os.PathLike)):
+        return os.fspath(item), None
+    return getattr(item, "path", None), getattr(item, "depth", item)
+
+
+def _dask_client(scheduler, stack):
+    """The ``distributed.Client`` of ``scheduler`` (an address or a Client); a client
+    opened here is closed by ``stack``."""
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise ImportError(
+            "scheduler= runs the frames on a Dask cluster, which needs dask.distributed: "
+            "pip install 'sklearn-ihgmm[dask]' (or pip install 'dask[distributed]')."
+        ) from None
+    if isinstance(scheduler, Client):
+        return scheduler
+    if not isinstance(scheduler, str):
+        raise ValueError(
+            "scheduler must be the address of a Dask scheduler (e.g. 'tcp://10.0.0.1:8786') "
+            f"or a dask.distributed.Client, got {type(scheduler).__name__} {scheduler!r:.60}."
+        )
+    try:
+        client = Client(scheduler, set_as_default=False, timeout=30)
+    except (OSError, ValueError, TypeError) as exc:
+        raise ValueError(
+            f"scheduler={scheduler!r}: cannot reach a Dask scheduler there ({exc}). Give "
+            "the address that 'dask scheduler' prints, e.g. 'tcp://10.0.0.1:8786'."
+        ) from None
+    stack.callback(client.close)
+    return client
+
+
 def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, pixel_stride=1,
-                    n_jobs=None, prefer="threads", show_progress=None, return_as="list"):
+                    n_jobs=None, prefer="threads", scheduler=None, show_progress=None,
+                    return_as="list"):
     """Compress a sequence of depth images, each into its own mixture.
 
     Parameters
     ----------
-    depths : iterable of ndarray of shape (H, W)
-        Depth images as stored (or ``DepthFrame`` objects from
-        :func:`sklearn_ihgmm.io.read_tum_folder`).
+    depths : iterable of ndarray of shape (H, W), DepthFrame or path
+        Depth images as stored, ``DepthFrame`` objects from
+        :func:`sklearn_ihgmm.io.read_tum_folder`, or paths of 16-bit depth PNGs
+        (str or path-like), each read by :func:`~sklearn_ihgmm.io.read_depth_png`
+        only when its frame runs, where it runs: thousands of frames need not fit
+        in memory, and cluster workers read them from a shared file system.
     intrinsics : Intrinsics or str
         The camera, or a preset name such as ``"tum_fr1"``.
     estimator : IHGaussianMixture, default=None
@@ -150,6 +196,15 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, pixel
         Frames compressed at once (joblib; -1 for all cores).
     prefer : {"threads", "processes"}, default="threads"
         joblib's backend hint; threads suit the GIL-free kernels.
+    scheduler : str, dask.distributed.Client or None, default=None
+        Run the frames on a Dask cluster: the address of its scheduler (e.g.
+        ``"tcp://10.0.0.1:8786"``; a client is opened and closed around the
+        call) or a ``Client`` (such as one of a ``LocalCluster``). Every worker
+        thread of the cluster takes frames (``n_jobs`` and ``prefer`` are then
+        not used); joblib's dask backend sends them in batches. Needs the
+        ``dask`` extra. The workers must import the same sklearn-ihgmm, and
+        their CPUs support the instructions the main process's kernels use for
+        results bitwise equal to a local run.
     show_progress : bool, default=None
         Progress bar on stderr; by default when stderr is a terminal.
     return_as : {"list", "generator"}, default="list"
@@ -196,20 +251,30 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, pixel
     estimator = IHGaussianMixture() if estimator is None else estimator
     frames = list(depths)
     fitted = {}  # image width -> fitted transformer (shared by threads; per process otherwise)
-    jobs = (delayed(_compress_one)(i, getattr(d, "path", None), getattr(d, "depth", d),
-                                   transformer, clone(estimator), fitted)
+    jobs = (delayed(_compress_one)(i, *_frame_source(d), transformer, clone(estimator), fitted)
             for i, d in enumerate(frames))
-    results = Parallel(n_jobs=n_jobs, prefer=prefer, return_as="generator")(jobs)
+    stack = contextlib.ExitStack()  # a Dask client opened here lives until the last frame
+    try:
+        if scheduler is None:
+            results = Parallel(n_jobs=n_jobs, prefer=prefer, return_as="generator")(jobs)
+        else:
+            with parallel_config(backend="dask", client=_dask_client(scheduler, stack)):
+                results = Parallel(n_jobs=-1, return_as="generator")(jobs)
+    except BaseException:
+        stack.close()
+        raise
     shown = progress(results, "compress", total=len(frames), enabled=show_progress)
     if return_as == "list":
-        return list(shown)
-    return _closing(shown, results)
+        with stack:
+            return list(shown)
+    return _closing(shown, results, stack)
 
 
-def _closing(shown, results):
+def _closing(shown, results, stack):
     """Yield from ``shown``; if the caller stops early, cancel the pending jobs."""
-    try:
-        yield from shown
-    finally:
-        shown.close()
-        results.close()  # joblib aborts the frames not started yet
+    with stack:
+        try:
+            yield from shown
+        finally:
+            shown.close()
+            results.close()  # joblib aborts the frames not started yet
