@@ -49,7 +49,7 @@ rendered image goes straight back into :func:`~sklearn_ihgmm.depth.depth_to_poin
 Measured
 --------
 The error against the original frames (MAE, RMSE, pixels left empty or overfilled)
-for every method and ``n_sigma`` on TUM and synthetic frames, and the render time,
+for every method and ``n_sigma`` on TUM and synthetic frames
 are measured by ``benchmarks/bench_exchange.py`` and tabled in the documentation
 (docs/exchange.rst). TUM pixels without a measurement are mostly near depth edges and
 beyond the sensor's range, where the model extends the surfaces; the synthetic room is

@@ -129,7 +129,7 @@ def test_exchange_tables_render_results_or_a_note(tmp_path, monkeypatch):
     wire = "\n".join(tables.render(path, "wire"))
     assert "list-table" in wire and "0.9635" in wire and "559" in wire and "test CPU" in wire
     render = "\n".join(tables.render(path, "render"))
-    assert "0.0331" in render and "22.5 %" in render and "7.2" in render
+    assert "0.0331" in render and "22.5 %" in render
     fusion = "\n".join(tables.render(path, "fusion"))
     assert "3,616" in fusion and "1052" in fusion and "61 after 2" in fusion
     with pytest.raises(ValueError, match="table must be one of"):

@@ -28,6 +28,22 @@ REGENERATE = "python benchmarks/bench_exchange.py"
 TABLES = ("wire", "fusion", "render")
 
 
+def _count(value):
+    """A whole number with thousands separators, or "--"."""
+    try:
+        return f"{round(float(value)):,}"
+    except (TypeError, ValueError, OverflowError):
+        return "--"
+
+
+def _signed(value, decimals=4):
+    """``value`` to ``decimals`` places, without a minus sign on a rounded zero."""
+    try:
+        return _fixed(round(float(value), decimals) + 0.0, decimals)
+    except (TypeError, ValueError, OverflowError):
+        return "--"
+
+
 def _machine(results):
     m = results.get("machine") or {}
     parts = [m[k] for k in ("cpu",) if m.get(k)]
@@ -56,9 +72,9 @@ def wire_table(results):
         first = True
         for name, r in (data.get("rows") or {}).items():
             rows.append([_caption(data) if first else "\\", name,
-                         _number(r.get("bytes_mean"), 4) if r.get("bytes_mean") else "--",
+                         _count(r.get("bytes_mean")),
                          _fixed(r.get("R_mean"), 4), _fixed(r.get("H_mean"), 4),
-                         _fixed(r.get("H_max_loss"), 4) if name != "fitted" else "--"])
+                         _signed(r.get("H_max_loss")) if name != "fitted" else "--"])
             first = False
     if not rows:
         return ["No wire-format results in the file.", ""]
@@ -68,7 +84,7 @@ def wire_table(results):
 
 def fusion_table(results):
     data = results.get("fusion") or {}
-    rows = [[name, r.get("components", "--"), _number(r.get("bytes_float32"), 5),
+    rows = [[name, _count(r.get("components")), _count(r.get("bytes_float32")),
              _fixed(r.get("R"), 3), _fixed(r.get("H"), 3)]
             for name, r in (data.get("rows") or {}).items()]
     if not rows:
@@ -96,14 +112,15 @@ def render_table(results):
                          f"{r.get('n_sigma', 0):g}", _fixed(r.get("MAE"), 4),
                          _fixed(r.get("RMSE"), 4),
                          _fixed(100 * r["empty"], 1) + " %" if "empty" in r else "--",
-                         _fixed(100 * r["overfilled"], 1) + " %" if "overfilled" in r else "--",
-                         _fixed(r.get("ms_median"), 1)])
+                         _fixed(100 * r["overfilled"], 1) + " %" if "overfilled" in r else "--"])
             first = False
     if not rows:
         return ["No rendering results in the file.", ""]
+    # (the JSON also has the render time of each row; speed is measured as ratios in
+    # benchmarks/run_benchmarks.py, not tabled here from one loaded machine)
     header = ["data", "method", "n_sigma", "MAE (m)", "RMSE (m)", "valid pixels left empty",
-              "filled, original 0", "ms/frame"]
-    return _list_table("", header, rows, widths=[30, 8, 8, 9, 9, 12, 12, 9])
+              "filled, original 0"]
+    return _list_table("", header, rows, widths=[30, 8, 8, 10, 10, 14, 14])
 
 
 def missing_note(path, reason="no results yet"):
