@@ -16,8 +16,11 @@ from sklearn_ihgmm import AIC, BIC, Criterion, EvaluationIndex, IHGaussianMixtur
 
 EXAMPLES = int(os.environ.get("IHGMM_SOAK_EXAMPLES", "25"))
 
+# Health checks stay on, except the timing one: generation does real work here (PNG
+# encoding, fitted mixtures, rendered scenes) on shared CI machines, where its
+# 1-second budget is noise, not a finding.
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None,
-                    suppress_health_check=list(HealthCheck))
+                    suppress_health_check=[HealthCheck.too_slow])
 
 # errors a caller may see from a bad input: the documented ones
 DOCUMENTED = (ValueError, TypeError)

@@ -28,8 +28,11 @@ from sklearn_ihgmm import IHGaussianMixture, cli  # noqa: E402
 from sklearn_ihgmm.cli import main  # noqa: E402
 
 EXAMPLES = int(os.environ.get("IHGMM_SOAK_EXAMPLES", "25"))
+# Health checks stay on, except the timing one: generation does real work here (PNG
+# encoding, fitted mixtures, rendered scenes) on shared CI machines, where its
+# 1-second budget is noise, not a finding.
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None,
-                    suppress_health_check=list(HealthCheck))
+                    suppress_health_check=[HealthCheck.too_slow])
 OLD = b"previous content"
 
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from hypothesis.extra.numpy import arrays  # noqa: E402
 
@@ -37,7 +37,8 @@ def clouds(draw):
     return X * scale + draw(st.sampled_from([0.0, 1e4, -1e6]))
 
 
-@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
+# no health check suppressed: the clouds are small and drawn without filtering
+@settings(max_examples=EXAMPLES, deadline=None)  # no deadline: the first fit compiles
 @given(clouds(), st.sampled_from(["E", "aic", "bic"]), st.sampled_from([None, 0.3]))
 def test_fit_always_gives_a_finite_positive_definite_mixture(X, criterion, segments):
     with warnings.catch_warnings():
