@@ -96,7 +96,8 @@ from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
 
 from . import _delta
-from ._params import fitted_from_params, transform_params, validate_params
+from ._checks import check_mixture
+from ._mixture import fitted_from_params, transform_params
 from ._wire import nbytes as _wire_nbytes
 from ._wire import to_bytes as _wire_to_bytes
 
@@ -128,7 +129,7 @@ def _gaussians(means, covariances, which):
     if m.ndim != 2 or m.shape[0] == 0:
         raise ValueError(f"means{which} must have shape (n_pairs, d) or (d,); got {m.shape}.")
     try:
-        _, m, c = validate_params(np.full(m.shape[0], 1.0 / m.shape[0]), m, c)
+        _, m, c = check_mixture(np.full(m.shape[0], 1.0 / m.shape[0]), m, c)
     except ValueError as exc:
         raise ValueError(f"Gaussians {which}: {exc}") from None
     return m, c
@@ -209,7 +210,7 @@ def merge_moments(masses, means, covariances):
         total = m.sum()
     if not np.isfinite(total):
         raise ValueError("masses overflow: their sum is not finite.")
-    _, mu_i, c_i = validate_params(m / total, means, covariances)
+    _, mu_i, c_i = check_mixture(m / total, means, covariances)
     return _merge_moments(m, mu_i, c_i)
 
 
@@ -663,7 +664,7 @@ class GaussianMixtureMap(BaseEstimator):
         else:
             model = self._fit_depth(model_or_depth, pose, intrinsics)
             pose = None  # the points were posed already
-        weights, means, covs = validate_params(
+        weights, means, covs = check_mixture(
             np.asarray(model.weights_, dtype=float) / np.sum(model.weights_),
             model.means_, model.covariances_,
         )
@@ -732,7 +733,7 @@ class GaussianMixtureMap(BaseEstimator):
         masses = np.array(masses, dtype=float)
         if masses.ndim != 1 or not np.all(np.isfinite(masses)) or np.any(masses <= 0):
             raise ValueError("masses must be a 1-D array of finite positive numbers.")
-        _, means, covs = validate_params(masses / masses.sum(), means, covariances)
+        _, means, covs = check_mixture(masses / masses.sum(), means, covariances)
         covs = 0.5 * (covs + np.swapaxes(covs, 1, 2))  # exactly symmetric, as deltas store it
         if not hasattr(self, "_masses"):
             self._reset_state(means.shape[1])
