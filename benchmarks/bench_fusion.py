@@ -47,9 +47,35 @@ def _cpu():
     return platform.processor() or "unknown"
 
 
+#: Voxel grids shifted by these offsets (metres, all three axes) for the control rows.
+GRID_SHIFTS = (0.03, 0.05)
+_SHIFTED = {}  # id(world points) -> {offset: the same raw points voxel filtered shifted}
+
+
+def _cell_sums(P, offset, size=0.1):
+    """(cell keys, coordinate sums, counts) of points in cells ``floor((p + offset) / size)``."""
+    c = np.floor((P + offset) / size).astype(np.int64) + (1 << 20)  # rooms: |p| < 1e5 m
+    keys = (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
+    keys, inverse = np.unique(keys, return_inverse=True)
+    sums = np.stack([np.bincount(inverse, weights=P[:, j], minlength=keys.shape[0])
+                     for j in range(3)], axis=1)
+    return keys, sums, np.bincount(inverse, minlength=keys.shape[0])
+
+
+def _combine(parts):
+    """Voxel means of all points of the parts (exact: sums and counts per cell)."""
+    cells, inverse = np.unique(np.concatenate([k for k, _, _ in parts]), return_inverse=True)
+    sums = np.vstack([s for _, s, _ in parts])
+    total = np.stack([np.bincount(inverse, weights=sums[:, j], minlength=cells.shape[0])
+                      for j in range(3)], axis=1)
+    counts = np.bincount(inverse, weights=np.concatenate([c for _, _, c in parts]))
+    return total / counts[:, None]
+
+
 def _frames(depths, poses, intr, flip_y=False):
     """(camera-frame fitted models, poses, world points of all frames voxel filtered)."""
     models, world = [], []
+    shifted = {off: [] for off in GRID_SHIFTS}
     for depth, pose in zip(depths, poses):
         cam = DepthMapTransformer.from_intrinsics(intr).fit_transform(depth)
         if flip_y:
@@ -58,8 +84,13 @@ def _frames(depths, poses, intr, flip_y=False):
         raw = DepthMapTransformer.from_intrinsics(intr, voxel_size=None).fit_transform(depth)
         if flip_y:
             raw = raw @ _FLIP_Y
-        world.append(raw @ pose[:3, :3].T + pose[:3, 3])
-    return models, np.asarray(poses), voxel_filter(np.vstack(world), 0.1)
+        posed = raw @ pose[:3, :3].T + pose[:3, 3]
+        world.append(_cell_sums(posed, 0.0))
+        for off in GRID_SHIFTS:
+            shifted[off].append(_cell_sums(posed, off))
+    points = _combine(world)
+    _SHIFTED[id(points)] = {off: _combine(parts) for off, parts in shifted.items()}
+    return models, np.asarray(poses), points
 
 
 def load_tum(data):
@@ -142,6 +173,14 @@ def accuracy(name, models, poses, world, order_seed=None):
     rows = [dict(method="one IHGaussianMixture() refit on all world points",
                  components=refit.n_components_, R=reconstruction_accuracy(world, refit),
                  ll=_ll(refit, world), refit=True)]
+    # control: the same refit on the same raw points, voxel filtered on a shifted grid,
+    # scored on the unshifted points (what a model that did not see them can reach)
+    for off, X in _SHIFTED.get(id(world), {}).items():
+        other = IHGaussianMixture().fit(X)
+        rows.append(dict(method=f"control: refit, voxel grid shifted {100 * off:.0f} cm",
+                         components=other.n_components_,
+                         R=reconstruction_accuracy(world, other), ll=_ll(other, world),
+                         control=True))
     for label, kwargs in CANDIDATES:
         gmap, sizes, seconds = fuse(models, poses, **kwargs)
         half = len(sizes) // 2
