@@ -123,19 +123,10 @@ Decoding
 Effect of the precision (measured)
     Per frame, ``IHGaussianMixture()`` fitted on the 0.1 m voxel-filtered
     camera-frame points, encoded, decoded and rebuilt with
-    :func:`~sklearn_ihgmm._params.fitted_from_params`; R is
+    :func:`~sklearn_ihgmm._mixture.fitted_from_params`; R is
     :func:`~sklearn_ihgmm.metrics.reconstruction_accuracy` and H the mean
-    log-likelihood of the frame's points, averaged over the frames::
-
-        data                              precision  bytes/model  R       H
-        TUM fr1/xyz, 30 frames            fitted     -            0.9635  2.4531
-        (27.2 components, 439 points)     float64    2189         0.9635  2.4531
-                                          float32    1103         0.9635  2.4531
-                                          float16     559         0.9634  2.4518
-        synthetic, make_depth_sequence    fitted     -            0.9686  2.1867
-        (10 frames 640x480, seed 0;       float64    3064         0.9686  2.1867
-        38.1 components, 804 points)      float32    1540         0.9686  2.1867
-                                          float16     778         0.9687  2.1817
+    log-likelihood of the frame's points, averaged over the frames (the table
+    is in docs/exchange.rst, from ``benchmarks/bench_exchange.py``).
 
     float32 changes H by at most 3.4e-7 and R not at all on any frame.
     float16 halves the size for a mean loss of 0.001-0.005 nats of H per
@@ -168,7 +159,7 @@ from collections import namedtuple
 import numpy as np
 
 from . import _quantized
-from ._params import validate_params
+from ._checks import check_mixture
 from .camera import CameraInfo, Intrinsics
 
 __all__ = [
@@ -294,7 +285,7 @@ def _check_components(masses, means, covariances):
     if not total > 0:
         raise ValueError("Corrupt GMM blob: the weights sum to zero.")
     try:
-        _, means, covariances = validate_params(masses / total, means, covariances)
+        _, means, covariances = check_mixture(masses / total, means, covariances)
     except ValueError as exc:
         raise ValueError(f"Corrupt GMM blob: {exc}") from None
     return masses.copy(), means, covariances
@@ -341,7 +332,7 @@ def encode_components(weights, means, covariances, precision="float32"):
         shares = weights / weights.sum()
     else:
         shares = weights
-    _, means, covariances = validate_params(shares, means, covariances)
+    _, means, covariances = check_mixture(shares, means, covariances)
     weights = np.asarray(weights, dtype=np.float64)
     k, d = means.shape
     if d > 255:
@@ -683,7 +674,7 @@ def to_bytes(weights, means, covariances, precision="float32", camera=None):
     Raises
     ------
     ValueError
-        Invalid parameters (see :func:`~sklearn_ihgmm._params.validate_params`),
+        Invalid parameters (see :func:`~sklearn_ihgmm._checks.check_mixture`),
         an unknown precision, more than 255 features, values that overflow the
         precision (float16 stops at 65504), or a covariance too
         ill-conditioned to survive the rounding.
@@ -700,7 +691,7 @@ def to_bytes(weights, means, covariances, precision="float32", camera=None):
     code = _precision_code(precision)
     if camera is not None and not isinstance(camera, CameraInfo):
         raise TypeError(f"camera must be a CameraInfo or None; got {type(camera).__name__}.")
-    weights, means, covariances = validate_params(weights, means, covariances)
+    weights, means, covariances = check_mixture(weights, means, covariances)
     body = encode_components(weights, means, covariances, precision)
     k, d = means.shape
     if code == _QUANTIZED or camera is not None:
