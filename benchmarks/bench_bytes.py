@@ -249,7 +249,8 @@ def run_dataset(folder, meta, n_frames=None):
             "bytes_min": int(np.min(rec["bytes"])), "bytes_max": int(np.max(rec["bytes"])),
             "share_of_raw": float(np.mean(rec["bytes"]) / raw_bytes),
             "mae": mean("mae"), "rmse": mean("rmse"), "median": mean("median"),
-            "missed": mean("missed"), "extra": mean("extra"), "R": float(np.mean(rec["R"])) if rec["R"] else None}
+            "missed": mean("missed"), "extra": mean("extra"),
+            "R": float(np.mean(rec["R"])) if rec["R"] else None}
     quant = {"dR_max_abs": float(np.max(np.abs(dR))), "dR_mean": float(np.mean(dR)),
              "dLL_max_abs": float(np.max(np.abs(dLL))), "dLL_mean": float(np.mean(dLL))}
     return {"n_frames": len(paths), "components_mean": float(np.mean(comps)),
@@ -383,7 +384,7 @@ def main(argv=None):
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
     plot(results, args.plot)
-    for key, ds in results["datasets"].items():
+    for ds in results["datasets"].values():
         print(f"\n{ds['title']} ({ds['n_frames']} frames, {ds['components_mean']:.1f} "
               "components a frame)")
         print(f"{'option':<32} {'bytes':>9} {'MAE m':>8} {'RMSE m':>8} {'median':>8} "

@@ -175,7 +175,7 @@ def encode(weights, means, covariances):
     q = _rotation_to_quaternion(V)
     qi = np.argmax(np.abs(q), axis=1)
     q *= np.sign(q[np.arange(k), qi])[:, None]
-    rest = np.stack([np.delete(q[j], qi[j]) for j in range(k)]) if k else np.zeros((0, 3))
+    rest = q[np.arange(4) != qi[:, None]].reshape(k, 3)  # the three others, in order
     qcode = np.clip(np.rint(rest / _HALF_SQRT2 * _QUAT_HALF) + _QUAT_HALF, 0, 2 * _QUAT_HALF)
     qcode = qcode.astype(np.int64)
     # masses

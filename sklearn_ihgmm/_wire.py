@@ -333,7 +333,12 @@ def encode_components(weights, means, covariances, precision="float32"):
     else:
         shares = weights
     _, means, covariances = check_mixture(shares, means, covariances)
-    weights = np.asarray(weights, dtype=np.float64)
+    return _encode_checked(np.asarray(weights, dtype=np.float64), means, covariances, code)
+
+
+def _encode_checked(weights, means, covariances, code):
+    """:func:`encode_components` of parameters already checked."""
+    precision = _NAMES[code]
     k, d = means.shape
     if d > 255:
         raise ValueError(f"The wire format holds at most 255 features; got {d}.")
@@ -692,7 +697,7 @@ def to_bytes(weights, means, covariances, precision="float32", camera=None):
     if camera is not None and not isinstance(camera, CameraInfo):
         raise TypeError(f"camera must be a CameraInfo or None; got {type(camera).__name__}.")
     weights, means, covariances = check_mixture(weights, means, covariances)
-    body = encode_components(weights, means, covariances, precision)
+    body = _encode_checked(weights, means, covariances, code)
     k, d = means.shape
     if code == _QUANTIZED or camera is not None:
         return pack_record("mixture", body, precision=precision, n_features=d,

@@ -664,7 +664,7 @@ def build_parser():
                       help="use only the first N frames")
     fuse.add_argument("--threshold", type=hellinger_threshold, default=None,
                       help="merge gate (Hellinger, default 0.999; see ihgmm map)")
-    fuse.add_argument("--precision", choices=["float32", "float16", "float64"],
+    fuse.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
                       default="float32")
     add_camera_arguments(fuse)
     add_depth_arguments(fuse)
@@ -685,7 +685,7 @@ def build_parser():
     gmap.add_argument("--threshold", type=hellinger_threshold, default=None,
                       help="merge gate (Hellinger; default 0.999 for criterion, 0.9 for "
                            "nearest)")
-    gmap.add_argument("--precision", choices=["float32", "float16", "float64"],
+    gmap.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
                       default="float32")
     gmap.add_argument("--picture", default=None, metavar="PNG",
                       help="where to draw the map from above (default: the output with "

@@ -71,3 +71,20 @@ def test_no_camera_writes_version_1_and_render_then_asks(capsys, tmp_path, frame
     assert "format      version 1, float32" in out and "camera      not stored" in out
     code, _, err = run(capsys, "render", str(blob), "-o", str(tmp_path / "r.png"))
     assert code == 1 and "stores no camera, so the camera intrinsics are missing" in err
+
+
+def test_fuse_writes_a_quantized_world_map(capsys, tmp_path):
+    from sklearn_ihgmm.datasets import make_depth_sequence
+
+    from .conftest import write_tum_folder
+
+    root = tmp_path / "seq"
+    root.mkdir()
+    camera = write_tum_folder(root, make_depth_sequence(2, seed=3))
+    out = tmp_path / "map.ihgm"
+    code, text, _ = run(capsys, "fuse", str(root), "-o", str(out), "--precision", "quantized",
+                        *camera)
+    assert code == 0, text
+    header = read_header(out.read_bytes())
+    assert header.version == 2 and header.precision == "quantized"
+    assert out.stat().st_size == 24 + 52 + 16 * header.n_components

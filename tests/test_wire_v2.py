@@ -52,6 +52,25 @@ def test_writer_keeps_version_1_when_it_holds_the_record(rng):
     assert to_bytes(w, m, c, precision="quantized")[4] == 2
 
 
+#: Written by the released version-1 writer (commit e58b77d, float16) from
+#: weights (0.25, 0.75), means (0.5, -0.25, 2), (1, 0, 3), covariances
+#: diag(0.04, 0.01, 1e-4) and [[0.02, 0.005, 0], [0.005, 0.02, 0], [0, 0, 0.001]].
+V1_BLOB = bytes.fromhex(
+    "4948474d0101030002000000583c8c3a0034003800b40040663200000000662e00001f21003a003c"
+    "00000042873087280000623000000c28")
+
+
+def test_version_1_blobs_are_still_read():
+    w, m, c, header = from_bytes(V1_BLOB, return_header=True)
+    assert header == (1, "mixture", "float16", 3, 2, None, len(V1_BLOB))
+    np.testing.assert_allclose(w, [0.25, 0.75], rtol=1e-3)
+    np.testing.assert_allclose(m, [[0.5, -0.25, 2.0], [1.0, 0.0, 3.0]], rtol=1e-3)
+    np.testing.assert_allclose(c[0], np.diag([0.04, 0.01, 1e-4]), rtol=2e-3, atol=1e-7)
+    np.testing.assert_allclose(c[1], [[0.02, 0.005, 0], [0.005, 0.02, 0], [0, 0, 0.001]],
+                               rtol=2e-3, atol=1e-6)
+    assert IHGaussianMixture.from_bytes(V1_BLOB).n_components_ == 2
+
+
 def v1_reader_header_check(data):
     """The checks the released version-1 reader (``_wire.from_bytes`` before version 2)
     makes before anything else, verbatim: length, magic, version."""
