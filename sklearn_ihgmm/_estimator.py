@@ -200,6 +200,9 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         Number of features seen during fit.
     feature_names_in_ : ndarray of shape (n_features_in,)
         Names of features seen during fit, when ``X`` has string column names.
+    camera_ : CameraInfo
+        Only on an estimator made by :meth:`from_bytes` from a blob that stores
+        a camera: the camera, image size and pose frame of the model.
 
     See Also
     --------
@@ -577,21 +580,32 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         Returns
         -------
         estimator : IHGaussianMixture
-            Fitted; raises ValueError for any malformed or corrupted blob.
+            Fitted; raises ValueError for any malformed or corrupted blob. When
+            the blob stores a camera, it is the attribute ``camera_`` (a
+            :class:`~sklearn_ihgmm.camera.CameraInfo`; absent otherwise, and
+            not carried over by :meth:`apply_pose`, which changes the frame).
 
         Examples
         --------
         >>> import numpy as np
         >>> from sklearn_ihgmm import IHGaussianMixture
+        >>> from sklearn_ihgmm.camera import CameraInfo
         >>> X = np.random.default_rng(0).normal(0, 0.05, (300, 3))
         >>> gmm = IHGaussianMixture().fit(X)
         >>> IHGaussianMixture.from_bytes(gmm.to_bytes()).n_components_ == gmm.n_components_
         True
+        >>> blob = gmm.to_bytes("quantized", camera=CameraInfo("kinect", 640, 480))
+        >>> IHGaussianMixture.from_bytes(blob).camera_.intrinsics.depth_scale
+        1000.0
         """
         from ._mixture import fitted_from_params
         from ._wire import from_bytes
 
-        return fitted_from_params(cls, *from_bytes(data), **params)
+        *mixture, header = from_bytes(data, return_header=True)
+        estimator = fitted_from_params(cls, *mixture, **params)
+        if header.camera is not None:
+            estimator.camera_ = header.camera
+        return estimator
 
     @classmethod
     def from_params(cls, weights, means, covariances, **params):

@@ -122,6 +122,9 @@ def test_world_frame_camera_and_estimator_api(rng):
     assert read_header(blob).camera == world
     back = IHGaussianMixture.from_bytes(blob)
     assert abs(back.score(X) - gmm.score(X)) < 0.01
+    assert back.camera_ == world
+    assert not hasattr(back.apply_pose(np.eye(4)), "camera_")  # a new frame: camera dropped
+    assert not hasattr(IHGaussianMixture.from_bytes(gmm.to_bytes()), "camera_")
 
 
 def test_quantized_record_is_16_bytes_a_component(rng):
