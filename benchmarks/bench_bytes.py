@@ -276,11 +276,12 @@ def run_stream(folder, tum_options, n_frames=None):
     transformer = DepthMapTransformer.from_intrinsics(Intrinsics.preset("tum_fr1"))
     gmap = GaussianMixtureMap()
     deltas, whole, whole_q = [], [], []
+    before = 0  # the receiver's version: 0, the empty map, before the first frame
     for frame in frames:
         model = IHGaussianMixture().fit(transformer.fit_transform(frame.depth))
-        before = gmap.version_ if hasattr(gmap, "_version") else 0
         gmap.add(model, pose=frame.pose)
         deltas.append(len(gmap.delta(before)))
+        before = gmap.version_
         whole.append(len(gmap.to_bytes("float32")))
         whole_q.append(len(gmap.to_bytes("quantized")))
     out["map"] = {"components_final": int(gmap.n_components_),
