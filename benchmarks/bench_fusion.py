@@ -14,8 +14,6 @@ Run from the repository root::
     PYTHONPATH=$PWD python benchmarks/bench_fusion.py [--quick] [-o results/fusion.json]
 """
 
-import _common  # noqa: F401  (one thread everywhere; before numpy)
-
 import argparse
 import json
 import platform
@@ -24,6 +22,7 @@ import sys
 import time
 from pathlib import Path
 
+import _common  # noqa: F401  (one thread everywhere; before numpy)
 import numpy as np
 
 from sklearn_ihgmm import IHGaussianMixture
@@ -63,8 +62,9 @@ def _frames(depths, poses, intr, flip_y=False):
 
 
 def load_tum(data):
-    from sklearn_ihgmm.io import read_tum_folder
     import warnings
+
+    from sklearn_ihgmm.io import read_tum_folder
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the shared copy lists absent images
@@ -163,8 +163,9 @@ def accuracy(name, models, poses, world, order_seed=None):
 
 def add_time(models, poses, repeats):
     """Best time of one add to a map of a few hundred components, per merge rule."""
-    from sklearn_ihgmm.fusion import GaussianMixtureMap
     import copy
+
+    from sklearn_ihgmm.fusion import GaussianMixtureMap
 
     posed = [m.apply_pose(p) for m, p in zip(models, poses)]
     out = {}

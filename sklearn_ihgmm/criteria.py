@@ -17,8 +17,8 @@ import copy
 import numpy as np
 
 from ._kernels.gaussian import n_parameters
-from ._kernels.hierarchy import CRIT_AIC, CRIT_BIC, CRIT_E
 from ._kernels.grid import SIGMA2
+from ._kernels.hierarchy import CRIT_AIC, CRIT_BIC, CRIT_E
 from .metrics import counts_from_cells, point_cells
 
 __all__ = ["Criterion", "CandidateModel", "EvaluationIndex", "AIC", "BIC"]

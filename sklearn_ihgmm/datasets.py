@@ -83,7 +83,8 @@ def _child_rng(seed, key):
     if seed is None:
         return np.random.default_rng()
     if isinstance(seed, np.random.SeedSequence):
-        return np.random.default_rng(np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, key)))
+        spawn_key = (*seed.spawn_key, key)
+        return np.random.default_rng(np.random.SeedSequence(seed.entropy, spawn_key=spawn_key))
     return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(key,)))
 
 
@@ -118,9 +119,11 @@ def _check_mesh(mesh):
         ) from None
     if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
         raise ValueError(
-            f"mesh must have vertices (n, 3) and faces (m, 3), got {vertices.shape} and {faces.shape}"
+            f"mesh must have vertices (n, 3) and faces (m, 3), got {vertices.shape} and "
+            f"{faces.shape}"
         )
-    if faces.size and (faces.dtype.kind not in "iu" or faces.min() < 0 or faces.max() >= len(vertices)):
+    if faces.size and (faces.dtype.kind not in "iu" or faces.min() < 0
+                       or faces.max() >= len(vertices)):
         raise ValueError("mesh faces must be integer indices into its vertices")
     if not np.all(np.isfinite(vertices)):
         raise ValueError("mesh vertices must be finite; the mesh contains NaN or inf")
@@ -132,7 +135,8 @@ def _check_seed(seed):
         return seed
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise ValueError(
-            f"seed must be a non-negative integer, a numpy.random.Generator or None, got {seed!r:.60}"
+            "seed must be a non-negative integer, a numpy.random.Generator or None, "
+            f"got {seed!r:.60}"
         )
     return int(seed)
 
@@ -331,7 +335,8 @@ def render_depth_image(
     depth_scale = check_real(depth_scale, "depth_scale", positive=True)
     max_depth = check_real(max_depth, "max_depth", allow_none=True)
     disparity_focal = check_real(disparity_focal, "disparity_focal", positive=True, allow_none=True)
-    z, _ = _render_float(mesh, pose, fx=fx, fy=fy, cx=cx, cy=cy, width=width, height=height, backend=backend)
+    z, _ = _render_float(mesh, pose, fx=fx, fy=fy, cx=cx, cy=cy, width=width, height=height,
+                         backend=backend)
     if noise == "kinect":
         focal = float(fx if disparity_focal is None else disparity_focal)
         z = _kinect_noise(z, focal, np.random.default_rng(seed))
@@ -420,7 +425,8 @@ def make_depth_sequence(
     >>> data.fx, data.cx, data.timestamps.tolist()
     (131.25, 79.5, [0.0, 0.03333333333333333])
     """
-    if isinstance(n_frames, (bool, np.bool_)) or not isinstance(n_frames, numbers.Integral) or n_frames < 0:
+    if (isinstance(n_frames, (bool, np.bool_)) or not isinstance(n_frames, numbers.Integral)
+            or n_frames < 0):
         raise ValueError(f"n_frames must be a non-negative integer, got {n_frames!r}")
     width, height = _check_size(width, "width"), _check_size(height, "height")
     if noise not in (None, "kinect"):
@@ -494,7 +500,8 @@ def make_scene_points(n_points=100_000, *, seed=0, scene=None):
     >>> P.shape, bool(P[:, 2].min() >= 0.0)
     ((1000, 3), True)
     """
-    if isinstance(n_points, (bool, np.bool_)) or not isinstance(n_points, numbers.Integral) or n_points < 0:
+    if (isinstance(n_points, (bool, np.bool_)) or not isinstance(n_points, numbers.Integral)
+            or n_points < 0):
         raise ValueError(f"n_points must be a non-negative integer, got {n_points!r}")
     seed = _check_seed(seed)
     mesh = make_indoor_scene(seed=seed) if scene is None else scene

@@ -85,7 +85,8 @@ def counts_from_cells(covered, cell_ids, centres, means, covariances, prec_chol,
 
 def _mixture_arrays(model):
     """(means, covariances, precisions_cholesky) of a fitted full-covariance mixture."""
-    _, means, covs = mixture_arrays(model, weighted=False)  # finite, symmetric, PD: the kernels assume it
+    # finite, symmetric, positive definite: the kernels assume it
+    _, means, covs = mixture_arrays(model, weighted=False)
     prec = np.empty_like(covs)
     for k in range(covs.shape[0]):
         prec[k] = precision_cholesky(covs[k], 0.0)

@@ -4,7 +4,6 @@ import numbers
 import os
 
 import numpy as np
-from hypothesis import HealthCheck
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from PIL import Image
@@ -15,10 +14,8 @@ EXAMPLES = int(os.environ.get("IHGMM_SOAK_EXAMPLES", "40"))
 FEW = max(5, EXAMPLES // 4)  # for the slow cases (files, GMM fits, rendering)
 
 # derandomised unless soaking: tests/conftest.py
-# Health checks stay on, except the timing one: generation does real work here (PNG
-# encoding, fitted mixtures, rendered scenes) on shared CI machines, where its
-# 1-second budget is noise, not a finding.
-SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# every health check on (a run with none suppressed passes; the timing ones too)
+SETTINGS = dict(deadline=None)
 
 INT_DTYPES = [np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16, np.uint32, np.uint64]
 

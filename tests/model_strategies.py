@@ -8,7 +8,7 @@ import zlib
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, settings
+from hypothesis import assume, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -16,11 +16,8 @@ from sklearn_ihgmm import AIC, BIC, Criterion, EvaluationIndex, IHGaussianMixtur
 
 EXAMPLES = int(os.environ.get("IHGMM_SOAK_EXAMPLES", "25"))
 
-# Health checks stay on, except the timing one: generation does real work here (PNG
-# encoding, fitted mixtures, rendered scenes) on shared CI machines, where its
-# 1-second budget is noise, not a finding.
-SETTINGS = settings(max_examples=EXAMPLES, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
+# every health check on (a run with none suppressed passes; the timing ones too)
+SETTINGS = settings(max_examples=EXAMPLES, deadline=None)
 
 # errors a caller may see from a bad input: the documented ones
 DOCUMENTED = (ValueError, TypeError)

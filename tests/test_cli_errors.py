@@ -21,18 +21,15 @@ import numpy as np
 import pytest
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from sklearn_ihgmm import IHGaussianMixture, cli  # noqa: E402
 from sklearn_ihgmm.cli import main  # noqa: E402
 
 EXAMPLES = int(os.environ.get("IHGMM_SOAK_EXAMPLES", "25"))
-# Health checks stay on, except the timing one: generation does real work here (PNG
-# encoding, fitted mixtures, rendered scenes) on shared CI machines, where its
-# 1-second budget is noise, not a finding.
-SETTINGS = settings(max_examples=EXAMPLES, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
+# every health check on (a run with none suppressed passes; the timing ones too)
+SETTINGS = settings(max_examples=EXAMPLES, deadline=None)
 OLD = b"previous content"
 
 

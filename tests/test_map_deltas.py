@@ -86,7 +86,8 @@ def test_bad_deltas_are_refused_and_leave_the_map_unchanged(sender_and_deltas, r
     forged = bytearray(blob)
     struct.pack_into("<I", forged, 20, (struct.unpack_from("<I", forged, 20)[0] + 1) % 2**32)
     import zlib
-    struct.pack_into("<I", forged, 48, zlib.crc32(bytes(forged[52:]), zlib.crc32(bytes(forged[:48]))))
+    crc = zlib.crc32(bytes(forged[52:]), zlib.crc32(bytes(forged[:48])))
+    struct.pack_into("<I", forged, 48, crc)
     refused(receiver, bytes(forged), "does not reproduce the sender's map")
     receiver.apply_delta(blob).apply_delta(deltas[3])
     same_state(receiver, sender)
