@@ -305,7 +305,7 @@ def render_depth_image(
         If a camera parameter is not finite (or not positive where it must
         be), ``width`` or ``height`` is not a positive integer, the pose is
         not a finite rigid 4x4 transform (rotation within 1e-3, then made exact,
-        as in :func:`sklearn_ihgmm._checks.check_rigid_pose`), the mesh has
+        as for :meth:`~sklearn_ihgmm.IHGaussianMixture.apply_pose`), the mesh has
         NaN/inf vertices or bad faces, or ``noise``/``backend`` is unknown.
     TypeError
         If ``mesh`` has no ``vertices`` and ``faces``.

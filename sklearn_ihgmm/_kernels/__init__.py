@@ -24,8 +24,13 @@ throughout this package:
   caller and passed in;
 - the innermost loops call only kernels that call nothing themselves.
 
-Splitting a long kernel into named steps is fine when a step runs once per node or
-per frame (a handful of calls); measure with ``benchmarks/bench_profile.py`` when a
-step would run per point. Comments in the modules refer to this note as
+Splitting a long kernel into named steps is fine when a step runs once per frame or
+per node (a handful of calls): ``euclidean_labels`` and ``fit_hierarchy`` are split
+that way. Not per point or per pair of cells: ``inline="always"`` does not help there,
+as numba's inlining still increments and decrements the reference counts of the
+inlined function's array arguments (measured: the segmentation of a TUM frame took
+4.5 times as long, 0.14 instead of 0.03 ms, when the test of each neighbouring pair of
+cells was an inlined helper taking the arrays). Measure with
+``benchmarks/bench_profile.py``. Comments in the modules refer to this note as
 "(refcounts: see _kernels)".
 """

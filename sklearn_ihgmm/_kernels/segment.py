@@ -110,7 +110,7 @@ def _link_cells(X, order, starts, cells, k, j, side, parent, d2, first_only, buf
                     return
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sorted_cells(X, side):
     """(order, starts, cells): the points sorted by cell, cell ``k`` (its integer index in
     ``cells[k]``) holding ``order[starts[k]:starts[k + 1]]``."""
@@ -132,7 +132,7 @@ def _sorted_cells(X, side):
     return order, starts, cells[:m]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _link_within_cells(X, order, starts, m, parent, d2):
     """Link the points of each cell; ``whole[k]``: every point of cell k is linked to its first."""
     whole = np.ones(m, np.bool_)
@@ -151,7 +151,7 @@ def _link_within_cells(X, order, starts, m, parent, d2):
     return whole
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _neighbour_offsets(side, d2):
     """The later cells of the 5x5x5 block that can hold a close point, nearest first.
 
@@ -175,16 +175,7 @@ def _neighbour_offsets(side, d2):
     return offsets[np.argsort(gaps[:no], kind="mergesort")]
 
 
-@njit(cache=True, inline="always")
-def _link_pair(X, order, starts, cells, whole, k, j, side, parent, d2, buf0, buf1):
-    """Link cells k and j unless both are whole and already share a segment."""
-    both = whole[k] and whole[j]
-    if both and _find(parent, order[starts[k]]) == _find(parent, order[starts[j]]):
-        return
-    _link_cells(X, order, starts, cells, k, j, side, parent, d2, both, buf0, buf1)
-
-
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _link_neighbours(X, order, starts, cells, whole, offsets, side, parent, d2):
     """Link every cell with its neighbours at ``offsets``: through a dense grid of cell
     numbers when the cloud is compact (a depth frame), else by merging sorted cell lists."""
@@ -207,9 +198,12 @@ def _link_neighbours(X, order, starts, cells, whole, offsets, side, parent, d2):
             step = (offsets[o, 0] * dims[1] + offsets[o, 1]) * dims[2] + offsets[o, 2]
             for k in range(m):
                 j = grid[base[k] + step]
-                if j >= 0:
-                    _link_pair(X, order, starts, cells, whole, k, j, side, parent, d2,
-                               buf0, buf1)
+                if j < 0:
+                    continue
+                both = whole[k] and whole[j]
+                if both and _find(parent, order[starts[k]]) == _find(parent, order[starts[j]]):
+                    continue
+                _link_cells(X, order, starts, cells, k, j, side, parent, d2, both, buf0, buf1)
         return
     for o in range(no):
         # cells + offset stay in lexicographic order, so one merge pass finds them all
@@ -224,10 +218,13 @@ def _link_neighbours(X, order, starts, cells, whole, offsets, side, parent, d2):
                 break
             if cells[j, 0] != a or cells[j, 1] != b or cells[j, 2] != cz:
                 continue
-            _link_pair(X, order, starts, cells, whole, k, j, side, parent, d2, buf0, buf1)
+            both = whole[k] and whole[j]
+            if both and _find(parent, order[starts[k]]) == _find(parent, order[starts[j]]):
+                continue
+            _link_cells(X, order, starts, cells, k, j, side, parent, d2, both, buf0, buf1)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _labels_by_first_point(parent):
     """Segment of each point, numbered in order of each segment's lowest point index."""
     n = parent.shape[0]
