@@ -25,6 +25,7 @@ from ._kernels.voxel import (
     uint16_reciprocal,
     voxel_means,
 )
+from ._plausible import warn_if_implausible
 from ._validation import bare_array_checked, plain_params_key, validate_params_once
 from .segmentation import euclidean_segments  # noqa: F401  (re-exported: defined here at first)
 
@@ -466,7 +467,8 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         # dtype (a Pipeline's, every frame) reuses the checked parameters: about 0.1 ms
         fit_key = (plain_params_key(self), X.shape, X.dtype)
         checked = getattr(self, "_checked", None)
-        if fit_key[0] is None or checked is None or checked[0] != fit_key:
+        fresh = fit_key[0] is None or checked is None or checked[0] != fit_key
+        if fresh:
             checked = (fit_key, *self._checked_parameters(X.shape))
         _, camera, pose, stride, voxel_size = checked
         _, _, _, _, scale, min_depth, max_depth = camera
@@ -477,6 +479,8 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
                 f"(min_depth, max_depth] = ({min_depth}, {max_depth}] metres after dividing by "
                 f"depth_scale={scale}. Check depth_scale and the depth range."
             )
+        if fresh:  # a valid camera that does not fit the image: once per camera and shape
+            warn_if_implausible(X, *camera[:5])
         # parameters are taken at fit, as in scikit-learn
         self._checked = checked
         self._camera = camera

@@ -48,32 +48,12 @@ rendered image goes straight back into :func:`~sklearn_ihgmm.depth.depth_to_poin
 
 Measured
 --------
-640x480, ``IHGaussianMixture()`` fitted on each frame's 0.1 m voxel-filtered
-camera-frame points, rendered from the identity pose with the same intrinsics, and
-compared with the original depth over the pixels valid in both (means over frames;
-"empty" is the share of the original's valid pixels that the render leaves 0,
-"overfilled" the share of the render's valid pixels where the original is 0)::
-
-    data                           method  n_sigma  MAE (m)  RMSE (m)  empty  overfilled
-    TUM fr1/xyz, 30 frames         mode    3        0.0331   0.1060    0.0%   22.5%
-    (27.2 components a frame)      mode    2.5      0.0320   0.1013    0.2%   18.9%
-                                   mode    2        0.0262   0.0809    5.0%   12.7%
-                                   first   3        0.1059   0.2465    0.0%   22.5%
-                                   first   2        0.0335   0.1052    5.0%   12.7%
-                                   entry   3        0.1290   0.2594    0.0%   22.5%
-                                   entry   2        0.0425   0.1120    5.0%   12.7%
-    synthetic, make_depth_sequence mode    3        0.0327   0.1284    0.0%    0.0%
-    (10 frames 640x480, seed 0;    mode    2        0.0294   0.1197    6.7%    0.0%
-    38.1 components a frame)       first   3        0.0912   0.2263    0.0%    0.0%
-                                   entry   3        0.1102   0.2413    0.0%    0.0%
-
-(TUM pixels without a measurement are mostly near depth edges and beyond the
-sensor's range, where the model extends the surfaces; the synthetic room is closed,
-so every pixel is valid.) A 640x480 render at ``n_sigma=3`` takes about 7 ms for the
-59-76 components of a TUM frame fitted with ``lambda_c`` 80-120, 8 ms for a
-36-component synthetic frame whose ellipsoids cover the whole image several times
-(4.5-5 ms at ``n_sigma=2``), on one thread after the numba compilation, which is
-cached on disk.
+The error against the original frames (MAE, RMSE, pixels left empty or overfilled)
+for every method and ``n_sigma`` on TUM and synthetic frames
+are measured by ``benchmarks/bench_exchange.py`` and tabled in the documentation
+(docs/exchange.rst). TUM pixels without a measurement are mostly near depth edges and
+beyond the sensor's range, where the model extends the surfaces; the synthetic room is
+closed, so every pixel is valid.
 
 Examples
 --------
@@ -97,7 +77,7 @@ from ._checks import check_real, mixture_arrays
 from ._kernels.render import ellipsoid_boxes, render_components
 from ._mixture import to_camera_frame
 
-__all__ = ["render_depth", "RENDER_METHODS"]
+__all__ = ["render_depth", "depth_preview", "RENDER_METHODS"]
 
 #: Method name -> kernel code.
 RENDER_METHODS = {"first": 0, "entry": 1, "mode": 2}
@@ -214,3 +194,51 @@ def render_depth(
     boxes = ellipsoid_boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near)
     return render_components(means, np.ascontiguousarray(precs), scores, boxes, n_sigma,
                    fx, fy, cx, cy, width, height, near, RENDER_METHODS[method])
+
+
+# Turbo colour map (Mikhailov, Google AI blog 2019, Apache 2.0): its polynomial fit,
+# coefficients of 1, x, ..., x^5 for red, green and blue
+_TURBO = np.array([
+    [0.13572138, 4.61539260, -42.66032258, 132.13108234, -152.94239396, 59.28637943],
+    [0.09140261, 2.19418839, 4.84296658, -14.18503333, 4.27729857, 2.82956604],
+    [0.10667330, 12.64194608, -60.58204836, 110.36276771, -89.90310912, 27.34824973],
+])
+
+
+def depth_preview(depth):
+    """A colour picture of a depth image, for people: near red, far blue, empty black.
+
+    A 16-bit depth PNG looks black in an image viewer (its values are small
+    next to 65535); this maps the filled pixels' depths, from their 1st to
+    their 99th percentile, onto the Turbo colour map.
+
+    Parameters
+    ----------
+    depth : array-like of shape (H, W)
+        Depths in any unit; 0, negative and non-finite values are empty.
+
+    Returns
+    -------
+    rgb : ndarray of shape (H, W, 3), dtype uint8
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm.render import depth_preview
+    >>> rgb = depth_preview(np.array([[0.0, 1.0], [2.0, 3.0]]))
+    >>> rgb.shape, rgb.dtype, rgb[0, 0].tolist()
+    ((2, 2, 3), dtype('uint8'), [0, 0, 0])
+    """
+    z = np.asarray(depth, dtype=np.float64)
+    if z.ndim != 2:
+        raise ValueError(f"depth must be one image of shape (H, W); got shape {z.shape}.")
+    filled = np.isfinite(z) & (z > 0)
+    rgb = np.zeros(z.shape + (3,), np.uint8)
+    if not filled.any():
+        return rgb
+    lo, hi = np.percentile(z[filled], [1, 99])
+    x = (hi - z[filled]) / (hi - lo) if hi > lo else np.full(int(filled.sum()), 0.5)
+    x = np.clip(x, 0.0, 1.0)  # 1 (red) near, 0 (blue) far
+    powers = x[:, None] ** np.arange(6)
+    rgb[filled] = np.rint(255 * np.clip(powers @ _TURBO.T, 0.0, 1.0)).astype(np.uint8)
+    return rgb
