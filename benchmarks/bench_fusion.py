@@ -27,7 +27,7 @@ import numpy as np
 
 from sklearn_ihgmm import IHGaussianMixture
 from sklearn_ihgmm.camera import Intrinsics
-from sklearn_ihgmm.depth import DepthMapTransformer, voxel_filter
+from sklearn_ihgmm.depth import DepthMapTransformer
 from sklearn_ihgmm.io import quaternion_to_matrix, read_depth_png
 from sklearn_ihgmm.metrics import reconstruction_accuracy
 
@@ -312,7 +312,8 @@ def render_errors(models, poses, data):
                 float(np.mean(rendered[depth > 0] == 0)), float(np.mean(depth[rendered > 0] == 0)))
 
     rows = {}
-    for label, render in [("frame's own model", lambda i: render_depth(models[i], intrinsics=cam))] + [
+    own = ("frame's own model", lambda i: render_depth(models[i], intrinsics=cam))
+    for label, render in [own] + [
             (f"map ({merge}) at the frame's pose",
              (lambda g: lambda i: render_depth(g, intrinsics=cam, pose=poses[i]))(g))
             for merge, g in maps.items()]:

@@ -100,8 +100,8 @@ from . import _delta
 from ._checks import check_mixture
 from ._mixture import fitted_from_params, transform_params
 from ._wire import nbytes as _wire_nbytes
-from .camera import Intrinsics
 from ._wire import to_bytes as _wire_to_bytes
+from .camera import Intrinsics
 
 __all__ = ["GaussianMixtureMap", "gaussian_distance", "merge_moments"]
 
