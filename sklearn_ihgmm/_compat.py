@@ -11,8 +11,9 @@ naming the supported range.
 
 scikit-learn
     ``_fit_context`` (parameter validation around ``fit``), ``_param_validation``
-    (``Interval``, ``StrOptions``, ``InvalidParameterError``: the constraint
-    language of ``_parameter_constraints``), ``_check_feature_names_in``, and the
+    (``Interval``, ``StrOptions``, ``HasMethods``, ``InvalidParameterError``: the
+    constraint language of ``_parameter_constraints``), ``_check_feature_names_in``,
+    and the
     ``BaseEstimator._validate_params`` method (called through
     :func:`check_parameters`; ``IHGaussianMixture`` overrides it to remember valid
     parameter sets, which ``_fit_context`` then calls).
@@ -27,6 +28,7 @@ import sys
 import numpy as np
 
 __all__ = [
+    "HasMethods",
     "Interval",
     "InvalidParameterError",
     "StrOptions",
@@ -53,6 +55,7 @@ def _missing(what, exc):
 # -------------------------------------------------------------- scikit-learn
 try:
     from sklearn.utils._param_validation import (
+        HasMethods,
         Interval,
         InvalidParameterError,
         StrOptions,

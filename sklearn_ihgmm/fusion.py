@@ -94,10 +94,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
-from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 
 from . import _delta
 from ._checks import check_mixture
+from ._compat import HasMethods, Interval, StrOptions
 from ._mixture import fitted_from_params, transform_params
 from ._wire import nbytes as _wire_nbytes
 from .camera import Intrinsics

@@ -321,7 +321,10 @@ def read_tum_folder(path, max_frames=None):
     partial copy of a sequence, are skipped with a warning), or else the
     ``depth/*.png`` files whose names are time stamps, in time order. When the folder has a
     ``groundtruth.txt`` (``timestamp tx ty tz qx qy qz qw``, camera-to-world),
-    each frame gets the pose with the nearest time stamp.
+    each frame gets the pose with the nearest time stamp. Quaternions are
+    normalised as read (:func:`quaternion_to_matrix`), so a pose stored with
+    few digits (TUM keeps 4 decimals) still gives a rotation orthonormal to
+    rounding, which every pose-taking function uses as is.
 
     Parameters
     ----------

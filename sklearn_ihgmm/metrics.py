@@ -83,7 +83,7 @@ def counts_from_cells(covered, cell_ids, centres, means, covariances, prec_chol,
     return VoxelCounts(int(n_overlap), int(n_cells - n_overlap), model_only, bool(exact))
 
 
-def _mixture_arrays(model):
+def _components_and_precisions(model):
     """(means, covariances, precisions_cholesky) of a fitted full-covariance mixture."""
     _, means, covs = mixture_arrays(model, weighted=False)  # finite, symmetric, PD: the kernels assume it
     prec = np.empty_like(covs)
@@ -104,7 +104,7 @@ def _validate_points(X, model, grid_size):
     if isinstance(grid_size, bool) or not isinstance(grid_size, Real) or not (
             np.isfinite(grid_size) and grid_size > 0):
         raise ValueError(f"grid_size must be a positive number of metres; got {grid_size!r}.")
-    means, covs, prec = _mixture_arrays(model)
+    means, covs, prec = _components_and_precisions(model)
     if means.shape[1] != 3:
         raise ValueError(f"model has {means.shape[1]} features; R needs a 3-D model.")
     return np.ascontiguousarray(X), means, covs, prec

@@ -291,9 +291,7 @@ def plot_map_from_above(model, poses=None, ax=None, *, n_sigma=2.0, points=None)
     """
     from matplotlib.collections import EllipseCollection
 
-    weights, means, covs = validate_params(
-        np.asarray(model.weights_, dtype=float) / np.sum(model.weights_),
-        model.means_, model.covariances_)
+    weights, means, covs = mixture_arrays(model)
     if means.shape[1] != 3:
         raise ValueError(f"plot_map_from_above needs a 3-D model; this one has "
                          f"{means.shape[1]} features.")

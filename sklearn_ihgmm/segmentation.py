@@ -3,7 +3,7 @@
 Two points are linked when they are closer than a distance (0.3 m in the paper);
 a segment is a connected component of that graph, compressed on its own by the
 hierarchy. :func:`euclidean_segments` is the public function (also importable
-from :mod:`sklearn_ihgmm.depth`, where it was first); :func:`segment_labels` is the
+from :mod:`sklearn_ihgmm.depth`, where it was first); ``segment_labels`` is the
 same for points and a distance that are checked already (the estimator's path).
 """
 
