@@ -54,11 +54,11 @@ Which pairs merge is the ``merge`` rule:
 New components are never merged with each other, nor map components among themselves,
 so adding the same frame twice leaves the map's components where they are (each new
 component's nearest map component is its own copy, at distance 0) and doubles every
-mass (weights unchanged). Candidate pairs come from a k-d tree (``scipy.spatial.cKDTree``)
-on the map's means: ``D_B <= t`` implies
-``|delta|^2 <= 8 t lambda_max(Sigma) <= 4 t (lambda_max(Sigma_1) + lambda_max(Sigma_2))``
-(the log-determinant term is never negative), so the ball query of that radius misses
-no pair.
+mass (weights unchanged). Candidate pairs are those within the bound
+``D_B <= t`` implies ``|delta|^2 <= 8 t lambda_max(Sigma) <= 4 t (lambda_max(Sigma_1) +
+lambda_max(Sigma_2))`` (the log-determinant term is never negative), tested for every
+pair of a new and a map component, so no pair is missed and the distance itself is
+computed only for those within it.
 
 The global weights are the masses over their total. Accuracy, size, growth and the
 cost of ``add`` of both rules on real and synthetic sequences are measured by
@@ -91,7 +91,6 @@ True
 from numbers import Integral, Real
 
 import numpy as np
-from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
@@ -111,13 +110,13 @@ _EMPTY_DIGEST = _delta.state_digest(np.zeros(0, np.int64), np.zeros(0), np.zeros
                                     np.zeros((0, 3, 3)), 0, 0, 0.0)
 
 
-def _bhattacharyya(m1, c1, m2, c2):
+def _bhattacharyya(m1, c1, m2, c2, logdet1=None, logdet2=None):
     cov = 0.5 * (c1 + c2)
     delta = m1 - m2
     maha = np.einsum("ki,ki->k", delta, np.linalg.solve(cov, delta[..., None])[..., 0])
     logdet = np.linalg.slogdet(cov)[1]
-    logdet1 = np.linalg.slogdet(c1)[1]
-    logdet2 = np.linalg.slogdet(c2)[1]
+    logdet1 = np.linalg.slogdet(c1)[1] if logdet1 is None else logdet1
+    logdet2 = np.linalg.slogdet(c2)[1] if logdet2 is None else logdet2
     return np.maximum(maha / 8.0 + 0.5 * logdet - 0.25 * (logdet1 + logdet2), 0.0)
 
 
@@ -225,6 +224,7 @@ def _merge_moments(m, mu_i, c_i):
 
 
 # ------------------------------------------------ criterion-gated merges
+_PAIR_BLOCK = 4096  # map components compared with a frame at once
 _PROXY_PAIR = 128  # proxy points of a pair at most (a cost cap; see _proxy_counts)
 _PATTERNS = {}
 
@@ -250,7 +250,7 @@ def _unit_pattern(n):
 
 def _proxy_counts(ma, mb):
     scale = min(1.0, _PROXY_PAIR / (ma + mb))
-    return max(4, int(round(ma * scale))), max(4, int(round(mb * scale)))
+    return max(4, int(ma * scale + 0.5)), max(4, int(mb * scale + 0.5))
 
 
 def _candidate(X, counts, means, covs, grid_size, mass=None):
@@ -331,6 +331,16 @@ def criterion_prefers_merge(criterion, masses, means, covariances, grid_size=0.1
 
 
 _MassCandidate = _mass_candidate_class()
+
+
+def _kernel_codes():
+    from ._kernels.hierarchy import CRIT_AIC, CRIT_BIC, CRIT_E
+    from .criteria import AIC, BIC, EvaluationIndex
+
+    return {EvaluationIndex: CRIT_E, AIC: CRIT_AIC, BIC: CRIT_BIC}
+
+
+_KERNEL_CODES = _kernel_codes()
 
 
 class GaussianMixtureMap(BaseEstimator):
@@ -433,7 +443,12 @@ class GaussianMixtureMap(BaseEstimator):
 
     # ----------------------------------------------------------- parameters
     def _bhattacharyya_threshold(self):
-        self._validate_params()
+        # scikit-learn's check inspects the signature: once per set of parameter values
+        key = tuple((k, type(v), v if isinstance(v, (str, Real, type(None))) else id(v))
+                    for k, v in vars(self).items() if k in self._parameter_constraints)
+        if getattr(self, "_checked_params", None) != key:
+            self._validate_params()
+            self._checked_params = key
         if self.distance not in _DISTANCES:
             raise ValueError(f"distance must be one of {_DISTANCES}; got {self.distance!r}.")
         if self.merge not in _MERGES:
@@ -677,18 +692,18 @@ class GaussianMixtureMap(BaseEstimator):
         else:
             model = self._fit_depth(model_or_depth, pose, intrinsics)
             pose = None  # the points were posed already
-        weights, means, covs = validate_params(
-            np.asarray(model.weights_, dtype=float) / np.sum(model.weights_),
-            model.means_, model.covariances_,
-        )
-        if pose is not None:
-            weights, means, covs = transform_params(weights, means, covs, pose)
+        weights = np.asarray(model.weights_, dtype=float) / np.sum(model.weights_)
+        if pose is not None:  # checks the parameters, as validate_params does
+            weights, means, covs = transform_params(weights, model.means_,
+                                                    model.covariances_, pose)
+        else:
+            weights, means, covs = validate_params(weights, model.means_, model.covariances_)
         masses = self._frame_masses(model, weights, n_points)
         keep = masses > 0  # a zero-weight component stands for no point: nothing to add
         if not keep.any():
             raise ValueError("The frame's components all have zero mass (weights times "
                              "n_points); there is nothing to add.")
-        self._add_components(masses[keep], means[keep], covs[keep], threshold)
+        self._add_components(masses[keep], means[keep], covs[keep], threshold, checked=True)
         return self
 
     def partial_fit(self, X, y=None, *, pose=None, intrinsics=None, n_points=None):
@@ -760,11 +775,14 @@ class GaussianMixtureMap(BaseEstimator):
         """
         return self._add_components(masses, means, covariances, self._bhattacharyya_threshold())
 
-    def _add_components(self, masses, means, covariances, threshold):
+    def _add_components(self, masses, means, covariances, threshold, checked=False):
         masses = np.array(masses, dtype=float)
         if masses.ndim != 1 or not np.all(np.isfinite(masses)) or np.any(masses <= 0):
             raise ValueError("masses must be a 1-D array of finite positive numbers.")
-        _, means, covs = validate_params(masses / masses.sum(), means, covariances)
+        if checked:  # validate_params or transform_params made them, in add()
+            covs = covariances
+        else:
+            _, means, covs = validate_params(masses / masses.sum(), means, covariances)
         covs = 0.5 * (covs + np.swapaxes(covs, 1, 2))  # exactly symmetric, as deltas store it
         if not hasattr(self, "_masses"):
             self._reset_state(means.shape[1])
@@ -816,27 +834,13 @@ class GaussianMixtureMap(BaseEstimator):
                                    self._n_frames, self._n_merged, self._frame_mass_total)
 
     def _merge(self, masses, means, covs, threshold):
-        n_new = masses.shape[0]
-        lam_map = np.linalg.eigvalsh(self._covs)[:, -1]
-        lam_new = np.linalg.eigvalsh(covs)[:, -1]
-        radii = np.sqrt(4.0 * threshold * (lam_new + lam_map.max())) * (1 + 1e-9)
-        lists = cKDTree(self._means).query_ball_point(means, radii)
-        cand_new = np.repeat(np.arange(n_new), [len(x) for x in lists])
-        cand_map = np.fromiter((i for x in lists for i in x), dtype=np.int64,
-                               count=cand_new.shape[0])
-        target = np.full(n_new, -1, dtype=np.int64)
+        """GMMap's rule: each new Gaussian into its nearest map component, moment matched."""
+        target = np.full(masses.shape[0], -1, dtype=np.int64)
+        cand_new, cand_map, _ = self._candidate_pairs(means, covs, threshold)
         if cand_new.shape[0]:
-            dist = _bhattacharyya(self._means[cand_map], self._covs[cand_map],
-                                  means[cand_new], covs[cand_new])
-            keep = dist <= threshold
-            cand_new, cand_map, dist = cand_new[keep], cand_map[keep], dist[keep]
-        if cand_new.shape[0]:
-            order = np.lexsort((cand_map, dist, cand_new))  # nearest first, then lowest index
-            cand_new, cand_map = cand_new[order], cand_map[order]
             first = np.r_[True, cand_new[1:] != cand_new[:-1]]
             target[cand_new[first]] = cand_map[first]
-        merged = target >= 0
-        for t in np.unique(target[merged]):
+        for t in np.unique(target[target >= 0]):
             js = np.nonzero(target == t)[0]
             self._masses[t], self._means[t], self._covs[t] = _merge_moments(
                 np.r_[self._masses[t], masses[js]],
@@ -851,39 +855,65 @@ class GaussianMixtureMap(BaseEstimator):
         est = self.estimator if self.estimator is not None else IHGaussianMixture()
         return est._make_criterion(), float(est.grid_size)
 
-    def _neighbours(self, means, covs, threshold, exclude=None):
-        """Map components within the Bhattacharyya threshold of each Gaussian, nearest first."""
+    def _candidate_pairs(self, means, covs, threshold):
+        """(new, map, distance) of the pairs within the Bhattacharyya threshold.
+
+        Sorted by new component, then nearest first, then lowest map index.
+        """
         lam_map = np.linalg.eigvalsh(self._covs)[:, -1]
-        lam = np.linalg.eigvalsh(covs)[:, -1]
-        radii = np.sqrt(4.0 * threshold * (lam + lam_map.max())) * (1 + 1e-9)
-        lists = cKDTree(self._means).query_ball_point(means, radii)
-        out = []
-        for j, idx in enumerate(lists):
-            idx = np.array(sorted(i for i in idx if i != (exclude[j] if exclude is not None
-                                                         else -1)), dtype=np.int64)
-            if idx.shape[0]:
-                d = _bhattacharyya(self._means[idx], self._covs[idx],
-                                   np.broadcast_to(means[j], (idx.shape[0], means.shape[1])),
-                                   np.broadcast_to(covs[j], (idx.shape[0],) + covs.shape[1:]))
-                keep = d <= threshold
-                idx = idx[keep][np.argsort(d[keep], kind="stable")]
-            out.append(idx)
-        return out
+        lam_new = np.linalg.eigvalsh(covs)[:, -1]
+        found = []
+        for start in range(0, lam_map.shape[0], _PAIR_BLOCK):  # bounded memory
+            mm, lm = self._means[start:start + _PAIR_BLOCK], lam_map[start:start + _PAIR_BLOCK]
+            d2 = np.einsum("ijk,ijk->ij", means[:, None] - mm[None], means[:, None] - mm[None])
+            bound = 4.0 * threshold * (lam_new[:, None] + lm[None]) * (1 + 1e-9)
+            j, i = np.nonzero(d2 <= bound)
+            found.append((j, i + start))
+        cand_new = np.concatenate([j for j, _ in found])
+        cand_map = np.concatenate([i for _, i in found])
+        if not cand_new.shape[0]:
+            return cand_new, cand_map, np.zeros(0)
+        logdet_map = np.linalg.slogdet(self._covs)[1]  # per component, not per pair
+        logdet_new = np.linalg.slogdet(covs)[1]
+        dist = _bhattacharyya(self._means[cand_map], self._covs[cand_map],
+                              means[cand_new], covs[cand_new],
+                              logdet_map[cand_map], logdet_new[cand_new])
+        keep = dist <= threshold
+        cand_new, cand_map, dist = cand_new[keep], cand_map[keep], dist[keep]
+        order = np.lexsort((cand_map, dist, cand_new))
+        return cand_new[order], cand_map[order], dist[order]
 
     def _merge_by_criterion(self, masses, means, covs, threshold):
         """Merge each new Gaussian into the nearest map component the criterion accepts."""
+        from ._kernels.fusion import merge_scores
+
         criterion, grid = self._criterion()
+        code = _KERNEL_CODES.get(type(criterion)) if means.shape[1] == 3 else None
+        if code is not None:
+            lambdas = np.zeros(3)
+            if code == 0:
+                lambdas[:] = criterion.lambda_h, criterion.lambda_c, criterion.lambda_r
         target = np.full(masses.shape[0], -1, dtype=np.int64)
-        for j, cands in enumerate(self._neighbours(means, covs, threshold)):
-            for t in cands:
+        cand_new, cand_map, _ = self._candidate_pairs(means, covs, threshold)
+        for j, t in zip(cand_new.tolist(), cand_map.tolist()):
+            if target[j] >= 0:
+                continue  # merged into a nearer one already
+            ok = None
+            if code is not None:
+                na, nb = _proxy_counts(self._masses[t], masses[j])
+                split, whole, M, mu, C = merge_scores(
+                    self._masses[t], self._means[t], self._covs[t], masses[j], means[j],
+                    covs[j], _unit_pattern(na), _unit_pattern(nb), code, lambdas, grid)
+                if split == split:  # NaN: cells beyond the packed range, Python path
+                    ok = not split > whole
+            if ok is None:
                 ok, (M, mu, C) = criterion_prefers_merge(
                     criterion, np.r_[self._masses[t], masses[j]],
                     np.stack([self._means[t], means[j]]), np.stack([self._covs[t], covs[j]]),
                     grid)
-                if ok:
-                    self._masses[t], self._means[t], self._covs[t] = M, mu, C
-                    target[j] = t
-                    break
+            if ok:
+                self._masses[t], self._means[t], self._covs[t] = M, mu, C
+                target[j] = t
         return target
 
     @property

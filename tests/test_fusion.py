@@ -381,3 +381,25 @@ def test_render_the_map_at_a_frame_pose(rng):
     own = render_depth(frame, **cam)  # the frame's model in its camera frame
     assert (own > 0).mean() > 0.3
     np.testing.assert_allclose(at_pose, own, atol=1e-9)
+
+
+def test_the_kernel_and_the_python_criterion_path_agree(rng):
+    # a subclass of EvaluationIndex is scored in Python through CandidateModel, the
+    # built-in one in the numba kernel: the same merges, the same map
+    from sklearn_ihgmm.criteria import EvaluationIndex
+
+    class PythonE(EvaluationIndex):
+        pass
+
+    frames = [IHGaussianMixture().fit(np.vstack([
+        wall_points(rng, (0.3 * i, 0, 2), n=400), wall_points(rng, (0, 0.2 * i, 3), n=400)]))
+        for i in range(4)]
+    maps = [GaussianMixtureMap(estimator=IHGaussianMixture(criterion=c))
+            for c in ("E", PythonE())]
+    for gmap in maps:
+        for frame in frames:
+            gmap.add(frame)
+    assert maps[0].n_merged_ == maps[1].n_merged_ > 0
+    assert maps[0].n_components_ == maps[1].n_components_
+    np.testing.assert_allclose(maps[0].means_, maps[1].means_, atol=1e-12)
+    np.testing.assert_allclose(maps[0].covariances_, maps[1].covariances_, atol=1e-14)

@@ -1,0 +1,128 @@
+"""The merge test of GaussianMixtureMap(merge="criterion") for the built-in criteria.
+
+``merge_scores`` is :func:`sklearn_ihgmm.fusion.criterion_prefers_merge` in one kernel:
+the two parts' proxy points (a fixed pattern scaled by each part's covariance), the
+pair and the merged Gaussian as candidates, and their E, AIC or BIC scores, with the
+candidates standing for the parts' masses. Same numbers as the Python path, which
+user criteria take.
+"""
+
+import numpy as np
+from numba import njit
+
+from .gaussian import n_parameters, precision_cholesky
+from .grid import SIGMA2, cell_ids_packed, point_cell_counts, union_cell_count
+
+_LOG_2PI = np.log(2.0 * np.pi)
+
+
+@njit(cache=True)
+def _maha(x, mean, U):
+    s = 0.0
+    for j in range(3):
+        t = 0.0
+        for i in range(j + 1):
+            t += (x[i] - mean[i]) * U[i, j]
+        s += t * t
+    return s
+
+
+@njit(cache=True)
+def _place(X, row, mean, cov, pattern):
+    L = np.linalg.cholesky(cov)
+    for i in range(pattern.shape[0]):
+        for j in range(3):
+            s = mean[j]
+            for k in range(j + 1):
+                s += L[j, k] * pattern[i, k]
+            X[row + i, j] = s
+
+
+@njit(cache=True)
+def _r(ids, covered, centres, means, covs, precs, g, scratch, stamp):
+    n_cells, n_overlap, n_centre_in = point_cell_counts(ids, covered, centres, means, precs,
+                                                        scratch, stamp)
+    union, _ = union_cell_count(means, covs, g)
+    model_only = max(union - n_centre_in, 0.0)
+    return 2.0 * n_overlap / (2.0 * n_overlap + model_only + (n_cells - n_overlap))
+
+
+@njit(cache=True)
+def _score(code, lambdas, log_lik, k, mass, r):
+    if code == 0:  # E, on the mean log-likelihood of the proxies
+        e = lambdas[0] * log_lik / mass - lambdas[1] * k / mass
+        if lambdas[2] != 0.0:
+            e += lambdas[2] * r
+        return e
+    if code == 1:  # AIC
+        return 2.0 * log_lik - 2.0 * n_parameters(k, 3)
+    return 2.0 * log_lik - n_parameters(k, 3) * np.log(mass)  # BIC
+
+
+@njit(cache=True)
+def merge_scores(ma, mua, ca, mb, mub, cb, pa, pb, code, lambdas, g):
+    """Scores of the pair and of the merge, and the merge: (split, whole, M, mu, C).
+
+    ``split`` is NaN when the proxies' cells cannot be packed (a huge spread; the
+    caller then takes the Python path).
+    """
+    M = ma + mb
+    mu = (ma * mua + mb * mub) / M
+    da, db = mua - mu, mub - mu
+    C = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            C[i, j] = (ma * (ca[i, j] + da[i] * da[j]) + mb * (cb[i, j] + db[i] * db[j])) / M
+    C = 0.5 * (C + C.T)
+    na, nb = pa.shape[0], pb.shape[0]
+    n = na + nb
+    X = np.empty((n, 3))
+    _place(X, 0, mua, ca, pa)
+    _place(X, na, mub, cb, pb)
+    means2 = np.empty((2, 3))
+    means2[0], means2[1] = mua, mub
+    covs2 = np.empty((2, 3, 3))
+    covs2[0], covs2[1] = ca, cb
+    precs2 = np.empty((2, 3, 3))
+    precs2[0] = precision_cholesky(ca.copy(), 0.0)
+    precs2[1] = precision_cholesky(cb.copy(), 0.0)
+    precs1 = np.empty((1, 3, 3))
+    precs1[0] = precision_cholesky(C.copy(), 0.0)
+    logdet = np.empty(3)  # log det U of a, b, merged
+    for k in range(3):
+        P = precs2[k] if k < 2 else precs1[0]
+        s = 0.0
+        for j in range(3):
+            s += np.log(P[j, j])
+        logdet[k] = s
+    lwa, lwb = np.log(na / n), np.log(nb / n)
+    ll_split = 0.0
+    ll_whole = 0.0
+    cov_split = np.empty(n, dtype=np.bool_)
+    cov_whole = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        qa = _maha(X[i], mua, precs2[0])
+        qb = _maha(X[i], mub, precs2[1])
+        qm = _maha(X[i], mu, precs1[0])
+        la = lwa + logdet[0] - 0.5 * (3 * _LOG_2PI + qa)
+        lb = lwb + logdet[1] - 0.5 * (3 * _LOG_2PI + qb)
+        top = max(la, lb)
+        ll_split += top + np.log(np.exp(la - top) + np.exp(lb - top))
+        ll_whole += logdet[2] - 0.5 * (3 * _LOG_2PI + qm)
+        cov_split[i] = min(qa, qb) <= SIGMA2
+        cov_whole[i] = qm <= SIGMA2
+    r_split = r_whole = 0.0
+    if code == 0 and lambdas[2] != 0.0:
+        ids, centres, ok = cell_ids_packed(X, g)
+        if not ok:
+            return np.nan, np.nan, M, mu, C
+        scratch = np.full((2, centres.shape[0]), -1, dtype=np.int64)
+        means1 = np.empty((1, 3))
+        means1[0] = mu
+        covs1 = np.empty((1, 3, 3))
+        covs1[0] = C
+        r_split = _r(ids, cov_split, centres, means2, covs2, precs2, g, scratch, 0)
+        r_whole = _r(ids, cov_whole, centres, means1, covs1, precs1, g, scratch, 1)
+    scale = M / n  # the proxies stand for the parts' masses
+    return (_score(code, lambdas, ll_split * scale, 2, M, r_split),
+            _score(code, lambdas, ll_whole * scale, 1, M, r_whole), M, mu, C)
