@@ -96,7 +96,9 @@ from sklearn.exceptions import NotFittedError
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 
 from . import _delta
-from ._params import fitted_from_params, transform_params, validate_params
+from ._checks import check_mixture
+from ._mixture import fitted_from_params, transform_params
+from ._validation import validate_params_once
 from ._wire import nbytes as _wire_nbytes
 from .camera import Intrinsics
 from ._wire import to_bytes as _wire_to_bytes
@@ -129,7 +131,7 @@ def _gaussians(means, covariances, which):
     if m.ndim != 2 or m.shape[0] == 0:
         raise ValueError(f"means{which} must have shape (n_pairs, d) or (d,); got {m.shape}.")
     try:
-        _, m, c = validate_params(np.full(m.shape[0], 1.0 / m.shape[0]), m, c)
+        _, m, c = check_mixture(np.full(m.shape[0], 1.0 / m.shape[0]), m, c)
     except ValueError as exc:
         raise ValueError(f"Gaussians {which}: {exc}") from None
     return m, c
@@ -210,7 +212,7 @@ def merge_moments(masses, means, covariances):
         total = m.sum()
     if not np.isfinite(total):
         raise ValueError("masses overflow: their sum is not finite.")
-    _, mu_i, c_i = validate_params(m / total, means, covariances)
+    _, mu_i, c_i = check_mixture(m / total, means, covariances)
     return _merge_moments(m, mu_i, c_i)
 
 
@@ -443,12 +445,7 @@ class GaussianMixtureMap(BaseEstimator):
 
     # ----------------------------------------------------------- parameters
     def _bhattacharyya_threshold(self):
-        # scikit-learn's check inspects the signature: once per set of parameter values
-        key = tuple((k, type(v), v if isinstance(v, (str, Real, type(None))) else id(v))
-                    for k, v in vars(self).items() if k in self._parameter_constraints)
-        if getattr(self, "_checked_params", None) != key:
-            self._validate_params()
-            self._checked_params = key
+        validate_params_once(self, self._validate_params)
         if self.distance not in _DISTANCES:
             raise ValueError(f"distance must be one of {_DISTANCES}; got {self.distance!r}.")
         if self.merge not in _MERGES:
@@ -693,11 +690,11 @@ class GaussianMixtureMap(BaseEstimator):
             model = self._fit_depth(model_or_depth, pose, intrinsics)
             pose = None  # the points were posed already
         weights = np.asarray(model.weights_, dtype=float) / np.sum(model.weights_)
-        if pose is not None:  # checks the parameters, as validate_params does
+        if pose is not None:  # checks the parameters, as check_mixture does
             weights, means, covs = transform_params(weights, model.means_,
                                                     model.covariances_, pose)
         else:
-            weights, means, covs = validate_params(weights, model.means_, model.covariances_)
+            weights, means, covs = check_mixture(weights, model.means_, model.covariances_)
         masses = self._frame_masses(model, weights, n_points)
         keep = masses > 0  # a zero-weight component stands for no point: nothing to add
         if not keep.any():
@@ -779,10 +776,10 @@ class GaussianMixtureMap(BaseEstimator):
         masses = np.array(masses, dtype=float)
         if masses.ndim != 1 or not np.all(np.isfinite(masses)) or np.any(masses <= 0):
             raise ValueError("masses must be a 1-D array of finite positive numbers.")
-        if checked:  # validate_params or transform_params made them, in add()
+        if checked:  # check_mixture or transform_params made them, in add()
             covs = covariances
         else:
-            _, means, covs = validate_params(masses / masses.sum(), means, covariances)
+            _, means, covs = check_mixture(masses / masses.sum(), means, covariances)
         covs = 0.5 * (covs + np.swapaxes(covs, 1, 2))  # exactly symmetric, as deltas store it
         if not hasattr(self, "_masses"):
             self._reset_state(means.shape[1])

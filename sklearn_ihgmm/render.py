@@ -48,32 +48,12 @@ rendered image goes straight back into :func:`~sklearn_ihgmm.depth.depth_to_poin
 
 Measured
 --------
-640x480, ``IHGaussianMixture()`` fitted on each frame's 0.1 m voxel-filtered
-camera-frame points, rendered from the identity pose with the same intrinsics, and
-compared with the original depth over the pixels valid in both (means over frames;
-"empty" is the share of the original's valid pixels that the render leaves 0,
-"overfilled" the share of the render's valid pixels where the original is 0)::
-
-    data                           method  n_sigma  MAE (m)  RMSE (m)  empty  overfilled
-    TUM fr1/xyz, 30 frames         mode    3        0.0331   0.1060    0.0%   22.5%
-    (27.2 components a frame)      mode    2.5      0.0320   0.1013    0.2%   18.9%
-                                   mode    2        0.0262   0.0809    5.0%   12.7%
-                                   first   3        0.1059   0.2465    0.0%   22.5%
-                                   first   2        0.0335   0.1052    5.0%   12.7%
-                                   entry   3        0.1290   0.2594    0.0%   22.5%
-                                   entry   2        0.0425   0.1120    5.0%   12.7%
-    synthetic, make_depth_sequence mode    3        0.0327   0.1284    0.0%    0.0%
-    (10 frames 640x480, seed 0;    mode    2        0.0294   0.1197    6.7%    0.0%
-    38.1 components a frame)       first   3        0.0912   0.2263    0.0%    0.0%
-                                   entry   3        0.1102   0.2413    0.0%    0.0%
-
-(TUM pixels without a measurement are mostly near depth edges and beyond the
-sensor's range, where the model extends the surfaces; the synthetic room is closed,
-so every pixel is valid.) A 640x480 render at ``n_sigma=3`` takes about 7 ms for the
-59-76 components of a TUM frame fitted with ``lambda_c`` 80-120, 8 ms for a
-36-component synthetic frame whose ellipsoids cover the whole image several times
-(4.5-5 ms at ``n_sigma=2``), on one thread after the numba compilation, which is
-cached on disk.
+The error against the original frames (MAE, RMSE, pixels left empty or overfilled)
+for every method and ``n_sigma`` on TUM and synthetic frames
+are measured by ``benchmarks/bench_exchange.py`` and tabled in the documentation
+(docs/exchange.rst). TUM pixels without a measurement are mostly near depth edges and
+beyond the sensor's range, where the model extends the surfaces; the synthetic room is
+closed, so every pixel is valid.
 
 Examples
 --------
@@ -92,144 +72,19 @@ import math
 from numbers import Real
 
 import numpy as np
-from numba import njit
 
-from ._params import to_camera_frame, validate_params
+from ._checks import check_real, mixture_arrays
+from ._kernels.render import ellipsoid_boxes, render_components
+from ._mixture import to_camera_frame
 
-__all__ = ["render_depth", "RENDER_METHODS"]
+__all__ = ["render_depth", "depth_preview", "RENDER_METHODS"]
 
 #: Method name -> kernel code.
 RENDER_METHODS = {"first": 0, "entry": 1, "mode": 2}
 
 
-@njit(cache=True)
-def _boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near):
-    """Pixel bounding box (u0, u1, v0, v1), inclusive, of each ellipsoid; u0 > u1 if none."""
-    K = means.shape[0]
-    out = np.empty((K, 4), dtype=np.int64)
-    r2 = n_sigma * n_sigma
-    for k in range(K):
-        mz = means[k, 2]
-        sz = n_sigma * np.sqrt(covs[k, 2, 2])
-        out[k, 0] = 0
-        out[k, 1] = width - 1
-        out[k, 2] = 0
-        out[k, 3] = height - 1
-        if mz + sz <= near:  # entirely behind the camera
-            out[k, 0] = 1
-            out[k, 1] = 0
-            continue
-        A = mz * mz - r2 * covs[k, 2, 2]
-        if mz - sz <= near or A <= 0.0:
-            continue  # straddles the camera plane: every pixel may see it
-        for axis in range(2):
-            m = means[k, axis]
-            B = m * mz - r2 * covs[k, axis, 2]
-            C = m * m - r2 * covs[k, axis, axis]
-            disc = B * B - A * C
-            if disc < 0.0:
-                disc = 0.0
-            root = np.sqrt(disc)
-            s0 = (B - root) / A
-            s1 = (B + root) / A
-            if axis == 0:
-                lo = np.floor(cx + fx * s0)
-                hi = np.ceil(cx + fx * s1)
-                limit = width - 1
-            else:
-                lo = np.floor(cy + fy * s0)
-                hi = np.ceil(cy + fy * s1)
-                limit = height - 1
-            lo = max(lo, 0.0)
-            hi = min(hi, float(limit))
-            if lo > hi:
-                out[k, 0] = 1
-                out[k, 1] = 0
-                break
-            out[k, 2 * axis] = int(lo)
-            out[k, 2 * axis + 1] = int(hi)
-    return out
-
-
-@njit(cache=True)
-def _render(means, precs, scores, boxes, n_sigma, fx, fy, cx, cy, width, height, near, method):
-    """Depth image (0 = empty) of the components; see the module docstring."""
-    K = means.shape[0]
-    depth = np.zeros((height, width))
-    key = np.full((height, width), np.inf)
-    r2 = n_sigma * n_sigma
-    Pm = np.empty(3)
-    for k in range(K):
-        u0, u1, v0, v1 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
-        if u0 > u1 or v0 > v1:
-            continue
-        P = precs[k]
-        for i in range(3):
-            Pm[i] = P[i, 0] * means[k, 0] + P[i, 1] * means[k, 1] + P[i, 2] * means[k, 2]
-        c = means[k, 0] * Pm[0] + means[k, 1] * Pm[1] + means[k, 2] * Pm[2]
-        if c <= r2:
-            continue  # the camera is inside this ellipsoid
-        for v in range(v0, v1 + 1):
-            dy = (v - cy) / fy
-            # a(dx) = P00 dx^2 + 2 (P01 dy + P02) dx + (P11 dy^2 + 2 P12 dy + P22)
-            a1 = 2.0 * (P[0, 1] * dy + P[0, 2])
-            a0 = P[1, 1] * dy * dy + 2.0 * P[1, 2] * dy + P[2, 2]
-            b0 = Pm[1] * dy + Pm[2]
-            for u in range(u0, u1 + 1):
-                dx = (u - cx) / fx
-                a = (P[0, 0] * dx + a1) * dx + a0
-                b = Pm[0] * dx + b0
-                qmin = c - b * b / a
-                if qmin > r2:
-                    continue
-                t_mode = b / a
-                half = np.sqrt((r2 - qmin) / a)
-                t_in = t_mode - half
-                if method == 0:
-                    if t_mode <= near or t_in <= near:
-                        continue
-                    if t_in < key[v, u]:
-                        key[v, u] = t_in
-                        depth[v, u] = t_mode
-                elif method == 1:
-                    if t_in <= near:
-                        continue
-                    if t_in < key[v, u]:
-                        key[v, u] = t_in
-                        depth[v, u] = t_in
-                else:
-                    if t_mode <= near:
-                        continue
-                    s = -(scores[k] - 0.5 * qmin)  # lower key is better
-                    if s < key[v, u]:
-                        key[v, u] = s
-                        depth[v, u] = t_mode
-    return depth
-
-
-def _mixture_arrays(model):
-    for name in ("weights_", "means_", "covariances_"):
-        if not hasattr(model, name):
-            raise TypeError(
-                "model must be a fitted Gaussian mixture with weights_, means_ and "
-                "covariances_ (IHGaussianMixture, GaussianMixture(covariance_type='full'), "
-                f"GaussianMixtureMap); got {type(model).__name__} without {name}."
-            )
-    w = np.asarray(model.weights_, dtype=float)
-    return validate_params(w / w.sum(), model.means_, model.covariances_)
-
 #: Largest image render_depth allocates (two float64 buffers of this many pixels).
 MAX_PIXELS = 2**28
-
-
-def _real(name, value):
-    """``float(value)`` for a real number, else a ValueError naming the argument."""
-    if isinstance(value, bool) or not isinstance(value, (Real, str)):
-        raise ValueError(f"{name} must be a real number; got {value!r}.")
-    try:
-        return float(value)
-    except ValueError:
-        raise ValueError(f"{name} must be a real number; got {value!r}.") from None
 
 
 def _camera(fx, fy, cx, cy, intrinsics):
@@ -242,14 +97,8 @@ def _camera(fx, fy, cx, cy, intrinsics):
         return intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy
     if any(v is None for v in (fx, fy, cx, cy)):
         raise ValueError("Pass the camera: fx, fy, cx and cy, or intrinsics=.")
-    vals = []
-    for name, v in (("fx", fx), ("fy", fy), ("cx", cx), ("cy", cy)):
-        v = _real(name, v)
-        if not np.isfinite(v) or (name in ("fx", "fy") and v <= 0):
-            what = "finite and positive" if name in ("fx", "fy") else "finite"
-            raise ValueError(f"{name} must be {what}; got {v!r}.")
-        vals.append(v)
-    return tuple(vals)
+    return (check_real(fx, "fx", positive=True), check_real(fy, "fy", positive=True),
+            check_real(cx, "cx"), check_real(cy, "cy"))
 
 
 def render_depth(
@@ -300,11 +149,16 @@ def render_depth(
         Depth ``z`` in the camera frame, metres; 0 where the model leaves the
         pixel empty.
 
+    See Also
+    --------
+    sklearn_ihgmm.datasets.render_depth_image : the depth image of a triangle *mesh*
+        (synthetic sensor data, uint16 in sensor units), not of a mixture.
+
     Examples
     --------
     >>> import numpy as np
     >>> from sklearn_ihgmm import IHGaussianMixture
-    >>> from sklearn_ihgmm._params import fitted_from_params
+    >>> from sklearn_ihgmm._mixture import fitted_from_params
     >>> from sklearn_ihgmm.render import render_depth
     >>> gmm = fitted_from_params(IHGaussianMixture, [1.0], [[0.0, 0.0, 2.0]],
     ...                          [np.diag([0.01, 0.01, 0.0025])])  # sigma_z = 5 cm
@@ -326,12 +180,9 @@ def render_depth(
             f"A {width}x{height} image is too large to render ({width * height} pixels, "
             f"at most {MAX_PIXELS}); render it in tiles (cx, cy shifted) instead."
         )
-    n_sigma, near = _real("n_sigma", n_sigma), _real("near", near)
-    if not (np.isfinite(n_sigma) and n_sigma > 0):
-        raise ValueError(f"n_sigma must be positive; got {n_sigma!r}.")
-    if not (np.isfinite(near) and near >= 0):
-        raise ValueError(f"near must be >= 0; got {near!r}.")
-    weights, means, covs = _mixture_arrays(model)
+    n_sigma = check_real(n_sigma, "n_sigma", positive=True)
+    near = check_real(near, "near", nonnegative=True)
+    weights, means, covs = mixture_arrays(model)
     if means.shape[1] != 3:
         raise ValueError(f"render_depth needs a 3-D model; this one has {means.shape[1]} features.")
     if pose is not None:
@@ -340,6 +191,54 @@ def render_depth(
     precs = 0.5 * (precs + np.swapaxes(precs, 1, 2))
     with np.errstate(divide="ignore"):
         scores = np.log(weights) - 0.5 * np.linalg.slogdet(covs)[1]
-    boxes = _boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near)
-    return _render(means, np.ascontiguousarray(precs), scores, boxes, n_sigma,
+    boxes = ellipsoid_boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near)
+    return render_components(means, np.ascontiguousarray(precs), scores, boxes, n_sigma,
                    fx, fy, cx, cy, width, height, near, RENDER_METHODS[method])
+
+
+# Turbo colour map (Mikhailov, Google AI blog 2019, Apache 2.0): its polynomial fit,
+# coefficients of 1, x, ..., x^5 for red, green and blue
+_TURBO = np.array([
+    [0.13572138, 4.61539260, -42.66032258, 132.13108234, -152.94239396, 59.28637943],
+    [0.09140261, 2.19418839, 4.84296658, -14.18503333, 4.27729857, 2.82956604],
+    [0.10667330, 12.64194608, -60.58204836, 110.36276771, -89.90310912, 27.34824973],
+])
+
+
+def depth_preview(depth):
+    """A colour picture of a depth image, for people: near red, far blue, empty black.
+
+    A 16-bit depth PNG looks black in an image viewer (its values are small
+    next to 65535); this maps the filled pixels' depths, from their 1st to
+    their 99th percentile, onto the Turbo colour map.
+
+    Parameters
+    ----------
+    depth : array-like of shape (H, W)
+        Depths in any unit; 0, negative and non-finite values are empty.
+
+    Returns
+    -------
+    rgb : ndarray of shape (H, W, 3), dtype uint8
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm.render import depth_preview
+    >>> rgb = depth_preview(np.array([[0.0, 1.0], [2.0, 3.0]]))
+    >>> rgb.shape, rgb.dtype, rgb[0, 0].tolist()
+    ((2, 2, 3), dtype('uint8'), [0, 0, 0])
+    """
+    z = np.asarray(depth, dtype=np.float64)
+    if z.ndim != 2:
+        raise ValueError(f"depth must be one image of shape (H, W); got shape {z.shape}.")
+    filled = np.isfinite(z) & (z > 0)
+    rgb = np.zeros(z.shape + (3,), np.uint8)
+    if not filled.any():
+        return rgb
+    lo, hi = np.percentile(z[filled], [1, 99])
+    x = (hi - z[filled]) / (hi - lo) if hi > lo else np.full(int(filled.sum()), 0.5)
+    x = np.clip(x, 0.0, 1.0)  # 1 (red) near, 0 (blue) far
+    powers = x[:, None] ** np.arange(6)
+    rgb[filled] = np.rint(255 * np.clip(powers @ _TURBO.T, 0.0, 1.0)).astype(np.uint8)
+    return rgb

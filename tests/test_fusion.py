@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 from sklearn.exceptions import NotFittedError
 
 from sklearn_ihgmm import IHGaussianMixture
-from sklearn_ihgmm._params import fitted_from_params, transform_params
+from sklearn_ihgmm._mixture import fitted_from_params, transform_params
 from sklearn_ihgmm._wire import from_bytes
 from sklearn_ihgmm.fusion import GaussianMixtureMap, gaussian_distance, merge_moments
 
