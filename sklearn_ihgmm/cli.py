@@ -422,6 +422,85 @@ def run_fuse(args):
     return EXIT_OK
 
 
+def format_pose(pose):
+    return "\n".join("  " + " ".join(f"{v:12.8f}" for v in row) for row in pose)
+
+
+def run_register(args):
+    import warnings
+
+    from .registration import RegistrationWarning, register
+
+    source, target = read_model(args.source), read_model(args.target)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RegistrationWarning)
+        result = register(source, target, method=args.method, global_search=args.global_search)
+    for w in caught:
+        print(f"ihgmm: warning: {w.message}", file=sys.stderr)
+    print(f"pose ({args.source} -> {args.target} coordinates):")
+    print(format_pose(result.pose))
+    print(f"fitness {result.fitness:.4f}  converged {'yes' if result.converged else 'no'}  "
+          f"iterations {result.n_iter}  {1e3 * result.time:.1f} ms")
+    if args.output:
+        lines = [" ".join(f"{v:.12g}" for v in row) for row in result.pose]
+        write_atomic(args.output, ("\n".join(lines) + "\n").encode())
+        print(f"pose -> {args.output}")
+    return EXIT_OK
+
+
+def frame_models(frames, camera, criterion="E"):
+    """One fitted mixture per depth frame (camera coordinates)."""
+    from ._estimator import IHGaussianMixture
+    from .sequence import FrameError, compress_frames
+
+    try:
+        return [r.model for r in compress_frames(frames, camera,
+                                                 estimator=IHGaussianMixture(criterion))]
+    except FrameError as exc:
+        raise CommandError(f"{exc.path or exc}: {exc.reason}") from exc
+
+
+def tum_trajectory(frames, poses):
+    """Lines ``timestamp tx ty tz qx qy qz qw`` (TUM RGB-D trajectory format)."""
+    from scipy.spatial.transform import Rotation
+
+    lines = ["# timestamp tx ty tz qx qy qz qw (camera-to-world, ihgmm track)"]
+    for frame, pose in zip(frames, poses):
+        q = Rotation.from_matrix(pose[:3, :3]).as_quat()
+        lines.append(f"{frame.timestamp:.6f} " + " ".join(f"{v:.9f}" for v in (*pose[:3, 3], *q)))
+    return "\n".join(lines) + "\n"
+
+
+def run_track(args):
+    import warnings
+
+    from .fusion import GaussianMixtureMap
+    from .registration import RegistrationWarning, track
+
+    camera = camera_from_args(args)
+    frames = read_frames(args.input, max_frames=args.frames)
+    models = frame_models(frames, camera)
+    gmap = GaussianMixtureMap() if args.to == "map" else None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RegistrationWarning)
+        start = time.perf_counter()
+        poses, results = track(models, map=gmap, return_results=True)
+        seconds = time.perf_counter() - start
+    lost = [i + 1 for i, r in enumerate(results) if not r.converged]
+    write_atomic(args.output, tum_trajectory(frames, poses).encode())
+    print(f"{len(frames)} frames tracked ({args.to}) in {seconds:.2f} s -> {args.output}")
+    if lost:
+        print(f"ihgmm: warning: {len(lost)} registration(s) did not converge (frames "
+              f"{', '.join(map(str, lost[:10]))}{' ...' if len(lost) > 10 else ''}); "
+              f"{caught[0].message if caught else ''}", file=sys.stderr)
+    if all(f.pose is not None for f in frames):
+        truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
+        ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
+        print(f"against the folder's ground truth: ATE {100 * ate:.2f} cm (RMSE, first pose "
+              "aligned)")
+    return EXIT_OK
+
+
 # ------------------------------------------------------------------ parser
 def build_parser():
     parser = argparse.ArgumentParser(
@@ -509,6 +588,34 @@ def build_parser():
                       default="float32")
     add_camera_arguments(fuse)
     fuse.set_defaults(run=run_fuse)
+
+    reg = sub.add_parser(
+        "register", help="the rigid pose between two mixture files",
+        description="Find the rigid motion that carries the SOURCE mixture onto the TARGET "
+                    "mixture (e.g. two frames, or two robots' maps) and print it with its "
+                    "fitness (normalised overlap in [0, 1]).")
+    reg.add_argument("source", help="a mixture file (ihgmm compress / fuse)")
+    reg.add_argument("target", help="a mixture file")
+    reg.add_argument("--global", dest="global_search", action="store_true",
+                     help="no initial guess: search over all rotations first (two maps)")
+    reg.add_argument("--method", choices=["l2", "likelihood"], default="l2")
+    reg.add_argument("-o", "--output", help="also write the 4x4 pose as text")
+    reg.set_defaults(run=run_register)
+
+    trk = sub.add_parser(
+        "track", help="camera poses of a folder without poses (odometry)",
+        description="Compress every frame of a TUM-style folder and register each to the map "
+                    "of the frames before it (or to the previous frame); write the camera-"
+                    "to-world trajectory in the TUM format.")
+    trk.add_argument("input", help="a TUM-style folder")
+    trk.add_argument("-o", "--output", required=True, help="output trajectory (.txt)")
+    trk.add_argument("--frames", type=positive_int, default=None,
+                     help="use only the first N frames")
+    trk.add_argument("--to", choices=["map", "previous"], default="map",
+                     help="register each frame to the map so far (default) or the previous "
+                          "frame")
+    add_camera_arguments(trk)
+    trk.set_defaults(run=run_track)
     return parser
 
 

@@ -67,7 +67,7 @@ _METHODS = ("l2", "likelihood")
 #: left out: their terms are below exp(-4.5) = 1 % of their peak.
 _N_SIGMA = 3.0
 #: How far the source may move before its candidate pairs are searched again (metres).
-_MARGIN = 0.1
+_MARGIN = 0.05
 #: Step tolerance of the widened stages (radians and metres).
 _COARSE_TOL = 1e-4
 #: Up to this many component pairs, all are checked directly instead of by a k-d tree.
@@ -79,8 +79,9 @@ _FLAT = 0.05
 #: Smallest curvature of -log <p, q> per point, in units of 1 / extent^2 of the source
 #: (rotations scaled by the extent), below which a direction counts as undetermined.
 #: Measured: a single plane or a two-wall corridor 0.27-0.29, a cube corner 170, the
-#: weakest of the shared TUM frames 1.5.
-_DEGENERATE_CURVATURE = 0.75
+#: weakest of the shared TUM frame pairs 1.5, TUM frames against a map of the frames
+#: before them 0.6 and more.
+_DEGENERATE_CURVATURE = 0.35
 
 
 class RegistrationWarning(UserWarning):
@@ -109,15 +110,17 @@ class RegistrationResult:
         Accepted Levenberg-Marquardt steps, over all stages (and candidates of a
         global search).
     information : ndarray of shape (6, 6)
-        Curvature of ``-log <p, q>`` at the pose (Gauss-Newton, the weighted mean of
-        ``J^T C_ij^-1 J`` over the pairs), times the number of points the source
+        Curvature of ``-log <p, q>`` at the pose (Gauss-Newton, the mean of
+        ``J^T C_ij^-1 J`` over the pairs weighted by their terms; for
+        ``method="likelihood"`` that of the negative expected log-likelihood, its
+        own per-point scale), times the number of points the source
         stands for (the sum of its ``leaf_sizes_`` or ``masses_`` if it has them,
         else its number of components). Parameters are ``(rx, ry, rz, tx, ty, tz)``
         of a left perturbation ``exp(xi) pose`` (radians, metres; rotation about the
         target's origin). Treating points as independent, it overstates the
         information of real, correlated measurements.
     covariance : ndarray of shape (6, 6)
-        Pseudo-inverse of ``information``.
+        Pseudo-inverse of ``information`` (computed when read).
     n_pairs : int
         Candidate component pairs at the last stage.
     message : str
@@ -134,10 +137,14 @@ class RegistrationResult:
         self.converged = bool(converged)
         self.n_iter = int(n_iter)
         self.information = information
-        self.covariance = np.linalg.pinv(information, hermitian=True)
         self.n_pairs = int(n_pairs)
         self.message = message
         self.time = float(seconds)
+
+    @property
+    def covariance(self):
+        """Pseudo-inverse of ``information`` (6, 6)."""
+        return np.linalg.pinv(self.information, hermitian=True)
 
     def __repr__(self):
         return (f"RegistrationResult(fitness={self.fitness:.4f}, converged={self.converged}, "
@@ -148,20 +155,31 @@ class RegistrationResult:
 class _Mixture:
     """Float64 C-contiguous arrays of a 3-D full-covariance mixture, plus what the
     optimiser reuses: the largest eigenvalue of each covariance, the centroid, the
-    number of points it stands for."""
+    flatness, the number of points it stands for, ``<p, p>``."""
 
-    def __init__(self, weights, means, covs, n_points):
+    def __init__(self, weights, means, covs, n_points, name="mixture"):
         self.w, self.m, self.c = weights, means, covs
-        self.lmax = np.linalg.eigvalsh(covs)[:, -1]
-        self.centroid = weights @ means
+        self.lmax = np.empty(weights.shape[0])
+        self.centroid = np.empty(3)
+        all_pd, self.flatness = _k.summarise(weights, means, covs, self.lmax, self.centroid)
+        if not all_pd:
+            raise ValueError(f"{name}: a covariance is not positive definite.")
         self.n_points = float(n_points)
         self._tree = None
+        self._norm2 = None
 
     @property
     def tree(self):
         if self._tree is None:
             self._tree = cKDTree(self.m)
         return self._tree
+
+    @property
+    def norm2(self):
+        """``<p, p>``, which a rigid motion does not change."""
+        if self._norm2 is None:
+            self._norm2 = _k.self_overlap(self.w, self.m, self.c, self.lmax, _N_SIGMA)
+        return self._norm2
 
     @property
     def n(self):
@@ -179,7 +197,7 @@ def _point_gaussians(points, name, n_neighbors=20):
     dev = nb - nb.mean(axis=1, keepdims=True)
     covs = np.einsum("nki,nkj->nij", dev, dev) / k
     covs += 1e-6 * np.eye(3)  # 1 mm: a flat or repeated neighbourhood stays positive definite
-    return _Mixture(np.full(n, 1.0 / n), points.copy(), np.ascontiguousarray(covs), n)
+    return _Mixture(np.full(n, 1.0 / n), points.copy(), np.ascontiguousarray(covs), n, name)
 
 
 def _as_mixture(obj, name):
@@ -202,15 +220,11 @@ def _as_mixture(obj, name):
             raise ValueError(f"{name}: its parameters contain NaN or inf.")
         if np.any(w < 0) or not w.sum() > 0:
             raise ValueError(f"{name}: its weights_ must be non-negative with a positive sum.")
-        try:
-            np.linalg.cholesky(c)
-        except np.linalg.LinAlgError:
-            raise ValueError(f"{name}: a covariance is not positive definite.") from None
         sizes = getattr(obj, "masses_", None)
         if sizes is None:
             sizes = getattr(obj, "leaf_sizes_", None)
         n_points = float(np.sum(sizes)) if sizes is not None else float(w.shape[0])
-        return _Mixture(w / w.sum(), m, c, n_points)
+        return _Mixture(w / w.sum(), m, c, n_points, name)
     try:
         points = np.array(obj, dtype=np.float64, order="C")
     except (TypeError, ValueError):
@@ -239,10 +253,8 @@ def _check_pose(init):
 
 
 def _orthonormal(R):
-    """The rotation nearest to ``R`` (SVD), so that ``R^T R = I`` to rounding."""
-    u, _, vt = np.linalg.svd(R)
-    d = np.sign(np.linalg.det(u @ vt))
-    return np.ascontiguousarray(u @ np.diag([1.0, 1.0, d]) @ vt)
+    """``R`` made exactly orthonormal (to rounding), det +1."""
+    return _k.orthonormalise(np.ascontiguousarray(R, dtype=np.float64))
 
 
 def _pose(R, t):
@@ -289,65 +301,45 @@ def _pairs(src, tgt, R, t, s2, margin=_MARGIN):
 def _refine(src, tgt, R, t, scales, outlier, max_iter, tol):
     """Coarse-to-fine optimisation from ``(R, t)`` (updated in place).
 
-    Returns ``(objective, n_iter, status, hess, n_pairs)`` of the last stage.
+    Returns ``(objective, n_iter, status, hess, pairs)`` of the last stage, ``pairs``
+    the CSR ``(indptr, indices)`` of its candidates.
     """
     work_m = np.empty_like(src.m)
     work_c = np.empty_like(src.c)
     grad = np.zeros(6)
     hess = np.zeros((6, 6))
-    n_iter, f, status, n_pairs = 0, 0.0, 3, 0
+    n_iter, f, status = 0, 0.0, 3
+    pairs = (np.zeros(src.n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64))
     for stage, scale in enumerate(scales):
         s2 = float(scale) ** 2
         # a widened stage only brings the pose into the basin of the next one
         stage_tol = tol if stage == len(scales) - 1 else max(tol, _COARSE_TOL)
         for _ in range(50):  # pair refreshes; each after a move of _MARGIN
-            indptr, indices = _pairs(src, tgt, R, t, s2)
-            n_pairs = indices.shape[0]
-            if n_pairs == 0:
-                return 0.0, n_iter, 3, np.zeros((6, 6)), 0
+            pairs = indptr, indices = _pairs(src, tgt, R, t, s2)
+            if indices.shape[0] == 0:
+                return 0.0, n_iter, 3, np.zeros((6, 6)), pairs
             f, n, status = _k.optimise(R, t, src.w, src.m, src.c, tgt.w, tgt.m, tgt.c, indptr,
                                        indices, s2, outlier, max(max_iter - n_iter, 1), stage_tol,
                                        src.centroid, _MARGIN, work_m, work_c, grad, hess)
             n_iter += n
             if status != 2:
                 break
-    return f, n_iter, status, hess, n_pairs
+    return f, n_iter, status, hess, pairs
 
 
-def _overlap(src, tgt, R, t):
-    """``<p, q>``, ``<p, p>``, ``<q, q>`` (exact objective, s = 0) at ``(R, t)``."""
-    g, h = np.empty(6), np.empty((6, 6))
-    ip, ix = _pairs(src, tgt, R, t, 0.0, 0.0)
+def _overlap(src, tgt, R, t, pairs=None):
+    """``<p, q>`` (exact, s = 0) at ``(R, t)``, over ``pairs`` or fresh candidates."""
+    ip, ix = pairs if pairs is not None else _pairs(src, tgt, R, t, 0.0, 0.0)
     work_m, work_c = np.empty_like(src.m), np.empty_like(src.c)
     _k.move_mixture(R, t, src.m, src.c, work_m, work_c)
-    pq = _k.cross_term(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, ip, ix, 0.0, -1.0, False,
-                       g, h)
-    out = []
-    for mix in (src, tgt):
-        ip, ix = _pairs(mix, mix, np.eye(3), np.zeros(3), 0.0, 0.0)
-        out.append(_k.self_term(mix.w, mix.m, mix.c, ip, ix))
-    return pq, out[0], out[1]
-
-
-def _information(src, tgt, R, t):
-    """Curvature of ``-log <p, q>`` at the pose, per point, and ``<p, q>``."""
     g, h = np.empty(6), np.empty((6, 6))
-    ip, ix = _pairs(src, tgt, R, t, 0.0, 0.0)
-    work_m, work_c = np.empty_like(src.m), np.empty_like(src.c)
-    _k.move_mixture(R, t, src.m, src.c, work_m, work_c)
-    f = _k.cross_term(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, ip, ix, 0.0, -1.0, True, g, h)
-    if not f > 0:
-        return np.zeros((6, 6))
-    info = h / f
-    return 0.5 * (info + info.T)
+    return _k.cross_term(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, ip, ix, 0.0, -1.0,
+                         False, g, h)
 
 
-def _flatness(mix):
-    """Smallest over largest standard deviation of the whole mixture (0 for a plane)."""
-    dev = mix.m - mix.centroid
-    cov = np.einsum("k,kij->ij", mix.w, mix.c + dev[:, :, None] * dev[:, None, :])
-    lam = np.linalg.eigvalsh(cov)
-    return float(np.sqrt(max(lam[0], 0.0) / lam[-1])) if lam[-1] > 0 else 0.0
+def _fitness(src, tgt, pq):
+    denominator = np.sqrt(src.norm2 * tgt.norm2)
+    return float(np.clip(pq / denominator, 0.0, 1.0)) if denominator > 0 else 0.0
 
 
 def _degeneracy(src, info):
@@ -452,25 +444,35 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
     if global_search:
         R, t, n_iter = _global(src, tgt, R, t, outlier, scales, max_iter, tol, coarse_size,
                                n_rotations)
-        f, n, status, _, n_pairs = _refine(src, tgt, R, t, scales[-1:], outlier, max_iter, tol)
-        n_iter += n
+        refined = _refine(src, tgt, R, t, scales[-1:], outlier, max_iter, tol)
+        n_iter += refined[1]
     else:
-        f, n_iter, status, _, n_pairs = _refine(src, tgt, R, t, scales, outlier, max_iter, tol)
+        refined = _refine(src, tgt, R, t, scales, outlier, max_iter, tol)
+        n_iter = refined[1]
+    f, _, status, hess, pairs = refined
     if not (np.isfinite(R).all() and np.isfinite(t).all()):  # pragma: no cover - guard
         R, t = _check_pose(init)
         status = 3
-    return _result(src, tgt, R, t, f, n_iter, status, n_pairs, start)
+    exact_l2 = outlier < 0 and scales[-1] == 0
+    return _result(src, tgt, R, t, f, n_iter, status, hess, pairs, exact_l2, start)
 
 
 _STATUS = {0: "converged", 1: "max_iter reached", 2: "moved beyond the pair search",
            3: "no step increases the objective", -1: "a pair covariance is not positive definite"}
 
 
-def _result(src, tgt, R, t, f, n_iter, status, n_pairs, start):
+def _result(src, tgt, R, t, f, n_iter, status, hess, pairs, exact_l2, start):
     R = _orthonormal(R)
-    pq, pp, qq = _overlap(src, tgt, R, t)
-    fitness = float(np.clip(pq / np.sqrt(pp * qq), 0.0, 1.0)) if pp > 0 and qq > 0 else 0.0
-    info = _information(src, tgt, R, t)
+    f = float(f) if np.isfinite(f) else 0.0
+    n_pairs = pairs[1].shape[0]
+    # the last stage's f and curvature are those of <p, q> when it was exact L2
+    pq = f if exact_l2 else (_overlap(src, tgt, R, t, pairs) if n_pairs else 0.0)
+    fitness = _fitness(src, tgt, pq)
+    if exact_l2:
+        info = hess / f if f > 0 else np.zeros((6, 6))
+    else:
+        info = hess.copy()
+    info = 0.5 * (info + info.T)
     message = _STATUS[status]
     problem = None
     if src.n < 2 or tgt.n < 2:
@@ -478,10 +480,10 @@ def _result(src, tgt, R, t, f, n_iter, status, n_pairs, start):
                    "Gaussian does not determine a pose")
     elif n_pairs == 0 or not pq > 0:
         problem = "the two mixtures do not overlap (no component pair within 3 sigma)"
-    elif min(_flatness(src), _flatness(tgt)) < _FLAT:
-        which = "source" if _flatness(src) <= _flatness(tgt) else "target"
+    elif min(src.flatness, tgt.flatness) < _FLAT:
+        which = "source" if src.flatness <= tgt.flatness else "target"
         problem = (f"the {which} is a single plane (thickness / extent "
-                   f"{min(_flatness(src), _flatness(tgt)):.2g} < {_FLAT:g}): sliding and "
+                   f"{min(src.flatness, tgt.flatness):.2g} < {_FLAT:g}): sliding and "
                    "turning in the plane are not determined")
     else:
         problem = _degeneracy(src, info)
@@ -490,8 +492,6 @@ def _result(src, tgt, R, t, f, n_iter, status, n_pairs, start):
                       RegistrationWarning, stacklevel=3)
         message = problem
     converged = status == 0 and problem is None
-    if not np.isfinite(f):
-        f = 0.0
     return RegistrationResult(_pose(R, t), fitness, f, converged, n_iter, info * src.n_points,
                               n_pairs, message, time.perf_counter() - start)
 
@@ -544,7 +544,8 @@ def _coarse(mix, size):
                     for a in range(3) for b in range(3)], 1).reshape(-1, 3, 3) / w[:, None, None]
     cov -= mean[:, :, None] * mean[:, None, :]
     cov = 0.5 * (cov + np.swapaxes(cov, 1, 2)) + 1e-6 * np.eye(3)
-    return _Mixture(w, np.ascontiguousarray(mean), np.ascontiguousarray(cov), mix.n_points)
+    return _Mixture(w, np.ascontiguousarray(mean), np.ascontiguousarray(cov), mix.n_points,
+                    "coarse mixture")
 
 
 def _global(src, tgt, R0, t0, outlier, scales, max_iter, tol, coarse_size, n_rotations):
@@ -572,8 +573,7 @@ def _global(src, tgt, R0, t0, outlier, scales, max_iter, tol, coarse_size, n_rot
         f, n, _, _, _ = _refine(src, tgt, R, t, (coarse_size / 4.0,) + tuple(scales[:-1]),
                                 outlier, max_iter, 1e-6)
         n_iter += n
-        pq, pp, qq = _overlap(src, tgt, R, t)
-        score = pq / np.sqrt(pp * qq) if pp > 0 and qq > 0 else 0.0
+        score = _fitness(src, tgt, _overlap(src, tgt, R, t))
         if best is None or score > best[0]:
             best = (score, R, t)
     return best[1], best[2], n_iter

@@ -211,14 +211,6 @@ def cross_term(src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2, ou
 
 
 @njit(cache=True)
-def self_term(w, m, c, indptr, indices):
-    """``sum_ij w_i w_j N(m_i - m_j; 0, c_i + c_j)`` over the given pairs (CSR)."""
-    g = np.empty(6)
-    h = np.empty((6, 6))
-    return cross_term(w, m, c, w, m, c, indptr, indices, 0.0, -1.0, False, g, h)
-
-
-@njit(cache=True)
 def so3_exp(w0, w1, w2, out):
     """Rotation matrix ``exp([w]x)`` (Rodrigues) into ``out``."""
     th2 = w0 * w0 + w1 * w1 + w2 * w2
@@ -274,6 +266,10 @@ def optimise(R, t, src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2
     t_new = np.empty(3)
     g_new = np.empty(6)
     h_new = np.empty((6, 6))
+    R_try = np.empty((3, 3))
+    t_try = np.empty(3)
+    g_try = np.empty(6)
+    h_try = np.empty((6, 6))
     A = np.empty((6, 6))
     start = np.empty(3)
     for a in range(3):
@@ -315,6 +311,28 @@ def optimise(R, t, src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2
             lam *= 4.0
         if not improved:
             return f, n_iter, 3
+        # Gauss-Newton overstates the curvature where pairs overlap only partly, so its
+        # steps fall short: try the maximum of the parabola through f(0), f'(0), f(1)
+        slope = 0.0
+        for a in range(6):
+            slope += grad[a] * xi[a]
+        curv = f_new - f - slope
+        if curv < 0.0:
+            alpha = min(-slope / (2.0 * curv), 8.0)
+            if alpha > 1.5:
+                for a in range(6):
+                    xi[a] *= alpha
+                _left_update(R, t, xi, R_try, t_try)
+                move_mixture(R_try, t_try, src_m, src_c, work_m, work_c)
+                f_try = cross_term(src_w, work_m, work_c, tgt_w, tgt_m, tgt_c, indptr, indices,
+                                   s2, outlier, True, g_try, h_try)
+                if f_try > f_new:
+                    R_new[:, :] = R_try
+                    t_new[:] = t_try
+                    g_new[:] = g_try
+                    h_new[:, :] = h_try
+                    f_new = f_try
+                    step *= alpha
         R[:, :] = R_new
         t[:] = t_new
         grad[:] = g_new
@@ -379,3 +397,79 @@ def all_pairs(src_m, src_l, tgt_m, tgt_l, s2, n_sigma, margin):
                 k += 1
         indptr[i + 1] = k
     return indptr, indices[:k]
+
+
+@njit(cache=True)
+def eigvalsh3(a00, a01, a02, a11, a12, a22):
+    """Eigenvalues of a symmetric 3x3, ascending (trigonometric closed form)."""
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    q = (a00 + a11 + a22) / 3.0
+    p2 = (a00 - q) ** 2 + (a11 - q) ** 2 + (a22 - q) ** 2 + 2.0 * p1
+    if p2 <= 1e-300:
+        return q, q, q
+    p = np.sqrt(p2 / 6.0)
+    b00, b11, b22 = (a00 - q) / p, (a11 - q) / p, (a22 - q) / p
+    b01, b02, b12 = a01 / p, a02 / p, a12 / p
+    r = 0.5 * (b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02)
+               + b02 * (b01 * b12 - b11 * b02))
+    r = min(max(r, -1.0), 1.0)
+    phi = np.arccos(r) / 3.0
+    hi = q + 2.0 * p * np.cos(phi)
+    lo = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    return lo, 3.0 * q - hi - lo, hi
+
+
+@njit(cache=True)
+def summarise(w, m, c, lmax, centroid):
+    """Fill the largest eigenvalue of every covariance and the weighted centroid;
+    return ``(all_pd, flatness)`` with ``flatness`` the smallest over the largest
+    standard deviation of the whole mixture (0 for a plane)."""
+    n = w.shape[0]
+    all_pd = True
+    for a in range(3):
+        centroid[a] = 0.0
+    for k in range(n):
+        lo, _, hi = eigvalsh3(c[k, 0, 0], c[k, 0, 1], c[k, 0, 2], c[k, 1, 1], c[k, 1, 2],
+                              c[k, 2, 2])
+        lmax[k] = hi
+        if not lo > 0.0:
+            all_pd = False
+        for a in range(3):
+            centroid[a] += w[k] * m[k, a]
+    tot = np.zeros((3, 3))
+    for k in range(n):
+        for a in range(3):
+            for b in range(3):
+                tot[a, b] += w[k] * (c[k, a, b] + (m[k, a] - centroid[a]) * (m[k, b] - centroid[b]))
+    lo, _, hi = eigvalsh3(tot[0, 0], tot[0, 1], tot[0, 2], tot[1, 1], tot[1, 2], tot[2, 2])
+    flat = np.sqrt(max(lo, 0.0) / hi) if hi > 0.0 else 0.0
+    return all_pd, flat
+
+
+@njit(cache=True)
+def self_overlap(w, m, c, lmax, n_sigma):
+    """``<p, p> = sum_ij w_i w_j N(m_i - m_j; 0, c_i + c_j)`` over pairs within
+    ``n_sigma sqrt(l_i + l_j)`` (the pairs of :func:`prune_pairs` with no margin)."""
+    indptr, indices = all_pairs(m, lmax, m, lmax, 0.0, n_sigma, 0.0)
+    g = np.empty(6)
+    h = np.empty((6, 6))
+    return cross_term(w, m, c, w, m, c, indptr, indices, 0.0, -1.0, False, g, h)
+
+
+@njit(cache=True)
+def orthonormalise(R):
+    """The rows of ``R`` made orthonormal (Gram-Schmidt, third row their cross product)."""
+    out = np.empty((3, 3))
+    n0 = np.sqrt(R[0, 0] ** 2 + R[0, 1] ** 2 + R[0, 2] ** 2)
+    for a in range(3):
+        out[0, a] = R[0, a] / n0
+    d = R[1, 0] * out[0, 0] + R[1, 1] * out[0, 1] + R[1, 2] * out[0, 2]
+    for a in range(3):
+        out[1, a] = R[1, a] - d * out[0, a]
+    n1 = np.sqrt(out[1, 0] ** 2 + out[1, 1] ** 2 + out[1, 2] ** 2)
+    for a in range(3):
+        out[1, a] /= n1
+    out[2, 0] = out[0, 1] * out[1, 2] - out[0, 2] * out[1, 1]
+    out[2, 1] = out[0, 2] * out[1, 0] - out[0, 0] * out[1, 2]
+    out[2, 2] = out[0, 0] * out[1, 1] - out[0, 1] * out[1, 0]
+    return out
