@@ -8,14 +8,14 @@ to a temporary name and renamed, so a failure never leaves half a file.
 """
 
 import argparse
-import os
-import re
-import secrets
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from . import _atomic
+from ._atomic import remove_stale_temps
 
 EXIT_OK, EXIT_DATA, EXIT_USAGE = 0, 1, 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention
@@ -47,6 +47,22 @@ def positive_float(text):
     return value
 
 
+def n_jobs(text):
+    value = int(text)
+    if value == 0:
+        raise argparse.ArgumentTypeError(
+            "must be a number of frames at once (1, 2, ...) or -1 for all cores "
+            "(-2: all but one), got 0")
+    return value
+
+
+def nonnegative_float(text):
+    value = float(text)
+    if not (np.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number, 0 or more, got {text!r}")
+    return value
+
+
 def hellinger_threshold(text):
     value = float(text)
     if not 0 <= value < 1:
@@ -55,8 +71,8 @@ def hellinger_threshold(text):
     return value
 
 
-def add_camera_arguments(parser):
-    group = parser.add_argument_group("camera (needed with --input)")
+def add_camera_arguments(parser, title="camera"):
+    group = parser.add_argument_group(title)
     group.add_argument("--intrinsics", metavar="PRESET",
                        help="named intrinsics: tum_fr1, tum_fr2, tum_fr3, kinect, icl_nuim, "
                             "redwood")
@@ -64,6 +80,22 @@ def add_camera_arguments(parser):
         group.add_argument(f"--{name}", type=float, help=f"{name} in pixels")
     group.add_argument("--depth-scale", type=float,
                        help="stored depth units per metre (TUM 5000, most sensors 1000)")
+
+
+def add_depth_arguments(parser):
+    group = parser.add_argument_group("depth filter")
+    group.add_argument("--voxel-size", type=positive_float, default=0.1, metavar="M",
+                       help="voxel filter cell, metres (default 0.1)")
+    group.add_argument("--min-depth", type=nonnegative_float, default=0.0, metavar="M",
+                       help="drop pixels at or nearer than this depth, metres (default 0)")
+    group.add_argument("--max-depth", type=positive_float, default=None, metavar="M",
+                       help="drop pixels farther than this depth, metres (default: none)")
+
+
+def check_depth_range(args):
+    if args.max_depth is not None and args.max_depth <= args.min_depth:
+        raise CommandError(f"--max-depth {args.max_depth:g} must be greater than "
+                           f"--min-depth {args.min_depth:g}.")
 
 
 def camera_from_args(args):
@@ -122,20 +154,32 @@ def synthetic_frames(n_frames, seed):
 
 
 # -------------------------------------------------------------------- demo
-def compress_frame(depth, camera, criterion="E"):
-    """Depth image -> (filtered points, fitted model, seconds end to end)."""
+def depth_options(args):
+    """The depth-filter keywords of the transformer from --voxel-size/--min-depth/--max-depth."""
+    check_depth_range(args)
+    return dict(voxel_size=args.voxel_size, min_depth=args.min_depth, max_depth=args.max_depth)
+
+
+def fit_demo_frame(depth, camera, criterion="E", **depth_kw):
+    """Depth image -> (filtered points, fitted model, seconds end to end), for ``demo``.
+
+    One frame, timed; many frames are :func:`sklearn_ihgmm.sequence.compress_frames`.
+    """
     from ._estimator import IHGaussianMixture
     from .depth import DepthMapTransformer
 
     start = time.perf_counter()
     try:
-        points = DepthMapTransformer.from_intrinsics(camera).fit_transform(depth)
+        points = DepthMapTransformer.from_intrinsics(camera, **depth_kw).fit_transform(depth)
     except ValueError as exc:  # e.g. no valid pixel, wrong image shape
         raise CommandError(str(exc)) from exc
     if points.shape[0] < 2:
         raise CommandError("the frame has fewer than two valid 3-D points after filtering.")
     model = IHGaussianMixture(criterion).fit(points)
     return points, model, time.perf_counter() - start
+
+
+compress_frame = fit_demo_frame  # its former name, read like sequence.compress_frames
 
 
 def run_demo(args):
@@ -149,14 +193,15 @@ def run_demo(args):
         frames = read_frames(args.input, max_frames=args.frames)
         source = str(args.input)
     print(f"IH-GMM demo: {len(frames)} frame(s) from {source}, criterion {args.criterion}")
-    compress_frame(frames[0].depth, camera, args.criterion)  # warm-up: numba cache load
+    depth_kw = depth_options(args)
+    fit_demo_frame(frames[0].depth, camera, args.criterion, **depth_kw)  # warm-up: numba
     header = (f"{'frame':>5} {'valid px':>9} {'points':>7} {'comps':>6} {'R':>6} "
               f"{'cover':>6} {'bytes %':>8} {'ms':>7}")
     print(header)
     last = None
     for i, frame in enumerate(frames):
         valid = int(np.count_nonzero(frame.depth))
-        points, model, seconds = compress_frame(frame.depth, camera, args.criterion)
+        points, model, seconds = fit_demo_frame(frame.depth, camera, args.criterion, **depth_kw)
         r = reconstruction_accuracy(points, model)
         c = coverage_rate(points, model)
         rate = compression_rate(points, model)
@@ -198,62 +243,11 @@ def write_picture(path, depth, model, camera):
 
 # ---------------------------------------------------------------- exchange
 def write_atomic(path, data):
-    """Write bytes to a temporary name beside ``path``, then rename: never half a file."""
-    path = Path(path)
-    if not path.name or path.is_dir():
-        raise CommandError(f"{str(path) or repr('')}: the output must be a file name, "
-                           "not a folder.")
-    if path.parent and not path.parent.is_dir():
-        raise CommandError(f"{path.parent}: no such folder for the output.")
-    # a name of its own (process id + random), so that processes writing the same output
-    # at once never write into each other's temporary file: the last rename wins whole
-    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+    """:func:`sklearn_ihgmm._atomic.write_atomic`, its refusals as :class:`CommandError`."""
     try:
-        with open(tmp, "xb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())  # the bytes are on disk before the name points at them
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise CommandError(f"{path}: cannot write ({exc.strerror or exc}).") from exc
-    except BaseException:  # KeyboardInterrupt, ...: no temporary file left behind
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-_TEMP_NAME = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)-[0-9a-f]{8}\.tmp$")
-
-
-def _process_alive(pid):
-    if os.name != "posix":
-        return True  # no safe probe here: keep the file
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # PermissionError: someone else's live process
-        return True
-    return True
-
-
-def remove_stale_temps(folder, names):
-    """Delete temporary files of :func:`write_atomic` for ``names`` left by dead processes.
-
-    A run killed (SIGKILL, power cut) while writing leaves ``.NAME.PID-XXXXXXXX.tmp``;
-    files of processes still running (another ``ihgmm`` writing there now) are kept.
-    """
-    try:
-        entries = list(Path(folder).iterdir())
-    except OSError:
-        return
-    for entry in entries:
-        match = _TEMP_NAME.match(entry.name)
-        if match and match["name"] in names and not _process_alive(int(match["pid"])):
-            try:
-                entry.unlink()
-            except OSError:
-                pass  # gone already, or not ours to delete
+        _atomic.write_atomic(path, data)
+    except _atomic.WriteError as exc:
+        raise CommandError(str(exc)) from exc
 
 
 def read_model(path):
@@ -284,11 +278,25 @@ def _decodes(path):
     return True
 
 
+def _scheduler(args):
+    """The Dask scheduler address of ``--scheduler`` (None: run here); a clear error
+    when dask.distributed is missing."""
+    if not getattr(args, "scheduler", None):
+        return None
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        raise CommandError("--scheduler needs dask.distributed: pip install "
+                           "'sklearn-ihgmm[dask]'.") from None
+    return args.scheduler
+
+
 def run_compress(args):
     from ._estimator import IHGaussianMixture
     from .sequence import FrameError, compress_frames
 
     camera = camera_from_args(args)
+    depth_kw = depth_options(args)
     frames = read_frames(args.input)
     many = len(frames) > 1 or Path(args.input).is_dir()
     out = Path(args.output)
@@ -313,11 +321,18 @@ def run_compress(args):
         return (f"{written + len(frames) - len(todo)} of {len(frames)} frame(s) done in "
                 f"{where}; the same command with --resume finishes the rest")
 
-    results = compress_frames([frames[i] for i in todo], camera,
-                              estimator=IHGaussianMixture(args.criterion), n_jobs=args.jobs,
-                              pixel_stride=args.pixel_stride, return_as="generator")
     try:
-        for i, result in zip(todo, results):  # each frame saved as soon as it is done
+        results = compress_frames([frames[i] for i in todo], camera,
+                                  estimator=IHGaussianMixture(args.criterion), n_jobs=args.jobs,
+                                  pixel_stride=args.pixel_stride, return_as="generator",
+                                  scheduler=_scheduler(args), **depth_kw)
+    except ValueError as exc:  # an unreachable --scheduler
+        raise CommandError(str(exc)) from exc
+    try:
+        # not zip(todo, results): zip stops before the generator ends, so the progress
+        # bar never got its last update (29/30, and the summary on the bar's line)
+        for result in results:  # each frame saved as soon as it is done
+            i = todo[result.index]
             blob = result.model.to_bytes(args.precision)
             write_atomic(targets[i], blob)
             written += 1
@@ -372,11 +387,30 @@ def run_render(args):
 
     buffer = io.BytesIO()
     Image.fromarray(stored).save(buffer, format="PNG")
+    preview = preview_path(args)
+    if preview is not None and preview.resolve() == Path(args.output).resolve():
+        raise CommandError(f"{preview}: the preview would overwrite the depth image; "
+                           "pass another --preview name.")
     write_atomic(args.output, buffer.getvalue())
     filled = np.count_nonzero(stored)
     print(f"rendered {args.width}x{args.height} depth ({filled} pixels filled, "
           f"{camera.depth_scale:g} units per metre) -> {args.output}")
+    if preview is not None:
+        from .render import depth_preview
+
+        buffer = io.BytesIO()
+        Image.fromarray(depth_preview(depth)).save(buffer, format="PNG")
+        write_atomic(preview, buffer.getvalue())
+        print(f"colour preview (near red, far blue, empty black) -> {preview}")
     return EXIT_OK
+
+
+def preview_path(args):
+    """Where ``render`` writes its colour preview: --preview, else NAME_preview.png."""
+    if args.preview is None:
+        out = Path(args.output)
+        return out.with_name(f"{out.stem}_preview.png") if out.name else None
+    return Path(args.preview) if args.preview else None
 
 
 def run_mesh(args):
@@ -406,11 +440,12 @@ def run_fuse(args):
     from .sequence import progress
 
     camera = camera_from_args(args)
+    depth_kw = depth_options(args)
     frames = read_frames(args.input, max_frames=args.frames)
     if any(f.pose is None for f in frames):
         raise CommandError(f"{args.input}: fusing needs a pose for every frame "
                            "(groundtruth.txt in a TUM-style folder).")
-    fused = GaussianMixtureMap(args.threshold, intrinsics=camera)
+    fused = GaussianMixtureMap(args.threshold, intrinsics=camera, **depth_kw)
     n_components = 0
     for frame in progress(frames, "fuse"):
         fused.add(frame.depth, pose=frame.pose)
@@ -471,33 +506,117 @@ def tum_trajectory(frames, poses):
     return "\n".join(lines) + "\n"
 
 
-def run_track(args):
+def track_poses(frames, camera, to="map", report=None):
+    """Camera-to-world poses of depth frames by registration (the first is the identity).
+
+    Registrations that did not converge are listed on stderr (they keep their best pose).
+    """
     import warnings
 
     from .fusion import GaussianMixtureMap
     from .registration import RegistrationWarning, track
 
-    camera = camera_from_args(args)
-    frames = read_frames(args.input, max_frames=args.frames)
     models = frame_models(frames, camera)
-    gmap = GaussianMixtureMap() if args.to == "map" else None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RegistrationWarning)
-        start = time.perf_counter()
-        poses, results = track(models, map=gmap, return_results=True)
-        seconds = time.perf_counter() - start
+        poses, results = track(models, map=GaussianMixtureMap() if to == "map" else None,
+                               return_results=True)
     lost = [i + 1 for i, r in enumerate(results) if not r.converged]
+    if lost:
+        why = f": {caught[0].message}" if caught else " (max_iter reached)"
+        print(f"ihgmm: warning: {len(lost)} registration(s) did not converge (frames "
+              f"{', '.join(map(str, lost[:10]))}{' ...' if len(lost) > 10 else ''}){why}",
+              file=sys.stderr)
+    return poses
+
+
+def run_track(args):
+    camera = camera_from_args(args)
+    frames = read_frames(args.input, max_frames=args.frames)
+    start = time.perf_counter()
+    poses = track_poses(frames, camera, args.to)
+    seconds = time.perf_counter() - start
     write_atomic(args.output, tum_trajectory(frames, poses).encode())
     print(f"{len(frames)} frames tracked ({args.to}) in {seconds:.2f} s -> {args.output}")
-    if lost:
-        print(f"ihgmm: warning: {len(lost)} registration(s) did not converge (frames "
-              f"{', '.join(map(str, lost[:10]))}{' ...' if len(lost) > 10 else ''}); "
-              f"{caught[0].message if caught else ''}", file=sys.stderr)
     if all(f.pose is not None for f in frames):
         truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
         ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
         print(f"against the folder's ground truth: ATE {100 * ate:.2f} cm (RMSE, first pose "
               "aligned)")
+    return EXIT_OK
+
+
+def run_map(args):
+    from ._estimator import IHGaussianMixture
+    from .io import DepthFrame
+    from .depth import DepthMapTransformer, voxel_filter
+    from .fusion import GaussianMixtureMap
+    from .metrics import reconstruction_accuracy
+    from .sequence import progress
+
+    camera = camera_from_args(args)
+    frames = read_frames(args.input, max_frames=args.frames)
+    missing = [i for i, f in enumerate(frames) if f.pose is None]
+    if missing and len(missing) < len(frames):
+        raise CommandError(
+            f"{args.input}: {len(missing)} of {len(frames)} frames have no pose (the first "
+            f"is frame {missing[0]}); ihgmm map needs a camera-to-world pose for every "
+            "frame (a groundtruth.txt: timestamp tx ty tz qx qy qz qw), or for none, "
+            "when it finds them by registration (odometry).")
+    if missing:  # no poses at all: track the camera, each frame against the map so far
+        poses = track_poses(frames, camera)
+        print(f"no poses in {args.input}: {len(frames)} camera poses found by registration "
+              "(ihgmm track)")
+        frames = [DepthFrame(f.timestamp, f.depth, pose, f.path)
+                  for f, pose in zip(frames, poses)]
+    gmap = GaussianMixtureMap(args.threshold, merge=args.merge)
+    world, n_world, keep_world = [], 0, not args.no_refit
+    start = time.perf_counter()
+    for frame in progress(frames, "map"):
+        try:
+            points = DepthMapTransformer.from_intrinsics(camera).fit_transform(frame.depth)
+            model = IHGaussianMixture().fit(points)
+        except ValueError as exc:
+            raise CommandError(f"{frame.path}: {exc}") from exc
+        gmap.add(model.apply_pose(frame.pose))
+        if keep_world:  # the frame's points in the world frame, for the refit's R
+            posed = DepthMapTransformer.from_intrinsics(camera, pose=frame.pose)
+            world.append(posed.fit_transform(frame.depth))
+            n_world += world[-1].shape[0]
+            if n_world > args.max_refit_points:
+                keep_world, world = False, []
+    seconds = time.perf_counter() - start
+    blob = gmap.to_bytes(args.precision)
+    write_atomic(args.output, blob)
+    print(f"{len(frames)} frames -> {gmap.n_components_} components, {len(blob)} bytes "
+          f"({args.precision}) in {seconds:.1f} s -> {args.output}")
+    if world:
+        X = voxel_filter(np.vstack(world), 0.1)
+        refit = IHGaussianMixture().fit(X)
+        print(f"R on the sequence's {len(X)} world points (0.1 m voxels): map "
+              f"{reconstruction_accuracy(X, gmap.model_):.3f}, one refit on all of them "
+              f"{reconstruction_accuracy(X, refit):.3f} ({refit.n_components_} components)")
+    elif not args.no_refit:
+        print(f"R not measured: the sequence has more than {args.max_refit_points} "
+              "filtered points (--max-refit-points)")
+    picture = args.picture if args.picture is not None else \
+        str(Path(args.output).with_suffix(".png"))
+    if picture:
+        import io
+
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from .plotting import plot_map_from_above
+
+        fig = plot_map_from_above(gmap, np.array([f.pose for f in frames]))
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png", dpi=110)
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+        write_atomic(picture, buffer.getvalue())
+        print(f"picture of the map from above: {picture}")
     return EXIT_OK
 
 
@@ -523,7 +642,8 @@ def build_parser():
     demo.add_argument("--picture", metavar="PNG", default="ihgmm_demo.png",
                       help="where to write the picture of the last frame "
                            "(default ihgmm_demo.png; '' for none)")
-    add_camera_arguments(demo)
+    add_camera_arguments(demo, "camera (needed with --input)")
+    add_depth_arguments(demo)
     demo.set_defaults(run=run_demo)
 
     compress = sub.add_parser(
@@ -536,8 +656,12 @@ def build_parser():
     compress.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
     compress.add_argument("--precision", choices=["float32", "float16", "float64"],
                           default="float32")
-    compress.add_argument("--jobs", type=int, default=None,
+    compress.add_argument("--jobs", type=n_jobs, default=None,
                           help="frames compressed at once (-1: all cores)")
+    compress.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                          help="run the frames on the workers of a Dask cluster, e.g. "
+                               "tcp://10.0.0.1:8786 (every worker thread takes frames; "
+                               "--jobs is then not used; needs the dask extra)")
     compress.add_argument("--pixel-stride", type=positive_int, default=1, metavar="N",
                           help="read every N-th pixel of every N-th row (default 1: all; "
                                "2: about 1.6 times faster end to end, R 0.004 lower on TUM frames)")
@@ -546,6 +670,7 @@ def build_parser():
                                "(e.g. after an interrupted run; the settings they were made "
                                "with are not checked)")
     add_camera_arguments(compress)
+    add_depth_arguments(compress)
     compress.set_defaults(run=run_compress)
 
     info = sub.add_parser("info", help="describe a mixture file",
@@ -563,6 +688,9 @@ def build_parser():
     render.add_argument("--height", type=positive_int, default=480)
     render.add_argument("--n-sigma", type=positive_float, default=3.0,
                         help="ellipsoid bound of each component (default 3)")
+    render.add_argument("--preview", metavar="PNG", default=None,
+                        help="colour-mapped picture of the depth for an image viewer "
+                             "(default: OUTPUT_preview.png beside the output; '' for none)")
     add_camera_arguments(render)
     render.set_defaults(run=run_render)
 
@@ -583,10 +711,11 @@ def build_parser():
     fuse.add_argument("--frames", type=positive_int, default=None,
                       help="use only the first N frames")
     fuse.add_argument("--threshold", type=hellinger_threshold, default=None,
-                      help="merge distance (Hellinger, default 0.9)")
+                      help="merge gate (Hellinger, default 0.999; see ihgmm map)")
     fuse.add_argument("--precision", choices=["float32", "float16", "float64"],
                       default="float32")
     add_camera_arguments(fuse)
+    add_depth_arguments(fuse)
     fuse.set_defaults(run=run_fuse)
 
     reg = sub.add_parser(
@@ -616,12 +745,58 @@ def build_parser():
                           "frame")
     add_camera_arguments(trk)
     trk.set_defaults(run=run_track)
+    gmap = sub.add_parser(
+        "map", help="a TUM-style folder to one global map, with a picture",
+        description="Compress every frame of a TUM-style folder in its camera frame, move "
+                    "it by its pose (ground truth, or found by registration when the folder "
+                    "has no poses, as ihgmm track) and add it to one "
+                    "GaussianMixtureMap; print frames, components, bytes and R against "
+                    "one refit on all the sequence's points; draw the map from above with "
+                    "the camera path.")
+    gmap.add_argument("input", help="a TUM-style folder (poses from groundtruth.txt, else "
+                                    "tracked)")
+    gmap.add_argument("-o", "--output", required=True, help="output map file (.ihgm)")
+    gmap.add_argument("--frames", type=positive_int, default=None,
+                      help="use only the first N frames")
+    gmap.add_argument("--merge", choices=["criterion", "nearest"], default="criterion",
+                      help="merge rule (default criterion; nearest is GMMap's)")
+    gmap.add_argument("--threshold", type=hellinger_threshold, default=None,
+                      help="merge gate (Hellinger; default 0.999 for criterion, 0.9 for "
+                           "nearest)")
+    gmap.add_argument("--precision", choices=["float32", "float16", "float64"],
+                      default="float32")
+    gmap.add_argument("--picture", default=None, metavar="PNG",
+                      help="where to draw the map from above (default: the output with "
+                           ".png; '' for none)")
+    gmap.add_argument("--no-refit", action="store_true",
+                      help="do not refit all points to measure R (saves time and memory)")
+    gmap.add_argument("--max-refit-points", type=positive_int, default=2_000_000,
+                      help="skip the refit beyond this many filtered points (default 2e6)")
+    add_camera_arguments(gmap)
+    gmap.set_defaults(run=run_map)
     return parser
+
+
+def _one_line_warning(message, category, filename, lineno, line=None):
+    """Python warnings as ``ihgmm: warning: ...`` (no source file, no code line)."""
+    return f"ihgmm: warning: {message}\n"
 
 
 def main(argv=None):
     """Entry point of the ``ihgmm`` console script."""
     args = build_parser().parse_args(argv)
+    import warnings
+
+    # formatwarning, not showwarning: warnings that are recorded (pytest.warns,
+    # catch_warnings(record=True)) are still recorded, only their display changes
+    formatwarning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
+    try:
+        return _run(args)
+    finally:
+        warnings.formatwarning = formatwarning
+
+
+def _run(args):
     try:
         return args.run(args)
     except CommandError as exc:

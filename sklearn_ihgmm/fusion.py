@@ -94,10 +94,13 @@ import numpy as np
 from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
+from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 
 from . import _delta
-from ._params import fitted_from_params, transform_params, validate_params
+from ._checks import check_mixture
+from ._mixture import fitted_from_params, transform_params
 from ._wire import nbytes as _wire_nbytes
+from .camera import Intrinsics
 from ._wire import to_bytes as _wire_to_bytes
 
 __all__ = ["GaussianMixtureMap", "gaussian_distance", "merge_moments"]
@@ -128,7 +131,7 @@ def _gaussians(means, covariances, which):
     if m.ndim != 2 or m.shape[0] == 0:
         raise ValueError(f"means{which} must have shape (n_pairs, d) or (d,); got {m.shape}.")
     try:
-        _, m, c = validate_params(np.full(m.shape[0], 1.0 / m.shape[0]), m, c)
+        _, m, c = check_mixture(np.full(m.shape[0], 1.0 / m.shape[0]), m, c)
     except ValueError as exc:
         raise ValueError(f"Gaussians {which}: {exc}") from None
     return m, c
@@ -209,7 +212,7 @@ def merge_moments(masses, means, covariances):
         total = m.sum()
     if not np.isfinite(total):
         raise ValueError("masses overflow: their sum is not finite.")
-    _, mu_i, c_i = validate_params(m / total, means, covariances)
+    _, mu_i, c_i = check_mixture(m / total, means, covariances)
     return _merge_moments(m, mu_i, c_i)
 
 
@@ -397,6 +400,17 @@ class GaussianMixtureMap(BaseEstimator):
     (2, True)
     """
 
+    _parameter_constraints: dict = {
+        "merge_threshold": [Interval(Real, 0, None, closed="left"), None],
+        "distance": [StrOptions(set(_DISTANCES))],
+        "merge": [StrOptions(set(_MERGES))],
+        "estimator": [HasMethods(["fit"]), None],
+        "intrinsics": [Intrinsics, str, None],
+        "voxel_size": [Interval(Real, 0, None, closed="neither"), None],
+        "min_depth": [Interval(Real, 0, None, closed="left")],
+        "max_depth": [Interval(Real, 0, None, closed="neither"), None],
+    }
+
     def __init__(
         self,
         merge_threshold=None,
@@ -420,6 +434,7 @@ class GaussianMixtureMap(BaseEstimator):
 
     # ----------------------------------------------------------- parameters
     def _bhattacharyya_threshold(self):
+        self._validate_params()
         if self.distance not in _DISTANCES:
             raise ValueError(f"distance must be one of {_DISTANCES}; got {self.distance!r}.")
         if self.merge not in _MERGES:
@@ -663,7 +678,7 @@ class GaussianMixtureMap(BaseEstimator):
         else:
             model = self._fit_depth(model_or_depth, pose, intrinsics)
             pose = None  # the points were posed already
-        weights, means, covs = validate_params(
+        weights, means, covs = check_mixture(
             np.asarray(model.weights_, dtype=float) / np.sum(model.weights_),
             model.means_, model.covariances_,
         )
@@ -676,6 +691,24 @@ class GaussianMixtureMap(BaseEstimator):
                              "n_points); there is nothing to add.")
         self._add_components(masses[keep], means[keep], covs[keep], threshold)
         return self
+
+    def partial_fit(self, X, y=None, *, pose=None, intrinsics=None, n_points=None):
+        """Add one frame: the scikit-learn spelling of :meth:`add`.
+
+        Parameters
+        ----------
+        X : fitted mixture or array-like of shape (H, W)
+            A fitted model of the frame or its depth image, as for :meth:`add`.
+        y : None
+            Ignored.
+        pose, intrinsics, n_points
+            As for :meth:`add`.
+
+        Returns
+        -------
+        self : GaussianMixtureMap
+        """
+        return self.add(X, pose, intrinsics=intrinsics, n_points=n_points)
 
     def _fit_depth(self, depth, pose, intrinsics):
         from ._estimator import IHGaussianMixture
@@ -732,7 +765,7 @@ class GaussianMixtureMap(BaseEstimator):
         masses = np.array(masses, dtype=float)
         if masses.ndim != 1 or not np.all(np.isfinite(masses)) or np.any(masses <= 0):
             raise ValueError("masses must be a 1-D array of finite positive numbers.")
-        _, means, covs = validate_params(masses / masses.sum(), means, covariances)
+        _, means, covs = check_mixture(masses / masses.sum(), means, covariances)
         covs = 0.5 * (covs + np.swapaxes(covs, 1, 2))  # exactly symmetric, as deltas store it
         if not hasattr(self, "_masses"):
             self._reset_state(means.shape[1])
