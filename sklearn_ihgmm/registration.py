@@ -375,7 +375,7 @@ def _check_options(method, scales, outlier_density, max_iter, tol):
 
 
 def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
-             global_search=False, outlier_density=1.0, max_iter=100, tol=1e-7,
+             global_search=False, outlier_density=1.0, max_iter=100, tol=1e-6,
              coarse_size=0.5, n_rotations=256):
     """The rigid motion that carries ``source`` onto ``target``.
 
@@ -404,7 +404,7 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
         Uniform outlier density (per cubic metre) of ``method="likelihood"``.
     max_iter : int, default=100
         Largest number of accepted optimiser steps per candidate.
-    tol : float, default=1e-7
+    tol : float, default=1e-6
         Convergence: a step below ``tol`` (radians and metres) at the last scale.
     coarse_size : float, default=0.5
         Cell size (metres) of the coarse mixtures of a global search.
