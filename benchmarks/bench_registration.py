@@ -23,9 +23,11 @@ Methods, all from the identity:
   (Open3D 30 iterations, small_gicp 20). Downsampling and normals are done once per frame
   and not timed, like the fits.
 
-Times are the best of ``--repeats`` interleaved runs per pair (every method runs once
-per pair before the next repeat), median over the pairs; ``ratio`` is the baseline's
-time over ``register``'s on the same pairs. Odometry: ``track`` frame to previous and
+Times are the best of ``--repeats`` interleaved runs per pair (every method runs on a
+pair before the next pair, in an order that rotates; each timed call directly follows an
+untimed call of the same method on the same pair, so that no method is timed with cold
+caches after another's), median over the pairs; ``ratio`` is the baseline's time over
+``register``'s on the same pairs. Odometry: ``track`` frame to previous and
 frame to map (a ``GaussianMixtureMap``), absolute trajectory error (RMSE of the
 positions, first pose aligned). Two maps: frames 0-14 and 15-29 fused separately
 (ground-truth poses, ``GaussianMixtureMap``), the first moved by a random rigid motion
@@ -144,9 +146,13 @@ def pairs_table(frames, models, repeats):
                          **summarise([errors(np.eye(4), T) for T in truth], None)))
         best = {name: np.full(len(pairs), np.inf) for name in methods}
         poses = {}
-        for _ in range(repeats):
+        names = list(methods)
+        for rep in range(repeats):
             for k, (i, j) in enumerate(pairs):
-                for name, (_, fn) in methods.items():
+                shift = (rep + k) % len(names)  # no method always runs first
+                for name in names[shift:] + names[:shift]:
+                    fn = methods[name][1]
+                    fn(i, j)  # warm: the caches hold this method's code and data
                     start = time.perf_counter()
                     poses[name, k] = fn(i, j)
                     best[name][k] = min(best[name][k], time.perf_counter() - start)
@@ -222,7 +228,7 @@ def maps_of(depths, poses, intrinsics):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args(argv)

@@ -30,6 +30,7 @@ extensions = [
     "numpydoc",
     "sphinx_gallery.gen_gallery",
     "perf_table",  # docs/_ext/perf_table.py: the tables of docs/performance.rst
+    "registration_table",  # docs/_ext/registration_table.py: docs/registration.rst
     "exchange_tables",  # docs/_ext/exchange_tables.py: the tables of docs/exchange.rst
     "fusion_table",  # docs/_ext/fusion_table.py: the tables of the fusion section
 ]

@@ -24,7 +24,8 @@ REFERENCE_JSON = ROOT / "benchmarks" / "results" / "reference.json"
 EXCHANGE_JSON = ROOT / "benchmarks" / "results" / "exchange.json"
 
 PUBLIC_MODULES = ["criteria", "metrics", "depth", "segmentation", "camera", "io", "datasets",
-                  "model_selection", "sequence", "fusion", "render", "mesh", "plotting"]
+                  "model_selection", "sequence", "registration", "fusion", "render", "mesh",
+                  "plotting"]
 TOP_LEVEL = [name for name in sklearn_ihgmm.__all__ if not name.startswith("_")]
 
 

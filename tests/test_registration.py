@@ -268,3 +268,26 @@ def test_tum_pairs_and_odometry():
     truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
     ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
     assert ate <= 0.02
+
+
+def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "_ext" / "registration_table.py"
+    spec = importlib.util.spec_from_file_location("registration_table", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert "No registration results" in "\n".join(module.render(tmp_path / "absent.json"))
+    row = dict(method="register (l2)", voxel=0.1, gap=1, t_median_cm=0.7, t_p90_cm=1.5,
+               t_max_cm=1.8, r_median_deg=0.45, r_p90_deg=0.86, r_max_deg=1.36,
+               ms_median=0.6, time_ratio_to_register=1.0)
+    maps = dict(trials=100, recovered=99, seconds_median=0.2, seconds_max=0.3,
+                t_median_cm=1.2, r_median_deg=0.45, n_components=[96, 26])
+    (tmp_path / "r.json").write_text(__import__("json").dumps(dict(
+        machine=dict(cpu="CPU X"), pairs=[row, dict(row, gap=5)],
+        odometry={"frame to map": dict(ate_cm=1.59, seconds=1.2, unconverged=0)},
+        two_maps_tum=maps)))
+    text = "\n".join(module.render(tmp_path / "r.json"))
+    assert "CPU X" in text and "0.70 / 1.50 / 1.80" in text and "99 of 100" in text
+    assert "1.59" in text and "25 pairs 5 frames apart" in text
