@@ -1,4 +1,4 @@
-"""Measure the tables of docs/exchange.rst: wire precision, fusion into a map, rendering.
+"""Measure the tables of docs/exchange.rst: wire precision and rendering.
 
 Writes one JSON (default ``benchmarks/results/exchange.json``), from which
 ``docs/_ext/exchange_tables.py`` builds the tables when the documentation is built::
@@ -13,14 +13,13 @@ log-likelihood of the points (``score``).
 
 - ``wire``: per frame, the model encoded with ``to_bytes(precision)``, decoded with
   ``from_bytes`` and scored on the frame's camera-frame points (means over frames).
-- ``fusion`` (TUM, ground-truth poses): the frames' points voxel filtered in the world
-  frame; R and H on all frames' points together (voxel filtered again at 0.1 m); the
-  frames' models side by side (each weighted by its points), ``GaussianMixtureMap``
-  at three Hellinger thresholds, and one fit on all points; the map's growth.
 - ``render``: each frame's model rendered from the identity pose with the frame's
   intrinsics at 640x480 and compared with the original depth over the pixels valid
   in both (MAE, RMSE), with the share of valid pixels left empty and of rendered
-  pixels where the original has none; render time per frame (median, ms).
+  pixels where the original has none; render time per frame (median, ms; in the JSON
+  only: speed is measured as same-process ratios by ``run_benchmarks.py``).
+
+The fusion of frames into a map is measured by ``benchmarks/bench_fusion.py``.
 """
 
 import _common  # noqa: I001  (first: one thread everywhere, set before numpy loads)
@@ -41,16 +40,12 @@ sys.path.insert(0, str(ROOT))
 
 from sklearn_ihgmm import DepthMapTransformer, IHGaussianMixture, render_depth  # noqa: E402
 from sklearn_ihgmm.datasets import make_depth_sequence  # noqa: E402
-from sklearn_ihgmm.depth import voxel_filter  # noqa: E402
-from sklearn_ihgmm.fusion import GaussianMixtureMap  # noqa: E402
 from sklearn_ihgmm.io import read_tum_folder  # noqa: E402
 from sklearn_ihgmm.metrics import reconstruction_accuracy  # noqa: E402
 
 PRECISIONS = ("float64", "float32", "float16")
-THRESHOLDS = (0.9, 0.5, 0.99)  # the default first
 RENDERS = (("mode", 3.0), ("mode", 2.5), ("mode", 2.0), ("first", 3.0), ("first", 2.0),
            ("entry", 3.0), ("entry", 2.0))
-GROWTH_AT = (1, 5, 10, 20, 30)
 
 
 def machine():
@@ -85,10 +80,10 @@ def data_sets(quick):
     return sets
 
 
-def fit_frames(frames, world=False):
+def fit_frames(frames):
     out = []
-    for depth, pose, cam in frames:
-        points = DepthMapTransformer(**cam, pose=pose if world else None).fit_transform(depth)
+    for depth, _, cam in frames:
+        points = DepthMapTransformer(**cam).fit_transform(depth)  # camera frame
         out.append((points, IHGaussianMixture().fit(points)))
     return out
 
@@ -111,43 +106,6 @@ def measure_wire(fitted):
                      "R_mean": float(np.mean(r["R"])), "H_mean": float(np.mean(r["H"])),
                      "H_max_loss": float(np.max(np.array(rows["fitted"]["H"]) - r["H"]))}
     return out
-
-
-def measure_fusion(frames):
-    fitted = fit_frames(frames, world=True)
-    points = voxel_filter(np.vstack([p for p, _ in fitted]), 0.1)
-    rows = {}
-
-    def row(model, n_components, nbytes):
-        model = getattr(model, "model_", model)  # a map scores as its mixture
-        return {"components": int(n_components), "bytes_float32": int(nbytes),
-                "R": float(reconstruction_accuracy(points, model)),
-                "H": float(model.score(points))}
-
-    masses = np.concatenate([g.leaf_sizes_ for _, g in fitted]).astype(float)
-    side = IHGaussianMixture.from_params(
-        masses / masses.sum(), np.vstack([g.means_ for _, g in fitted]),
-        np.vstack([g.covariances_ for _, g in fitted]))
-    rows["all frames' models side by side"] = row(side, side.n_components_,
-                                                  len(side.to_bytes()))
-    growth = {}
-    for threshold in THRESHOLDS:
-        gmap = GaussianMixtureMap(threshold)
-        sizes = []
-        start = time.perf_counter()
-        for _, gmm in fitted:
-            gmap.add(gmm)
-            sizes.append(gmap.n_components_)
-        add_ms = 1e3 * (time.perf_counter() - start) / len(fitted)
-        name = f"GaussianMixtureMap({threshold:g})"
-        rows[name] = row(gmap, gmap.n_components_, gmap.nbytes_)
-        rows[name]["add_ms_per_frame"] = add_ms
-        growth[f"{threshold:g}"] = {str(n): sizes[n - 1] for n in GROWTH_AT if n <= len(sizes)}
-    refit = IHGaussianMixture().fit(points)
-    rows["one IHGaussianMixture on all points"] = row(refit, refit.n_components_,
-                                                      len(refit.to_bytes()))
-    return {"n_frames": len(frames), "n_points": int(len(points)), "rows": rows,
-            "growth": growth}
 
 
 def measure_render(frames, fitted):
@@ -181,7 +139,7 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="a few frames per data set")
     args = parser.parse_args(argv)
     results = {"machine": machine(), "settings": {"quick": args.quick, "voxel_size": 0.1},
-               "wire": {}, "render": {}, "fusion": None}
+               "wire": {}, "render": {}}
     for key, title, frames in data_sets(args.quick):
         print(f"{title}: {len(frames)} frames", file=sys.stderr)
         fitted = fit_frames(frames)
@@ -191,8 +149,6 @@ def main(argv=None):
                 "points_mean": float(np.mean([len(p) for p, _ in fitted]))}
         results["wire"][key] = {**meta, "rows": measure_wire(fitted)}
         results["render"][key] = {**meta, "rows": measure_render(frames, fitted)}
-        if key == "tum":
-            results["fusion"] = {"title": title, **measure_fusion(frames)}
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")

@@ -119,11 +119,6 @@ def test_exchange_tables_render_results_or_a_note(tmp_path, monkeypatch):
         "render": {"toy": {**meta, "rows": {"mode 3": {
             "method": "mode", "n_sigma": 3.0, "MAE": 0.0331, "RMSE": 0.106, "empty": 0.0,
             "overfilled": 0.225, "ms_median": 7.25}}}},
-        "fusion": {"title": "toy", "n_frames": 2, "n_points": 1052,
-                   "rows": {"GaussianMixtureMap(0.9)": {"components": 90,
-                                                        "bytes_float32": 3616,
-                                                        "R": 0.7724, "H": 0.3}},
-                   "growth": {"0.9": {"1": 43, "2": 61}}},
     }
     path = tmp_path / "exchange.json"
     path.write_text(json.dumps(results), encoding="utf-8")
@@ -131,10 +126,8 @@ def test_exchange_tables_render_results_or_a_note(tmp_path, monkeypatch):
     assert "list-table" in wire and "0.9635" in wire and "559" in wire and "test CPU" in wire
     render = "\n".join(tables.render(path, "render"))
     assert "0.0331" in render and "22.5 %" in render
-    fusion = "\n".join(tables.render(path, "fusion"))
-    assert "3,616" in fusion and "1052" in fusion and "61 after 2" in fusion
     with pytest.raises(ValueError, match="table must be one of"):
-        tables.render(path, "speed")
+        tables.render(path, "fusion")  # measured by bench_fusion.py, tabled elsewhere
     if EXCHANGE_JSON.is_file():  # the real file, as the docs build reads it
         for table in tables.TABLES:
             assert "list-table" in "\n".join(tables.render(EXCHANGE_JSON, table))

@@ -5,13 +5,12 @@ As a Sphinx extension (listed in ``docs/conf.py``) it adds the directive::
     .. exchange-results:: ../benchmarks/results/exchange.json
        :table: wire
 
-with ``:table:`` one of ``wire`` (size and accuracy per wire precision), ``fusion``
-(``GaussianMixtureMap`` against the frames side by side and a refit) and ``render``
+with ``:table:`` one of ``wire`` (size and accuracy per wire precision) and ``render``
 (``render_depth`` against the original depth images). It reads the file when the page
 is built (the path is relative to the page); when the file is absent or cannot be read
 it inserts a note instead, so the documentation always builds.
 
-As a script it prints the reStructuredText of all three::
+As a script it prints the reStructuredText of both::
 
     python docs/_ext/exchange_tables.py [benchmarks/results/exchange.json]
 """
@@ -25,7 +24,7 @@ from pathlib import Path
 from perf_table import _fixed, _list_table, _number
 
 REGENERATE = "python benchmarks/bench_exchange.py"
-TABLES = ("wire", "fusion", "render")
+TABLES = ("wire", "render")
 
 
 def _count(value):
@@ -82,27 +81,6 @@ def wire_table(results):
     return _list_table("", header, rows, widths=[34, 12, 12, 10, 10, 16])
 
 
-def fusion_table(results):
-    data = results.get("fusion") or {}
-    rows = [[name, _count(r.get("components")), _count(r.get("bytes_float32")),
-             _fixed(r.get("R"), 3), _fixed(r.get("H"), 3)]
-            for name, r in (data.get("rows") or {}).items()]
-    if not rows:
-        return ["No fusion results in the file (the TUM frames were absent).", ""]
-    title = (f"{data.get('title', '')}, {data.get('n_frames')} frames with their poses; "
-             f"R and H on all frames' points ({data.get('n_points')} after a 0.1 m "
-             "voxel filter)")
-    lines = _list_table(title, ["model", "components", "float32 bytes", "R", "H"], rows,
-                        widths=[40, 12, 14, 10, 10])
-    growth = data.get("growth") or {}
-    if growth:
-        parts = [f"Hellinger {t}: " + ", ".join(f"{v} after {n}" for n, v in sizes.items())
-                 for t, sizes in growth.items()]
-        lines += ["Components of the map as frames are added: " + "; ".join(parts) + ".",
-                  ""]
-    return lines
-
-
 def render_table(results):
     rows = []
     for data in (results.get("render") or {}).values():
@@ -141,7 +119,7 @@ def render(path, table, shown_path=None):
         results = json.loads(path.read_text(encoding="utf-8"))
         if not isinstance(results, dict):
             raise ValueError("the JSON must hold an object at the top level")
-        body = {"wire": wire_table, "fusion": fusion_table, "render": render_table}[table]
+        body = {"wire": wire_table, "render": render_table}[table]
         return body(results) + _machine(results)
     except (OSError, ValueError, TypeError, AttributeError, KeyError) as exc:
         return missing_note(shown, f"the file could not be read: {exc}".replace("`", "'"))
@@ -155,7 +133,7 @@ def setup(app):
     from sphinx.util.nodes import nested_parse_with_titles
 
     class ExchangeResults(SphinxDirective):
-        """``.. exchange-results:: PATH`` with ``:table: wire|fusion|render``."""
+        """``.. exchange-results:: PATH`` with ``:table: wire|render``."""
 
         required_arguments = 1
         option_spec = {"table": lambda arg: directives.choice(arg, TABLES),
