@@ -1,8 +1,8 @@
 """Fusion accuracy, map size, growth, add time and map deltas; JSON out.
 
 For every data set (the shared TUM fr1/xyz 30 frames, ICL-NUIM 5 and Redwood 5 frames
-with their poses, and a 100-frame sequence of the synthetic room whose camera path
-passes the room twice), each frame is fitted with ``IHGaussianMixture()`` on its
+with their poses, and a 100-frame sequence of the synthetic room: one lap of its camera
+path, then the same poses again with new sensor noise), each frame is fitted with ``IHGaussianMixture()`` on its
 0.1 m voxel-filtered camera-frame points, moved with its camera-to-world pose and
 added to a :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap` (models only, never
 points). The yardstick: all frames' world points together, voxel filtered at 0.1 m,
@@ -49,6 +49,7 @@ def _cpu():
 
 #: Voxel grids shifted by these offsets (metres, all three axes) for the control rows.
 GRID_SHIFTS = (0.03, 0.05)
+_SURFACE = {}  # id(world points) -> (cells seen by the first half of the frames, all)
 _SHIFTED = {}  # id(world points) -> {offset: the same raw points voxel filtered shifted}
 
 
@@ -90,6 +91,9 @@ def _frames(depths, poses, intr, flip_y=False):
             shifted[off].append(_cell_sums(posed, off))
     points = _combine(world)
     _SHIFTED[id(points)] = {off: _combine(parts) for off, parts in shifted.items()}
+    half = len(world) // 2  # cells seen by the first half of the frames, and by all
+    _SURFACE[id(points)] = (np.unique(np.concatenate([k for k, _, _ in world[:half]])).shape[0],
+                            points.shape[0])
     return models, np.asarray(poses), points
 
 
@@ -124,17 +128,25 @@ def load_redwood(data):
     return _frames(depths, poses[:len(depths)], Intrinsics.preset("redwood"))
 
 
-def synthetic_room(n_frames=100, laps=2.0, seed=0):
-    """The synthetic room, its camera path going round ``laps`` times in ``n_frames``."""
+def synthetic_room(n_frames=100, seed=0):
+    """The synthetic room: one lap of its camera path in ``n_frames / 2`` frames, then
+    the same poses again with new sensor noise (the second pass sees no new surface)."""
     from sklearn_ihgmm import _scene
-    from sklearn_ihgmm.datasets import make_depth_sequence, make_indoor_scene
+    from sklearn_ihgmm.datasets import make_depth_sequence, make_indoor_scene, render_depth_image
 
     bounds = np.asarray(make_indoor_scene(seed=seed).bounds)
     _, (ea, eb) = _scene._camera_track(bounds)
     lap = 2 * np.pi * max(0.5 * (ea + eb), 0.25) / 0.25  # seconds at 0.25 m/s
-    seq = make_depth_sequence(n_frames, seed=seed, fps=n_frames / (laps * lap))
-    intr = Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale)
-    return _frames(seq.depth, seq.poses, intr)
+    half = n_frames // 2
+    seq = make_depth_sequence(half, seed=seed, fps=half / lap)
+    intr = dict(fx=seq.fx, fy=seq.fy, cx=seq.cx, cy=seq.cy)
+    again = [render_depth_image(seq.mesh, pose, width=seq.width, height=seq.height,
+                                depth_scale=seq.depth_scale, noise="kinect",
+                                seed=np.random.default_rng([seed, 2, i]),
+                                disparity_focal=525.0, **intr)
+             for i, pose in enumerate(seq.poses)]
+    camera = Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale)
+    return _frames(list(seq.depth) + again, list(seq.poses) * 2, camera)
 
 
 DATASETS = {"tum_fr1_xyz": load_tum, "icl_nuim": load_icl, "redwood": load_redwood,
@@ -197,7 +209,9 @@ def accuracy(name, models, poses, world, order_seed=None):
         print(f"  {name:<20} {label:<36} {row['components']:>5} R {row['R']:.3f} "
               f"LL {row['ll']:+.2f} growth {row['second_half_growth']:+.1%} "
               f"{row['ms_per_add']:.1f} ms/add", file=sys.stderr, flush=True)
-    return dict(n_frames=len(models), n_points=int(world.shape[0]), rows=rows)
+    first, every = _SURFACE.get(id(world), (None, None))
+    return dict(n_frames=len(models), n_points=int(world.shape[0]), rows=rows,
+                surface_growth=None if first is None else every / first - 1.0)
 
 
 def add_time(models, poses, repeats):

@@ -53,9 +53,10 @@ print(f"{'one IHGaussianMixture on all points':<36} {refit.n_components_:>10} "
       f"{refit.score(world):>8.2f}")
 
 # %%
-# The criterion's map is closer to the refit than GMMap's rule, and neither reaches it
-# (the user guide's fusion section has the measured tables on real frames). The map
-# grows with the surface the camera has seen, not with the number of frames.
+# The criterion's map has a higher R than GMMap's rule with fewer components, about as
+# many as the refit; neither reaches the refit's R and log-likelihood (the user guide's
+# fusion section has the measured tables on real frames). The map grows with the
+# surface the camera has seen, not with the number of frames.
 fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
 n = np.arange(1, len(frames) + 1)
 ax.plot(n, np.cumsum([m.n_components_ for m in frames]), "k--", label="all frames' components")

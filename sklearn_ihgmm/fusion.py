@@ -44,7 +44,11 @@ Which pairs merge is the ``merge`` rule:
     round (:func:`criterion_prefers_merge`). The map never sees points, so the
     criterion scores fixed proxy points with exactly each part's moments. Two copies of
     one surface merge; two parallel surfaces a few noise widths apart, which the
-    nearest rule thickens into one, stay apart.
+    nearest rule thickens into one, stay apart. A new component that no single pair
+    test accepts gets a second chance in context (:func:`context_prefers_merge`): the
+    criterion compares its four nearest map components with it appended against the
+    same neighbourhood with it merged into one of them, so that a surface the map
+    already covers with several components stops growing new ones.
 ``"nearest"``
     GMMap's rule: a new component goes to the nearest map component (by the chosen
     distance, as the map was before the frame) if that distance is at most
@@ -103,7 +107,8 @@ from ._wire import nbytes as _wire_nbytes
 from .camera import Intrinsics
 from ._wire import to_bytes as _wire_to_bytes
 
-__all__ = ["GaussianMixtureMap", "gaussian_distance", "merge_moments"]
+__all__ = ["GaussianMixtureMap", "context_prefers_merge", "criterion_prefers_merge",
+           "gaussian_distance", "merge_moments"]
 
 _DISTANCES = ("hellinger", "bhattacharyya")
 _DEFAULT_HELLINGER = {"nearest": 0.9, "criterion": 0.999}
@@ -231,22 +236,22 @@ _PROXY_PAIR = 128  # proxy points of a pair at most (a cost cap; see _proxy_coun
 _PATTERNS = {}
 
 
-def _unit_pattern(n):
+def _unit_pattern(n, d=3):
     """``n`` fixed points, uniform in a ball, whose mean is 0 and covariance exactly I.
 
     Scaled by a covariance's Cholesky factor and shifted by a mean, they are points
     with exactly that component's moments (its sufficient statistics), inside its
     2.3-sigma ellipsoid: what the criterion scores in place of the unseen points.
     """
-    pattern = _PATTERNS.get(n)
+    pattern = _PATTERNS.get((n, d))
     if pattern is None:
         rng = np.random.default_rng(n)
-        p = rng.normal(size=(n, 3))
-        p *= (rng.uniform(0.0, 1.0, (n, 1)) ** (1.0 / 3.0)) / np.linalg.norm(p, axis=1)[:, None]
+        p = rng.normal(size=(n, d))
+        p *= (rng.uniform(0.0, 1.0, (n, 1)) ** (1.0 / d)) / np.linalg.norm(p, axis=1)[:, None]
         p -= p.mean(axis=0)
         pattern = p @ np.linalg.inv(np.linalg.cholesky(p.T @ p / n)).T
         pattern.flags.writeable = False
-        _PATTERNS[n] = pattern
+        _PATTERNS[(n, d)] = pattern
     return pattern
 
 
@@ -324,8 +329,9 @@ def criterion_prefers_merge(criterion, masses, means, covariances, grid_size=0.1
     masses = np.asarray(masses, dtype=float)
     merged = _merge_moments(masses, means, covariances)
     na, nb = _proxy_counts(masses[0], masses[1])
-    X = np.vstack([means[0] + _unit_pattern(na) @ np.linalg.cholesky(covariances[0]).T,
-                   means[1] + _unit_pattern(nb) @ np.linalg.cholesky(covariances[1]).T])
+    d = np.shape(means)[1]
+    X = np.vstack([means[0] + _unit_pattern(na, d) @ np.linalg.cholesky(covariances[0]).T,
+                   means[1] + _unit_pattern(nb, d) @ np.linalg.cholesky(covariances[1]).T])
     split = _candidate(X, np.array([na, nb]), means, covariances, grid_size, merged[0])
     whole = _candidate(X, np.array([na + nb]), merged[1][None], merged[2][None], grid_size,
                        merged[0])
@@ -333,6 +339,50 @@ def criterion_prefers_merge(criterion, masses, means, covariances, grid_size=0.1
 
 
 _MassCandidate = _mass_candidate_class()
+_CONTEXT = 4  # map components around a new one in the second-chance test
+_PROXY_CONTEXT = 64  # proxy points per component there, at most on average
+
+
+def _context_counts(masses):
+    scale = min(1.0, _PROXY_CONTEXT * masses.shape[0] / masses.sum())
+    return np.maximum(4, (masses * scale + 0.5).astype(np.int64))
+
+
+def context_prefers_merge(criterion, masses, means, covariances, target, grid_size=0.1):
+    """The second-chance test: is the last Gaussian better merged into ``target``,
+    with the map components around it (the others) kept as they are?
+
+    Where the map already covers a surface with several components, a new component
+    of that surface may fit none of them alone (:func:`criterion_prefers_merge`
+    rejects every pair) and yet add nothing the neighbourhood lacks. Here the
+    criterion compares the neighbourhood with the new component appended against the
+    neighbourhood with it merged into ``target``, on the proxy points of all of them
+    (at most 64 a component on average, standing for the masses).
+
+    Returns
+    -------
+    prefers : bool
+    merged : tuple (mass, mean, covariance)
+    """
+    masses = np.asarray(masses, dtype=float)
+    k, d = np.shape(means)
+    new = k - 1
+    counts = _context_counts(masses)
+    parts = [means[i] + _unit_pattern(int(counts[i]), d) @ np.linalg.cholesky(covariances[i]).T
+             for i in range(k)]
+    merged = _merge_moments(masses[[target, new]], means[[target, new]],
+                            covariances[[target, new]])
+    appended = _candidate(np.vstack(parts), counts, means, covariances, grid_size,
+                          masses.sum())
+    kept = [i for i in range(new)]
+    m2, c2 = means[kept].copy(), covariances[kept].copy()
+    m2[target], c2[target] = merged[1], merged[2]
+    n2 = counts[kept].copy()
+    n2[target] += counts[new]
+    X2 = np.vstack([parts[i] if i != target else np.vstack([parts[i], parts[new]])
+                    for i in kept])
+    absorbed = _candidate(X2, n2, m2, c2, grid_size, masses.sum())
+    return not criterion.score(appended) > criterion.score(absorbed), merged
 
 
 def _kernel_codes():
@@ -882,7 +932,7 @@ class GaussianMixtureMap(BaseEstimator):
 
     def _merge_by_criterion(self, masses, means, covs, threshold):
         """Merge each new Gaussian into the nearest map component the criterion accepts."""
-        from ._kernels.fusion import merge_scores
+        from ._kernels.fusion import context_scores, merge_scores
 
         criterion, grid = self._criterion()
         code = _KERNEL_CODES.get(type(criterion)) if means.shape[1] == 3 else None
@@ -911,6 +961,31 @@ class GaussianMixtureMap(BaseEstimator):
             if ok:
                 self._masses[t], self._means[t], self._covs[t] = M, mu, C
                 target[j] = t
+        # second chance, in context: merge into one of the nearest map components if the
+        # neighbourhood is better with it absorbed than appended
+        for j in np.unique(cand_new[target[cand_new] < 0]).tolist():
+            around = cand_map[cand_new == j][:_CONTEXT]
+            if around.shape[0] < 2:
+                continue
+            ms = np.r_[self._masses[around], masses[j]]
+            mus = np.vstack([self._means[around], means[j][None]])
+            cs = np.concatenate([self._covs[around], covs[j][None]])
+            if code is not None:
+                counts = _context_counts(ms)
+                pattern = np.vstack([_unit_pattern(int(c)) for c in counts])
+            for pos, t in enumerate(around.tolist()):
+                ok = None
+                if code is not None:
+                    appended, absorbed, M, mu, C = context_scores(
+                        ms, mus, cs, counts, pattern, pos, code, lambdas, grid)
+                    if appended == appended:  # NaN: the Python path
+                        ok = not appended > absorbed
+                if ok is None:
+                    ok, (M, mu, C) = context_prefers_merge(criterion, ms, mus, cs, pos, grid)
+                if ok:
+                    self._masses[t], self._means[t], self._covs[t] = M, mu, C
+                    target[j] = t
+                    break
         return target
 
     @property

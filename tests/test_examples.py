@@ -87,7 +87,7 @@ def check_fusion(out):
     nearest = table["GaussianMixtureMap(merge='nearest')"]
     refit = table["one IHGaussianMixture on all points"]
     assert refit[2] > criterion[2] > nearest[2]  # R: the refit, then the criterion's map
-    assert criterion[3] > nearest[3]  # and its log-likelihood
+    assert criterion[0] < nearest[0]  # with fewer components
 
 
 def check_export_trimesh(out):

@@ -21,7 +21,7 @@ REGENERATE = "python benchmarks/bench_fusion.py -o benchmarks/results/fusion.jso
 _NAMES = {"tum_fr1_xyz": "TUM fr1/xyz (real Kinect frames, ground-truth poses)",
           "icl_nuim": "ICL-NUIM living room (rendered)",
           "redwood": "Redwood living room 1 (rendered, Kinect noise)",
-          "synthetic_room_100": "synthetic room, the camera path twice round"}
+          "synthetic_room_100": "synthetic room, one lap of the camera path, then the same poses again"}
 
 
 def _table(title, header, rows):
@@ -42,6 +42,9 @@ def _accuracy(key, data):
                      "--" if "ms_per_add" not in r else f"{r['ms_per_add']:.1f}"])
     title = (f"{_NAMES.get(key, key)}: {data['n_frames']} frames, "
              f"{data['n_points']} world points")
+    if data.get("surface_growth") is not None:
+        title += (f"; the surface itself (0.1 m cells of the world points) grows "
+                  f"{data['surface_growth']:+.0%} over the second half of the frames")
     return _table(title, ["map", "components", "R", "mean log-likelihood (nats/point)",
                           "growth over the second half of the frames",
                           "R, frames shuffled", "ms per add"], rows)

@@ -126,3 +126,99 @@ def merge_scores(ma, mua, ca, mb, mub, cb, pa, pb, code, lambdas, g):
     scale = M / n  # the proxies stand for the parts' masses
     return (_score(code, lambdas, ll_split * scale, 2, M, r_split),
             _score(code, lambdas, ll_whole * scale, 1, M, r_whole), M, mu, C)
+
+
+@njit(cache=True)
+def _mixture_score(X, counts, means, covs, code, lambdas, g, mass, ids, centres, scratch,
+                   stamp):
+    """Score of the candidate ``(counts, means, covs)`` on the proxies ``X``."""
+    k = means.shape[0]
+    n = X.shape[0]
+    precs = np.empty((k, 3, 3))
+    logw = np.empty(k)
+    for c in range(k):
+        precs[c] = precision_cholesky(covs[c].copy(), 0.0)
+        s = 0.0
+        for j in range(3):
+            s += np.log(precs[c, j, j])
+        logw[c] = np.log(counts[c] / n) + s - 1.5 * _LOG_2PI
+    covered = np.empty(n, dtype=np.bool_)
+    lp = np.empty(k)
+    ll = 0.0
+    for i in range(n):
+        qmin = np.inf
+        top = -np.inf
+        for c in range(k):
+            q = _maha(X[i], means[c], precs[c])
+            qmin = min(qmin, q)
+            lp[c] = logw[c] - 0.5 * q
+            top = max(top, lp[c])
+        s = 0.0
+        for c in range(k):
+            s += np.exp(lp[c] - top)
+        ll += top + np.log(s)
+        covered[i] = qmin <= SIGMA2
+    r = 0.0
+    if code == 0 and lambdas[2] != 0.0:
+        r = _r(ids, covered, centres, means, covs, precs, g, scratch, stamp)
+    return _score(code, lambdas, ll * mass / n, k, mass, r)
+
+
+@njit(cache=True)
+def context_scores(masses, means, covs, counts, pattern, target, code, lambdas, g):
+    """Scores of a neighbourhood with its last Gaussian appended, and with it merged
+    into ``target`` (``fusion.context_prefers_merge``): (appended, absorbed, M, mu, C).
+
+    ``pattern`` holds the unit proxy patterns of the components one after the other
+    (``counts`` rows each). ``appended`` is NaN when the cells cannot be packed.
+    """
+    k = masses.shape[0]
+    new = k - 1
+    n = pattern.shape[0]
+    X = np.empty((n, 3))
+    start = np.zeros(k + 1, dtype=np.int64)
+    for c in range(k):
+        start[c + 1] = start[c] + counts[c]
+        _place(X, start[c], means[c], covs[c], pattern[start[c]:start[c + 1]])
+    mass = masses.sum()
+    ma, mb = masses[target], masses[new]
+    M = ma + mb
+    mu = (ma * means[target] + mb * means[new]) / M
+    da, db = means[target] - mu, means[new] - mu
+    C = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            C[i, j] = (ma * (covs[target, i, j] + da[i] * da[j])
+                       + mb * (covs[new, i, j] + db[i] * db[j])) / M
+    C = 0.5 * (C + C.T)
+    # the absorbed candidate: the new component's proxies after the target's
+    X2 = np.empty((n, 3))
+    counts2 = np.empty(k - 1, dtype=np.int64)
+    means2 = np.empty((k - 1, 3))
+    covs2 = np.empty((k - 1, 3, 3))
+    row = 0
+    for c in range(k - 1):
+        for i in range(start[c], start[c + 1]):
+            X2[row] = X[i]
+            row += 1
+        counts2[c] = counts[c]
+        means2[c] = means[c]
+        covs2[c] = covs[c]
+        if c == target:
+            for i in range(start[new], start[new + 1]):
+                X2[row] = X[i]
+                row += 1
+            counts2[c] += counts[new]
+            means2[c] = mu
+            covs2[c] = C
+    ids, centres, ok = cell_ids_packed(X, g)
+    ids2, centres2, ok2 = cell_ids_packed(X2, g)
+    if not (ok and ok2):
+        return np.nan, np.nan, M, mu, C
+    scratch = np.full((2, centres.shape[0]), -1, dtype=np.int64)
+    scratch2 = np.full((2, centres2.shape[0]), -1, dtype=np.int64)
+    appended = _mixture_score(X, counts, means, covs, code, lambdas, g, mass, ids, centres,
+                              scratch, 0)
+    absorbed = _mixture_score(X2, counts2, means2, covs2, code, lambdas, g, mass, ids2,
+                              centres2, scratch2, 0)
+    return appended, absorbed, M, mu, C
