@@ -5,43 +5,43 @@ removed) instead of the whole map; the receiver applies them to its copy of the 
 map and holds exactly the sender's map (:meth:`GaussianMixtureMap.delta
 <sklearn_ihgmm.fusion.GaussianMixtureMap.delta>` and ``apply_delta``).
 
-Layout (delta format version 1, every field little-endian)
-----------------------------------------------------------
+Layout
+------
+
+A delta is a record of kind ``2`` ("delta") in version 2 of the wire format
+(:func:`sklearn_ihgmm._wire.pack_record`: magic ``b"IHGM"``, version, kind, precision
+``float64``, dimension ``d``, the number ``U`` of component records, the body length and
+a CRC-32 over everything). Its body, every field little-endian:
 
 ======  =====  =====================================================================
 offset  type   field
 ======  =====  =====================================================================
-0       4s     magic ``b"IHGD"`` (the wire format family's ``b"IHGM"`` is a model)
-4       u8     delta format version, ``1``
-5       u8     precision code ``3`` (float64; see below)
-6       u8     dimension ``d``, ``1 <= d <= 255``
-7       u8     reserved, ``0``
-8       u32    base version (the map version the delta applies to)
-12      u32    new version (the map version after it)
-16      u32    base digest (CRC-32 of the base map's state, :func:`state_digest`)
-20      u32    new digest (CRC-32 of the new map's state)
-24      u32    frames added to the map in total (after the delta)
-28      u32    components merged in total (after the delta)
-32      f64    total mass of the frames added (after the delta)
-40      u32    ``U``, records that follow (components added or changed)
-44      u32    ``D``, ids removed
-48      u32    CRC-32 (``zlib.crc32``) of bytes 0-47 followed by the payload
-52      ...    ``U`` records: id (u32), then ``1 + d + d (d + 1) / 2`` float64: mass,
+0       u32    base version (the map version the delta applies to)
+4       u32    new version (the map version after it)
+8       u32    base digest (CRC-32 of the base map's state, :func:`state_digest`)
+12      u32    new digest (CRC-32 of the new map's state)
+16      u32    frames added to the map in total (after the delta)
+20      u32    components merged in total (after the delta)
+24      f64    total mass of the frames added (after the delta)
+32      u32    ``U``, records that follow (components added or changed)
+36      u32    ``D``, ids removed
+40      ...    ``U`` records: id (u32), then ``1 + d + d (d + 1) / 2`` float64: mass,
                mean, the covariance's upper triangle row by row
                (``numpy.triu_indices(d)`` order)
 ...     ...    ``D`` ids (u32)
 ======  =====  =====================================================================
 
-A 3-D record is 84 bytes. The values are float64 and the covariance itself (not the
-Cholesky factor of the model blobs of :mod:`sklearn_ihgmm._wire`) because the receiver
-must hold the sender's map bit for bit: the digests check it, and the next delta builds
-on it. (Helper 15's wire format version 2 is meant to give deltas a record kind in the
-common container; until then this module is its own small format with its own magic,
-version byte and CRC-32.)
+A delta takes ``64 + 84 U + 4 D`` bytes in 3-D (24 of the wire header, 40 of the body's
+header). The records hold the covariance itself in float64, not the Cholesky factor of
+:func:`~sklearn_ihgmm._wire.encode_components`, because the receiver must hold the
+sender's map bit for bit (``U^T U`` of a factor does not give back the covariance's
+bits): the digests check it, and the next delta builds on it.
 
-Every malformed blob raises a ValueError saying what is wrong (truncated, wrong magic,
-unknown version or precision, reserved byte, length, CRC mismatch, non-finite or
-non-positive values, a covariance that is not positive definite, duplicate ids).
+Every malformed blob raises a ValueError saying what is wrong: the wire format's checks
+(truncated, wrong magic, version, kind, length, CRC mismatch), then a precision other
+than float64, a body whose length does not match its counts, a new version not after
+the base, non-finite or non-positive values, a covariance that is not positive
+definite, an id that appears twice.
 """
 
 import struct
@@ -49,15 +49,14 @@ import zlib
 
 import numpy as np
 
-__all__ = ["MAGIC", "VERSION", "encode", "decode", "state_digest", "RECORD_BYTES"]
+from . import _wire
 
-MAGIC = b"IHGD"
-VERSION = 1
-_FLOAT64 = 3
-_HEADER = struct.Struct("<4sBBBBIIIIIIdII")  # up to the CRC
-_CRC = struct.Struct("<I")
-HEADER_SIZE = _HEADER.size + _CRC.size
-assert HEADER_SIZE == 52
+__all__ = ["encode", "decode", "state_digest", "RECORD_BYTES", "HEADER_SIZE"]
+
+_BODY_HEADER = struct.Struct("<IIIIIIdII")
+#: Bytes of a delta before its records: the wire header and the body's header.
+HEADER_SIZE = _wire.HEADER_SIZE_V2 + _BODY_HEADER.size
+assert HEADER_SIZE == 64
 
 
 def _n_values(d):
@@ -83,55 +82,44 @@ def encode(*, base_version, new_version, base_digest, new_digest, n_frames, n_me
     ids = np.asarray(ids, dtype="<u4")
     k = ids.shape[0]
     d = np.shape(means)[1] if k else 3
+    nv = _n_values(d)
     iu = np.triu_indices(d)
-    records = np.empty((k, _n_values(d)), dtype="<f8")
+    rec = np.empty(k, dtype=[("id", "<u4"), ("v", "<f8", (nv,))])
+    rec["id"] = ids
     if k:
-        records[:, 0] = masses
-        records[:, 1:1 + d] = means
-        records[:, 1 + d:] = np.asarray(covariances)[:, iu[0], iu[1]]
-    rec = np.empty(k, dtype=[("id", "<u4"), ("v", "<f8", (_n_values(d),))])
-    rec["id"], rec["v"] = ids, records
-    payload = rec.tobytes() + np.asarray(removed, dtype="<u4").tobytes()
-    head = _HEADER.pack(MAGIC, VERSION, _FLOAT64, d, 0, base_version, new_version,
-                        base_digest, new_digest, n_frames, n_merged, float(mass_total),
-                        k, len(removed))
-    return head + _CRC.pack(zlib.crc32(payload, zlib.crc32(head)) & 0xFFFFFFFF) + payload
+        rec["v"][:, 0] = masses
+        rec["v"][:, 1:1 + d] = means
+        rec["v"][:, 1 + d:] = np.asarray(covariances)[:, iu[0], iu[1]]
+    body = (_BODY_HEADER.pack(base_version, new_version, base_digest, new_digest, n_frames,
+                              n_merged, float(mass_total), k, len(removed))
+            + rec.tobytes() + np.asarray(removed, dtype="<u4").tobytes())
+    return _wire.pack_record("delta", body, precision="float64", n_features=d, n_components=k)
 
 
 def decode(blob):
     """The fields of a delta blob as a dict, or a ValueError saying what is wrong."""
     try:
-        data = bytes(memoryview(blob))
-    except TypeError:
-        raise TypeError(f"a delta must be bytes-like; got {type(blob).__name__}.") from None
-    if len(data) < HEADER_SIZE:
-        raise ValueError(f"Truncated map delta: {len(data)} bytes, shorter than the "
-                         f"{HEADER_SIZE}-byte header.")
-    (magic, version, code, d, reserved, base_version, new_version, base_digest, new_digest,
-     n_frames, n_merged, mass_total, k, n_removed) = _HEADER.unpack_from(data)
-    if magic != MAGIC:
-        what = " (that is a model blob, not a delta)" if magic == b"IHGM" else ""
-        raise ValueError(f"Not a map delta: magic {magic!r}, expected {MAGIC!r}{what}.")
-    if version != VERSION:
-        raise ValueError(f"Unknown map delta format version {version}; this reader knows "
-                         f"version {VERSION}.")
-    if code != _FLOAT64:
-        raise ValueError(f"Unknown precision code {code} in map delta; known: 3 (float64).")
-    if reserved != 0 or d == 0:
-        raise ValueError(f"Corrupt map delta: reserved byte {reserved}, dimension {d}.")
-    expected = HEADER_SIZE + k * RECORD_BYTES(d) + 4 * n_removed
-    if len(data) != expected:
-        what = "truncated" if len(data) < expected else "trailing bytes"
-        raise ValueError(f"Map delta length {len(data)} does not match its header ({what}): "
-                         f"{k} records and {n_removed} removals need {expected} bytes.")
-    (crc,) = _CRC.unpack_from(data, _HEADER.size)
-    payload = data[HEADER_SIZE:]
-    if zlib.crc32(payload, zlib.crc32(data[:_HEADER.size])) & 0xFFFFFFFF != crc:
-        raise ValueError("Corrupt map delta: CRC-32 mismatch (a byte was changed in transit).")
+        header, body = _wire.unpack_record(blob, kind="delta")
+    except ValueError as exc:
+        raise ValueError(f"Not a valid map delta: {exc}") from None
+    if header.precision != "float64":
+        raise ValueError(f"Corrupt map delta: precision {header.precision}, expected float64.")
+    d = header.n_features
+    if len(body) < _BODY_HEADER.size:
+        raise ValueError(f"Corrupt map delta: a body of {len(body)} bytes, shorter than its "
+                         f"{_BODY_HEADER.size}-byte header.")
+    (base_version, new_version, base_digest, new_digest, n_frames, n_merged, mass_total, k,
+     n_removed) = _BODY_HEADER.unpack_from(body)
+    expected = _BODY_HEADER.size + k * RECORD_BYTES(d) + 4 * n_removed
+    if len(body) != expected or k != header.n_components:
+        raise ValueError(f"Corrupt map delta: a body of {len(body)} bytes for {k} records and "
+                         f"{n_removed} removals (expected {expected} bytes, "
+                         f"{header.n_components} records).")
     if new_version <= base_version:
         raise ValueError(f"Corrupt map delta: new version {new_version} is not after its "
                          f"base version {base_version}.")
     nv = _n_values(d)
+    payload = body[_BODY_HEADER.size:]
     rec = np.frombuffer(payload, dtype=[("id", "<u4"), ("v", "<f8", (nv,))], count=k)
     ids = rec["id"].astype(np.int64)
     values = rec["v"].astype(np.float64)

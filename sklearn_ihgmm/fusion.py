@@ -597,7 +597,8 @@ class GaussianMixtureMap(BaseEstimator):
             The components added or changed since then (id, mass, mean,
             covariance in float64), the ids removed, the base and new versions and
             digests of the map's state, CRC-checked (layout in
-            :mod:`sklearn_ihgmm._delta`): 52 + 84 bytes a component in 3-D.
+            :mod:`sklearn_ihgmm._delta`): a record of kind "delta" in version 2 of
+            the wire format, 64 + 84 bytes a component in 3-D.
             :meth:`apply_delta` on the older map reproduces this one bit for bit.
         """
         self._check_started()

@@ -2,6 +2,7 @@
 
 import copy
 import struct
+import zlib
 
 import numpy as np
 import pytest
@@ -48,9 +49,14 @@ def test_deltas_reproduce_the_map_bit_for_bit(sender_and_deltas):
     same_state(GaussianMixtureMap().apply_delta(sender.delta(0)), sender)
     two = GaussianMixtureMap().apply_delta(deltas[0]).apply_delta(deltas[1])
     same_state(two.apply_delta(sender.delta(2)), sender)
-    # a delta holds the changed components only: 52 header bytes + 84 a component
+    # a delta holds the changed components only: 64 header bytes + 84 a component
     changed = int(np.sum(sender._changed > 3))
-    assert len(deltas[-1]) == 52 + 84 * changed <= len(sender.delta(0))
+    assert len(deltas[-1]) == 64 + 84 * changed <= len(sender.delta(0))
+    # in the wire format's version-2 container, as a record of kind "delta"
+    from sklearn_ihgmm._wire import read_header
+
+    header = read_header(deltas[-1])
+    assert (header.version, header.kind, header.n_components) == (2, "delta", changed)
     # and the receiver can relay: its own delta from version 2 is the sender's
     assert two.delta(2) == sender.delta(2)
 
@@ -70,10 +76,11 @@ def test_bad_deltas_are_refused_and_leave_the_map_unchanged(sender_and_deltas, r
     flipped[60] ^= 0x01
     refused(receiver, bytes(flipped), "CRC-32 mismatch")
     refused(receiver, blob[:-3], "does not match its header \\(truncated\\)")
-    refused(receiver, blob[:20], "Truncated map delta")
+    refused(receiver, blob[:20], "Truncated GMM blob")
     refused(receiver, blob + b"\0", "trailing bytes")
-    refused(receiver, b"IHGM" + blob[4:], "magic .* a model blob")
-    refused(receiver, blob[:4] + b"\x02" + blob[5:], "Unknown map delta format version 2")
+    refused(receiver, b"IHGD" + blob[4:], "Not a GMM blob: magic")
+    refused(receiver, blob[:4] + b"\x03" + blob[5:], "version 3 is newer than this reader")
+    refused(receiver, sender.to_bytes(), "holds a mixture record, not a delta record")
     refused(receiver, deltas[1], "out of order: .*version 1, this map is at version 2 "
                                  "\\(it was applied already")  # replayed
     refused(receiver, deltas[3], "out of order: .*version 3, .*an earlier delta is missing")
@@ -83,11 +90,10 @@ def test_bad_deltas_are_refused_and_leave_the_map_unchanged(sender_and_deltas, r
         other.add(frame)
     refused(receiver, other.delta(2), "for another map")
     # a well-formed delta whose records do not reproduce the declared state
-    forged = bytearray(blob)
-    struct.pack_into("<I", forged, 20, (struct.unpack_from("<I", forged, 20)[0] + 1) % 2**32)
-    import zlib
-    crc = zlib.crc32(bytes(forged[52:]), zlib.crc32(bytes(forged[:48])))
-    struct.pack_into("<I", forged, 48, crc)
+    forged = bytearray(blob)  # the new digest is at 12 in the body, after 24 header bytes
+    struct.pack_into("<I", forged, 36, (struct.unpack_from("<I", forged, 36)[0] + 1) % 2**32)
+    crc = zlib.crc32(bytes(forged[24:]), zlib.crc32(bytes(forged[:20])))
+    struct.pack_into("<I", forged, 20, crc)
     refused(receiver, bytes(forged), "does not reproduce the sender's map")
     receiver.apply_delta(blob).apply_delta(deltas[3])
     same_state(receiver, sender)
