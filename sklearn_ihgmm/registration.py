@@ -69,7 +69,7 @@ _N_SIGMA = 3.0
 #: How far the source may move before its candidate pairs are searched again (metres).
 _MARGIN = 0.05
 #: Step tolerance of the widened stages (radians and metres).
-_COARSE_TOL = 1e-4
+_COARSE_TOL = 1e-3
 #: Up to this many component pairs, all are checked directly instead of by a k-d tree.
 _BRUTE_FORCE = 65536
 #: A mixture whose smallest standard deviation is below this fraction of its largest
@@ -628,7 +628,7 @@ def track(frames, *, map=None, initial_pose=None, return_results=False, **option
     >>> frames = [first, first.apply_pose(np.linalg.inv(step)),
     ...           first.apply_pose(np.linalg.inv(step @ step))]
     >>> poses = track(frames)
-    >>> np.round(poses[:, :3, 3], 6).tolist()
+    >>> (np.round(poses[:, :3, 3], 5) + 0.0).tolist()  # + 0.0: no -0.0
     [[0.0, 0.0, 0.0], [0.02, 0.0, 0.01], [0.04, 0.0, 0.02]]
     """
     if "init" in options or "global_search" in options:

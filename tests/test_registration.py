@@ -291,3 +291,26 @@ def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path):
     text = "\n".join(module.render(tmp_path / "r.json"))
     assert "CPU X" in text and "0.70 / 1.50 / 1.80" in text and "99 of 100" in text
     assert "1.59" in text and "25 pairs 5 frames apart" in text
+
+
+@pytest.mark.slow
+def test_tum_two_maps_without_a_guess():
+    """Frames 0-14 and 15-29 fused separately; the first moved by random rigid motions
+    (yaw up to 180 degrees, roll and pitch up to 20, up to 1 m) is found again."""
+    from sklearn_ihgmm.fusion import GaussianMixtureMap
+
+    frames, models = _tum_models()
+    maps = []
+    for lo, hi in ((0, 15), (15, 30)):
+        gmap = GaussianMixtureMap()
+        for frame, model in zip(frames[lo:hi], models[lo:hi]):
+            gmap.add(model, pose=frame.pose)
+        maps.append(gmap)
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        M = _motion(Rotation.from_euler("zyx", [rng.uniform(-180, 180), rng.uniform(-20, 20),
+                                                 rng.uniform(-20, 20)], degrees=True).as_rotvec(),
+                    rng.uniform(-0.55, 0.55, 3))
+        result = register(maps[0].model_.apply_pose(M), maps[1], global_search=True)
+        dt, dr = _errors(result.pose @ M)
+        assert dt < 0.05 and np.degrees(dr) < 2.0
