@@ -1,7 +1,8 @@
 """The ``ihgmm`` command (also ``python -m sklearn_ihgmm``).
 
 Exit codes: 0 success, 1 a file or its data could not be used (the message
-says which and why), 2 wrong command-line usage, 130 interrupted (Ctrl-C, SIGINT;
+says which and why), 2 wrong command-line usage, 3 done but ``--skip-bad`` skipped
+frames (each named on stderr with its reason), 130 interrupted (Ctrl-C, SIGINT;
 ``ihgmm compress`` keeps the frames finished so far, see ``--resume``). Errors are one line on
 stderr (``ihgmm: error: ...``), never a traceback; output files are written
 to a temporary name and renamed, so a failure never leaves half a file.
@@ -18,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 EXIT_OK, EXIT_DATA, EXIT_USAGE = 0, 1, 2
+EXIT_SKIPPED = 3  # done, but --skip-bad skipped frames (each named on stderr)
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention
 
 
@@ -83,7 +85,12 @@ def add_camera_arguments(parser, title="camera"):
 
 
 def add_depth_arguments(parser):
-    group = parser.add_argument_group("depth filter")
+    from .io import MAX_PIXELS
+
+    group = parser.add_argument_group("depth input")
+    group.add_argument("--max-pixels", type=positive_int, default=MAX_PIXELS, metavar="N",
+                       help=f"refuse images with more pixels, from the file header before "
+                            f"decoding (default {MAX_PIXELS}: 8K, 7680x4320)")
     group.add_argument("--voxel-size", type=positive_float, default=0.1, metavar="M",
                        help="voxel filter cell, metres (default 0.1)")
     group.add_argument("--min-depth", type=nonnegative_float, default=0.0, metavar="M",
@@ -98,13 +105,17 @@ def check_depth_range(args):
                            f"--min-depth {args.min_depth:g}.")
 
 
-def camera_from_args(args):
-    """Intrinsics from a preset, explicit values, or a preset with overrides."""
+def camera_from_args(args, base=None):
+    """Intrinsics from a preset, explicit values, or a preset with overrides.
+
+    ``base``: the camera the input itself gives (a ROS bag's CameraInfo), used
+    where the command line says nothing.
+    """
     from .camera import Intrinsics
 
     values = {k: getattr(args, k) for k in ("fx", "fy", "cx", "cy", "depth_scale")}
     try:
-        base = Intrinsics.preset(args.intrinsics) if args.intrinsics else None
+        base = Intrinsics.preset(args.intrinsics) if args.intrinsics else base
     except ValueError as exc:
         raise CommandError(str(exc)) from exc
     if base is not None:
@@ -123,19 +134,43 @@ def camera_from_args(args):
         raise CommandError(f"invalid camera intrinsics: {exc}") from exc
 
 
-def read_frames(path, max_frames=None):
-    """Depth frames from a 16-bit PNG or a TUM-style folder, as DepthFrame objects."""
-    from .io import DepthFrame, read_depth_png, read_tum_folder
+def is_bag(path):
+    from ._rosbag import is_rosbag
+
+    return path is not None and is_rosbag(path)
+
+
+def camera_of(args, frames):
+    """The camera for ``frames``: the command line's, else the input's own (a bag's)."""
+    return camera_from_args(args, base=frames[0].camera if frames else None)
+
+
+def read_frames(path, max_frames=None, topic=None, max_pixels=None, on_error=None):
+    """Depth frames from a 16-bit PNG, a TUM-style folder or a ROS bag, as DepthFrames.
+
+    ``on_error(path, exc)``: called for each unreadable image of a folder, which is
+    then skipped (``--skip-bad``); None stops at the first.
+    """
+    from .io import MAX_PIXELS, DepthFrame, read_depth_png, read_rosbag, read_tum_folder
+
+    max_pixels = MAX_PIXELS if max_pixels is None else max_pixels
 
     path = Path(path)
     try:
+        if is_bag(path):
+            return read_rosbag(path, topic, max_frames=max_frames)
+        if topic is not None:
+            raise CommandError(f"{path}: --topic is for ROS bags; this is not one.")
         if path.is_dir():
-            return read_tum_folder(path, max_frames=max_frames)
+            return read_tum_folder(path, max_frames=max_frames, max_pixels=max_pixels,
+                                   on_error=on_error)
         if not path.exists():
             raise CommandError(f"{path}: no such file or folder.")
-        return [DepthFrame(0.0, read_depth_png(path), None, str(path))]
+        return [DepthFrame(0.0, read_depth_png(path, max_pixels=max_pixels), None, str(path))]
     except CommandError:
         raise
+    except ImportError as exc:  # rosbags missing
+        raise CommandError(str(exc)) from exc
     except (OSError, ValueError) as exc:
         raise CommandError(f"{path}: {exc}") from exc
 
@@ -183,8 +218,10 @@ def run_demo(args):
         frames, camera = synthetic_frames(args.frames, args.seed)
         source = f"built-in synthetic room (seed {args.seed})"
     else:
-        camera = camera_from_args(args)
-        frames = read_frames(args.input, max_frames=args.frames)
+        camera = None if is_bag(args.input) else camera_from_args(args)
+        frames = read_frames(args.input, max_frames=args.frames, topic=args.topic,
+                             max_pixels=args.max_pixels)
+        camera = camera or camera_of(args, frames)
         source = str(args.input)
     print(f"IH-GMM demo: {len(frames)} frame(s) from {source}, criterion {args.criterion}")
     depth_kw = depth_options(args)
@@ -327,9 +364,19 @@ def run_compress(args):
     from ._estimator import IHGaussianMixture
     from .sequence import FrameError, compress_frames
 
-    camera = camera_from_args(args)
+    camera = None if is_bag(args.input) else camera_from_args(args)
     depth_kw = depth_options(args)
-    frames = read_frames(args.input)
+    skipped = []  # (path, reason) of the frames --skip-bad left out
+
+    def skip(path, reason):
+        skipped.append(path)
+        print(f"ihgmm: skipped {path}: {reason}", file=sys.stderr, flush=True)
+
+    frames = read_frames(args.input, topic=args.topic, max_pixels=args.max_pixels,
+                         on_error=(lambda p, exc: skip(p, exc)) if args.skip_bad else None)
+    if not frames:
+        raise CommandError(f"{args.input}: no frame could be read ({len(skipped)} skipped).")
+    camera = camera or camera_of(args, frames)
     many = len(frames) > 1 or Path(args.input).is_dir()
     out = Path(args.output)
     if many:
@@ -353,42 +400,81 @@ def run_compress(args):
         return (f"{written + len(frames) - len(todo)} of {len(frames)} frame(s) done in "
                 f"{where}; the same command with --resume finishes the rest")
 
-    results = compress_frames([frames[i] for i in todo], camera,
-                              estimator=IHGaussianMixture(args.criterion), n_jobs=args.jobs,
-                              pixel_stride=args.pixel_stride, return_as="generator",
-                              **depth_kw)
+    pending = list(todo)
+    n_read = len(skipped)
     try:
-        # not zip(todo, results): zip stops before the generator ends, so the progress
-        # bar never got its last update (29/30, and the summary on the bar's line)
-        for result in results:  # each frame saved as soon as it is done
-            i = todo[result.index]
-            blob = result.model.to_bytes(args.precision)
-            write_atomic(targets[i], blob)
-            written += 1
-            total_out += len(blob)
-            if not many:
-                print(f"{frames[i].path}: {result.n_points} points -> "
-                      f"{result.model.n_components_} components, {len(blob)} bytes -> "
-                      f"{targets[i]}")
-    except FrameError as exc:  # e.g. a frame with no valid pixel
-        done = f" ({so_far()})" if many else ""
-        raise CommandError(f"{exc.path or exc}: {exc.reason}{done}") from exc
+        while pending:  # once, unless --skip-bad resumes after a frame that failed
+            results = compress_frames([frames[i] for i in pending], camera,
+                                      estimator=IHGaussianMixture(args.criterion),
+                                      n_jobs=args.jobs, pixel_stride=args.pixel_stride,
+                                      return_as="generator", **depth_kw)
+            try:
+                # not zip(todo, results): zip stops before the generator ends, so the
+                # progress bar never got its last update (29/30, the summary on its line)
+                for result in results:  # each frame saved as soon as it is done
+                    i = pending[result.index]
+                    blob = result.model.to_bytes(args.precision)
+                    write_atomic(targets[i], blob)
+                    written += 1
+                    total_out += len(blob)
+                    if not many:
+                        print(f"{frames[i].path}: {result.n_points} points -> "
+                              f"{result.model.n_components_} components, {len(blob)} bytes "
+                              f"-> {targets[i]}")
+                pending = []
+            except FrameError as exc:  # e.g. a frame with no valid pixel
+                if not (args.skip_bad and many):
+                    done = f" ({so_far()})" if many else ""
+                    raise CommandError(f"{exc.path or exc}: {exc.reason}{done}") from exc
+                i = pending[exc.index]
+                skip(frames[i].path, exc.reason)
+                total_in -= frames[i].depth.nbytes
+                pending = pending[exc.index + 1:]
+            finally:
+                results.close()
     except KeyboardInterrupt:
         print(f"ihgmm: interrupted: {so_far()}.", file=sys.stderr)
         return EXIT_INTERRUPTED
-    finally:
-        results.close()
     if many:
         kept = len(frames) - len(todo)
         resumed = f"{kept} done before, {written} now; " if args.resume else ""
-        print(f"{len(frames)} frames -> {out}/ ({resumed}{total_out} bytes, "
-              f"{100 * total_out / total_in:.2f} % of the depth images' {total_in} bytes)")
+        n_done = kept + written
+        print(f"{n_done} frames -> {out}/ ({resumed}{total_out} bytes, "
+              f"{100 * total_out / max(total_in, 1):.2f} % of the depth images' {total_in} "
+              "bytes)")
     elif not todo:
         print(f"{out}: already done (--resume), {total_out} bytes")
+    if skipped:
+        print(f"ihgmm: {len(skipped)} frame(s) skipped ({n_read} unreadable, "
+              f"{len(skipped) - n_read} not compressible), named above; exit status "
+              f"{EXIT_SKIPPED}", file=sys.stderr)
+        return EXIT_SKIPPED
+    return EXIT_OK
+
+
+def run_info_bag(path):
+    from .io import rosbag_topics
+
+    try:
+        topics = rosbag_topics(path)
+    except ImportError as exc:
+        raise CommandError(str(exc)) from exc
+    except (OSError, ValueError) as exc:
+        raise CommandError(f"{path}: {exc}") from exc
+    print(f"ROS bag    {path}")
+    if not topics:
+        print("no sensor_msgs/Image or CameraInfo topics")
+    width = max((len(t) for t in topics), default=0)
+    for topic, (msgtype, count) in topics.items():
+        print(f"  {topic:<{width}}  {msgtype}  {count} messages")
+    print("(compress or fuse a depth topic with --topic NAME; 16UC1 = millimetres, "
+          "32FC1 = metres)")
     return EXIT_OK
 
 
 def run_info(args):
+    if is_bag(args.model):
+        return run_info_bag(args.model)
     model = read_model(args.model)
     lo = (model.means_ - 3 * np.sqrt(np.einsum("kii->ki", model.covariances_))).min(0)
     hi = (model.means_ + 3 * np.sqrt(np.einsum("kii->ki", model.covariances_))).max(0)
@@ -468,12 +554,14 @@ def run_fuse(args):
     from .fusion import GaussianMixtureMap
     from .sequence import progress
 
-    camera = camera_from_args(args)
+    camera = None if is_bag(args.input) else camera_from_args(args)
     depth_kw = depth_options(args)
-    frames = read_frames(args.input, max_frames=args.frames)
+    frames = read_frames(args.input, max_frames=args.frames, topic=args.topic,
+                         max_pixels=args.max_pixels)
+    camera = camera or camera_of(args, frames)
     if any(f.pose is None for f in frames):
         raise CommandError(f"{args.input}: fusing needs a pose for every frame "
-                           "(groundtruth.txt in a TUM-style folder).")
+                           "(groundtruth.txt in a TUM-style folder, /tf in a ROS bag).")
     fused = GaussianMixtureMap(args.threshold, intrinsics=camera, **depth_kw)
     n_components = 0
     for frame in progress(frames, "fuse"):
@@ -500,8 +588,9 @@ def build_parser():
                     "components, R, coverage, compression rate and time.",
     )
     demo.add_argument("--input", metavar="PATH",
-                      help="a 16-bit depth PNG or a TUM-style folder instead of the "
-                           "built-in scene")
+                      help="a 16-bit depth PNG, a TUM-style folder or a ROS bag instead of "
+                           "the built-in scene")
+    demo.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     demo.add_argument("--frames", type=positive_int, default=5, help="number of frames (default 5)")
     demo.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the built-in scene")
     demo.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
@@ -516,7 +605,10 @@ def build_parser():
         "compress", help="depth PNG or TUM-style folder to mixture file(s)",
         description="Compress a 16-bit depth PNG into one mixture file, or every frame of "
                     "a TUM-style folder into one file per frame in the output folder.")
-    compress.add_argument("input", help="a 16-bit depth PNG or a TUM-style folder")
+    compress.add_argument("input", help="a 16-bit depth PNG, a TUM-style folder or a ROS bag")
+    compress.add_argument("--topic", metavar="NAME",
+                          help="the depth image topic of a ROS bag (16UC1 or 32FC1; "
+                               "`ihgmm info BAG` lists them)")
     compress.add_argument("-o", "--output", required=True,
                           help="output file (PNG input) or folder (folder input)")
     compress.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
@@ -527,6 +619,10 @@ def build_parser():
     compress.add_argument("--pixel-stride", type=positive_int, default=1, metavar="N",
                           help="read every N-th pixel of every N-th row (default 1: all; "
                                "2: about 1.6 times faster end to end, R 0.004 lower on TUM frames)")
+    compress.add_argument("--skip-bad", action="store_true",
+                          help="skip frames that cannot be read or compressed, naming each "
+                               f"with its reason on stderr; exit status {EXIT_SKIPPED} if any "
+                               "was skipped (default: stop at the first)")
     compress.add_argument("--resume", action="store_true",
                           help="skip frames whose output file exists and is a valid mixture "
                                "(e.g. after an interrupted run; the settings they were made "
@@ -535,9 +631,11 @@ def build_parser():
     add_depth_arguments(compress)
     compress.set_defaults(run=run_compress)
 
-    info = sub.add_parser("info", help="describe a mixture file",
-                          description="Print the size, components and extent of a mixture file.")
-    info.add_argument("model", help="a file written by ihgmm compress or ihgmm fuse")
+    info = sub.add_parser("info", help="describe a mixture file (or list a ROS bag's topics)",
+                          description="Print the size, components and extent of a mixture "
+                                      "file, or the image topics of a ROS bag.")
+    info.add_argument("model", help="a file written by ihgmm compress or ihgmm fuse, or a "
+                                    "ROS bag")
     info.set_defaults(run=run_info)
 
     render = sub.add_parser(
@@ -568,7 +666,9 @@ def build_parser():
         description="Compress every frame of a TUM-style folder with ground-truth poses and "
                     "fuse them into one world-frame mixture, merging components that "
                     "describe the same surface.")
-    fuse.add_argument("input", help="a TUM-style folder with groundtruth.txt")
+    fuse.add_argument("input", help="a TUM-style folder with groundtruth.txt, or a ROS bag "
+                                    "with /tf")
+    fuse.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     fuse.add_argument("-o", "--output", required=True, help="output mixture file")
     fuse.add_argument("--frames", type=positive_int, default=None,
                       help="use only the first N frames")
@@ -579,12 +679,62 @@ def build_parser():
     add_camera_arguments(fuse)
     add_depth_arguments(fuse)
     fuse.set_defaults(run=run_fuse)
+
+    warm = sub.add_parser(
+        "warmup", help="compile the kernels ahead of time (e.g. in a Dockerfile)",
+        description="Compile every numba kernel the commands use and cache it on disk, so "
+                    "that the first real run starts at full speed (the first run after an "
+                    "install otherwise compiles them, about a minute on 2 cores).")
+    warm.set_defaults(run=run_warmup)
     return parser
+
+
+#: First-run compile time of the kernels a command needs, measured by
+#: benchmarks/bench_cold_start.py on 2 cores (the message says "about" this).
+COMPILE_SECONDS = 60
+
+
+def run_warmup(args):
+    from .warmup import cache_dir, warmup
+
+    seconds = warmup()
+    print(f"kernels ready in {seconds:.1f} s (cached in {cache_dir()}); later runs start "
+          "without compiling")
+    return EXIT_OK
+
+
+def _announce_compilation():
+    """Say once on stderr when numba starts compiling a kernel of this package.
+
+    Returns the listener (to unregister), or None when numba's event API is missing.
+    """
+    try:
+        from numba.core import event
+    except ImportError:
+        return None
+
+    class Once(event.Listener):
+        said = False
+
+        def on_start(self, ev):
+            func = getattr(ev.data.get("dispatcher"), "py_func", None)
+            if self.said or not getattr(func, "__module__", "").startswith("sklearn_ihgmm"):
+                return
+            self.said = True
+            print(f"ihgmm: compiling kernels, first run only, about {COMPILE_SECONDS} s "
+                  "(`ihgmm warmup` does it ahead of time)", file=sys.stderr, flush=True)
+
+        def on_end(self, ev):
+            pass
+
+    listener = Once()
+    event.register("numba:compile", listener)
+    return listener
 
 
 def _one_line_warning(message, category, filename, lineno, line=None):
     """Python warnings as ``ihgmm: warning: ...`` (no source file, no code line)."""
-    return f"ihgmm: warning: {message}\n"
+    return "ihgmm: warning: " + " ".join(str(message).split()) + "\n"
 
 
 def main(argv=None):
@@ -595,10 +745,15 @@ def main(argv=None):
     # formatwarning, not showwarning: warnings that are recorded (pytest.warns,
     # catch_warnings(record=True)) are still recorded, only their display changes
     formatwarning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
+    listener = _announce_compilation()
     try:
         return _run(args)
     finally:
         warnings.formatwarning = formatwarning
+        if listener is not None:
+            from numba.core import event
+
+            event.unregister("numba:compile", listener)
 
 
 def _run(args):

@@ -157,7 +157,8 @@ def _raster_mesh(tris, fx, fy, cx, cy, near, zbuf, fbuf):
             a_in = a[2] >= near
             b_in = b[2] >= near
             if a_in:
-                poly[n] = a
+                for k in range(3):  # loops, not row assignments: no shape check to compile
+                    poly[n, k] = a[k]
                 n += 1
             if a_in != b_in:
                 s = (near - a[2]) / (b[2] - a[2])
@@ -166,9 +167,10 @@ def _raster_mesh(tris, fx, fy, cx, cy, near, zbuf, fbuf):
                 poly[n, 2] = near
                 n += 1
         for j in range(1, n - 1):
-            sub[0] = poly[0]
-            sub[1] = poly[j]
-            sub[2] = poly[j + 1]
+            for k in range(3):
+                sub[0, k] = poly[0, k]
+                sub[1, k] = poly[j, k]
+                sub[2, k] = poly[j + 1, k]
             _raster_triangle(sub, f, fx, fy, cx, cy, zbuf, fbuf)
 
 

@@ -1,4 +1,4 @@
-"""Reading 16-bit depth PNGs and TUM RGB-D style folders."""
+"""Reading 16-bit depth PNGs, TUM RGB-D style folders and ROS bags."""
 
 from __future__ import annotations
 
@@ -13,7 +13,13 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-__all__ = ["DepthFrame", "read_depth_png", "read_tum_folder", "quaternion_to_matrix"]
+#: Largest depth image the readers decode by default (``max_pixels``): 8K, 7680 x 4320,
+#: the largest size docs/limits.rst measures (0.13 s, 66 MB as uint16). A bigger
+#: header is refused before any pixel is decoded (a small PNG can declare a huge image).
+MAX_PIXELS = 7680 * 4320
+
+__all__ = ["DepthFrame", "MAX_PIXELS", "read_depth_png", "read_tum_folder", "read_rosbag", "rosbag_topics",
+           "quaternion_to_matrix"]
 
 _MODES = {
     "1": "1-bit black and white",
@@ -36,18 +42,23 @@ class DepthFrame:
     timestamp : float
         Time stamp in seconds (TUM), or the number in the file name.
     depth : ndarray of shape (H, W), dtype uint16
-        Stored depth values, unaltered (0 = no measurement).
+        Stored depth values, unaltered (0 = no measurement); float32 metres
+        for a ROS ``32FC1`` image.
     pose : ndarray of shape (4, 4) or None
         Camera-to-world pose with the nearest time stamp, if the folder has
-        ground truth.
+        ground truth (or the bag has ``/tf``).
     path : str
-        The image file.
+        The image file (for a ROS bag: ``bag:topic#index``).
+    camera : Intrinsics or None
+        The camera of the frame when its source says (a ROS bag's
+        ``CameraInfo``, with the depth scale of its encoding), else None.
     """
 
     timestamp: float
     depth: np.ndarray
     pose: np.ndarray | None
     path: str
+    camera: object = None
 
     def __repr__(self):
         pose = "None" if self.pose is None else "<4x4>"
@@ -57,13 +68,17 @@ class DepthFrame:
         )
 
 
-def read_depth_png(path):
+def read_depth_png(path, *, max_pixels=MAX_PIXELS):
     """Read a 16-bit single-channel depth image, values unaltered.
 
     Parameters
     ----------
     path : str or path-like
         A 16-bit greyscale PNG (e.g. TUM RGB-D, ICL-NUIM, Redwood depth).
+    max_pixels : int or None, default=MAX_PIXELS
+        Refuse images with more pixels (width x height from the file's header,
+        before decoding); :data:`MAX_PIXELS` is 8K (7680 x 4320). None: no limit
+        of this package (Pillow's own, ``PIL.Image.MAX_IMAGE_PIXELS``, still applies).
 
     Returns
     -------
@@ -76,8 +91,8 @@ def read_depth_png(path):
         If there is no file at ``path`` (also if it is a directory, or
         vanishes while being opened).
     ValueError
-        If the file is not an image, is a damaged or truncated one, or is not
-        a 16-bit single-channel one.
+        If the file is not an image, is a damaged or truncated one, is not
+        a 16-bit single-channel one, or has more than ``max_pixels`` pixels.
     OSError
         If the file exists but cannot be read (e.g. no read permission).
 
@@ -97,8 +112,16 @@ def read_depth_png(path):
     if not os.path.isfile(path):
         what = " (it is a directory)" if os.path.isdir(path) else ""
         raise FileNotFoundError(f"No depth image at {path!r}{what}.")
+    max_pixels = _check_max_pixels(max_pixels)
+    _check_png_size(path, max_pixels)
     try:
-        img = Image.open(path)
+        with warnings.catch_warnings():  # the size is checked here, not by Pillow's warning
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            img = Image.open(path)
+    except Image.DecompressionBombError as exc:
+        raise ValueError(
+            f"{path!r}: {exc} Pillow refuses it before this package's limit; raise "
+            "PIL.Image.MAX_IMAGE_PIXELS as well if the image is genuine.") from None
     except FileNotFoundError:  # removed since the check above
         raise FileNotFoundError(f"No depth image at {path!r} (the file vanished).") from None
     except UnidentifiedImageError as exc:
@@ -109,6 +132,7 @@ def read_depth_png(path):
     except _DAMAGED as exc:
         _raise_damaged(path, exc)
     with img:
+        _check_size(path, img.size, max_pixels)  # formats other than PNG: from Pillow's header
         mode = img.mode
         if mode.startswith("I;16") or (mode == "I" and _stored_16bit(img)):
             try:
@@ -129,6 +153,37 @@ def read_depth_png(path):
 # data stream"), SyntaxError ("broken PNG file"), zlib and struct errors, ...
 _DAMAGED = (OSError, SyntaxError, ValueError, EOFError, struct.error, zlib.error,
             Image.DecompressionBombError)
+
+
+def _check_max_pixels(max_pixels):
+    if max_pixels is None:
+        return None
+    if isinstance(max_pixels, bool) or not isinstance(max_pixels, Integral) or max_pixels < 1:
+        raise ValueError(f"max_pixels must be a positive integer or None, got {max_pixels!r}.")
+    return int(max_pixels)
+
+
+def _check_size(path, size, max_pixels):
+    w, h = size
+    if max_pixels is not None and w * h > max_pixels:
+        raise ValueError(
+            f"{path!r} is a {w}x{h} image ({w * h:,} pixels), above the limit of "
+            f"{max_pixels:,} pixels (8K = 7680x4320 by default, see docs/limits.rst); "
+            "pass max_pixels= (ihgmm: --max-pixels N) to read larger images.")
+
+
+def _check_png_size(path, max_pixels):
+    """Refuse a PNG whose header declares more than ``max_pixels``, before decoding."""
+    if max_pixels is None:
+        return
+    try:
+        with open(path, "rb") as f:
+            head = f.read(24)
+    except OSError:
+        return  # Pillow's open reports it
+    if len(head) == 24 and head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+        w, h = struct.unpack(">II", head[16:24])
+        _check_size(path, (w, h), max_pixels)
 
 
 def _raise_damaged(path, exc):
@@ -313,7 +368,7 @@ def _nearest(times, t):
     return i - 1 if t - times[i - 1] <= times[i] - t else i
 
 
-def read_tum_folder(path, max_frames=None):
+def read_tum_folder(path, max_frames=None, *, max_pixels=MAX_PIXELS, on_error=None):
     """Read the depth frames of a TUM RGB-D style folder, with poses if present.
 
     Frames are those listed in ``depth.txt`` ("timestamp filename" lines,
@@ -329,6 +384,12 @@ def read_tum_folder(path, max_frames=None):
         The folder.
     max_frames : int or None, default=None
         Read only the first ``max_frames`` frames.
+    max_pixels : int or None, default=MAX_PIXELS
+        Largest image read, as in :func:`read_depth_png`.
+    on_error : callable or None, default=None
+        Called as ``on_error(path, exc)`` for an image that cannot be read
+        (damaged, not a 16-bit depth image, too large...), which is then
+        skipped; None raises the error (strict, the default).
 
     Returns
     -------
@@ -399,5 +460,15 @@ def read_tum_folder(path, max_frames=None):
     for timestamp, name in entries:
         file = root / name
         pose = None if times is None else poses[_nearest(times, timestamp)].copy()
-        frames.append(DepthFrame(timestamp, read_depth_png(file), pose, str(file)))
+        try:
+            depth = read_depth_png(file, max_pixels=max_pixels)
+        except (OSError, ValueError) as exc:
+            if on_error is None:
+                raise
+            on_error(str(file), exc)
+            continue
+        frames.append(DepthFrame(timestamp, depth, pose, str(file)))
     return frames
+
+
+from ._rosbag import read_rosbag, rosbag_topics  # noqa: E402 (uses DepthFrame above)

@@ -200,6 +200,7 @@ def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, 
     """
     n = x.shape[0]
     gap, resp0, resp1 = work[0], work[1], work[2]
+    k0, k1 = np.int64(0), np.int64(1)
     scale = bits.view(np.float64)
     lower = -np.inf
     prev = back2 = back3 = np.nan
@@ -214,12 +215,13 @@ def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, 
         total += log1p_sum(resp1)
         lower = total / n
         _responsibilities(gap, resp0, resp1)
-        _weighted_moments(x, y, z, resp0, means, 0, acc)
-        if not _update_component(acc, 0, n, weights, means, covs, prec, reg_covar):
-            precision_cholesky_at(covs, 0, reg_covar, L, prec)
-        _weighted_moments(x, y, z, resp1, means, 1, acc)
-        if not _update_component(acc, 1, n, weights, means, covs, prec, reg_covar):
-            precision_cholesky_at(covs, 1, reg_covar, L, prec)
+        # components as np.int64, not literals: numba compiles a kernel once per literal
+        _weighted_moments(x, y, z, resp0, means, k0, acc)
+        if not _update_component(acc, k0, n, weights, means, covs, prec, reg_covar):
+            precision_cholesky_at(covs, k0, reg_covar, L, prec)
+        _weighted_moments(x, y, z, resp1, means, k1, acc)
+        if not _update_component(acc, k1, n, weights, means, covs, prec, reg_covar):
+            precision_cholesky_at(covs, k1, reg_covar, L, prec)
         stop, converged = _run_ends(lower, prev, back2, back3, back4, tol)
         if stop:
             break

@@ -199,11 +199,15 @@ def precision_cholesky(cov, reg_covar):
     """
     d = cov.shape[0]
     covs = np.empty((1, d, d))
-    covs[0] = cov
+    for i in range(d):  # a loop, not covs[0] = cov: no shape check to compile
+        for j in range(d):
+            covs[0, i, j] = cov[i, j]
     L = np.zeros((d, d))
     precs = np.zeros((1, d, d))
-    precision_cholesky_at(covs, 0, reg_covar, L, precs)
-    cov[:] = covs[0]
+    precision_cholesky_at(covs, np.int64(0), reg_covar, L, precs)  # not a literal: no variant
+    for i in range(d):
+        for j in range(d):
+            cov[i, j] = covs[0, i, j]
     return precs[0]
 
 

@@ -15,6 +15,8 @@ is ever materialised.
 import numpy as np
 from numba import njit
 
+from .sort import argsort_stable
+
 
 SIGMA2 = 9.0  # squared 3-sigma bound
 MAX_COLUMNS = 4_000_000  # beyond this the count is estimated from volumes
@@ -288,10 +290,10 @@ def _merged_interval_count(col_p, col_q, lo, hi):
     key = (col_p - pmin) * span_q + (col_q - qmin)
     # one sort by (column, start) when the packed key fits, else two passes
     if (key.max() + 1) < (2**62) // span_l:
-        order = np.argsort(key * span_l + (lo - lmin))
+        order = argsort_stable(key * span_l + (lo - lmin))
     else:
-        order = np.argsort(lo, kind="mergesort")
-        order = order[np.argsort(key[order], kind="mergesort")]
+        order = argsort_stable(lo)
+        order = order[argsort_stable(key[order])]
     total = 0
     cur_key = -1
     cur_hi = 0
@@ -383,7 +385,7 @@ def cell_ids_packed(X, g):
     for i in range(n):
         packed[i] = (((keys[i, 0] - lo[0]) << 42) | ((keys[i, 1] - lo[1]) << 21)
                      | (keys[i, 2] - lo[2]))
-    order = np.argsort(packed)
+    order = argsort_stable(packed)
     ids = np.empty(n, dtype=np.int64)
     centres = np.empty((n, 3))
     m = -1

@@ -131,6 +131,8 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
     n_uniform = 0
     tmp = np.empty(n, dtype=np.int64)
     scratch = np.full((2, centres.shape[0]), -1, dtype=np.int64)  # cell marks, by stamp
+    # counts as np.int64, not literals: numba compiles a callee once per literal argument
+    zero, one, two = np.int64(0), np.int64(1), np.int64(2)
 
     while sp > 0:
         sp -= 1
@@ -143,11 +145,12 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
                 Xn[t, j] = X[i, j]
         if not st_has[sp]:
             zeros = np.zeros(m, dtype=np.int64)
-            _, mu1, cov1, prec1, lg1, mh1, _ = candidate_statistics(Xn, zeros, 1, reg_covar)
-            _put_gaussian(st_mean, st_cov, st_prec, sp, mu1, cov1, prec1, 0)
+            _, mu1, cov1, prec1, lg1, mh1, _ = candidate_statistics(Xn, zeros, one, reg_covar)
+            _put_gaussian(st_mean, st_cov, st_prec, sp, mu1, cov1, prec1, zero)
             st_cells[sp] = -1.0
-            pos_logp[start:stop] = lg1[:, 0]
-            pos_maha[start:stop] = mh1[:, 0]
+            for t in range(m):  # loops, not slice assignments: numba compiles a shape
+                pos_logp[start + t] = lg1[t, 0]  # check (and its string formatting) for those
+                pos_maha[start + t] = mh1[t, 0]
         split = False
         if m >= 2 * min_samples_leaf:
             if use_pca:
@@ -161,7 +164,7 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
             counters[3] += em_iter > 0
             counters[4] += (not km_conv) + (not em_conv)
             counts, means, covs, prec, log_gauss, maha, log_lik = candidate_statistics(
-                Xn, labels, 2, reg_covar)
+                Xn, labels, two, reg_covar)
             if min(counts[0], counts[1]) >= min_samples_leaf:
                 counters[1] += 1
                 node_cells = cell_ids[perm[start:stop]]
@@ -178,12 +181,12 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
                     union_both = cells0 + cells1
                     if ok0 and ok1:
                         union_both -= pair_intersection_count(means, covs, grid_size)
-                whole = _score(code, lambdas, m, d, 1,
+                whole = _score(code, lambdas, m, d, one,
                                sequential_sum(pos_logp[start:stop]),
                                pos_maha[start:stop].reshape(m, 1),
                                st_mean[sp:sp + 1], st_prec[sp:sp + 1], union_whole,
                                node_cells, centres, scratch, 2 * counters[1])
-                both = _score(code, lambdas, m, d, 2, log_lik, maha, means, prec, union_both,
+                both = _score(code, lambdas, m, d, two, log_lik, maha, means, prec, union_both,
                               node_cells, centres, scratch, 2 * counters[1] + 1)
                 split = both > whole
         if not split:
@@ -207,7 +210,8 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
                 tmp[b] = perm[start + t]
                 pos_logp[b], pos_maha[b] = log_gauss[t, 1], maha[t, 1]
                 b += 1
-        perm[start:stop] = tmp[start:stop]
+        for t in range(start, stop):
+            perm[t] = tmp[t]
         # push child 1 below child 0, so child 0 is processed first
         for k, lo, hi in ((1, mid, stop), (0, start, mid)):
             st_start[sp] = lo

@@ -23,7 +23,7 @@ def split_labels(X, centres, use_em, reg_covar, max_iter, tol):
     em_iter = 0
     em_conv = True
     if use_em and 0 < n1 < X.shape[0]:
-        labels, em_iter, em_conv = em_from_labels(X, labels, 2, reg_covar, max_iter, tol)
+        labels, em_iter, em_conv = em_from_labels(X, labels, np.int64(2), reg_covar, max_iter, tol)
     return labels, km_iter, km_conv, em_iter, em_conv
 
 

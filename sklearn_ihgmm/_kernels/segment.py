@@ -16,6 +16,8 @@ even for dense raw clouds.
 import numpy as np
 from numba import njit
 
+from .sort import argsort_stable
+
 SHRINK = 1.0 - 1e-9  # keeps the cell diagonal safely below the distance
 
 
@@ -65,11 +67,11 @@ def _lex_order(c):
         span[a] = c[:, a].max() - lo[a] + 1
     if float(span[0]) * float(span[1]) * float(span[2]) < 2.0**62:
         key = ((c[:, 0] - lo[0]) * span[1] + (c[:, 1] - lo[1])) * span[2] + (c[:, 2] - lo[2])
-        return np.argsort(key)
+        return argsort_stable(key)
     # too wide to pack: three stable sorts
-    order = np.argsort(c[:, 2], kind="mergesort")
-    order = order[np.argsort(c[order, 1], kind="mergesort")]
-    return order[np.argsort(c[order, 0], kind="mergesort")]
+    order = argsort_stable(c[:, 2].copy())
+    order = order[argsort_stable(c[order, 1])]
+    return order[argsort_stable(c[order, 0])]
 
 
 @njit(cache=True)
@@ -169,7 +171,7 @@ def euclidean_labels(X, distance):
                     offsets[no, 0], offsets[no, 1], offsets[no, 2] = dx, dy, dz
                     gaps[no] = max(abs(dx), abs(dy), abs(dz)) + g
                     no += 1
-    offsets = offsets[np.argsort(gaps[:no], kind="mergesort")]
+    offsets = offsets[argsort_stable(gaps[:no])]
     dims = np.empty(3, np.int64)
     lo = np.empty(3, np.int64)
     for a in range(3):

@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit
 
 from .fma import fma
+from .sort import argsort_stable
 
 B = 1 << 20  # voxel index offset: 21 bits per axis in a packed key
 TOL = 2.0**-25  # margin (in voxels) far above the rounding of x * (1 / size)
@@ -319,7 +320,7 @@ def _run_means(
                 break
             cur = key
             sx, sy, sz, cnt = bx[u], by[u], bz[u], 1
-    order = np.argsort(keys[:m])  # packed keys sort lexicographically
+    order = argsort_stable(keys[:m])  # packed keys sort lexicographically
     out = np.empty((m, 3))
     for j in range(m):
         s = order[j]
@@ -333,9 +334,9 @@ def _sorted_means(points, size):
     """Voxel means by a stable lexicographic sort of float voxel indices (any extent)."""
     n = points.shape[0]
     c = np.floor(points / size)
-    order = np.argsort(c[:, 2], kind="mergesort")  # mergesort is stable
-    order = order[np.argsort(c[order, 1], kind="mergesort")]
-    order = order[np.argsort(c[order, 0], kind="mergesort")]
+    order = argsort_stable(c[:, 2].copy())  # three stable sorts: lexicographic order
+    order = order[argsort_stable(c[order, 1])]
+    order = order[argsort_stable(c[order, 0])]
     out = np.empty((n, 3))
     m = 0
     start = 0
