@@ -7,10 +7,12 @@ configure_numba_cache()  # before any kernel is decorated: each picks its cache 
 from ._estimator import IHGaussianMixture
 from .camera import Intrinsics
 from .criteria import AIC, BIC, CandidateModel, Criterion, EvaluationIndex
-from .depth import DepthMapTransformer, depth_to_points, euclidean_segments, voxel_filter
+from .depth import DepthMapTransformer, depth_to_points, voxel_filter
 from .fusion import GaussianMixtureMap
 from .mesh import to_trimesh
+from .registration import register, track
 from .render import render_depth
+from .segmentation import euclidean_segments
 
 __version__ = "0.1.0.dev0"
 
@@ -23,6 +25,8 @@ __all__ = [
     "euclidean_segments",
     "GaussianMixtureMap",
     "render_depth",
+    "register",
+    "track",
     "to_trimesh",
     "Criterion",
     "CandidateModel",

@@ -9,14 +9,14 @@ to a temporary name and renamed, so a failure never leaves half a file.
 """
 
 import argparse
-import os
-import re
-import secrets
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from . import _atomic
+from ._atomic import remove_stale_temps
 
 EXIT_OK, EXIT_DATA, EXIT_USAGE = 0, 1, 2
 EXIT_SKIPPED = 3  # done, but --skip-bad skipped frames (each named on stderr)
@@ -195,8 +195,11 @@ def depth_options(args):
     return dict(voxel_size=args.voxel_size, min_depth=args.min_depth, max_depth=args.max_depth)
 
 
-def compress_frame(depth, camera, criterion="E", **depth_kw):
-    """Depth image -> (filtered points, fitted model, seconds end to end)."""
+def fit_demo_frame(depth, camera, criterion="E", **depth_kw):
+    """Depth image -> (filtered points, fitted model, seconds end to end), for ``demo``.
+
+    One frame, timed; many frames are :func:`sklearn_ihgmm.sequence.compress_frames`.
+    """
     from ._estimator import IHGaussianMixture
     from .depth import DepthMapTransformer
 
@@ -209,6 +212,9 @@ def compress_frame(depth, camera, criterion="E", **depth_kw):
         raise CommandError("the frame has fewer than two valid 3-D points after filtering.")
     model = IHGaussianMixture(criterion).fit(points)
     return points, model, time.perf_counter() - start
+
+
+compress_frame = fit_demo_frame  # its former name, read like sequence.compress_frames
 
 
 def run_demo(args):
@@ -225,14 +231,14 @@ def run_demo(args):
         source = str(args.input)
     print(f"IH-GMM demo: {len(frames)} frame(s) from {source}, criterion {args.criterion}")
     depth_kw = depth_options(args)
-    compress_frame(frames[0].depth, camera, args.criterion, **depth_kw)  # warm-up: numba
+    fit_demo_frame(frames[0].depth, camera, args.criterion, **depth_kw)  # warm-up: numba
     header = (f"{'frame':>5} {'valid px':>9} {'points':>7} {'comps':>6} {'R':>6} "
               f"{'cover':>6} {'bytes %':>8} {'ms':>7}")
     print(header)
     last = None
     for i, frame in enumerate(frames):
         valid = int(np.count_nonzero(frame.depth))
-        points, model, seconds = compress_frame(frame.depth, camera, args.criterion, **depth_kw)
+        points, model, seconds = fit_demo_frame(frame.depth, camera, args.criterion, **depth_kw)
         r = reconstruction_accuracy(points, model)
         c = coverage_rate(points, model)
         rate = compression_rate(points, model)
@@ -274,62 +280,11 @@ def write_picture(path, depth, model, camera):
 
 # ---------------------------------------------------------------- exchange
 def write_atomic(path, data):
-    """Write bytes to a temporary name beside ``path``, then rename: never half a file."""
-    path = Path(path)
-    if not path.name or path.is_dir():
-        raise CommandError(f"{str(path) or repr('')}: the output must be a file name, "
-                           "not a folder.")
-    if path.parent and not path.parent.is_dir():
-        raise CommandError(f"{path.parent}: no such folder for the output.")
-    # a name of its own (process id + random), so that processes writing the same output
-    # at once never write into each other's temporary file: the last rename wins whole
-    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+    """:func:`sklearn_ihgmm._atomic.write_atomic`, its refusals as :class:`CommandError`."""
     try:
-        with open(tmp, "xb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())  # the bytes are on disk before the name points at them
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise CommandError(f"{path}: cannot write ({exc.strerror or exc}).") from exc
-    except BaseException:  # KeyboardInterrupt, ...: no temporary file left behind
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-_TEMP_NAME = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)-[0-9a-f]{8}\.tmp$")
-
-
-def _process_alive(pid):
-    if os.name != "posix":
-        return True  # no safe probe here: keep the file
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # PermissionError: someone else's live process
-        return True
-    return True
-
-
-def remove_stale_temps(folder, names):
-    """Delete temporary files of :func:`write_atomic` for ``names`` left by dead processes.
-
-    A run killed (SIGKILL, power cut) while writing leaves ``.NAME.PID-XXXXXXXX.tmp``;
-    files of processes still running (another ``ihgmm`` writing there now) are kept.
-    """
-    try:
-        entries = list(Path(folder).iterdir())
-    except OSError:
-        return
-    for entry in entries:
-        match = _TEMP_NAME.match(entry.name)
-        if match and match["name"] in names and not _process_alive(int(match["pid"])):
-            try:
-                entry.unlink()
-            except OSError:
-                pass  # gone already, or not ours to delete
+        _atomic.write_atomic(path, data)
+    except _atomic.WriteError as exc:
+        raise CommandError(str(exc)) from exc
 
 
 def read_model(path):
@@ -358,6 +313,19 @@ def _decodes(path):
     except (OSError, ValueError):
         return False
     return True
+
+
+def _scheduler(args):
+    """The Dask scheduler address of ``--scheduler`` (None: run here); a clear error
+    when dask.distributed is missing."""
+    if not getattr(args, "scheduler", None):
+        return None
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        raise CommandError("--scheduler needs dask.distributed: pip install "
+                           "'sklearn-ihgmm[dask]'.") from None
+    return args.scheduler
 
 
 def run_compress(args):
@@ -404,10 +372,14 @@ def run_compress(args):
     n_read = len(skipped)
     try:
         while pending:  # once, unless --skip-bad resumes after a frame that failed
-            results = compress_frames([frames[i] for i in pending], camera,
-                                      estimator=IHGaussianMixture(args.criterion),
-                                      n_jobs=args.jobs, pixel_stride=args.pixel_stride,
-                                      return_as="generator", **depth_kw)
+            try:
+                results = compress_frames([frames[i] for i in pending], camera,
+                                          estimator=IHGaussianMixture(args.criterion),
+                                          n_jobs=args.jobs, pixel_stride=args.pixel_stride,
+                                          return_as="generator", scheduler=_scheduler(args),
+                                          **depth_kw)
+            except ValueError as exc:  # an unreachable --scheduler
+                raise CommandError(str(exc)) from exc
             try:
                 # not zip(todo, results): zip stops before the generator ends, so the
                 # progress bar never got its last update (29/30, the summary on its line)
@@ -574,6 +546,77 @@ def run_fuse(args):
     return EXIT_OK
 
 
+def run_map(args):
+    from ._estimator import IHGaussianMixture
+    from .depth import DepthMapTransformer, voxel_filter
+    from .fusion import GaussianMixtureMap
+    from .metrics import reconstruction_accuracy
+    from .sequence import progress
+
+    camera = None if is_bag(args.input) else camera_from_args(args)
+    depth_kw = depth_options(args)
+    frames = read_frames(args.input, max_frames=args.frames, topic=args.topic,
+                         max_pixels=args.max_pixels)
+    camera = camera or camera_of(args, frames)
+    missing = [i for i, f in enumerate(frames) if f.pose is None]
+    if missing:
+        raise CommandError(
+            f"{args.input}: {len(missing)} of {len(frames)} frames have no pose (the first "
+            f"is frame {missing[0]}); ihgmm map needs a camera-to-world pose for every "
+            "frame: a groundtruth.txt (timestamp tx ty tz qx qy qz qw) in the folder. "
+            "Building maps of folders without poses (odometry) is not available yet.")
+    gmap = GaussianMixtureMap(args.threshold, merge=args.merge)
+    world, n_world, keep_world = [], 0, not args.no_refit
+    start = time.perf_counter()
+    for frame in progress(frames, "map"):
+        try:
+            points = DepthMapTransformer.from_intrinsics(camera, **depth_kw).fit_transform(
+                frame.depth)
+            model = IHGaussianMixture().fit(points)
+        except ValueError as exc:
+            raise CommandError(f"{frame.path}: {exc}") from exc
+        gmap.add(model.apply_pose(frame.pose))
+        if keep_world:  # the frame's points in the world frame, for the refit's R
+            posed = DepthMapTransformer.from_intrinsics(camera, pose=frame.pose, **depth_kw)
+            world.append(posed.fit_transform(frame.depth))
+            n_world += world[-1].shape[0]
+            if n_world > args.max_refit_points:
+                keep_world, world = False, []
+    seconds = time.perf_counter() - start
+    blob = gmap.to_bytes(args.precision)
+    write_atomic(args.output, blob)
+    print(f"{len(frames)} frames -> {gmap.n_components_} components, {len(blob)} bytes "
+          f"({args.precision}) in {seconds:.1f} s -> {args.output}")
+    if world:
+        X = voxel_filter(np.vstack(world), 0.1)
+        refit = IHGaussianMixture().fit(X)
+        print(f"R on the sequence's {len(X)} world points (0.1 m voxels): map "
+              f"{reconstruction_accuracy(X, gmap.model_):.3f}, one refit on all of them "
+              f"{reconstruction_accuracy(X, refit):.3f} ({refit.n_components_} components)")
+    elif not args.no_refit:
+        print(f"R not measured: the sequence has more than {args.max_refit_points} "
+              "filtered points (--max-refit-points)")
+    picture = args.picture if args.picture is not None else \
+        str(Path(args.output).with_suffix(".png"))
+    if picture:
+        import io
+
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from .plotting import plot_map_from_above
+
+        fig = plot_map_from_above(gmap, np.array([f.pose for f in frames]))
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png", dpi=110)
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+        write_atomic(picture, buffer.getvalue())
+        print(f"picture of the map from above: {picture}")
+    return EXIT_OK
+
+
 # ------------------------------------------------------------------ parser
 def build_parser():
     parser = argparse.ArgumentParser(
@@ -616,6 +659,10 @@ def build_parser():
                           default="float32")
     compress.add_argument("--jobs", type=n_jobs, default=None,
                           help="frames compressed at once (-1: all cores)")
+    compress.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                          help="run the frames on the workers of a Dask cluster, e.g. "
+                               "tcp://10.0.0.1:8786 (every worker thread takes frames; "
+                               "--jobs is then not used; needs the dask extra)")
     compress.add_argument("--pixel-stride", type=positive_int, default=1, metavar="N",
                           help="read every N-th pixel of every N-th row (default 1: all; "
                                "2: about 1.6 times faster end to end, R 0.004 lower on TUM frames)")
@@ -673,12 +720,42 @@ def build_parser():
     fuse.add_argument("--frames", type=positive_int, default=None,
                       help="use only the first N frames")
     fuse.add_argument("--threshold", type=hellinger_threshold, default=None,
-                      help="merge distance (Hellinger, default 0.9)")
+                      help="merge gate (Hellinger, default 0.999; see ihgmm map)")
     fuse.add_argument("--precision", choices=["float32", "float16", "float64"],
                       default="float32")
     add_camera_arguments(fuse)
     add_depth_arguments(fuse)
     fuse.set_defaults(run=run_fuse)
+    gmap = sub.add_parser(
+        "map", help="a TUM-style folder with poses to one global map, with a picture",
+        description="Compress every frame of a TUM-style folder with ground-truth poses in "
+                    "its camera frame, move it by its pose and add it to one "
+                    "GaussianMixtureMap; print frames, components, bytes and R against "
+                    "one refit on all the sequence's points; draw the map from above with "
+                    "the camera path.")
+    gmap.add_argument("input", help="a TUM-style folder with groundtruth.txt, or a ROS bag "
+                                    "with /tf")
+    gmap.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
+    gmap.add_argument("-o", "--output", required=True, help="output map file (.ihgm)")
+    gmap.add_argument("--frames", type=positive_int, default=None,
+                      help="use only the first N frames")
+    gmap.add_argument("--merge", choices=["criterion", "nearest"], default="criterion",
+                      help="merge rule (default criterion; nearest is GMMap's)")
+    gmap.add_argument("--threshold", type=hellinger_threshold, default=None,
+                      help="merge gate (Hellinger; default 0.999 for criterion, 0.9 for "
+                           "nearest)")
+    gmap.add_argument("--precision", choices=["float32", "float16", "float64"],
+                      default="float32")
+    gmap.add_argument("--picture", default=None, metavar="PNG",
+                      help="where to draw the map from above (default: the output with "
+                           ".png; '' for none)")
+    gmap.add_argument("--no-refit", action="store_true",
+                      help="do not refit all points to measure R (saves time and memory)")
+    gmap.add_argument("--max-refit-points", type=positive_int, default=2_000_000,
+                      help="skip the refit beyond this many filtered points (default 2e6)")
+    add_camera_arguments(gmap)
+    add_depth_arguments(gmap)
+    gmap.set_defaults(run=run_map)
 
     warm = sub.add_parser(
         "warmup", help="compile the kernels ahead of time (e.g. in a Dockerfile)",

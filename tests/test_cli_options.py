@@ -161,3 +161,26 @@ def test_render_writes_a_colour_preview(capsys, tmp_path, folder):
                        *size, "--preview", str(tmp_path / "b4.png"))
     assert code == 1 and "would overwrite the depth image" in err
     assert not (tmp_path / "b4.png").exists()
+
+
+def test_compile_notice_once_and_warmup(capsys):
+    import numba
+    from numba.core import event
+
+    from sklearn_ihgmm.cli import _announce_compilation
+
+    listener = _announce_compilation()
+    try:
+        namespace = {"__name__": "sklearn_ihgmm._probe"}  # a kernel "of the package"
+        exec("def probe(x):\n    return x + 1\n\ndef probe2(x):\n    return x * 2\n", namespace)
+        assert numba.njit(namespace["probe"])(1) == 2  # compiles now
+        assert numba.njit(namespace["probe2"])(2) == 4
+    finally:
+        event.unregister("numba:compile", listener)
+    err = capsys.readouterr().err
+    assert err.count("ihgmm: compiling kernels, first run only, about ") == 1
+    assert "`ihgmm warmup` does it ahead of time" in err
+    # warmup: compiled already here (cached), so quick; it says where the cache is
+    assert main(["warmup"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("kernels ready in ") and "cached in " in out
