@@ -105,17 +105,17 @@ def check_depth_range(args):
                            f"--min-depth {args.min_depth:g}.")
 
 
-def camera_from_args(args, base=None):
+def camera_from_args(args, default=None):
     """Intrinsics from a preset, explicit values, or a preset with overrides.
 
-    ``base``: the camera the input itself gives (a ROS bag's CameraInfo), used
-    where the command line says nothing.
+    ``default`` (e.g. the camera stored in a mixture file, or a ROS bag's
+    CameraInfo) stands in for the preset when none is given.
     """
     from .camera import Intrinsics
 
     values = {k: getattr(args, k) for k in ("fx", "fy", "cx", "cy", "depth_scale")}
     try:
-        base = Intrinsics.preset(args.intrinsics) if args.intrinsics else base
+        base = Intrinsics.preset(args.intrinsics) if args.intrinsics else default
     except ValueError as exc:
         raise CommandError(str(exc)) from exc
     if base is not None:
@@ -142,7 +142,7 @@ def is_bag(path):
 
 def camera_of(args, frames):
     """The camera for ``frames``: the command line's, else the input's own (a bag's)."""
-    return camera_from_args(args, base=frames[0].camera if frames else None)
+    return camera_from_args(args, default=frames[0].camera if frames else None)
 
 
 def read_frames(path, max_frames=None, topic=None, max_pixels=None, on_error=None):
@@ -287,9 +287,14 @@ def write_atomic(path, data):
         raise CommandError(str(exc)) from exc
 
 
-def read_model(path):
-    """A fitted IHGaussianMixture from a file written by ``ihgmm compress``."""
+def read_model(path, return_header=False):
+    """A fitted IHGaussianMixture from a file written by ``ihgmm compress``.
+
+    With ``return_header``, also the file's header (camera, precision, version).
+    """
     from ._estimator import IHGaussianMixture
+    from ._mixture import fitted_from_params
+    from ._wire import from_bytes
 
     path = Path(path)
     try:
@@ -299,9 +304,11 @@ def read_model(path):
     except OSError as exc:
         raise CommandError(f"{path}: cannot read ({exc.strerror or exc}).") from exc
     try:
-        return IHGaussianMixture.from_bytes(data)
+        *params, header = from_bytes(data, return_header=True)
+        model = fitted_from_params(IHGaussianMixture, *params)
     except ValueError as exc:
         raise CommandError(f"{path}: not a valid mixture file: {exc}") from exc
+    return (model, header) if return_header else model
 
 
 def _decodes(path):
@@ -330,6 +337,7 @@ def _scheduler(args):
 
 def run_compress(args):
     from ._estimator import IHGaussianMixture
+    from .camera import CameraInfo
     from .sequence import FrameError, compress_frames
 
     camera = None if is_bag(args.input) else camera_from_args(args)
@@ -385,7 +393,10 @@ def run_compress(args):
                 # progress bar never got its last update (29/30, the summary on its line)
                 for result in results:  # each frame saved as soon as it is done
                     i = pending[result.index]
-                    blob = result.model.to_bytes(args.precision)
+                    height, width = frames[i].depth.shape
+                    stored = (None if args.no_camera
+                              else CameraInfo(camera, width, height, "camera"))
+                    blob = result.model.to_bytes(args.precision, camera=stored)
                     write_atomic(targets[i], blob)
                     written += 1
                     total_out += len(blob)
@@ -444,19 +455,33 @@ def run_info_bag(path):
     return EXIT_OK
 
 
+def describe_camera(camera):
+    """The lines of ``ihgmm info`` about a stored camera."""
+    c = camera.intrinsics
+    return [(f"camera      fx {c.fx:g}  fy {c.fy:g}  cx {c.cx:g}  cy {c.cy:g}  "
+             f"depth scale {c.depth_scale:g} units/m"),
+            f"image       {camera.width}x{camera.height} pixels",
+            f"frame       {camera.frame}" + ("  (model in the camera's frame)"
+                                             if camera.frame == "camera" else "")]
+
+
 def run_info(args):
     if is_bag(args.model):
         return run_info_bag(args.model)
-    model = read_model(args.model)
+    model, header = read_model(args.model, return_header=True)
     lo = (model.means_ - 3 * np.sqrt(np.einsum("kii->ki", model.covariances_))).min(0)
     hi = (model.means_ + 3 * np.sqrt(np.einsum("kii->ki", model.covariances_))).max(0)
     size = Path(args.model).stat().st_size
     print(f"file        {args.model} ({size} bytes)")
+    print(f"format      version {header.version}, {header.precision}")
     print(f"components  {model.n_components_}")
     print(f"dimension   {model.n_features_in_}")
     print(f"weights     min {model.weights_.min():.4g}  max {model.weights_.max():.4g}")
     print("extent      " + "  ".join(f"[{a:.3f}, {b:.3f}]" for a, b in zip(lo, hi))
           + "  (3-sigma boxes)")
+    for line in (describe_camera(header.camera) if header.camera else
+                 ["camera      not stored (render needs --intrinsics or --fx --fy --cx --cy)"]):
+        print(line)
     return EXIT_OK
 
 
@@ -465,10 +490,20 @@ def run_render(args):
 
     from .render import render_depth
 
-    model = read_model(args.model)
-    camera = camera_from_args(args)
+    model, header = read_model(args.model, return_header=True)
+    saved = header.camera  # the file's camera is the default; options override it
+    try:
+        camera = camera_from_args(args, saved.intrinsics if saved else None)
+    except CommandError as exc:
+        if saved:
+            raise
+        raise CommandError(f"{args.model} stores no camera, so {exc}") from exc
+    width = args.width or (saved.width if saved else 640)
+    height = args.height or (saved.height if saved else 480)
+    if saved and saved.frame == "world":
+        print(f"note: {args.model} is in a world frame; rendered from the world origin")
     depth = render_depth(model, camera.fx, camera.fy, camera.cx, camera.cy,
-                         args.width, args.height, n_sigma=args.n_sigma)
+                         width, height, n_sigma=args.n_sigma)
     stored = np.clip(np.rint(depth * camera.depth_scale), 0, 65535).astype(np.uint16)
     import io
 
@@ -480,7 +515,7 @@ def run_render(args):
                            "pass another --preview name.")
     write_atomic(args.output, buffer.getvalue())
     filled = np.count_nonzero(stored)
-    print(f"rendered {args.width}x{args.height} depth ({filled} pixels filled, "
+    print(f"rendered {width}x{height} depth ({filled} pixels filled, "
           f"{camera.depth_scale:g} units per metre) -> {args.output}")
     if preview is not None:
         from .render import depth_preview
@@ -546,8 +581,98 @@ def run_fuse(args):
     return EXIT_OK
 
 
+def format_pose(pose):
+    return "\n".join("  " + " ".join(f"{v:12.8f}" for v in row) for row in pose)
+
+
+def run_register(args):
+    import warnings
+
+    from .registration import RegistrationWarning, register
+
+    source, target = read_model(args.source), read_model(args.target)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RegistrationWarning)
+        result = register(source, target, method=args.method, global_search=args.global_search)
+    for w in caught:
+        print(f"ihgmm: warning: {w.message}", file=sys.stderr)
+    print(f"pose ({args.source} -> {args.target} coordinates):")
+    print(format_pose(result.pose))
+    print(f"fitness {result.fitness:.4f}  converged {'yes' if result.converged else 'no'}  "
+          f"iterations {result.n_iter}  {1e3 * result.time:.1f} ms")
+    if args.output:
+        lines = [" ".join(f"{v:.12g}" for v in row) for row in result.pose]
+        write_atomic(args.output, ("\n".join(lines) + "\n").encode())
+        print(f"pose -> {args.output}")
+    return EXIT_OK
+
+
+def frame_models(frames, camera, criterion="E"):
+    """One fitted mixture per depth frame (camera coordinates)."""
+    from ._estimator import IHGaussianMixture
+    from .sequence import FrameError, compress_frames
+
+    try:
+        return [r.model for r in compress_frames(frames, camera,
+                                                 estimator=IHGaussianMixture(criterion))]
+    except FrameError as exc:
+        raise CommandError(f"{exc.path or exc}: {exc.reason}") from exc
+
+
+def tum_trajectory(frames, poses):
+    """Lines ``timestamp tx ty tz qx qy qz qw`` (TUM RGB-D trajectory format)."""
+    from scipy.spatial.transform import Rotation
+
+    lines = ["# timestamp tx ty tz qx qy qz qw (camera-to-world, ihgmm track)"]
+    for frame, pose in zip(frames, poses):
+        q = Rotation.from_matrix(pose[:3, :3]).as_quat()
+        lines.append(f"{frame.timestamp:.6f} " + " ".join(f"{v:.9f}" for v in (*pose[:3, 3], *q)))
+    return "\n".join(lines) + "\n"
+
+
+def track_poses(frames, camera, to="map", report=None):
+    """Camera-to-world poses of depth frames by registration (the first is the identity).
+
+    Registrations that did not converge are listed on stderr (they keep their best pose).
+    """
+    import warnings
+
+    from .fusion import GaussianMixtureMap
+    from .registration import RegistrationWarning, track
+
+    models = frame_models(frames, camera)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RegistrationWarning)
+        poses, results = track(models, map=GaussianMixtureMap() if to == "map" else None,
+                               return_results=True)
+    lost = [i + 1 for i, r in enumerate(results) if not r.converged]
+    if lost:
+        why = f": {caught[0].message}" if caught else " (max_iter reached)"
+        print(f"ihgmm: warning: {len(lost)} registration(s) did not converge (frames "
+              f"{', '.join(map(str, lost[:10]))}{' ...' if len(lost) > 10 else ''}){why}",
+              file=sys.stderr)
+    return poses
+
+
+def run_track(args):
+    camera = camera_from_args(args)
+    frames = read_frames(args.input, max_frames=args.frames)
+    start = time.perf_counter()
+    poses = track_poses(frames, camera, args.to)
+    seconds = time.perf_counter() - start
+    write_atomic(args.output, tum_trajectory(frames, poses).encode())
+    print(f"{len(frames)} frames tracked ({args.to}) in {seconds:.2f} s -> {args.output}")
+    if all(f.pose is not None for f in frames):
+        truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
+        ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
+        print(f"against the folder's ground truth: ATE {100 * ate:.2f} cm (RMSE, first pose "
+              "aligned)")
+    return EXIT_OK
+
+
 def run_map(args):
     from ._estimator import IHGaussianMixture
+    from .io import DepthFrame
     from .depth import DepthMapTransformer, voxel_filter
     from .fusion import GaussianMixtureMap
     from .metrics import reconstruction_accuracy
@@ -559,12 +684,18 @@ def run_map(args):
                          max_pixels=args.max_pixels)
     camera = camera or camera_of(args, frames)
     missing = [i for i, f in enumerate(frames) if f.pose is None]
-    if missing:
+    if missing and len(missing) < len(frames):
         raise CommandError(
             f"{args.input}: {len(missing)} of {len(frames)} frames have no pose (the first "
             f"is frame {missing[0]}); ihgmm map needs a camera-to-world pose for every "
-            "frame: a groundtruth.txt (timestamp tx ty tz qx qy qz qw) in the folder. "
-            "Building maps of folders without poses (odometry) is not available yet.")
+            "frame (a groundtruth.txt: timestamp tx ty tz qx qy qz qw), or for none, "
+            "when it finds them by registration (odometry).")
+    if missing:  # no poses at all: track the camera, each frame against the map so far
+        poses = track_poses(frames, camera)
+        print(f"no poses in {args.input}: {len(frames)} camera poses found by registration "
+              "(ihgmm track)")
+        frames = [DepthFrame(f.timestamp, f.depth, pose, f.path)
+                  for f, pose in zip(frames, poses)]
     gmap = GaussianMixtureMap(args.threshold, merge=args.merge)
     world, n_world, keep_world = [], 0, not args.no_refit
     start = time.perf_counter()
@@ -655,8 +786,13 @@ def build_parser():
     compress.add_argument("-o", "--output", required=True,
                           help="output file (PNG input) or folder (folder input)")
     compress.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
-    compress.add_argument("--precision", choices=["float32", "float16", "float64"],
-                          default="float32")
+    compress.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
+                          default="float32",
+                          help="float32 (40 bytes a component), float16 (20) or quantized "
+                               "(16, plus 52 per file); default float32")
+    compress.add_argument("--no-camera", action="store_true",
+                          help="do not store the camera in the files (they are then format "
+                               "version 1, which older readers read, unless quantized)")
     compress.add_argument("--jobs", type=n_jobs, default=None,
                           help="frames compressed at once (-1: all cores)")
     compress.add_argument("--scheduler", metavar="ADDRESS", default=None,
@@ -679,8 +815,9 @@ def build_parser():
     compress.set_defaults(run=run_compress)
 
     info = sub.add_parser("info", help="describe a mixture file (or list a ROS bag's topics)",
-                          description="Print the size, components and extent of a mixture "
-                                      "file, or the image topics of a ROS bag.")
+                          description="Print the size, format, components, extent and stored "
+                                      "camera of a mixture file, or the image topics of a "
+                                      "ROS bag.")
     info.add_argument("model", help="a file written by ihgmm compress or ihgmm fuse, or a "
                                     "ROS bag")
     info.set_defaults(run=run_info)
@@ -688,11 +825,15 @@ def build_parser():
     render = sub.add_parser(
         "render", help="a mixture file back to a 16-bit depth PNG",
         description="Render the most likely depth along each pixel's ray (camera frame of "
-                    "the model) into a 16-bit PNG.")
+                    "the model) into a 16-bit PNG. The camera and image size default to "
+                    "those stored in the file (ihgmm compress stores them); options "
+                    "override them one by one.")
     render.add_argument("model", help="a mixture file")
     render.add_argument("-o", "--output", required=True, help="output PNG")
-    render.add_argument("--width", type=positive_int, default=640)
-    render.add_argument("--height", type=positive_int, default=480)
+    render.add_argument("--width", type=positive_int, default=None,
+                        help="image width (default: the file's camera, else 640)")
+    render.add_argument("--height", type=positive_int, default=None,
+                        help="image height (default: the file's camera, else 480)")
     render.add_argument("--n-sigma", type=positive_float, default=3.0,
                         help="ellipsoid bound of each component (default 3)")
     render.add_argument("--preview", metavar="PNG", default=None,
@@ -721,20 +862,49 @@ def build_parser():
                       help="use only the first N frames")
     fuse.add_argument("--threshold", type=hellinger_threshold, default=None,
                       help="merge gate (Hellinger, default 0.999; see ihgmm map)")
-    fuse.add_argument("--precision", choices=["float32", "float16", "float64"],
+    fuse.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
                       default="float32")
     add_camera_arguments(fuse)
     add_depth_arguments(fuse)
     fuse.set_defaults(run=run_fuse)
+
+    reg = sub.add_parser(
+        "register", help="the rigid pose between two mixture files",
+        description="Find the rigid motion that carries the SOURCE mixture onto the TARGET "
+                    "mixture (e.g. two frames, or two robots' maps) and print it with its "
+                    "fitness (normalised overlap in [0, 1]).")
+    reg.add_argument("source", help="a mixture file (ihgmm compress / fuse)")
+    reg.add_argument("target", help="a mixture file")
+    reg.add_argument("--global", dest="global_search", action="store_true",
+                     help="no initial guess: search over all rotations first (two maps)")
+    reg.add_argument("--method", choices=["l2", "likelihood"], default="l2")
+    reg.add_argument("-o", "--output", help="also write the 4x4 pose as text")
+    reg.set_defaults(run=run_register)
+
+    trk = sub.add_parser(
+        "track", help="camera poses of a folder without poses (odometry)",
+        description="Compress every frame of a TUM-style folder and register each to the map "
+                    "of the frames before it (or to the previous frame); write the camera-"
+                    "to-world trajectory in the TUM format.")
+    trk.add_argument("input", help="a TUM-style folder")
+    trk.add_argument("-o", "--output", required=True, help="output trajectory (.txt)")
+    trk.add_argument("--frames", type=positive_int, default=None,
+                     help="use only the first N frames")
+    trk.add_argument("--to", choices=["map", "previous"], default="map",
+                     help="register each frame to the map so far (default) or the previous "
+                          "frame")
+    add_camera_arguments(trk)
+    trk.set_defaults(run=run_track)
     gmap = sub.add_parser(
-        "map", help="a TUM-style folder with poses to one global map, with a picture",
-        description="Compress every frame of a TUM-style folder with ground-truth poses in "
-                    "its camera frame, move it by its pose and add it to one "
+        "map", help="a TUM-style folder to one global map, with a picture",
+        description="Compress every frame of a TUM-style folder in its camera frame, move "
+                    "it by its pose (ground truth, or found by registration when the folder "
+                    "has no poses, as ihgmm track) and add it to one "
                     "GaussianMixtureMap; print frames, components, bytes and R against "
                     "one refit on all the sequence's points; draw the map from above with "
                     "the camera path.")
-    gmap.add_argument("input", help="a TUM-style folder with groundtruth.txt, or a ROS bag "
-                                    "with /tf")
+    gmap.add_argument("input", help="a TUM-style folder (poses from groundtruth.txt, else "
+                                    "tracked), or a ROS bag")
     gmap.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     gmap.add_argument("-o", "--output", required=True, help="output map file (.ihgm)")
     gmap.add_argument("--frames", type=positive_int, default=None,
@@ -744,7 +914,7 @@ def build_parser():
     gmap.add_argument("--threshold", type=hellinger_threshold, default=None,
                       help="merge gate (Hellinger; default 0.999 for criterion, 0.9 for "
                            "nearest)")
-    gmap.add_argument("--precision", choices=["float32", "float16", "float64"],
+    gmap.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
                       default="float32")
     gmap.add_argument("--picture", default=None, metavar="PNG",
                       help="where to draw the map from above (default: the output with "
