@@ -31,9 +31,9 @@ from numba import njit
 
 from .fma import fma
 
-B = 1 << 20  # voxel index offset: 21 bits per axis in a packed key
-TOL = 2.0**-25  # margin (in voxels) far above the rounding of x * (1 / size)
-MULT = np.uint64(11400714819323198485)  # Fibonacci hashing
+INDEX_OFFSET = 1 << 20  # added to voxel indices in (-2**20, 2**20): 21 bits per axis in a key
+FACE_MARGIN = 2.0**-25  # voxels; far above the rounding of x * (1 / size)
+FIBONACCI_MULTIPLIER = np.uint64(11400714819323198485)  # 2**64 / golden ratio: key hashing
 EMPTY = -1
 NO_RUN = -3  # no run yet: equals no key (invalid pixels are -1, undecided ones -2)
 OK, OUT_OF_RANGE, TABLE_FULL = 0, 1, 2
@@ -150,16 +150,18 @@ def backproject(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_po
 
 @njit(cache=True, inline="always")
 def _hash(key, bits):
-    return np.int64((np.uint64(key) * MULT) >> np.uint64(64 - bits))
+    """Slot of ``key`` in a table of ``2**bits`` slots (Fibonacci hashing)."""
+    return np.int64((np.uint64(key) * FIBONACCI_MULTIPLIER) >> np.uint64(64 - bits))
 
 
 @njit(cache=True, inline="always")
-def _key(fx, fy, fz, sure, z):
-    """The packed key of the voxel with float indices ``(fx, fy, fz)`` if ``sure``, else
-    -1 for an invalid point (``z`` is NaN) or -2 for one the caller decides; branch-free."""
-    ix = np.int64(fx if sure else 0.0) + B
-    iy = np.int64(fy if sure else 0.0) + B
-    iz = np.int64(fz if sure else 0.0) + B
+def _key(vx, vy, vz, sure, z):
+    """The packed key of the voxel with (float, integral) indices ``(vx, vy, vz)`` if
+    ``sure``, else -1 for an invalid point (``z`` is NaN) or -2 for one the caller
+    decides; branch-free."""
+    ix = np.int64(vx if sure else 0.0) + INDEX_OFFSET
+    iy = np.int64(vy if sure else 0.0) + INDEX_OFFSET
+    iz = np.int64(vz if sure else 0.0) + INDEX_OFFSET
     key = (ix << 42) | (iy << 21) | iz
     return key if sure else (-1 if z != z else -2)
 
@@ -170,17 +172,18 @@ def _keys(bx, by, bz, n, size, inv, keys):
 
     The voxel index is ``floor(x * (1 / size))``: within 2**-30 voxels of
     ``x / size`` while |x / size| < 2**21, so the two floors can differ only
-    within TOL of a face. -1 marks an invalid point (NaN, in all three
+    within FACE_MARGIN of a face. -1 marks an invalid point (NaN, in all three
     coordinates), -2 one whose voxel needs the division (near a face, or
     beyond +-2**20 voxels).
     """
     for u in range(n):
         qx, qy, qz = bx[u] * inv, by[u] * inv, bz[u] * inv
-        fx, fy, fz = np.floor(qx), np.floor(qy), np.floor(qz)
-        # |fraction - 1/2| > 1/2 - TOL: within TOL of a face (one test for three axes)
-        dev = max(abs(qx - fx - 0.5), abs(qy - fy - 0.5), abs(qz - fz - 0.5))
-        sure = (dev <= 0.5 - TOL) & (max(abs(fx), abs(fy), abs(fz)) < B)  # False for NaN
-        keys[u] = _key(fx, fy, fz, sure, bz[u])
+        vx, vy, vz = np.floor(qx), np.floor(qy), np.floor(qz)
+        # |fraction - 1/2| > 1/2 - margin: near a face (one test for three axes)
+        dev = max(abs(qx - vx - 0.5), abs(qy - vy - 0.5), abs(qz - vz - 0.5))
+        sure = ((dev <= 0.5 - FACE_MARGIN)
+                & (max(abs(vx), abs(vy), abs(vz)) < INDEX_OFFSET))  # False for NaN
+        keys[u] = _key(vx, vy, vz, sure, bz[u])
 
 
 @njit(cache=True)
@@ -199,9 +202,55 @@ def _keys_by_quotient(bx, by, bz, n, size, inv, keys):
         qx = _fma_quotient(bx[u], size, inv)
         qy = _fma_quotient(by[u], size, inv)
         qz = _fma_quotient(bz[u], size, inv)
-        fx, fy, fz = np.floor(qx), np.floor(qy), np.floor(qz)
-        sure = max(abs(fx), abs(fy), abs(fz)) < B  # False for NaN
-        keys[u] = _key(fx, fy, fz, sure, bz[u])
+        vx, vy, vz = np.floor(qx), np.floor(qy), np.floor(qz)
+        sure = max(abs(vx), abs(vy), abs(vz)) < INDEX_OFFSET  # False for NaN
+        keys[u] = _key(vx, vy, vz, sure, bz[u])
+
+
+@njit(cache=True, inline="always")
+def _row_depths(depth, v, scale, inv_scale, min_depth, max_depth, bz):
+    """``bz[:W]``: the depths ``z`` of image row ``v``, NaN for an invalid pixel.
+
+    ``inv_scale`` > 0 (from :func:`uint16_reciprocal`) replaces the division by
+    ``scale`` with its exact multiply-and-FMA form.
+    """
+    if inv_scale > 0.0:
+        for u in range(depth.shape[1]):
+            d = np.float64(depth[v, u])
+            bz[u] = _z_or_nan(d, _fma_quotient(d, scale, inv_scale), min_depth, max_depth)
+    else:
+        for u in range(depth.shape[1]):
+            d = depth[v, u]
+            bz[u] = _z_or_nan(d, d / scale, min_depth, max_depth)
+
+
+@njit(cache=True, inline="always")
+def _chunk_points(points, start, n, bx, by, bz):
+    """Copy ``points[start:start + n]`` into ``(bx, by, bz)``."""
+    for u in range(n):
+        i = start + u
+        bx[u], by[u], bz[u] = points[i, 0], points[i, 1], points[i, 2]
+
+
+@njit(cache=True, inline="always")
+def _divided_key(x, y, z, size):
+    """The key of point ``(x, y, z)`` from true divisions; -3 (no key) beyond +-2**20 voxels."""
+    vx, vy, vz = np.floor(x / size), np.floor(y / size), np.floor(z / size)
+    if not (abs(vx) < INDEX_OFFSET and abs(vy) < INDEX_OFFSET and abs(vz) < INDEX_OFFSET):
+        return NO_RUN
+    return _key(vx, vy, vz, True, 0.0)
+
+
+@njit(cache=True, inline="always")
+def _means_in_key_order(sums, counts, keys, m):
+    """The means of the ``m`` voxels, sorted by key (packed keys sort lexicographically)."""
+    order = np.argsort(keys[:m])
+    out = np.empty((m, 3))
+    for j in range(m):
+        s = order[j]
+        for a in range(3):
+            out[j, a] = sums[s, a] / counts[s]
+    return out
 
 
 @njit(cache=True)
@@ -212,12 +261,23 @@ def _run_means(
     """Voxel means of ``points`` or of ``depth``'s points; returns (means, status).
 
     Rows (image rows, or chunks of points) are first turned into coordinates
-    and voxel keys by branch-free loops; a scalar loop then follows runs of
-    equal keys. ``inv_scale`` > 0 (from :func:`uint16_reciprocal`) replaces
-    the division by ``scale``. The hash table has ``2**bits`` entries and holds
-    up to half as many voxels: status TABLE_FULL asks for a retry with more
-    bits (arrays are never reallocated inside the loop: numba would then
-    refcount them per pixel).
+    (:func:`_row_depths` and the back-projection; :func:`_chunk_points`) and voxel
+    keys (:func:`_keys_by_quotient` or :func:`_keys`) by branch-free loops; a
+    scalar loop then follows runs of equal keys and adds each finished run to
+    its voxel in an open-addressing hash table (linear probing): ``table``
+    maps a slot to its voxel's key, ``slots`` to the voxel's row of ``sums``,
+    ``counts`` and ``keys``. The table has ``2**bits`` slots and holds up to
+    half as many voxels: status TABLE_FULL asks for a retry with more bits
+    (arrays are never reallocated inside the loop: numba would then refcount
+    them per pixel).
+
+    The steps are inlined functions of few arrays: numba still counts
+    references to every array argument of an inlined call. Per row that is
+    some hundreds of atomic operations a frame, yet the back-projection as a
+    step of eight arrays cost 3 % of the kernel (two steps of four, 2 %), so
+    it is written out; per run it is thousands, and the hash insertion as an
+    inlined step of its five arrays made the kernel 0.4 ms (45 %) slower on a
+    TUM frame, so it is written out too.
     """
     chunk = depth.shape[1] if use_image else 4096
     nrows = depth.shape[0] if use_image else (points.shape[0] + chunk - 1) // chunk
@@ -242,15 +302,8 @@ def _run_means(
         n = 1
         if not final and use_image:
             n = depth.shape[1]
-            if inv_scale > 0.0:  # NaN marks an invalid pixel
-                for u in range(n):
-                    d = np.float64(depth[v, u])
-                    bz[u] = _z_or_nan(d, _fma_quotient(d, scale, inv_scale), min_depth, max_depth)
-            else:
-                for u in range(n):
-                    d = depth[v, u]
-                    bz[u] = _z_or_nan(d, d / scale, min_depth, max_depth)
-            if use_pose:
+            _row_depths(depth, v, scale, inv_scale, min_depth, max_depth, bz)
+            if use_pose:  # back-projection (written out: see above)
                 r0, r1, r2 = row[v, 0], row[v, 1], row[v, 2]
                 for u in range(n):
                     z = bz[u]
@@ -263,11 +316,8 @@ def _run_means(
                     bx[u] = xf[u] * bz[u]
                     by[u] = yv * bz[u]
         elif not final:
-            start = v * chunk
-            n = min(chunk, points.shape[0] - start)
-            for u in range(n):
-                i = start + u
-                bx[u], by[u], bz[u] = points[i, 0], points[i, 1], points[i, 2]
+            n = min(chunk, points.shape[0] - v * chunk)
+            _chunk_points(points, v * chunk, n, bx, by, bz)
         if not final and by_quotient:
             _keys_by_quotient(bx, by, bz, n, size, inv, rkeys)
         elif not final:
@@ -285,21 +335,18 @@ def _run_means(
                 if key == -1:
                     continue
                 if key == -2:  # rare: decide by the division
-                    qx = np.floor(bx[u] / size)
-                    qy = np.floor(by[u] / size)
-                    qz = np.floor(bz[u] / size)
-                    if not (abs(qx) < B and abs(qy) < B and abs(qz) < B):
+                    key = _divided_key(bx[u], by[u], bz[u], size)
+                    if key == NO_RUN:
                         return np.empty((0, 3)), OUT_OF_RANGE
-                    key = _key(qx, qy, qz, True, 0.0)
                 if key == cur:
                     sx += bx[u]
                     sy += by[u]
                     sz += bz[u]
                     cnt += 1
                     continue
-            if cnt > 0:  # add the finished run to its voxel
+            if cnt > 0:  # add the finished run to its voxel (written out: see above)
                 g = _hash(cur, bits)
-                while table[g] != cur and table[g] != EMPTY:
+                while table[g] != cur and table[g] != EMPTY:  # linear probing
                     g = (g + 1) & (cap - 1)
                 if table[g] == EMPTY:
                     if 2 * (m + 1) > cap:
@@ -319,13 +366,7 @@ def _run_means(
                 break
             cur = key
             sx, sy, sz, cnt = bx[u], by[u], bz[u], 1
-    order = np.argsort(keys[:m])  # packed keys sort lexicographically
-    out = np.empty((m, 3))
-    for j in range(m):
-        s = order[j]
-        for a in range(3):
-            out[j, a] = sums[s, a] / counts[s]
-    return out, OK
+    return _means_in_key_order(sums, counts, keys, m), OK
 
 
 @njit(cache=True)
