@@ -8,14 +8,14 @@ to a temporary name and renamed, so a failure never leaves half a file.
 """
 
 import argparse
-import os
-import re
-import secrets
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from . import _atomic
+from ._atomic import remove_stale_temps
 
 EXIT_OK, EXIT_DATA, EXIT_USAGE = 0, 1, 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention
@@ -47,6 +47,22 @@ def positive_float(text):
     return value
 
 
+def n_jobs(text):
+    value = int(text)
+    if value == 0:
+        raise argparse.ArgumentTypeError(
+            "must be a number of frames at once (1, 2, ...) or -1 for all cores "
+            "(-2: all but one), got 0")
+    return value
+
+
+def nonnegative_float(text):
+    value = float(text)
+    if not (np.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number, 0 or more, got {text!r}")
+    return value
+
+
 def hellinger_threshold(text):
     value = float(text)
     if not 0 <= value < 1:
@@ -55,8 +71,8 @@ def hellinger_threshold(text):
     return value
 
 
-def add_camera_arguments(parser):
-    group = parser.add_argument_group("camera (needed with --input)")
+def add_camera_arguments(parser, title="camera"):
+    group = parser.add_argument_group(title)
     group.add_argument("--intrinsics", metavar="PRESET",
                        help="named intrinsics: tum_fr1, tum_fr2, tum_fr3, kinect, icl_nuim, "
                             "redwood")
@@ -66,13 +82,33 @@ def add_camera_arguments(parser):
                        help="stored depth units per metre (TUM 5000, most sensors 1000)")
 
 
-def camera_from_args(args):
-    """Intrinsics from a preset, explicit values, or a preset with overrides."""
+def add_depth_arguments(parser):
+    group = parser.add_argument_group("depth filter")
+    group.add_argument("--voxel-size", type=positive_float, default=0.1, metavar="M",
+                       help="voxel filter cell, metres (default 0.1)")
+    group.add_argument("--min-depth", type=nonnegative_float, default=0.0, metavar="M",
+                       help="drop pixels at or nearer than this depth, metres (default 0)")
+    group.add_argument("--max-depth", type=positive_float, default=None, metavar="M",
+                       help="drop pixels farther than this depth, metres (default: none)")
+
+
+def check_depth_range(args):
+    if args.max_depth is not None and args.max_depth <= args.min_depth:
+        raise CommandError(f"--max-depth {args.max_depth:g} must be greater than "
+                           f"--min-depth {args.min_depth:g}.")
+
+
+def camera_from_args(args, default=None):
+    """Intrinsics from a preset, explicit values, or a preset with overrides.
+
+    ``default`` (e.g. the camera stored in a mixture file) stands in for the preset
+    when none is given.
+    """
     from .camera import Intrinsics
 
     values = {k: getattr(args, k) for k in ("fx", "fy", "cx", "cy", "depth_scale")}
     try:
-        base = Intrinsics.preset(args.intrinsics) if args.intrinsics else None
+        base = Intrinsics.preset(args.intrinsics) if args.intrinsics else default
     except ValueError as exc:
         raise CommandError(str(exc)) from exc
     if base is not None:
@@ -122,20 +158,32 @@ def synthetic_frames(n_frames, seed):
 
 
 # -------------------------------------------------------------------- demo
-def compress_frame(depth, camera, criterion="E"):
-    """Depth image -> (filtered points, fitted model, seconds end to end)."""
+def depth_options(args):
+    """The depth-filter keywords of the transformer from --voxel-size/--min-depth/--max-depth."""
+    check_depth_range(args)
+    return dict(voxel_size=args.voxel_size, min_depth=args.min_depth, max_depth=args.max_depth)
+
+
+def fit_demo_frame(depth, camera, criterion="E", **depth_kw):
+    """Depth image -> (filtered points, fitted model, seconds end to end), for ``demo``.
+
+    One frame, timed; many frames are :func:`sklearn_ihgmm.sequence.compress_frames`.
+    """
     from ._estimator import IHGaussianMixture
     from .depth import DepthMapTransformer
 
     start = time.perf_counter()
     try:
-        points = DepthMapTransformer.from_intrinsics(camera).fit_transform(depth)
+        points = DepthMapTransformer.from_intrinsics(camera, **depth_kw).fit_transform(depth)
     except ValueError as exc:  # e.g. no valid pixel, wrong image shape
         raise CommandError(str(exc)) from exc
     if points.shape[0] < 2:
         raise CommandError("the frame has fewer than two valid 3-D points after filtering.")
     model = IHGaussianMixture(criterion).fit(points)
     return points, model, time.perf_counter() - start
+
+
+compress_frame = fit_demo_frame  # its former name, read like sequence.compress_frames
 
 
 def run_demo(args):
@@ -149,14 +197,15 @@ def run_demo(args):
         frames = read_frames(args.input, max_frames=args.frames)
         source = str(args.input)
     print(f"IH-GMM demo: {len(frames)} frame(s) from {source}, criterion {args.criterion}")
-    compress_frame(frames[0].depth, camera, args.criterion)  # warm-up: numba cache load
+    depth_kw = depth_options(args)
+    fit_demo_frame(frames[0].depth, camera, args.criterion, **depth_kw)  # warm-up: numba
     header = (f"{'frame':>5} {'valid px':>9} {'points':>7} {'comps':>6} {'R':>6} "
               f"{'cover':>6} {'bytes %':>8} {'ms':>7}")
     print(header)
     last = None
     for i, frame in enumerate(frames):
         valid = int(np.count_nonzero(frame.depth))
-        points, model, seconds = compress_frame(frame.depth, camera, args.criterion)
+        points, model, seconds = fit_demo_frame(frame.depth, camera, args.criterion, **depth_kw)
         r = reconstruction_accuracy(points, model)
         c = coverage_rate(points, model)
         rate = compression_rate(points, model)
@@ -198,67 +247,21 @@ def write_picture(path, depth, model, camera):
 
 # ---------------------------------------------------------------- exchange
 def write_atomic(path, data):
-    """Write bytes to a temporary name beside ``path``, then rename: never half a file."""
-    path = Path(path)
-    if not path.name or path.is_dir():
-        raise CommandError(f"{str(path) or repr('')}: the output must be a file name, "
-                           "not a folder.")
-    if path.parent and not path.parent.is_dir():
-        raise CommandError(f"{path.parent}: no such folder for the output.")
-    # a name of its own (process id + random), so that processes writing the same output
-    # at once never write into each other's temporary file: the last rename wins whole
-    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+    """:func:`sklearn_ihgmm._atomic.write_atomic`, its refusals as :class:`CommandError`."""
     try:
-        with open(tmp, "xb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())  # the bytes are on disk before the name points at them
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise CommandError(f"{path}: cannot write ({exc.strerror or exc}).") from exc
-    except BaseException:  # KeyboardInterrupt, ...: no temporary file left behind
-        tmp.unlink(missing_ok=True)
-        raise
+        _atomic.write_atomic(path, data)
+    except _atomic.WriteError as exc:
+        raise CommandError(str(exc)) from exc
 
 
-_TEMP_NAME = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)-[0-9a-f]{8}\.tmp$")
+def read_model(path, return_header=False):
+    """A fitted IHGaussianMixture from a file written by ``ihgmm compress``.
 
-
-def _process_alive(pid):
-    if os.name != "posix":
-        return True  # no safe probe here: keep the file
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # PermissionError: someone else's live process
-        return True
-    return True
-
-
-def remove_stale_temps(folder, names):
-    """Delete temporary files of :func:`write_atomic` for ``names`` left by dead processes.
-
-    A run killed (SIGKILL, power cut) while writing leaves ``.NAME.PID-XXXXXXXX.tmp``;
-    files of processes still running (another ``ihgmm`` writing there now) are kept.
+    With ``return_header``, also the file's header (camera, precision, version).
     """
-    try:
-        entries = list(Path(folder).iterdir())
-    except OSError:
-        return
-    for entry in entries:
-        match = _TEMP_NAME.match(entry.name)
-        if match and match["name"] in names and not _process_alive(int(match["pid"])):
-            try:
-                entry.unlink()
-            except OSError:
-                pass  # gone already, or not ours to delete
-
-
-def read_model(path):
-    """A fitted IHGaussianMixture from a file written by ``ihgmm compress``."""
     from ._estimator import IHGaussianMixture
+    from ._mixture import fitted_from_params
+    from ._wire import from_bytes
 
     path = Path(path)
     try:
@@ -268,9 +271,11 @@ def read_model(path):
     except OSError as exc:
         raise CommandError(f"{path}: cannot read ({exc.strerror or exc}).") from exc
     try:
-        return IHGaussianMixture.from_bytes(data)
+        *params, header = from_bytes(data, return_header=True)
+        model = fitted_from_params(IHGaussianMixture, *params)
     except ValueError as exc:
         raise CommandError(f"{path}: not a valid mixture file: {exc}") from exc
+    return (model, header) if return_header else model
 
 
 def _decodes(path):
@@ -299,9 +304,11 @@ def _scheduler(args):
 
 def run_compress(args):
     from ._estimator import IHGaussianMixture
+    from .camera import CameraInfo
     from .sequence import FrameError, compress_frames
 
     camera = camera_from_args(args)
+    depth_kw = depth_options(args)
     frames = read_frames(args.input)
     many = len(frames) > 1 or Path(args.input).is_dir()
     out = Path(args.output)
@@ -330,12 +337,17 @@ def run_compress(args):
         results = compress_frames([frames[i] for i in todo], camera,
                                   estimator=IHGaussianMixture(args.criterion), n_jobs=args.jobs,
                                   pixel_stride=args.pixel_stride, return_as="generator",
-                                  scheduler=_scheduler(args))
+                                  scheduler=_scheduler(args), **depth_kw)
     except ValueError as exc:  # an unreachable --scheduler
         raise CommandError(str(exc)) from exc
     try:
-        for i, result in zip(todo, results):  # each frame saved as soon as it is done
-            blob = result.model.to_bytes(args.precision)
+        # not zip(todo, results): zip stops before the generator ends, so the progress
+        # bar never got its last update (29/30, and the summary on the bar's line)
+        for result in results:  # each frame saved as soon as it is done
+            i = todo[result.index]
+            height, width = frames[i].depth.shape
+            stored = None if args.no_camera else CameraInfo(camera, width, height, "camera")
+            blob = result.model.to_bytes(args.precision, camera=stored)
             write_atomic(targets[i], blob)
             written += 1
             total_out += len(blob)
@@ -361,17 +373,31 @@ def run_compress(args):
     return EXIT_OK
 
 
+def describe_camera(camera):
+    """The lines of ``ihgmm info`` about a stored camera."""
+    c = camera.intrinsics
+    return [(f"camera      fx {c.fx:g}  fy {c.fy:g}  cx {c.cx:g}  cy {c.cy:g}  "
+             f"depth scale {c.depth_scale:g} units/m"),
+            f"image       {camera.width}x{camera.height} pixels",
+            f"frame       {camera.frame}" + ("  (model in the camera's frame)"
+                                             if camera.frame == "camera" else "")]
+
+
 def run_info(args):
-    model = read_model(args.model)
+    model, header = read_model(args.model, return_header=True)
     lo = (model.means_ - 3 * np.sqrt(np.einsum("kii->ki", model.covariances_))).min(0)
     hi = (model.means_ + 3 * np.sqrt(np.einsum("kii->ki", model.covariances_))).max(0)
     size = Path(args.model).stat().st_size
     print(f"file        {args.model} ({size} bytes)")
+    print(f"format      version {header.version}, {header.precision}")
     print(f"components  {model.n_components_}")
     print(f"dimension   {model.n_features_in_}")
     print(f"weights     min {model.weights_.min():.4g}  max {model.weights_.max():.4g}")
     print("extent      " + "  ".join(f"[{a:.3f}, {b:.3f}]" for a, b in zip(lo, hi))
           + "  (3-sigma boxes)")
+    for line in (describe_camera(header.camera) if header.camera else
+                 ["camera      not stored (render needs --intrinsics or --fx --fy --cx --cy)"]):
+        print(line)
     return EXIT_OK
 
 
@@ -380,20 +406,49 @@ def run_render(args):
 
     from .render import render_depth
 
-    model = read_model(args.model)
-    camera = camera_from_args(args)
+    model, header = read_model(args.model, return_header=True)
+    saved = header.camera  # the file's camera is the default; options override it
+    try:
+        camera = camera_from_args(args, saved.intrinsics if saved else None)
+    except CommandError as exc:
+        if saved:
+            raise
+        raise CommandError(f"{args.model} stores no camera, so {exc}") from exc
+    width = args.width or (saved.width if saved else 640)
+    height = args.height or (saved.height if saved else 480)
+    if saved and saved.frame == "world":
+        print(f"note: {args.model} is in a world frame; rendered from the world origin")
     depth = render_depth(model, camera.fx, camera.fy, camera.cx, camera.cy,
-                         args.width, args.height, n_sigma=args.n_sigma)
+                         width, height, n_sigma=args.n_sigma)
     stored = np.clip(np.rint(depth * camera.depth_scale), 0, 65535).astype(np.uint16)
     import io
 
     buffer = io.BytesIO()
     Image.fromarray(stored).save(buffer, format="PNG")
+    preview = preview_path(args)
+    if preview is not None and preview.resolve() == Path(args.output).resolve():
+        raise CommandError(f"{preview}: the preview would overwrite the depth image; "
+                           "pass another --preview name.")
     write_atomic(args.output, buffer.getvalue())
     filled = np.count_nonzero(stored)
-    print(f"rendered {args.width}x{args.height} depth ({filled} pixels filled, "
+    print(f"rendered {width}x{height} depth ({filled} pixels filled, "
           f"{camera.depth_scale:g} units per metre) -> {args.output}")
+    if preview is not None:
+        from .render import depth_preview
+
+        buffer = io.BytesIO()
+        Image.fromarray(depth_preview(depth)).save(buffer, format="PNG")
+        write_atomic(preview, buffer.getvalue())
+        print(f"colour preview (near red, far blue, empty black) -> {preview}")
     return EXIT_OK
+
+
+def preview_path(args):
+    """Where ``render`` writes its colour preview: --preview, else NAME_preview.png."""
+    if args.preview is None:
+        out = Path(args.output)
+        return out.with_name(f"{out.stem}_preview.png") if out.name else None
+    return Path(args.preview) if args.preview else None
 
 
 def run_mesh(args):
@@ -423,11 +478,12 @@ def run_fuse(args):
     from .sequence import progress
 
     camera = camera_from_args(args)
+    depth_kw = depth_options(args)
     frames = read_frames(args.input, max_frames=args.frames)
     if any(f.pose is None for f in frames):
         raise CommandError(f"{args.input}: fusing needs a pose for every frame "
                            "(groundtruth.txt in a TUM-style folder).")
-    fused = GaussianMixtureMap(args.threshold, intrinsics=camera)
+    fused = GaussianMixtureMap(args.threshold, intrinsics=camera, **depth_kw)
     n_components = 0
     for frame in progress(frames, "fuse"):
         fused.add(frame.depth, pose=frame.pose)
@@ -436,6 +492,169 @@ def run_fuse(args):
     write_atomic(args.output, blob)
     print(f"{len(frames)} frames fused into {n_components} components, {len(blob)} bytes "
           f"-> {args.output}")
+    return EXIT_OK
+
+
+def format_pose(pose):
+    return "\n".join("  " + " ".join(f"{v:12.8f}" for v in row) for row in pose)
+
+
+def run_register(args):
+    import warnings
+
+    from .registration import RegistrationWarning, register
+
+    source, target = read_model(args.source), read_model(args.target)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RegistrationWarning)
+        result = register(source, target, method=args.method, global_search=args.global_search)
+    for w in caught:
+        print(f"ihgmm: warning: {w.message}", file=sys.stderr)
+    print(f"pose ({args.source} -> {args.target} coordinates):")
+    print(format_pose(result.pose))
+    print(f"fitness {result.fitness:.4f}  converged {'yes' if result.converged else 'no'}  "
+          f"iterations {result.n_iter}  {1e3 * result.time:.1f} ms")
+    if args.output:
+        lines = [" ".join(f"{v:.12g}" for v in row) for row in result.pose]
+        write_atomic(args.output, ("\n".join(lines) + "\n").encode())
+        print(f"pose -> {args.output}")
+    return EXIT_OK
+
+
+def frame_models(frames, camera, criterion="E"):
+    """One fitted mixture per depth frame (camera coordinates)."""
+    from ._estimator import IHGaussianMixture
+    from .sequence import FrameError, compress_frames
+
+    try:
+        return [r.model for r in compress_frames(frames, camera,
+                                                 estimator=IHGaussianMixture(criterion))]
+    except FrameError as exc:
+        raise CommandError(f"{exc.path or exc}: {exc.reason}") from exc
+
+
+def tum_trajectory(frames, poses):
+    """Lines ``timestamp tx ty tz qx qy qz qw`` (TUM RGB-D trajectory format)."""
+    from scipy.spatial.transform import Rotation
+
+    lines = ["# timestamp tx ty tz qx qy qz qw (camera-to-world, ihgmm track)"]
+    for frame, pose in zip(frames, poses):
+        q = Rotation.from_matrix(pose[:3, :3]).as_quat()
+        lines.append(f"{frame.timestamp:.6f} " + " ".join(f"{v:.9f}" for v in (*pose[:3, 3], *q)))
+    return "\n".join(lines) + "\n"
+
+
+def track_poses(frames, camera, to="map", report=None):
+    """Camera-to-world poses of depth frames by registration (the first is the identity).
+
+    Registrations that did not converge are listed on stderr (they keep their best pose).
+    """
+    import warnings
+
+    from .fusion import GaussianMixtureMap
+    from .registration import RegistrationWarning, track
+
+    models = frame_models(frames, camera)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RegistrationWarning)
+        poses, results = track(models, map=GaussianMixtureMap() if to == "map" else None,
+                               return_results=True)
+    lost = [i + 1 for i, r in enumerate(results) if not r.converged]
+    if lost:
+        why = f": {caught[0].message}" if caught else " (max_iter reached)"
+        print(f"ihgmm: warning: {len(lost)} registration(s) did not converge (frames "
+              f"{', '.join(map(str, lost[:10]))}{' ...' if len(lost) > 10 else ''}){why}",
+              file=sys.stderr)
+    return poses
+
+
+def run_track(args):
+    camera = camera_from_args(args)
+    frames = read_frames(args.input, max_frames=args.frames)
+    start = time.perf_counter()
+    poses = track_poses(frames, camera, args.to)
+    seconds = time.perf_counter() - start
+    write_atomic(args.output, tum_trajectory(frames, poses).encode())
+    print(f"{len(frames)} frames tracked ({args.to}) in {seconds:.2f} s -> {args.output}")
+    if all(f.pose is not None for f in frames):
+        truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
+        ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
+        print(f"against the folder's ground truth: ATE {100 * ate:.2f} cm (RMSE, first pose "
+              "aligned)")
+    return EXIT_OK
+
+
+def run_map(args):
+    from ._estimator import IHGaussianMixture
+    from .io import DepthFrame
+    from .depth import DepthMapTransformer, voxel_filter
+    from .fusion import GaussianMixtureMap
+    from .metrics import reconstruction_accuracy
+    from .sequence import progress
+
+    camera = camera_from_args(args)
+    frames = read_frames(args.input, max_frames=args.frames)
+    missing = [i for i, f in enumerate(frames) if f.pose is None]
+    if missing and len(missing) < len(frames):
+        raise CommandError(
+            f"{args.input}: {len(missing)} of {len(frames)} frames have no pose (the first "
+            f"is frame {missing[0]}); ihgmm map needs a camera-to-world pose for every "
+            "frame (a groundtruth.txt: timestamp tx ty tz qx qy qz qw), or for none, "
+            "when it finds them by registration (odometry).")
+    if missing:  # no poses at all: track the camera, each frame against the map so far
+        poses = track_poses(frames, camera)
+        print(f"no poses in {args.input}: {len(frames)} camera poses found by registration "
+              "(ihgmm track)")
+        frames = [DepthFrame(f.timestamp, f.depth, pose, f.path)
+                  for f, pose in zip(frames, poses)]
+    gmap = GaussianMixtureMap(args.threshold, merge=args.merge)
+    world, n_world, keep_world = [], 0, not args.no_refit
+    start = time.perf_counter()
+    for frame in progress(frames, "map"):
+        try:
+            points = DepthMapTransformer.from_intrinsics(camera).fit_transform(frame.depth)
+            model = IHGaussianMixture().fit(points)
+        except ValueError as exc:
+            raise CommandError(f"{frame.path}: {exc}") from exc
+        gmap.add(model.apply_pose(frame.pose))
+        if keep_world:  # the frame's points in the world frame, for the refit's R
+            posed = DepthMapTransformer.from_intrinsics(camera, pose=frame.pose)
+            world.append(posed.fit_transform(frame.depth))
+            n_world += world[-1].shape[0]
+            if n_world > args.max_refit_points:
+                keep_world, world = False, []
+    seconds = time.perf_counter() - start
+    blob = gmap.to_bytes(args.precision)
+    write_atomic(args.output, blob)
+    print(f"{len(frames)} frames -> {gmap.n_components_} components, {len(blob)} bytes "
+          f"({args.precision}) in {seconds:.1f} s -> {args.output}")
+    if world:
+        X = voxel_filter(np.vstack(world), 0.1)
+        refit = IHGaussianMixture().fit(X)
+        print(f"R on the sequence's {len(X)} world points (0.1 m voxels): map "
+              f"{reconstruction_accuracy(X, gmap.model_):.3f}, one refit on all of them "
+              f"{reconstruction_accuracy(X, refit):.3f} ({refit.n_components_} components)")
+    elif not args.no_refit:
+        print(f"R not measured: the sequence has more than {args.max_refit_points} "
+              "filtered points (--max-refit-points)")
+    picture = args.picture if args.picture is not None else \
+        str(Path(args.output).with_suffix(".png"))
+    if picture:
+        import io
+
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from .plotting import plot_map_from_above
+
+        fig = plot_map_from_above(gmap, np.array([f.pose for f in frames]))
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png", dpi=110)
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+        write_atomic(picture, buffer.getvalue())
+        print(f"picture of the map from above: {picture}")
     return EXIT_OK
 
 
@@ -461,7 +680,8 @@ def build_parser():
     demo.add_argument("--picture", metavar="PNG", default="ihgmm_demo.png",
                       help="where to write the picture of the last frame "
                            "(default ihgmm_demo.png; '' for none)")
-    add_camera_arguments(demo)
+    add_camera_arguments(demo, "camera (needed with --input)")
+    add_depth_arguments(demo)
     demo.set_defaults(run=run_demo)
 
     compress = sub.add_parser(
@@ -472,9 +692,14 @@ def build_parser():
     compress.add_argument("-o", "--output", required=True,
                           help="output file (PNG input) or folder (folder input)")
     compress.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
-    compress.add_argument("--precision", choices=["float32", "float16", "float64"],
-                          default="float32")
-    compress.add_argument("--jobs", type=int, default=None,
+    compress.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
+                          default="float32",
+                          help="float32 (40 bytes a component), float16 (20) or quantized "
+                               "(16, plus 52 per file); default float32")
+    compress.add_argument("--no-camera", action="store_true",
+                          help="do not store the camera in the files (they are then format "
+                               "version 1, which older readers read, unless quantized)")
+    compress.add_argument("--jobs", type=n_jobs, default=None,
                           help="frames compressed at once (-1: all cores)")
     compress.add_argument("--scheduler", metavar="ADDRESS", default=None,
                           help="run the frames on the workers of a Dask cluster, e.g. "
@@ -488,23 +713,32 @@ def build_parser():
                                "(e.g. after an interrupted run; the settings they were made "
                                "with are not checked)")
     add_camera_arguments(compress)
+    add_depth_arguments(compress)
     compress.set_defaults(run=run_compress)
 
     info = sub.add_parser("info", help="describe a mixture file",
-                          description="Print the size, components and extent of a mixture file.")
+                          description="Print the size, format, components, extent and stored "
+                                      "camera of a mixture file.")
     info.add_argument("model", help="a file written by ihgmm compress or ihgmm fuse")
     info.set_defaults(run=run_info)
 
     render = sub.add_parser(
         "render", help="a mixture file back to a 16-bit depth PNG",
         description="Render the most likely depth along each pixel's ray (camera frame of "
-                    "the model) into a 16-bit PNG.")
+                    "the model) into a 16-bit PNG. The camera and image size default to "
+                    "those stored in the file (ihgmm compress stores them); options "
+                    "override them one by one.")
     render.add_argument("model", help="a mixture file")
     render.add_argument("-o", "--output", required=True, help="output PNG")
-    render.add_argument("--width", type=positive_int, default=640)
-    render.add_argument("--height", type=positive_int, default=480)
+    render.add_argument("--width", type=positive_int, default=None,
+                        help="image width (default: the file's camera, else 640)")
+    render.add_argument("--height", type=positive_int, default=None,
+                        help="image height (default: the file's camera, else 480)")
     render.add_argument("--n-sigma", type=positive_float, default=3.0,
                         help="ellipsoid bound of each component (default 3)")
+    render.add_argument("--preview", metavar="PNG", default=None,
+                        help="colour-mapped picture of the depth for an image viewer "
+                             "(default: OUTPUT_preview.png beside the output; '' for none)")
     add_camera_arguments(render)
     render.set_defaults(run=run_render)
 
@@ -525,17 +759,92 @@ def build_parser():
     fuse.add_argument("--frames", type=positive_int, default=None,
                       help="use only the first N frames")
     fuse.add_argument("--threshold", type=hellinger_threshold, default=None,
-                      help="merge distance (Hellinger, default 0.9)")
-    fuse.add_argument("--precision", choices=["float32", "float16", "float64"],
+                      help="merge gate (Hellinger, default 0.999; see ihgmm map)")
+    fuse.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
                       default="float32")
     add_camera_arguments(fuse)
+    add_depth_arguments(fuse)
     fuse.set_defaults(run=run_fuse)
+
+    reg = sub.add_parser(
+        "register", help="the rigid pose between two mixture files",
+        description="Find the rigid motion that carries the SOURCE mixture onto the TARGET "
+                    "mixture (e.g. two frames, or two robots' maps) and print it with its "
+                    "fitness (normalised overlap in [0, 1]).")
+    reg.add_argument("source", help="a mixture file (ihgmm compress / fuse)")
+    reg.add_argument("target", help="a mixture file")
+    reg.add_argument("--global", dest="global_search", action="store_true",
+                     help="no initial guess: search over all rotations first (two maps)")
+    reg.add_argument("--method", choices=["l2", "likelihood"], default="l2")
+    reg.add_argument("-o", "--output", help="also write the 4x4 pose as text")
+    reg.set_defaults(run=run_register)
+
+    trk = sub.add_parser(
+        "track", help="camera poses of a folder without poses (odometry)",
+        description="Compress every frame of a TUM-style folder and register each to the map "
+                    "of the frames before it (or to the previous frame); write the camera-"
+                    "to-world trajectory in the TUM format.")
+    trk.add_argument("input", help="a TUM-style folder")
+    trk.add_argument("-o", "--output", required=True, help="output trajectory (.txt)")
+    trk.add_argument("--frames", type=positive_int, default=None,
+                     help="use only the first N frames")
+    trk.add_argument("--to", choices=["map", "previous"], default="map",
+                     help="register each frame to the map so far (default) or the previous "
+                          "frame")
+    add_camera_arguments(trk)
+    trk.set_defaults(run=run_track)
+    gmap = sub.add_parser(
+        "map", help="a TUM-style folder to one global map, with a picture",
+        description="Compress every frame of a TUM-style folder in its camera frame, move "
+                    "it by its pose (ground truth, or found by registration when the folder "
+                    "has no poses, as ihgmm track) and add it to one "
+                    "GaussianMixtureMap; print frames, components, bytes and R against "
+                    "one refit on all the sequence's points; draw the map from above with "
+                    "the camera path.")
+    gmap.add_argument("input", help="a TUM-style folder (poses from groundtruth.txt, else "
+                                    "tracked)")
+    gmap.add_argument("-o", "--output", required=True, help="output map file (.ihgm)")
+    gmap.add_argument("--frames", type=positive_int, default=None,
+                      help="use only the first N frames")
+    gmap.add_argument("--merge", choices=["criterion", "nearest"], default="criterion",
+                      help="merge rule (default criterion; nearest is GMMap's)")
+    gmap.add_argument("--threshold", type=hellinger_threshold, default=None,
+                      help="merge gate (Hellinger; default 0.999 for criterion, 0.9 for "
+                           "nearest)")
+    gmap.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
+                      default="float32")
+    gmap.add_argument("--picture", default=None, metavar="PNG",
+                      help="where to draw the map from above (default: the output with "
+                           ".png; '' for none)")
+    gmap.add_argument("--no-refit", action="store_true",
+                      help="do not refit all points to measure R (saves time and memory)")
+    gmap.add_argument("--max-refit-points", type=positive_int, default=2_000_000,
+                      help="skip the refit beyond this many filtered points (default 2e6)")
+    add_camera_arguments(gmap)
+    gmap.set_defaults(run=run_map)
     return parser
+
+
+def _one_line_warning(message, category, filename, lineno, line=None):
+    """Python warnings as ``ihgmm: warning: ...`` (no source file, no code line)."""
+    return f"ihgmm: warning: {message}\n"
 
 
 def main(argv=None):
     """Entry point of the ``ihgmm`` console script."""
     args = build_parser().parse_args(argv)
+    import warnings
+
+    # formatwarning, not showwarning: warnings that are recorded (pytest.warns,
+    # catch_warnings(record=True)) are still recorded, only their display changes
+    formatwarning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
+    try:
+        return _run(args)
+    finally:
+        warnings.formatwarning = formatwarning
+
+
+def _run(args):
     try:
         return args.run(args)
     except CommandError as exc:

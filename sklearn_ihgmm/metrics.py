@@ -18,6 +18,7 @@ from numbers import Real
 
 import numpy as np
 
+from ._checks import mixture_arrays
 from ._kernels.gaussian import log_gaussian_and_mahalanobis, precision_cholesky
 from ._kernels.grid import SIGMA2, cell_ids_packed, point_cell_counts, union_cell_count
 
@@ -82,38 +83,14 @@ def counts_from_cells(covered, cell_ids, centres, means, covariances, prec_chol,
     return VoxelCounts(int(n_overlap), int(n_cells - n_overlap), model_only, bool(exact))
 
 
-def _mixture_arrays(model):
+def _components_and_precisions(model):
     """(means, covariances, precisions_cholesky) of a fitted full-covariance mixture."""
-    try:
-        means = np.asarray(model.means_, dtype=np.float64)
-        covs = np.asarray(model.covariances_, dtype=np.float64)
-    except AttributeError as exc:
-        raise TypeError(
-            "model must be a fitted mixture with means_ and covariances_ "
-            "(IHGaussianMixture, or GaussianMixture with covariance_type='full'); "
-            f"got {type(model).__name__}. Fit it first."
-        ) from exc
-    if means.ndim != 2 or means.shape[0] == 0 or means.shape[1] == 0:
-        raise ValueError(
-            f"model.means_ must have shape (n_components, n_features); got {means.shape}."
-        )
-    if covs.ndim != 3 or covs.shape[1:] != (means.shape[1], means.shape[1]):
-        raise ValueError(
-            "model.covariances_ must have shape (n_components, n_features, n_features); "
-            f"got {covs.shape}. Use covariance_type='full'."
-        )
-    from ._params import validate_params
-
-    k = means.shape[0]
-    try:  # finite, symmetric, positive definite: the kernels assume it
-        _, means, covs = validate_params(np.full(k, 1.0 / k), means, covs)
-    except ValueError as exc:
-        raise ValueError(f"model is not a valid Gaussian mixture: {exc}") from None
-    covs = np.ascontiguousarray(covs)
+    # finite, symmetric, positive definite: the kernels assume it
+    _, means, covs = mixture_arrays(model, weighted=False)
     prec = np.empty_like(covs)
     for k in range(covs.shape[0]):
         prec[k] = precision_cholesky(covs[k], 0.0)
-    return np.ascontiguousarray(means), covs, prec
+    return means, covs, prec
 
 
 def _validate_points(X, model, grid_size):
@@ -128,7 +105,7 @@ def _validate_points(X, model, grid_size):
     if isinstance(grid_size, bool) or not isinstance(grid_size, Real) or not (
             np.isfinite(grid_size) and grid_size > 0):
         raise ValueError(f"grid_size must be a positive number of metres; got {grid_size!r}.")
-    means, covs, prec = _mixture_arrays(model)
+    means, covs, prec = _components_and_precisions(model)
     if means.shape[1] != 3:
         raise ValueError(f"model has {means.shape[1]} features; R needs a 3-D model.")
     return np.ascontiguousarray(X), means, covs, prec

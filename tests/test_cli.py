@@ -30,7 +30,7 @@ def test_demo_on_the_built_in_scene(capsys, tmp_path):
     assert "built-in synthetic room" in out
     rows = table_rows(out)
     assert len(rows) == 2
-    for frame, valid, points, comps, r, cover, rate, ms in rows:
+    for _frame, valid, points, comps, r, cover, rate, ms in rows:
         assert int(valid) > int(points) > int(comps) > 0
         assert 0.5 < float(r) <= 1 and 0.5 < float(cover) <= 1
         assert 0 < float(rate) < 100 and float(ms) > 0
@@ -110,7 +110,7 @@ def test_compress_info_render_mesh_round_trip(capsys, tmp_path, tum_like_folder)
     code, out, _ = run(capsys, "compress", str(png), "-o", str(blob), *camera)
     assert code == 0 and "components" in out
     model = IHGaussianMixture.from_bytes(blob.read_bytes())
-    assert blob.stat().st_size == 16 + 40 * model.n_components_
+    assert blob.stat().st_size == 24 + 48 + 40 * model.n_components_  # v2, with the camera
 
     code, out, _ = run(capsys, "info", str(blob))
     assert code == 0 and f"components  {model.n_components_}" in out
