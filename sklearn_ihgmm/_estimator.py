@@ -72,6 +72,29 @@ class _CheckedCriterion:
         return value
 
 
+SLAB_FRACTION = 0.5  # held-out points outside the fitted box: a fold of another region
+
+
+def _warn_if_slab(estimator, X):
+    """Warn when most scored points lie outside the box of the fitted ones (see ``score``)."""
+    box = getattr(estimator, "_fit_box", None)
+    X = np.asarray(X)
+    if box is None or X.ndim != 2 or X.shape[1] != box[0].shape[0] or X.shape[0] == 0:
+        return
+    outside = np.any((X < box[0]) | (X > box[1]), axis=1)
+    if outside.mean() > SLAB_FRACTION:
+        warnings.warn(
+            "Most of the points scored lie outside the bounding box of the points fitted: "
+            "held-out points from another part of the scene. GridSearchCV's default folds "
+            "are unshuffled, and DepthMapTransformer emits points sorted by position, so "
+            "each fold is a slab of the room and the search prefers models that "
+            "extrapolate. Shuffle the folds: GridSearchCV(..., cv=KFold(3, shuffle=True, "
+            "random_state=0)) (sklearn.model_selection.KFold).",
+            UserWarning,
+            stacklevel=3,
+        )
+
+
 def _validated(estimator, X, *, reset):
     """``validate_data`` with a fast lane for clean float arrays.
 
@@ -208,6 +231,14 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
     --------
     sklearn.mixture.GaussianMixture : EM with a fixed number of components.
 
+    Notes
+    -----
+    Cross-validating the weights on the points of one frame: the points of
+    :class:`~sklearn_ihgmm.depth.DepthMapTransformer` come sorted by position, so
+    shuffle the folds, ``GridSearchCV(IHGaussianMixture(), grid, cv=KFold(3,
+    shuffle=True, random_state=0))``; with the default unshuffled folds each fold is a
+    slab of the room, and :meth:`score` warns.
+
     Examples
     --------
     >>> import numpy as np
@@ -308,6 +339,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
             rng=self._kmeanspp_rng(),
         )
         self._store(result, X.shape[0])
+        self._fit_box = (X.min(axis=0), X.max(axis=0))  # for score's fold check
         if result.n_unconverged:
             warnings.warn(
                 f"{result.n_unconverged} K-means or EM run(s) did not converge within "
@@ -391,8 +423,21 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         -------
         log_likelihood : float
             Mean of :meth:`score_samples` over ``X``.
+
+        Warns
+        -----
+        UserWarning
+            When most of ``X`` lies outside the bounding box of the points
+            :meth:`fit` saw: held-out points from another part of the scene,
+            which is what :class:`~sklearn.model_selection.GridSearchCV`'s
+            default (unshuffled) folds give on the points of
+            :class:`~sklearn_ihgmm.depth.DepthMapTransformer`, sorted by voxel
+            index, i.e. by position. Shuffle the folds:
+            ``GridSearchCV(..., cv=KFold(3, shuffle=True, random_state=0))``.
         """
-        return float(self.score_samples(X).mean())
+        log_prob = self.score_samples(X)
+        _warn_if_slab(self, X)
+        return float(log_prob.mean())
 
     def predict_proba(self, X):
         """Posterior probability of each component for each sample.

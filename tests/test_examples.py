@@ -77,16 +77,17 @@ def check_hierarchy_levels(out):
 
 
 def check_fusion(out):
-    table = [(name.strip(), int(k), int(b), float(r)) for name, k, b, r in rows(
-        out, rf"^((?:GaussianMixtureMap|one IHGaussianMixture)\S*(?: [a-z ]+?)?)\s+(\d+)"
-             rf"\s+(\d+)\s+({NUMBER})$")]
-    assert len(table) == 5
-    for _, k, nbytes, r in table:
+    table = {name.strip(): (int(k), int(b), float(r), float(ll)) for name, k, b, r, ll in rows(
+        out, rf"^(GaussianMixtureMap\(merge='\w+'\)|one IHGaussianMixture on all points)"
+             rf"\s+(\d+)\s+(\d+)\s+({NUMBER})\s+({NUMBER})$")}
+    assert len(table) == 3
+    for k, nbytes, r, _ in table.values():
         assert nbytes == wire_bytes(k) and 0.8 < r <= 1
-    maps = table[:4]  # thresholds 0 (nothing merged), 0.5, 0.9, 0.99
-    assert [k for _, k, _, _ in maps] == sorted((k for _, k, _, _ in maps), reverse=True)
-    refit = table[4]
-    assert refit[3] == max(r for *_, r in table)  # the refit on all points is best
+    criterion = table["GaussianMixtureMap(merge='criterion')"]
+    nearest = table["GaussianMixtureMap(merge='nearest')"]
+    refit = table["one IHGaussianMixture on all points"]
+    assert refit[2] > criterion[2] > nearest[2]  # R: the refit, then the criterion's map
+    assert criterion[0] < nearest[0]  # with fewer components
 
 
 def check_export_trimesh(out):

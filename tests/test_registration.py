@@ -268,3 +268,49 @@ def test_tum_pairs_and_odometry():
     truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
     ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
     assert ate <= 0.02
+
+
+def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "_ext" / "registration_table.py"
+    spec = importlib.util.spec_from_file_location("registration_table", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert "No registration results" in "\n".join(module.render(tmp_path / "absent.json"))
+    row = dict(method="register (l2)", voxel=0.1, gap=1, t_median_cm=0.7, t_p90_cm=1.5,
+               t_max_cm=1.8, r_median_deg=0.45, r_p90_deg=0.86, r_max_deg=1.36,
+               ms_median=0.6, time_ratio_to_register=1.0)
+    maps = dict(trials=100, recovered=99, seconds_median=0.2, seconds_max=0.3,
+                t_median_cm=1.2, r_median_deg=0.45, n_components=[96, 26])
+    (tmp_path / "r.json").write_text(__import__("json").dumps(dict(
+        machine=dict(cpu="CPU X"), pairs=[row, dict(row, gap=5)],
+        odometry={"frame to map": dict(ate_cm=1.59, seconds=1.2, unconverged=0)},
+        two_maps_tum=maps)))
+    text = "\n".join(module.render(tmp_path / "r.json"))
+    assert "CPU X" in text and "0.70 / 1.50 / 1.80" in text and "99 of 100" in text
+    assert "1.59" in text and "25 pairs 5 frames apart" in text
+
+
+@pytest.mark.slow
+def test_tum_two_maps_without_a_guess():
+    """Frames 0-14 and 15-29 fused separately; the first moved by random rigid motions
+    (yaw up to 180 degrees, roll and pitch up to 20, up to 1 m) is found again."""
+    from sklearn_ihgmm.fusion import GaussianMixtureMap
+
+    frames, models = _tum_models()
+    maps = []
+    for lo, hi in ((0, 15), (15, 30)):
+        gmap = GaussianMixtureMap()
+        for frame, model in zip(frames[lo:hi], models[lo:hi]):
+            gmap.add(model, pose=frame.pose)
+        maps.append(gmap)
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        M = _motion(Rotation.from_euler("zyx", [rng.uniform(-180, 180), rng.uniform(-20, 20),
+                                                 rng.uniform(-20, 20)], degrees=True).as_rotvec(),
+                    rng.uniform(-0.55, 0.55, 3))
+        result = register(maps[0].model_.apply_pose(M), maps[1], global_search=True)
+        dt, dr = _errors(result.pose @ M)
+        assert dt < 0.05 and np.degrees(dr) < 2.0
