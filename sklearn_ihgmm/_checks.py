@@ -10,7 +10,7 @@
   Gaussian mixture, given as arrays or held by a fitted model (duck-typed on
   ``weights_``, ``means_``, ``covariances_``: no estimator class is imported here).
 
-A leaf module: it imports numpy and the package's kernels only.
+A leaf module: it imports numpy only.
 """
 
 from numbers import Real
