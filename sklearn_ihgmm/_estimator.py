@@ -72,6 +72,29 @@ class _CheckedCriterion:
         return value
 
 
+SLAB_FRACTION = 0.5  # held-out points outside the fitted box: a fold of another region
+
+
+def _warn_if_slab(estimator, X):
+    """Warn when most scored points lie outside the box of the fitted ones (see ``score``)."""
+    box = getattr(estimator, "_fit_box", None)
+    X = np.asarray(X)
+    if box is None or X.ndim != 2 or X.shape[1] != box[0].shape[0] or X.shape[0] == 0:
+        return
+    outside = np.any((X < box[0]) | (X > box[1]), axis=1)
+    if outside.mean() > SLAB_FRACTION:
+        warnings.warn(
+            "Most of the points scored lie outside the bounding box of the points fitted: "
+            "held-out points from another part of the scene. GridSearchCV's default folds "
+            "are unshuffled, and DepthMapTransformer emits points sorted by position, so "
+            "each fold is a slab of the room and the search prefers models that "
+            "extrapolate. Shuffle the folds: GridSearchCV(..., cv=KFold(3, shuffle=True, "
+            "random_state=0)) (sklearn.model_selection.KFold).",
+            UserWarning,
+            stacklevel=3,
+        )
+
+
 def _validated(estimator, X, *, reset):
     """``validate_data`` with a fast lane for clean float arrays.
 
@@ -200,10 +223,21 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         Number of features seen during fit.
     feature_names_in_ : ndarray of shape (n_features_in,)
         Names of features seen during fit, when ``X`` has string column names.
+    camera_ : CameraInfo
+        Only on an estimator made by :meth:`from_bytes` from a blob that stores
+        a camera: the camera, image size and pose frame of the model.
 
     See Also
     --------
     sklearn.mixture.GaussianMixture : EM with a fixed number of components.
+
+    Notes
+    -----
+    Cross-validating the weights on the points of one frame: the points of
+    :class:`~sklearn_ihgmm.depth.DepthMapTransformer` come sorted by position, so
+    shuffle the folds, ``GridSearchCV(IHGaussianMixture(), grid, cv=KFold(3,
+    shuffle=True, random_state=0))``; with the default unshuffled folds each fold is a
+    slab of the room, and :meth:`score` warns.
 
     Examples
     --------
@@ -305,6 +339,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
             rng=self._kmeanspp_rng(),
         )
         self._store(result, X.shape[0])
+        self._fit_box = (X.min(axis=0), X.max(axis=0))  # for score's fold check
         if result.n_unconverged:
             warnings.warn(
                 f"{result.n_unconverged} K-means or EM run(s) did not converge within "
@@ -388,8 +423,21 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         -------
         log_likelihood : float
             Mean of :meth:`score_samples` over ``X``.
+
+        Warns
+        -----
+        UserWarning
+            When most of ``X`` lies outside the bounding box of the points
+            :meth:`fit` saw: held-out points from another part of the scene,
+            which is what :class:`~sklearn.model_selection.GridSearchCV`'s
+            default (unshuffled) folds give on the points of
+            :class:`~sklearn_ihgmm.depth.DepthMapTransformer`, sorted by voxel
+            index, i.e. by position. Shuffle the folds:
+            ``GridSearchCV(..., cv=KFold(3, shuffle=True, random_state=0))``.
         """
-        return float(self.score_samples(X).mean())
+        log_prob = self.score_samples(X)
+        _warn_if_slab(self, X)
+        return float(log_prob.mean())
 
     def predict_proba(self, X):
         """Posterior probability of each component for each sample.
@@ -537,26 +585,31 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         return gm
 
     # ------------------------------------------------------------ exchange
-    def to_bytes(self, precision="float32"):
+    def to_bytes(self, precision="float32", camera=None):
         """The fitted mixture in the compact wire format.
 
-        The layout (little-endian, a 16-byte header then the components) is
+        The layout (little-endian, a header then the components) is
         documented in the user guide (:ref:`exchange`).
 
         Parameters
         ----------
-        precision : {"float32", "float16", "float64"}, default="float32"
-            Storage type of the values.
+        precision : {"float32", "float16", "float64", "quantized"}, default="float32"
+            Storage of the values; ``"quantized"`` is 16 bytes a component (3-D).
+        camera : CameraInfo or None, default=None
+            The camera the model was made with (intrinsics, image size, pose
+            frame), stored in the blob for ``ihgmm info`` and ``ihgmm render``.
 
         Returns
         -------
         blob : bytes
-            ``16 + 40 * n_components_`` bytes in float32 (3-D).
+            ``16 + 40 * n_components_`` bytes in float32 (3-D) without a camera,
+            ``24 + 52 + 16 * n_components_`` quantized (``+ 48`` with a camera).
         """
         from ._wire import to_bytes
 
         check_is_fitted(self)
-        return to_bytes(self.weights_, self.means_, self.covariances_, precision=precision)
+        return to_bytes(self.weights_, self.means_, self.covariances_, precision=precision,
+                        camera=camera)
 
     @classmethod
     def from_bytes(cls, data, **params):
@@ -572,21 +625,32 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         Returns
         -------
         estimator : IHGaussianMixture
-            Fitted; raises ValueError for any malformed or corrupted blob.
+            Fitted; raises ValueError for any malformed or corrupted blob. When
+            the blob stores a camera, it is the attribute ``camera_`` (a
+            :class:`~sklearn_ihgmm.camera.CameraInfo`; absent otherwise, and
+            not carried over by :meth:`apply_pose`, which changes the frame).
 
         Examples
         --------
         >>> import numpy as np
         >>> from sklearn_ihgmm import IHGaussianMixture
+        >>> from sklearn_ihgmm.camera import CameraInfo
         >>> X = np.random.default_rng(0).normal(0, 0.05, (300, 3))
         >>> gmm = IHGaussianMixture().fit(X)
         >>> IHGaussianMixture.from_bytes(gmm.to_bytes()).n_components_ == gmm.n_components_
         True
+        >>> blob = gmm.to_bytes("quantized", camera=CameraInfo("kinect", 640, 480))
+        >>> IHGaussianMixture.from_bytes(blob).camera_.intrinsics.depth_scale
+        1000.0
         """
         from ._mixture import fitted_from_params
         from ._wire import from_bytes
 
-        return fitted_from_params(cls, *from_bytes(data), **params)
+        *mixture, header = from_bytes(data, return_header=True)
+        estimator = fitted_from_params(cls, *mixture, **params)
+        if header.camera is not None:
+            estimator.camera_ = header.camera
+        return estimator
 
     @classmethod
     def from_params(cls, weights, means, covariances, **params):

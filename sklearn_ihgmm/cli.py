@@ -1,7 +1,8 @@
 """The ``ihgmm`` command (also ``python -m sklearn_ihgmm``).
 
 Exit codes: 0 success, 1 a file or its data could not be used (the message
-says which and why), 2 wrong command-line usage, 130 interrupted (Ctrl-C, SIGINT;
+says which and why), 2 wrong command-line usage, 3 done but ``--skip-bad`` skipped
+frames (each named on stderr with its reason), 130 interrupted (Ctrl-C, SIGINT;
 ``ihgmm compress`` keeps the frames finished so far, see ``--resume``). Errors are one line on
 stderr (``ihgmm: error: ...``), never a traceback; output files are written
 to a temporary name and renamed, so a failure never leaves half a file.
@@ -18,6 +19,7 @@ from . import _atomic
 from ._atomic import remove_stale_temps
 
 EXIT_OK, EXIT_DATA, EXIT_USAGE = 0, 1, 2
+EXIT_SKIPPED = 3  # done, but --skip-bad skipped frames (each named on stderr)
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention
 
 
@@ -83,7 +85,12 @@ def add_camera_arguments(parser, title="camera"):
 
 
 def add_depth_arguments(parser):
-    group = parser.add_argument_group("depth filter")
+    from .io import MAX_PIXELS
+
+    group = parser.add_argument_group("depth input")
+    group.add_argument("--max-pixels", type=positive_int, default=MAX_PIXELS, metavar="N",
+                       help=f"refuse images with more pixels, from the file header before "
+                            f"decoding (default {MAX_PIXELS}: 8K, 7680x4320)")
     group.add_argument("--voxel-size", type=positive_float, default=0.1, metavar="M",
                        help="voxel filter cell, metres (default 0.1)")
     group.add_argument("--min-depth", type=nonnegative_float, default=0.0, metavar="M",
@@ -98,13 +105,17 @@ def check_depth_range(args):
                            f"--min-depth {args.min_depth:g}.")
 
 
-def camera_from_args(args):
-    """Intrinsics from a preset, explicit values, or a preset with overrides."""
+def camera_from_args(args, default=None):
+    """Intrinsics from a preset, explicit values, or a preset with overrides.
+
+    ``default`` (e.g. the camera stored in a mixture file, or a ROS bag's
+    CameraInfo) stands in for the preset when none is given.
+    """
     from .camera import Intrinsics
 
     values = {k: getattr(args, k) for k in ("fx", "fy", "cx", "cy", "depth_scale")}
     try:
-        base = Intrinsics.preset(args.intrinsics) if args.intrinsics else None
+        base = Intrinsics.preset(args.intrinsics) if args.intrinsics else default
     except ValueError as exc:
         raise CommandError(str(exc)) from exc
     if base is not None:
@@ -123,19 +134,43 @@ def camera_from_args(args):
         raise CommandError(f"invalid camera intrinsics: {exc}") from exc
 
 
-def read_frames(path, max_frames=None):
-    """Depth frames from a 16-bit PNG or a TUM-style folder, as DepthFrame objects."""
-    from .io import DepthFrame, read_depth_png, read_tum_folder
+def is_bag(path):
+    from ._rosbag import is_rosbag
+
+    return path is not None and is_rosbag(path)
+
+
+def camera_of(args, frames):
+    """The camera for ``frames``: the command line's, else the input's own (a bag's)."""
+    return camera_from_args(args, default=frames[0].camera if frames else None)
+
+
+def read_frames(path, max_frames=None, topic=None, max_pixels=None, on_error=None):
+    """Depth frames from a 16-bit PNG, a TUM-style folder or a ROS bag, as DepthFrames.
+
+    ``on_error(path, exc)``: called for each unreadable image of a folder, which is
+    then skipped (``--skip-bad``); None stops at the first.
+    """
+    from .io import MAX_PIXELS, DepthFrame, read_depth_png, read_rosbag, read_tum_folder
+
+    max_pixels = MAX_PIXELS if max_pixels is None else max_pixels
 
     path = Path(path)
     try:
+        if is_bag(path):
+            return read_rosbag(path, topic, max_frames=max_frames)
+        if topic is not None:
+            raise CommandError(f"{path}: --topic is for ROS bags; this is not one.")
         if path.is_dir():
-            return read_tum_folder(path, max_frames=max_frames)
+            return read_tum_folder(path, max_frames=max_frames, max_pixels=max_pixels,
+                                   on_error=on_error)
         if not path.exists():
             raise CommandError(f"{path}: no such file or folder.")
-        return [DepthFrame(0.0, read_depth_png(path), None, str(path))]
+        return [DepthFrame(0.0, read_depth_png(path, max_pixels=max_pixels), None, str(path))]
     except CommandError:
         raise
+    except ImportError as exc:  # rosbags missing
+        raise CommandError(str(exc)) from exc
     except (OSError, ValueError) as exc:
         raise CommandError(f"{path}: {exc}") from exc
 
@@ -189,8 +224,10 @@ def run_demo(args):
         frames, camera = synthetic_frames(args.frames, args.seed)
         source = f"built-in synthetic room (seed {args.seed})"
     else:
-        camera = camera_from_args(args)
-        frames = read_frames(args.input, max_frames=args.frames)
+        camera = None if is_bag(args.input) else camera_from_args(args)
+        frames = read_frames(args.input, max_frames=args.frames, topic=args.topic,
+                             max_pixels=args.max_pixels)
+        camera = camera or camera_of(args, frames)
         source = str(args.input)
     print(f"IH-GMM demo: {len(frames)} frame(s) from {source}, criterion {args.criterion}")
     depth_kw = depth_options(args)
@@ -250,9 +287,14 @@ def write_atomic(path, data):
         raise CommandError(str(exc)) from exc
 
 
-def read_model(path):
-    """A fitted IHGaussianMixture from a file written by ``ihgmm compress``."""
+def read_model(path, return_header=False):
+    """A fitted IHGaussianMixture from a file written by ``ihgmm compress``.
+
+    With ``return_header``, also the file's header (camera, precision, version).
+    """
     from ._estimator import IHGaussianMixture
+    from ._mixture import fitted_from_params
+    from ._wire import from_bytes
 
     path = Path(path)
     try:
@@ -262,9 +304,11 @@ def read_model(path):
     except OSError as exc:
         raise CommandError(f"{path}: cannot read ({exc.strerror or exc}).") from exc
     try:
-        return IHGaussianMixture.from_bytes(data)
+        *params, header = from_bytes(data, return_header=True)
+        model = fitted_from_params(IHGaussianMixture, *params)
     except ValueError as exc:
         raise CommandError(f"{path}: not a valid mixture file: {exc}") from exc
+    return (model, header) if return_header else model
 
 
 def _decodes(path):
@@ -293,11 +337,22 @@ def _scheduler(args):
 
 def run_compress(args):
     from ._estimator import IHGaussianMixture
+    from .camera import CameraInfo
     from .sequence import FrameError, compress_frames
 
-    camera = camera_from_args(args)
+    camera = None if is_bag(args.input) else camera_from_args(args)
     depth_kw = depth_options(args)
-    frames = read_frames(args.input)
+    skipped = []  # (path, reason) of the frames --skip-bad left out
+
+    def skip(path, reason):
+        skipped.append(path)
+        print(f"ihgmm: skipped {path}: {reason}", file=sys.stderr, flush=True)
+
+    frames = read_frames(args.input, topic=args.topic, max_pixels=args.max_pixels,
+                         on_error=(lambda p, exc: skip(p, exc)) if args.skip_bad else None)
+    if not frames:
+        raise CommandError(f"{args.input}: no frame could be read ({len(skipped)} skipped).")
+    camera = camera or camera_of(args, frames)
     many = len(frames) > 1 or Path(args.input).is_dir()
     out = Path(args.output)
     if many:
@@ -321,55 +376,112 @@ def run_compress(args):
         return (f"{written + len(frames) - len(todo)} of {len(frames)} frame(s) done in "
                 f"{where}; the same command with --resume finishes the rest")
 
+    pending = list(todo)
+    n_read = len(skipped)
     try:
-        results = compress_frames([frames[i] for i in todo], camera,
-                                  estimator=IHGaussianMixture(args.criterion), n_jobs=args.jobs,
-                                  pixel_stride=args.pixel_stride, return_as="generator",
-                                  scheduler=_scheduler(args), **depth_kw)
-    except ValueError as exc:  # an unreachable --scheduler
-        raise CommandError(str(exc)) from exc
-    try:
-        # not zip(todo, results): zip stops before the generator ends, so the progress
-        # bar never got its last update (29/30, and the summary on the bar's line)
-        for result in results:  # each frame saved as soon as it is done
-            i = todo[result.index]
-            blob = result.model.to_bytes(args.precision)
-            write_atomic(targets[i], blob)
-            written += 1
-            total_out += len(blob)
-            if not many:
-                print(f"{frames[i].path}: {result.n_points} points -> "
-                      f"{result.model.n_components_} components, {len(blob)} bytes -> "
-                      f"{targets[i]}")
-    except FrameError as exc:  # e.g. a frame with no valid pixel
-        done = f" ({so_far()})" if many else ""
-        raise CommandError(f"{exc.path or exc}: {exc.reason}{done}") from exc
+        while pending:  # once, unless --skip-bad resumes after a frame that failed
+            try:
+                results = compress_frames([frames[i] for i in pending], camera,
+                                          estimator=IHGaussianMixture(args.criterion),
+                                          n_jobs=args.jobs, pixel_stride=args.pixel_stride,
+                                          return_as="generator", scheduler=_scheduler(args),
+                                          **depth_kw)
+            except ValueError as exc:  # an unreachable --scheduler
+                raise CommandError(str(exc)) from exc
+            try:
+                # not zip(todo, results): zip stops before the generator ends, so the
+                # progress bar never got its last update (29/30, the summary on its line)
+                for result in results:  # each frame saved as soon as it is done
+                    i = pending[result.index]
+                    height, width = frames[i].depth.shape
+                    stored = (None if args.no_camera
+                              else CameraInfo(camera, width, height, "camera"))
+                    blob = result.model.to_bytes(args.precision, camera=stored)
+                    write_atomic(targets[i], blob)
+                    written += 1
+                    total_out += len(blob)
+                    if not many:
+                        print(f"{frames[i].path}: {result.n_points} points -> "
+                              f"{result.model.n_components_} components, {len(blob)} bytes "
+                              f"-> {targets[i]}")
+                pending = []
+            except FrameError as exc:  # e.g. a frame with no valid pixel
+                if not (args.skip_bad and many):
+                    done = f" ({so_far()})" if many else ""
+                    raise CommandError(f"{exc.path or exc}: {exc.reason}{done}") from exc
+                i = pending[exc.index]
+                skip(frames[i].path, exc.reason)
+                total_in -= frames[i].depth.nbytes
+                pending = pending[exc.index + 1:]
+            finally:
+                results.close()
     except KeyboardInterrupt:
         print(f"ihgmm: interrupted: {so_far()}.", file=sys.stderr)
         return EXIT_INTERRUPTED
-    finally:
-        results.close()
     if many:
         kept = len(frames) - len(todo)
         resumed = f"{kept} done before, {written} now; " if args.resume else ""
-        print(f"{len(frames)} frames -> {out}/ ({resumed}{total_out} bytes, "
-              f"{100 * total_out / total_in:.2f} % of the depth images' {total_in} bytes)")
+        n_done = kept + written
+        print(f"{n_done} frames -> {out}/ ({resumed}{total_out} bytes, "
+              f"{100 * total_out / max(total_in, 1):.2f} % of the depth images' {total_in} "
+              "bytes)")
     elif not todo:
         print(f"{out}: already done (--resume), {total_out} bytes")
+    if skipped:
+        print(f"ihgmm: {len(skipped)} frame(s) skipped ({n_read} unreadable, "
+              f"{len(skipped) - n_read} not compressible), named above; exit status "
+              f"{EXIT_SKIPPED}", file=sys.stderr)
+        return EXIT_SKIPPED
     return EXIT_OK
 
 
+def run_info_bag(path):
+    from .io import rosbag_topics
+
+    try:
+        topics = rosbag_topics(path)
+    except ImportError as exc:
+        raise CommandError(str(exc)) from exc
+    except (OSError, ValueError) as exc:
+        raise CommandError(f"{path}: {exc}") from exc
+    print(f"ROS bag    {path}")
+    if not topics:
+        print("no sensor_msgs/Image or CameraInfo topics")
+    width = max((len(t) for t in topics), default=0)
+    for topic, (msgtype, count) in topics.items():
+        print(f"  {topic:<{width}}  {msgtype}  {count} messages")
+    print("(compress or fuse a depth topic with --topic NAME; 16UC1 = millimetres, "
+          "32FC1 = metres)")
+    return EXIT_OK
+
+
+def describe_camera(camera):
+    """The lines of ``ihgmm info`` about a stored camera."""
+    c = camera.intrinsics
+    return [(f"camera      fx {c.fx:g}  fy {c.fy:g}  cx {c.cx:g}  cy {c.cy:g}  "
+             f"depth scale {c.depth_scale:g} units/m"),
+            f"image       {camera.width}x{camera.height} pixels",
+            f"frame       {camera.frame}" + ("  (model in the camera's frame)"
+                                             if camera.frame == "camera" else "")]
+
+
 def run_info(args):
-    model = read_model(args.model)
+    if is_bag(args.model):
+        return run_info_bag(args.model)
+    model, header = read_model(args.model, return_header=True)
     lo = (model.means_ - 3 * np.sqrt(np.einsum("kii->ki", model.covariances_))).min(0)
     hi = (model.means_ + 3 * np.sqrt(np.einsum("kii->ki", model.covariances_))).max(0)
     size = Path(args.model).stat().st_size
     print(f"file        {args.model} ({size} bytes)")
+    print(f"format      version {header.version}, {header.precision}")
     print(f"components  {model.n_components_}")
     print(f"dimension   {model.n_features_in_}")
     print(f"weights     min {model.weights_.min():.4g}  max {model.weights_.max():.4g}")
     print("extent      " + "  ".join(f"[{a:.3f}, {b:.3f}]" for a, b in zip(lo, hi))
           + "  (3-sigma boxes)")
+    for line in (describe_camera(header.camera) if header.camera else
+                 ["camera      not stored (render needs --intrinsics or --fx --fy --cx --cy)"]):
+        print(line)
     return EXIT_OK
 
 
@@ -378,10 +490,20 @@ def run_render(args):
 
     from .render import render_depth
 
-    model = read_model(args.model)
-    camera = camera_from_args(args)
+    model, header = read_model(args.model, return_header=True)
+    saved = header.camera  # the file's camera is the default; options override it
+    try:
+        camera = camera_from_args(args, saved.intrinsics if saved else None)
+    except CommandError as exc:
+        if saved:
+            raise
+        raise CommandError(f"{args.model} stores no camera, so {exc}") from exc
+    width = args.width or (saved.width if saved else 640)
+    height = args.height or (saved.height if saved else 480)
+    if saved and saved.frame == "world":
+        print(f"note: {args.model} is in a world frame; rendered from the world origin")
     depth = render_depth(model, camera.fx, camera.fy, camera.cx, camera.cy,
-                         args.width, args.height, n_sigma=args.n_sigma)
+                         width, height, n_sigma=args.n_sigma)
     stored = np.clip(np.rint(depth * camera.depth_scale), 0, 65535).astype(np.uint16)
     import io
 
@@ -393,7 +515,7 @@ def run_render(args):
                            "pass another --preview name.")
     write_atomic(args.output, buffer.getvalue())
     filled = np.count_nonzero(stored)
-    print(f"rendered {args.width}x{args.height} depth ({filled} pixels filled, "
+    print(f"rendered {width}x{height} depth ({filled} pixels filled, "
           f"{camera.depth_scale:g} units per metre) -> {args.output}")
     if preview is not None:
         from .render import depth_preview
@@ -439,12 +561,14 @@ def run_fuse(args):
     from .fusion import GaussianMixtureMap
     from .sequence import progress
 
-    camera = camera_from_args(args)
+    camera = None if is_bag(args.input) else camera_from_args(args)
     depth_kw = depth_options(args)
-    frames = read_frames(args.input, max_frames=args.frames)
+    frames = read_frames(args.input, max_frames=args.frames, topic=args.topic,
+                         max_pixels=args.max_pixels)
+    camera = camera or camera_of(args, frames)
     if any(f.pose is None for f in frames):
         raise CommandError(f"{args.input}: fusing needs a pose for every frame "
-                           "(groundtruth.txt in a TUM-style folder).")
+                           "(groundtruth.txt in a TUM-style folder, /tf in a ROS bag).")
     fused = GaussianMixtureMap(args.threshold, intrinsics=camera, **depth_kw)
     n_components = 0
     for frame in progress(frames, "fuse"):
@@ -457,34 +581,134 @@ def run_fuse(args):
     return EXIT_OK
 
 
+def format_pose(pose):
+    return "\n".join("  " + " ".join(f"{v:12.8f}" for v in row) for row in pose)
+
+
+def run_register(args):
+    import warnings
+
+    from .registration import RegistrationWarning, register
+
+    source, target = read_model(args.source), read_model(args.target)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RegistrationWarning)
+        result = register(source, target, method=args.method, global_search=args.global_search)
+    for w in caught:
+        print(f"ihgmm: warning: {w.message}", file=sys.stderr)
+    print(f"pose ({args.source} -> {args.target} coordinates):")
+    print(format_pose(result.pose))
+    print(f"fitness {result.fitness:.4f}  converged {'yes' if result.converged else 'no'}  "
+          f"iterations {result.n_iter}  {1e3 * result.time:.1f} ms")
+    if args.output:
+        lines = [" ".join(f"{v:.12g}" for v in row) for row in result.pose]
+        write_atomic(args.output, ("\n".join(lines) + "\n").encode())
+        print(f"pose -> {args.output}")
+    return EXIT_OK
+
+
+def frame_models(frames, camera, criterion="E"):
+    """One fitted mixture per depth frame (camera coordinates)."""
+    from ._estimator import IHGaussianMixture
+    from .sequence import FrameError, compress_frames
+
+    try:
+        return [r.model for r in compress_frames(frames, camera,
+                                                 estimator=IHGaussianMixture(criterion))]
+    except FrameError as exc:
+        raise CommandError(f"{exc.path or exc}: {exc.reason}") from exc
+
+
+def tum_trajectory(frames, poses):
+    """Lines ``timestamp tx ty tz qx qy qz qw`` (TUM RGB-D trajectory format)."""
+    from scipy.spatial.transform import Rotation
+
+    lines = ["# timestamp tx ty tz qx qy qz qw (camera-to-world, ihgmm track)"]
+    for frame, pose in zip(frames, poses):
+        q = Rotation.from_matrix(pose[:3, :3]).as_quat()
+        lines.append(f"{frame.timestamp:.6f} " + " ".join(f"{v:.9f}" for v in (*pose[:3, 3], *q)))
+    return "\n".join(lines) + "\n"
+
+
+def track_poses(frames, camera, to="map", report=None):
+    """Camera-to-world poses of depth frames by registration (the first is the identity).
+
+    Registrations that did not converge are listed on stderr (they keep their best pose).
+    """
+    import warnings
+
+    from .fusion import GaussianMixtureMap
+    from .registration import RegistrationWarning, track
+
+    models = frame_models(frames, camera)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RegistrationWarning)
+        poses, results = track(models, map=GaussianMixtureMap() if to == "map" else None,
+                               return_results=True)
+    lost = [i + 1 for i, r in enumerate(results) if not r.converged]
+    if lost:
+        why = f": {caught[0].message}" if caught else " (max_iter reached)"
+        print(f"ihgmm: warning: {len(lost)} registration(s) did not converge (frames "
+              f"{', '.join(map(str, lost[:10]))}{' ...' if len(lost) > 10 else ''}){why}",
+              file=sys.stderr)
+    return poses
+
+
+def run_track(args):
+    camera = camera_from_args(args)
+    frames = read_frames(args.input, max_frames=args.frames)
+    start = time.perf_counter()
+    poses = track_poses(frames, camera, args.to)
+    seconds = time.perf_counter() - start
+    write_atomic(args.output, tum_trajectory(frames, poses).encode())
+    print(f"{len(frames)} frames tracked ({args.to}) in {seconds:.2f} s -> {args.output}")
+    if all(f.pose is not None for f in frames):
+        truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
+        ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
+        print(f"against the folder's ground truth: ATE {100 * ate:.2f} cm (RMSE, first pose "
+              "aligned)")
+    return EXIT_OK
+
+
 def run_map(args):
     from ._estimator import IHGaussianMixture
     from .depth import DepthMapTransformer, voxel_filter
     from .fusion import GaussianMixtureMap
+    from .io import DepthFrame
     from .metrics import reconstruction_accuracy
     from .sequence import progress
 
-    camera = camera_from_args(args)
-    frames = read_frames(args.input, max_frames=args.frames)
+    camera = None if is_bag(args.input) else camera_from_args(args)
+    depth_kw = depth_options(args)
+    frames = read_frames(args.input, max_frames=args.frames, topic=args.topic,
+                         max_pixels=args.max_pixels)
+    camera = camera or camera_of(args, frames)
     missing = [i for i, f in enumerate(frames) if f.pose is None]
-    if missing:
+    if missing and len(missing) < len(frames):
         raise CommandError(
             f"{args.input}: {len(missing)} of {len(frames)} frames have no pose (the first "
             f"is frame {missing[0]}); ihgmm map needs a camera-to-world pose for every "
-            "frame: a groundtruth.txt (timestamp tx ty tz qx qy qz qw) in the folder. "
-            "Building maps of folders without poses (odometry) is not available yet.")
+            "frame (a groundtruth.txt: timestamp tx ty tz qx qy qz qw), or for none, "
+            "when it finds them by registration (odometry).")
+    if missing:  # no poses at all: track the camera, each frame against the map so far
+        poses = track_poses(frames, camera)
+        print(f"no poses in {args.input}: {len(frames)} camera poses found by registration "
+              "(ihgmm track)")
+        frames = [DepthFrame(f.timestamp, f.depth, pose, f.path)
+                  for f, pose in zip(frames, poses)]
     gmap = GaussianMixtureMap(args.threshold, merge=args.merge)
     world, n_world, keep_world = [], 0, not args.no_refit
     start = time.perf_counter()
     for frame in progress(frames, "map"):
         try:
-            points = DepthMapTransformer.from_intrinsics(camera).fit_transform(frame.depth)
+            points = DepthMapTransformer.from_intrinsics(camera, **depth_kw).fit_transform(
+                frame.depth)
             model = IHGaussianMixture().fit(points)
         except ValueError as exc:
             raise CommandError(f"{frame.path}: {exc}") from exc
         gmap.add(model.apply_pose(frame.pose))
         if keep_world:  # the frame's points in the world frame, for the refit's R
-            posed = DepthMapTransformer.from_intrinsics(camera, pose=frame.pose)
+            posed = DepthMapTransformer.from_intrinsics(camera, pose=frame.pose, **depth_kw)
             world.append(posed.fit_transform(frame.depth))
             n_world += world[-1].shape[0]
             if n_world > args.max_refit_points:
@@ -538,8 +762,9 @@ def build_parser():
                     "components, R, coverage, compression rate and time.",
     )
     demo.add_argument("--input", metavar="PATH",
-                      help="a 16-bit depth PNG or a TUM-style folder instead of the "
-                           "built-in scene")
+                      help="a 16-bit depth PNG, a TUM-style folder or a ROS bag instead of "
+                           "the built-in scene")
+    demo.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     demo.add_argument("--frames", type=positive_int, default=5, help="number of frames (default 5)")
     demo.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the built-in scene")
     demo.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
@@ -554,12 +779,20 @@ def build_parser():
         "compress", help="depth PNG or TUM-style folder to mixture file(s)",
         description="Compress a 16-bit depth PNG into one mixture file, or every frame of "
                     "a TUM-style folder into one file per frame in the output folder.")
-    compress.add_argument("input", help="a 16-bit depth PNG or a TUM-style folder")
+    compress.add_argument("input", help="a 16-bit depth PNG, a TUM-style folder or a ROS bag")
+    compress.add_argument("--topic", metavar="NAME",
+                          help="the depth image topic of a ROS bag (16UC1 or 32FC1; "
+                               "`ihgmm info BAG` lists them)")
     compress.add_argument("-o", "--output", required=True,
                           help="output file (PNG input) or folder (folder input)")
     compress.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
-    compress.add_argument("--precision", choices=["float32", "float16", "float64"],
-                          default="float32")
+    compress.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
+                          default="float32",
+                          help="float32 (40 bytes a component), float16 (20) or quantized "
+                               "(16, plus 52 per file); default float32")
+    compress.add_argument("--no-camera", action="store_true",
+                          help="do not store the camera in the files (they are then format "
+                               "version 1, which older readers read, unless quantized)")
     compress.add_argument("--jobs", type=n_jobs, default=None,
                           help="frames compressed at once (-1: all cores)")
     compress.add_argument("--scheduler", metavar="ADDRESS", default=None,
@@ -569,6 +802,10 @@ def build_parser():
     compress.add_argument("--pixel-stride", type=positive_int, default=1, metavar="N",
                           help="read every N-th pixel of every N-th row (default 1: all; "
                                "2: about 1.6 times faster end to end, R 0.004 lower on TUM frames)")
+    compress.add_argument("--skip-bad", action="store_true",
+                          help="skip frames that cannot be read or compressed, naming each "
+                               f"with its reason on stderr; exit status {EXIT_SKIPPED} if any "
+                               "was skipped (default: stop at the first)")
     compress.add_argument("--resume", action="store_true",
                           help="skip frames whose output file exists and is a valid mixture "
                                "(e.g. after an interrupted run; the settings they were made "
@@ -577,19 +814,26 @@ def build_parser():
     add_depth_arguments(compress)
     compress.set_defaults(run=run_compress)
 
-    info = sub.add_parser("info", help="describe a mixture file",
-                          description="Print the size, components and extent of a mixture file.")
-    info.add_argument("model", help="a file written by ihgmm compress or ihgmm fuse")
+    info = sub.add_parser("info", help="describe a mixture file (or list a ROS bag's topics)",
+                          description="Print the size, format, components, extent and stored "
+                                      "camera of a mixture file, or the image topics of a "
+                                      "ROS bag.")
+    info.add_argument("model", help="a file written by ihgmm compress or ihgmm fuse, or a "
+                                    "ROS bag")
     info.set_defaults(run=run_info)
 
     render = sub.add_parser(
         "render", help="a mixture file back to a 16-bit depth PNG",
         description="Render the most likely depth along each pixel's ray (camera frame of "
-                    "the model) into a 16-bit PNG.")
+                    "the model) into a 16-bit PNG. The camera and image size default to "
+                    "those stored in the file (ihgmm compress stores them); options "
+                    "override them one by one.")
     render.add_argument("model", help="a mixture file")
     render.add_argument("-o", "--output", required=True, help="output PNG")
-    render.add_argument("--width", type=positive_int, default=640)
-    render.add_argument("--height", type=positive_int, default=480)
+    render.add_argument("--width", type=positive_int, default=None,
+                        help="image width (default: the file's camera, else 640)")
+    render.add_argument("--height", type=positive_int, default=None,
+                        help="image height (default: the file's camera, else 480)")
     render.add_argument("--n-sigma", type=positive_float, default=3.0,
                         help="ellipsoid bound of each component (default 3)")
     render.add_argument("--preview", metavar="PNG", default=None,
@@ -610,25 +854,58 @@ def build_parser():
         description="Compress every frame of a TUM-style folder with ground-truth poses and "
                     "fuse them into one world-frame mixture, merging components that "
                     "describe the same surface.")
-    fuse.add_argument("input", help="a TUM-style folder with groundtruth.txt")
+    fuse.add_argument("input", help="a TUM-style folder with groundtruth.txt, or a ROS bag "
+                                    "with /tf")
+    fuse.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     fuse.add_argument("-o", "--output", required=True, help="output mixture file")
     fuse.add_argument("--frames", type=positive_int, default=None,
                       help="use only the first N frames")
     fuse.add_argument("--threshold", type=hellinger_threshold, default=None,
                       help="merge gate (Hellinger, default 0.999; see ihgmm map)")
-    fuse.add_argument("--precision", choices=["float32", "float16", "float64"],
+    fuse.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
                       default="float32")
     add_camera_arguments(fuse)
     add_depth_arguments(fuse)
     fuse.set_defaults(run=run_fuse)
+
+    reg = sub.add_parser(
+        "register", help="the rigid pose between two mixture files",
+        description="Find the rigid motion that carries the SOURCE mixture onto the TARGET "
+                    "mixture (e.g. two frames, or two robots' maps) and print it with its "
+                    "fitness (normalised overlap in [0, 1]).")
+    reg.add_argument("source", help="a mixture file (ihgmm compress / fuse)")
+    reg.add_argument("target", help="a mixture file")
+    reg.add_argument("--global", dest="global_search", action="store_true",
+                     help="no initial guess: search over all rotations first (two maps)")
+    reg.add_argument("--method", choices=["l2", "likelihood"], default="l2")
+    reg.add_argument("-o", "--output", help="also write the 4x4 pose as text")
+    reg.set_defaults(run=run_register)
+
+    trk = sub.add_parser(
+        "track", help="camera poses of a folder without poses (odometry)",
+        description="Compress every frame of a TUM-style folder and register each to the map "
+                    "of the frames before it (or to the previous frame); write the camera-"
+                    "to-world trajectory in the TUM format.")
+    trk.add_argument("input", help="a TUM-style folder")
+    trk.add_argument("-o", "--output", required=True, help="output trajectory (.txt)")
+    trk.add_argument("--frames", type=positive_int, default=None,
+                     help="use only the first N frames")
+    trk.add_argument("--to", choices=["map", "previous"], default="map",
+                     help="register each frame to the map so far (default) or the previous "
+                          "frame")
+    add_camera_arguments(trk)
+    trk.set_defaults(run=run_track)
     gmap = sub.add_parser(
-        "map", help="a TUM-style folder with poses to one global map, with a picture",
-        description="Compress every frame of a TUM-style folder with ground-truth poses in "
-                    "its camera frame, move it by its pose and add it to one "
+        "map", help="a TUM-style folder to one global map, with a picture",
+        description="Compress every frame of a TUM-style folder in its camera frame, move "
+                    "it by its pose (ground truth, or found by registration when the folder "
+                    "has no poses, as ihgmm track) and add it to one "
                     "GaussianMixtureMap; print frames, components, bytes and R against "
                     "one refit on all the sequence's points; draw the map from above with "
                     "the camera path.")
-    gmap.add_argument("input", help="a TUM-style folder with groundtruth.txt")
+    gmap.add_argument("input", help="a TUM-style folder (poses from groundtruth.txt, else "
+                                    "tracked), or a ROS bag")
+    gmap.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     gmap.add_argument("-o", "--output", required=True, help="output map file (.ihgm)")
     gmap.add_argument("--frames", type=positive_int, default=None,
                       help="use only the first N frames")
@@ -637,7 +914,7 @@ def build_parser():
     gmap.add_argument("--threshold", type=hellinger_threshold, default=None,
                       help="merge gate (Hellinger; default 0.999 for criterion, 0.9 for "
                            "nearest)")
-    gmap.add_argument("--precision", choices=["float32", "float16", "float64"],
+    gmap.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
                       default="float32")
     gmap.add_argument("--picture", default=None, metavar="PNG",
                       help="where to draw the map from above (default: the output with "
@@ -647,13 +924,64 @@ def build_parser():
     gmap.add_argument("--max-refit-points", type=positive_int, default=2_000_000,
                       help="skip the refit beyond this many filtered points (default 2e6)")
     add_camera_arguments(gmap)
+    add_depth_arguments(gmap)
     gmap.set_defaults(run=run_map)
+
+    warm = sub.add_parser(
+        "warmup", help="compile the kernels ahead of time (e.g. in a Dockerfile)",
+        description="Compile every numba kernel the commands use and cache it on disk, so "
+                    "that the first real run starts at full speed (the first run after an "
+                    "install otherwise compiles them, about a minute on 2 cores).")
+    warm.set_defaults(run=run_warmup)
     return parser
+
+
+#: First-run compile time of the kernels a command needs, measured by
+#: benchmarks/bench_cold_start.py on 2 cores (the message says "about" this).
+COMPILE_SECONDS = 60
+
+
+def run_warmup(args):
+    from .warmup import cache_dir, warmup
+
+    seconds = warmup()
+    print(f"kernels ready in {seconds:.1f} s (cached in {cache_dir()}); later runs start "
+          "without compiling")
+    return EXIT_OK
+
+
+def _announce_compilation():
+    """Say once on stderr when numba starts compiling a kernel of this package.
+
+    Returns the listener (to unregister), or None when numba's event API is missing.
+    """
+    try:
+        from numba.core import event
+    except ImportError:
+        return None
+
+    class Once(event.Listener):
+        said = False
+
+        def on_start(self, ev):
+            func = getattr(ev.data.get("dispatcher"), "py_func", None)
+            if self.said or not getattr(func, "__module__", "").startswith("sklearn_ihgmm"):
+                return
+            self.said = True
+            print(f"ihgmm: compiling kernels, first run only, about {COMPILE_SECONDS} s "
+                  "(`ihgmm warmup` does it ahead of time)", file=sys.stderr, flush=True)
+
+        def on_end(self, ev):
+            pass
+
+    listener = Once()
+    event.register("numba:compile", listener)
+    return listener
 
 
 def _one_line_warning(message, category, filename, lineno, line=None):
     """Python warnings as ``ihgmm: warning: ...`` (no source file, no code line)."""
-    return f"ihgmm: warning: {message}\n"
+    return "ihgmm: warning: " + " ".join(str(message).split()) + "\n"
 
 
 def main(argv=None):
@@ -664,10 +992,15 @@ def main(argv=None):
     # formatwarning, not showwarning: warnings that are recorded (pytest.warns,
     # catch_warnings(record=True)) are still recorded, only their display changes
     formatwarning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
+    listener = _announce_compilation()
     try:
         return _run(args)
     finally:
         warnings.formatwarning = formatwarning
+        if listener is not None:
+            from numba.core import event
+
+            event.unregister("numba:compile", listener)
 
 
 def _run(args):

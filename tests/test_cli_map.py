@@ -1,4 +1,4 @@
-"""``ihgmm map``: a TUM-style folder with poses to one global map and its picture."""
+"""``ihgmm map``: a TUM-style folder (with poses, or tracked) to one global map and its picture."""
 
 import shutil
 
@@ -46,11 +46,20 @@ def test_map_writes_the_map_a_summary_and_a_picture(capsys, tmp_path, folder):
     np.testing.assert_allclose(model.means_, gmap.means_, atol=1e-5)
 
 
-def test_map_without_poses_is_a_clear_error(capsys, tmp_path, folder):
-    root, camera, _ = folder
+def test_map_without_poses_tracks_the_camera(capsys, tmp_path, folder):
+    from sklearn_ihgmm import IHGaussianMixture
+
+    root, camera, seq = folder
     bare = tmp_path / "bare"
     shutil.copytree(root / "depth", bare / "depth")
-    code = main(["map", str(bare), "-o", str(tmp_path / "m.ihgm"), *camera])
-    err = capsys.readouterr().err
-    assert code != 0 and "3 of 3 frames have no pose" in err and "groundtruth.txt" in err
-    assert not (tmp_path / "m.ihgm").exists()
+    code = main(["map", str(bare), "-o", str(tmp_path / "m.ihgm"), "--picture", "", *camera])
+    out = capsys.readouterr().out
+    assert code == 0 and "3 camera poses found by registration" in out
+    # the map is in the first camera's frame: moved by the first true pose it lies where
+    # the map built with the true poses does
+    tracked = IHGaussianMixture.from_bytes((tmp_path / "m.ihgm").read_bytes())
+    assert main(["map", str(root), "-o", str(tmp_path / "gt.ihgm"), "--picture", "",
+                 *camera]) == 0
+    truth = IHGaussianMixture.from_bytes((tmp_path / "gt.ihgm").read_bytes())
+    moved = tracked.apply_pose(seq.poses[0])
+    assert np.linalg.norm(moved.weights_ @ moved.means_ - truth.weights_ @ truth.means_) < 0.02
