@@ -19,8 +19,9 @@ scikit-learn
     parameter sets, which ``_fit_context`` then calls).
 numba (imported lazily: :mod:`sklearn_ihgmm._numba_config` runs before numba is)
     ``numba.core.caching.IndexDataCacheFile`` (its ``_load_index`` and
-    ``_load_data`` are wrapped to treat corrupt cache files as misses) and
-    ``numba.core.config.reload_config``.
+    ``_load_data`` are wrapped to treat corrupt cache files as misses),
+    ``numba.core.config`` (``reload_config``, ``CACHE_DIR``) and ``numba.core.event``
+    (the CLI's one-line compile notice).
 """
 
 import sys
@@ -35,7 +36,9 @@ __all__ = [
     "check_feature_names_in",
     "check_parameters",
     "fit_context",
+    "numba_cache_dir",
     "numba_cache_file_class",
+    "numba_event_module",
     "reload_numba_config",
 ]
 
@@ -124,6 +127,22 @@ def numba_cache_file_class():
     except ImportError:
         return None
     return IndexDataCacheFile
+
+
+def numba_event_module():
+    """``numba.core.event`` (compilation events, for the CLI's compile notice), or None."""
+    try:
+        from numba.core import event
+    except ImportError:
+        return None
+    return event
+
+
+def numba_cache_dir():
+    """``NUMBA_CACHE_DIR`` as numba reads it (``numba.core.config.CACHE_DIR``), or ''."""
+    from numba.core import config
+
+    return getattr(config, "CACHE_DIR", "") or ""
 
 
 def reload_numba_config():

@@ -955,9 +955,10 @@ def _announce_compilation():
 
     Returns the listener (to unregister), or None when numba's event API is missing.
     """
-    try:
-        from numba.core import event
-    except ImportError:
+    from ._compat import numba_event_module
+
+    event = numba_event_module()
+    if event is None:
         return None
 
     class Once(event.Listener):
@@ -998,9 +999,9 @@ def main(argv=None):
     finally:
         warnings.formatwarning = formatwarning
         if listener is not None:
-            from numba.core import event
+            from ._compat import numba_event_module
 
-            event.unregister("numba:compile", listener)
+            numba_event_module().unregister("numba:compile", listener)
 
 
 def _run(args):

@@ -57,6 +57,7 @@ from numbers import Integral, Real
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ._checks import check_rigid_pose
 from ._kernels import registration as _k
 
 __all__ = ["register", "track", "RegistrationResult", "RegistrationWarning",
@@ -241,15 +242,12 @@ def _as_mixture(obj, name):
 def _check_pose(init):
     if init is None:
         return np.eye(3), np.zeros(3)
-    arr = np.array(init, dtype=np.float64)
-    if arr.shape != (4, 4) or not np.isfinite(arr).all():
-        raise ValueError(f"init must be a finite 4x4 rigid transform; got shape {arr.shape}.")
-    R = arr[:3, :3]
-    if np.max(np.abs(R.T @ R - np.eye(3))) > 1e-6 or np.linalg.det(R) < 0 or \
-            np.max(np.abs(arr[3] - [0, 0, 0, 1])) > 1e-6:
-        raise ValueError("init must be rigid: [[R, t], [0, 0, 0, 1]] with R orthonormal "
-                         "(within 1e-6) and det R = +1.")
-    return _orthonormal(R), arr[:3, 3].copy()
+    try:  # the package's rule: R within 1e-3 of a rotation, made exact
+        R, t = check_rigid_pose(init)
+    except ValueError as exc:
+        raise ValueError(f"init must be rigid, a finite 4x4 transform [[R, t], [0, 0, 0, 1]]: "
+                         f"{exc}") from None
+    return _orthonormal(R), t
 
 
 def _orthonormal(R):

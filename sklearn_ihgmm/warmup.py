@@ -15,10 +15,10 @@ __all__ = ["warmup", "cache_dir"]
 
 def cache_dir():
     """Where numba keeps this package's compiled kernels (``NUMBA_CACHE_DIR`` or in tree)."""
-    from numba.core import config
+    from ._compat import numba_cache_dir
 
-    if config.CACHE_DIR:
-        return config.CACHE_DIR
+    if numba_cache_dir():
+        return numba_cache_dir()
     return os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels", "__pycache__")
 
 

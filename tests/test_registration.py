@@ -182,7 +182,7 @@ def test_degenerate_input_warns_and_does_not_converge(room, rng, case):
 @pytest.mark.parametrize("kwargs, error, match", [
     (dict(method="icp"), ValueError, "method must be one of"),
     (dict(init=np.diag([2.0, 2, 2, 1])), ValueError, "init must be rigid"),
-    (dict(init=np.eye(3)), ValueError, "init must be a finite 4x4"),
+    (dict(init=np.eye(3)), ValueError, r"init must be rigid, a finite 4x4.*shape \(3, 3\)"),
     (dict(scales=()), ValueError, "scales must be a non-empty"),
     (dict(max_iter=0), ValueError, "max_iter must be a positive integer"),
     (dict(tol=np.nan), ValueError, "tol must be a finite number"),
