@@ -36,8 +36,6 @@ up to 1 m in a uniform direction), then ``register(..., global_search=True)``; a
 the built-in synthetic room (``make_depth_sequence(30)``, Kinect noise).
 """
 
-import _common  # noqa: F401  (one thread; first)
-
 import argparse
 import json
 import platform
@@ -47,6 +45,7 @@ import time
 import warnings
 from pathlib import Path
 
+import _common  # noqa: F401  (one thread; first)
 import numpy as np
 from scipy.spatial.transform import Rotation
 
