@@ -594,7 +594,7 @@ def track(frames, *, map=None, initial_pose=None, return_results=False, **option
     ----------
     frames : iterable of fitted mixtures or (n, 3) point arrays
         Frames in their camera coordinates, in time order (e.g. one
-        ``IHGaussianMixture`` per depth image).
+        ``IHGaussianMixture`` per depth image); fitted mixtures only with ``map``.
     map : GaussianMixtureMap or None, default=None
         Frame-to-map tracking into this (empty) map, which holds the fused frames
         afterwards; None tracks frame to frame.
@@ -638,6 +638,10 @@ def track(frames, *, map=None, initial_pose=None, return_results=False, **option
     poses, results = [current], []
     previous, motion = None, np.eye(4)
     for k, frame in enumerate(frames):
+        if map is not None and not hasattr(frame, "means_"):
+            raise ValueError(f"frame {k}: frame-to-map tracking adds fitted mixtures to the "
+                             "map; fit the points first (e.g. IHGaussianMixture().fit), or "
+                             "track point arrays with map=None.")
         if k == 0:
             if map is not None:
                 map.add(frame, pose=current)

@@ -226,6 +226,13 @@ def test_track_recovers_a_known_trajectory(room, to_map):
         assert max(_errors(np.linalg.inv(Q) @ P)) < 1e-5
 
 
+def test_track_to_a_map_needs_fitted_frames(room):
+    from sklearn_ihgmm.fusion import GaussianMixtureMap
+
+    with pytest.raises(ValueError, match="frame 0: frame-to-map tracking adds fitted"):
+        track([np.zeros((10, 3))], map=GaussianMixtureMap())
+
+
 def _tum_models(n=30):
     data = shared_data_dir()
     if data is None:
