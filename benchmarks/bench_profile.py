@@ -10,7 +10,12 @@ Single-threaded, after warm-up; every figure is per frame the best of
   and ``voxel kernel`` its numba kernel alone;
 - ``fit``: ``IHGaussianMixture().fit`` of those points, and inside it the
   Euclidean segmentation, the cell ids behind R, and the hierarchy kernel;
-- ``end to end``: both, as a user calls them.
+- ``end to end``: both, as a user calls them; ``pipeline fit``:
+  ``make_pipeline(DepthMapTransformer(...), IHGaussianMixture()).fit(depth)``,
+  and ``no-op pipeline`` scikit-learn's own cost of a two-step ``Pipeline.fit``;
+- the least work of each stage, in the same process (``speed_of_light.py``): the
+  plain one-pass voxel kernel, one EM sweep and one 2-means sweep over the
+  frame's filtered points; the report ends with each stage's ratio to them.
 
 Then the fit with parts of the algorithm switched off (no R term, no EM
 splits), which bounds what each part costs.
@@ -29,6 +34,19 @@ from sklearn_ihgmm._hierarchy import build_hierarchy  # noqa: E402
 from sklearn_ihgmm._kernels.voxel import depth_voxel_means, uint16_reciprocal  # noqa: E402
 from sklearn_ihgmm.depth import DepthMapTransformer, euclidean_segments  # noqa: E402
 from sklearn_ihgmm.metrics import point_cells  # noqa: E402
+from sklearn.base import BaseEstimator, TransformerMixin  # noqa: E402
+from sklearn.pipeline import make_pipeline  # noqa: E402
+
+import speed_of_light as sol  # noqa: E402
+
+
+class _NoOp(TransformerMixin, BaseEstimator):
+    def fit(self, X, y=None):
+        return self
+
+    def transform(self, X):
+        return X
+
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -45,8 +63,12 @@ def main():
     IHGaussianMixture().fit(clouds[0])  # warm-up: load the numba cache
     camera = transformer._camera
     pose = np.eye(4)
+    pipe = make_pipeline(DepthMapTransformer(**TUM), IHGaussianMixture()).fit(depths[0])
+    noop = make_pipeline(_NoOp(), _NoOp())
     rows = {name: [] for name in ("transform", "voxel kernel", "fit", "segmentation",
-                                  "R cell ids", "hierarchy kernel", "end to end")}
+                                  "R cell ids", "hierarchy kernel", "end to end",
+                                  "pipeline fit", "no-op pipeline", "plain voxel kernel",
+                                  "EM sweep", "2-means sweep")}
     for depth, X in zip(depths, clouds):
         gmm = IHGaussianMixture().fit(X)
         segments = euclidean_segments(X, gmm.segment_distance)
@@ -67,11 +89,30 @@ def main():
         rows["hierarchy kernel"].append(best_ms(hierarchy, r))
         rows["end to end"].append(best_ms(
             lambda: IHGaussianMixture().fit(transformer.transform(depth)), r))
+        rows["pipeline fit"].append(best_ms(lambda: pipe.fit(depth), r))
+        rows["no-op pipeline"].append(best_ms(lambda: noop.fit(depth), r))
+        rows["plain voxel kernel"].append(best_ms(
+            lambda: sol.plain_voxel_means(depth, *camera[:5], 0.1), r))
+        start = sol.sweep_inputs(X)
+        rows["EM sweep"].append(best_ms(lambda: sol.em_sweep(X, *start), r))
+        rows["2-means sweep"].append(best_ms(lambda: sol.two_means_sweep(X, start[1]), r))
     print(f"TUM fr1/xyz, {len(depths)} frames, median {np.median([len(c) for c in clouds]):.0f}"
           " filtered points; ms per frame (median over frames of the best of "
           f"{args.repeats})")
     for name, values in rows.items():
         print(f"  {name:<18}{np.median(values):8.3f}")
+    ratio = {name: np.array(v) for name, v in rows.items()}
+    print("from the least work (per frame, median over frames):")
+    print(f"  transform / plain voxel kernel     "
+          f"{np.median(ratio['transform'] / ratio['plain voxel kernel']):6.2f}")
+    print(f"  voxel kernel / plain voxel kernel  "
+          f"{np.median(ratio['voxel kernel'] / ratio['plain voxel kernel']):6.2f}")
+    print(f"  fit / EM sweep                     {np.median(ratio['fit'] / ratio['EM sweep']):6.1f}")
+    print(f"  fit / 2-means sweep                "
+          f"{np.median(ratio['fit'] / ratio['2-means sweep']):6.1f}")
+    print(f"  pipeline fit - end to end, ms      "
+          f"{np.median(ratio['pipeline fit'] - ratio['end to end']):+6.3f}"
+          f"  (no-op pipeline {np.median(ratio['no-op pipeline']):.3f} ms)")
     print("fit with parts switched off (ms per frame, components):")
     for name, params in (("defaults", {}), ("no R (lambda_r=0)", dict(lambda_r=0.0)),
                          ("no EM (split_threshold=0)", dict(split_threshold=0)),

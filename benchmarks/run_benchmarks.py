@@ -54,6 +54,7 @@ from sklearn_ihgmm.metrics import coverage_rate, reconstruction_accuracy  # noqa
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import baselines  # noqa: E402
+import speed_of_light  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 VOXEL = 0.1
@@ -233,6 +234,98 @@ def summarise(rec, frame_ids):
         "per_frame": {"id": frame_ids[:len(ms)], "ms": rec.ms, "components": rec.k,
                       "R": rec.r, "coverage": rec.coverage},
     }
+
+
+# ============================================================ speed of light
+SOL_REPEATS = 7  # at least: these rows are ratios of sub-millisecond stages
+SOL_ROWS = ("plain voxel kernel", "transform", "transform + fit", "pipeline fit",
+            "no-op pipeline", "fit", "EM sweep", "2-means sweep")
+
+
+def measure_speed_of_light(dataset, repeats):
+    """Per frame of a depth-image data set, interleaved, best of ``repeats`` (ms):
+    the product's stages and the least work of each (benchmarks/speed_of_light.py)."""
+    from sklearn.base import BaseEstimator, TransformerMixin
+    from sklearn.pipeline import make_pipeline
+
+    class NoOp(TransformerMixin, BaseEstimator):  # scikit-learn's own Pipeline cost
+        def fit(self, X, y=None):
+            return self
+
+        def transform(self, X):
+            return X
+
+    transformer = dataset.frames[0].prepare.__self__
+    camera = transformer._camera[:5]
+    pipe = make_pipeline(DepthMapTransformer(**transformer.get_params()), IHGaussianMixture())
+    noop = make_pipeline(NoOp(), NoOp())
+    rows = {name: [] for name in SOL_ROWS}
+    for frame in dataset.frames:
+        depth, X = frame.source, frame.X
+        start = speed_of_light.sweep_inputs(X)
+        centres = start[1]
+        fns = {
+            "plain voxel kernel": lambda: speed_of_light.plain_voxel_means(depth, *camera, VOXEL),
+            "transform": lambda: transformer.transform(depth),
+            "transform + fit": lambda: IHGaussianMixture().fit(transformer.transform(depth)),
+            "pipeline fit": lambda: pipe.fit(depth),
+            "no-op pipeline": lambda: noop.fit(depth),
+            "fit": lambda: IHGaussianMixture().fit(X),
+            "EM sweep": lambda: speed_of_light.em_sweep(X, *start),
+            "2-means sweep": lambda: speed_of_light.two_means_sweep(X, centres),
+        }
+        best = {name: np.inf for name in fns}
+        for _ in range(max(1, repeats)):  # interleaved: load on the machine hits all alike
+            for name, fn in fns.items():
+                best[name] = min(best[name], timed(fn, 1)[0])
+        for name in fns:
+            rows[name].append(1e3 * best[name])
+    med = {name: float(np.median(v)) for name, v in rows.items()}
+    per_frame = {name: np.array(v) for name, v in rows.items()}
+    return {
+        "n_frames": len(dataset.frames),
+        "ms_median": med,
+        "per_frame_ms": {name: list(map(float, v)) for name, v in rows.items()},
+        "ratios_median": {  # per frame, then the median over frames
+            "transform / plain voxel kernel": float(np.median(
+                per_frame["transform"] / per_frame["plain voxel kernel"])),
+            "pipeline fit - (transform + fit), ms": float(np.median(
+                per_frame["pipeline fit"] - per_frame["transform + fit"])),
+            "fit / EM sweep": float(np.median(per_frame["fit"] / per_frame["EM sweep"])),
+            "fit / 2-means sweep": float(np.median(
+                per_frame["fit"] / per_frame["2-means sweep"])),
+        },
+    }
+
+
+def speed_of_light_table(title, sol):
+    med, ratios = sol["ms_median"], sol["ratios_median"]
+    what = {
+        "plain voxel kernel": "least work: one pass, a hash of voxel sums, no exactness",
+        "transform": f"{ratios['transform / plain voxel kernel']:.2f} x the plain kernel",
+        "transform + fit": "depth image to mixture, as a user calls it",
+        "pipeline fit": (f"make_pipeline(DepthMapTransformer, IHGaussianMixture).fit: "
+                         f"{ratios['pipeline fit - (transform + fit), ms']:+.3f} ms"),
+        "no-op pipeline": "scikit-learn's Pipeline.fit of two no-op steps",
+        "fit": (f"{ratios['fit / EM sweep']:.0f} EM sweeps, "
+                f"{ratios['fit / 2-means sweep']:.0f} 2-means sweeps"),
+        "EM sweep": "least work: one E+M step, 2 full-covariance components, all points",
+        "2-means sweep": "least work: one assignment + update, 2 centres, all points",
+    }
+    rows = [[name, f"{med[name]:.3f}", what[name]] for name in SOL_ROWS]
+    return (f"\n## speed of light, {title}: {sol['n_frames']} frame(s), per frame best of n "
+            "(interleaved), median over frames\n"
+            + table(["stage", "ms", "vs the least work"], rows, ["<", ">", "<"]))
+
+
+def per_frame_speedup(summary, slow, fast):
+    """Median over frames of ``slow`` ms / ``fast`` ms (methods of one data set)."""
+    a, b = summary.get(slow), summary.get(fast)
+    if not a or not b:
+        return None
+    n = min(len(a["per_frame"]["ms"]), len(b["per_frame"]["ms"]))
+    return float(np.median(np.array(a["per_frame"]["ms"][:n])
+                           / np.array(b["per_frame"]["ms"][:n])))
 
 
 # ================================================================ start-up
@@ -424,13 +517,22 @@ def machine_info():
     import sklearn
 
     cpu = platform.processor() or platform.machine()
+    family = {}
     with contextlib.suppress(OSError):
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
+            key, _, value = line.partition(":")
+            key = key.strip()
+            if key in ("vendor_id", "cpu family", "model") and key not in family:
+                family[key] = value.strip()
+            if key == "model name":
+                cpu = value.strip()
                 break
     info = {
         "cpu": cpu,
+        # one reference file per family: benchmarks/results/reference-<cpu_family>.json
+        "cpu_family": "-".join(family.get(k, "?") for k in ("vendor_id", "cpu family", "model"))
+        if family else platform.machine(),
+        "cpu_flags_avx512": _has_flag("avx512f"), "cpu_flags_fma": _has_flag("fma"),
         "cores": os.cpu_count(),
         "cores_available": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
         else os.cpu_count(),
@@ -444,6 +546,14 @@ def machine_info():
         "git": git_state(),
     }
     return info
+
+
+def _has_flag(flag):
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                return flag in line.split(":", 1)[1].split()
+    return None
 
 
 def git_state():
@@ -522,6 +632,18 @@ def compare(new, old_path):
                 else " (other mode: other frames, so only a rough guide)")
         print(f"\nms/frame of {REFERENCE_METHOD}, median over each run's frames{note}:")
         print(table(["data set", "ms old", "ms new", "new/old"], speed))
+    moved = []
+    for key, ds in new["datasets"].items():
+        was = old.get("datasets", {}).get(key, {}).get("methods", {}).get(REFERENCE_METHOD)
+        now = ds["methods"].get(REFERENCE_METHOD)
+        if was and now:
+            k_old = dict(zip(was["per_frame"]["id"], was["per_frame"]["components"]))
+            k_new = dict(zip(now["per_frame"]["id"], now["per_frame"]["components"]))
+            common = [f for f in k_new if f in k_old]
+            moved.append([key, len(common), sum(k_old[f] != k_new[f] for f in common)])
+    if moved:
+        print(f"\ncomponents of {REFERENCE_METHOD} per frame, against the old run:")
+        print(table(["data set", "frames", "frames with other K"], moved))
     print(f"{flagged} data set(s) flagged" if flagged else "no R change over the tolerance")
     return flagged
 
@@ -579,6 +701,15 @@ def main(argv=None):
                                            "methods": summary}
             print(dataset_table(ds.title, len(ds.frames), n_points, summary, ds.note),
                   flush=True)
+            speedup = per_frame_speedup(summary, "H-EM-GMM (BIC)", "IH-GMM E e2e")
+            if speedup is not None:
+                results["datasets"][ds.key]["hem_over_e2e_median"] = speedup
+                print(f"H-EM-GMM / IH-GMM E e2e, per frame, median: {speedup:.1f}x")
+            if isinstance(getattr(ds.frames[0].prepare, "__self__", None), DepthMapTransformer):
+                print(f"[run] speed of light: {ds.title}", file=sys.stderr, flush=True)
+                sol = measure_speed_of_light(ds, max(SOL_REPEATS, repeats))
+                results["datasets"][ds.key]["speed_of_light"] = sol
+                print(speed_of_light_table(ds.title, sol), flush=True)
     print(f"\n'x ours': time over {REFERENCE_METHOD} on the same frame (median); "
           "'bytes %': 10 float32 per component / 3 float32 per filtered point.")
     if not args.no_startup:
