@@ -211,3 +211,22 @@ def test_docs_build_without_warnings(tmp_path):
     assert (out / "auto_examples" / "plot_hierarchy_levels.html").is_file()
     assert "sphx_glr_plot_hierarchy_levels_001.png" in (
         out / "user_guide.html").read_text(encoding="utf-8")
+
+
+def test_perf_table_renders_the_speed_of_light(tmp_path):
+    perf = _load(DOCS / "_ext" / "perf_table.py")
+    sol = {"n_frames": 2, "ms_median": {"plain voxel kernel": 1.132, "transform": 0.925},
+           "ratios_median": {"transform / plain voxel kernel": 0.8172,
+                             "pipeline fit - (transform + fit), ms": 0.3271}}
+    results = {"machine": {"cpu": "test CPU"},
+               "datasets": {"toy": {"title": "toy frames", "speed_of_light": sol,
+                                    "hem_over_e2e_median": 91.6, "methods": {}}},
+               "startup": {"import_ms": {"median": 850.0, "n": 3}}}
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps(results), encoding="utf-8")
+    full = "\n".join(perf.render(path))
+    assert "Speed of light: toy frames" in full and "1.13" in full and "850 ms" in full
+    assert "transform / plain voxel kernel 0.82" in full and "0.327 ms" in full
+    assert "H-EM-GMM / IH-GMM E e2e 92x" in full
+    only = "\n".join(perf.render(path, sections="speed-of-light"))
+    assert "Speed of light: toy frames" in only and "850 ms" not in only

@@ -5,7 +5,8 @@ As a Sphinx extension (listed in ``docs/conf.py``) it adds the directive::
     .. benchmark-results:: ../benchmarks/results/reference.json
 
 which reads the file when the page is built (the path is relative to the page) and
-inserts one table per data set and one of the start-up costs. When the file is absent
+inserts one table per data set, the speed-of-light tables and one of the start-up
+costs (``:sections: speed-of-light``: the machine and the speed-of-light tables only). When the file is absent
 or cannot be read, it inserts a note saying so instead, so the documentation always
 builds. The page is rebuilt whenever the file changes.
 
@@ -147,6 +148,43 @@ def _dataset_table(key, data):
     return lines
 
 
+_SOL_WHAT = {
+    "plain voxel kernel": "the least work of the pretreatment: one pass, a hash of voxel sums",
+    "transform": "DepthMapTransformer.transform",
+    "transform + fit": "depth image to mixture, as a user calls it",
+    "pipeline fit": "make_pipeline(DepthMapTransformer(...), IHGaussianMixture()).fit",
+    "no-op pipeline": "scikit-learn's own Pipeline.fit of two no-op steps",
+    "fit": "IHGaussianMixture().fit of the filtered points",
+    "EM sweep": "the least work of an EM step: one E+M step, 2 components, all points",
+    "2-means sweep": "one 2-means assignment and update over all points",
+}
+
+
+def _speed_of_light(key, data):
+    """The product's stages against the least work, for one depth-image data set."""
+    sol = data.get("speed_of_light")
+    if not isinstance(sol, dict) or not isinstance(sol.get("ms_median"), dict):
+        return []
+    med, ratios = sol["ms_median"], sol.get("ratios_median") or {}
+    rows = [[name, _number(ms), _SOL_WHAT.get(name, "")] for name, ms in med.items()]
+    lines = [f".. rubric:: Speed of light: {data.get('title') or key}", ""]
+    lines += _list_table("", ["stage", "ms/frame (median)", "what"], rows, widths=[20, 12, 60])
+    said = []
+    if "transform / plain voxel kernel" in ratios:
+        said.append(f"transform / plain voxel kernel {_fixed(ratios['transform / plain voxel kernel'], 2)}")
+    if "pipeline fit - (transform + fit), ms" in ratios:
+        said.append("Pipeline fit - (transform + fit) "
+                    f"{_fixed(ratios['pipeline fit - (transform + fit), ms'], 3)} ms")
+    if "fit / EM sweep" in ratios:
+        said.append(f"fit = {_fixed(ratios['fit / EM sweep'], 0)} EM sweeps")
+    hem = data.get("hem_over_e2e_median")
+    if hem is not None:
+        said.append(f"H-EM-GMM / IH-GMM E e2e {_fixed(hem, 0)}x")
+    if said:
+        lines += ["Per frame, then the median over frames: " + "; ".join(said) + ".", ""]
+    return lines
+
+
 def _summary(datasets):
     header = ["data set", "frames", "points", "IH-GMM E end to end (ms)", "fit (ms)", "K",
               "R", "bytes %"]
@@ -220,20 +258,28 @@ def missing_note(path, reason="no benchmark results yet"):
     ]
 
 
-def results_to_rst(results):
-    """reStructuredText lines of the tables of one benchmark JSON (a dict)."""
+SECTIONS = ("all", "speed-of-light")
+
+
+def results_to_rst(results, sections="all"):
+    """reStructuredText lines of the tables of one benchmark JSON (a dict); ``sections``
+    "speed-of-light" keeps the machine line and the speed-of-light tables only."""
     if not isinstance(results, dict):
         raise ValueError("the benchmark JSON must hold an object at the top level")
     datasets = results.get("datasets") or {}
     lines = _machine(results)
-    lines += _summary(datasets)
+    if sections == "all":
+        lines += _summary(datasets)
+        for key, data in datasets.items():
+            lines += _dataset_table(key, data or {})
     for key, data in datasets.items():
-        lines += _dataset_table(key, data or {})
-    lines += _startup(results.get("startup"))
+        lines += _speed_of_light(key, data or {})
+    if sections == "all":
+        lines += _startup(results.get("startup"))
     return lines
 
 
-def render(path, shown_path=None):
+def render(path, shown_path=None, sections="all"):
     """reStructuredText lines for the file at ``path``: tables, or a note."""
     path = Path(path)
     shown = shown_path or str(path)
@@ -241,7 +287,7 @@ def render(path, shown_path=None):
         return missing_note(shown)
     try:
         results = json.loads(path.read_text(encoding="utf-8"))
-        return results_to_rst(results)
+        return results_to_rst(results, sections)
     except (OSError, ValueError, TypeError, AttributeError, KeyError) as exc:
         return missing_note(shown, f"the file could not be read: {exc}".replace("`", "'"))
 
@@ -262,13 +308,14 @@ def setup(app):
 
         required_arguments = 1
         has_content = False
-        option_spec = {"shown-path": directives.unchanged}
+        option_spec = {"shown-path": directives.unchanged,
+                       "sections": lambda arg: directives.choice(arg, SECTIONS)}
 
         def run(self):
             rel, path = self.env.relfn2path(self.arguments[0], self.env.docname)
             self.env.note_dependency(path)  # rebuild the page when the results change
             shown = self.options.get("shown-path", self.arguments[0])
-            lines = render(path, shown)
+            lines = render(path, shown, self.options.get("sections", "all"))
             if not Path(path).is_file():
                 logger.info("benchmark-results: %s is absent; writing a note instead", path)
             container = nodes.container()
