@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit
 
 from .fma import fma
+from .sort import argsort_stable
 
 INDEX_OFFSET = 1 << 20  # added to voxel indices in (-2**20, 2**20): 21 bits per axis in a key
 FACE_MARGIN = 2.0**-25  # voxels; far above the rounding of x * (1 / size)
@@ -244,7 +245,7 @@ def _divided_key(x, y, z, size):
 @njit(cache=True, inline="always")
 def _means_in_key_order(sums, counts, keys, m):
     """The means of the ``m`` voxels, sorted by key (packed keys sort lexicographically)."""
-    order = np.argsort(keys[:m])
+    order = argsort_stable(keys[:m])
     out = np.empty((m, 3))
     for j in range(m):
         s = order[j]
@@ -374,9 +375,9 @@ def _sorted_means(points, size):
     """Voxel means by a stable lexicographic sort of float voxel indices (any extent)."""
     n = points.shape[0]
     c = np.floor(points / size)
-    order = np.argsort(c[:, 2], kind="mergesort")  # mergesort is stable
-    order = order[np.argsort(c[order, 1], kind="mergesort")]
-    order = order[np.argsort(c[order, 0], kind="mergesort")]
+    order = argsort_stable(c[:, 2].copy())  # three stable sorts: lexicographic order
+    order = order[argsort_stable(c[order, 1])]
+    order = order[argsort_stable(c[order, 0])]
     out = np.empty((n, 3))
     m = 0
     start = 0
