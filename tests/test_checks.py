@@ -164,3 +164,13 @@ def test_check_real_and_kernel_array_values():
     k = kernel_array(a)
     assert k.dtype == np.float64 and k.flags.c_contiguous and k.flags.writeable
     np.testing.assert_array_equal(k, a)
+
+
+def test_former_module_names_still_import():
+    from sklearn_ihgmm import _checks, _mixture, _params, cli, depth, segmentation
+
+    assert _params.validate_params is _checks.check_mixture
+    assert _params.fitted_from_params is _mixture.fitted_from_params
+    assert _params.check_rigid_pose is _checks.check_rigid_pose
+    assert depth.euclidean_segments is segmentation.euclidean_segments
+    assert cli.compress_frame is cli.fit_demo_frame

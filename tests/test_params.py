@@ -8,12 +8,9 @@ from scipy.special import logsumexp
 from sklearn.mixture import GaussianMixture
 
 from sklearn_ihgmm import IHGaussianMixture
-from sklearn_ihgmm._params import (
-    check_rigid_pose,
-    fitted_from_params,
-    transform_params,
-    validate_params,
-)
+from sklearn_ihgmm._checks import check_mixture as validate_params
+from sklearn_ihgmm._checks import check_rigid_pose
+from sklearn_ihgmm._mixture import fitted_from_params, transform_params
 
 
 def mixture(rng, k=4, d=3):
@@ -181,7 +178,7 @@ def test_check_rigid_pose_tolerance(rng):
 
 
 def test_to_camera_frame_inverts_the_pose(rng):
-    from sklearn_ihgmm._params import to_camera_frame
+    from sklearn_ihgmm._mixture import to_camera_frame
 
     w, m, c = mixture(rng, 3, 3)
     pose = np.eye(4)
