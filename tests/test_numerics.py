@@ -44,10 +44,15 @@ def domain_sweep():
     return np.concatenate([x, -x])  # exp(-|x|): the sign must not matter
 
 
-def test_exp_neg_abs_within_one_ulp_of_numpy_exp_over_its_domain():
+def test_exp_neg_abs_within_two_ulp_of_numpy_exp_over_its_domain():
+    # 1 ulp of ours (against the exact value: next test) plus np.exp's own error, which
+    # is below 1 ulp in numpy 2 (measured: never more than 1 ulp apart) but not in
+    # numpy 1.24 (2 ulp apart at some points, where ours is within 1 of the exact value)
     x = domain_sweep()
     got = exp_neg_abs_of(x)
-    assert ulps(got, np.exp(-np.abs(x))).max() <= 1.0
+    apart = ulps(got, np.exp(-np.abs(x)))
+    assert apart.max() <= 2.0
+    assert np.mean(apart > 1.0) < 1e-3
 
 
 @pytest.mark.skipif(not WIDE, reason="long double is float64 here: no wider reference")

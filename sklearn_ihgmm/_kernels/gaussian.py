@@ -30,8 +30,8 @@ def exp_neg_abs(x, out, bits, scale):
     taken here costs reference counts per call: see ``_kernels``).
     Values below ``exp(-708)`` come out as ``exp(-708)`` instead of smaller
     or zero (also for ``|x| = inf``): harmless where they are weights added to
-    terms of order one. NaN gives NaN. (tests/test_numerics.py: within 1 ulp of
-    ``np.exp`` and, measured, 0.88 ulp of the exact value over the domain.)
+    terms of order one. NaN gives NaN. (tests/test_numerics.py: at most 0.88 ulp
+    from the exact value over the domain, measured against long-double ``exp``.)
     """
     for i in range(x.shape[0]):
         t = max(-abs(x[i]), _EXP_MIN)
