@@ -107,7 +107,8 @@ def main():
           f"{np.median(ratio['transform'] / ratio['plain voxel kernel']):6.2f}")
     print(f"  voxel kernel / plain voxel kernel  "
           f"{np.median(ratio['voxel kernel'] / ratio['plain voxel kernel']):6.2f}")
-    print(f"  fit / EM sweep                     {np.median(ratio['fit'] / ratio['EM sweep']):6.1f}")
+    em = np.median(ratio['fit'] / ratio['EM sweep'])
+    print(f"  fit / EM sweep                     {em:6.1f}")
     print(f"  fit / 2-means sweep                "
           f"{np.median(ratio['fit'] / ratio['2-means sweep']):6.1f}")
     print(f"  pipeline fit - end to end, ms      "

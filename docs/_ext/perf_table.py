@@ -6,9 +6,9 @@ As a Sphinx extension (listed in ``docs/conf.py``) it adds the directive::
 
 which reads the file when the page is built (the path is relative to the page) and
 inserts one table per data set, the speed-of-light tables and one of the start-up
-costs (``:sections: speed-of-light``: the machine and the speed-of-light tables only). When the file is absent
-or cannot be read, it inserts a note saying so instead, so the documentation always
-builds. The page is rebuilt whenever the file changes.
+costs (``:sections: speed-of-light``: the machine and the speed-of-light tables only).
+When the file is absent or cannot be read, it inserts a note saying so instead, so the
+documentation always builds. The page is rebuilt whenever the file changes.
 
 As a script it prints the same reStructuredText::
 
@@ -171,7 +171,8 @@ def _speed_of_light(key, data):
     lines += _list_table("", ["stage", "ms/frame (median)", "what"], rows, widths=[20, 12, 60])
     said = []
     if "transform / plain voxel kernel" in ratios:
-        said.append(f"transform / plain voxel kernel {_fixed(ratios['transform / plain voxel kernel'], 2)}")
+        plain = _fixed(ratios["transform / plain voxel kernel"], 2)
+        said.append(f"transform / plain voxel kernel {plain}")
     if "pipeline fit - (transform + fit), ms" in ratios:
         said.append("Pipeline fit - (transform + fit) "
                     f"{_fixed(ratios['pipeline fit - (transform + fit), ms'], 3)} ms")
