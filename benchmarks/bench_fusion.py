@@ -2,16 +2,16 @@
 
 For every data set (the shared TUM fr1/xyz 30 frames, ICL-NUIM 5 and Redwood 5 frames
 with their poses, and a 100-frame sequence of the synthetic room: one lap of its camera
-path, then the same poses again with new sensor noise), each frame is fitted with ``IHGaussianMixture()`` on its
-0.1 m voxel-filtered camera-frame points, moved with its camera-to-world pose and
-added to a :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap` (models only, never
-points). The yardstick: all frames' world points together, voxel filtered at 0.1 m,
-scored with ``reconstruction_accuracy`` and the mean log-likelihood (``score``), and
-one ``IHGaussianMixture()`` refitted on them.
+path, then the same poses again with new sensor noise), each frame is fitted with
+``IHGaussianMixture()`` on its 0.1 m voxel-filtered camera-frame points, moved with its
+camera-to-world pose and added to a :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap`
+(models only, never points). The yardstick: all frames' world points together, voxel
+filtered at 0.1 m, scored with ``reconstruction_accuracy`` and the mean log-likelihood
+(``score``), and one ``IHGaussianMixture()`` refitted on them.
 
 Run from the repository root::
 
-    PYTHONPATH=$PWD python benchmarks/bench_fusion.py [--quick] [-o results/fusion.json]
+    PYTHONPATH=$PWD python benchmarks/bench_fusion.py [--quick] [-o benchmarks/results/fusion.json]
 """
 
 import argparse
@@ -27,7 +27,7 @@ import numpy as np
 
 from sklearn_ihgmm import IHGaussianMixture
 from sklearn_ihgmm.camera import Intrinsics
-from sklearn_ihgmm.depth import DepthMapTransformer, voxel_filter
+from sklearn_ihgmm.depth import DepthMapTransformer
 from sklearn_ihgmm.io import quaternion_to_matrix, read_depth_png
 from sklearn_ihgmm.metrics import reconstruction_accuracy
 
@@ -325,11 +325,12 @@ def render_errors(models, poses, data):
         return (float(np.mean(np.abs(e))), float(np.sqrt(np.mean(e * e))),
                 float(np.mean(rendered[depth > 0] == 0)), float(np.mean(depth[rendered > 0] == 0)))
 
+    renders = [("frame's own model", lambda i: render_depth(models[i], intrinsics=cam))]
+    renders += [(f"map ({merge}) at the frame's pose",
+                 (lambda g: lambda i: render_depth(g, intrinsics=cam, pose=poses[i]))(g))
+                for merge, g in maps.items()]
     rows = {}
-    for label, render in [("frame's own model", lambda i: render_depth(models[i], intrinsics=cam))] + [
-            (f"map ({merge}) at the frame's pose",
-             (lambda g: lambda i: render_depth(g, intrinsics=cam, pose=poses[i]))(g))
-            for merge, g in maps.items()]:
+    for label, render in renders:
         e = np.array([errors(render(i), depths[i]) for i in range(len(models))])
         rows[label] = dict(zip(("mae_m", "rmse_m", "empty", "overfilled"), e.mean(axis=0)))
         print(f"  render {label:<36} MAE {rows[label]['mae_m']:.4f} m "

@@ -9,7 +9,7 @@ Layout
 ------
 
 A delta is a record of kind ``2`` ("delta") in version 2 of the wire format
-(:func:`sklearn_ihgmm._wire.pack_record`: magic ``b"IHGM"``, version, kind, precision
+(``sklearn_ihgmm._wire.pack_record``: magic ``b"IHGM"``, version, kind, precision
 ``float64``, dimension ``d``, the number ``U`` of component records, the body length and
 a CRC-32 over everything). Its body, every field little-endian:
 
@@ -33,7 +33,7 @@ offset  type   field
 
 A delta takes ``64 + 84 U + 4 D`` bytes in 3-D (24 of the wire header, 40 of the body's
 header). The records hold the covariance itself in float64, not the Cholesky factor of
-:func:`~sklearn_ihgmm._wire.encode_components`, because the receiver must hold the
+``sklearn_ihgmm._wire.encode_components``, because the receiver must hold the
 sender's map bit for bit (``U^T U`` of a factor does not give back the covariance's
 bits): the digests check it, and the next delta builds on it.
 

@@ -586,9 +586,9 @@ def run_track(args):
 
 def run_map(args):
     from ._estimator import IHGaussianMixture
-    from .io import DepthFrame
     from .depth import DepthMapTransformer, voxel_filter
     from .fusion import GaussianMixtureMap
+    from .io import DepthFrame
     from .metrics import reconstruction_accuracy
     from .sequence import progress
 

@@ -70,12 +70,13 @@ cost of ``add`` of both rules on real and synthetic sequences are measured by
 
 Versions and deltas
 -------------------
-Every ``add`` makes a new ``version_``; :meth:`GaussianMixtureMap.delta` returns the
-components added or changed since an older version (float64, CRC-checked, with digests
-of the base and new states; layout in :mod:`sklearn_ihgmm._delta`), and
-:meth:`GaussianMixtureMap.apply_delta` on a copy of the older map reproduces the newer
-one bit for bit, or refuses a damaged, replayed, out-of-order or wrong-base delta and
-leaves the map unchanged.
+Every ``add`` makes a new ``version_``;
+:meth:`~sklearn_ihgmm.GaussianMixtureMap.delta` returns the components added or changed
+since an older version (float64, CRC-checked, with digests of the base and new states; a
+record of kind "delta" in version 2 of the wire format, body in
+:mod:`sklearn_ihgmm._delta`), and :meth:`~sklearn_ihgmm.GaussianMixtureMap.apply_delta`
+on a copy of the older map reproduces the newer one bit for bit, or refuses a damaged,
+replayed, out-of-order or wrong-base delta and leaves the map unchanged.
 
 Examples
 --------
@@ -97,6 +98,7 @@ from numbers import Integral, Real
 import numpy as np
 from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
+from sklearn.utils import metadata_routing
 
 from . import _delta
 from ._checks import check_mixture
@@ -104,8 +106,8 @@ from ._compat import HasMethods, Interval, StrOptions
 from ._mixture import fitted_from_params, transform_params
 from ._validation import validate_params_once
 from ._wire import nbytes as _wire_nbytes
-from .camera import Intrinsics
 from ._wire import to_bytes as _wire_to_bytes
+from .camera import Intrinsics
 
 __all__ = ["GaussianMixtureMap", "context_prefers_merge", "criterion_prefers_merge",
            "gaussian_distance", "merge_moments"]
@@ -460,6 +462,11 @@ class GaussianMixtureMap(BaseEstimator):
     >>> gmap.n_frames_, gmap.nbytes_ == 16 + 40 * gmap.n_components_
     (2, True)
     """
+
+    # add()'s keywords are not metadata to route (no set_partial_fit_request)
+    __metadata_request__partial_fit = {"pose": metadata_routing.UNUSED,
+                                       "intrinsics": metadata_routing.UNUSED,
+                                       "n_points": metadata_routing.UNUSED}
 
     _parameter_constraints: dict = {
         "merge_threshold": [Interval(Real, 0, None, closed="left"), None],

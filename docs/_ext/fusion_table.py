@@ -21,7 +21,8 @@ REGENERATE = "python benchmarks/bench_fusion.py -o benchmarks/results/fusion.jso
 _NAMES = {"tum_fr1_xyz": "TUM fr1/xyz (real Kinect frames, ground-truth poses)",
           "icl_nuim": "ICL-NUIM living room (rendered)",
           "redwood": "Redwood living room 1 (rendered, Kinect noise)",
-          "synthetic_room_100": "synthetic room, one lap of the camera path, then the same poses again"}
+          "synthetic_room_100": "synthetic room, one lap of the camera path, then the same "
+                                "poses again"}
 
 
 def _table(title, header, rows):
