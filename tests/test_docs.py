@@ -119,11 +119,6 @@ def test_exchange_tables_render_results_or_a_note(tmp_path, monkeypatch):
         "render": {"toy": {**meta, "rows": {"mode 3": {
             "method": "mode", "n_sigma": 3.0, "MAE": 0.0331, "RMSE": 0.106, "empty": 0.0,
             "overfilled": 0.225, "ms_median": 7.25}}}},
-        "fusion": {"title": "toy", "n_frames": 2, "n_points": 1052,
-                   "rows": {"GaussianMixtureMap(0.9)": {"components": 90,
-                                                        "bytes_float32": 3616,
-                                                        "R": 0.7724, "H": 0.3}},
-                   "growth": {"0.9": {"1": 43, "2": 61}}},
     }
     path = tmp_path / "exchange.json"
     path.write_text(json.dumps(results), encoding="utf-8")
@@ -131,10 +126,8 @@ def test_exchange_tables_render_results_or_a_note(tmp_path, monkeypatch):
     assert "list-table" in wire and "0.9635" in wire and "559" in wire and "test CPU" in wire
     render = "\n".join(tables.render(path, "render"))
     assert "0.0331" in render and "22.5 %" in render
-    fusion = "\n".join(tables.render(path, "fusion"))
-    assert "3,616" in fusion and "1052" in fusion and "61 after 2" in fusion
     with pytest.raises(ValueError, match="table must be one of"):
-        tables.render(path, "speed")
+        tables.render(path, "fusion")  # measured by bench_fusion.py, tabled elsewhere
     if EXCHANGE_JSON.is_file():  # the real file, as the docs build reads it
         for table in tables.TABLES:
             assert "list-table" in "\n".join(tables.render(EXCHANGE_JSON, table))
@@ -211,3 +204,22 @@ def test_docs_build_without_warnings(tmp_path):
     assert (out / "auto_examples" / "plot_hierarchy_levels.html").is_file()
     assert "sphx_glr_plot_hierarchy_levels_001.png" in (
         out / "user_guide.html").read_text(encoding="utf-8")
+
+
+def test_perf_table_renders_the_speed_of_light(tmp_path):
+    perf = _load(DOCS / "_ext" / "perf_table.py")
+    sol = {"n_frames": 2, "ms_median": {"plain voxel kernel": 1.132, "transform": 0.925},
+           "ratios_median": {"transform / plain voxel kernel": 0.8172,
+                             "pipeline fit - (transform + fit), ms": 0.3271}}
+    results = {"machine": {"cpu": "test CPU"},
+               "datasets": {"toy": {"title": "toy frames", "speed_of_light": sol,
+                                    "hem_over_e2e_median": 91.6, "methods": {}}},
+               "startup": {"import_ms": {"median": 850.0, "n": 3}}}
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps(results), encoding="utf-8")
+    full = "\n".join(perf.render(path))
+    assert "Speed of light: toy frames" in full and "1.13" in full and "850 ms" in full
+    assert "transform / plain voxel kernel 0.82" in full and "0.327 ms" in full
+    assert "H-EM-GMM / IH-GMM E e2e 92x" in full
+    only = "\n".join(perf.render(path, sections="speed-of-light"))
+    assert "Speed of light: toy frames" in only and "850 ms" not in only

@@ -118,7 +118,8 @@ def _partition(perm, start, labels, log_gauss, maha, n_first, tmp, node_logp, no
             tmp[b] = perm[start + t]
             node_logp[b], node_maha[b] = log_gauss[t, 1], maha[t, 1]
             b += 1
-    perm[start:start + m] = tmp[start:start + m]
+    for t in range(start, start + m):  # a loop, not a slice assignment: no shape check
+        perm[t] = tmp[t]
 
 
 @njit(cache=True, inline="always")
@@ -190,6 +191,8 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
     n_uniform = 0
     tmp = np.empty(n, dtype=np.int64)
     scratch = np.full((2, centres.shape[0]), -1, dtype=np.int64)  # cell marks, by stamp
+    # counts as np.int64, not literals: numba compiles a callee once per literal argument
+    zero, one, two = np.int64(0), np.int64(1), np.int64(2)
 
     while n_stacked > 0:
         n_stacked -= 1
@@ -201,12 +204,13 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
         if not stack_has_fit[top]:
             zeros = np.zeros(m, dtype=np.int64)
             _, mean_whole, cov_whole, prec_whole, log_gauss_whole, maha_whole, _ = \
-                candidate_statistics(Xn, zeros, 1, reg_covar)
+                candidate_statistics(Xn, zeros, one, reg_covar)
             _put_gaussian(stack_mean, stack_cov, stack_prec, top,
-                          mean_whole, cov_whole, prec_whole, 0)
+                          mean_whole, cov_whole, prec_whole, zero)
             stack_cells[top] = -1.0
-            node_logp[start:stop] = log_gauss_whole[:, 0]
-            node_maha[start:stop] = maha_whole[:, 0]
+            for t in range(m):  # loops, not slice assignments: numba compiles a shape
+                node_logp[start + t] = log_gauss_whole[t, 0]  # check (and its string
+                node_maha[start + t] = maha_whole[t, 0]  # formatting) for those
         split = False
         if m >= 2 * min_samples_leaf:
             if use_pca:
@@ -220,7 +224,7 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
             counters[N_EM_RUNS] += em_iter > 0
             counters[N_UNCONVERGED] += (not km_conv) + (not em_conv)
             counts, means, covs, prec, log_gauss, maha, log_lik = candidate_statistics(
-                Xn, labels, 2, reg_covar)
+                Xn, labels, two, reg_covar)
             if min(counts[0], counts[1]) >= min_samples_leaf:
                 counters[N_SPLITS_TRIED] += 1
                 node_cells = cell_ids[perm[start:stop]]
@@ -233,12 +237,12 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
                     cells_whole = stack_cells[top]
                     cells_both, child_cells = _cells_of_children(means, covs, grid_size)
                 stamp = 2 * counters[N_SPLITS_TRIED]  # fresh cell marks for each score
-                whole = _score(code, lambdas, m, d, 1,
+                whole = _score(code, lambdas, m, d, one,
                                sequential_sum(node_logp[start:stop]),
                                node_maha[start:stop].reshape(m, 1),
                                stack_mean[top:top + 1], stack_prec[top:top + 1], cells_whole,
                                node_cells, centres, scratch, stamp)
-                both = _score(code, lambdas, m, d, 2, log_lik, maha, means, prec, cells_both,
+                both = _score(code, lambdas, m, d, two, log_lik, maha, means, prec, cells_both,
                               node_cells, centres, scratch, stamp + 1)
                 split = both > whole
         if not split:
