@@ -11,7 +11,7 @@ filtered at 0.1 m, scored with ``reconstruction_accuracy`` and the mean log-like
 
 Run from the repository root::
 
-    PYTHONPATH=$PWD python benchmarks/bench_fusion.py [--quick] [-o results/fusion.json]
+    PYTHONPATH=$PWD python benchmarks/bench_fusion.py [--quick] [-o benchmarks/results/fusion.json]
 """
 
 import argparse
@@ -325,12 +325,12 @@ def render_errors(models, poses, data):
         return (float(np.mean(np.abs(e))), float(np.sqrt(np.mean(e * e))),
                 float(np.mean(rendered[depth > 0] == 0)), float(np.mean(depth[rendered > 0] == 0)))
 
+    renders = [("frame's own model", lambda i: render_depth(models[i], intrinsics=cam))]
+    renders += [(f"map ({merge}) at the frame's pose",
+                 (lambda g: lambda i: render_depth(g, intrinsics=cam, pose=poses[i]))(g))
+                for merge, g in maps.items()]
     rows = {}
-    own = ("frame's own model", lambda i: render_depth(models[i], intrinsics=cam))
-    for label, render in [own] + [
-            (f"map ({merge}) at the frame's pose",
-             (lambda g: lambda i: render_depth(g, intrinsics=cam, pose=poses[i]))(g))
-            for merge, g in maps.items()]:
+    for label, render in renders:
         e = np.array([errors(render(i), depths[i]) for i in range(len(models))])
         rows[label] = dict(zip(("mae_m", "rmse_m", "empty", "overfilled"), e.mean(axis=0)))
         print(f"  render {label:<36} MAE {rows[label]['mae_m']:.4f} m "
