@@ -672,9 +672,9 @@ def run_track(args):
 
 def run_map(args):
     from ._estimator import IHGaussianMixture
-    from .io import DepthFrame
     from .depth import DepthMapTransformer, voxel_filter
     from .fusion import GaussianMixtureMap
+    from .io import DepthFrame
     from .metrics import reconstruction_accuracy
     from .sequence import progress
 
@@ -931,14 +931,15 @@ def build_parser():
         "warmup", help="compile the kernels ahead of time (e.g. in a Dockerfile)",
         description="Compile every numba kernel the commands use and cache it on disk, so "
                     "that the first real run starts at full speed (the first run after an "
-                    "install otherwise compiles them, about a minute on 2 cores).")
+                    "install otherwise compiles them, over a minute on 2 cores).")
     warm.set_defaults(run=run_warmup)
     return parser
 
 
-#: First-run compile time of the kernels a command needs, measured by
-#: benchmarks/bench_cold_start.py on 2 cores (the message says "about" this).
-COMPILE_SECONDS = 60
+#: First-run compile time of the kernels a command needs on 2 idle cores: the first demo
+#: took 103 s there before issue 14 (6 s warm), and benchmarks/bench_cold_start.py
+#: measured 0.81 of the compile time since (the message says "about" this).
+COMPILE_SECONDS = 80
 
 
 def run_warmup(args):

@@ -18,8 +18,8 @@ from PIL import Image, UnidentifiedImageError
 #: header is refused before any pixel is decoded (a small PNG can declare a huge image).
 MAX_PIXELS = 7680 * 4320
 
-__all__ = ["DepthFrame", "MAX_PIXELS", "read_depth_png", "read_tum_folder", "read_rosbag", "rosbag_topics",
-           "quaternion_to_matrix"]
+__all__ = ["DepthFrame", "MAX_PIXELS", "read_depth_png", "read_tum_folder", "read_rosbag",
+           "rosbag_topics", "quaternion_to_matrix"]
 
 _MODES = {
     "1": "1-bit black and white",

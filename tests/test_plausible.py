@@ -88,13 +88,16 @@ def test_depth_scale_thresholds():
     (msg,) = fit_warnings(depth, Intrinsics(**cam, depth_scale=1))
     assert "2e+03 m" in msg and "depth_scale=1000 it would be 2 m" in msg
     # 5000 units per metre on millimetres: 0.4 m is still typical, 0.3 m is not
-    assert fit_warnings(np.full((48, 64), 2000, np.uint16), Intrinsics(**cam, depth_scale=5000)) == []
+    assert fit_warnings(np.full((48, 64), 2000, np.uint16),
+                        Intrinsics(**cam, depth_scale=5000)) == []
     (msg,) = fit_warnings(np.full((48, 64), 1500, np.uint16), Intrinsics(**cam, depth_scale=5000))
     assert "0.3 m" in msg and "depth_scale=1000 it would be 1.5 m" in msg
     # a close-range camera at 0.3 m in millimetres: unusual, but 5000 would be worse
-    assert fit_warnings(np.full((48, 64), 300, np.uint16), Intrinsics(**cam, depth_scale=1000)) == []
+    assert fit_warnings(np.full((48, 64), 300, np.uint16),
+                        Intrinsics(**cam, depth_scale=1000)) == []
     # another scale than the common two: only the hard range counts
-    assert fit_warnings(np.full((48, 64), 3000, np.uint16), Intrinsics(**cam, depth_scale=10000)) == []
+    assert fit_warnings(np.full((48, 64), 3000, np.uint16),
+                        Intrinsics(**cam, depth_scale=10000)) == []
     # the median ignores min_depth / max_depth (a deliberate crop is no sign of a wrong scale)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -111,4 +114,5 @@ def test_principal_point_thresholds():
         (msg,) = fit_warnings(depth, Intrinsics(cx=cx, cy=cy, **ok))
         assert f"({cx:g}, {cy:g})" in msg and "another image size" in msg
     # tiny images (unit tests, thumbnails) are not judged
-    assert fit_warnings(np.full((4, 4), 2000, np.uint16), Intrinsics(cx=100.0, cy=100.0, **ok)) == []
+    assert fit_warnings(np.full((4, 4), 2000, np.uint16),
+                        Intrinsics(cx=100.0, cy=100.0, **ok)) == []

@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 
-from sklearn_ihgmm.io import read_depth_png, read_rosbag, read_tum_folder, rosbag_topics
+from sklearn_ihgmm.io import read_rosbag, read_tum_folder, rosbag_topics
 
 from .conftest import shared_data_dir
 
 rosbags = pytest.importorskip("rosbags")
 from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
-from rosbags.rosbag2 import StoragePlugin, Writer as Writer2  # noqa: E402
+from rosbags.rosbag2 import StoragePlugin  # noqa: E402
+from rosbags.rosbag2 import Writer as Writer2  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 DATA = shared_data_dir()
@@ -107,7 +108,8 @@ def write_bag(path, frames, version, encoding="16UC1", storage=None, colour=Fals
     return written
 
 
-BAGS = [(1, None, "x.bag"), (2, StoragePlugin.SQLITE3, "x_sqlite"), (2, StoragePlugin.MCAP, "x_mcap")]
+BAGS = [(1, None, "x.bag"), (2, StoragePlugin.SQLITE3, "x_sqlite"),
+        (2, StoragePlugin.MCAP, "x_mcap")]
 
 
 @pytest.mark.parametrize("version, storage, name", BAGS)
