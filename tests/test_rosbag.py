@@ -193,5 +193,8 @@ def test_cli_takes_bags(tmp_path, frames, capsys):
     assert got.n_components_ == expected.n_components_
     assert main(["fuse", str(path), "--topic", TOPIC, "-o", str(tmp_path / "m.ihgm")]) == 0
     assert f"{len(frames)} frames fused" in capsys.readouterr().out
+    assert main(["map", str(path), "--topic", TOPIC, "-o", str(tmp_path / "g.ihgm"),
+                 "--no-refit", "--picture", ""]) == 0
+    assert f"{len(frames)} frames -> " in capsys.readouterr().out
     assert main(["compress", str(path), "--topic", "/nope", "-o", str(out_dir)]) == 1
     assert "has no topic '/nope'" in capsys.readouterr().err
