@@ -219,8 +219,8 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, pixel
     -------
     frames : list of CompressedFrame, or a generator of them
         In input order. With several jobs the results are bitwise identical
-        to ``n_jobs=1`` (threads or processes): every frame gets its own
-        clones of the transformer and estimator.
+        to ``n_jobs=1`` (threads, processes, or a Dask cluster of the same
+        CPUs): every frame gets its own clones of the transformer and estimator.
 
     Raises
     ------
