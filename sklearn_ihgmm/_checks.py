@@ -300,6 +300,16 @@ def check_mixture(weights, means, covariances):
         raise ValueError("means must be finite; they contain NaN or inf.")
     if not np.all(np.isfinite(covariances)):
         raise ValueError("covariances must be finite; they contain NaN or inf.")
+    # all components at once; the loop below only finds the first offender's message
+    sym = np.swapaxes(covariances, 1, 2)
+    if np.all(np.max(np.abs(covariances - sym), axis=(1, 2))
+              <= SYMMETRY_RTOL * np.max(np.abs(covariances), axis=(1, 2))):
+        covariances = 0.5 * (covariances + sym)
+        try:
+            np.linalg.cholesky(covariances)
+            return weights, means, covariances
+        except np.linalg.LinAlgError:
+            pass
     for j in range(k):
         cov = covariances[j]
         scale = np.max(np.abs(cov))

@@ -102,6 +102,7 @@ from sklearn.utils import metadata_routing
 
 from . import _delta
 from ._checks import check_mixture
+from ._kernels.fusion import PROXY_PAIR as _kernel_proxy_pair
 from ._compat import HasMethods, Interval, StrOptions
 from ._mixture import fitted_from_params, transform_params
 from ._validation import validate_params_once
@@ -234,8 +235,19 @@ def _merge_moments(m, mu_i, c_i):
 
 # ------------------------------------------------ criterion-gated merges
 _PAIR_BLOCK = 4096  # map components compared with a frame at once
-_PROXY_PAIR = 128  # proxy points of a pair at most (a cost cap; see _proxy_counts)
+_PROXY_PAIR = _kernel_proxy_pair  # proxy points of a pair at most (a cost cap)
 _PATTERNS = {}
+_PATTERN_TABLE = []  # [(PROXY_PAIR + 1, PROXY_PAIR, 3) array]: row n holds _unit_pattern(n)
+
+
+def _pattern_table():
+    """The unit patterns of 4..PROXY_PAIR points in one array, for the merge kernel."""
+    if not _PATTERN_TABLE:
+        table = np.zeros((_PROXY_PAIR + 1, _PROXY_PAIR, 3))
+        for n in range(4, _PROXY_PAIR + 1):
+            table[n, :n] = _unit_pattern(n)
+        _PATTERN_TABLE.append(table)
+    return _PATTERN_TABLE[0]
 
 
 def _unit_pattern(n, d=3):
@@ -915,6 +927,17 @@ class GaussianMixtureMap(BaseEstimator):
 
         Sorted by new component, then nearest first, then lowest map index.
         """
+        from ._kernels.fusion import candidate_pairs
+
+        if means.shape[1] != 3:
+            return self._candidate_pairs_numpy(means, covs, threshold)
+        cand_new, cand_map, dist = candidate_pairs(means, covs, self._means, self._covs,
+                                                   float(threshold))
+        order = np.lexsort((cand_map, dist, cand_new))
+        return cand_new[order], cand_map[order], dist[order]
+
+    def _candidate_pairs_numpy(self, means, covs, threshold):
+        """_candidate_pairs of Gaussians in any dimension (the kernel's are 3-D)."""
         lam_map = np.linalg.eigvalsh(self._covs)[:, -1]
         lam_new = np.linalg.eigvalsh(covs)[:, -1]
         found = []
@@ -938,9 +961,20 @@ class GaussianMixtureMap(BaseEstimator):
         order = np.lexsort((cand_map, dist, cand_new))
         return cand_new[order], cand_map[order], dist[order]
 
+    def _merge_pair_python(self, criterion, grid, masses, means, covs, j, t, target):
+        """The pair test of one candidate pair by the criterion's own score (any criterion)."""
+        if target[j] >= 0:
+            return  # merged into a nearer one already
+        ok, (M, mu, C) = criterion_prefers_merge(
+            criterion, np.r_[self._masses[t], masses[j]],
+            np.stack([self._means[t], means[j]]), np.stack([self._covs[t], covs[j]]), grid)
+        if ok:
+            self._masses[t], self._means[t], self._covs[t] = M, mu, C
+            target[j] = t
+
     def _merge_by_criterion(self, masses, means, covs, threshold):
         """Merge each new Gaussian into the nearest map component the criterion accepts."""
-        from ._kernels.fusion import context_scores, merge_scores
+        from ._kernels.fusion import context_scores, merge_pairs
 
         criterion, grid = self._criterion()
         code = _KERNEL_CODES.get(type(criterion)) if means.shape[1] == 3 else None
@@ -950,25 +984,21 @@ class GaussianMixtureMap(BaseEstimator):
                 lambdas[:] = criterion.lambda_h, criterion.lambda_c, criterion.lambda_r
         target = np.full(masses.shape[0], -1, dtype=np.int64)
         cand_new, cand_map, _ = self._candidate_pairs(means, covs, threshold)
-        for j, t in zip(cand_new.tolist(), cand_map.tolist()):
-            if target[j] >= 0:
-                continue  # merged into a nearer one already
-            ok = None
-            if code is not None:
-                na, nb = _proxy_counts(self._masses[t], masses[j])
-                split, whole, M, mu, C = merge_scores(
-                    self._masses[t], self._means[t], self._covs[t], masses[j], means[j],
-                    covs[j], _unit_pattern(na), _unit_pattern(nb), code, lambdas, grid)
-                if split == split:  # NaN: cells beyond the packed range, Python path
-                    ok = not split > whole
-            if ok is None:
-                ok, (M, mu, C) = criterion_prefers_merge(
-                    criterion, np.r_[self._masses[t], masses[j]],
-                    np.stack([self._means[t], means[j]]), np.stack([self._covs[t], covs[j]]),
-                    grid)
-            if ok:
-                self._masses[t], self._means[t], self._covs[t] = M, mu, C
-                target[j] = t
+        python_pairs = range(cand_new.shape[0]) if code is None else ()
+        if code is not None:  # the kernel walks the pairs; the Python path takes the
+            start, patterns = 0, _pattern_table()  # pairs whose cells it cannot pack
+            while start < cand_new.shape[0]:
+                stop = merge_pairs(self._masses, self._means, self._covs, masses, means,
+                                   covs, cand_new, cand_map, start, target, patterns,
+                                   code, lambdas, grid)
+                if stop < 0:
+                    break
+                self._merge_pair_python(criterion, grid, masses, means, covs,
+                                        int(cand_new[stop]), int(cand_map[stop]), target)
+                start = stop + 1
+        for p in python_pairs:
+            self._merge_pair_python(criterion, grid, masses, means, covs,
+                                    int(cand_new[p]), int(cand_map[p]), target)
         # second chance, in context: merge into one of the nearest map components if the
         # neighbourhood is better with it absorbed than appended
         for j in np.unique(cand_new[target[cand_new] < 0]).tolist():

@@ -14,6 +14,7 @@ from .gaussian import n_parameters, precision_cholesky
 from .grid import SIGMA2, cell_ids_packed, point_cell_counts, union_cell_count
 
 _LOG_2PI = np.log(2.0 * np.pi)
+PROXY_PAIR = 128  # proxy points of a pair at most (a cost cap; see merge_pairs)
 
 
 @njit(cache=True)
@@ -42,6 +43,61 @@ def _place(X, row, mean, cov, pattern):
 def _r(ids, covered, centres, means, covs, precs, g, scratch, stamp):
     n_cells, n_overlap, n_centre_in = point_cell_counts(ids, covered, centres, means, precs,
                                                         scratch, stamp)
+    union, _ = union_cell_count(means, covs, g)
+    model_only = max(union - n_centre_in, 0.0)
+    return 2.0 * n_overlap / (2.0 * n_overlap + model_only + (n_cells - n_overlap))
+
+
+@njit(cache=True)
+def _r_hashed(X, covered, means, covs, precs, g):
+    """``_r`` of the proxies ``X`` without sorting their cells: the same counts of
+    distinct cells, covered cells and cells whose centre is in the union, found with a
+    small open-addressing table. NaN when the cells span more than ``2**21`` per axis
+    (where ``cell_ids_packed`` gives up too, so the caller takes the same path)."""
+    n = X.shape[0]
+    size = 16
+    while size < 2 * n:
+        size *= 2
+    slot_key = np.empty((size, 3), dtype=np.int64)
+    used = np.zeros(size, dtype=np.bool_)
+    hit = np.zeros(size, dtype=np.bool_)
+    lo = np.full(3, np.iinfo(np.int64).max)
+    hi = np.full(3, np.iinfo(np.int64).min)
+    key = np.empty(3, dtype=np.int64)
+    K = means.shape[0]
+    n_cells = n_overlap = n_centre_in = 0
+    for i in range(n):
+        for j in range(3):
+            q = np.floor(X[i, j] / g)
+            if not abs(q) < 2.0**62:
+                return np.nan
+            key[j] = int(q)
+            lo[j] = min(lo[j], key[j])
+            hi[j] = max(hi[j], key[j])
+        h = ((key[0] * 73856093) ^ (key[1] * 19349663) ^ (key[2] * 83492791)) & (size - 1)
+        while used[h] and not (slot_key[h, 0] == key[0] and slot_key[h, 1] == key[1]
+                               and slot_key[h, 2] == key[2]):
+            h = (h + 1) & (size - 1)
+        if not used[h]:  # a new cell: is its centre in the union of the ellipsoids?
+            used[h] = True
+            slot_key[h, 0], slot_key[h, 1], slot_key[h, 2] = key[0], key[1], key[2]
+            n_cells += 1
+            x, y, z = (key[0] + 0.5) * g, (key[1] + 0.5) * g, (key[2] + 0.5) * g
+            for k in range(K):  # as point_cell_counts
+                u, v, w = x - means[k, 0], y - means[k, 1], z - means[k, 2]
+                U = precs
+                t0 = u * U[k, 0, 0]
+                t1 = u * U[k, 0, 1] + v * U[k, 1, 1]
+                t2 = u * U[k, 0, 2] + v * U[k, 1, 2] + w * U[k, 2, 2]
+                if t0 * t0 + t1 * t1 + t2 * t2 <= SIGMA2:
+                    n_centre_in += 1
+                    break
+        if covered[i] and not hit[h]:
+            hit[h] = True
+            n_overlap += 1
+    for j in range(3):
+        if hi[j] - lo[j] >= 1 << 21:
+            return np.nan
     union, _ = union_cell_count(means, covs, g)
     model_only = max(union - n_centre_in, 0.0)
     return 2.0 * n_overlap / (2.0 * n_overlap + model_only + (n_cells - n_overlap))
@@ -113,16 +169,14 @@ def merge_scores(ma, mua, ca, mb, mub, cb, pa, pb, code, lambdas, g):
         cov_whole[i] = qm <= SIGMA2
     r_split = r_whole = 0.0
     if code == 0 and lambdas[2] != 0.0:
-        ids, centres, ok = cell_ids_packed(X, g)
-        if not ok:
-            return np.nan, np.nan, M, mu, C
-        scratch = np.full((2, centres.shape[0]), -1, dtype=np.int64)
         means1 = np.empty((1, 3))
         means1[0] = mu
         covs1 = np.empty((1, 3, 3))
         covs1[0] = C
-        r_split = _r(ids, cov_split, centres, means2, covs2, precs2, g, scratch, 0)
-        r_whole = _r(ids, cov_whole, centres, means1, covs1, precs1, g, scratch, 1)
+        r_split = _r_hashed(X, cov_split, means2, covs2, precs2, g)
+        if r_split != r_split:
+            return np.nan, np.nan, M, mu, C
+        r_whole = _r_hashed(X, cov_whole, means1, covs1, precs1, g)
     scale = M / n  # the proxies stand for the parts' masses
     return (_score(code, lambdas, ll_split * scale, 2, M, r_split),
             _score(code, lambdas, ll_whole * scale, 1, M, r_whole), M, mu, C)
@@ -222,3 +276,116 @@ def context_scores(masses, means, covs, counts, pattern, target, code, lambdas, 
     absorbed = _mixture_score(X2, counts2, means2, covs2, code, lambdas, g, mass, ids2,
                               centres2, scratch2, 0)
     return appended, absorbed, M, mu, C
+
+
+@njit(cache=True)
+def _chol3(C, L):
+    """Cholesky factor of a 3x3 positive-definite ``C`` into ``L``; returns log det C."""
+    for j in range(3):
+        s = C[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        d = np.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, 3):
+            t = C[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+    return 2.0 * (np.log(L[0, 0]) + np.log(L[1, 1]) + np.log(L[2, 2]))
+
+
+@njit(cache=True)
+def candidate_pairs(means, covs, map_means, map_covs, threshold):
+    """(new, map, distance) of the pairs within the Bhattacharyya ``threshold``.
+
+    A pair is tested only within the bound ``|delta|^2 <= 4 t (tr Sigma_1 + tr Sigma_2)``
+    (the trace bounds the largest eigenvalue, so no pair within the threshold is
+    missed). Unsorted: the caller orders them.
+    """
+    n, m = means.shape[0], map_means.shape[0]
+    L = np.zeros((3, 3))
+    tr_new = np.empty(n)
+    ld_new = np.empty(n)
+    for j in range(n):
+        tr_new[j] = covs[j, 0, 0] + covs[j, 1, 1] + covs[j, 2, 2]
+        ld_new[j] = _chol3(covs[j], L)
+    tr_map = np.empty(m)
+    ld_map = np.full(m, np.nan)  # computed when a pair first needs it
+    for i in range(m):
+        tr_map[i] = map_covs[i, 0, 0] + map_covs[i, 1, 1] + map_covs[i, 2, 2]
+    cap = 64
+    out_new = np.empty(cap, dtype=np.int64)
+    out_map = np.empty(cap, dtype=np.int64)
+    out_d = np.empty(cap)
+    count = 0
+    cov = np.empty((3, 3))
+    delta = np.empty(3)
+    y = np.empty(3)
+    for j in range(n):
+        for i in range(m):
+            d2 = 0.0
+            for a in range(3):
+                delta[a] = map_means[i, a] - means[j, a]
+                d2 += delta[a] * delta[a]
+            if d2 > 4.0 * threshold * (tr_new[j] + tr_map[i]) * (1 + 1e-9):
+                continue
+            if ld_map[i] != ld_map[i]:
+                ld_map[i] = _chol3(map_covs[i], L)
+            for a in range(3):
+                for b in range(3):
+                    cov[a, b] = 0.5 * (map_covs[i, a, b] + covs[j, a, b])
+            logdet = _chol3(cov, L)
+            maha = 0.0  # L y = delta: maha = |y|^2
+            for a in range(3):
+                s = delta[a]
+                for b in range(a):
+                    s -= L[a, b] * y[b]
+                y[a] = s / L[a, a]
+                maha += y[a] * y[a]
+            dist = max(maha / 8.0 + 0.5 * logdet - 0.25 * (ld_map[i] + ld_new[j]), 0.0)
+            if dist > threshold:
+                continue
+            if count == cap:
+                cap *= 2
+                out_new = np.concatenate((out_new, np.empty(cap - count, dtype=np.int64)))
+                out_map = np.concatenate((out_map, np.empty(cap - count, dtype=np.int64)))
+                out_d = np.concatenate((out_d, np.empty(cap - count)))
+            out_new[count], out_map[count], out_d[count] = j, i, dist
+            count += 1
+    return out_new[:count], out_map[:count], out_d[:count]
+
+
+@njit(cache=True)
+def merge_pairs(map_masses, map_means, map_covs, masses, means, covs, cand_new, cand_map,
+                start, target, patterns, code, lambdas, g):
+    """The pair test of ``merge="criterion"`` over the candidate pairs from ``start``.
+
+    Each new component merges into the first of its (nearest first) map components
+    whose :func:`merge_scores` prefer the merge; the map arrays are updated in place
+    and ``target`` records where each new component went. ``patterns[n, :n]`` is the
+    unit proxy pattern of ``n`` points. Returns the index of the first pair whose
+    cells cannot be packed (the caller tests it in Python and resumes after it), or
+    -1 when all pairs were tested.
+    """
+    cap = float(PROXY_PAIR)
+    for p in range(start, cand_new.shape[0]):
+        j, t = cand_new[p], cand_map[p]
+        if target[j] >= 0:
+            continue
+        ma, mb = map_masses[t], masses[j]
+        scale = min(1.0, cap / (ma + mb))
+        na = max(4, int(ma * scale + 0.5))
+        nb = max(4, int(mb * scale + 0.5))
+        split, whole, M, mu, C = merge_scores(ma, map_means[t], map_covs[t], mb, means[j],
+                                              covs[j], patterns[na, :na], patterns[nb, :nb],
+                                              code, lambdas, g)
+        if split != split:
+            return p
+        if not split > whole:
+            map_masses[t] = M
+            map_means[t] = mu
+            map_covs[t] = C
+            target[j] = t
+    return -1
+
