@@ -102,8 +102,8 @@ from sklearn.utils import metadata_routing
 
 from . import _delta
 from ._checks import check_mixture
-from ._kernels.fusion import PROXY_PAIR as _kernel_proxy_pair
 from ._compat import HasMethods, Interval, StrOptions
+from ._kernels.fusion import PROXY_PAIR as _kernel_proxy_pair
 from ._mixture import fitted_from_params, transform_params
 from ._validation import validate_params_once
 from ._wire import nbytes as _wire_nbytes
@@ -974,7 +974,7 @@ class GaussianMixtureMap(BaseEstimator):
 
     def _merge_by_criterion(self, masses, means, covs, threshold):
         """Merge each new Gaussian into the nearest map component the criterion accepts."""
-        from ._kernels.fusion import context_scores, merge_pairs
+        from ._kernels.fusion import context_first_merge, merge_pairs
 
         criterion, grid = self._criterion()
         code = _KERNEL_CODES.get(type(criterion)) if means.shape[1] == 3 else None
@@ -1011,15 +1011,16 @@ class GaussianMixtureMap(BaseEstimator):
             if code is not None:
                 counts = _context_counts(ms)
                 pattern = np.vstack([_unit_pattern(int(c)) for c in counts])
+                pos, M, mu, C = context_first_merge(ms, mus, cs, counts, pattern, code,
+                                                    lambdas, grid)
+                if pos >= 0:
+                    t = int(around[pos])
+                    self._masses[t], self._means[t], self._covs[t] = M, mu, C
+                    target[j] = t
+                if pos != -2:
+                    continue  # -2: cells the kernel cannot pack, the Python path
             for pos, t in enumerate(around.tolist()):
-                ok = None
-                if code is not None:
-                    appended, absorbed, M, mu, C = context_scores(
-                        ms, mus, cs, counts, pattern, pos, code, lambdas, grid)
-                    if appended == appended:  # NaN: the Python path
-                        ok = not appended > absorbed
-                if ok is None:
-                    ok, (M, mu, C) = context_prefers_merge(criterion, ms, mus, cs, pos, grid)
+                ok, (M, mu, C) = context_prefers_merge(criterion, ms, mus, cs, pos, grid)
                 if ok:
                     self._masses[t], self._means[t], self._covs[t] = M, mu, C
                     target[j] = t

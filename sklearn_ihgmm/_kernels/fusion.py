@@ -10,8 +10,8 @@ user criteria take.
 import numpy as np
 from numba import njit
 
-from .gaussian import n_parameters, precision_cholesky
-from .grid import SIGMA2, cell_ids_packed, point_cell_counts, union_cell_count
+from .gaussian import n_parameters, precision_cholesky, precision_cholesky_3d
+from .grid import SIGMA2, union_cell_count
 
 _LOG_2PI = np.log(2.0 * np.pi)
 PROXY_PAIR = 128  # proxy points of a pair at most (a cost cap; see merge_pairs)
@@ -29,8 +29,25 @@ def _maha(x, mean, U):
 
 
 @njit(cache=True)
+def _maha_at(X, i, means, precs, k):
+    """``_maha(X[i], means[k], precs[k])`` written out on elements: the same bits."""
+    s = 0.0
+    for j in range(3):
+        t = 0.0
+        for a in range(j + 1):
+            t += (X[i, a] - means[k, a]) * precs[k, a, j]
+        s += t * t
+    return s
+
+
+@njit(cache=True)
 def _place(X, row, mean, cov, pattern):
-    L = np.linalg.cholesky(cov)
+    _place_l(X, row, mean, np.linalg.cholesky(cov), pattern)
+
+
+@njit(cache=True)
+def _place_l(X, row, mean, L, pattern):
+    """Proxy points ``mean + L p`` of the unit ``pattern`` into ``X[row:]``."""
     for i in range(pattern.shape[0]):
         for j in range(3):
             s = mean[j]
@@ -40,20 +57,23 @@ def _place(X, row, mean, cov, pattern):
 
 
 @njit(cache=True)
-def _r(ids, covered, centres, means, covs, precs, g, scratch, stamp):
-    n_cells, n_overlap, n_centre_in = point_cell_counts(ids, covered, centres, means, precs,
-                                                        scratch, stamp)
-    union, _ = union_cell_count(means, covs, g)
-    model_only = max(union - n_centre_in, 0.0)
-    return 2.0 * n_overlap / (2.0 * n_overlap + model_only + (n_cells - n_overlap))
+def _centre_in(x, y, z, means, precs):
+    """Whether a cell centre lies in the union of the 3-sigma ellipsoids (as
+    point_cell_counts tests it)."""
+    for k in range(means.shape[0]):
+        u, v, w = x - means[k, 0], y - means[k, 1], z - means[k, 2]
+        t0 = u * precs[k, 0, 0]
+        t1 = u * precs[k, 0, 1] + v * precs[k, 1, 1]
+        t2 = u * precs[k, 0, 2] + v * precs[k, 1, 2] + w * precs[k, 2, 2]
+        if t0 * t0 + t1 * t1 + t2 * t2 <= SIGMA2:
+            return True
+    return False
 
 
 @njit(cache=True)
-def _r_hashed(X, covered, means, covs, precs, g):
-    """``_r`` of the proxies ``X`` without sorting their cells: the same counts of
-    distinct cells, covered cells and cells whose centre is in the union, found with a
-    small open-addressing table. NaN when the cells span more than ``2**21`` per axis
-    (where ``cell_ids_packed`` gives up too, so the caller takes the same path)."""
+def _r_one(X, covered, means, covs, precs, g):
+    """``_r`` of one candidate on the proxies ``X`` (see :func:`_r_pair`); NaN when
+    the cells cannot be packed."""
     n = X.shape[0]
     size = 16
     while size < 2 * n:
@@ -64,8 +84,7 @@ def _r_hashed(X, covered, means, covs, precs, g):
     lo = np.full(3, np.iinfo(np.int64).max)
     hi = np.full(3, np.iinfo(np.int64).min)
     key = np.empty(3, dtype=np.int64)
-    K = means.shape[0]
-    n_cells = n_overlap = n_centre_in = 0
+    n_cells = n_overlap = n_in = 0
     for i in range(n):
         for j in range(3):
             q = np.floor(X[i, j] / g)
@@ -78,20 +97,12 @@ def _r_hashed(X, covered, means, covs, precs, g):
         while used[h] and not (slot_key[h, 0] == key[0] and slot_key[h, 1] == key[1]
                                and slot_key[h, 2] == key[2]):
             h = (h + 1) & (size - 1)
-        if not used[h]:  # a new cell: is its centre in the union of the ellipsoids?
+        if not used[h]:
             used[h] = True
             slot_key[h, 0], slot_key[h, 1], slot_key[h, 2] = key[0], key[1], key[2]
             n_cells += 1
-            x, y, z = (key[0] + 0.5) * g, (key[1] + 0.5) * g, (key[2] + 0.5) * g
-            for k in range(K):  # as point_cell_counts
-                u, v, w = x - means[k, 0], y - means[k, 1], z - means[k, 2]
-                U = precs
-                t0 = u * U[k, 0, 0]
-                t1 = u * U[k, 0, 1] + v * U[k, 1, 1]
-                t2 = u * U[k, 0, 2] + v * U[k, 1, 2] + w * U[k, 2, 2]
-                if t0 * t0 + t1 * t1 + t2 * t2 <= SIGMA2:
-                    n_centre_in += 1
-                    break
+            n_in += _centre_in((key[0] + 0.5) * g, (key[1] + 0.5) * g, (key[2] + 0.5) * g,
+                               means, precs)
         if covered[i] and not hit[h]:
             hit[h] = True
             n_overlap += 1
@@ -99,8 +110,66 @@ def _r_hashed(X, covered, means, covs, precs, g):
         if hi[j] - lo[j] >= 1 << 21:
             return np.nan
     union, _ = union_cell_count(means, covs, g)
-    model_only = max(union - n_centre_in, 0.0)
+    model_only = max(union - n_in, 0.0)
     return 2.0 * n_overlap / (2.0 * n_overlap + model_only + (n_cells - n_overlap))
+
+
+@njit(cache=True)
+def _r_pair(X, cov_split, cov_whole, means2, covs2, precs2, means1, covs1, precs1, g):
+    """``_r`` of the pair and of the merge on the same proxies ``X``, in one pass.
+
+    The counts of ``cell_ids_packed`` + ``point_cell_counts`` (distinct cells, covered cells,
+    cells whose centre is in the union), found without sorting with a small
+    open-addressing table. ``(NaN, NaN)`` when the cells span more than ``2**21``
+    per axis, where ``cell_ids_packed`` gives up too (the caller's Python path).
+    """
+    n = X.shape[0]
+    size = 16
+    while size < 2 * n:
+        size *= 2
+    slot_key = np.empty((size, 3), dtype=np.int64)
+    used = np.zeros(size, dtype=np.bool_)
+    hit_split = np.zeros(size, dtype=np.bool_)
+    hit_whole = np.zeros(size, dtype=np.bool_)
+    lo = np.full(3, np.iinfo(np.int64).max)
+    hi = np.full(3, np.iinfo(np.int64).min)
+    key = np.empty(3, dtype=np.int64)
+    n_cells = 0
+    overlap_split = overlap_whole = in_split = in_whole = 0
+    for i in range(n):
+        for j in range(3):
+            q = np.floor(X[i, j] / g)
+            if not abs(q) < 2.0**62:
+                return np.nan, np.nan
+            key[j] = int(q)
+            lo[j] = min(lo[j], key[j])
+            hi[j] = max(hi[j], key[j])
+        h = ((key[0] * 73856093) ^ (key[1] * 19349663) ^ (key[2] * 83492791)) & (size - 1)
+        while used[h] and not (slot_key[h, 0] == key[0] and slot_key[h, 1] == key[1]
+                               and slot_key[h, 2] == key[2]):
+            h = (h + 1) & (size - 1)
+        if not used[h]:  # a new cell
+            used[h] = True
+            slot_key[h, 0], slot_key[h, 1], slot_key[h, 2] = key[0], key[1], key[2]
+            n_cells += 1
+            x, y, z = (key[0] + 0.5) * g, (key[1] + 0.5) * g, (key[2] + 0.5) * g
+            in_split += _centre_in(x, y, z, means2, precs2)
+            in_whole += _centre_in(x, y, z, means1, precs1)
+        if cov_split[i] and not hit_split[h]:
+            hit_split[h] = True
+            overlap_split += 1
+        if cov_whole[i] and not hit_whole[h]:
+            hit_whole[h] = True
+            overlap_whole += 1
+    for j in range(3):
+        if hi[j] - lo[j] >= 1 << 21:
+            return np.nan, np.nan
+    union_split, _ = union_cell_count(means2, covs2, g)
+    union_whole, _ = union_cell_count(means1, covs1, g)
+    model_split = max(union_split - in_split, 0.0)
+    model_whole = max(union_whole - in_whole, 0.0)
+    return (2.0 * overlap_split / (2.0 * overlap_split + model_split + (n_cells - overlap_split)),
+            2.0 * overlap_whole / (2.0 * overlap_whole + model_whole + (n_cells - overlap_whole)))
 
 
 @njit(cache=True)
@@ -122,6 +191,13 @@ def merge_scores(ma, mua, ca, mb, mub, cb, pa, pb, code, lambdas, g):
     ``split`` is NaN when the proxies' cells cannot be packed (a huge spread; the
     caller then takes the Python path).
     """
+    return _merge_scores(ma, mua, ca, np.linalg.cholesky(ca), mb, mub, cb,
+                         np.linalg.cholesky(cb), pa, pb, code, lambdas, g)
+
+
+@njit(cache=True)
+def _merge_scores(ma, mua, ca, La, mb, mub, cb, Lb, pa, pb, code, lambdas, g):
+    """merge_scores with the Cholesky factors ``La``, ``Lb`` of the covariances given."""
     M = ma + mb
     mu = (ma * mua + mb * mub) / M
     da, db = mua - mu, mub - mu
@@ -133,17 +209,22 @@ def merge_scores(ma, mua, ca, mb, mub, cb, pa, pb, code, lambdas, g):
     na, nb = pa.shape[0], pb.shape[0]
     n = na + nb
     X = np.empty((n, 3))
-    _place(X, 0, mua, ca, pa)
-    _place(X, na, mub, cb, pb)
+    _place_l(X, 0, mua, La, pa)
+    _place_l(X, na, mub, Lb, pb)
     means2 = np.empty((2, 3))
     means2[0], means2[1] = mua, mub
     covs2 = np.empty((2, 3, 3))
     covs2[0], covs2[1] = ca, cb
     precs2 = np.empty((2, 3, 3))
-    precs2[0] = precision_cholesky(ca.copy(), 0.0)
-    precs2[1] = precision_cholesky(cb.copy(), 0.0)
+    if not precision_cholesky_3d(covs2, 0, precs2):  # as precision_cholesky: same bits
+        precs2[0] = precision_cholesky(ca.copy(), 0.0)
+    if not precision_cholesky_3d(covs2, 1, precs2):
+        precs2[1] = precision_cholesky(cb.copy(), 0.0)
     precs1 = np.empty((1, 3, 3))
-    precs1[0] = precision_cholesky(C.copy(), 0.0)
+    C3 = np.empty((1, 3, 3))
+    C3[0] = C
+    if not precision_cholesky_3d(C3, 0, precs1):
+        precs1[0] = precision_cholesky(C.copy(), 0.0)
     logdet = np.empty(3)  # log det U of a, b, merged
     for k in range(3):
         P = precs2[k] if k < 2 else precs1[0]
@@ -152,39 +233,39 @@ def merge_scores(ma, mua, ca, mb, mub, cb, pa, pb, code, lambdas, g):
             s += np.log(P[j, j])
         logdet[k] = s
     lwa, lwb = np.log(na / n), np.log(nb / n)
+    means1 = np.empty((1, 3))
+    means1[0] = mu
     ll_split = 0.0
     ll_whole = 0.0
     cov_split = np.empty(n, dtype=np.bool_)
     cov_whole = np.empty(n, dtype=np.bool_)
-    for i in range(n):
-        qa = _maha(X[i], mua, precs2[0])
-        qb = _maha(X[i], mub, precs2[1])
-        qm = _maha(X[i], mu, precs1[0])
+    for i in range(n):  # element access, no row views (refcounts: see _kernels)
+        qa = _maha_at(X, i, means2, precs2, 0)
+        qb = _maha_at(X, i, means2, precs2, 1)
+        qm = _maha_at(X, i, means1, precs1, 0)
         la = lwa + logdet[0] - 0.5 * (3 * _LOG_2PI + qa)
         lb = lwb + logdet[1] - 0.5 * (3 * _LOG_2PI + qb)
         top = max(la, lb)
-        ll_split += top + np.log(np.exp(la - top) + np.exp(lb - top))
+        # exp(0) is 1 exactly: one exp fewer, the same bits
+        ll_split += top + np.log(1.0 + np.exp((lb if la >= lb else la) - top))
         ll_whole += logdet[2] - 0.5 * (3 * _LOG_2PI + qm)
         cov_split[i] = min(qa, qb) <= SIGMA2
         cov_whole[i] = qm <= SIGMA2
     r_split = r_whole = 0.0
     if code == 0 and lambdas[2] != 0.0:
-        means1 = np.empty((1, 3))
-        means1[0] = mu
         covs1 = np.empty((1, 3, 3))
         covs1[0] = C
-        r_split = _r_hashed(X, cov_split, means2, covs2, precs2, g)
+        r_split, r_whole = _r_pair(X, cov_split, cov_whole, means2, covs2, precs2,
+                                   means1, covs1, precs1, g)
         if r_split != r_split:
             return np.nan, np.nan, M, mu, C
-        r_whole = _r_hashed(X, cov_whole, means1, covs1, precs1, g)
     scale = M / n  # the proxies stand for the parts' masses
     return (_score(code, lambdas, ll_split * scale, 2, M, r_split),
             _score(code, lambdas, ll_whole * scale, 1, M, r_whole), M, mu, C)
 
 
 @njit(cache=True)
-def _mixture_score(X, counts, means, covs, code, lambdas, g, mass, ids, centres, scratch,
-                   stamp):
+def _mixture_score(X, counts, means, covs, code, lambdas, g, mass):
     """Score of the candidate ``(counts, means, covs)`` on the proxies ``X``."""
     k = means.shape[0]
     n = X.shape[0]
@@ -214,27 +295,29 @@ def _mixture_score(X, counts, means, covs, code, lambdas, g, mass, ids, centres,
         covered[i] = qmin <= SIGMA2
     r = 0.0
     if code == 0 and lambdas[2] != 0.0:
-        r = _r(ids, covered, centres, means, covs, precs, g, scratch, stamp)
+        r = _r_one(X, covered, means, covs, precs, g)
     return _score(code, lambdas, ll * mass / n, k, mass, r)
 
 
 @njit(cache=True)
-def context_scores(masses, means, covs, counts, pattern, target, code, lambdas, g):
-    """Scores of a neighbourhood with its last Gaussian appended, and with it merged
-    into ``target`` (``fusion.context_prefers_merge``): (appended, absorbed, M, mu, C).
-
-    ``pattern`` holds the unit proxy patterns of the components one after the other
-    (``counts`` rows each). ``appended`` is NaN when the cells cannot be packed.
-    """
-    k = masses.shape[0]
-    new = k - 1
-    n = pattern.shape[0]
-    X = np.empty((n, 3))
+def _context_points(means, covs, counts, pattern):
+    """The neighbourhood's proxies one component after the other, and their row starts."""
+    k = means.shape[0]
+    X = np.empty((pattern.shape[0], 3))
     start = np.zeros(k + 1, dtype=np.int64)
     for c in range(k):
         start[c + 1] = start[c] + counts[c]
         _place(X, start[c], means[c], covs[c], pattern[start[c]:start[c + 1]])
-    mass = masses.sum()
+    return X, start
+
+
+@njit(cache=True)
+def _absorbed(X, start, masses, means, covs, counts, target, code, lambdas, g, mass):
+    """Score of the neighbourhood with its last Gaussian merged into ``target``:
+    (absorbed, M, mu, C)."""
+    k = masses.shape[0]
+    new = k - 1
+    n = X.shape[0]
     ma, mb = masses[target], masses[new]
     M = ma + mb
     mu = (ma * means[target] + mb * means[new]) / M
@@ -265,17 +348,45 @@ def context_scores(masses, means, covs, counts, pattern, target, code, lambdas, 
             counts2[c] += counts[new]
             means2[c] = mu
             covs2[c] = C
-    ids, centres, ok = cell_ids_packed(X, g)
-    ids2, centres2, ok2 = cell_ids_packed(X2, g)
-    if not (ok and ok2):
+    return _mixture_score(X2, counts2, means2, covs2, code, lambdas, g, mass), M, mu, C
+
+
+@njit(cache=True)
+def context_scores(masses, means, covs, counts, pattern, target, code, lambdas, g):
+    """Scores of a neighbourhood with its last Gaussian appended, and with it merged
+    into ``target`` (``fusion.context_prefers_merge``): (appended, absorbed, M, mu, C).
+
+    ``pattern`` holds the unit proxy patterns of the components one after the other
+    (``counts`` rows each). ``appended`` is NaN when the cells cannot be packed.
+    """
+    X, start = _context_points(means, covs, counts, pattern)
+    mass = masses.sum()
+    appended = _mixture_score(X, counts, means, covs, code, lambdas, g, mass)
+    absorbed, M, mu, C = _absorbed(X, start, masses, means, covs, counts, target, code,
+                                   lambdas, g, mass)
+    if appended != appended or absorbed != absorbed:  # cells beyond the packed range
         return np.nan, np.nan, M, mu, C
-    scratch = np.full((2, centres.shape[0]), -1, dtype=np.int64)
-    scratch2 = np.full((2, centres2.shape[0]), -1, dtype=np.int64)
-    appended = _mixture_score(X, counts, means, covs, code, lambdas, g, mass, ids, centres,
-                              scratch, 0)
-    absorbed = _mixture_score(X2, counts2, means2, covs2, code, lambdas, g, mass, ids2,
-                              centres2, scratch2, 0)
     return appended, absorbed, M, mu, C
+
+
+@njit(cache=True)
+def context_first_merge(masses, means, covs, counts, pattern, code, lambdas, g):
+    """:func:`context_scores` for each target in turn (the appended score once):
+    (first target whose merge the criterion prefers, M, mu, C). The target is -1
+    when none is, and -2 when the cells cannot be packed (the caller's Python path).
+    """
+    X, start = _context_points(means, covs, counts, pattern)
+    mass = masses.sum()
+    appended = _mixture_score(X, counts, means, covs, code, lambdas, g, mass)
+    M, mu, C = 0.0, np.zeros(3), np.zeros((3, 3))
+    for target in range(masses.shape[0] - 1):
+        absorbed, M, mu, C = _absorbed(X, start, masses, means, covs, counts, target, code,
+                                       lambdas, g, mass)
+        if appended != appended or absorbed != absorbed:
+            return -2, M, mu, C
+        if not appended > absorbed:
+            return target, M, mu, C
+    return -1, M, mu, C
 
 
 @njit(cache=True)
@@ -369,6 +480,10 @@ def merge_pairs(map_masses, map_means, map_covs, masses, means, covs, cand_new, 
     -1 when all pairs were tested.
     """
     cap = float(PROXY_PAIR)
+    chol_new = np.empty((means.shape[0], 3, 3))  # Cholesky factors, once per component
+    have_new = np.zeros(means.shape[0], dtype=np.bool_)
+    chol_map = np.empty((map_means.shape[0], 3, 3))
+    have_map = np.zeros(map_means.shape[0], dtype=np.bool_)
     for p in range(start, cand_new.shape[0]):
         j, t = cand_new[p], cand_map[p]
         if target[j] >= 0:
@@ -377,12 +492,20 @@ def merge_pairs(map_masses, map_means, map_covs, masses, means, covs, cand_new, 
         scale = min(1.0, cap / (ma + mb))
         na = max(4, int(ma * scale + 0.5))
         nb = max(4, int(mb * scale + 0.5))
-        split, whole, M, mu, C = merge_scores(ma, map_means[t], map_covs[t], mb, means[j],
-                                              covs[j], patterns[na, :na], patterns[nb, :nb],
-                                              code, lambdas, g)
+        if not have_map[t]:
+            chol_map[t] = np.linalg.cholesky(map_covs[t])
+            have_map[t] = True
+        if not have_new[j]:
+            chol_new[j] = np.linalg.cholesky(covs[j])
+            have_new[j] = True
+        split, whole, M, mu, C = _merge_scores(ma, map_means[t], map_covs[t], chol_map[t],
+                                               mb, means[j], covs[j], chol_new[j],
+                                               patterns[na, :na], patterns[nb, :nb],
+                                               code, lambdas, g)
         if split != split:
             return p
         if not split > whole:
+            have_map[t] = False  # its covariance changes
             map_masses[t] = M
             map_means[t] = mu
             map_covs[t] = C
