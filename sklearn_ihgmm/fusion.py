@@ -846,11 +846,10 @@ class GaussianMixtureMap(BaseEstimator):
         masses = np.array(masses, dtype=float)
         if masses.ndim != 1 or not np.all(np.isfinite(masses)) or np.any(masses <= 0):
             raise ValueError("masses must be a 1-D array of finite positive numbers.")
-        if checked:  # check_mixture or transform_params made them, in add()
+        if checked:  # check_mixture or transform_params made them exactly symmetric
             covs = covariances
-        else:
+        else:  # check_mixture: exactly symmetric, as deltas store them
             _, means, covs = check_mixture(masses / masses.sum(), means, covariances)
-        covs = 0.5 * (covs + np.swapaxes(covs, 1, 2))  # exactly symmetric, as deltas store it
         if not hasattr(self, "_masses"):
             self._reset_state(means.shape[1])
         elif means.shape[1] != self._means.shape[1]:
@@ -931,10 +930,7 @@ class GaussianMixtureMap(BaseEstimator):
 
         if means.shape[1] != 3:
             return self._candidate_pairs_numpy(means, covs, threshold)
-        cand_new, cand_map, dist = candidate_pairs(means, covs, self._means, self._covs,
-                                                   float(threshold))
-        order = np.lexsort((cand_map, dist, cand_new))
-        return cand_new[order], cand_map[order], dist[order]
+        return candidate_pairs(means, covs, self._means, self._covs, float(threshold))
 
     def _candidate_pairs_numpy(self, means, covs, threshold):
         """_candidate_pairs of Gaussians in any dimension (the kernel's are 3-D)."""

@@ -5,7 +5,12 @@ import pytest
 
 from sklearn_ihgmm._kernels.fusion import _r_one, _r_pair, candidate_pairs
 from sklearn_ihgmm._kernels.gaussian import precision_cholesky
-from sklearn_ihgmm._kernels.grid import cell_ids_packed, point_cell_counts, union_cell_count
+from sklearn_ihgmm._kernels.grid import (
+    cell_ids_packed,
+    ellipsoid_cell_count,
+    point_cell_counts,
+    union_cell_count,
+)
 from sklearn_ihgmm.fusion import gaussian_distance
 
 
@@ -29,6 +34,8 @@ def test_candidate_pairs_are_all_pairs_within_the_threshold(rng, threshold):
     assert set(zip(new.tolist(), old.tolist())) == set(zip(j.ravel()[within].tolist(),
                                                            i.ravel()[within].tolist()))
     np.testing.assert_allclose(dist, ref.reshape(30, 50)[new, old], rtol=1e-10, atol=1e-12)
+    # ordered by new component, then nearest first, then map index
+    np.testing.assert_array_equal(np.lexsort((old, dist, new)), np.arange(new.shape[0]))
 
 
 def _reference_r(X, covered, means, covs, g):
@@ -52,5 +59,6 @@ def test_hashed_cell_counts_equal_the_sorted_ones(rng):
         ref2, precs2 = _reference_r(X, covered, means[:2], covs[:2], 0.1)
         ref1, precs1 = _reference_r(X, ~covered, means[2:], covs[2:], 0.1)
         assert _r_one(X, covered, means[:2], covs[:2], precs2, 0.1) == ref2
+        (ca, ea), (cb, eb) = (ellipsoid_cell_count(means[i], covs[i], 0.1) for i in (0, 1))
         assert _r_pair(X, covered, ~covered, means[:2], covs[:2], precs2, means[2:],
-                       covs[2:], precs1, 0.1) == (ref2, ref1)
+                       covs[2:], precs1, 0.1, ca, ea, cb, eb) == (ref2, ref1)

@@ -11,7 +11,7 @@ import numpy as np
 from numba import njit
 
 from .gaussian import n_parameters, precision_cholesky, precision_cholesky_3d
-from .grid import SIGMA2, union_cell_count
+from .grid import SIGMA2, ellipsoid_cell_count, pair_intersection_count, union_cell_count
 
 _LOG_2PI = np.log(2.0 * np.pi)
 PROXY_PAIR = 128  # proxy points of a pair at most (a cost cap; see merge_pairs)
@@ -115,12 +115,14 @@ def _r_one(X, covered, means, covs, precs, g):
 
 
 @njit(cache=True)
-def _r_pair(X, cov_split, cov_whole, means2, covs2, precs2, means1, covs1, precs1, g):
+def _r_pair(X, cov_split, cov_whole, means2, covs2, precs2, means1, covs1, precs1, g,
+            count_a, exact_a, count_b, exact_b):
     """``_r`` of the pair and of the merge on the same proxies ``X``, in one pass.
 
     The counts of ``cell_ids_packed`` + ``point_cell_counts`` (distinct cells, covered cells,
     cells whose centre is in the union), found without sorting with a small
-    open-addressing table. ``(NaN, NaN)`` when the cells span more than ``2**21``
+    open-addressing table. ``count_a``, ``exact_a`` (and b) are the parts'
+    ``ellipsoid_cell_count``. ``(NaN, NaN)`` when the cells span more than ``2**21``
     per axis, where ``cell_ids_packed`` gives up too (the caller's Python path).
     """
     n = X.shape[0]
@@ -164,7 +166,11 @@ def _r_pair(X, cov_split, cov_whole, means2, covs2, precs2, means1, covs1, precs
     for j in range(3):
         if hi[j] - lo[j] >= 1 << 21:
             return np.nan, np.nan
-    union_split, _ = union_cell_count(means2, covs2, g)
+    union_split = 0.0  # union_cell_count(means2, covs2, g) with the parts' own counts
+    union_split += count_a
+    union_split += count_b
+    if exact_a and exact_b:
+        union_split -= pair_intersection_count(means2, covs2, g)
     union_whole, _ = union_cell_count(means1, covs1, g)
     model_split = max(union_split - in_split, 0.0)
     model_whole = max(union_whole - in_whole, 0.0)
@@ -191,13 +197,16 @@ def merge_scores(ma, mua, ca, mb, mub, cb, pa, pb, code, lambdas, g):
     ``split`` is NaN when the proxies' cells cannot be packed (a huge spread; the
     caller then takes the Python path).
     """
-    return _merge_scores(ma, mua, ca, np.linalg.cholesky(ca), mb, mub, cb,
-                         np.linalg.cholesky(cb), pa, pb, code, lambdas, g)
+    count_a, exact_a = ellipsoid_cell_count(mua, ca, g)
+    count_b, exact_b = ellipsoid_cell_count(mub, cb, g)
+    return _merge_scores(ma, mua, ca, np.linalg.cholesky(ca), count_a, exact_a, mb, mub, cb,
+                         np.linalg.cholesky(cb), count_b, exact_b, pa, pb, code, lambdas, g)
 
 
 @njit(cache=True)
-def _merge_scores(ma, mua, ca, La, mb, mub, cb, Lb, pa, pb, code, lambdas, g):
-    """merge_scores with the Cholesky factors ``La``, ``Lb`` of the covariances given."""
+def _merge_scores(ma, mua, ca, La, count_a, exact_a, mb, mub, cb, Lb, count_b, exact_b,
+                  pa, pb, code, lambdas, g):
+    """merge_scores with each part's Cholesky factor and ``ellipsoid_cell_count`` given."""
     M = ma + mb
     mu = (ma * mua + mb * mub) / M
     da, db = mua - mu, mub - mu
@@ -256,7 +265,8 @@ def _merge_scores(ma, mua, ca, La, mb, mub, cb, Lb, pa, pb, code, lambdas, g):
         covs1 = np.empty((1, 3, 3))
         covs1[0] = C
         r_split, r_whole = _r_pair(X, cov_split, cov_whole, means2, covs2, precs2,
-                                   means1, covs1, precs1, g)
+                                   means1, covs1, precs1, g, count_a, exact_a, count_b,
+                                   exact_b)
         if r_split != r_split:
             return np.nan, np.nan, M, mu, C
     scale = M / n  # the proxies stand for the parts' masses
@@ -412,7 +422,7 @@ def candidate_pairs(means, covs, map_means, map_covs, threshold):
 
     A pair is tested only within the bound ``|delta|^2 <= 4 t (tr Sigma_1 + tr Sigma_2)``
     (the trace bounds the largest eigenvalue, so no pair within the threshold is
-    missed). Unsorted: the caller orders them.
+    missed). Sorted by new component, then nearest first, then lowest map index.
     """
     n, m = means.shape[0], map_means.shape[0]
     L = np.zeros((3, 3))
@@ -464,6 +474,15 @@ def candidate_pairs(means, covs, map_means, map_covs, threshold):
                 out_d = np.concatenate((out_d, np.empty(cap - count)))
             out_new[count], out_map[count], out_d[count] = j, i, dist
             count += 1
+        # this new component's pairs, found in ascending map index: nearest first, ties
+        # by map index (a stable sort), as np.lexsort((map, dist, new)) orders them
+        first = count
+        while first > 0 and out_new[first - 1] == j:
+            first -= 1
+        if count - first > 1:
+            order = np.argsort(out_d[first:count], kind="mergesort") + first
+            out_map[first:count] = out_map[order]
+            out_d[first:count] = out_d[order]
     return out_new[:count], out_map[:count], out_d[:count]
 
 
@@ -482,8 +501,12 @@ def merge_pairs(map_masses, map_means, map_covs, masses, means, covs, cand_new, 
     cap = float(PROXY_PAIR)
     chol_new = np.empty((means.shape[0], 3, 3))  # Cholesky factors, once per component
     have_new = np.zeros(means.shape[0], dtype=np.bool_)
+    count_new = np.empty(means.shape[0])
+    exact_new = np.empty(means.shape[0], dtype=np.bool_)
     chol_map = np.empty((map_means.shape[0], 3, 3))
     have_map = np.zeros(map_means.shape[0], dtype=np.bool_)
+    count_map = np.empty(map_means.shape[0])
+    exact_map = np.empty(map_means.shape[0], dtype=np.bool_)
     for p in range(start, cand_new.shape[0]):
         j, t = cand_new[p], cand_map[p]
         if target[j] >= 0:
@@ -494,14 +517,17 @@ def merge_pairs(map_masses, map_means, map_covs, masses, means, covs, cand_new, 
         nb = max(4, int(mb * scale + 0.5))
         if not have_map[t]:
             chol_map[t] = np.linalg.cholesky(map_covs[t])
+            count_map[t], exact_map[t] = ellipsoid_cell_count(map_means[t], map_covs[t], g)
             have_map[t] = True
         if not have_new[j]:
             chol_new[j] = np.linalg.cholesky(covs[j])
+            count_new[j], exact_new[j] = ellipsoid_cell_count(means[j], covs[j], g)
             have_new[j] = True
         split, whole, M, mu, C = _merge_scores(ma, map_means[t], map_covs[t], chol_map[t],
-                                               mb, means[j], covs[j], chol_new[j],
-                                               patterns[na, :na], patterns[nb, :nb],
-                                               code, lambdas, g)
+                                               count_map[t], exact_map[t], mb, means[j],
+                                               covs[j], chol_new[j], count_new[j],
+                                               exact_new[j], patterns[na, :na],
+                                               patterns[nb, :nb], code, lambdas, g)
         if split != split:
             return p
         if not split > whole:
