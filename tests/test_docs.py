@@ -25,7 +25,7 @@ EXCHANGE_JSON = ROOT / "benchmarks" / "results" / "exchange.json"
 
 PUBLIC_MODULES = ["criteria", "metrics", "depth", "segmentation", "camera", "io", "datasets",
                   "model_selection", "sequence", "registration", "fusion", "render", "mesh",
-                  "plotting"]
+                  "plotting", "warmup"]
 TOP_LEVEL = [name for name in sklearn_ihgmm.__all__ if not name.startswith("_")]
 
 

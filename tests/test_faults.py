@@ -279,13 +279,13 @@ def break_when_read(monkeypatch, victim, how):
 
     read = io.read_depth_png
 
-    def racing(path):
+    def racing(path, **kwargs):
         if Path(path) == victim:
             if how == "delete":
                 victim.unlink()
             else:
                 victim.write_bytes(victim.read_bytes()[:200])
-        return read(path)
+        return read(path, **kwargs)
 
     monkeypatch.setattr(io, "read_depth_png", racing)
 
