@@ -454,7 +454,7 @@ class GaussianMixtureMap(BaseEstimator):
     --------
     >>> import numpy as np
     >>> from sklearn_ihgmm.fusion import GaussianMixtureMap
-    >>> depth = np.full((48, 64), 2000, dtype=np.uint16)  # a wall 2 m away
+    >>> depth = np.full((480, 640), 2000, dtype=np.uint16)  # a wall 2 m away
     >>> gmap = GaussianMixtureMap(intrinsics="kinect")
     >>> pose = np.eye(4)
     >>> pose[0, 3] = 0.05  # the camera moved 5 cm to the right
