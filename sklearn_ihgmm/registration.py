@@ -32,7 +32,7 @@ alternative in the registration benchmark.
 Optimisation: Levenberg-Marquardt on SE(3) with left perturbations
 ``exp(xi) [R | t]``, the exact gradient (including the rotation of the source
 covariances) and the Gauss-Newton curvature ``sum_ij f_ij J^T (C_ij)^-1 J``, in numba
-(:mod:`sklearn_ihgmm._kernels.registration`). Coarse to fine: every pair covariance
+(``sklearn_ihgmm._kernels.registration``). Coarse to fine: every pair covariance
 is first widened by ``scales[0]^2 I`` (a wider basin), then by the next scale, down
 to 0 (the exact objective).
 
@@ -415,8 +415,9 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
         ``pose``, ``fitness``, ``converged``, ``n_iter``, ``information``,
         ``covariance``...; when the pose is not determined (no overlap, a single
         component, a single plane...) ``converged`` is False, a
-        :class:`RegistrationWarning` says why, and ``pose`` is the best found (the
-        initial guess if nothing was found); it is never NaN.
+        :class:`~sklearn_ihgmm.registration.RegistrationWarning` says why, and
+        ``pose`` is the best found (the initial guess if nothing was found); it is
+        never NaN.
 
     Examples
     --------
@@ -599,7 +600,8 @@ def track(frames, *, map=None, initial_pose=None, return_results=False, **option
     initial_pose : array-like of shape (4, 4) or None, default=None
         Pose of the first frame; None is the identity.
     return_results : bool, default=False
-        Also return the :class:`RegistrationResult` of every frame after the first.
+        Also return the :class:`~sklearn_ihgmm.registration.RegistrationResult` of
+        every frame after the first.
     **options
         Passed to :func:`register` (``method``, ``scales``, ``tol``...).
 
@@ -610,7 +612,8 @@ def track(frames, *, map=None, initial_pose=None, return_results=False, **option
         ``initial_pose``).
     results : list of RegistrationResult
         Only with ``return_results=True``. A registration that did not converge
-        warns (:class:`RegistrationWarning`) and keeps its best pose.
+        warns (:class:`~sklearn_ihgmm.registration.RegistrationWarning`) and keeps
+        its best pose.
 
     Examples
     --------
