@@ -83,6 +83,14 @@ _FLAT = 0.05
 #: weakest of the shared TUM frame pairs 1.5, TUM frames against a map of the frames
 #: before them 0.6 and more.
 _DEGENERATE_CURVATURE = 0.35
+#: Geman-McClure scale of ``robust`` (squared Mahalanobis distance): a component whose
+#: nearest partner is d away counts by 1 / (1 + d / 5)^2. Chosen on the shared TUM pairs
+#: (3, 5, 9, 15, 30 tried: 5 best in median translation at both gaps and in odometry).
+_ROBUST_SCALE = 5.0
+#: Step tolerance of the plain exact stage before ``robust``: the weights need its
+#: optimum only roughly (1e-6, 1e-5, 1e-4, 1e-3 tried: the same errors to 0.01 cm up
+#: to 1e-5, at two thirds of the time of 1e-6).
+_WEIGHTS_TOL = 1e-5
 
 
 class RegistrationWarning(UserWarning):
@@ -296,12 +304,14 @@ def _pairs(src, tgt, R, t, s2, margin=_MARGIN):
                           margin)
 
 
-def _refine(src, tgt, R, t, scales, outlier, max_iter, tol):
-    """Coarse-to-fine optimisation from ``(R, t)`` (updated in place).
+def _refine(src, tgt, R, t, scales, outlier, max_iter, tol, weights=None):
+    """Coarse-to-fine optimisation from ``(R, t)`` (updated in place), with the
+    mixtures' own weights or ``weights = (source's, target's)``.
 
     Returns ``(objective, n_iter, status, hess, pairs)`` of the last stage, ``pairs``
     the CSR ``(indptr, indices)`` of its candidates.
     """
+    ws, wt = (src.w, tgt.w) if weights is None else weights
     work_m = np.empty_like(src.m)
     work_c = np.empty_like(src.c)
     grad = np.zeros(6)
@@ -316,13 +326,39 @@ def _refine(src, tgt, R, t, scales, outlier, max_iter, tol):
             pairs = indptr, indices = _pairs(src, tgt, R, t, s2)
             if indices.shape[0] == 0:
                 return 0.0, n_iter, 3, np.zeros((6, 6)), pairs
-            f, n, status = _k.optimise(R, t, src.w, src.m, src.c, tgt.w, tgt.m, tgt.c, indptr,
+            f, n, status = _k.optimise(R, t, ws, src.m, src.c, wt, tgt.m, tgt.c, indptr,
                                        indices, s2, outlier, max(max_iter - n_iter, 1), stage_tol,
                                        src.centroid, _MARGIN, work_m, work_c, grad, hess)
             n_iter += n
             if status != 2:
                 break
     return f, n_iter, status, hess, pairs
+
+
+def _reweighted(src, tgt, R, t, refined, max_iter, tol):
+    """One more exact stage from the L2 optimum with both sides' weights scaled by
+    Geman-McClure of each component's distance to its nearest partner (see
+    ``robust`` of :func:`register`); returns :func:`_refine`'s tuple with ``f`` and
+    the curvature of the plain ``<p, q>`` (the mixtures' own weights) at the new pose."""
+    f, n_iter, status, hess, (indptr, indices) = refined
+    if indices.shape[0] == 0 or status < 0:
+        return refined
+    work_m, work_c = np.empty_like(src.m), np.empty_like(src.c)
+    _k.move_mixture(R, t, src.m, src.c, work_m, work_c)
+    ws, wt = np.empty(src.n), np.empty(tgt.n)
+    _k.robust_weights(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, indptr, indices,
+                      _ROBUST_SCALE, ws, wt)
+    R0, t0 = R.copy(), t.copy()
+    _, n, status, hess, pairs = _refine(src, tgt, R, t, (0.0,), -1.0,
+                                        max(max_iter - n_iter, 1), tol, (ws, wt))
+    if status < 0 or pairs[1].shape[0] == 0:  # pragma: no cover - keep the start
+        R[:, :], t[:] = R0, t0
+        pairs = _pairs(src, tgt, R, t, 0.0)
+    _k.move_mixture(R, t, src.m, src.c, work_m, work_c)
+    grad = np.empty(6)
+    f = _k.cross_term(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, pairs[0], pairs[1], 0.0,
+                      -1.0, True, grad, hess)
+    return f, n_iter + n, status, hess, pairs
 
 
 def _overlap(src, tgt, R, t, pairs=None):
@@ -373,7 +409,7 @@ def _check_options(method, scales, outlier_density, max_iter, tol):
 
 
 def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
-             global_search=False, outlier_density=1.0, max_iter=100, tol=1e-6,
+             global_search=False, robust=True, outlier_density=1.0, max_iter=100, tol=1e-6,
              coarse_size=0.5, n_rotations=256):
     """The rigid motion that carries ``source`` onto ``target``.
 
@@ -398,6 +434,15 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
     global_search : bool, default=False
         Search over rotations for a pose without a guess (e.g. two robots' maps of
         the same place); see the module docstring. Costs about 0.1-0.3 s.
+    robust : bool, default=True
+        With ``method="l2"`` and a last scale of 0: from the L2 optimum, one more
+        stage in which every component of both sides counts by its weight times
+        ``1 / (1 + d / 5)^2`` (Geman-McClure), ``d`` the squared Mahalanobis
+        distance ``r^T (S_i + T_j)^-1 r`` to its nearest partner on the other side,
+        so that parts seen by only one side (the edges of the field of view) pull
+        less. Symmetric; for two copies of one mixture it changes nothing.
+        ``objective``, ``fitness`` and ``information`` are those of the plain
+        ``<p, q>`` at the returned pose.
     outlier_density : float, default=1.0
         Uniform outlier density (per cubic metre) of ``method="likelihood"``.
     max_iter : int, default=100
@@ -436,6 +481,8 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
     start = time.perf_counter()
     scales, outlier, max_iter, tol = _check_options(method, scales, outlier_density,
                                                     max_iter, tol)
+    if not isinstance(robust, (bool, np.bool_)):
+        raise ValueError(f"robust must be True or False; got {robust!r}.")
     src = _as_mixture(source, "source")
     tgt = _as_mixture(target, "target")
     R, t = _check_pose(init)
@@ -444,14 +491,22 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
                                n_rotations)
         refined = _refine(src, tgt, R, t, scales[-1:], outlier, max_iter, tol)
         n_iter += refined[1]
+        refined = refined[:1] + (n_iter,) + refined[2:]
     else:
-        refined = _refine(src, tgt, R, t, scales, outlier, max_iter, tol)
+        refined = None
+    exact_l2 = outlier < 0 and scales[-1] == 0
+    if refined is None:
+        # robust: the weights need the exact optimum only roughly (_WEIGHTS_TOL)
+        refined = _refine(src, tgt, R, t, scales, outlier, max_iter,
+                          max(tol, _WEIGHTS_TOL) if robust and exact_l2 else tol)
+        n_iter = refined[1]
+    if robust and exact_l2:
+        refined = _reweighted(src, tgt, R, t, refined, max_iter, tol)
         n_iter = refined[1]
     f, _, status, hess, pairs = refined
     if not (np.isfinite(R).all() and np.isfinite(t).all()):  # pragma: no cover - guard
         R, t = _check_pose(init)
         status = 3
-    exact_l2 = outlier < 0 and scales[-1] == 0
     return _result(src, tgt, R, t, f, n_iter, status, hess, pairs, exact_l2, start)
 
 

@@ -127,18 +127,53 @@ def test_large_motion_recovered_with_global_search(room):
     assert result.converged and dt < 1e-6 and dr < 1e-6
 
 
-def test_symmetric(room, rng):
+@pytest.mark.parametrize("robust", [True, False])
+def test_symmetric(room, rng, robust):
     # two different fits of noisy samples of the same scene, slightly moved
     other = IHGaussianMixture(random_state=1).fit(
         room.sample(3000)[0] + rng.normal(0, 0.003, (3000, 3)))
     M = _motion([0.02, 0.01, -0.02], [0.02, 0.01, 0.0])
     a, b = other.apply_pose(M), room
-    ab, ba = register(a, b), register(b, a)
+    ab, ba = register(a, b, robust=robust), register(b, a, robust=robust)
     dt, dr = _errors(ab.pose @ ba.pose)
     assert ab.converged and ba.converged
     assert dt < 1e-5 and dr < 1e-5
     assert _errors(ab.pose @ M)[0] > 1e-4  # a real registration problem, not a copy
     assert ab.fitness == pytest.approx(ba.fitness, rel=1e-6)
+
+
+def test_robust_weights_match_brute_force(room, rng):
+    a = _as_mixture(IHGaussianMixture(random_state=1).fit(room.sample(2000)[0]), "a")
+    b = _as_mixture(room, "b")
+    R = Rotation.from_rotvec([0.02, -0.01, 0.03]).as_matrix()
+    t = np.array([0.03, 0.0, -0.02])
+    ip, ix = _all_pairs(a, b)
+    wm, wc = np.empty_like(a.m), np.empty_like(a.c)
+    K.move_mixture(R, t, a.m, a.c, wm, wc)
+    ws, wt = np.empty(a.n), np.empty(b.n)
+    K.robust_weights(a.w, wm, wc, b.w, b.m, b.c, ip, ix, 5.0, ws, wt)
+    r = (a.m @ R.T + t)[:, None] - b.m[None]
+    C = (R @ a.c @ R.T)[:, None] + b.c[None]
+    d = np.einsum("ijk,ijk->ij", r, np.linalg.solve(C, r[..., None])[..., 0])
+    np.testing.assert_allclose(ws, a.w / (1 + d.min(1) / 5) ** 2, rtol=1e-10)
+    np.testing.assert_allclose(wt, b.w / (1 + d.min(0) / 5) ** 2, rtol=1e-10)
+
+
+def test_robust_stage_reports_the_plain_objective(room, rng):
+    # a partial view: the source lacks the table, so the robust stage moves the pose
+    pts = room.sample(3000)[0]
+    pts = pts[pts[:, 2] < 0.6]
+    part = IHGaussianMixture(random_state=2).fit(pts + rng.normal(0, 0.003, pts.shape))
+    M = _motion([0.01, -0.02, 0.01], [0.02, 0.01, -0.01])
+    plain = register(part.apply_pose(M), room, robust=False)
+    robust = register(part.apply_pose(M), room)
+    assert robust.converged and plain.converged
+    assert _errors(np.linalg.inv(plain.pose) @ robust.pose)[0] > 1e-5  # a different pose
+    src, tgt = _as_mixture(part.apply_pose(M), "s"), _as_mixture(room, "t")
+    for result in (plain, robust):  # <p, q> over all pairs, not the reweighted one
+        f, _, _ = _cross(src, tgt, result.pose[:3, :3], result.pose[:3, 3])
+        assert result.objective == pytest.approx(f, rel=2e-3)  # pairs beyond 3 sigma left out
+    assert plain.objective >= robust.objective  # the plain optimum maximises <p, q>
 
 
 def test_point_arrays(rng):
@@ -186,6 +221,7 @@ def test_degenerate_input_warns_and_does_not_converge(room, rng, case):
     (dict(scales=()), ValueError, "scales must be a non-empty"),
     (dict(max_iter=0), ValueError, "max_iter must be a positive integer"),
     (dict(tol=np.nan), ValueError, "tol must be a finite number"),
+    (dict(robust="yes"), ValueError, "robust must be True or False"),
 ])
 def test_bad_options(room, kwargs, error, match):
     with pytest.raises(error, match=match):
@@ -252,11 +288,11 @@ def test_tum_pairs_and_odometry():
     """Measured levels on the shared TUM fr1/xyz frames (docs/registration.rst).
 
     The issue's targets of 0.6 cm (gap 1) and 1.0 cm (gap 5) median translation
-    error are NOT met (0.70 and 1.17 cm measured); these bounds guard the measured
+    error are NOT met (0.62 and 1.08 cm measured); these bounds guard the measured
     levels, the others are the targets.
     """
     frames, models = _tum_models()
-    for gap, (t_med, r_med) in ((1, (0.0075, 0.45)), (5, (0.0125, 0.70))):
+    for gap, (t_med, r_med) in ((1, (0.0067, 0.45)), (5, (0.0115, 0.70))):
         errs = []
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RegistrationWarning)
@@ -271,10 +307,12 @@ def test_tum_pairs_and_odometry():
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RegistrationWarning)
-        poses = track(models, map=GaussianMixtureMap())
+        to_map = track(models, map=GaussianMixtureMap())
+        to_previous = track(models)
     truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
-    ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
-    assert ate <= 0.02
+    for poses in (to_map, to_previous):
+        ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
+        assert ate <= 0.02
 
 
 def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path):

@@ -473,3 +473,48 @@ def orthonormalise(R):
     out[2, 1] = out[0, 2] * out[1, 0] - out[0, 0] * out[1, 2]
     out[2, 2] = out[0, 0] * out[1, 1] - out[0, 1] * out[1, 0]
     return out
+
+
+@njit(cache=True)
+def robust_weights(src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, c2,
+                   out_src, out_tgt):
+    """Geman-McClure weights ``w / (1 + d / c2)^2`` of both sides, ``d`` each
+    component's smallest Mahalanobis distance ``r_ij^T C_ij^-1 r_ij`` over its
+    candidate pairs (``C_ij = S_i + T_j``, moved source); a component without a
+    pair gets weight 0. Symmetric: swapping the two sides swaps the outputs."""
+    n = src_w.shape[0]
+    m = tgt_w.shape[0]
+    d_src = np.full(n, np.inf)
+    d_tgt = np.full(m, np.inf)
+    for i in range(n):
+        for k in range(indptr[i], indptr[i + 1]):
+            j = indices[k]
+            r0 = src_m[i, 0] - tgt_m[j, 0]
+            r1 = src_m[i, 1] - tgt_m[j, 1]
+            r2 = src_m[i, 2] - tgt_m[j, 2]
+            a00 = src_c[i, 0, 0] + tgt_c[j, 0, 0]
+            a01 = src_c[i, 0, 1] + tgt_c[j, 0, 1]
+            a02 = src_c[i, 0, 2] + tgt_c[j, 0, 2]
+            a11 = src_c[i, 1, 1] + tgt_c[j, 1, 1]
+            a12 = src_c[i, 1, 2] + tgt_c[j, 1, 2]
+            a22 = src_c[i, 2, 2] + tgt_c[j, 2, 2]
+            c00 = a11 * a22 - a12 * a12
+            c01 = a02 * a12 - a01 * a22
+            c02 = a01 * a12 - a02 * a11
+            det = a00 * c00 + a01 * c01 + a02 * c02
+            if not det > 0.0:
+                continue
+            c11 = a00 * a22 - a02 * a02
+            c12 = a01 * a02 - a00 * a12
+            c22 = a00 * a11 - a01 * a01
+            d = (r0 * (c00 * r0 + c01 * r1 + c02 * r2) + r1 * (c01 * r0 + c11 * r1 + c12 * r2)
+                 + r2 * (c02 * r0 + c12 * r1 + c22 * r2)) / det
+            if d < d_src[i]:
+                d_src[i] = d
+            if d < d_tgt[j]:
+                d_tgt[j] = d
+    for i in range(n):
+        out_src[i] = src_w[i] / (1.0 + d_src[i] / c2) ** 2
+    for j in range(m):
+        out_tgt[j] = tgt_w[j] / (1.0 + d_tgt[j] / c2) ** 2
+    return d_src, d_tgt
