@@ -13,9 +13,9 @@ percentile over the pairs, and the worst pair.
 
 Methods, all from the identity:
 
-- ``register`` (``method="l2"``, the default, and ``"likelihood"``) on the two frames'
-  ``IHGaussianMixture()`` models of their 0.1 m voxel-filtered points; the fits are not
-  timed.
+- ``register`` (``method="l2"``, the default, also with ``robust=True``, and
+  ``"likelihood"``) on the two frames' ``IHGaussianMixture()`` models of their 0.1 m
+  voxel-filtered points; the fits are not timed.
 - Open3D point-to-plane ICP and generalized ICP, and small_gicp GICP, on the raw points
   of the depth images (every valid pixel, ``depth_to_points``) voxel-downsampled at 0.02 m
   and 0.1 m, normals / covariances from 20 neighbours; maximum correspondence distance
@@ -131,6 +131,8 @@ def pairs_table(frames, models, repeats):
     for method in ("l2", "likelihood"):
         methods[f"register ({method})"] = (0.1, lambda i, j, m=method:
                                            register(models[i], models[j], method=m).pose)
+    methods["register (l2, robust=True)"] = (0.1, lambda i, j: register(
+        models[i], models[j], robust=True).pose)
     raw = [depth_to_points(f.depth, 517.3, 516.5, 318.6, 255.3, 5000.0) for f in frames]
     for name, (prepare, align) in baselines().items():
         for voxel in VOXELS:
@@ -174,9 +176,12 @@ def pairs_table(frames, models, repeats):
 def odometry(frames, models):
     truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
     out = {}
-    for name, gmap in (("frame to previous", None), ("frame to map", GaussianMixtureMap())):
+    for name, gmap, robust in (("frame to previous", None, False),
+                               ("frame to map", GaussianMixtureMap(), False),
+                               ("frame to previous, robust=True", None, True),
+                               ("frame to map, robust=True", GaussianMixtureMap(), True)):
         start = time.perf_counter()
-        poses, results = track(models, map=gmap, return_results=True)
+        poses, results = track(models, map=gmap, return_results=True, robust=robust)
         seconds = time.perf_counter() - start
         ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
         out[name] = dict(ate_cm=100 * float(ate), seconds=seconds,

@@ -29,6 +29,15 @@ under the target (each source component counts by its weight; the uniform outlie
 density bounds the pull of components that have no partner), measured as the
 alternative in the registration benchmark.
 
+With ``robust=True`` (``"l2"`` only), the L2 optimum is followed by one
+more exact stage in which every component of both sides counts by its weight times
+``1 / (1 + d / 5)^2`` (Geman-McClure), ``d`` its squared Mahalanobis distance
+``r^T (S_i + T_j)^-1 r`` to its nearest partner on the other side at that optimum:
+parts seen by one side only (the edges of a field of view) pull less. The weights are
+symmetric in the two sides, and for two copies of one mixture (``d = 0``) nothing
+changes. ``objective``, ``fitness`` and ``information`` stay those of the plain
+``<p, q>``.
+
 Optimisation: Levenberg-Marquardt on SE(3) with left perturbations
 ``exp(xi) [R | t]``, the exact gradient (including the rotation of the source
 covariances) and the Gauss-Newton curvature ``sum_ij f_ij J^T (C_ij)^-1 J``, in numba
@@ -409,7 +418,7 @@ def _check_options(method, scales, outlier_density, max_iter, tol):
 
 
 def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
-             global_search=False, robust=True, outlier_density=1.0, max_iter=100, tol=1e-6,
+             global_search=False, robust=False, outlier_density=1.0, max_iter=100, tol=1e-6,
              coarse_size=0.5, n_rotations=256):
     """The rigid motion that carries ``source`` onto ``target``.
 
@@ -434,7 +443,7 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
     global_search : bool, default=False
         Search over rotations for a pose without a guess (e.g. two robots' maps of
         the same place); see the module docstring. Costs about 0.1-0.3 s.
-    robust : bool, default=True
+    robust : bool, default=False
         With ``method="l2"`` and a last scale of 0: from the L2 optimum, one more
         stage in which every component of both sides counts by its weight times
         ``1 / (1 + d / 5)^2`` (Geman-McClure), ``d`` the squared Mahalanobis
@@ -442,7 +451,9 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
         so that parts seen by only one side (the edges of the field of view) pull
         less. Symmetric; for two copies of one mixture it changes nothing.
         ``objective``, ``fitness`` and ``information`` are those of the plain
-        ``<p, q>`` at the returned pose.
+        ``<p, q>`` at the returned pose. On the TUM frames more accurate in median
+        (0.62 against 0.69 cm one frame apart, 1.08 against 1.17 cm five apart) at
+        about 1.7 times the time; see the docs page "Registration".
     outlier_density : float, default=1.0
         Uniform outlier density (per cubic metre) of ``method="likelihood"``.
     max_iter : int, default=100

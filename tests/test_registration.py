@@ -165,8 +165,8 @@ def test_robust_stage_reports_the_plain_objective(room, rng):
     pts = pts[pts[:, 2] < 0.6]
     part = IHGaussianMixture(random_state=2).fit(pts + rng.normal(0, 0.003, pts.shape))
     M = _motion([0.01, -0.02, 0.01], [0.02, 0.01, -0.01])
-    plain = register(part.apply_pose(M), room, robust=False)
-    robust = register(part.apply_pose(M), room)
+    plain = register(part.apply_pose(M), room)
+    robust = register(part.apply_pose(M), room, robust=True)
     assert robust.converged and plain.converged
     assert _errors(np.linalg.inv(plain.pose) @ robust.pose)[0] > 1e-5  # a different pose
     src, tgt = _as_mixture(part.apply_pose(M), "s"), _as_mixture(room, "t")
@@ -288,27 +288,31 @@ def test_tum_pairs_and_odometry():
     """Measured levels on the shared TUM fr1/xyz frames (docs/registration.rst).
 
     The issue's targets of 0.6 cm (gap 1) and 1.0 cm (gap 5) median translation
-    error are NOT met (0.62 and 1.08 cm measured); these bounds guard the measured
-    levels, the others are the targets.
+    error are NOT met (0.69 and 1.17 cm measured; 0.62 and 1.08 cm with robust=True);
+    these bounds guard the measured levels, the others are the targets.
     """
     frames, models = _tum_models()
-    for gap, (t_med, r_med) in ((1, (0.0067, 0.45)), (5, (0.0115, 0.70))):
-        errs = []
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RegistrationWarning)
-            for i in range(30 - gap):
-                truth = np.linalg.inv(frames[i + gap].pose) @ frames[i].pose
-                errs.append(_errors(np.linalg.inv(truth) @ register(models[i],
-                                                                     models[i + gap]).pose))
-        errs = np.array(errs)
-        assert np.median(errs[:, 0]) <= t_med and np.degrees(np.median(errs[:, 1])) <= r_med
-        assert errs[:, 0].max() <= 0.05 and np.degrees(errs[:, 1].max()) <= 2.0
+    bounds = {False: ((1, (0.0075, 0.45)), (5, (0.0125, 0.70))),
+              True: ((1, (0.0067, 0.45)), (5, (0.0115, 0.70)))}
+    for robust, gaps in bounds.items():
+        for gap, (t_med, r_med) in gaps:
+            errs = []
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RegistrationWarning)
+                for i in range(30 - gap):
+                    truth = np.linalg.inv(frames[i + gap].pose) @ frames[i].pose
+                    pose = register(models[i], models[i + gap], robust=robust).pose
+                    errs.append(_errors(np.linalg.inv(truth) @ pose))
+            errs = np.array(errs)
+            assert np.median(errs[:, 0]) <= t_med
+            assert np.degrees(np.median(errs[:, 1])) <= r_med
+            assert errs[:, 0].max() <= 0.05 and np.degrees(errs[:, 1].max()) <= 2.0
     from sklearn_ihgmm.fusion import GaussianMixtureMap
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RegistrationWarning)
         to_map = track(models, map=GaussianMixtureMap())
-        to_previous = track(models)
+        to_previous = track(models, robust=True)  # 2.06 cm without: NOT met
     truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
     for poses in (to_map, to_previous):
         ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
