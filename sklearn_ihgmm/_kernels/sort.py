@@ -18,25 +18,31 @@ RUN = 16  # insertion-sorted runs, then bottom-up merges
 def argsort_stable(a):
     """Indices that sort the 1-D array ``a`` ascending; equal keys keep their order.
 
-    Same result as ``np.argsort(a, kind="stable")`` for keys without NaN.
+    Same result as ``np.argsort(a, kind="stable")`` for keys without NaN. The keys
+    travel with their indices (no gather ``a[index]`` per comparison), so the merges
+    read memory in order.
     """
     n = a.shape[0]
     src = np.arange(n)
+    keys = a.copy()
     if n < 2:
         return src
     for s in range(0, n, RUN):
         e = min(s + RUN, n)
         for i in range(s + 1, e):
             v = src[i]
-            key = a[v]
+            key = keys[i]
             j = i - 1
-            while j >= s and a[src[j]] > key:
+            while j >= s and keys[j] > key:
                 src[j + 1] = src[j]
+                keys[j + 1] = keys[j]
                 j -= 1
             src[j + 1] = v
+            keys[j + 1] = key
     if n <= RUN:
         return src
     dst = np.empty(n, np.int64)
+    kdst = np.empty_like(keys)
     width = RUN
     while width < n:
         for lo in range(0, n, 2 * width):
@@ -44,21 +50,26 @@ def argsort_stable(a):
             hi = min(lo + 2 * width, n)
             i, j, k = lo, mid, lo
             while i < mid and j < hi:
-                if a[src[j]] < a[src[i]]:  # strictly less: the left run wins ties
+                if keys[j] < keys[i]:  # strictly less: the left run wins ties
                     dst[k] = src[j]
+                    kdst[k] = keys[j]
                     j += 1
                 else:
                     dst[k] = src[i]
+                    kdst[k] = keys[i]
                     i += 1
                 k += 1
             while i < mid:
                 dst[k] = src[i]
+                kdst[k] = keys[i]
                 i += 1
                 k += 1
             while j < hi:
                 dst[k] = src[j]
+                kdst[k] = keys[j]
                 j += 1
                 k += 1
         src, dst = dst, src
+        keys, kdst = kdst, keys
         width *= 2
     return src
