@@ -29,10 +29,19 @@ under the target (each source component counts by its weight; the uniform outlie
 density bounds the pull of components that have no partner), measured as the
 alternative in the registration benchmark.
 
+With ``robust=True`` (``"l2"`` only), the L2 optimum is followed by one
+more exact stage in which every component of both sides counts by its weight times
+``1 / (1 + d / 5)^2`` (Geman-McClure), ``d`` its squared Mahalanobis distance
+``r^T (S_i + T_j)^-1 r`` to its nearest partner on the other side at that optimum:
+parts seen by one side only (the edges of a field of view) pull less. The weights are
+symmetric in the two sides, and for two copies of one mixture (``d = 0``) nothing
+changes. ``objective``, ``fitness`` and ``information`` stay those of the plain
+``<p, q>``.
+
 Optimisation: Levenberg-Marquardt on SE(3) with left perturbations
 ``exp(xi) [R | t]``, the exact gradient (including the rotation of the source
 covariances) and the Gauss-Newton curvature ``sum_ij f_ij J^T (C_ij)^-1 J``, in numba
-(:mod:`sklearn_ihgmm._kernels.registration`). Coarse to fine: every pair covariance
+(``sklearn_ihgmm._kernels.registration``). Coarse to fine: every pair covariance
 is first widened by ``scales[0]^2 I`` (a wider basin), then by the next scale, down
 to 0 (the exact objective).
 
@@ -83,6 +92,14 @@ _FLAT = 0.05
 #: weakest of the shared TUM frame pairs 1.5, TUM frames against a map of the frames
 #: before them 0.6 and more.
 _DEGENERATE_CURVATURE = 0.35
+#: Geman-McClure scale of ``robust`` (squared Mahalanobis distance): a component whose
+#: nearest partner is d away counts by 1 / (1 + d / 5)^2. Chosen on the shared TUM pairs
+#: (3, 5, 9, 15, 30 tried: 5 best in median translation at both gaps and in odometry).
+_ROBUST_SCALE = 5.0
+#: Step tolerance of the plain exact stage before ``robust``: the weights need its
+#: optimum only roughly (1e-6, 1e-5, 1e-4, 1e-3 tried: the same errors to 0.01 cm up
+#: to 1e-5, at two thirds of the time of 1e-6).
+_WEIGHTS_TOL = 1e-5
 
 
 class RegistrationWarning(UserWarning):
@@ -296,12 +313,14 @@ def _pairs(src, tgt, R, t, s2, margin=_MARGIN):
                           margin)
 
 
-def _refine(src, tgt, R, t, scales, outlier, max_iter, tol):
-    """Coarse-to-fine optimisation from ``(R, t)`` (updated in place).
+def _refine(src, tgt, R, t, scales, outlier, max_iter, tol, weights=None):
+    """Coarse-to-fine optimisation from ``(R, t)`` (updated in place), with the
+    mixtures' own weights or ``weights = (source's, target's)``.
 
     Returns ``(objective, n_iter, status, hess, pairs)`` of the last stage, ``pairs``
     the CSR ``(indptr, indices)`` of its candidates.
     """
+    ws, wt = (src.w, tgt.w) if weights is None else weights
     work_m = np.empty_like(src.m)
     work_c = np.empty_like(src.c)
     grad = np.zeros(6)
@@ -316,13 +335,39 @@ def _refine(src, tgt, R, t, scales, outlier, max_iter, tol):
             pairs = indptr, indices = _pairs(src, tgt, R, t, s2)
             if indices.shape[0] == 0:
                 return 0.0, n_iter, 3, np.zeros((6, 6)), pairs
-            f, n, status = _k.optimise(R, t, src.w, src.m, src.c, tgt.w, tgt.m, tgt.c, indptr,
+            f, n, status = _k.optimise(R, t, ws, src.m, src.c, wt, tgt.m, tgt.c, indptr,
                                        indices, s2, outlier, max(max_iter - n_iter, 1), stage_tol,
                                        src.centroid, _MARGIN, work_m, work_c, grad, hess)
             n_iter += n
             if status != 2:
                 break
     return f, n_iter, status, hess, pairs
+
+
+def _reweighted(src, tgt, R, t, refined, max_iter, tol):
+    """One more exact stage from the L2 optimum with both sides' weights scaled by
+    Geman-McClure of each component's distance to its nearest partner (see
+    ``robust`` of :func:`register`); returns :func:`_refine`'s tuple with ``f`` and
+    the curvature of the plain ``<p, q>`` (the mixtures' own weights) at the new pose."""
+    f, n_iter, status, hess, (indptr, indices) = refined
+    if indices.shape[0] == 0 or status < 0:
+        return refined
+    work_m, work_c = np.empty_like(src.m), np.empty_like(src.c)
+    _k.move_mixture(R, t, src.m, src.c, work_m, work_c)
+    ws, wt = np.empty(src.n), np.empty(tgt.n)
+    _k.robust_weights(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, indptr, indices,
+                      _ROBUST_SCALE, ws, wt)
+    R0, t0 = R.copy(), t.copy()
+    _, n, status, hess, pairs = _refine(src, tgt, R, t, (0.0,), -1.0,
+                                        max(max_iter - n_iter, 1), tol, (ws, wt))
+    if status < 0 or pairs[1].shape[0] == 0:  # pragma: no cover - keep the start
+        R[:, :], t[:] = R0, t0
+        pairs = _pairs(src, tgt, R, t, 0.0)
+    _k.move_mixture(R, t, src.m, src.c, work_m, work_c)
+    grad = np.empty(6)
+    f = _k.cross_term(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, pairs[0], pairs[1], 0.0,
+                      -1.0, True, grad, hess)
+    return f, n_iter + n, status, hess, pairs
 
 
 def _overlap(src, tgt, R, t, pairs=None):
@@ -373,7 +418,7 @@ def _check_options(method, scales, outlier_density, max_iter, tol):
 
 
 def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
-             global_search=False, outlier_density=1.0, max_iter=100, tol=1e-6,
+             global_search=False, robust=False, outlier_density=1.0, max_iter=100, tol=1e-6,
              coarse_size=0.5, n_rotations=256):
     """The rigid motion that carries ``source`` onto ``target``.
 
@@ -398,6 +443,17 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
     global_search : bool, default=False
         Search over rotations for a pose without a guess (e.g. two robots' maps of
         the same place); see the module docstring. Costs about 0.1-0.3 s.
+    robust : bool, default=False
+        With ``method="l2"`` and a last scale of 0: from the L2 optimum, one more
+        stage in which every component of both sides counts by its weight times
+        ``1 / (1 + d / 5)^2`` (Geman-McClure), ``d`` the squared Mahalanobis
+        distance ``r^T (S_i + T_j)^-1 r`` to its nearest partner on the other side,
+        so that parts seen by only one side (the edges of the field of view) pull
+        less. Symmetric; for two copies of one mixture it changes nothing.
+        ``objective``, ``fitness`` and ``information`` are those of the plain
+        ``<p, q>`` at the returned pose. On the TUM frames more accurate in median
+        (0.62 against 0.69 cm one frame apart, 1.08 against 1.17 cm five apart) at
+        about 1.7 times the time; see the docs page "Registration".
     outlier_density : float, default=1.0
         Uniform outlier density (per cubic metre) of ``method="likelihood"``.
     max_iter : int, default=100
@@ -415,8 +471,9 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
         ``pose``, ``fitness``, ``converged``, ``n_iter``, ``information``,
         ``covariance``...; when the pose is not determined (no overlap, a single
         component, a single plane...) ``converged`` is False, a
-        :class:`RegistrationWarning` says why, and ``pose`` is the best found (the
-        initial guess if nothing was found); it is never NaN.
+        :class:`~sklearn_ihgmm.registration.RegistrationWarning` says why, and
+        ``pose`` is the best found (the initial guess if nothing was found); it is
+        never NaN.
 
     Examples
     --------
@@ -436,6 +493,8 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
     start = time.perf_counter()
     scales, outlier, max_iter, tol = _check_options(method, scales, outlier_density,
                                                     max_iter, tol)
+    if not isinstance(robust, (bool, np.bool_)):
+        raise ValueError(f"robust must be True or False; got {robust!r}.")
     src = _as_mixture(source, "source")
     tgt = _as_mixture(target, "target")
     R, t = _check_pose(init)
@@ -444,14 +503,22 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
                                n_rotations)
         refined = _refine(src, tgt, R, t, scales[-1:], outlier, max_iter, tol)
         n_iter += refined[1]
+        refined = refined[:1] + (n_iter,) + refined[2:]
     else:
-        refined = _refine(src, tgt, R, t, scales, outlier, max_iter, tol)
+        refined = None
+    exact_l2 = outlier < 0 and scales[-1] == 0
+    if refined is None:
+        # robust: the weights need the exact optimum only roughly (_WEIGHTS_TOL)
+        refined = _refine(src, tgt, R, t, scales, outlier, max_iter,
+                          max(tol, _WEIGHTS_TOL) if robust and exact_l2 else tol)
+        n_iter = refined[1]
+    if robust and exact_l2:
+        refined = _reweighted(src, tgt, R, t, refined, max_iter, tol)
         n_iter = refined[1]
     f, _, status, hess, pairs = refined
     if not (np.isfinite(R).all() and np.isfinite(t).all()):  # pragma: no cover - guard
         R, t = _check_pose(init)
         status = 3
-    exact_l2 = outlier < 0 and scales[-1] == 0
     return _result(src, tgt, R, t, f, n_iter, status, hess, pairs, exact_l2, start)
 
 
@@ -599,7 +666,8 @@ def track(frames, *, map=None, initial_pose=None, return_results=False, **option
     initial_pose : array-like of shape (4, 4) or None, default=None
         Pose of the first frame; None is the identity.
     return_results : bool, default=False
-        Also return the :class:`RegistrationResult` of every frame after the first.
+        Also return the :class:`~sklearn_ihgmm.registration.RegistrationResult` of
+        every frame after the first.
     **options
         Passed to :func:`register` (``method``, ``scales``, ``tol``...).
 
@@ -610,7 +678,8 @@ def track(frames, *, map=None, initial_pose=None, return_results=False, **option
         ``initial_pose``).
     results : list of RegistrationResult
         Only with ``return_results=True``. A registration that did not converge
-        warns (:class:`RegistrationWarning`) and keeps its best pose.
+        warns (:class:`~sklearn_ihgmm.registration.RegistrationWarning`) and keeps
+        its best pose.
 
     Examples
     --------
