@@ -12,6 +12,7 @@ from numba import njit
 
 from .gaussian import n_parameters, precision_cholesky, precision_cholesky_3d
 from .grid import SIGMA2, ellipsoid_cell_count, pair_intersection_count, union_cell_count
+from .sort import argsort_stable
 
 _LOG_2PI = np.log(2.0 * np.pi)
 PROXY_PAIR = 128  # proxy points of a pair at most (a cost cap; see merge_pairs)
@@ -480,7 +481,7 @@ def candidate_pairs(means, covs, map_means, map_covs, threshold):
         while first > 0 and out_new[first - 1] == j:
             first -= 1
         if count - first > 1:
-            order = np.argsort(out_d[first:count], kind="mergesort") + first
+            order = argsort_stable(out_d[first:count]) + first
             out_map[first:count] = out_map[order]
             out_d[first:count] = out_d[order]
     return out_new[:count], out_map[:count], out_d[:count]
