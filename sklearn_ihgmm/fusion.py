@@ -875,8 +875,8 @@ class GaussianMixtureMap(BaseEstimator):
         self._masses = np.concatenate([self._masses, masses[new]])
         self._means = np.concatenate([self._means, means[new]])
         self._covs = np.concatenate([self._covs, covs[new]])
-        self._ids = np.r_[self._ids, np.arange(self._next_id, self._next_id + n_new)]
-        self._changed = np.r_[self._changed, np.full(n_new, self._version)]
+        self._ids = np.concatenate([self._ids, np.arange(self._next_id, self._next_id + n_new)])
+        self._changed = np.concatenate([self._changed, np.full(n_new, self._version)])
         self._next_id += n_new
         self._n_merged += int((~new).sum())
         self._n_frames += 1
@@ -904,12 +904,12 @@ class GaussianMixtureMap(BaseEstimator):
         target = np.full(masses.shape[0], -1, dtype=np.int64)
         cand_new, cand_map, _ = self._candidate_pairs(means, covs, threshold)
         if cand_new.shape[0]:
-            first = np.r_[True, cand_new[1:] != cand_new[:-1]]
+            first = np.concatenate([[True], cand_new[1:] != cand_new[:-1]])
             target[cand_new[first]] = cand_map[first]
         for t in np.unique(target[target >= 0]):
             js = np.nonzero(target == t)[0]
             self._masses[t], self._means[t], self._covs[t] = _merge_moments(
-                np.r_[self._masses[t], masses[js]],
+                np.concatenate([self._masses[t:t + 1], masses[js]]),
                 np.vstack([self._means[t][None], means[js]]),
                 np.concatenate([self._covs[t][None], covs[js]]),
             )
@@ -1001,7 +1001,7 @@ class GaussianMixtureMap(BaseEstimator):
             around = cand_map[cand_new == j][:_CONTEXT]
             if around.shape[0] < 2:
                 continue
-            ms = np.r_[self._masses[around], masses[j]]
+            ms = np.concatenate([self._masses[around], masses[j:j + 1]])
             mus = np.vstack([self._means[around], means[j][None]])
             cs = np.concatenate([self._covs[around], covs[j][None]])
             if code is not None:
