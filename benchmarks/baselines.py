@@ -101,10 +101,13 @@ def gaussians_from_labels(X, labels):
 def hard_mixture_log_lik(X, labels):
     """Log-likelihood of X under the mixture of its labelled clusters' Gaussians."""
     mix = gaussians_from_labels(X, labels)
-    log_prob = np.stack([
-        np.log(w) + log_gaussian(X, m, c)
-        for w, m, c in zip(mix.weights_, mix.means_, mix.covariances_)
-    ], axis=1)
+    log_prob = np.stack(
+        [
+            np.log(w) + log_gaussian(X, m, c)
+            for w, m, c in zip(mix.weights_, mix.means_, mix.covariances_)
+        ],
+        axis=1,
+    )
     return float(logsumexp(log_prob, axis=1).sum())
 
 
@@ -114,7 +117,9 @@ def flat_em(X, k, random_state=0):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         return GaussianMixture(
-            n_components=k, covariance_type="full", reg_covar=REG_COVAR,
+            n_components=k,
+            covariance_type="full",
+            reg_covar=REG_COVAR,
             random_state=random_state,
         ).fit(X)
 
@@ -131,7 +136,9 @@ def _split_em(Xn, random_state):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         gm = GaussianMixture(
-            n_components=2, covariance_type="full", reg_covar=REG_COVAR,
+            n_components=2,
+            covariance_type="full",
+            reg_covar=REG_COVAR,
             random_state=random_state,
         ).fit(Xn)
     return gm.predict(Xn), gm.bic(Xn)

@@ -95,11 +95,13 @@ def depth_error(rendered, reference):
     filled = rendered > 0
     both = valid & filled
     err = np.abs(rendered[both] - reference[both])
-    return {"mae": float(err.mean()) if err.size else None,
-            "rmse": float(np.sqrt(np.mean(err ** 2))) if err.size else None,
-            "median": float(np.median(err)) if err.size else None,
-            "missed": float(1 - both.sum() / valid.sum()),
-            "extra": float((filled & ~valid).sum() / max(filled.sum(), 1))}
+    return {
+        "mae": float(err.mean()) if err.size else None,
+        "rmse": float(np.sqrt(np.mean(err**2))) if err.size else None,
+        "median": float(np.median(err)) if err.size else None,
+        "missed": float(1 - both.sum() / valid.sum()),
+        "extra": float((filled & ~valid).sum() / max(filled.sum(), 1)),
+    }
 
 
 # ------------------------------------------------------------------ encoders
@@ -136,9 +138,13 @@ def draco(points, step):
     lo = points.min(axis=0)
     extent = float((points.max(axis=0) - lo).max())
     bits = max(int(np.ceil(np.log2(extent / step + 1))), 1)
-    blob = DracoPy.encode(points.astype(np.float32), quantization_bits=bits,
-                          quantization_range=step * (2 ** bits - 1),
-                          quantization_origin=lo.astype(np.float32), compression_level=7)
+    blob = DracoPy.encode(
+        points.astype(np.float32),
+        quantization_bits=bits,
+        quantization_range=step * (2**bits - 1),
+        quantization_origin=lo.astype(np.float32),
+        compression_level=7,
+    )
     return blob, np.asarray(DracoPy.decode(blob).points, dtype=np.float64)
 
 
@@ -178,19 +184,39 @@ def frame_rows(depth, path, cam):
     f32 = filtered.astype("<f4").tobytes()
     pts = np.frombuffer(f32, "<f4").reshape(-1, 3).astype(np.float64)
     rows["filtered float32"] = ("point cloud", len(f32), zbuffer(pts, cam, width, height), None)
-    rows["filtered float32, splat"] = ("point cloud", len(f32),
-                                       zbuffer(pts, cam, width, height, VOXEL), None)
+    rows["filtered float32, splat"] = (
+        "point cloud",
+        len(f32),
+        zbuffer(pts, cam, width, height, VOXEL),
+        None,
+    )
     for label, step in DRACO_STEPS.items():
         blob, back = draco(filtered, step)
-        rows[f"Draco {label} filtered"] = ("point cloud", len(blob),
-                                           zbuffer(back, cam, width, height), None)
-        rows[f"Draco {label} filtered, splat"] = ("point cloud", len(blob),
-                                                  zbuffer(back, cam, width, height, VOXEL), None)
+        rows[f"Draco {label} filtered"] = (
+            "point cloud",
+            len(blob),
+            zbuffer(back, cam, width, height),
+            None,
+        )
+        rows[f"Draco {label} filtered, splat"] = (
+            "point cloud",
+            len(blob),
+            zbuffer(back, cam, width, height, VOXEL),
+            None,
+        )
         blob, back = draco(full, step)
-        rows[f"Draco {label} full"] = ("point cloud", len(blob),
-                                       zbuffer(back, cam, width, height), None)
-        rows[f"Draco {label} full, splat"] = ("point cloud", len(blob),
-                                              zbuffer(back, cam, width, height, step), None)
+        rows[f"Draco {label} full"] = (
+            "point cloud",
+            len(blob),
+            zbuffer(back, cam, width, height),
+            None,
+        )
+        rows[f"Draco {label} full, splat"] = (
+            "point cloud",
+            len(blob),
+            zbuffer(back, cam, width, height, step),
+            None,
+        )
 
     gmm = IHGaussianMixture().fit(filtered)
     for precision in ("float32", "float16", "quantized"):
@@ -208,8 +234,10 @@ def quantized_change(filtered, gmm):
     from sklearn_ihgmm.metrics import reconstruction_accuracy
 
     back = IHGaussianMixture.from_bytes(gmm.to_bytes("quantized"))
-    return (reconstruction_accuracy(filtered, back) - reconstruction_accuracy(filtered, gmm),
-            back.score(filtered) - gmm.score(filtered))
+    return (
+        reconstruction_accuracy(filtered, back) - reconstruction_accuracy(filtered, gmm),
+        back.score(filtered) - gmm.score(filtered),
+    )
 
 
 # ------------------------------------------------------------------ runs
@@ -218,8 +246,7 @@ def run_dataset(folder, meta, n_frames=None):
     from sklearn_ihgmm.io import read_depth_png
     from sklearn_ihgmm.metrics import reconstruction_accuracy
 
-    cam = Intrinsics(meta["fx"], meta["fy"], meta["cx"], meta["cy"],
-                     meta["depth_units_per_metre"])
+    cam = Intrinsics(meta["fx"], meta["fy"], meta["cx"], meta["cy"], meta["depth_units_per_metre"])
     paths = sorted((folder / "depth").glob("*.png"))[:n_frames]
     per_option, dR, dLL, comps = {}, [], [], []
     for path in paths:
@@ -228,8 +255,7 @@ def run_dataset(folder, meta, n_frames=None):
         comps.append(gmm.n_components_)
         reference = depth / cam.depth_scale
         for name, (group, nbytes, rendered, model) in rows.items():
-            rec = per_option.setdefault(name, {"group": group, "bytes": [], "errors": [],
-                                               "R": []})
+            rec = per_option.setdefault(name, {"group": group, "bytes": [], "errors": [], "R": []})
             rec["bytes"].append(nbytes)
             rec["errors"].append(depth_error(rendered, reference))
             if model is not None:
@@ -240,21 +266,36 @@ def run_dataset(folder, meta, n_frames=None):
     options = {}
     raw_bytes = np.mean(per_option["raw uint16"]["bytes"])
     for name, rec in per_option.items():
+
         def mean(key, rec=rec):
             values = [e[key] for e in rec["errors"] if e[key] is not None]
             return float(np.mean(values)) if values else None
 
         options[name] = {
-            "group": rec["group"], "bytes_mean": float(np.mean(rec["bytes"])),
-            "bytes_min": int(np.min(rec["bytes"])), "bytes_max": int(np.max(rec["bytes"])),
+            "group": rec["group"],
+            "bytes_mean": float(np.mean(rec["bytes"])),
+            "bytes_min": int(np.min(rec["bytes"])),
+            "bytes_max": int(np.max(rec["bytes"])),
             "share_of_raw": float(np.mean(rec["bytes"]) / raw_bytes),
-            "mae": mean("mae"), "rmse": mean("rmse"), "median": mean("median"),
-            "missed": mean("missed"), "extra": mean("extra"),
-            "R": float(np.mean(rec["R"])) if rec["R"] else None}
-    quant = {"dR_max_abs": float(np.max(np.abs(dR))), "dR_mean": float(np.mean(dR)),
-             "dLL_max_abs": float(np.max(np.abs(dLL))), "dLL_mean": float(np.mean(dLL))}
-    return {"n_frames": len(paths), "components_mean": float(np.mean(comps)),
-            "options": options, "quantized_vs_float64": quant}
+            "mae": mean("mae"),
+            "rmse": mean("rmse"),
+            "median": mean("median"),
+            "missed": mean("missed"),
+            "extra": mean("extra"),
+            "R": float(np.mean(rec["R"])) if rec["R"] else None,
+        }
+    quant = {
+        "dR_max_abs": float(np.max(np.abs(dR))),
+        "dR_mean": float(np.mean(dR)),
+        "dLL_max_abs": float(np.max(np.abs(dLL))),
+        "dLL_mean": float(np.mean(dLL)),
+    }
+    return {
+        "n_frames": len(paths),
+        "components_mean": float(np.mean(comps)),
+        "options": options,
+        "quantized_vs_float64": quant,
+    }
 
 
 def run_stream(folder, tum_options, n_frames=None):
@@ -265,8 +306,11 @@ def run_stream(folder, tum_options, n_frames=None):
     from sklearn_ihgmm.fusion import GaussianMixtureMap
     from sklearn_ihgmm.io import read_tum_folder
 
-    kbit = {name: rec["bytes_mean"] * 8 * STREAM_HZ / 1000 for name, rec in tum_options.items()
-            if not name.endswith(", splat")}  # same bytes as the row without the splat
+    kbit = {
+        name: rec["bytes_mean"] * 8 * STREAM_HZ / 1000
+        for name, rec in tum_options.items()
+        if not name.endswith(", splat")
+    }  # same bytes as the row without the splat
     out = {"hz": STREAM_HZ, "kbit_s": kbit}
     with warnings.catch_warnings():  # the shared folder is a 30-frame part of the listing
         warnings.simplefilter("ignore", UserWarning)
@@ -284,10 +328,12 @@ def run_stream(folder, tum_options, n_frames=None):
         before = gmap.version_
         whole.append(len(gmap.to_bytes("float32")))
         whole_q.append(len(gmap.to_bytes("quantized")))
-    out["map"] = {"components_final": int(gmap.n_components_),
-                  "delta_bytes_mean": float(np.mean(deltas)),
-                  "whole_float32_bytes_mean": float(np.mean(whole)),
-                  "whole_quantized_bytes_mean": float(np.mean(whole_q))}
+    out["map"] = {
+        "components_final": int(gmap.n_components_),
+        "delta_bytes_mean": float(np.mean(deltas)),
+        "whole_float32_bytes_mean": float(np.mean(whole)),
+        "whole_quantized_bytes_mean": float(np.mean(whole_q)),
+    }
     out["kbit_s"]["map deltas (float64)"] = np.mean(deltas) * 8 * STREAM_HZ / 1000
     out["kbit_s"]["whole map float32 each frame"] = np.mean(whole) * 8 * STREAM_HZ / 1000
     out["kbit_s"]["whole map quantized each frame"] = np.mean(whole_q) * 8 * STREAM_HZ / 1000
@@ -306,15 +352,29 @@ def machine():
                 cpu = line.split(":", 1)[1].strip()
     except OSError:
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-            "imagecodecs": imagecodecs.__version__, "zstandard": zstandard.__version__,
-            "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds")}
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "imagecodecs": imagecodecs.__version__,
+        "zstandard": zstandard.__version__,
+        "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+    }
 
 
 # ------------------------------------------------------------------ plot
-LABELLED = ("raw uint16", "PNG as stored", "JPEG-XL lossless", "filtered float32",
-            "filtered float32, splat", "Draco 1 cm filtered, splat", "Draco 5 mm full",
-            "Draco 5 mm full, splat", "GMM float32", "GMM quantized")
+LABELLED = (
+    "raw uint16",
+    "PNG as stored",
+    "JPEG-XL lossless",
+    "filtered float32",
+    "filtered float32, splat",
+    "Draco 1 cm filtered, splat",
+    "Draco 5 mm full",
+    "Draco 5 mm full, splat",
+    "GMM float32",
+    "GMM quantized",
+)
 
 
 def plot(results, path):
@@ -331,12 +391,23 @@ def plot(results, path):
         for name, rec in ds["options"].items():
             splat = name.endswith(", splat")
             for ax, y in zip(axes, (max(rec["rmse"] or 0, 1e-4), 100 * rec["missed"])):
-                ax.scatter(rec["bytes_mean"], y, marker=markers[key], s=28, alpha=0.85,
-                           facecolors="none" if splat else colours[rec["group"]],
-                           edgecolors=colours[rec["group"]])
+                ax.scatter(
+                    rec["bytes_mean"],
+                    y,
+                    marker=markers[key],
+                    s=28,
+                    alpha=0.85,
+                    facecolors="none" if splat else colours[rec["group"]],
+                    edgecolors=colours[rec["group"]],
+                )
                 if key == "tum_fr1_xyz" and name in LABELLED:
-                    ax.annotate(name, (rec["bytes_mean"], y), fontsize=6, xytext=(3, 3),
-                                textcoords="offset points")
+                    ax.annotate(
+                        name,
+                        (rec["bytes_mean"], y),
+                        fontsize=6,
+                        xytext=(3, 3),
+                        textcoords="offset points",
+                    )
     for group, colour in colours.items():
         axes[1].scatter([], [], c=colour, label=group)
     axes[1].scatter([], [], facecolors="none", edgecolors="grey", label="splat render")
@@ -347,12 +418,12 @@ def plot(results, path):
         ax.grid(True, which="both", alpha=0.3)
         ax.set_xlabel("bytes per frame (mean)")
     axes[0].set_yscale("log")
-    axes[0].set_ylabel("RMSE of the rendered depth (m), pixels valid in both\n"
-                       "(lossless codecs drawn at 1e-4)")
+    axes[0].set_ylabel(
+        "RMSE of the rendered depth (m), pixels valid in both\n(lossless codecs drawn at 1e-4)"
+    )
     axes[1].set_ylabel("valid pixels the render leaves empty (%)")
     axes[1].legend(fontsize=7, loc="center right")
-    fig.suptitle("What a depth frame costs on the link, and what comes back "
-                 "(labels: TUM fr1/xyz)")
+    fig.suptitle("What a depth frame costs on the link, and what comes back (labels: TUM fr1/xyz)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -369,41 +440,62 @@ def main(argv=None):
         raise SystemExit("the shared frames are absent (../shared/data or $IHGMM_DATA)")
     meta = json.loads((data / "datasets.json").read_text())
     start = time.perf_counter()
-    results = {"machine": machine(),
-               "settings": {"voxel_size": VOXEL, "zstd_level": ZSTD_LEVEL,
-                            "draco_compression_level": 7, "render": "mode, n_sigma 3",
-                            "command": "python benchmarks/bench_bytes.py"},
-               "datasets": {}}
+    results = {
+        "machine": machine(),
+        "settings": {
+            "voxel_size": VOXEL,
+            "zstd_level": ZSTD_LEVEL,
+            "draco_compression_level": 7,
+            "render": "mode, n_sigma 3",
+            "command": "python benchmarks/bench_bytes.py",
+        },
+        "datasets": {},
+    }
     for key, title in DATASETS.items():
         folder = data / meta[key].get("dir", key)
-        results["datasets"][key] = dict(title=title, **run_dataset(folder, meta[key],
-                                                                   args.frames))
-        print(f"{title}: {results['datasets'][key]['n_frames']} frames "
-              f"({time.perf_counter() - start:.0f} s)", flush=True)
-    results["stream"] = run_stream(data / "tum_fr1_xyz",
-                                   results["datasets"]["tum_fr1_xyz"]["options"], args.frames)
+        results["datasets"][key] = dict(title=title, **run_dataset(folder, meta[key], args.frames))
+        print(
+            f"{title}: {results['datasets'][key]['n_frames']} frames "
+            f"({time.perf_counter() - start:.0f} s)",
+            flush=True,
+        )
+    results["stream"] = run_stream(
+        data / "tum_fr1_xyz", results["datasets"]["tum_fr1_xyz"]["options"], args.frames
+    )
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
     plot(results, args.plot)
     for ds in results["datasets"].values():
-        print(f"\n{ds['title']} ({ds['n_frames']} frames, {ds['components_mean']:.1f} "
-              "components a frame)")
-        print(f"{'option':<32} {'bytes':>9} {'MAE m':>8} {'RMSE m':>8} {'median':>8} "
-              f"{'missed':>7} {'extra':>7} {'R':>6}")
+        print(
+            f"\n{ds['title']} ({ds['n_frames']} frames, {ds['components_mean']:.1f} "
+            "components a frame)"
+        )
+        print(
+            f"{'option':<32} {'bytes':>9} {'MAE m':>8} {'RMSE m':>8} {'median':>8} "
+            f"{'missed':>7} {'extra':>7} {'R':>6}"
+        )
         for name, r in ds["options"].items():
+
             def f(v, fmt):
                 return format(v, fmt) if v is not None else "--"
-            print(f"{name:<32} {r['bytes_mean']:>9.0f} {f(r['mae'], '8.4f')} "
-                  f"{f(r['rmse'], '8.4f')} {f(r['median'], '8.4f')} "
-                  f"{100 * r['missed']:>6.1f}% {100 * r['extra']:>6.1f}% {f(r['R'], '6.3f')}")
+
+            print(
+                f"{name:<32} {r['bytes_mean']:>9.0f} {f(r['mae'], '8.4f')} "
+                f"{f(r['rmse'], '8.4f')} {f(r['median'], '8.4f')} "
+                f"{100 * r['missed']:>6.1f}% {100 * r['extra']:>6.1f}% {f(r['R'], '6.3f')}"
+            )
         q = ds["quantized_vs_float64"]
-        print(f"quantized vs float64: |dR| max {q['dR_max_abs']:.4f} (mean {q['dR_mean']:+.5f}), "
-              f"|dLL| max {q['dLL_max_abs']:.4f} nats/point (mean {q['dLL_mean']:+.5f})")
+        print(
+            f"quantized vs float64: |dR| max {q['dR_max_abs']:.4f} (mean {q['dR_mean']:+.5f}), "
+            f"|dLL| max {q['dLL_max_abs']:.4f} nats/point (mean {q['dLL_mean']:+.5f})"
+        )
     print(f"\nTUM fr1/xyz at {STREAM_HZ} Hz, kbit/s:")
     for name, v in results["stream"]["kbit_s"].items():
         print(f"  {name:<34} {v:>10.1f}")
-    print(f"\n{results['machine']['cpu']}; {time.perf_counter() - start:.0f} s; "
-          f"-> {args.json}, {args.plot}")
+    print(
+        f"\n{results['machine']['cpu']}; {time.perf_counter() - start:.0f} s; "
+        f"-> {args.json}, {args.plot}"
+    )
 
 
 if __name__ == "__main__":

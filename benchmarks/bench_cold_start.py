@@ -65,16 +65,18 @@ print(json.dumps({"modules": {m: [spent[m], count[m]] for m in spent},
 
 def tree_at(ref, into):
     """The package as committed at git ``ref``, extracted below ``into``."""
-    blob = subprocess.run(["git", "-C", str(ROOT), "archive", ref, "sklearn_ihgmm"],
-                          check=True, capture_output=True).stdout
+    blob = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", ref, "sklearn_ihgmm"], check=True, capture_output=True
+    ).stdout
     with tarfile.open(fileobj=BytesIO(blob)) as tar:
         tar.extractall(into, filter="data")
     return Path(into)
 
 
 def run(tree, cache, args, code=None):
-    env = dict(os.environ, PYTHONPATH=str(tree), NUMBA_CACHE_DIR=str(cache),
-               PYTHONDONTWRITEBYTECODE="1")
+    env = dict(
+        os.environ, PYTHONPATH=str(tree), NUMBA_CACHE_DIR=str(cache), PYTHONDONTWRITEBYTECODE="1"
+    )
     cmd = [sys.executable] + (["-c", code] + args[2:] if code else args)
     with tempfile.TemporaryDirectory() as cwd:
         start = time.perf_counter()
@@ -90,8 +92,11 @@ def measure(label, tree, by_module):
         cold, _ = run(tree, cache, DEMO)
         warm, _ = run(tree, cache, DEMO)
     row = {"tree": label, "cold_s": cold, "warm_s": warm}
-    print(f"{label:<12} cold {cold:7.1f} s   warm {warm:6.1f} s   "
-          f"cold/warm {cold / warm:5.1f}", file=sys.stderr, flush=True)
+    print(
+        f"{label:<12} cold {cold:7.1f} s   warm {warm:6.1f} s   cold/warm {cold / warm:5.1f}",
+        file=sys.stderr,
+        flush=True,
+    )
     if by_module:
         with tempfile.TemporaryDirectory() as cache:
             _, out = run(tree, cache, DEMO, code=_BY_MODULE)
@@ -104,25 +109,39 @@ def measure(label, tree, by_module):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--before", metavar="REF", help="also measure the package at git REF")
-    parser.add_argument("--by-module", action="store_true",
-                        help="compile time by kernel module (one more cold run per tree)")
+    parser.add_argument(
+        "--by-module",
+        action="store_true",
+        help="compile time by kernel module (one more cold run per tree)",
+    )
     parser.add_argument("--json", metavar="PATH", help="write the rows as JSON")
     args = parser.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         if args.before:
-            rows.append(measure(f"before ({args.before})", tree_at(args.before, tmp),
-                                args.by_module))
+            rows.append(
+                measure(f"before ({args.before})", tree_at(args.before, tmp), args.by_module)
+            )
         rows.append(measure("this tree", ROOT, args.by_module))
-    cpu = next((line.split(":", 1)[1].strip() for line in
-                subprocess.run(["lscpu"], capture_output=True, text=True).stdout.splitlines()
-                if line.startswith("Model name")), platform.processor())
-    print(f"\nfirst `python -m sklearn_ihgmm demo`, fresh process; CPU {cpu}, "
-          f"{os.cpu_count()} cores")
+    cpu = next(
+        (
+            line.split(":", 1)[1].strip()
+            for line in subprocess.run(
+                ["lscpu"], capture_output=True, text=True
+            ).stdout.splitlines()
+            if line.startswith("Model name")
+        ),
+        platform.processor(),
+    )
+    print(
+        f"\nfirst `python -m sklearn_ihgmm demo`, fresh process; CPU {cpu}, {os.cpu_count()} cores"
+    )
     print(f"{'tree':<16} {'cold s':>8} {'warm s':>8} {'cold/warm':>10}")
     for row in rows:
-        print(f"{row['tree']:<16} {row['cold_s']:>8.1f} {row['warm_s']:>8.1f} "
-              f"{row['cold_s'] / row['warm_s']:>10.1f}")
+        print(
+            f"{row['tree']:<16} {row['cold_s']:>8.1f} {row['warm_s']:>8.1f} "
+            f"{row['cold_s'] / row['warm_s']:>10.1f}"
+        )
     if len(rows) == 2:
         print(f"cold start after / before: {rows[1]['cold_s'] / rows[0]['cold_s']:.2f}")
     for row in rows:

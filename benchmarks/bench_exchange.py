@@ -44,25 +44,44 @@ from sklearn_ihgmm.io import read_tum_folder  # noqa: E402
 from sklearn_ihgmm.metrics import reconstruction_accuracy  # noqa: E402
 
 PRECISIONS = ("float64", "float32", "float16")
-RENDERS = (("mode", 3.0), ("mode", 2.5), ("mode", 2.0), ("first", 3.0), ("first", 2.0),
-           ("entry", 3.0), ("entry", 2.0))
+RENDERS = (
+    ("mode", 3.0),
+    ("mode", 2.5),
+    ("mode", 2.0),
+    ("first", 3.0),
+    ("first", 2.0),
+    ("entry", 3.0),
+    ("entry", 2.0),
+)
 
 
 def machine():
     try:
         lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        cpu = next((line.split(":", 1)[1].strip() for line in lscpu.splitlines()
-                    if line.startswith("Model name")), platform.processor())
+        cpu = next(
+            (
+                line.split(":", 1)[1].strip()
+                for line in lscpu.splitlines()
+                if line.startswith("Model name")
+            ),
+            platform.processor(),
+        )
     except (OSError, subprocess.CalledProcessError):
         cpu = platform.processor()
     import numba
     import sklearn
 
     import sklearn_ihgmm
-    return {"cpu": cpu, "python": platform.python_version(), "numpy": np.__version__,
-            "numba": numba.__version__, "sklearn": sklearn.__version__,
-            "sklearn_ihgmm": sklearn_ihgmm.__version__,
-            "date": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+
+    return {
+        "cpu": cpu,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "sklearn": sklearn.__version__,
+        "sklearn_ihgmm": sklearn_ihgmm.__version__,
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    }
 
 
 def data_sets(quick):
@@ -75,8 +94,13 @@ def data_sets(quick):
         sets.append(("tum", "TUM fr1/xyz", [(f.depth, f.pose, cam) for f in tum]))
     seq = make_depth_sequence(3 if quick else 10, seed=0)
     cam = dict(fx=seq.fx, fy=seq.fy, cx=seq.cx, cy=seq.cy, depth_scale=seq.depth_scale)
-    sets.append(("synthetic", "synthetic, make_depth_sequence (seed 0)",
-                 [(d, p, cam) for d, p in zip(seq.depth, seq.poses)]))
+    sets.append(
+        (
+            "synthetic",
+            "synthetic, make_depth_sequence (seed 0)",
+            [(d, p, cam) for d, p in zip(seq.depth, seq.poses)],
+        )
+    )
     return sets
 
 
@@ -102,9 +126,12 @@ def measure_wire(fitted):
             rows[precision]["H"].append(back.score(points))
     out = {}
     for name, r in rows.items():
-        out[name] = {"bytes_mean": float(np.mean(r["bytes"])) if r["bytes"] else None,
-                     "R_mean": float(np.mean(r["R"])), "H_mean": float(np.mean(r["H"])),
-                     "H_max_loss": float(np.max(np.array(rows["fitted"]["H"]) - r["H"]))}
+        out[name] = {
+            "bytes_mean": float(np.mean(r["bytes"])) if r["bytes"] else None,
+            "R_mean": float(np.mean(r["R"])),
+            "H_mean": float(np.mean(r["H"])),
+            "H_max_loss": float(np.max(np.array(rows["fitted"]["H"]) - r["H"])),
+        }
     return out
 
 
@@ -115,21 +142,35 @@ def measure_render(frames, fitted):
         for (depth, _, cam), (_, gmm) in zip(frames, fitted):
             h, w = depth.shape
             start = time.perf_counter()
-            rendered = render_depth(gmm, cam["fx"], cam["fy"], cam["cx"], cam["cy"],
-                                    width=w, height=h, n_sigma=n_sigma, method=method)
+            rendered = render_depth(
+                gmm,
+                cam["fx"],
+                cam["fy"],
+                cam["cx"],
+                cam["cy"],
+                width=w,
+                height=h,
+                n_sigma=n_sigma,
+                method=method,
+            )
             ms.append(1e3 * (time.perf_counter() - start))
             original = depth / cam["depth_scale"]
             valid, drawn = original > 0, rendered > 0
             both = valid & drawn
             err = rendered[both] - original[both]
             mae.append(np.abs(err).mean())
-            rmse.append(np.sqrt((err ** 2).mean()))
+            rmse.append(np.sqrt((err**2).mean()))
             empty.append((valid & ~drawn).sum() / max(valid.sum(), 1))
             over.append((drawn & ~valid).sum() / max(drawn.sum(), 1))
         out[f"{method} {n_sigma:g}"] = {
-            "method": method, "n_sigma": n_sigma, "MAE": float(np.mean(mae)),
-            "RMSE": float(np.mean(rmse)), "empty": float(np.mean(empty)),
-            "overfilled": float(np.mean(over)), "ms_median": float(np.median(ms))}
+            "method": method,
+            "n_sigma": n_sigma,
+            "MAE": float(np.mean(mae)),
+            "RMSE": float(np.mean(rmse)),
+            "empty": float(np.mean(empty)),
+            "overfilled": float(np.mean(over)),
+            "ms_median": float(np.median(ms)),
+        }
     return out
 
 
@@ -138,15 +179,22 @@ def main(argv=None):
     parser.add_argument("--json", default=str(ROOT / "benchmarks" / "results" / "exchange.json"))
     parser.add_argument("--quick", action="store_true", help="a few frames per data set")
     args = parser.parse_args(argv)
-    results = {"machine": machine(), "settings": {"quick": args.quick, "voxel_size": 0.1},
-               "wire": {}, "render": {}}
+    results = {
+        "machine": machine(),
+        "settings": {"quick": args.quick, "voxel_size": 0.1},
+        "wire": {},
+        "render": {},
+    }
     for key, title, frames in data_sets(args.quick):
         print(f"{title}: {len(frames)} frames", file=sys.stderr)
         fitted = fit_frames(frames)
         render_depth(fitted[0][1], 500.0, 500.0, 319.5, 239.5)  # compile before timing
-        meta = {"title": title, "n_frames": len(frames),
-                "components_mean": float(np.mean([g.n_components_ for _, g in fitted])),
-                "points_mean": float(np.mean([len(p) for p, _ in fitted]))}
+        meta = {
+            "title": title,
+            "n_frames": len(frames),
+            "components_mean": float(np.mean([g.n_components_ for _, g in fitted])),
+            "points_mean": float(np.mean([len(p) for p, _ in fitted])),
+        }
         results["wire"][key] = {**meta, "rows": measure_wire(fitted)}
         results["render"][key] = {**meta, "rows": measure_render(frames, fitted)}
     path = Path(args.json)

@@ -8,7 +8,6 @@ filter (skipped when ../shared/data is absent; IHGMM_DATA overrides), and the
 package's dense synthetic cloud (about 13,000 points after the same filter).
 """
 
-
 from _common import TUM, shared_data  # noqa: I001  (first: one thread)
 
 import argparse  # noqa: E402
@@ -54,10 +53,13 @@ def run(name, clouds, repeats, criteria=("E", "aic", "bic")):
         print(f"\n{name}: no data, skipped")
         return
     IHGaussianMixture().fit(clouds[0])  # warm-up: compile or load the numba cache
-    print(f"\n{name}: {len(clouds)} clouds, median {np.median([len(c) for c in clouds]):.0f} "
-          "points")
-    print(f"{'method':<24}{'ms/frame':>10}{'(min-max)':>16}{'K':>7}{'R':>7}{'cover':>7}"
-          f"{'bytes %':>9}{'EM/ours':>9}")
+    print(
+        f"\n{name}: {len(clouds)} clouds, median {np.median([len(c) for c in clouds]):.0f} points"
+    )
+    print(
+        f"{'method':<24}{'ms/frame':>10}{'(min-max)':>16}{'K':>7}{'R':>7}{'cover':>7}"
+        f"{'bytes %':>9}{'EM/ours':>9}"
+    )
     for crit in criteria:
         times, ks, rs, cs, rates, ratios = [], [], [], [], [], []
         for X in clouds:
@@ -72,9 +74,11 @@ def run(name, clouds, repeats, criteria=("E", "aic", "bic")):
             ratios.append(t_em / t)
         ms = 1e3 * np.array(times)
         spread = f"({ms.min():.1f}-{ms.max():.1f})"
-        print(f"{'IH-GMM ' + crit:<24}{np.median(ms):>10.2f}{spread:>16}"
-              f"{np.mean(ks):>7.1f}{np.mean(rs):>7.3f}{np.mean(cs):>7.3f}"
-              f"{100 * np.mean(rates):>9.1f}{np.median(ratios):>9.1f}")
+        print(
+            f"{'IH-GMM ' + crit:<24}{np.median(ms):>10.2f}{spread:>16}"
+            f"{np.mean(ks):>7.1f}{np.mean(rs):>7.3f}{np.mean(cs):>7.3f}"
+            f"{100 * np.mean(rates):>9.1f}{np.median(ratios):>9.1f}"
+        )
 
 
 def _flat_em(X, k):

@@ -57,8 +57,9 @@ def _cell_sums(P, offset, size=0.1):
     c = np.floor((P + offset) / size).astype(np.int64) + (1 << 20)  # rooms: |p| < 1e5 m
     keys = (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
     keys, inverse = np.unique(keys, return_inverse=True)
-    sums = np.stack([np.bincount(inverse, weights=P[:, j], minlength=keys.shape[0])
-                     for j in range(3)], axis=1)
+    sums = np.stack(
+        [np.bincount(inverse, weights=P[:, j], minlength=keys.shape[0]) for j in range(3)], axis=1
+    )
     return keys, sums, np.bincount(inverse, minlength=keys.shape[0])
 
 
@@ -66,8 +67,10 @@ def _combine(parts):
     """Voxel means of all points of the parts (exact: sums and counts per cell)."""
     cells, inverse = np.unique(np.concatenate([k for k, _, _ in parts]), return_inverse=True)
     sums = np.vstack([s for _, s, _ in parts])
-    total = np.stack([np.bincount(inverse, weights=sums[:, j], minlength=cells.shape[0])
-                      for j in range(3)], axis=1)
+    total = np.stack(
+        [np.bincount(inverse, weights=sums[:, j], minlength=cells.shape[0]) for j in range(3)],
+        axis=1,
+    )
     counts = np.bincount(inverse, weights=np.concatenate([c for _, _, c in parts]))
     return total / counts[:, None]
 
@@ -91,8 +94,10 @@ def _frames(depths, poses, intr, flip_y=False):
     points = _combine(world)
     _SHIFTED[id(points)] = {off: _combine(parts) for off, parts in shifted.items()}
     half = len(world) // 2  # cells seen by the first half of the frames, and by all
-    _SURFACE[id(points)] = (np.unique(np.concatenate([k for k, _, _ in world[:half]])).shape[0],
-                            points.shape[0])
+    _SURFACE[id(points)] = (
+        np.unique(np.concatenate([k for k, _, _ in world[:half]])).shape[0],
+        points.shape[0],
+    )
     return models, np.asarray(poses), points
 
 
@@ -104,8 +109,9 @@ def load_tum(data):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the shared copy lists absent images
         frames = read_tum_folder(data / "tum_fr1_xyz")
-    return _frames([f.depth for f in frames], [f.pose for f in frames],
-                   Intrinsics.preset("tum_fr1"))
+    return _frames(
+        [f.depth for f in frames], [f.pose for f in frames], Intrinsics.preset("tum_fr1")
+    )
 
 
 def load_icl(data):
@@ -118,14 +124,14 @@ def load_icl(data):
 
 def read_redwood_log(path):
     lines = [ln.split() for ln in Path(path).read_text().splitlines() if ln.strip()]
-    return [np.array(lines[i + 1:i + 5], dtype=float) for i in range(0, len(lines), 5)]
+    return [np.array(lines[i + 1 : i + 5], dtype=float) for i in range(0, len(lines), 5)]
 
 
 def load_redwood(data):
     root = data / "synthetic_redwood_livingroom1_open3d"
     poses = read_redwood_log(root / "trajectory.log")
     depths = [read_depth_png(p) for p in sorted((root / "depth").glob("*.png"))]
-    return _frames(depths, poses[:len(depths)], Intrinsics.preset("redwood"))
+    return _frames(depths, poses[: len(depths)], Intrinsics.preset("redwood"))
 
 
 def synthetic_room(n_frames=100, seed=0):
@@ -140,17 +146,30 @@ def synthetic_room(n_frames=100, seed=0):
     half = n_frames // 2
     seq = make_depth_sequence(half, seed=seed, fps=half / lap)
     intr = dict(fx=seq.fx, fy=seq.fy, cx=seq.cx, cy=seq.cy)
-    again = [render_depth_image(seq.mesh, pose, width=seq.width, height=seq.height,
-                                depth_scale=seq.depth_scale, noise="kinect",
-                                seed=np.random.default_rng([seed, 2, i]),
-                                disparity_focal=525.0, **intr)
-             for i, pose in enumerate(seq.poses)]
+    again = [
+        render_depth_image(
+            seq.mesh,
+            pose,
+            width=seq.width,
+            height=seq.height,
+            depth_scale=seq.depth_scale,
+            noise="kinect",
+            seed=np.random.default_rng([seed, 2, i]),
+            disparity_focal=525.0,
+            **intr,
+        )
+        for i, pose in enumerate(seq.poses)
+    ]
     camera = Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale)
     return _frames(list(seq.depth) + again, list(seq.poses) * 2, camera)
 
 
-DATASETS = {"tum_fr1_xyz": load_tum, "icl_nuim": load_icl, "redwood": load_redwood,
-            "synthetic_room_100": lambda data: synthetic_room()}
+DATASETS = {
+    "tum_fr1_xyz": load_tum,
+    "icl_nuim": load_icl,
+    "redwood": load_redwood,
+    "synthetic_room_100": lambda data: synthetic_room(),
+}
 
 
 def _ll(model, X):
@@ -182,36 +201,61 @@ def fuse(models, poses, **kwargs):
 
 def accuracy(name, models, poses, world, order_seed=None):
     refit = IHGaussianMixture().fit(world)
-    rows = [dict(method="one IHGaussianMixture() refit on all world points",
-                 components=refit.n_components_, R=reconstruction_accuracy(world, refit),
-                 ll=_ll(refit, world), refit=True)]
+    rows = [
+        dict(
+            method="one IHGaussianMixture() refit on all world points",
+            components=refit.n_components_,
+            R=reconstruction_accuracy(world, refit),
+            ll=_ll(refit, world),
+            refit=True,
+        )
+    ]
     # control: the same refit on the same raw points, voxel filtered on a shifted grid,
     # scored on the unshifted points (what a model that did not see them can reach)
     for off, X in _SHIFTED.get(id(world), {}).items():
         other = IHGaussianMixture().fit(X)
-        rows.append(dict(method=f"control: refit, voxel grid shifted {100 * off:.0f} cm",
-                         components=other.n_components_,
-                         R=reconstruction_accuracy(world, other), ll=_ll(other, world),
-                         control=True))
+        rows.append(
+            dict(
+                method=f"control: refit, voxel grid shifted {100 * off:.0f} cm",
+                components=other.n_components_,
+                R=reconstruction_accuracy(world, other),
+                ll=_ll(other, world),
+                control=True,
+            )
+        )
     for label, kwargs in CANDIDATES:
         gmap, sizes, seconds = fuse(models, poses, **kwargs)
         half = len(sizes) // 2
-        row = dict(method=label, kwargs=kwargs, components=gmap.n_components_,
-                   bytes=gmap.nbytes_, R=reconstruction_accuracy(world, gmap.model_),
-                   ll=_ll(gmap.model_, world), sizes=sizes,
-                   second_half_growth=sizes[-1] / sizes[half - 1] - 1.0,
-                   ms_per_add=1e3 * seconds)
+        row = dict(
+            method=label,
+            kwargs=kwargs,
+            components=gmap.n_components_,
+            bytes=gmap.nbytes_,
+            R=reconstruction_accuracy(world, gmap.model_),
+            ll=_ll(gmap.model_, world),
+            sizes=sizes,
+            second_half_growth=sizes[-1] / sizes[half - 1] - 1.0,
+            ms_per_add=1e3 * seconds,
+        )
         if order_seed is not None:  # the same frames added in a shuffled order
             perm = np.random.default_rng(order_seed).permutation(len(models))
             other, _, _ = fuse([models[i] for i in perm], [poses[i] for i in perm], **kwargs)
             row["R_shuffled"] = reconstruction_accuracy(world, other.model_)
         rows.append(row)
-        print(f"  {name:<20} {label:<36} {row['components']:>5} R {row['R']:.3f} "
-              f"LL {row['ll']:+.2f} growth {row['second_half_growth']:+.1%} "
-              f"{row['ms_per_add']:.1f} ms/add", file=sys.stderr, flush=True)
+        print(
+            f"  {name:<20} {label:<36} {row['components']:>5} R {row['R']:.3f} "
+            f"LL {row['ll']:+.2f} growth {row['second_half_growth']:+.1%} "
+            f"{row['ms_per_add']:.1f} ms/add",
+            file=sys.stderr,
+            flush=True,
+        )
     first, every = _SURFACE.get(id(world), (None, None))
-    return dict(n_frames=len(models), n_points=int(world.shape[0]), rows=rows,
-                surface_growth=None if first is None else every / first - 1.0)
+    return dict(
+        n_frames=len(models),
+        n_points=int(world.shape[0]),
+        rows=rows,
+        surface_growth=None if first is None else every / first - 1.0,
+    )
 
 
 def add_time(models, poses, repeats):
@@ -222,8 +266,10 @@ def add_time(models, poses, repeats):
 
     posed = [m.apply_pose(p) for m, p in zip(models, poses)]
     out = {}
-    for label, kwargs in (("nearest", dict(merge="nearest")),
-                          ("criterion", dict(merge="criterion"))):
+    for label, kwargs in (
+        ("nearest", dict(merge="nearest")),
+        ("criterion", dict(merge="criterion")),
+    ):
         base = GaussianMixtureMap(**kwargs)
         for model in posed[:-1]:
             base.add(model)
@@ -233,25 +279,35 @@ def add_time(models, poses, repeats):
             start = time.perf_counter()
             gmap.add(posed[-1])
             times.append(time.perf_counter() - start)
-        out[label] = dict(map_components=base.n_components_,
-                          frame_components=posed[-1].n_components_,
-                          best_ms=1e3 * min(times), median_ms=1e3 * float(np.median(times)))
+        out[label] = dict(
+            map_components=base.n_components_,
+            frame_components=posed[-1].n_components_,
+            best_ms=1e3 * min(times),
+            median_ms=1e3 * float(np.median(times)),
+        )
     out["criterion_over_nearest"] = out["criterion"]["best_ms"] / out["nearest"]["best_ms"]
     return out
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true",
-                        help="TUM only, 10 frames; no shuffled order")
+    parser.add_argument(
+        "--quick", action="store_true", help="TUM only, 10 frames; no shuffled order"
+    )
     parser.add_argument("-o", "--output", default=str(ROOT / "results" / "fusion.json"))
     parser.add_argument("--repeats", type=int, default=20, help="add timings (best of)")
     args = parser.parse_args(argv)
     data = _common.shared_data()
     names = ["tum_fr1_xyz"] if args.quick else list(DATASETS)
-    result = dict(cpu=_cpu(), python=platform.python_version(), quick=args.quick,
-                  datasets={}, command=" ".join(["python", "benchmarks/bench_fusion.py"]
-                                                + (argv if argv is not None else sys.argv[1:])))
+    result = dict(
+        cpu=_cpu(),
+        python=platform.python_version(),
+        quick=args.quick,
+        datasets={},
+        command=" ".join(
+            ["python", "benchmarks/bench_fusion.py"] + (argv if argv is not None else sys.argv[1:])
+        ),
+    )
     loaded = {}
     for name in names:
         if data is None and name != "synthetic_room_100":
@@ -262,10 +318,14 @@ def main(argv=None):
         if args.quick:
             models, poses = models[:10], poses[:10]
         loaded[name] = models, poses
-        print(f"{name}: {len(models)} frames, {len(world)} world points "
-              f"({time.perf_counter() - start:.0f} s to load and fit)", file=sys.stderr)
-        result["datasets"][name] = accuracy(name, models, poses, world,
-                                            order_seed=None if args.quick else 1)
+        print(
+            f"{name}: {len(models)} frames, {len(world)} world points "
+            f"({time.perf_counter() - start:.0f} s to load and fit)",
+            file=sys.stderr,
+        )
+        result["datasets"][name] = accuracy(
+            name, models, poses, world, order_seed=None if args.quick else 1
+        )
     big = "synthetic_room_100" if "synthetic_room_100" in loaded else names[0]
     if big in loaded:
         result["add_time"] = dict(dataset=big, **add_time(*loaded[big], args.repeats))
@@ -294,13 +354,18 @@ def delta_bytes(models, poses, data):
             deltas.append(len(gmap.delta(since)))
             receiver.apply_delta(gmap.delta(since))
         assert receiver.to_bytes("float64") == gmap.to_bytes("float64")
-        out[merge] = dict(full_map_float32=float(np.mean(full)),
-                          full_map_float32_last=full[-1], delta=float(np.mean(deltas)),
-                          delta_first=deltas[0], delta_rest=float(np.mean(deltas[1:])),
-                          components=gmap.n_components_)
+        out[merge] = dict(
+            full_map_float32=float(np.mean(full)),
+            full_map_float32_last=full[-1],
+            delta=float(np.mean(deltas)),
+            delta_first=deltas[0],
+            delta_rest=float(np.mean(deltas[1:])),
+            components=gmap.n_components_,
+        )
     out["frame_model_float32"] = float(np.mean([len(m.to_bytes()) for m in models]))
-    out["frame_model_float16"] = float(np.mean([len(m.to_bytes(precision="float16"))
-                                                for m in models]))
+    out["frame_model_float16"] = float(
+        np.mean([len(m.to_bytes(precision="float16")) for m in models])
+    )
     out["n_frames"] = len(models)
     return out
 
@@ -315,26 +380,38 @@ def render_errors(models, poses, data):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         depths = [f.depth / 5000.0 for f in read_tum_folder(data / "tum_fr1_xyz")]
-    depths = depths[:len(models)]
+    depths = depths[: len(models)]
     maps = {merge: fuse(models, poses, merge=merge)[0] for merge in ("criterion", "nearest")}
     cam = Intrinsics.preset("tum_fr1")
 
     def errors(rendered, depth):
         both = (rendered > 0) & (depth > 0)
         e = rendered[both] - depth[both]
-        return (float(np.mean(np.abs(e))), float(np.sqrt(np.mean(e * e))),
-                float(np.mean(rendered[depth > 0] == 0)), float(np.mean(depth[rendered > 0] == 0)))
+        return (
+            float(np.mean(np.abs(e))),
+            float(np.sqrt(np.mean(e * e))),
+            float(np.mean(rendered[depth > 0] == 0)),
+            float(np.mean(depth[rendered > 0] == 0)),
+        )
 
     renders = [("frame's own model", lambda i: render_depth(models[i], intrinsics=cam))]
-    renders += [(f"map ({merge}) at the frame's pose",
-                 (lambda g: lambda i: render_depth(g, intrinsics=cam, pose=poses[i]))(g))
-                for merge, g in maps.items()]
+    renders += [
+        (
+            f"map ({merge}) at the frame's pose",
+            (lambda g: lambda i: render_depth(g, intrinsics=cam, pose=poses[i]))(g),
+        )
+        for merge, g in maps.items()
+    ]
     rows = {}
     for label, render in renders:
         e = np.array([errors(render(i), depths[i]) for i in range(len(models))])
         rows[label] = dict(zip(("mae_m", "rmse_m", "empty", "overfilled"), e.mean(axis=0)))
-        print(f"  render {label:<36} MAE {rows[label]['mae_m']:.4f} m "
-              f"RMSE {rows[label]['rmse_m']:.4f} m", file=sys.stderr, flush=True)
+        print(
+            f"  render {label:<36} MAE {rows[label]['mae_m']:.4f} m "
+            f"RMSE {rows[label]['rmse_m']:.4f} m",
+            file=sys.stderr,
+            flush=True,
+        )
     return dict(n_frames=len(models), rows=rows)
 
 

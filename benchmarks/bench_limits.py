@@ -105,10 +105,16 @@ def case_image(kind, width, height):
         points = DepthMapTransformer(*camera).fit_transform(depth)
         t1 = time.perf_counter()
         model = IHGaussianMixture().fit(points)
-    return {"pixels": depth.size, "valid": int(np.count_nonzero(depth)),
-            "points": len(points), "components": model.n_components_,
-            "transform_s": t1 - t0, "fit_s": peak.seconds - (t1 - t0),
-            "seconds": peak.seconds, "peak_bytes": peak.bytes}
+    return {
+        "pixels": depth.size,
+        "valid": int(np.count_nonzero(depth)),
+        "points": len(points),
+        "components": model.n_components_,
+        "transform_s": t1 - t0,
+        "fit_s": peak.seconds - (t1 - t0),
+        "seconds": peak.seconds,
+        "peak_bytes": peak.bytes,
+    }
 
 
 def case_cloud(n, voxel):
@@ -122,9 +128,15 @@ def case_cloud(n, voxel):
         X = voxel_filter(P, 0.1) if voxel else P
         t1 = time.perf_counter()
         model = IHGaussianMixture().fit(X)
-    return {"points_in": n, "points": len(X), "components": model.n_components_,
-            "filter_s": t1 - t0, "fit_s": peak.seconds - (t1 - t0), "seconds": peak.seconds,
-            "peak_bytes": peak.bytes}
+    return {
+        "points_in": n,
+        "points": len(X),
+        "components": model.n_components_,
+        "filter_s": t1 - t0,
+        "fit_s": peak.seconds - (t1 - t0),
+        "seconds": peak.seconds,
+        "peak_bytes": peak.bytes,
+    }
 
 
 def case_voxels(n):
@@ -135,8 +147,7 @@ def case_voxels(n):
     voxel_filter(P[:1000], 0.1)
     with Peak() as peak:
         X = voxel_filter(P, 0.1)
-    return {"points_in": n, "points": len(X), "seconds": peak.seconds,
-            "peak_bytes": peak.bytes}
+    return {"points_in": n, "points": len(X), "seconds": peak.seconds, "peak_bytes": peak.bytes}
 
 
 def case_extents():
@@ -164,15 +175,23 @@ def case_extents():
 
     for extent in (1e3, 1e6, 1e9, 1e15, 1e100, 1e300):
         P = np.concatenate([blob, blob + extent])
-        trial(f"two blobs {extent:.0e} m apart: voxel_filter",
-              lambda: f"{len(voxel_filter(P, 0.1))} voxels")
-        trial(f"two blobs {extent:.0e} m apart: fit",
-              lambda: f"{IHGaussianMixture().fit(P).n_components_} components")
+        trial(
+            f"two blobs {extent:.0e} m apart: voxel_filter",
+            lambda: f"{len(voxel_filter(P, 0.1))} voxels",
+        )
+        trial(
+            f"two blobs {extent:.0e} m apart: fit",
+            lambda: f"{IHGaussianMixture().fit(P).n_components_} components",
+        )
     U = rng.uniform(0.0, 1e6, (100_000, 3))
-    trial("1e5 points uniform in a 1e6 m cube: fit",
-          lambda: f"{IHGaussianMixture().fit(U).n_components_} components")
-    trial("same, segment_distance=None: fit",
-          lambda: f"{IHGaussianMixture(segment_distance=None).fit(U).n_components_} components")
+    trial(
+        "1e5 points uniform in a 1e6 m cube: fit",
+        lambda: f"{IHGaussianMixture().fit(U).n_components_} components",
+    )
+    trial(
+        "same, segment_distance=None: fit",
+        lambda: f"{IHGaussianMixture(segment_distance=None).fit(U).n_components_} components",
+    )
     return {"rows": rows}
 
 
@@ -186,8 +205,9 @@ CASES = {
 
 # ---------------------------------------------------------------- the parent
 def run_case(*args):
-    out = subprocess.run([sys.executable, __file__, "--case", *map(str, args)],
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, __file__, "--case", *map(str, args)], capture_output=True, text=True
+    )
     if out.returncode != 0:
         raise RuntimeError(f"case {args} failed:\n{out.stderr}")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -209,12 +229,16 @@ def main():
         sys.exit("bench_limits.py measures peak memory through /proc (Linux only).")
     import sklearn_ihgmm
 
-    print(f"sklearn-ihgmm {sklearn_ihgmm.__version__}, Python {platform.python_version()}, "
-          f"{os.cpu_count()} CPU(s), {platform.processor() or platform.machine()}")
+    print(
+        f"sklearn-ihgmm {sklearn_ihgmm.__version__}, Python {platform.python_version()}, "
+        f"{os.cpu_count()} CPU(s), {platform.processor() or platform.machine()}"
+    )
 
     print("\nDepth image -> DepthMapTransformer (0.1 m voxels) -> IHGaussianMixture")
-    print(f"{'image':>26} {'pixels':>11} {'points':>7} {'comps':>6} {'transform s':>11} "
-          f"{'fit s':>7} {'peak MB':>8} {'B/pixel':>8}")
+    print(
+        f"{'image':>26} {'pixels':>11} {'points':>7} {'comps':>6} {'transform s':>11} "
+        f"{'fit s':>7} {'peak MB':>8} {'B/pixel':>8}"
+    )
     images = [("rendered", 3840, 2160)]
     if not args.quick:
         images += [("box", 1920, 1080), ("box", 3840, 2160), ("box", 7680, 4320)]
@@ -222,16 +246,22 @@ def main():
     for kind, w, h in images:
         r = run_case("image", kind, w, h)
         per_pixel.append(r["peak_bytes"] / r["pixels"])
-        print(f"{kind + f' {w}x{h}':>26} {r['pixels']:>11} {r['points']:>7} "
-              f"{r['components']:>6} {r['transform_s']:>11.3f} {r['fit_s']:>7.3f} "
-              f"{mb(r['peak_bytes'])} {per_pixel[-1]:>8.1f}")
+        print(
+            f"{kind + f' {w}x{h}':>26} {r['pixels']:>11} {r['points']:>7} "
+            f"{r['components']:>6} {r['transform_s']:>11.3f} {r['fit_s']:>7.3f} "
+            f"{mb(r['peak_bytes'])} {per_pixel[-1]:>8.1f}"
+        )
     bpp = max(per_pixel)
-    print(f"largest image in 1 GB (input uint16 2 B/pixel + {bpp:.1f} B/pixel peak): "
-          f"{BUDGET / (bpp + 2) / 1e6:.0f} Mpixel")
+    print(
+        f"largest image in 1 GB (input uint16 2 B/pixel + {bpp:.1f} B/pixel peak): "
+        f"{BUDGET / (bpp + 2) / 1e6:.0f} Mpixel"
+    )
 
     print("\nPoint cloud (room surfaces, 1 cm noise) -> [voxel_filter 0.1 m] -> fit")
-    print(f"{'cloud':>26} {'points fit':>11} {'comps':>6} {'filter s':>9} {'fit s':>7} "
-          f"{'peak MB':>8} {'B/point':>8}")
+    print(
+        f"{'cloud':>26} {'points fit':>11} {'comps':>6} {'filter s':>9} {'fit s':>7} "
+        f"{'peak MB':>8} {'B/point':>8}"
+    )
     clouds = [(1e6, "voxel"), (1e6, "raw")]
     if not args.quick:
         clouds += [(3e6, "voxel"), (1e5, "raw"), (3e6, "raw")]
@@ -240,20 +270,26 @@ def main():
         r = run_case("cloud", n, mode)
         if mode == "raw":
             per_point.append(r["peak_bytes"] / r["points_in"])
-        print(f"{f'{n:.0e} points, {mode}':>26} {r['points']:>11} {r['components']:>6} "
-              f"{r['filter_s']:>9.3f} {r['fit_s']:>7.3f} {mb(r['peak_bytes'])} "
-              f"{r['peak_bytes'] / r['points_in']:>8.1f}")
+        print(
+            f"{f'{n:.0e} points, {mode}':>26} {r['points']:>11} {r['components']:>6} "
+            f"{r['filter_s']:>9.3f} {r['fit_s']:>7.3f} {mb(r['peak_bytes'])} "
+            f"{r['peak_bytes'] / r['points_in']:>8.1f}"
+        )
     bpt = max(per_point)
-    print(f"largest raw cloud fit in 1 GB (input 24 B/point + {bpt:.0f} B/point peak): "
-          f"{BUDGET / (bpt + 24) / 1e6:.1f} million points")
+    print(
+        f"largest raw cloud fit in 1 GB (input 24 B/point + {bpt:.0f} B/point peak): "
+        f"{BUDGET / (bpt + 24) / 1e6:.1f} million points"
+    )
     if args.quick:
         return
 
     print("\nvoxel_filter, every point in its own voxel (uniform in a 1e6 m cube)")
     for n in (1e5, 1e6):
         r = run_case("voxels", n)
-        print(f"{n:>10.0e} points -> {r['points']} voxels in {r['seconds']:.3f} s, peak "
-              f"{mb(r['peak_bytes']).strip()} MB ({r['peak_bytes'] / n:.0f} B/point)")
+        print(
+            f"{n:>10.0e} points -> {r['points']} voxels in {r['seconds']:.3f} s, peak "
+            f"{mb(r['peak_bytes']).strip()} MB ({r['peak_bytes'] / n:.0f} B/point)"
+        )
 
     print("\nHuge extents (each a clear error or a valid result)")
     for row in run_case("extents")["rows"]:

@@ -10,7 +10,6 @@ imported), after a warm-up call that also compiles the kernels. Needs the
 shared frames (../shared/data, or IHGMM_DATA).
 """
 
-
 from _common import TUM, shared_data  # noqa: I001  (first: one thread)
 
 import argparse  # noqa: E402
@@ -21,6 +20,7 @@ import numpy as np  # noqa: E402
 
 from sklearn_ihgmm.depth import DepthMapTransformer, depth_to_points, voxel_filter  # noqa: E402
 from sklearn_ihgmm.io import read_depth_png  # noqa: E402
+
 
 def median_ms(fn, frames, repeats):
     for depth in frames[:2]:
@@ -50,8 +50,10 @@ def main():
 
     valid = np.mean([np.count_nonzero(d) for d in frames])
     voxels = np.mean([transformer.transform(d).shape[0] for d in frames])
-    print(f"{len(frames)} TUM fr1/xyz frames, 640x480 uint16, {valid:.0f} valid pixels "
-          f"-> {voxels:.0f} voxels (0.1 m) on average; {args.repeats} repeats, 1 thread")
+    print(
+        f"{len(frames)} TUM fr1/xyz frames, 640x480 uint16, {valid:.0f} valid pixels "
+        f"-> {voxels:.0f} voxels (0.1 m) on average; {args.repeats} repeats, 1 thread"
+    )
     two = median_ms(two_step, frames, args.repeats)
     fused = median_ms(transformer.transform, frames, args.repeats)
     print(f"depth_to_points + voxel_filter : {two:6.3f} ms/frame")

@@ -91,22 +91,30 @@ def baselines():
     reg = o3d.pipelines.registration
 
     def o3d_plane(src, tgt, voxel):
-        return reg.registration_icp(src, tgt, 5 * voxel, np.eye(4),
-                                    reg.TransformationEstimationPointToPlane()).transformation
+        return reg.registration_icp(
+            src, tgt, 5 * voxel, np.eye(4), reg.TransformationEstimationPointToPlane()
+        ).transformation
 
     def o3d_gicp(src, tgt, voxel):
         return reg.registration_generalized_icp(
-            src, tgt, 5 * voxel, np.eye(4),
-            reg.TransformationEstimationForGeneralizedICP()).transformation
+            src, tgt, 5 * voxel, np.eye(4), reg.TransformationEstimationForGeneralizedICP()
+        ).transformation
 
     def sg_cloud(points, voxel):
-        return small_gicp.preprocess_points(points, downsampling_resolution=voxel,
-                                            num_neighbors=20, num_threads=1)
+        return small_gicp.preprocess_points(
+            points, downsampling_resolution=voxel, num_neighbors=20, num_threads=1
+        )
 
     def sg_gicp(src, tgt, voxel):
-        return small_gicp.align(tgt[0], src[0], tgt[1], np.eye(4), registration_type="GICP",
-                                max_correspondence_distance=5 * voxel,
-                                num_threads=1).T_target_source
+        return small_gicp.align(
+            tgt[0],
+            src[0],
+            tgt[1],
+            np.eye(4),
+            registration_type="GICP",
+            max_correspondence_distance=5 * voxel,
+            num_threads=1,
+        ).T_target_source
 
     return {
         "Open3D ICP point-to-plane": (o3d_cloud, o3d_plane),
@@ -118,10 +126,12 @@ def baselines():
 def summarise(errs, times):
     e = np.asarray(errs)
     return {
-        "t_median_cm": float(np.median(e[:, 0])), "t_p90_cm": float(np.percentile(e[:, 0], 90)),
+        "t_median_cm": float(np.median(e[:, 0])),
+        "t_p90_cm": float(np.percentile(e[:, 0], 90)),
         "t_max_cm": float(e[:, 0].max()),
         "r_median_deg": float(np.median(e[:, 1])),
-        "r_p90_deg": float(np.percentile(e[:, 1], 90)), "r_max_deg": float(e[:, 1].max()),
+        "r_p90_deg": float(np.percentile(e[:, 1], 90)),
+        "r_max_deg": float(e[:, 1].max()),
         "ms_median": float(np.median(times)) if times is not None else None,
     }
 
@@ -129,22 +139,34 @@ def summarise(errs, times):
 def pairs_table(frames, models, repeats):
     methods = {}  # name -> (voxel, fn(i, j) -> pose)
     for method in ("l2", "likelihood"):
-        methods[f"register ({method})"] = (0.1, lambda i, j, m=method:
-                                           register(models[i], models[j], method=m).pose)
-    methods["register (l2, robust=True)"] = (0.1, lambda i, j: register(
-        models[i], models[j], robust=True).pose)
+        methods[f"register ({method})"] = (
+            0.1,
+            lambda i, j, m=method: register(models[i], models[j], method=m).pose,
+        )
+    methods["register (l2, robust=True)"] = (
+        0.1,
+        lambda i, j: register(models[i], models[j], robust=True).pose,
+    )
     raw = [depth_to_points(f.depth, 517.3, 516.5, 318.6, 255.3, 5000.0) for f in frames]
     for name, (prepare, align) in baselines().items():
         for voxel in VOXELS:
             clouds = [prepare(p, voxel) for p in raw]
-            methods[f"{name}|{voxel}"] = (voxel, lambda i, j, c=clouds, a=align, v=voxel:
-                                          a(c[i], c[j], v))
+            methods[f"{name}|{voxel}"] = (
+                voxel,
+                lambda i, j, c=clouds, a=align, v=voxel: a(c[i], c[j], v),
+            )
     rows = []
     for gap in GAPS:
         pairs = [(i, i + gap) for i in range(len(frames) - gap)]
         truth = [np.linalg.inv(frames[j].pose) @ frames[i].pose for i, j in pairs]
-        rows.append(dict(method="(ground-truth motion itself)", voxel=None, gap=gap,
-                         **summarise([errors(np.eye(4), T) for T in truth], None)))
+        rows.append(
+            dict(
+                method="(ground-truth motion itself)",
+                voxel=None,
+                gap=gap,
+                **summarise([errors(np.eye(4), T) for T in truth], None),
+            )
+        )
         best = {name: np.full(len(pairs), np.inf) for name in methods}
         poses = {}
         names = list(methods)
@@ -160,40 +182,51 @@ def pairs_table(frames, models, repeats):
         ours = np.median(1e3 * best["register (l2)"])
         for name, (voxel, _) in methods.items():
             ms = 1e3 * best[name]
-            row = dict(method=name.split("|")[0], voxel=voxel, gap=gap,
-                       **summarise([errors(poses[name, k], T) for k, T in enumerate(truth)],
-                                   ms))
+            row = dict(
+                method=name.split("|")[0],
+                voxel=voxel,
+                gap=gap,
+                **summarise([errors(poses[name, k], T) for k, T in enumerate(truth)], ms),
+            )
             row["time_ratio_to_register"] = float(np.median(ms) / ours)
             rows.append(row)
-            print(f"gap {gap} {name:36s} t {row['t_median_cm']:.2f}/{row['t_p90_cm']:.2f} "
-                  f"(max {row['t_max_cm']:.2f}) cm  r {row['r_median_deg']:.2f}/"
-                  f"{row['r_p90_deg']:.2f} (max {row['r_max_deg']:.2f}) deg  "
-                  f"{row['ms_median']:.3f} ms  x{row['time_ratio_to_register']:.2f}",
-                  file=sys.stderr)
+            print(
+                f"gap {gap} {name:36s} t {row['t_median_cm']:.2f}/{row['t_p90_cm']:.2f} "
+                f"(max {row['t_max_cm']:.2f}) cm  r {row['r_median_deg']:.2f}/"
+                f"{row['r_p90_deg']:.2f} (max {row['r_max_deg']:.2f}) deg  "
+                f"{row['ms_median']:.3f} ms  x{row['time_ratio_to_register']:.2f}",
+                file=sys.stderr,
+            )
     return rows
 
 
 def odometry(frames, models):
     truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
     out = {}
-    for name, gmap, robust in (("frame to previous", None, False),
-                               ("frame to map", GaussianMixtureMap(), False),
-                               ("frame to previous, robust=True", None, True),
-                               ("frame to map, robust=True", GaussianMixtureMap(), True)):
+    for name, gmap, robust in (
+        ("frame to previous", None, False),
+        ("frame to map", GaussianMixtureMap(), False),
+        ("frame to previous, robust=True", None, True),
+        ("frame to map, robust=True", GaussianMixtureMap(), True),
+    ):
         start = time.perf_counter()
         poses, results = track(models, map=gmap, return_results=True, robust=robust)
         seconds = time.perf_counter() - start
         ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
-        out[name] = dict(ate_cm=100 * float(ate), seconds=seconds,
-                         unconverged=int(sum(not r.converged for r in results)))
+        out[name] = dict(
+            ate_cm=100 * float(ate),
+            seconds=seconds,
+            unconverged=int(sum(not r.converged for r in results)),
+        )
         print(f"odometry {name}: ATE {100 * ate:.2f} cm, {seconds:.2f} s", file=sys.stderr)
     return out
 
 
 def random_motion(rng):
     M = np.eye(4)
-    M[:3, :3] = Rotation.from_euler("zyx", [rng.uniform(-180, 180), rng.uniform(-20, 20),
-                                            rng.uniform(-20, 20)], degrees=True).as_matrix()
+    M[:3, :3] = Rotation.from_euler(
+        "zyx", [rng.uniform(-180, 180), rng.uniform(-20, 20), rng.uniform(-20, 20)], degrees=True
+    ).as_matrix()
     d = rng.normal(size=3)
     M[:3, 3] = d / np.linalg.norm(d) * rng.uniform(0, 1)
     return M
@@ -214,10 +247,15 @@ def two_maps(first, second, truth_second_to_first, trials, seed):
         errs.append((t, r))
         ok += t <= 5 and r <= 2
     errs = np.array(errs)
-    return dict(trials=trials, recovered=int(ok), seconds_median=float(np.median(times)),
-                seconds_max=float(np.max(times)), t_median_cm=float(np.median(errs[:, 0])),
-                r_median_deg=float(np.median(errs[:, 1])),
-                n_components=[first.n_components_, second.n_components_])
+    return dict(
+        trials=trials,
+        recovered=int(ok),
+        seconds_median=float(np.median(times)),
+        seconds_max=float(np.max(times)),
+        t_median_cm=float(np.median(errs[:, 0])),
+        r_median_deg=float(np.median(errs[:, 1])),
+        n_components=[first.n_components_, second.n_components_],
+    )
 
 
 def maps_of(depths, poses, intrinsics):
@@ -247,8 +285,11 @@ def main(argv=None):
     warnings.simplefilter("ignore", RegistrationWarning)
     register(models[0], models[1], global_search=True)  # compile / load the kernels
     results = dict(
-        machine=dict(cpu=cpu_model(), python=platform.python_version(),
-                     note="shared machine (2 cores, 7 concurrent jobs): times are loaded"),
+        machine=dict(
+            cpu=cpu_model(),
+            python=platform.python_version(),
+            note="shared machine (2 cores, 7 concurrent jobs): times are loaded",
+        ),
         settings=dict(repeats=args.repeats, trials=args.trials, threads=1),
         pairs=pairs_table(frames, models, args.repeats),
         odometry=odometry(frames, models),
@@ -260,8 +301,9 @@ def main(argv=None):
     from sklearn_ihgmm.datasets import make_depth_sequence
 
     seq = make_depth_sequence(30, seed=0)
-    A, B = maps_of(seq.depth, seq.poses, Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy,
-                                                    seq.depth_scale))
+    A, B = maps_of(
+        seq.depth, seq.poses, Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale)
+    )
     results["two_maps_synthetic"] = two_maps(A, B, np.eye(4), args.trials, 1)
     print(f"two maps synthetic: {results['two_maps_synthetic']}", file=sys.stderr)
     if args.json:

@@ -30,8 +30,12 @@ def frames():
     from sklearn_ihgmm.datasets import make_depth_sequence
 
     seq = make_depth_sequence(40, seed=0)
-    return list(seq.depth), Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale), \
-        "built-in scene", None
+    return (
+        list(seq.depth),
+        Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale),
+        "built-in scene",
+        None,
+    )
 
 
 def main():
@@ -56,16 +60,23 @@ def dask_rows(depths, camera, paths):
         return
     base = {}
     for n_workers in (1, 2):
-        with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                          dashboard_address=None) as cluster, Client(cluster) as client:
+        with (
+            LocalCluster(
+                n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None
+            ) as cluster,
+            Client(cluster) as client,
+        ):
             for label, items in (("arrays", depths), ("paths", paths)):
                 if items is None:
                     continue
                 _timed(items, camera, None, client)  # warm-up: numba caches, imports
                 fps = len(items) / min(_timed(items, camera, None, client) for _ in range(3))
                 base.setdefault(label, fps)
-                print(f"dask, {n_workers} worker process(es), {label}: {fps:7.1f} frames/s  "
-                      f"({fps / base[label]:.2f} x one worker)", flush=True)
+                print(
+                    f"dask, {n_workers} worker process(es), {label}: {fps:7.1f} frames/s  "
+                    f"({fps / base[label]:.2f} x one worker)",
+                    flush=True,
+                )
 
 
 def _timed(depths, camera, n_jobs, scheduler=None):

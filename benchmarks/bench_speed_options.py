@@ -30,8 +30,12 @@ def measure(depths, full, transformer_params, estimator_params, repeats):
     for depth, X_full in zip(depths, full):
         X = transformer.transform(depth)
         gmm = IHGaussianMixture(**estimator_params).fit(X)
-        e2e.append(best_ms(lambda: IHGaussianMixture(**estimator_params).fit(
-            transformer.transform(depth)), repeats))
+        e2e.append(
+            best_ms(
+                lambda: IHGaussianMixture(**estimator_params).fit(transformer.transform(depth)),
+                repeats,
+            )
+        )
         fit.append(best_ms(lambda: IHGaussianMixture(**estimator_params).fit(X), repeats))
         ks.append(gmm.n_components_)
         rs.append(reconstruction_accuracy(X_full, gmm, grid_size=0.1))
@@ -51,8 +55,10 @@ def main():
     full = [DepthMapTransformer(**TUM).fit_transform(d) for d in depths]
     IHGaussianMixture().fit(full[0])  # warm-up: load the numba cache
     DepthMapTransformer(**TUM, pixel_stride=2).fit_transform(depths[0])
-    print(f"TUM fr1/xyz, {len(depths)} frames; ms per frame (median over frames of the best "
-          f"of {args.repeats}); R against the full image's voxel means")
+    print(
+        f"TUM fr1/xyz, {len(depths)} frames; ms per frame (median over frames of the best "
+        f"of {args.repeats}); R against the full image's voxel means"
+    )
     print(f"  {'setting':<22}{'e2e ms':>8}{'fit ms':>8}{'K':>7}{'R':>8}{'R change':>10}")
     rows = [("defaults", {}, {})]
     rows += [(f"pixel_stride={s}", {"pixel_stride": s}, {}) for s in (2, 3, 4, 8)]

@@ -25,8 +25,13 @@ set against an earlier run and flags changes over 0.005. See README.md here.
 
 import os
 
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-               "NUMBA_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+THREAD_VARS = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMBA_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+)
 for _var in THREAD_VARS:
     os.environ[_var] = "1"
 
@@ -101,11 +106,17 @@ def load_shared(data_dir, limit):
             continue
         depths = [read_depth_png(p) for p in paths]
         transformer = DepthMapTransformer(
-            meta["fx"], meta["fy"], meta["cx"], meta["cy"], meta["depth_units_per_metre"],
+            meta["fx"],
+            meta["fy"],
+            meta["cx"],
+            meta["cy"],
+            meta["depth_units_per_metre"],
             voxel_size=VOXEL,
         ).fit(depths[0])
-        frames = [Frame(p.name, transformer.transform(d), d, transformer.transform)
-                  for p, d in zip(paths, depths)]
+        frames = [
+            Frame(p.name, transformer.transform(d), d, transformer.transform)
+            for p, d in zip(paths, depths)
+        ]
         out.append(Dataset(key, meta["dataset"].split(",")[0], frames))
     return out
 
@@ -118,9 +129,12 @@ def load_dense(seeds):
     for seed in seeds:
         raw = make_dense_cloud(seed=seed)
         frames.append(Frame(f"seed{seed}", prepare(raw), raw, prepare))
-    return Dataset("dense_synthetic",
-                   f"dense synthetic (make_dense_cloud, seeds {list(seeds)})", frames,
-                   "end to end = voxel_filter of the 393k-point cloud + fit")
+    return Dataset(
+        "dense_synthetic",
+        f"dense synthetic (make_dense_cloud, seeds {list(seeds)})",
+        frames,
+        "end to end = voxel_filter of the 393k-point cloud + fit",
+    )
 
 
 # ================================================================== methods
@@ -211,10 +225,15 @@ def measure(dataset, method_list, repeats, quick):
             rec.ratio.append(seconds / t_ours)
             if quick and not m.ours and seconds > SLOW_FRAME_SECONDS:
                 dropped.add(m.name)
-                rec.note = (f"--quick: over {SLOW_FRAME_SECONDS:.0f} s a frame, run on "
-                            f"{i + 1} of {len(dataset.frames)} frame(s) only")
-        print(f"  frame {i + 1}/{len(dataset.frames)}: {len(frame.X)} points, "
-              f"K={k_ours}", file=sys.stderr, flush=True)
+                rec.note = (
+                    f"--quick: over {SLOW_FRAME_SECONDS:.0f} s a frame, run on "
+                    f"{i + 1} of {len(dataset.frames)} frame(s) only"
+                )
+        print(
+            f"  frame {i + 1}/{len(dataset.frames)}: {len(frame.X)} points, K={k_ours}",
+            file=sys.stderr,
+            flush=True,
+        )
     return records
 
 
@@ -223,23 +242,39 @@ def summarise(rec, frame_ids):
     q1, q3 = np.percentile(ms, [25, 75])
     return {
         "n_frames": len(ms),
-        "ms_median": float(np.median(ms)), "ms_min": float(ms.min()),
-        "ms_max": float(ms.max()), "ms_q1": float(q1), "ms_q3": float(q3),
+        "ms_median": float(np.median(ms)),
+        "ms_min": float(ms.min()),
+        "ms_max": float(ms.max()),
+        "ms_q1": float(q1),
+        "ms_q3": float(q3),
         "components_mean": float(np.mean(rec.k)),
         "R_mean": float(np.mean(rec.r)),
         "coverage_mean": float(np.mean(rec.coverage)),
         "compression_mean": float(np.mean(rec.compression)),
         "ratio_to_ours_median": float(np.median(rec.ratio)),
         "note": rec.note,
-        "per_frame": {"id": frame_ids[:len(ms)], "ms": rec.ms, "components": rec.k,
-                      "R": rec.r, "coverage": rec.coverage},
+        "per_frame": {
+            "id": frame_ids[: len(ms)],
+            "ms": rec.ms,
+            "components": rec.k,
+            "R": rec.r,
+            "coverage": rec.coverage,
+        },
     }
 
 
 # ============================================================ speed of light
 SOL_REPEATS = 7  # at least: these rows are ratios of sub-millisecond stages
-SOL_ROWS = ("plain voxel kernel", "transform", "transform + fit", "pipeline fit",
-            "no-op pipeline", "fit", "EM sweep", "2-means sweep")
+SOL_ROWS = (
+    "plain voxel kernel",
+    "transform",
+    "transform + fit",
+    "pipeline fit",
+    "no-op pipeline",
+    "fit",
+    "EM sweep",
+    "2-means sweep",
+)
 
 
 def measure_speed_of_light(dataset, repeats):
@@ -287,13 +322,14 @@ def measure_speed_of_light(dataset, repeats):
         "ms_median": med,
         "per_frame_ms": {name: list(map(float, v)) for name, v in rows.items()},
         "ratios_median": {  # per frame, then the median over frames
-            "transform / plain voxel kernel": float(np.median(
-                per_frame["transform"] / per_frame["plain voxel kernel"])),
-            "pipeline fit - (transform + fit), ms": float(np.median(
-                per_frame["pipeline fit"] - per_frame["transform + fit"])),
+            "transform / plain voxel kernel": float(
+                np.median(per_frame["transform"] / per_frame["plain voxel kernel"])
+            ),
+            "pipeline fit - (transform + fit), ms": float(
+                np.median(per_frame["pipeline fit"] - per_frame["transform + fit"])
+            ),
             "fit / EM sweep": float(np.median(per_frame["fit"] / per_frame["EM sweep"])),
-            "fit / 2-means sweep": float(np.median(
-                per_frame["fit"] / per_frame["2-means sweep"])),
+            "fit / 2-means sweep": float(np.median(per_frame["fit"] / per_frame["2-means sweep"])),
         },
     }
 
@@ -304,18 +340,24 @@ def speed_of_light_table(title, sol):
         "plain voxel kernel": "least work: one pass, a hash of voxel sums, no exactness",
         "transform": f"{ratios['transform / plain voxel kernel']:.2f} x the plain kernel",
         "transform + fit": "depth image to mixture, as a user calls it",
-        "pipeline fit": (f"make_pipeline(DepthMapTransformer, IHGaussianMixture).fit: "
-                         f"{ratios['pipeline fit - (transform + fit), ms']:+.3f} ms"),
+        "pipeline fit": (
+            f"make_pipeline(DepthMapTransformer, IHGaussianMixture).fit: "
+            f"{ratios['pipeline fit - (transform + fit), ms']:+.3f} ms"
+        ),
         "no-op pipeline": "scikit-learn's Pipeline.fit of two no-op steps",
-        "fit": (f"{ratios['fit / EM sweep']:.0f} EM sweeps, "
-                f"{ratios['fit / 2-means sweep']:.0f} 2-means sweeps"),
+        "fit": (
+            f"{ratios['fit / EM sweep']:.0f} EM sweeps, "
+            f"{ratios['fit / 2-means sweep']:.0f} 2-means sweeps"
+        ),
         "EM sweep": "least work: one E+M step, 2 full-covariance components, all points",
         "2-means sweep": "least work: one assignment + update, 2 centres, all points",
     }
     rows = [[name, f"{med[name]:.3f}", what[name]] for name in SOL_ROWS]
-    return (f"\n## speed of light, {title}: {sol['n_frames']} frame(s), per frame best of n "
-            "(interleaved), median over frames\n"
-            + table(["stage", "ms", "vs the least work"], rows, ["<", ">", "<"]))
+    return (
+        f"\n## speed of light, {title}: {sol['n_frames']} frame(s), per frame best of n "
+        "(interleaved), median over frames\n"
+        + table(["stage", "ms", "vs the least work"], rows, ["<", ">", "<"])
+    )
 
 
 def per_frame_speedup(summary, slow, fast):
@@ -324,8 +366,7 @@ def per_frame_speedup(summary, slow, fast):
     if not a or not b:
         return None
     n = min(len(a["per_frame"]["ms"]), len(b["per_frame"]["ms"]))
-    return float(np.median(np.array(a["per_frame"]["ms"][:n])
-                           / np.array(b["per_frame"]["ms"][:n])))
+    return float(np.median(np.array(a["per_frame"]["ms"][:n]) / np.array(b["per_frame"]["ms"][:n])))
 
 
 # ================================================================ start-up
@@ -385,10 +426,22 @@ LAUNCHER = "import subprocess, sys; sys.exit(subprocess.call(sys.argv[1:]))"
 def child(mode, frame_path, cam, env=None):
     env = dict(os.environ if env is None else env)
     proc = subprocess.run(
-        [sys.executable, "-c", LAUNCHER,
-         sys.executable, "-c", CHILD % {"vars": THREAD_VARS}, mode, str(frame_path),
-         json.dumps(cam)],
-        env=env, capture_output=True, text=True, timeout=900, check=False,
+        [
+            sys.executable,
+            "-c",
+            LAUNCHER,
+            sys.executable,
+            "-c",
+            CHILD % {"vars": THREAD_VARS},
+            mode,
+            str(frame_path),
+            json.dumps(cam),
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        check=False,
     )
     if proc.returncode:
         raise RuntimeError(f"child {mode} failed:\n{proc.stderr}")
@@ -405,8 +458,14 @@ def startup_frame(tmp, data_dir):
 
         seq = make_depth_sequence(1, seed=0)
         depth = seq.depth[0]
-        cam = dict(fx=seq.fx, fy=seq.fy, cx=seq.cx, cy=seq.cy, scale=seq.depth_scale,
-                   name="make_depth_sequence frame 0")
+        cam = dict(
+            fx=seq.fx,
+            fy=seq.fy,
+            cx=seq.cx,
+            cy=seq.cy,
+            scale=seq.depth_scale,
+            name="make_depth_sequence frame 0",
+        )
     path = Path(tmp) / "frame.npy"
     np.save(path, depth)
     return path, cam
@@ -427,24 +486,35 @@ def measure_startup(data_dir, quick):
     med = lambda xs: float(np.median(xs))  # noqa: E731
     return {
         "frame": cam["name"],
-        "import_ms": {"median": 1e3 * med(imports), "min": 1e3 * min(imports),
-                      "max": 1e3 * max(imports), "n": n},
+        "import_ms": {
+            "median": 1e3 * med(imports),
+            "min": 1e3 * min(imports),
+            "max": 1e3 * max(imports),
+            "n": n,
+        },
         "first_fit_warm_cache_ms": {
             "median": 1e3 * med([w["first_fit_s"] for w in warm]),
             "min": 1e3 * min(w["first_fit_s"] for w in warm),
-            "max": 1e3 * max(w["first_fit_s"] for w in warm), "n": len(warm),
+            "max": 1e3 * max(w["first_fit_s"] for w in warm),
+            "n": len(warm),
             "second_fit_median": 1e3 * med([w["second_fit_s"] for w in warm]),
             "import_median": 1e3 * med([w["import_s"] for w in warm]),
         },
-        "first_fit_cold_cache_ms": {"value": 1e3 * cold["first_fit_s"], "n": 1,
-                                    "second_fit": 1e3 * cold["second_fit_s"],
-                                    "import": 1e3 * cold["import_s"]},
+        "first_fit_cold_cache_ms": {
+            "value": 1e3 * cold["first_fit_s"],
+            "n": 1,
+            "second_fit": 1e3 * cold["second_fit_s"],
+            "import": 1e3 * cold["import_s"],
+        },
         "peak_memory_MiB": {
             "tracemalloc_peak": traced["tracemalloc_peak"] / 2**20,
             "ru_maxrss_delta_median": med([r["rss_peak_delta"] for r in rss]) / 2**20,
             "ru_maxrss_before_median": med([r["rss_before"] for r in rss]) / 2**20,
-            "vmhwm_delta_median": (med([r["hwm_delta"] for r in rss]) / 2**20
-                                   if all("hwm_delta" in r for r in rss) else None),
+            "vmhwm_delta_median": (
+                med([r["hwm_delta"] for r in rss]) / 2**20
+                if all("hwm_delta" in r for r in rss)
+                else None
+            ),
         },
     }
 
@@ -470,14 +540,20 @@ def dataset_table(title, n_frames, n_points, summary, note=""):
         if s["note"]:
             notes.append(s["note"])
             mark = f" [{len(notes)}]"
-        rows.append([
-            name + mark, s["n_frames"], f"{s['ms_median']:.1f}",
-            f"{s['ms_min']:.1f}-{s['ms_max']:.1f}", f"{s['components_mean']:.1f}",
-            f"{s['R_mean']:.3f}", f"{s['coverage_mean']:.3f}",
-            f"{100 * s['compression_mean']:.2f}", f"{s['ratio_to_ours_median']:.2f}",
-        ])
-    head = ["method", "frames", "ms/frame", "min-max", "K", "R", "cover", "bytes %",
-            "x ours"]
+        rows.append(
+            [
+                name + mark,
+                s["n_frames"],
+                f"{s['ms_median']:.1f}",
+                f"{s['ms_min']:.1f}-{s['ms_max']:.1f}",
+                f"{s['components_mean']:.1f}",
+                f"{s['R_mean']:.3f}",
+                f"{s['coverage_mean']:.3f}",
+                f"{100 * s['compression_mean']:.2f}",
+                f"{s['ratio_to_ours_median']:.2f}",
+            ]
+        )
+    head = ["method", "frames", "ms/frame", "min-max", "K", "R", "cover", "bytes %", "x ours"]
     text = [f"\n## {title}: {n_frames} frame(s), median {n_points:.0f} filtered points"]
     if note:
         text.append(f"({note})")
@@ -487,27 +563,52 @@ def dataset_table(title, n_frames, n_points, summary, note=""):
 
 
 def startup_table(st):
-    imp, warm, cold, mem = (st["import_ms"], st["first_fit_warm_cache_ms"],
-                            st["first_fit_cold_cache_ms"], st["peak_memory_MiB"])
+    imp, warm, cold, mem = (
+        st["import_ms"],
+        st["first_fit_warm_cache_ms"],
+        st["first_fit_cold_cache_ms"],
+        st["peak_memory_MiB"],
+    )
     rows = [
-        ["import sklearn_ihgmm (fresh process)", f"{imp['median']:.0f} ms",
-         f"min-max {imp['min']:.0f}-{imp['max']:.0f}, n={imp['n']}"],
-        ["first fit, warm numba cache", f"{warm['median']:.0f} ms",
-         f"min-max {warm['min']:.0f}-{warm['max']:.0f}, n={warm['n']}; second fit "
-         f"{warm['second_fit_median']:.1f} ms"],
-        ["first fit, cold numba cache", f"{cold['value'] / 1e3:.1f} s",
-         f"n=1 (empty NUMBA_CACHE_DIR); import {cold['import']:.0f} ms, second fit "
-         f"{cold['second_fit']:.1f} ms"],
-        ["peak extra memory, tracemalloc", f"{mem['tracemalloc_peak']:.1f} MiB",
-         "Python/numpy allocations only (numba NRT arrays are not traced)"],
-        ["peak extra memory, ru_maxrss delta", f"{mem['ru_maxrss_delta_median']:.1f} MiB",
-         f"median of 3; process peak before the frame {mem['ru_maxrss_before_median']:.0f} MiB"],
+        [
+            "import sklearn_ihgmm (fresh process)",
+            f"{imp['median']:.0f} ms",
+            f"min-max {imp['min']:.0f}-{imp['max']:.0f}, n={imp['n']}",
+        ],
+        [
+            "first fit, warm numba cache",
+            f"{warm['median']:.0f} ms",
+            f"min-max {warm['min']:.0f}-{warm['max']:.0f}, n={warm['n']}; second fit "
+            f"{warm['second_fit_median']:.1f} ms",
+        ],
+        [
+            "first fit, cold numba cache",
+            f"{cold['value'] / 1e3:.1f} s",
+            f"n=1 (empty NUMBA_CACHE_DIR); import {cold['import']:.0f} ms, second fit "
+            f"{cold['second_fit']:.1f} ms",
+        ],
+        [
+            "peak extra memory, tracemalloc",
+            f"{mem['tracemalloc_peak']:.1f} MiB",
+            "Python/numpy allocations only (numba NRT arrays are not traced)",
+        ],
+        [
+            "peak extra memory, ru_maxrss delta",
+            f"{mem['ru_maxrss_delta_median']:.1f} MiB",
+            f"median of 3; process peak before the frame {mem['ru_maxrss_before_median']:.0f} MiB",
+        ],
     ]
     if mem["vmhwm_delta_median"] is not None:
-        rows.append(["peak extra memory, VmHWM delta", f"{mem['vmhwm_delta_median']:.1f} MiB",
-                     "median of 3; peak reset to the current RSS (clear_refs) before the frame"])
-    return (f"\n## start-up and memory (one 640x480 frame end to end: {st['frame']})\n"
-            + table(["measure", "value", "detail"], rows, ["<", ">", "<"]))
+        rows.append(
+            [
+                "peak extra memory, VmHWM delta",
+                f"{mem['vmhwm_delta_median']:.1f} MiB",
+                "median of 3; peak reset to the current RSS (clear_refs) before the frame",
+            ]
+        )
+    return f"\n## start-up and memory (one 640x480 frame end to end: {st['frame']})\n" + table(
+        ["measure", "value", "detail"], rows, ["<", ">", "<"]
+    )
 
 
 # ============================================================== machine info
@@ -531,15 +632,21 @@ def machine_info():
         "cpu": cpu,
         # one reference file per family: benchmarks/results/reference-<cpu_family>.json
         "cpu_family": "-".join(family.get(k, "?") for k in ("vendor_id", "cpu family", "model"))
-        if family else platform.machine(),
-        "cpu_flags_avx512": _has_flag("avx512f"), "cpu_flags_fma": _has_flag("fma"),
+        if family
+        else platform.machine(),
+        "cpu_flags_avx512": _has_flag("avx512f"),
+        "cpu_flags_fma": _has_flag("fma"),
         "cores": os.cpu_count(),
-        "cores_available": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+        "cores_available": len(os.sched_getaffinity(0))
+        if hasattr(os, "sched_getaffinity")
         else os.cpu_count(),
         "platform": platform.platform(),
         "python": platform.python_version(),
-        "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba.__version__,
-        "sklearn": sklearn.__version__, "sklearn_ihgmm": sklearn_ihgmm.__version__,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "numba": numba.__version__,
+        "sklearn": sklearn.__version__,
+        "sklearn_ihgmm": sklearn_ihgmm.__version__,
         "sklearn_ihgmm_path": str(Path(sklearn_ihgmm.__file__).parent),
         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
         "threads": {v: os.environ[v] for v in THREAD_VARS},
@@ -558,17 +665,23 @@ def _has_flag(flag):
 
 def git_state():
     """HEAD of this repository, and whether the imported package is its (modified) tree."""
+
     def git(*args):
-        return subprocess.run(["git", "-C", str(REPO), *args], capture_output=True,
-                              text=True, check=False).stdout.strip()
+        return subprocess.run(
+            ["git", "-C", str(REPO), *args], capture_output=True, text=True, check=False
+        ).stdout.strip()
 
     with contextlib.suppress(OSError):
         commit = git("rev-parse", "HEAD")
         if commit:
             here = Path(sklearn_ihgmm.__file__).resolve().parent == REPO / "sklearn_ihgmm"
-            return {"repo_head": commit, "package_from_repo": here,
-                    "package_modified": bool(git("status", "--porcelain", "--",
-                                                 "sklearn_ihgmm")) if here else None}
+            return {
+                "repo_head": commit,
+                "package_from_repo": here,
+                "package_modified": bool(git("status", "--porcelain", "--", "sklearn_ihgmm"))
+                if here
+                else None,
+            }
     return None
 
 
@@ -591,8 +704,11 @@ def common_frame_means(new, old, key):
     common = [f for f in new_frames if f in old_frames]
     if not common:
         return None
-    return (float(np.mean([old_frames[f] for f in common])),
-            float(np.mean([new_frames[f] for f in common])), len(common))
+    return (
+        float(np.mean([old_frames[f] for f in common])),
+        float(np.mean([new_frames[f] for f in common])),
+        len(common),
+    )
 
 
 def compare(new, old_path):
@@ -606,30 +722,48 @@ def compare(new, old_path):
     rows, flagged = [], 0
     for key in sorted(set(old_ref) | set(new_ref)):
         if key not in old_ref or key not in new_ref:
-            rows.append([key, old_ref.get(key, "-"), new_ref.get(key, "-"), "-", "-",
-                         "missing"])
+            rows.append([key, old_ref.get(key, "-"), new_ref.get(key, "-"), "-", "-", "missing"])
             continue
         common = common_frame_means(new, old, key)
         r_old, r_new, n = common if common else (old_ref[key], new_ref[key], "all")
         diff = r_new - r_old
         flag = abs(diff) > R_TOLERANCE
         flagged += flag
-        rows.append([key, n, f"{r_old:.4f}", f"{r_new:.4f}", f"{diff:+.4f}",
-                     f"CHANGED > {R_TOLERANCE}" if flag else "ok"])
+        rows.append(
+            [
+                key,
+                n,
+                f"{r_old:.4f}",
+                f"{r_new:.4f}",
+                f"{diff:+.4f}",
+                f"CHANGED > {R_TOLERANCE}" if flag else "ok",
+            ]
+        )
     speed = []
     for key, ds in new["datasets"].items():
         old_ds = old.get("datasets", {}).get(key, {}).get("methods", {})
         now = ds["methods"].get(REFERENCE_METHOD)
         was = old_ds.get(REFERENCE_METHOD)
         if now and was:
-            speed.append([key, f"{was['ms_median']:.1f}", f"{now['ms_median']:.1f}",
-                          f"{now['ms_median'] / was['ms_median']:.2f}"])
-    print(f"\n## compare with {old_path} (mean R of {REFERENCE_METHOD} over the frames "
-          f"both runs have; flag when |change| > {R_TOLERANCE})")
+            speed.append(
+                [
+                    key,
+                    f"{was['ms_median']:.1f}",
+                    f"{now['ms_median']:.1f}",
+                    f"{now['ms_median'] / was['ms_median']:.2f}",
+                ]
+            )
+    print(
+        f"\n## compare with {old_path} (mean R of {REFERENCE_METHOD} over the frames "
+        f"both runs have; flag when |change| > {R_TOLERANCE})"
+    )
     print(table(["data set", "frames", "R old", "R new", "change", "status"], rows))
     if speed:
-        note = ("" if old.get("settings", {}).get("mode") == new["settings"]["mode"]
-                else " (other mode: other frames, so only a rough guide)")
+        note = (
+            ""
+            if old.get("settings", {}).get("mode") == new["settings"]["mode"]
+            else " (other mode: other frames, so only a rough guide)"
+        )
         print(f"\nms/frame of {REFERENCE_METHOD}, median over each run's frames{note}:")
         print(table(["data set", "ms old", "ms new", "new/old"], speed))
     moved = []
@@ -651,17 +785,30 @@ def compare(new, old_path):
 # ==================================================================== main
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true",
-                   help="few frames per data set, fewer repeats; drop a baseline "
-                        f"after a frame over {SLOW_FRAME_SECONDS:.0f} s")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="few frames per data set, fewer repeats; drop a baseline "
+        f"after a frame over {SLOW_FRAME_SECONDS:.0f} s",
+    )
     p.add_argument("--json", metavar="OUT", help="write all results to this JSON file")
     p.add_argument("--compare", metavar="OLD", help="compare R with an earlier --json file")
-    p.add_argument("--repeats", type=int, default=None,
-                   help="best-of-n timing per frame for IH-GMM (default 5, --quick 2)")
-    p.add_argument("--label", default="",
-                   help="free text stored with the machine info (e.g. what code was run)")
-    p.add_argument("--no-startup", action="store_true",
-                   help="skip the fresh-process rows (import, first fit, memory)")
+    p.add_argument(
+        "--repeats",
+        type=int,
+        default=None,
+        help="best-of-n timing per frame for IH-GMM (default 5, --quick 2)",
+    )
+    p.add_argument(
+        "--label",
+        default="",
+        help="free text stored with the machine info (e.g. what code was run)",
+    )
+    p.add_argument(
+        "--no-startup",
+        action="store_true",
+        help="skip the fresh-process rows (import, first fit, memory)",
+    )
     return p.parse_args(argv)
 
 
@@ -672,11 +819,15 @@ def main(argv=None):
     info = machine_info()
     info["label"] = args.label
     print(f"# sklearn-ihgmm benchmarks ({mode}), {info['date']}")
-    print(f"# {info['cpu']}, {info['cores']} cores; Python {info['python']}, numpy "
-          f"{info['numpy']}, numba {info['numba']}, scikit-learn {info['sklearn']}; "
-          f"1 thread; IH-GMM best of {repeats} per frame")
-    print(f"# sklearn_ihgmm from {info['sklearn_ihgmm_path']}"
-          + (f"; {args.label}" if args.label else ""))
+    print(
+        f"# {info['cpu']}, {info['cores']} cores; Python {info['python']}, numpy "
+        f"{info['numpy']}, numba {info['numba']}, scikit-learn {info['sklearn']}; "
+        f"1 thread; IH-GMM best of {repeats} per frame"
+    )
+    print(
+        f"# sklearn_ihgmm from {info['sklearn_ihgmm_path']}"
+        + (f"; {args.label}" if args.label else "")
+    )
     data_dir = shared_data_dir()
     datasets = []
     if data_dir is None:
@@ -686,21 +837,29 @@ def main(argv=None):
     datasets.append(load_dense(DENSE_SEEDS[mode]))
 
     method_list = methods()
-    results = {"machine": info, "settings": {"mode": mode, "repeats": repeats,
-                                             "voxel_size": VOXEL}, "datasets": {}}
+    results = {
+        "machine": info,
+        "settings": {"mode": mode, "repeats": repeats, "voxel_size": VOXEL},
+        "datasets": {},
+    }
     with single_threaded():
         warm_up(datasets, method_list)
         for ds in datasets:
             print(f"[run] {ds.title}", file=sys.stderr, flush=True)
             ids = [f.id for f in ds.frames]
-            summary = {name: summarise(rec, ids)
-                       for name, rec in measure(ds, method_list, repeats, args.quick).items()}
+            summary = {
+                name: summarise(rec, ids)
+                for name, rec in measure(ds, method_list, repeats, args.quick).items()
+            }
             n_points = float(np.median([len(f.X) for f in ds.frames]))
-            results["datasets"][ds.key] = {"title": ds.title, "n_frames": len(ds.frames),
-                                           "points_median": n_points, "note": ds.note,
-                                           "methods": summary}
-            print(dataset_table(ds.title, len(ds.frames), n_points, summary, ds.note),
-                  flush=True)
+            results["datasets"][ds.key] = {
+                "title": ds.title,
+                "n_frames": len(ds.frames),
+                "points_median": n_points,
+                "note": ds.note,
+                "methods": summary,
+            }
+            print(dataset_table(ds.title, len(ds.frames), n_points, summary, ds.note), flush=True)
             speedup = per_frame_speedup(summary, "H-EM-GMM (BIC)", "IH-GMM E e2e")
             if speedup is not None:
                 results["datasets"][ds.key]["hem_over_e2e_median"] = speedup
@@ -710,18 +869,26 @@ def main(argv=None):
                 sol = measure_speed_of_light(ds, max(SOL_REPEATS, repeats))
                 results["datasets"][ds.key]["speed_of_light"] = sol
                 print(speed_of_light_table(ds.title, sol), flush=True)
-    print(f"\n'x ours': time over {REFERENCE_METHOD} on the same frame (median); "
-          "'bytes %': 10 float32 per component / 3 float32 per filtered point.")
+    print(
+        f"\n'x ours': time over {REFERENCE_METHOD} on the same frame (median); "
+        "'bytes %': 10 float32 per component / 3 float32 per filtered point."
+    )
     if not args.no_startup:
         print("[run] start-up", file=sys.stderr, flush=True)
         results["startup"] = measure_startup(data_dir, args.quick)
         print(startup_table(results["startup"]))
-    results["reference"] = {key: ds["methods"][REFERENCE_METHOD]["R_mean"]
-                            for key, ds in results["datasets"].items()}
+    results["reference"] = {
+        key: ds["methods"][REFERENCE_METHOD]["R_mean"] for key, ds in results["datasets"].items()
+    }
     results["reference_frames"] = {  # R per frame, so that a --quick run compares too
-        key: dict(zip(ds["methods"][REFERENCE_METHOD]["per_frame"]["id"],
-                      ds["methods"][REFERENCE_METHOD]["per_frame"]["R"]))
-        for key, ds in results["datasets"].items()}
+        key: dict(
+            zip(
+                ds["methods"][REFERENCE_METHOD]["per_frame"]["id"],
+                ds["methods"][REFERENCE_METHOD]["per_frame"]["R"],
+            )
+        )
+        for key, ds in results["datasets"].items()
+    }
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(results, indent=1) + "\n")

@@ -159,9 +159,8 @@ def two_means_sweep(X, centres):
 def sweep_inputs(X):
     """A reasonable two-component start for the sweeps: halves of ``X`` along its x axis."""
     order = np.argsort(X[:, 0], kind="stable")
-    halves = (X[order[: len(X) // 2]], X[order[len(X) // 2:]])
+    halves = (X[order[: len(X) // 2]], X[order[len(X) // 2 :]])
     means = np.array([h.mean(axis=0) for h in halves])
     precisions = np.array([np.linalg.inv(np.cov(h.T) + 1e-6 * np.eye(3)) for h in halves])
     log_det = np.array([np.linalg.slogdet(p)[1] for p in precisions])
     return np.full(2, 0.5), means, precisions, log_det
-

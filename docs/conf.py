@@ -50,9 +50,18 @@ if os.environ.get("IHGMM_DOCS_INTERSPHINX") == "1":
     }
 
 templates_path = ["_templates"]
-exclude_patterns = ["_build", "_scripts", "_ext", "_templates", "README.md",
-                    "auto_examples/*.ipynb", "auto_examples/*.py", "auto_examples/*.zip",
-                    "auto_examples/*.json", "auto_examples/*.md5"]
+exclude_patterns = [
+    "_build",
+    "_scripts",
+    "_ext",
+    "_templates",
+    "README.md",
+    "auto_examples/*.ipynb",
+    "auto_examples/*.py",
+    "auto_examples/*.zip",
+    "auto_examples/*.json",
+    "auto_examples/*.md5",
+]
 root_doc = "index"
 default_role = "literal"  # `x` in the prose is code, as in the README
 nitpicky = True  # every cross-reference must resolve
@@ -130,7 +139,7 @@ def _alias_target(target):
             module = ".".join(parts[:i])
             obj = getattr(sys.modules.get(module), name, None)
             if obj is not None and obj is getattr(sklearn_ihgmm, name):
-                return ".".join(["sklearn_ihgmm", name] + parts[i + 1:])
+                return ".".join(["sklearn_ihgmm", name] + parts[i + 1 :])
     return None
 
 
@@ -161,8 +170,9 @@ def _resolve_alias(app, env, node, contnode):
         return None
     domain = env.get_domain("py")
     for target in _candidates(node):
-        found = domain.resolve_xref(env, node.get("refdoc"), app.builder,
-                                    node.get("reftype"), target, node, contnode)
+        found = domain.resolve_xref(
+            env, node.get("refdoc"), app.builder, node.get("reftype"), target, node, contnode
+        )
         if found is not None:
             return found
     return None

@@ -34,8 +34,10 @@ print(f"{len(clouds)} frames, {np.mean([len(X) for X in clouds]):.0f} filtered p
 print(f"{'criterion':<10} {'components':>10} {'R':>6} {'bytes %':>8}")
 for c in criteria:
     r = results[c]
-    print(f"{c:<10} {np.mean(r['components']):>10.1f} {np.mean(r['R']):>6.3f} "
-          f"{np.mean(r['bytes %']):>8.1f}")
+    print(
+        f"{c:<10} {np.mean(r['components']):>10.1f} {np.mean(r['R']):>6.3f} "
+        f"{np.mean(r['bytes %']):>8.1f}"
+    )
 
 # %%
 # Frame by frame. AIC charges 2 per parameter, BIC ``log n`` (about 7 for a node of a

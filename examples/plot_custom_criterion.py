@@ -20,13 +20,18 @@ class CoveragePerComponent(Criterion):
         self.price = price
 
     def score(self, candidate):
-        return candidate.coverage_rate + 0.5 * candidate.reconstruction_accuracy \
+        return (
+            candidate.coverage_rate
+            + 0.5 * candidate.reconstruction_accuracy
             - self.price * candidate.n_components
+        )
 
 
 seq = make_depth_sequence(1, seed=0)
 points = DepthMapTransformer(seq.fx, seq.fy, seq.cx, seq.cy).fit_transform(seq.depth[0])
 for criterion in ["E", "bic", CoveragePerComponent(0.02), CoveragePerComponent(0.005)]:
     gmm = IHGaussianMixture(criterion).fit(points)
-    print(f"{criterion!s:<40} components {gmm.n_components_:>4}  "
-          f"R {reconstruction_accuracy(points, gmm):.3f}")
+    print(
+        f"{criterion!s:<40} components {gmm.n_components_:>4}  "
+        f"R {reconstruction_accuracy(points, gmm):.3f}"
+    )

@@ -20,8 +20,9 @@ from sklearn_ihgmm import DepthMapTransformer, IHGaussianMixture, to_trimesh
 from sklearn_ihgmm.datasets import make_depth_sequence
 
 seq = make_depth_sequence(1, seed=0)
-pre = DepthMapTransformer(seq.fx, seq.fy, seq.cx, seq.cy, depth_scale=seq.depth_scale,
-                          pose=seq.poses[0])  # world frame, z up
+pre = DepthMapTransformer(
+    seq.fx, seq.fy, seq.cx, seq.cy, depth_scale=seq.depth_scale, pose=seq.poses[0]
+)  # world frame, z up
 points = pre.fit_transform(seq.depth[0])
 gmm = IHGaussianMixture().fit(points)
 
@@ -44,14 +45,22 @@ print(f"the mixture itself: {len(gmm.to_bytes())} bytes")
 mesh = to_trimesh(gmm, n_sigma=2.0, color_by="component", subdivisions=1)
 fig = plt.figure(figsize=(7, 6))
 ax = fig.add_subplot(projection="3d")
-ax.add_collection3d(Poly3DCollection(mesh.triangles, facecolors=mesh.visual.face_colors / 255,
-                                     linewidths=0, alpha=0.6))
+ax.add_collection3d(
+    Poly3DCollection(
+        mesh.triangles, facecolors=mesh.visual.face_colors / 255, linewidths=0, alpha=0.6
+    )
+)
 ax.scatter(*points.T, s=1, c="k")
 lo, hi = points.min(axis=0), points.max(axis=0)
 centre, half = (lo + hi) / 2, (hi - lo).max() / 2
-ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half),
-       zlim=(centre[2] - half, centre[2] + half), xlabel="x (m)", ylabel="y (m)",
-       zlabel="z (m)")
+ax.set(
+    xlim=(centre[0] - half, centre[0] + half),
+    ylim=(centre[1] - half, centre[1] + half),
+    zlim=(centre[2] - half, centre[2] + half),
+    xlabel="x (m)",
+    ylabel="y (m)",
+    zlabel="z (m)",
+)
 ax.view_init(elev=25, azim=-120)
 ax.set_title(f"{gmm.n_components_} components, 2-sigma ellipsoids")
 print(f"extent of the points: {np.round(hi - lo, 2)} m")

@@ -27,10 +27,17 @@ search = FrameGridSearch(pipe, grid, max_compression=0.20).fit(seq.depth)
 
 res = search.cv_results_
 print(f"{'lambda_c':>9} {'lambda_r':>9} {'mean R':>7} {'bytes %':>8} {'comps':>6} {'rank':>5}")
-for p, r, c, k, rank in zip(res["params"], res["mean_score"], res["mean_compression"],
-                            res["mean_n_components"], res["rank_score"]):
-    print(f"{p['ihgaussianmixture__lambda_c']:>9.0f} {p['ihgaussianmixture__lambda_r']:>9.0f} "
-          f"{r:>7.3f} {100 * c:>8.1f} {k:>6.1f} {rank:>5}")
+for p, r, c, k, rank in zip(
+    res["params"],
+    res["mean_score"],
+    res["mean_compression"],
+    res["mean_n_components"],
+    res["rank_score"],
+):
+    print(
+        f"{p['ihgaussianmixture__lambda_c']:>9.0f} {p['ihgaussianmixture__lambda_r']:>9.0f} "
+        f"{r:>7.3f} {100 * c:>8.1f} {k:>6.1f} {rank:>5}"
+    )
 print("best:", search.best_params_, f"R = {search.best_score_:.3f}")
 
 # %%

@@ -23,12 +23,18 @@ seq = make_depth_sequence(12, seed=0, fps=3.0)  # 3 Hz: the camera moves further
 camera = dict(fx=seq.fx, fy=seq.fy, cx=seq.cx, cy=seq.cy, depth_scale=seq.depth_scale)
 
 # every frame fitted in its camera frame, as on the robot, then posed
-frames = [IHGaussianMixture().fit(DepthMapTransformer(**camera).fit_transform(depth))
-          .apply_pose(pose) for depth, pose in zip(seq.depth, seq.poses)]
+frames = [
+    IHGaussianMixture().fit(DepthMapTransformer(**camera).fit_transform(depth)).apply_pose(pose)
+    for depth, pose in zip(seq.depth, seq.poses)
+]
 
 # the yardstick: all frames' points in the world frame, voxel filtered together
-world = np.vstack([DepthMapTransformer(**camera, voxel_size=None, pose=pose).fit_transform(d)
-                   for d, pose in zip(seq.depth, seq.poses)])
+world = np.vstack(
+    [
+        DepthMapTransformer(**camera, voxel_size=None, pose=pose).fit_transform(d)
+        for d, pose in zip(seq.depth, seq.poses)
+    ]
+)
 world = voxel_filter(world, 0.1)
 print(f"{len(frames)} frames, {len(world)} world points after a 0.1 m voxel filter")
 
@@ -45,12 +51,16 @@ for merge in ("criterion", "nearest"):
 refit = IHGaussianMixture().fit(world)
 print(f"{'model':<36} {'components':>10} {'bytes':>7} {'R':>6} {'log-lik':>8}")
 for merge, gmap in maps.items():
-    print(f"{'GaussianMixtureMap(merge=' + repr(merge) + ')':<36} {gmap.n_components_:>10} "
-          f"{gmap.nbytes_:>7} {reconstruction_accuracy(world, gmap.model_):>6.3f} "
-          f"{gmap.model_.score(world):>8.2f}")
-print(f"{'one IHGaussianMixture on all points':<36} {refit.n_components_:>10} "
-      f"{len(refit.to_bytes()):>7} {reconstruction_accuracy(world, refit):>6.3f} "
-      f"{refit.score(world):>8.2f}")
+    print(
+        f"{'GaussianMixtureMap(merge=' + repr(merge) + ')':<36} {gmap.n_components_:>10} "
+        f"{gmap.nbytes_:>7} {reconstruction_accuracy(world, gmap.model_):>6.3f} "
+        f"{gmap.model_.score(world):>8.2f}"
+    )
+print(
+    f"{'one IHGaussianMixture on all points':<36} {refit.n_components_:>10} "
+    f"{len(refit.to_bytes()):>7} {reconstruction_accuracy(world, refit):>6.3f} "
+    f"{refit.score(world):>8.2f}"
+)
 
 # %%
 # The criterion's map has a higher R than GMMap's rule with fewer components, about as

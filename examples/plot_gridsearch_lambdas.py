@@ -25,8 +25,9 @@ from sklearn_ihgmm.datasets import make_depth_sequence
 from sklearn_ihgmm.model_selection import reconstruction_scorer
 
 seq = make_depth_sequence(1, seed=3)
-points = DepthMapTransformer(seq.fx, seq.fy, seq.cx, seq.cy,
-                             depth_scale=seq.depth_scale).fit_transform(seq.depth[0])
+points = DepthMapTransformer(
+    seq.fx, seq.fy, seq.cx, seq.cy, depth_scale=seq.depth_scale
+).fit_transform(seq.depth[0])
 print(f"{len(points)} voxel-filtered camera-frame points")
 
 
@@ -48,7 +49,8 @@ grid = {
 # The filtered points come sorted by voxel index, that is by position: shuffle the
 # folds, or each fold would hold out one slab of the room.
 search = GridSearchCV(
-    pipe, grid,
+    pipe,
+    grid,
     scoring={"R": reconstruction_scorer, "log-likelihood": lambda est, X, y=None: est.score(X)},
     refit="R",
     cv=KFold(3, shuffle=True, random_state=0),
@@ -56,12 +58,20 @@ search = GridSearchCV(
 ).fit(points)
 
 res = search.cv_results_
-print(f"{'lambda_c':>9} {'lambda_r':>9} {'train R':>8} {'held-out R':>11} {'log-lik':>8} "
-      f"{'rank':>5}")
-for p, tr, r, ll, rank in zip(res["params"], res["mean_train_R"], res["mean_test_R"],
-                              res["mean_test_log-likelihood"], res["rank_test_R"]):
-    print(f"{p['ihgaussianmixture__lambda_c']:>9.0f} {p['ihgaussianmixture__lambda_r']:>9.0f} "
-          f"{tr:>8.3f} {r:>11.3f} {ll:>8.2f} {rank:>5}")
+print(
+    f"{'lambda_c':>9} {'lambda_r':>9} {'train R':>8} {'held-out R':>11} {'log-lik':>8} {'rank':>5}"
+)
+for p, tr, r, ll, rank in zip(
+    res["params"],
+    res["mean_train_R"],
+    res["mean_test_R"],
+    res["mean_test_log-likelihood"],
+    res["rank_test_R"],
+):
+    print(
+        f"{p['ihgaussianmixture__lambda_c']:>9.0f} {p['ihgaussianmixture__lambda_r']:>9.0f} "
+        f"{tr:>8.3f} {r:>11.3f} {ll:>8.2f} {rank:>5}"
+    )
 best = search.best_estimator_[-1]
 print("best:", search.best_params_, f"-> {best.n_components_} components on all points")
 

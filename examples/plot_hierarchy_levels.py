@@ -31,24 +31,28 @@ points = DepthMapTransformer.from_intrinsics(camera).fit_transform(depth)
 levels = [5000.0, 1500.0, 500.0, 150.0]
 fits = [IHGaussianMixture(lambda_c=lc).fit(points) for lc in levels]
 for lc, gmm in zip(levels, fits):
-    print(f"lambda_c {lc:>6.0f}: {gmm.n_components_:>3} components, deepest leaf at "
-          f"depth {gmm.leaf_depths_.max()}, R {reconstruction_accuracy(points, gmm):.3f}")
+    print(
+        f"lambda_c {lc:>6.0f}: {gmm.n_components_:>3} components, deepest leaf at "
+        f"depth {gmm.leaf_depths_.max()}, R {reconstruction_accuracy(points, gmm):.3f}"
+    )
 
 # %%
 # Each panel colours every valid pixel by the component that explains its 3-D point
 # best (:meth:`~sklearn_ihgmm.IHGaussianMixture.predict` on the full-resolution
 # back-projection): the root first, then the tree's cuts at growing depth.
 valid = depth > 0
-pixels = depth_to_points(depth, camera.fx, camera.fy, camera.cx, camera.cy,
-                         camera.depth_scale)  # one row per valid pixel, row-major
+pixels = depth_to_points(
+    depth, camera.fx, camera.fy, camera.cx, camera.cy, camera.depth_scale
+)  # one row per valid pixel, row-major
 colours = plt.get_cmap("tab20")
 fig, axes = plt.subplots(1, 4, figsize=(16, 3.4), constrained_layout=True)
 for ax, lc, gmm in zip(axes, levels, fits):
     image = np.full(depth.shape, np.nan)
     image[valid] = gmm.predict(pixels) % 20
     ax.imshow(image, cmap=colours, vmin=0, vmax=20, interpolation="nearest")
-    ax.set_title(f"lambda_c = {lc:g}: {gmm.n_components_} "
-                 f"component{'' if gmm.n_components_ == 1 else 's'}")
+    ax.set_title(
+        f"lambda_c = {lc:g}: {gmm.n_components_} component{'' if gmm.n_components_ == 1 else 's'}"
+    )
     ax.set_axis_off()
 fig.suptitle("coarse to fine: one frame of the synthetic room, pixels by component")
 
@@ -59,16 +63,25 @@ fig.suptitle("coarse to fine: one frame of the synthetic room, pixels by compone
 
 
 def nested(coarse, fine):
-    d2 = np.stack([np.einsum("ni,ij,nj->n", fine.means_ - m, p, fine.means_ - m)
-                   for m, p in zip(coarse.means_, coarse.precisions_)], axis=1)
+    d2 = np.stack(
+        [
+            np.einsum("ni,ij,nj->n", fine.means_ - m, p, fine.means_ - m)
+            for m, p in zip(coarse.means_, coarse.precisions_)
+        ],
+        axis=1,
+    )
     owner = d2.argmin(axis=1)  # the coarse component each fine component lies in
     eye = coarse.reg_covar * np.eye(3)
     for k in range(coarse.n_components_):
         js = owner == k
-        mass, mean, cov = merge_moments(fine.leaf_sizes_[js], fine.means_[js],
-                                        fine.covariances_[js] - eye)
-        if not (mass == coarse.leaf_sizes_[k] and np.allclose(mean, coarse.means_[k])
-                and np.allclose(cov + eye, coarse.covariances_[k])):
+        mass, mean, cov = merge_moments(
+            fine.leaf_sizes_[js], fine.means_[js], fine.covariances_[js] - eye
+        )
+        if not (
+            mass == coarse.leaf_sizes_[k]
+            and np.allclose(mean, coarse.means_[k])
+            and np.allclose(cov + eye, coarse.covariances_[k])
+        ):
             return False
     return True
 

@@ -22,16 +22,16 @@ points = DepthMapTransformer.from_intrinsics(camera).fit_transform(depth)
 gmm = IHGaussianMixture().fit(points)
 blob = gmm.to_bytes()  # what travels: 16 + 40 bytes per component
 received = IHGaussianMixture.from_bytes(blob)
-print(f"{gmm.n_components_} components, {len(blob)} bytes "
-      f"(the uint16 image: {depth.nbytes} bytes)")
+print(f"{gmm.n_components_} components, {len(blob)} bytes (the uint16 image: {depth.nbytes} bytes)")
 
-rendered = render_depth(received, intrinsics=camera, width=depth.shape[1],
-                        height=depth.shape[0])
+rendered = render_depth(received, intrinsics=camera, width=depth.shape[1], height=depth.shape[0])
 both = (depth > 0) & (rendered > 0)
 error = rendered[both] - depth[both] / seq.depth_scale
-print(f"mean absolute error {np.abs(error).mean():.3f} m, "
-      f"median {np.median(np.abs(error)):.3f} m, "
-      f"{np.mean(np.abs(error) < 0.05):.0%} of the pixels within 5 cm")
+print(
+    f"mean absolute error {np.abs(error).mean():.3f} m, "
+    f"median {np.median(np.abs(error)):.3f} m, "
+    f"{np.mean(np.abs(error) < 0.05):.0%} of the pixels within 5 cm"
+)
 
 # %%
 # Large errors sit at depth edges, where the ellipsoids of a near and a far surface
@@ -45,5 +45,7 @@ for n_sigma in (3.0, 2.0, 1.5):
     r = render_depth(received, intrinsics=camera, n_sigma=n_sigma)
     ok = (depth > 0) & (r > 0)
     mae = np.abs(r[ok] - depth[ok] / seq.depth_scale).mean()
-    print(f"n_sigma {n_sigma}: MAE {mae:.3f} m, "
-          f"{np.mean(r[depth > 0] == 0):.1%} of the valid pixels left empty")
+    print(
+        f"n_sigma {n_sigma}: MAE {mae:.3f} m, "
+        f"{np.mean(r[depth > 0] == 0):.1%} of the valid pixels left empty"
+    )

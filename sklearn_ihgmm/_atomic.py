@@ -22,8 +22,7 @@ def write_atomic(path, data):
     """Write bytes to a temporary name beside ``path``, then rename: never half a file."""
     path = Path(path)
     if not path.name or path.is_dir():
-        raise WriteError(f"{str(path) or repr('')}: the output must be a file name, "
-                         "not a folder.")
+        raise WriteError(f"{str(path) or repr('')}: the output must be a file name, not a folder.")
     if path.parent and not path.parent.is_dir():
         raise WriteError(f"{path.parent}: no such folder for the output.")
     # a name of its own (process id + random), so that processes writing the same output

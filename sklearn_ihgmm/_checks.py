@@ -200,9 +200,7 @@ def check_points(X, name, *, n_features=None):
             f"{name} must be a 2-D array (n_points, n_features); got shape {arr.shape}."
         )
     if n_features is not None and arr.shape[1] != n_features:
-        raise ValueError(
-            f"{name} must have {n_features} columns (x, y, z); got shape {arr.shape}."
-        )
+        raise ValueError(f"{name} must have {n_features} columns (x, y, z); got shape {arr.shape}.")
     if arr.shape[1] == 0:
         raise ValueError(f"{name} must have at least one feature; got shape {arr.shape}.")
     if arr.dtype.kind not in "iuf":
@@ -287,8 +285,7 @@ def check_mixture(weights, means, covariances):
         raise ValueError("weights must be finite; they contain NaN or inf.")
     if np.any(weights < 0):
         raise ValueError(
-            f"weights must be non-negative; weights[{int(np.argmin(weights))}] = "
-            f"{weights.min()!r}."
+            f"weights must be non-negative; weights[{int(np.argmin(weights))}] = {weights.min()!r}."
         )
     total = weights.sum()
     if abs(total - 1.0) > WEIGHT_SUM_TOL:
@@ -302,8 +299,10 @@ def check_mixture(weights, means, covariances):
         raise ValueError("covariances must be finite; they contain NaN or inf.")
     # all components at once; the loop below only finds the first offender's message
     sym = np.swapaxes(covariances, 1, 2)
-    if np.all(np.max(np.abs(covariances - sym), axis=(1, 2))
-              <= SYMMETRY_RTOL * np.max(np.abs(covariances), axis=(1, 2))):
+    if np.all(
+        np.max(np.abs(covariances - sym), axis=(1, 2))
+        <= SYMMETRY_RTOL * np.max(np.abs(covariances), axis=(1, 2))
+    ):
         covariances = 0.5 * (covariances + sym)
         try:
             np.linalg.cholesky(covariances)
@@ -339,7 +338,7 @@ def mixture_arrays(model, *, weighted=True):
     the missing attribute of an unfitted or foreign object; a ValueError starting
     "model is not a valid Gaussian mixture" what is wrong with the arrays.
     """
-    for name in ("weights_", "means_", "covariances_")[0 if weighted else 1:]:
+    for name in ("weights_", "means_", "covariances_")[0 if weighted else 1 :]:
         if not hasattr(model, name):
             raise TypeError(
                 "model must be a fitted mixture with means_, covariances_ and weights_ "

@@ -85,6 +85,7 @@ except ImportError:  # pragma: no cover - outside the supported range
 
         return decorator
 
+
 try:
     from sklearn.utils.validation import (
         _check_feature_names_in as check_feature_names_in,

@@ -76,8 +76,21 @@ def state_digest(ids, masses, means, covariances, n_frames, n_merged, mass_total
     return crc & 0xFFFFFFFF
 
 
-def encode(*, base_version, new_version, base_digest, new_digest, n_frames, n_merged,
-           mass_total, ids, masses, means, covariances, removed):
+def encode(
+    *,
+    base_version,
+    new_version,
+    base_digest,
+    new_digest,
+    n_frames,
+    n_merged,
+    mass_total,
+    ids,
+    masses,
+    means,
+    covariances,
+    removed,
+):
     """The delta blob of the given upserts (ids, masses, means, covariances) and removals."""
     ids = np.asarray(ids, dtype="<u4")
     k = ids.shape[0]
@@ -88,11 +101,23 @@ def encode(*, base_version, new_version, base_digest, new_digest, n_frames, n_me
     rec["id"] = ids
     if k:
         rec["v"][:, 0] = masses
-        rec["v"][:, 1:1 + d] = means
-        rec["v"][:, 1 + d:] = np.asarray(covariances)[:, iu[0], iu[1]]
-    body = (_BODY_HEADER.pack(base_version, new_version, base_digest, new_digest, n_frames,
-                              n_merged, float(mass_total), k, len(removed))
-            + rec.tobytes() + np.asarray(removed, dtype="<u4").tobytes())
+        rec["v"][:, 1 : 1 + d] = means
+        rec["v"][:, 1 + d :] = np.asarray(covariances)[:, iu[0], iu[1]]
+    body = (
+        _BODY_HEADER.pack(
+            base_version,
+            new_version,
+            base_digest,
+            new_digest,
+            n_frames,
+            n_merged,
+            float(mass_total),
+            k,
+            len(removed),
+        )
+        + rec.tobytes()
+        + np.asarray(removed, dtype="<u4").tobytes()
+    )
     return _wire.pack_record("delta", body, precision="float64", n_features=d, n_components=k)
 
 
@@ -106,20 +131,35 @@ def decode(blob):
         raise ValueError(f"Corrupt map delta: precision {header.precision}, expected float64.")
     d = header.n_features
     if len(body) < _BODY_HEADER.size:
-        raise ValueError(f"Corrupt map delta: a body of {len(body)} bytes, shorter than its "
-                         f"{_BODY_HEADER.size}-byte header.")
-    (base_version, new_version, base_digest, new_digest, n_frames, n_merged, mass_total, k,
-     n_removed) = _BODY_HEADER.unpack_from(body)
+        raise ValueError(
+            f"Corrupt map delta: a body of {len(body)} bytes, shorter than its "
+            f"{_BODY_HEADER.size}-byte header."
+        )
+    (
+        base_version,
+        new_version,
+        base_digest,
+        new_digest,
+        n_frames,
+        n_merged,
+        mass_total,
+        k,
+        n_removed,
+    ) = _BODY_HEADER.unpack_from(body)
     expected = _BODY_HEADER.size + k * RECORD_BYTES(d) + 4 * n_removed
     if len(body) != expected or k != header.n_components:
-        raise ValueError(f"Corrupt map delta: a body of {len(body)} bytes for {k} records and "
-                         f"{n_removed} removals (expected {expected} bytes, "
-                         f"{header.n_components} records).")
+        raise ValueError(
+            f"Corrupt map delta: a body of {len(body)} bytes for {k} records and "
+            f"{n_removed} removals (expected {expected} bytes, "
+            f"{header.n_components} records)."
+        )
     if new_version <= base_version:
-        raise ValueError(f"Corrupt map delta: new version {new_version} is not after its "
-                         f"base version {base_version}.")
+        raise ValueError(
+            f"Corrupt map delta: new version {new_version} is not after its "
+            f"base version {base_version}."
+        )
     nv = _n_values(d)
-    payload = body[_BODY_HEADER.size:]
+    payload = body[_BODY_HEADER.size :]
     rec = np.frombuffer(payload, dtype=[("id", "<u4"), ("v", "<f8", (nv,))], count=k)
     ids = rec["id"].astype(np.int64)
     values = rec["v"].astype(np.float64)
@@ -132,11 +172,22 @@ def decode(blob):
         raise ValueError("Corrupt map delta: a component mass is not positive.")
     iu = np.triu_indices(d)
     covs = np.zeros((k, d, d))
-    covs[:, iu[0], iu[1]] = values[:, 1 + d:]
-    covs[:, iu[1], iu[0]] = values[:, 1 + d:]
+    covs[:, iu[0], iu[1]] = values[:, 1 + d :]
+    covs[:, iu[1], iu[0]] = values[:, 1 + d :]
     if k and np.any(np.linalg.eigvalsh(covs)[:, 0] <= 0):
         raise ValueError("Corrupt map delta: a covariance is not positive definite.")
-    return dict(base_version=base_version, new_version=new_version, base_digest=base_digest,
-                new_digest=new_digest, n_frames=n_frames, n_merged=n_merged,
-                mass_total=mass_total, d=d, ids=ids, masses=values[:, 0].copy(),
-                means=values[:, 1:1 + d].copy(), covariances=covs, removed=removed)
+    return dict(
+        base_version=base_version,
+        new_version=new_version,
+        base_digest=base_digest,
+        new_digest=new_digest,
+        n_frames=n_frames,
+        n_merged=n_merged,
+        mass_total=mass_total,
+        d=d,
+        ids=ids,
+        masses=values[:, 0].copy(),
+        means=values[:, 1 : 1 + d].copy(),
+        covariances=covs,
+        removed=removed,
+    )

@@ -19,9 +19,19 @@ from .criteria import BUILTIN_CRITERIA, Criterion, kernel_code, make_criterion
 from .segmentation import segment_labels
 
 # fit statistics that a rigid motion does not change
-_POSE_INVARIANT = ("leaf_sizes_", "leaf_depths_", "leaf_segments_", "n_segments_", "n_splits_",
-                   "n_splits_rejected_", "n_iter_", "n_em_runs_", "converged_", "criterion_",
-                   "feature_names_in_")
+_POSE_INVARIANT = (
+    "leaf_sizes_",
+    "leaf_depths_",
+    "leaf_segments_",
+    "n_segments_",
+    "n_splits_",
+    "n_splits_rejected_",
+    "n_iter_",
+    "n_em_runs_",
+    "converged_",
+    "criterion_",
+    "feature_names_in_",
+)
 
 
 #: Largest coordinate magnitude ``fit`` accepts: squared distances and the
@@ -55,8 +65,11 @@ class _CheckedCriterion:
         name = type(self._criterion).__name__
         if isinstance(value, np.ndarray) and value.shape == ():
             value = value[()]
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (Real, np.number)) \
-                or isinstance(value, np.complexfloating):
+        if (
+            isinstance(value, (bool, np.bool_))
+            or not isinstance(value, (Real, np.number))
+            or isinstance(value, np.complexfloating)
+        ):
             raise TypeError(
                 f"{name}.score(candidate) must return a real number (higher is better); "
                 f"got {type(value).__name__} {str(value)[:60]!r}."
@@ -105,12 +118,22 @@ def _validated(estimator, X, *, reset):
     """
     min_samples = 2 if reset else 1
     largest = np.nan
-    if (type(X) is np.ndarray and X.ndim == 2 and X.dtype in (np.float64, np.float32)
-            and X.shape[0] >= min_samples and X.shape[1] >= 1):
+    if (
+        type(X) is np.ndarray
+        and X.ndim == 2
+        and X.dtype in (np.float64, np.float32)
+        and X.shape[0] >= min_samples
+        and X.shape[1] >= 1
+    ):
         largest = max_abs_if_finite(X)  # NaN if some value is not finite
     if not (largest == largest and bare_array_checked(estimator, X, reset=reset)):
-        X = validate_data(estimator, X, dtype=[np.float64, np.float32], reset=reset,
-                          ensure_min_samples=min_samples)
+        X = validate_data(
+            estimator,
+            X,
+            dtype=[np.float64, np.float32],
+            reset=reset,
+            ensure_min_samples=min_samples,
+        )
         largest = max(float(X.max()), -float(X.min())) if reset else 0.0
     X = kernel_array(X)
     if reset and largest > MAX_ABS_COORDINATE:
@@ -328,7 +351,9 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
             criterion = _CheckedCriterion(criterion)
         segments = self._segments(X)
         result = build_hierarchy(
-            X, segments, criterion,
+            X,
+            segments,
+            criterion,
             split_threshold=_kernel_int(self.split_threshold),
             min_samples_leaf=_kernel_int(self.min_samples_leaf),
             reg_covar=self.reg_covar,
@@ -364,8 +389,9 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         if self.segment_distance is None:
             return np.zeros(X.shape[0], dtype=np.int64)
         # X is checked already; True is 1.0, as elsewhere
-        return segment_labels(X, check_real(float(self.segment_distance), "distance",
-                                            positive=True))
+        return segment_labels(
+            X, check_real(float(self.segment_distance), "distance", positive=True)
+        )
 
     def _store(self, result, n):
         self.leaf_sizes_ = result.leaf_sizes
@@ -514,10 +540,12 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
             )
         rng = check_random_state(self.random_state)
         counts = rng.multinomial(n_samples, self.weights_)
-        X = np.vstack([
-            rng.multivariate_normal(mean, cov, int(c))
-            for mean, cov, c in zip(self.means_, self.covariances_, counts)
-        ])
+        X = np.vstack(
+            [
+                rng.multivariate_normal(mean, cov, int(c))
+                for mean, cov, c in zip(self.means_, self.covariances_, counts)
+            ]
+        )
         y = np.concatenate([np.full(c, k, dtype=int) for k, c in enumerate(counts)])
         return X, y
 
@@ -569,8 +597,10 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
 
         check_is_fitted(self)
         gm = GaussianMixture(
-            n_components=self.n_components_, covariance_type="full",
-            reg_covar=self.reg_covar, random_state=self.random_state,
+            n_components=self.n_components_,
+            covariance_type="full",
+            reg_covar=self.reg_covar,
+            random_state=self.random_state,
         )
         gm.weights_ = self.weights_.copy()
         gm.means_ = self.means_.copy()
@@ -608,8 +638,9 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         from ._wire import to_bytes
 
         check_is_fitted(self)
-        return to_bytes(self.weights_, self.means_, self.covariances_, precision=precision,
-                        camera=camera)
+        return to_bytes(
+            self.weights_, self.means_, self.covariances_, precision=precision, camera=camera
+        )
 
     @classmethod
     def from_bytes(cls, data, **params):
@@ -698,10 +729,8 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         from ._mixture import fitted_from_params, transform_params
 
         check_is_fitted(self)
-        weights, means, covs = transform_params(self.weights_, self.means_,
-                                                self.covariances_, pose)
-        moved = fitted_from_params(type(self), weights, means, covs,
-                                   **self.get_params(deep=False))
+        weights, means, covs = transform_params(self.weights_, self.means_, self.covariances_, pose)
+        moved = fitted_from_params(type(self), weights, means, covs, **self.get_params(deep=False))
         for name in _POSE_INVARIANT:
             if hasattr(self, name):
                 setattr(moved, name, getattr(self, name))

@@ -44,8 +44,20 @@ class _Node:
     stats: tuple = None  # (mean, cov, prec_chol, log_gauss (n,), maha (n,))
 
 
-def build_hierarchy(X, segment_labels, criterion, *, split_threshold, min_samples_leaf,
-                    reg_covar, max_iter, tol, init, grid_size, rng):
+def build_hierarchy(
+    X,
+    segment_labels,
+    criterion,
+    *,
+    split_threshold,
+    min_samples_leaf,
+    reg_covar,
+    max_iter,
+    tol,
+    init,
+    grid_size,
+    rng,
+):
     """Run the hierarchy on every segment of ``X``; return a HierarchyResult.
 
     The built-in criteria run entirely in one numba kernel; any other
@@ -56,19 +68,41 @@ def build_hierarchy(X, segment_labels, criterion, *, split_threshold, min_sample
     # k-means++ draws two numbers a node; there are fewer than n nodes
     uniforms = rng.random(2 * n + 2) if init == "k-means++" else np.zeros(0)
     code = kernel_code(criterion)
-    voxels = d == 3 and (code == CRIT_E or (code is None and
-                                             getattr(criterion, "needs_voxels", True)))
+    voxels = d == 3 and (
+        code == CRIT_E or (code is None and getattr(criterion, "needs_voxels", True))
+    )
     cells = point_cells(X, grid_size) if voxels else None
-    options = dict(split_threshold=split_threshold, min_samples_leaf=min_samples_leaf,
-                   reg_covar=reg_covar, max_iter=max_iter, tol=tol, init=init,
-                   grid_size=grid_size, uniforms=uniforms)
+    options = dict(
+        split_threshold=split_threshold,
+        min_samples_leaf=min_samples_leaf,
+        reg_covar=reg_covar,
+        max_iter=max_iter,
+        tol=tol,
+        init=init,
+        grid_size=grid_size,
+        uniforms=uniforms,
+    )
     if code is None:
         return _python_hierarchy(X, segment_labels, criterion, cells, **options)
     return _jitted_hierarchy(X, segment_labels, code, criterion, cells, **options)
 
 
-def _jitted_hierarchy(X, segment_labels, code, criterion, cells, *, split_threshold,
-                      min_samples_leaf, reg_covar, max_iter, tol, init, grid_size, uniforms):
+def _jitted_hierarchy(
+    X,
+    segment_labels,
+    code,
+    criterion,
+    cells,
+    *,
+    split_threshold,
+    min_samples_leaf,
+    reg_covar,
+    max_iter,
+    tol,
+    init,
+    grid_size,
+    uniforms,
+):
     n = X.shape[0]
     lambdas = np.zeros(3)
     if code == CRIT_E:
@@ -76,12 +110,31 @@ def _jitted_hierarchy(X, segment_labels, code, criterion, cells, *, split_thresh
     if cells is None:  # unused by the kernel, but it indexes them: keep them valid
         cells = (np.zeros(n, dtype=np.int64), np.zeros((1, X.shape[1])))
     (_, start, stop, depth, segment, means, covs, prec, counters) = fit_hierarchy(
-        X, segment_labels, int(segment_labels.max()) + 1, code, lambdas,
-        split_threshold, min_samples_leaf, float(reg_covar), max_iter, float(tol),
-        init == "pca", uniforms, cells[0], cells[1], float(grid_size),
+        X,
+        segment_labels,
+        int(segment_labels.max()) + 1,
+        code,
+        lambdas,
+        split_threshold,
+        min_samples_leaf,
+        float(reg_covar),
+        max_iter,
+        float(tol),
+        init == "pca",
+        uniforms,
+        cells[0],
+        cells[1],
+        float(grid_size),
     )
-    return HierarchyResult(stop - start, depth, segment, means, covs, prec,
-                           **{name: int(c) for name, c in zip(COUNTER_NAMES, counters)})
+    return HierarchyResult(
+        stop - start,
+        depth,
+        segment,
+        means,
+        covs,
+        prec,
+        **{name: int(c) for name, c in zip(COUNTER_NAMES, counters)},
+    )
 
 
 class _Uniforms:
@@ -95,25 +148,48 @@ class _Uniforms:
         return self.values[self.used - 2], self.values[self.used - 1]
 
 
-def _python_hierarchy(X, segment_labels, criterion, cells, *, split_threshold,
-                      min_samples_leaf, reg_covar, max_iter, tol, init, grid_size,
-                      uniforms):
+def _python_hierarchy(
+    X,
+    segment_labels,
+    criterion,
+    cells,
+    *,
+    split_threshold,
+    min_samples_leaf,
+    reg_covar,
+    max_iter,
+    tol,
+    init,
+    grid_size,
+    uniforms,
+):
     counters = dict.fromkeys(COUNTER_NAMES, 0)
     draws = _Uniforms(uniforms)
     order = np.argsort(segment_labels, kind="stable")
     bounds = np.flatnonzero(np.diff(segment_labels[order])) + 1
     stack = [
-        _Node(idx, 0, int(segment_labels[idx[0]]))
-        for idx in reversed(np.split(order, bounds))
+        _Node(idx, 0, int(segment_labels[idx[0]])) for idx in reversed(np.split(order, bounds))
     ]
     leaves = []
     while stack:
         node = stack.pop()
         Xn = np.ascontiguousarray(X[node.indices])
         _node_gaussian(Xn, node, reg_covar)
-        children = _try_split(Xn, node, criterion, cells, counters, split_threshold,
-                              min_samples_leaf, reg_covar, max_iter, tol, init, grid_size,
-                              draws)
+        children = _try_split(
+            Xn,
+            node,
+            criterion,
+            cells,
+            counters,
+            split_threshold,
+            min_samples_leaf,
+            reg_covar,
+            max_iter,
+            tol,
+            init,
+            grid_size,
+            draws,
+        )
         if children is None:
             leaves.append(node)
         else:
@@ -138,12 +214,24 @@ def _node_gaussian(Xn, node, reg_covar):
 
 def _candidate(Xn, labels, counts, means, covs, prec, log_lik, maha, grid_size, cells):
     weights = counts / counts.sum()
-    return CandidateModel(Xn, labels, weights, means, covs, prec, log_lik, maha,
-                          grid_size, cells)
+    return CandidateModel(Xn, labels, weights, means, covs, prec, log_lik, maha, grid_size, cells)
 
 
-def _try_split(Xn, node, criterion, cells, counters, split_threshold, min_samples_leaf,
-               reg_covar, max_iter, tol, init, grid_size, draws):
+def _try_split(
+    Xn,
+    node,
+    criterion,
+    cells,
+    counters,
+    split_threshold,
+    min_samples_leaf,
+    reg_covar,
+    max_iter,
+    tol,
+    init,
+    grid_size,
+    draws,
+):
     """The two children of ``node`` when the split is kept, else None."""
     n = node.indices.shape[0]
     if n < 2 * min_samples_leaf:
@@ -163,11 +251,19 @@ def _try_split(Xn, node, criterion, cells, counters, split_threshold, min_sample
     counters["n_splits_tried"] += 1
     node_cells = None if cells is None else (cells[0][node.indices], cells[1])
     mean, cov, prec1, log_gauss1, maha1 = node.stats
-    whole = _candidate(Xn, np.zeros(n, dtype=np.int64), np.array([n], dtype=np.int64),
-                       mean[None], cov[None], prec1[None], sequential_sum(log_gauss1),
-                       maha1[:, None], grid_size, node_cells)
-    split = _candidate(Xn, labels, counts, means, covs, prec, log_lik, maha,
-                       grid_size, node_cells)
+    whole = _candidate(
+        Xn,
+        np.zeros(n, dtype=np.int64),
+        np.array([n], dtype=np.int64),
+        mean[None],
+        cov[None],
+        prec1[None],
+        sequential_sum(log_gauss1),
+        maha1[:, None],
+        grid_size,
+        node_cells,
+    )
+    split = _candidate(Xn, labels, counts, means, covs, prec, log_lik, maha, grid_size, node_cells)
     if not criterion.score(split) > criterion.score(whole):
         return None
     counters["n_splits_kept"] += 1

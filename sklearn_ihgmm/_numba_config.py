@@ -159,8 +159,17 @@ def _warn_corrupt(path, exc):
 
 
 # what unpickling garbage or a truncated file raises
-_CORRUPT = (EOFError, ValueError, TypeError, AttributeError, IndexError, KeyError,
-            ImportError, OSError, pickle.UnpicklingError)
+_CORRUPT = (
+    EOFError,
+    ValueError,
+    TypeError,
+    AttributeError,
+    IndexError,
+    KeyError,
+    ImportError,
+    OSError,
+    pickle.UnpicklingError,
+)
 
 
 def _guard_corrupt_cache_files(package_dir):

@@ -9,5 +9,13 @@ from ._checks import ROTATION_TOL, SYMMETRY_RTOL, WEIGHT_SUM_TOL, check_rigid_po
 from ._checks import check_mixture as validate_params
 from ._mixture import fitted_from_params, to_camera_frame, transform_params
 
-__all__ = ["validate_params", "fitted_from_params", "transform_params", "check_rigid_pose",
-           "to_camera_frame", "ROTATION_TOL", "SYMMETRY_RTOL", "WEIGHT_SUM_TOL"]
+__all__ = [
+    "validate_params",
+    "fitted_from_params",
+    "transform_params",
+    "check_rigid_pose",
+    "to_camera_frame",
+    "ROTATION_TOL",
+    "SYMMETRY_RTOL",
+    "WEIGHT_SUM_TOL",
+]

@@ -99,8 +99,11 @@ def _depth_scale(depth, scale, stacklevel):
         better = min((1.0,) + COMMON_SCALES, key=lambda s: abs(np.log(stored / s / 2.0)))
         if not t_lo <= stored / better <= t_hi:
             better = None
-    hint = (f"; with depth_scale={better:g} it would be {stored / better:.3g} m"
-            if better is not None else "")
+    hint = (
+        f"; with depth_scale={better:g} it would be {stored / better:.3g} m"
+        if better is not None
+        else ""
+    )
     warnings.warn(
         f"The depth image's median depth is {median:.3g} m with depth_scale={scale:g} "
         f"(stored units per metre), implausible for a depth camera{hint}. The depth scale "

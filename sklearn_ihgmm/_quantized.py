@@ -62,8 +62,19 @@ _MAX_LOG = 600.0
 _MAX_COORD = 1e30
 
 # (name, bits), least significant bit first in the 128-bit little-endian record
-_FIELDS = (("mx", 14), ("my", 14), ("mz", 14), ("mass", 10),
-           ("l0", 10), ("l1", 11), ("l2", 11), ("qi", 2), ("q0", 14), ("q1", 14), ("q2", 14))
+_FIELDS = (
+    ("mx", 14),
+    ("my", 14),
+    ("mz", 14),
+    ("mass", 10),
+    ("l0", 10),
+    ("l1", 11),
+    ("l2", 11),
+    ("qi", 2),
+    ("q0", 14),
+    ("q1", 14),
+    ("q2", 14),
+)
 _BITS = dict(_FIELDS)
 _OFFSETS = dict(zip([n for n, _ in _FIELDS], np.cumsum([0] + [b for _, b in _FIELDS])[:-1]))
 assert sum(_BITS.values()) == 8 * RECORD_SIZE
@@ -82,7 +93,7 @@ def _pack(fields):
     for name, n in _FIELDS:
         off = _OFFSETS[name]
         values = fields[name].astype(np.uint64)
-        bits[:, off:off + n] = (values[:, None] >> np.arange(n, dtype=np.uint64)) & 1
+        bits[:, off : off + n] = (values[:, None] >> np.arange(n, dtype=np.uint64)) & 1
     return np.packbits(bits, axis=1, bitorder="little")
 
 
@@ -92,7 +103,7 @@ def _unpack(records):
     out = {}
     for name, n in _FIELDS:
         off = _OFFSETS[name]
-        out[name] = bits[:, off:off + n] @ (np.int64(1) << np.arange(n, dtype=np.int64))
+        out[name] = bits[:, off : off + n] @ (np.int64(1) << np.arange(n, dtype=np.int64))
     return out
 
 
@@ -168,8 +179,9 @@ def encode(weights, means, covariances):
         raise ValueError("A covariance eigenvalue is beyond the quantised record's range.")
     width = log_hi - log_lo
     with np.errstate(invalid="ignore", divide="ignore"):
-        lcode = np.where(width > 0, np.rint((loglam - log_lo) / np.where(width > 0, width, 1)
-                                            * _LOG_MAX), 0)
+        lcode = np.where(
+            width > 0, np.rint((loglam - log_lo) / np.where(width > 0, width, 1) * _LOG_MAX), 0
+        )
     lcode = np.clip(lcode, 0, _LOG_MAX).astype(np.int64)
     # orientation: smallest three of the quaternion, largest made positive
     q = _rotation_to_quaternion(V)
@@ -184,9 +196,19 @@ def encode(weights, means, covariances):
     wcode = np.clip(np.rint(weights / mass_step), 0, _MASS_MAX).astype(np.int64)
     wcode[(weights > 0) & (wcode == 0)] = 1
     block = np.concatenate([lo, step, log_lo, log_hi, [mass_step]]).astype(_BLOCK_DTYPE)
-    fields = {"mx": mcode[:, 0], "my": mcode[:, 1], "mz": mcode[:, 2], "mass": wcode,
-              "l0": lcode[:, 0], "l1": lcode[:, 1], "l2": lcode[:, 2], "qi": qi,
-              "q0": qcode[:, 0], "q1": qcode[:, 1], "q2": qcode[:, 2]}
+    fields = {
+        "mx": mcode[:, 0],
+        "my": mcode[:, 1],
+        "mz": mcode[:, 2],
+        "mass": wcode,
+        "l0": lcode[:, 0],
+        "l1": lcode[:, 1],
+        "l2": lcode[:, 2],
+        "qi": qi,
+        "q0": qcode[:, 0],
+        "q1": qcode[:, 1],
+        "q2": qcode[:, 2],
+    }
     return block.tobytes() + _pack(fields).tobytes()
 
 
@@ -195,18 +217,28 @@ def check_block(block):
     values = np.frombuffer(block, dtype=_BLOCK_DTYPE).astype(np.float64)
     if not np.all(np.isfinite(values)):
         raise ValueError("quantisation block holds non-finite values (NaN or inf).")
-    lo, step, log_lo, log_hi, mass_step = (values[:3], values[3:6], values[6:9], values[9:12],
-                                           values[12])
+    lo, step, log_lo, log_hi, mass_step = (
+        values[:3],
+        values[3:6],
+        values[6:9],
+        values[9:12],
+        values[12],
+    )
     if np.any(step < 0) or np.max(np.abs(lo) + _MEAN_MAX * step) > _MAX_COORD:
         raise ValueError(
             "quantisation block: the mean grid has a negative step or reaches beyond "
-            f"{_MAX_COORD:g}.")
-    if (np.any(log_lo > log_hi) or np.max(np.abs(np.r_[log_lo, log_hi])) > _MAX_LOG
-            or log_hi.max() - log_lo.min() > MAX_LOG_RATIO):
+            f"{_MAX_COORD:g}."
+        )
+    if (
+        np.any(log_lo > log_hi)
+        or np.max(np.abs(np.r_[log_lo, log_hi])) > _MAX_LOG
+        or log_hi.max() - log_lo.min() > MAX_LOG_RATIO
+    ):
         raise ValueError(
             f"quantisation block: eigenvalue log-ranges {log_lo.tolist()} to "
             f"{log_hi.tolist()} are not ordered, beyond +-{_MAX_LOG:g}, or wider than "
-            "log(1e12) together.")
+            "log(1e12) together."
+        )
     if not 0 < mass_step <= 1e30:
         raise ValueError(f"quantisation block: mass step {mass_step:g} is not in (0, 1e30].")
     return lo, step, log_lo, log_hi, mass_step
@@ -224,8 +256,9 @@ def decode(data, n_components):
     f = _unpack(records.reshape(n_components, RECORD_SIZE))
     means = lo + np.stack([f["mx"], f["my"], f["mz"]], axis=1) * step
     masses = f["mass"] * mass_step
-    lam = np.exp(log_lo + np.stack([f["l0"], f["l1"], f["l2"]], axis=1)
-                 * ((log_hi - log_lo) / _LOG_MAX))
+    lam = np.exp(
+        log_lo + np.stack([f["l0"], f["l1"], f["l2"]], axis=1) * ((log_hi - log_lo) / _LOG_MAX)
+    )
     rest = (np.stack([f["q0"], f["q1"], f["q2"]], axis=1) - _QUAT_HALF) / _QUAT_HALF * _HALF_SQRT2
     largest = np.sqrt(np.maximum(0.0, 1.0 - np.sum(rest * rest, axis=1)))
     q = np.empty((n_components, 4))

@@ -22,8 +22,10 @@ TF = "tf2_msgs/msg/TFMessage"
 #: depth encodings and their stored units per metre
 DEPTH_ENCODINGS = {"16UC1": 1000.0, "mono16": 1000.0, "32FC1": 1.0}
 _DTYPES = {"16UC1": "u2", "mono16": "u2", "32FC1": "f4"}
-_INSTALL = ("reading ROS bags needs the rosbags package: pip install 'sklearn-ihgmm[ros]' "
-            "(or pip install rosbags)")
+_INSTALL = (
+    "reading ROS bags needs the rosbags package: pip install 'sklearn-ihgmm[ros]' "
+    "(or pip install rosbags)"
+)
 
 
 def is_rosbag(path):
@@ -53,15 +55,18 @@ def _open(path):
     if not is_rosbag(path):
         raise ValueError(
             f"{str(path)!r} is not a ROS bag: expected a ROS 1 .bag file (starting "
-            "'#ROSBAG V2.0') or a ROS 2 bag folder with metadata.yaml.")
+            "'#ROSBAG V2.0') or a ROS 2 bag folder with metadata.yaml."
+        )
     from rosbags.typesys import Stores, get_typestore
 
     reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
     try:
         reader.open()
     except Exception as exc:  # noqa: BLE001 - rosbags' errors have no common base
-        raise ValueError(f"{str(path)!r}: cannot read the bag, it is damaged or truncated "
-                         f"({type(exc).__name__}: {exc}).") from exc
+        raise ValueError(
+            f"{str(path)!r}: cannot read the bag, it is damaged or truncated "
+            f"({type(exc).__name__}: {exc})."
+        ) from exc
     return reader
 
 
@@ -80,8 +85,11 @@ def rosbag_topics(path):
     """
     reader = _open(path)
     try:
-        return {c.topic: (c.msgtype, c.msgcount) for c in sorted(
-            reader.connections, key=lambda c: c.topic) if c.msgtype in (IMAGE, CAMERA_INFO)}
+        return {
+            c.topic: (c.msgtype, c.msgcount)
+            for c in sorted(reader.connections, key=lambda c: c.topic)
+            if c.msgtype in (IMAGE, CAMERA_INFO)
+        }
     finally:
         reader.close()
 
@@ -98,13 +106,16 @@ def _image_array(msg, topic):
         raise ValueError(
             f"topic {topic!r} holds {encoding!r} images, not depth: expected 16UC1 "
             "(millimetres) or 32FC1 (metres). Pick the depth topic (often "
-            "/camera/depth/image_raw or .../aligned_depth_to_color/image_raw).")
+            "/camera/depth/image_raw or .../aligned_depth_to_color/image_raw)."
+        )
     dtype = np.dtype(_DTYPES[encoding]).newbyteorder(">" if msg.is_bigendian else "<")
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     data = np.asarray(msg.data, dtype=np.uint8)
     if step < w * dtype.itemsize or data.size < h * step:
-        raise ValueError(f"topic {topic!r}: an image of {data.size} bytes is too short for "
-                         f"{w}x{h} pixels of {encoding} with rows of {step} bytes.")
+        raise ValueError(
+            f"topic {topic!r}: an image of {data.size} bytes is too short for "
+            f"{w}x{h} pixels of {encoding} with rows of {step} bytes."
+        )
     rows = data[: h * step].reshape(h, step)[:, : w * dtype.itemsize]
     return np.ascontiguousarray(rows).view(dtype).reshape(h, w).astype(dtype.newbyteorder("="))
 
@@ -197,8 +208,11 @@ def read_rosbag(path, topic=None, *, camera_info_topic=None, max_frames=None):
     from .camera import Intrinsics
     from .io import DepthFrame
 
-    if max_frames is not None and (isinstance(max_frames, bool) or not isinstance(
-            max_frames, (int, np.integer)) or max_frames < 1):
+    if max_frames is not None and (
+        isinstance(max_frames, bool)
+        or not isinstance(max_frames, (int, np.integer))
+        or max_frames < 1
+    ):
         raise ValueError(f"max_frames must be a positive integer or None, got {max_frames!r}.")
     reader = _open(path)
     try:
@@ -208,24 +222,33 @@ def read_rosbag(path, topic=None, *, camera_info_topic=None, max_frames=None):
             if len(names) != 1:
                 raise ValueError(
                     f"{os.fspath(path)!r} has {len(names)} image topics ({_describe(reader)}): "
-                    "pass topic= (ihgmm: --topic) to choose the depth one.")
+                    "pass topic= (ihgmm: --topic) to choose the depth one."
+                )
             topic = names[0]
         chosen = [c for c in reader.connections if c.topic == topic]
         if not chosen:
-            raise ValueError(f"{os.fspath(path)!r} has no topic {topic!r}; its image topics: "
-                             f"{_describe(reader)}.")
+            raise ValueError(
+                f"{os.fspath(path)!r} has no topic {topic!r}; its image topics: "
+                f"{_describe(reader)}."
+            )
         if chosen[0].msgtype != IMAGE:
-            raise ValueError(f"topic {topic!r} holds {chosen[0].msgtype} messages, not "
-                             f"sensor_msgs/Image; the image topics: {_describe(reader)}.")
+            raise ValueError(
+                f"topic {topic!r} holds {chosen[0].msgtype} messages, not "
+                f"sensor_msgs/Image; the image topics: {_describe(reader)}."
+            )
         infos = [c for c in reader.connections if c.msgtype == CAMERA_INFO]
         if camera_info_topic is None:
             sibling = topic.rsplit("/", 1)[0] + "/camera_info"
             named = [c for c in infos if c.topic == sibling]
-            camera_info_topic = (sibling if named else
-                                 infos[0].topic if len({c.topic for c in infos}) == 1 else None)
+            camera_info_topic = (
+                sibling if named else infos[0].topic if len({c.topic for c in infos}) == 1 else None
+            )
         info_conns = [c for c in infos if c.topic == camera_info_topic]
-        tf_conns = [c for c in reader.connections if c.msgtype == TF
-                    and c.topic.lstrip("/") in ("tf", "tf_static")]
+        tf_conns = [
+            c
+            for c in reader.connections
+            if c.msgtype == TF and c.topic.lstrip("/") in ("tf", "tf_static")
+        ]
         tree = _TfTree()
         info = None
         raw = []  # (connection, message) of the images, in order
@@ -243,8 +266,10 @@ def read_rosbag(path, topic=None, *, camera_info_topic=None, max_frames=None):
         except ValueError:
             raise
         except Exception as exc:  # noqa: BLE001 - truncated chunks, bad records
-            raise ValueError(f"{os.fspath(path)!r}: cannot read the bag, it is damaged or "
-                             f"truncated ({type(exc).__name__}: {exc}).") from exc
+            raise ValueError(
+                f"{os.fspath(path)!r}: cannot read the bag, it is damaged or "
+                f"truncated ({type(exc).__name__}: {exc})."
+            ) from exc
     finally:
         reader.close()
     if not raw:

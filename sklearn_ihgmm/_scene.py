@@ -227,8 +227,9 @@ def make_indoor_scene(
         ex = ex * k
         add(
             "box",
-            trimesh.creation.box(extents=(ex[0], ex[1], ez),
-                                 transform=_translation(x, y, 0.5 * ez, yaw)),
+            trimesh.creation.box(
+                extents=(ex[0], ex[1], ez), transform=_translation(x, y, 0.5 * ez, yaw)
+            ),
         )
         box_tops.append((x, y, ez, 0.5 * float(ex.min())))
 
@@ -239,15 +240,17 @@ def make_indoor_scene(
         r *= k
         add(
             "cylinder",
-            trimesh.creation.cylinder(radius=r, height=h, sections=24,
-                                      transform=_translation(x, y, 0.5 * h)),
+            trimesh.creation.cylinder(
+                radius=r, height=h, sections=24, transform=_translation(x, y, 0.5 * h)
+            ),
         )
 
     for _ in range(n_spheres):
         r = rng.uniform(0.15, 0.4)
         on_box = rng.random() < 0.5
-        candidates = [i for i, (_, _, zt, fr) in enumerate(box_tops)
-                      if fr >= r and zt + 2 * r <= top]
+        candidates = [
+            i for i, (_, _, zt, fr) in enumerate(box_tops) if fr >= r and zt + 2 * r <= top
+        ]
         if on_box and candidates:
             x, y, zt, _ = box_tops.pop(candidates[int(rng.integers(len(candidates)))])
             z = zt + r
@@ -272,7 +275,9 @@ def make_indoor_scene(
         add(
             "trunk",
             trimesh.creation.cylinder(
-                radius=trunk_r, height=trunk_h, sections=16,
+                radius=trunk_r,
+                height=trunk_h,
+                sections=16,
                 transform=_translation(x, y, 0.5 * trunk_h),
             ),
         )
@@ -293,8 +298,9 @@ def make_indoor_scene(
         meta_parts.append((kind, n_faces, n_faces + len(f)))
         n_vertices += len(v)
         n_faces += len(f)
-    mesh = trimesh.Trimesh(vertices=np.concatenate(vertices), faces=np.concatenate(faces),
-                           process=False)
+    mesh = trimesh.Trimesh(
+        vertices=np.concatenate(vertices), faces=np.concatenate(faces), process=False
+    )
     mesh.metadata.update(
         {
             "room_size": tuple(float(s) for s in size),

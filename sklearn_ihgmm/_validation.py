@@ -45,9 +45,12 @@ def bare_array_checked(estimator, X, *, reset):
     call, 1.5 % of a TUM frame's budget. False means: take ``validate_data``,
     which also gives scikit-learn's own messages for a wrong width.
     """
-    if not (type(X) is np.ndarray and X.ndim == 2
-            and getattr(estimator, "feature_names_in_", None) is None
-            and (reset or X.shape[1] == getattr(estimator, "n_features_in_", None))):
+    if not (
+        type(X) is np.ndarray
+        and X.ndim == 2
+        and getattr(estimator, "feature_names_in_", None) is None
+        and (reset or X.shape[1] == getattr(estimator, "n_features_in_", None))
+    ):
         return False
     if reset:
         estimator.n_features_in_ = X.shape[1]

@@ -152,6 +152,7 @@ True
 >>> len(q), q[4]
 (92, 2)
 """
+
 import struct
 import zlib
 from collections import namedtuple
@@ -208,8 +209,9 @@ assert _CAMERA.size == CAMERA_SIZE
 
 #: What a blob's header says (:func:`read_header`); ``camera`` is a
 #: :class:`~sklearn_ihgmm.camera.CameraInfo` or None, ``nbytes`` the blob's length.
-BlobHeader = namedtuple("BlobHeader", "version kind precision n_features n_components camera "
-                                      "nbytes")
+BlobHeader = namedtuple(
+    "BlobHeader", "version kind precision n_features n_components camera nbytes"
+)
 
 
 def _record_size(d):
@@ -255,9 +257,7 @@ def nbytes(n_components, n_features=3, precision="float32", camera=False):
 
 def _precision_code(precision):
     if not isinstance(precision, str) or precision not in PRECISIONS:
-        raise ValueError(
-            f"precision must be one of {sorted(PRECISIONS)}; got {precision!r}."
-        )
+        raise ValueError(f"precision must be one of {sorted(PRECISIONS)}; got {precision!r}.")
     return PRECISIONS[precision]
 
 
@@ -273,8 +273,11 @@ def _upper_factors(covariances):
 
 def _check_components(masses, means, covariances):
     """(masses, means, covariances) of decoded float64 values, or ValueError."""
-    if not (np.all(np.isfinite(masses)) and np.all(np.isfinite(means))
-            and np.all(np.isfinite(covariances))):
+    if not (
+        np.all(np.isfinite(masses))
+        and np.all(np.isfinite(means))
+        and np.all(np.isfinite(covariances))
+    ):
         raise ValueError("Corrupt GMM blob: it holds non-finite values (NaN or inf).")
     if np.any(masses < 0):
         raise ValueError(
@@ -346,8 +349,9 @@ def _encode_checked(weights, means, covariances, code):
         raise ValueError(f"Too many components for the wire format: {k}.")
     if code == _QUANTIZED:
         if d != 3:
-            raise ValueError(f"precision='quantized' holds 3-D mixtures only; got {d}-D "
-                             "(use float32).")
+            raise ValueError(
+                f"precision='quantized' holds 3-D mixtures only; got {d}-D (use float32)."
+            )
         body = _quantized.encode(weights, means, covariances)
         decode_components(body, k, d, precision)  # the receiver must be able to decode it
         return body
@@ -361,8 +365,8 @@ def _encode_checked(weights, means, covariances, code):
     iu = np.triu_indices(d)
     records = np.empty((k, _record_size(d)))
     records[:, 0] = weights
-    records[:, 1:1 + d] = means
-    records[:, 1 + d:] = U[:, iu[0], iu[1]]
+    records[:, 1 : 1 + d] = means
+    records[:, 1 + d :] = U[:, iu[0], iu[1]]
     limit = float(info.max)
     if np.max(np.abs(records)) > limit:
         raise ValueError(
@@ -413,13 +417,17 @@ def decode_components(body, n_components, n_features, precision):
     k, d = int(n_components), int(n_features)
     expected = _body_size(k, d, code)
     if len(body) != expected:
-        raise ValueError(f"Corrupt GMM blob: {len(body)} bytes of components, {k} components "
-                         f"of dimension {d} in {precision} need {expected}.")
+        raise ValueError(
+            f"Corrupt GMM blob: {len(body)} bytes of components, {k} components "
+            f"of dimension {d} in {precision} need {expected}."
+        )
     with np.errstate(all="ignore"):  # corrupt values are reported, not warned about
         if code == _QUANTIZED:
             if d != 3:
-                raise ValueError(f"Corrupt GMM blob: a quantized record of dimension {d} "
-                                 "(it holds 3-D mixtures only).")
+                raise ValueError(
+                    f"Corrupt GMM blob: a quantized record of dimension {d} "
+                    "(it holds 3-D mixtures only)."
+                )
             try:
                 masses, means, covariances = _quantized.decode(body, k)
             except ValueError as exc:
@@ -429,8 +437,8 @@ def decode_components(body, n_components, n_features, precision):
             records = records.astype(np.float64)
             iu = np.triu_indices(d)
             factors = np.zeros((k, d, d))
-            factors[:, iu[0], iu[1]] = records[:, 1 + d:]
-            masses, means = records[:, 0], records[:, 1:1 + d]
+            factors[:, iu[0], iu[1]] = records[:, 1 + d :]
+            masses, means = records[:, 0], records[:, 1 : 1 + d]
             if not np.all(np.isfinite(records)):
                 raise ValueError("Corrupt GMM blob: it holds non-finite values (NaN or inf).")
             covariances = _covariances_from_factors(factors)
@@ -442,8 +450,17 @@ def _pack_camera(camera):
     if not isinstance(camera, CameraInfo):
         raise TypeError(f"camera must be a CameraInfo or None; got {type(camera).__name__}.")
     c = camera.intrinsics
-    return _CAMERA.pack(c.fx, c.fy, c.cx, c.cy, c.depth_scale, camera.width, camera.height,
-                        _FRAMES[camera.frame], b"\0\0\0")
+    return _CAMERA.pack(
+        c.fx,
+        c.fy,
+        c.cx,
+        c.cy,
+        c.depth_scale,
+        camera.width,
+        camera.height,
+        _FRAMES[camera.frame],
+        b"\0\0\0",
+    )
 
 
 def _unpack_camera(block):
@@ -451,8 +468,9 @@ def _unpack_camera(block):
     if reserved != b"\0\0\0":
         raise ValueError("Corrupt GMM blob: camera block: reserved bytes are not 0.")
     if frame not in _FRAME_NAMES:
-        raise ValueError(f"Corrupt GMM blob: camera block: unknown pose frame code {frame} "
-                         "(0 camera, 1 world).")
+        raise ValueError(
+            f"Corrupt GMM blob: camera block: unknown pose frame code {frame} (0 camera, 1 world)."
+        )
     try:
         return CameraInfo(Intrinsics(fx, fy, cx, cy, scale), width, height, _FRAME_NAMES[frame])
     except (TypeError, ValueError) as exc:
@@ -496,8 +514,18 @@ def pack_record(kind, body, *, precision, n_features, n_components, camera=None)
         raise ValueError(f"The body is too long for the wire format: {len(body)} bytes.")
     extra = b"" if camera is None else _pack_camera(camera)
     flags = _FLAG_CAMERA if camera is not None else 0
-    head = _HEADER_V2.pack(MAGIC, 2, KINDS[kind], code, int(n_features), flags, b"\0\0\0",
-                           int(n_components), len(body), 0)[:20]
+    head = _HEADER_V2.pack(
+        MAGIC,
+        2,
+        KINDS[kind],
+        code,
+        int(n_features),
+        flags,
+        b"\0\0\0",
+        int(n_components),
+        len(body),
+        0,
+    )[:20]
     rest = extra + body
     return head + struct.pack("<I", _crc(head, rest)) + rest
 
@@ -525,8 +553,9 @@ def _check_magic_and_version(data):
             f"versions 1 to {VERSION}: upgrade sklearn-ihgmm to read it."
         )
     if version == 0:
-        raise ValueError("Unknown GMM blob format version 0; this reader knows versions 1 "
-                         f"to {VERSION}.")
+        raise ValueError(
+            f"Unknown GMM blob format version 0; this reader knows versions 1 to {VERSION}."
+        )
     return version
 
 
@@ -535,7 +564,8 @@ def _unpack_v1(data):
     if code not in _DTYPES:
         raise ValueError(
             f"Unknown precision code {code} in GMM blob; known codes: "
-            + ", ".join(f"{c} ({_NAMES[c]})" for c in sorted(_DTYPES)) + "."
+            + ", ".join(f"{c} ({_NAMES[c]})" for c in sorted(_DTYPES))
+            + "."
         )
     if reserved != 0:
         raise ValueError(f"Corrupt GMM blob: reserved header byte is {reserved}, expected 0.")
@@ -558,34 +588,43 @@ def _unpack_v1(data):
 
 def _unpack_v2(data):
     if len(data) < HEADER_SIZE_V2:
-        raise ValueError(f"Truncated GMM blob: {len(data)} bytes, shorter than the "
-                         f"{HEADER_SIZE_V2}-byte header of version 2.")
+        raise ValueError(
+            f"Truncated GMM blob: {len(data)} bytes, shorter than the "
+            f"{HEADER_SIZE_V2}-byte header of version 2."
+        )
     _, _, kind, code, d, flags, reserved, k, length, crc = _HEADER_V2.unpack_from(data)
     # lengths and CRC first: a damaged byte is reported as damage, wherever it is
     extra = CAMERA_SIZE if flags & _FLAG_CAMERA else 0
     expected = HEADER_SIZE_V2 + extra + length
     if len(data) != expected:
         what = "truncated" if len(data) < expected else "trailing bytes"
-        raise ValueError(f"GMM blob length {len(data)} does not match its header ({what}): "
-                         f"it announces {expected} bytes.")
+        raise ValueError(
+            f"GMM blob length {len(data)} does not match its header ({what}): "
+            f"it announces {expected} bytes."
+        )
     if _crc(data[:20], data[HEADER_SIZE_V2:]) != crc:
         raise ValueError("Corrupt GMM blob: CRC-32 mismatch (a byte was changed in transit).")
     if kind not in _KIND_NAMES:
-        raise ValueError(f"Unknown record kind {kind} in GMM blob; known kinds: "
-                         + ", ".join(f"{c} ({n})" for c, n in sorted(_KIND_NAMES.items())) + ".")
+        raise ValueError(
+            f"Unknown record kind {kind} in GMM blob; known kinds: "
+            + ", ".join(f"{c} ({n})" for c, n in sorted(_KIND_NAMES.items()))
+            + "."
+        )
     if code not in _NAMES:
         raise ValueError(
             f"Unknown precision code {code} in GMM blob; known codes: "
-            + ", ".join(f"{c} ({_NAMES[c]})" for c in sorted(_NAMES)) + "."
+            + ", ".join(f"{c} ({_NAMES[c]})" for c in sorted(_NAMES))
+            + "."
         )
     if flags & ~_FLAG_CAMERA or reserved != b"\0\0\0":
-        raise ValueError(f"Corrupt GMM blob: unknown header flags {flags:#04x} or reserved "
-                         "bytes not 0.")
+        raise ValueError(
+            f"Corrupt GMM blob: unknown header flags {flags:#04x} or reserved bytes not 0."
+        )
     if d == 0:
         raise ValueError("Corrupt GMM blob: dimension 0.")
-    camera = _unpack_camera(data[HEADER_SIZE_V2:HEADER_SIZE_V2 + extra]) if extra else None
+    camera = _unpack_camera(data[HEADER_SIZE_V2 : HEADER_SIZE_V2 + extra]) if extra else None
     header = BlobHeader(2, _KIND_NAMES[kind], _NAMES[code], d, k, camera, len(data))
-    return header, data[HEADER_SIZE_V2 + extra:]
+    return header, data[HEADER_SIZE_V2 + extra :]
 
 
 def unpack_record(data, kind=None):
@@ -700,8 +739,9 @@ def to_bytes(weights, means, covariances, precision="float32", camera=None):
     body = _encode_checked(weights, means, covariances, code)
     k, d = means.shape
     if code == _QUANTIZED or camera is not None:
-        return pack_record("mixture", body, precision=precision, n_features=d,
-                           n_components=k, camera=camera)
+        return pack_record(
+            "mixture", body, precision=precision, n_features=d, n_components=k, camera=camera
+        )
     head12 = _HEADER.pack(MAGIC, 1, code, d, 0, k, 0)[:12]
     return head12 + struct.pack("<I", _crc(head12, body)) + body
 
@@ -745,13 +785,15 @@ def from_bytes(data, return_header=False):
     """
     header, body = unpack_record(data)
     if header.kind != "mixture":
-        raise ValueError(f"The blob holds a {header.kind} record, not a mixture: apply it to "
-                         "its map with GaussianMixtureMap.apply_delta.")
+        raise ValueError(
+            f"The blob holds a {header.kind} record, not a mixture: apply it to "
+            "its map with GaussianMixtureMap.apply_delta."
+        )
     if header.n_components == 0:
         raise ValueError("Corrupt GMM blob: component count 0 (a mixture needs one or more).")
-    masses, means, covariances = decode_components(body, header.n_components,
-                                                   header.n_features, header.precision)
+    masses, means, covariances = decode_components(
+        body, header.n_components, header.n_features, header.precision
+    )
     weights = masses / masses.sum()
     weights /= weights.sum()
-    return (weights, means, covariances, header) if return_header else (weights, means,
-                                                                        covariances)
+    return (weights, means, covariances, header) if return_header else (weights, means, covariances)

@@ -69,8 +69,10 @@ class Intrinsics:
             if not math.isfinite(value):
                 raise ValueError(f"Intrinsics.{name} must be finite, got {value!r}.")
             if name in ("fx", "fy", "depth_scale") and value <= 0:
-                what = "a focal length in pixels" if name != "depth_scale" else (
-                    "the number of stored depth units per metre (e.g. 1000 or 5000)"
+                what = (
+                    "a focal length in pixels"
+                    if name != "depth_scale"
+                    else ("the number of stored depth units per metre (e.g. 1000 or 5000)")
                 )
                 raise ValueError(f"Intrinsics.{name} must be positive ({what}), got {value!r}.")
             object.__setattr__(self, name, value)  # frozen: store the float once

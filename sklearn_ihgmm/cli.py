@@ -54,7 +54,8 @@ def n_jobs(text):
     if value == 0:
         raise argparse.ArgumentTypeError(
             "must be a number of frames at once (1, 2, ...) or -1 for all cores "
-            "(-2: all but one), got 0")
+            "(-2: all but one), got 0"
+        )
     return value
 
 
@@ -68,41 +69,66 @@ def nonnegative_float(text):
 def hellinger_threshold(text):
     value = float(text)
     if not 0 <= value < 1:
-        raise argparse.ArgumentTypeError(
-            f"must be a Hellinger distance in [0, 1), got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be a Hellinger distance in [0, 1), got {text!r}")
     return value
 
 
 def add_camera_arguments(parser, title="camera"):
     group = parser.add_argument_group(title)
-    group.add_argument("--intrinsics", metavar="PRESET",
-                       help="named intrinsics: tum_fr1, tum_fr2, tum_fr3, kinect, icl_nuim, "
-                            "redwood")
+    group.add_argument(
+        "--intrinsics",
+        metavar="PRESET",
+        help="named intrinsics: tum_fr1, tum_fr2, tum_fr3, kinect, icl_nuim, redwood",
+    )
     for name in ("fx", "fy", "cx", "cy"):
         group.add_argument(f"--{name}", type=float, help=f"{name} in pixels")
-    group.add_argument("--depth-scale", type=float,
-                       help="stored depth units per metre (TUM 5000, most sensors 1000)")
+    group.add_argument(
+        "--depth-scale",
+        type=float,
+        help="stored depth units per metre (TUM 5000, most sensors 1000)",
+    )
 
 
 def add_depth_arguments(parser):
     from .io import MAX_PIXELS
 
     group = parser.add_argument_group("depth input")
-    group.add_argument("--max-pixels", type=positive_int, default=MAX_PIXELS, metavar="N",
-                       help=f"refuse images with more pixels, from the file header before "
-                            f"decoding (default {MAX_PIXELS}: 8K, 7680x4320)")
-    group.add_argument("--voxel-size", type=positive_float, default=0.1, metavar="M",
-                       help="voxel filter cell, metres (default 0.1)")
-    group.add_argument("--min-depth", type=nonnegative_float, default=0.0, metavar="M",
-                       help="drop pixels at or nearer than this depth, metres (default 0)")
-    group.add_argument("--max-depth", type=positive_float, default=None, metavar="M",
-                       help="drop pixels farther than this depth, metres (default: none)")
+    group.add_argument(
+        "--max-pixels",
+        type=positive_int,
+        default=MAX_PIXELS,
+        metavar="N",
+        help=f"refuse images with more pixels, from the file header before "
+        f"decoding (default {MAX_PIXELS}: 8K, 7680x4320)",
+    )
+    group.add_argument(
+        "--voxel-size",
+        type=positive_float,
+        default=0.1,
+        metavar="M",
+        help="voxel filter cell, metres (default 0.1)",
+    )
+    group.add_argument(
+        "--min-depth",
+        type=nonnegative_float,
+        default=0.0,
+        metavar="M",
+        help="drop pixels at or nearer than this depth, metres (default 0)",
+    )
+    group.add_argument(
+        "--max-depth",
+        type=positive_float,
+        default=None,
+        metavar="M",
+        help="drop pixels farther than this depth, metres (default: none)",
+    )
 
 
 def check_depth_range(args):
     if args.max_depth is not None and args.max_depth <= args.min_depth:
-        raise CommandError(f"--max-depth {args.max_depth:g} must be greater than "
-                           f"--min-depth {args.min_depth:g}.")
+        raise CommandError(
+            f"--max-depth {args.max_depth:g} must be greater than --min-depth {args.min_depth:g}."
+        )
 
 
 def camera_from_args(args, default=None):
@@ -162,8 +188,9 @@ def read_frames(path, max_frames=None, topic=None, max_pixels=None, on_error=Non
         if topic is not None:
             raise CommandError(f"{path}: --topic is for ROS bags; this is not one.")
         if path.is_dir():
-            return read_tum_folder(path, max_frames=max_frames, max_pixels=max_pixels,
-                                   on_error=on_error)
+            return read_tum_folder(
+                path, max_frames=max_frames, max_pixels=max_pixels, on_error=on_error
+            )
         if not path.exists():
             raise CommandError(f"{path}: no such file or folder.")
         return [DepthFrame(0.0, read_depth_png(path, max_pixels=max_pixels), None, str(path))]
@@ -183,8 +210,10 @@ def synthetic_frames(n_frames, seed):
 
     seq = make_depth_sequence(n_frames, seed=seed)
     camera = Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale)
-    frames = [DepthFrame(float(t), d, p, f"synthetic:{i}")
-              for i, (t, d, p) in enumerate(zip(seq.timestamps, seq.depth, seq.poses))]
+    frames = [
+        DepthFrame(float(t), d, p, f"synthetic:{i}")
+        for i, (t, d, p) in enumerate(zip(seq.timestamps, seq.depth, seq.poses))
+    ]
     return frames, camera
 
 
@@ -225,15 +254,18 @@ def run_demo(args):
         source = f"built-in synthetic room (seed {args.seed})"
     else:
         camera = None if is_bag(args.input) else camera_from_args(args)
-        frames = read_frames(args.input, max_frames=args.frames, topic=args.topic,
-                             max_pixels=args.max_pixels)
+        frames = read_frames(
+            args.input, max_frames=args.frames, topic=args.topic, max_pixels=args.max_pixels
+        )
         camera = camera or camera_of(args, frames)
         source = str(args.input)
     print(f"IH-GMM demo: {len(frames)} frame(s) from {source}, criterion {args.criterion}")
     depth_kw = depth_options(args)
     fit_demo_frame(frames[0].depth, camera, args.criterion, **depth_kw)  # warm-up: numba
-    header = (f"{'frame':>5} {'valid px':>9} {'points':>7} {'comps':>6} {'R':>6} "
-              f"{'cover':>6} {'bytes %':>8} {'ms':>7}")
+    header = (
+        f"{'frame':>5} {'valid px':>9} {'points':>7} {'comps':>6} {'R':>6} "
+        f"{'cover':>6} {'bytes %':>8} {'ms':>7}"
+    )
     print(header)
     last = None
     for i, frame in enumerate(frames):
@@ -242,8 +274,10 @@ def run_demo(args):
         r = reconstruction_accuracy(points, model)
         c = coverage_rate(points, model)
         rate = compression_rate(points, model)
-        print(f"{i:>5} {valid:>9} {len(points):>7} {model.n_components_:>6} {r:>6.3f} "
-              f"{c:>6.3f} {100 * rate:>8.1f} {1e3 * seconds:>7.1f}")
+        print(
+            f"{i:>5} {valid:>9} {len(points):>7} {model.n_components_:>6} {r:>6.3f} "
+            f"{c:>6.3f} {100 * rate:>8.1f} {1e3 * seconds:>7.1f}"
+        )
         last = (frame.depth, model)
     print("(ms: depth image to fitted mixture, after one warm-up frame)")
     if args.picture:
@@ -258,8 +292,7 @@ def write_picture(path, depth, model, camera):
         matplotlib.use("Agg")
         from .plotting import plot_depth_and_model
     except ImportError:
-        print("picture skipped: matplotlib is not installed "
-              "(pip install 'sklearn-ihgmm[plot]')")
+        print("picture skipped: matplotlib is not installed (pip install 'sklearn-ihgmm[plot]')")
         return
     import io
 
@@ -330,8 +363,9 @@ def _scheduler(args):
     try:
         import dask.distributed  # noqa: F401
     except ImportError:
-        raise CommandError("--scheduler needs dask.distributed: pip install "
-                           "'sklearn-ihgmm[dask]'.") from None
+        raise CommandError(
+            "--scheduler needs dask.distributed: pip install 'sklearn-ihgmm[dask]'."
+        ) from None
     return args.scheduler
 
 
@@ -348,8 +382,12 @@ def run_compress(args):
         skipped.append(path)
         print(f"ihgmm: skipped {path}: {reason}", file=sys.stderr, flush=True)
 
-    frames = read_frames(args.input, topic=args.topic, max_pixels=args.max_pixels,
-                         on_error=(lambda p, exc: skip(p, exc)) if args.skip_bad else None)
+    frames = read_frames(
+        args.input,
+        topic=args.topic,
+        max_pixels=args.max_pixels,
+        on_error=(lambda p, exc: skip(p, exc)) if args.skip_bad else None,
+    )
     if not frames:
         raise CommandError(f"{args.input}: no frame could be read ({len(skipped)} skipped).")
     camera = camera or camera_of(args, frames)
@@ -361,8 +399,9 @@ def run_compress(args):
         try:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise CommandError(f"{out}: cannot create the output folder "
-                               f"({exc.strerror or exc}).") from exc
+            raise CommandError(
+                f"{out}: cannot create the output folder ({exc.strerror or exc})."
+            ) from exc
     targets = [out / f"{Path(frame.path).stem}.ihgm" if many else out for frame in frames]
     remove_stale_temps(out if many else out.parent, {t.name for t in targets})
     # --resume: a frame whose output exists and decodes is done (its settings are not checked)
@@ -373,19 +412,26 @@ def run_compress(args):
     where = f"{out}/" if many else str(out)
 
     def so_far():
-        return (f"{written + len(frames) - len(todo)} of {len(frames)} frame(s) done in "
-                f"{where}; the same command with --resume finishes the rest")
+        return (
+            f"{written + len(frames) - len(todo)} of {len(frames)} frame(s) done in "
+            f"{where}; the same command with --resume finishes the rest"
+        )
 
     pending = list(todo)
     n_read = len(skipped)
     try:
         while pending:  # once, unless --skip-bad resumes after a frame that failed
             try:
-                results = compress_frames([frames[i] for i in pending], camera,
-                                          estimator=IHGaussianMixture(args.criterion),
-                                          n_jobs=args.jobs, pixel_stride=args.pixel_stride,
-                                          return_as="generator", scheduler=_scheduler(args),
-                                          **depth_kw)
+                results = compress_frames(
+                    [frames[i] for i in pending],
+                    camera,
+                    estimator=IHGaussianMixture(args.criterion),
+                    n_jobs=args.jobs,
+                    pixel_stride=args.pixel_stride,
+                    return_as="generator",
+                    scheduler=_scheduler(args),
+                    **depth_kw,
+                )
             except ValueError as exc:  # an unreachable --scheduler
                 raise CommandError(str(exc)) from exc
             try:
@@ -394,16 +440,17 @@ def run_compress(args):
                 for result in results:  # each frame saved as soon as it is done
                     i = pending[result.index]
                     height, width = frames[i].depth.shape
-                    stored = (None if args.no_camera
-                              else CameraInfo(camera, width, height, "camera"))
+                    stored = None if args.no_camera else CameraInfo(camera, width, height, "camera")
                     blob = result.model.to_bytes(args.precision, camera=stored)
                     write_atomic(targets[i], blob)
                     written += 1
                     total_out += len(blob)
                     if not many:
-                        print(f"{frames[i].path}: {result.n_points} points -> "
-                              f"{result.model.n_components_} components, {len(blob)} bytes "
-                              f"-> {targets[i]}")
+                        print(
+                            f"{frames[i].path}: {result.n_points} points -> "
+                            f"{result.model.n_components_} components, {len(blob)} bytes "
+                            f"-> {targets[i]}"
+                        )
                 pending = []
             except FrameError as exc:  # e.g. a frame with no valid pixel
                 if not (args.skip_bad and many):
@@ -412,7 +459,7 @@ def run_compress(args):
                 i = pending[exc.index]
                 skip(frames[i].path, exc.reason)
                 total_in -= frames[i].depth.nbytes
-                pending = pending[exc.index + 1:]
+                pending = pending[exc.index + 1 :]
             finally:
                 results.close()
     except KeyboardInterrupt:
@@ -422,15 +469,20 @@ def run_compress(args):
         kept = len(frames) - len(todo)
         resumed = f"{kept} done before, {written} now; " if args.resume else ""
         n_done = kept + written
-        print(f"{n_done} frames -> {out}/ ({resumed}{total_out} bytes, "
-              f"{100 * total_out / max(total_in, 1):.2f} % of the depth images' {total_in} "
-              "bytes)")
+        print(
+            f"{n_done} frames -> {out}/ ({resumed}{total_out} bytes, "
+            f"{100 * total_out / max(total_in, 1):.2f} % of the depth images' {total_in} "
+            "bytes)"
+        )
     elif not todo:
         print(f"{out}: already done (--resume), {total_out} bytes")
     if skipped:
-        print(f"ihgmm: {len(skipped)} frame(s) skipped ({n_read} unreadable, "
-              f"{len(skipped) - n_read} not compressible), named above; exit status "
-              f"{EXIT_SKIPPED}", file=sys.stderr)
+        print(
+            f"ihgmm: {len(skipped)} frame(s) skipped ({n_read} unreadable, "
+            f"{len(skipped) - n_read} not compressible), named above; exit status "
+            f"{EXIT_SKIPPED}",
+            file=sys.stderr,
+        )
         return EXIT_SKIPPED
     return EXIT_OK
 
@@ -450,19 +502,22 @@ def run_info_bag(path):
     width = max((len(t) for t in topics), default=0)
     for topic, (msgtype, count) in topics.items():
         print(f"  {topic:<{width}}  {msgtype}  {count} messages")
-    print("(compress or fuse a depth topic with --topic NAME; 16UC1 = millimetres, "
-          "32FC1 = metres)")
+    print("(compress or fuse a depth topic with --topic NAME; 16UC1 = millimetres, 32FC1 = metres)")
     return EXIT_OK
 
 
 def describe_camera(camera):
     """The lines of ``ihgmm info`` about a stored camera."""
     c = camera.intrinsics
-    return [(f"camera      fx {c.fx:g}  fy {c.fy:g}  cx {c.cx:g}  cy {c.cy:g}  "
-             f"depth scale {c.depth_scale:g} units/m"),
-            f"image       {camera.width}x{camera.height} pixels",
-            f"frame       {camera.frame}" + ("  (model in the camera's frame)"
-                                             if camera.frame == "camera" else "")]
+    return [
+        (
+            f"camera      fx {c.fx:g}  fy {c.fy:g}  cx {c.cx:g}  cy {c.cy:g}  "
+            f"depth scale {c.depth_scale:g} units/m"
+        ),
+        f"image       {camera.width}x{camera.height} pixels",
+        f"frame       {camera.frame}"
+        + ("  (model in the camera's frame)" if camera.frame == "camera" else ""),
+    ]
 
 
 def run_info(args):
@@ -477,10 +532,16 @@ def run_info(args):
     print(f"components  {model.n_components_}")
     print(f"dimension   {model.n_features_in_}")
     print(f"weights     min {model.weights_.min():.4g}  max {model.weights_.max():.4g}")
-    print("extent      " + "  ".join(f"[{a:.3f}, {b:.3f}]" for a, b in zip(lo, hi))
-          + "  (3-sigma boxes)")
-    for line in (describe_camera(header.camera) if header.camera else
-                 ["camera      not stored (render needs --intrinsics or --fx --fy --cx --cy)"]):
+    print(
+        "extent      "
+        + "  ".join(f"[{a:.3f}, {b:.3f}]" for a, b in zip(lo, hi))
+        + "  (3-sigma boxes)"
+    )
+    for line in (
+        describe_camera(header.camera)
+        if header.camera
+        else ["camera      not stored (render needs --intrinsics or --fx --fy --cx --cy)"]
+    ):
         print(line)
     return EXIT_OK
 
@@ -502,8 +563,9 @@ def run_render(args):
     height = args.height or (saved.height if saved else 480)
     if saved and saved.frame == "world":
         print(f"note: {args.model} is in a world frame; rendered from the world origin")
-    depth = render_depth(model, camera.fx, camera.fy, camera.cx, camera.cy,
-                         width, height, n_sigma=args.n_sigma)
+    depth = render_depth(
+        model, camera.fx, camera.fy, camera.cx, camera.cy, width, height, n_sigma=args.n_sigma
+    )
     stored = np.clip(np.rint(depth * camera.depth_scale), 0, 65535).astype(np.uint16)
     import io
 
@@ -511,12 +573,15 @@ def run_render(args):
     Image.fromarray(stored).save(buffer, format="PNG")
     preview = preview_path(args)
     if preview is not None and preview.resolve() == Path(args.output).resolve():
-        raise CommandError(f"{preview}: the preview would overwrite the depth image; "
-                           "pass another --preview name.")
+        raise CommandError(
+            f"{preview}: the preview would overwrite the depth image; pass another --preview name."
+        )
     write_atomic(args.output, buffer.getvalue())
     filled = np.count_nonzero(stored)
-    print(f"rendered {width}x{height} depth ({filled} pixels filled, "
-          f"{camera.depth_scale:g} units per metre) -> {args.output}")
+    print(
+        f"rendered {width}x{height} depth ({filled} pixels filled, "
+        f"{camera.depth_scale:g} units per metre) -> {args.output}"
+    )
     if preview is not None:
         from .render import depth_preview
 
@@ -563,12 +628,15 @@ def run_fuse(args):
 
     camera = None if is_bag(args.input) else camera_from_args(args)
     depth_kw = depth_options(args)
-    frames = read_frames(args.input, max_frames=args.frames, topic=args.topic,
-                         max_pixels=args.max_pixels)
+    frames = read_frames(
+        args.input, max_frames=args.frames, topic=args.topic, max_pixels=args.max_pixels
+    )
     camera = camera or camera_of(args, frames)
     if any(f.pose is None for f in frames):
-        raise CommandError(f"{args.input}: fusing needs a pose for every frame "
-                           "(groundtruth.txt in a TUM-style folder, /tf in a ROS bag).")
+        raise CommandError(
+            f"{args.input}: fusing needs a pose for every frame "
+            "(groundtruth.txt in a TUM-style folder, /tf in a ROS bag)."
+        )
     fused = GaussianMixtureMap(args.threshold, intrinsics=camera, **depth_kw)
     n_components = 0
     for frame in progress(frames, "fuse"):
@@ -576,8 +644,10 @@ def run_fuse(args):
         n_components = fused.n_components_
     blob = fused.to_bytes(args.precision)
     write_atomic(args.output, blob)
-    print(f"{len(frames)} frames fused into {n_components} components, {len(blob)} bytes "
-          f"-> {args.output}")
+    print(
+        f"{len(frames)} frames fused into {n_components} components, {len(blob)} bytes "
+        f"-> {args.output}"
+    )
     return EXIT_OK
 
 
@@ -598,8 +668,10 @@ def run_register(args):
         print(f"ihgmm: warning: {w.message}", file=sys.stderr)
     print(f"pose ({args.source} -> {args.target} coordinates):")
     print(format_pose(result.pose))
-    print(f"fitness {result.fitness:.4f}  converged {'yes' if result.converged else 'no'}  "
-          f"iterations {result.n_iter}  {1e3 * result.time:.1f} ms")
+    print(
+        f"fitness {result.fitness:.4f}  converged {'yes' if result.converged else 'no'}  "
+        f"iterations {result.n_iter}  {1e3 * result.time:.1f} ms"
+    )
     if args.output:
         lines = [" ".join(f"{v:.12g}" for v in row) for row in result.pose]
         write_atomic(args.output, ("\n".join(lines) + "\n").encode())
@@ -613,8 +685,9 @@ def frame_models(frames, camera, criterion="E"):
     from .sequence import FrameError, compress_frames
 
     try:
-        return [r.model for r in compress_frames(frames, camera,
-                                                 estimator=IHGaussianMixture(criterion))]
+        return [
+            r.model for r in compress_frames(frames, camera, estimator=IHGaussianMixture(criterion))
+        ]
     except FrameError as exc:
         raise CommandError(f"{exc.path or exc}: {exc.reason}") from exc
 
@@ -643,14 +716,17 @@ def track_poses(frames, camera, to="map", report=None):
     models = frame_models(frames, camera)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RegistrationWarning)
-        poses, results = track(models, map=GaussianMixtureMap() if to == "map" else None,
-                               return_results=True)
+        poses, results = track(
+            models, map=GaussianMixtureMap() if to == "map" else None, return_results=True
+        )
     lost = [i + 1 for i, r in enumerate(results) if not r.converged]
     if lost:
         why = f": {caught[0].message}" if caught else " (max_iter reached)"
-        print(f"ihgmm: warning: {len(lost)} registration(s) did not converge (frames "
-              f"{', '.join(map(str, lost[:10]))}{' ...' if len(lost) > 10 else ''}){why}",
-              file=sys.stderr)
+        print(
+            f"ihgmm: warning: {len(lost)} registration(s) did not converge (frames "
+            f"{', '.join(map(str, lost[:10]))}{' ...' if len(lost) > 10 else ''}){why}",
+            file=sys.stderr,
+        )
     return poses
 
 
@@ -665,8 +741,9 @@ def run_track(args):
     if all(f.pose is not None for f in frames):
         truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
         ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
-        print(f"against the folder's ground truth: ATE {100 * ate:.2f} cm (RMSE, first pose "
-              "aligned)")
+        print(
+            f"against the folder's ground truth: ATE {100 * ate:.2f} cm (RMSE, first pose aligned)"
+        )
     return EXIT_OK
 
 
@@ -680,8 +757,9 @@ def run_map(args):
 
     camera = None if is_bag(args.input) else camera_from_args(args)
     depth_kw = depth_options(args)
-    frames = read_frames(args.input, max_frames=args.frames, topic=args.topic,
-                         max_pixels=args.max_pixels)
+    frames = read_frames(
+        args.input, max_frames=args.frames, topic=args.topic, max_pixels=args.max_pixels
+    )
     camera = camera or camera_of(args, frames)
     missing = [i for i, f in enumerate(frames) if f.pose is None]
     if missing and len(missing) < len(frames):
@@ -689,20 +767,23 @@ def run_map(args):
             f"{args.input}: {len(missing)} of {len(frames)} frames have no pose (the first "
             f"is frame {missing[0]}); ihgmm map needs a camera-to-world pose for every "
             "frame (a groundtruth.txt: timestamp tx ty tz qx qy qz qw), or for none, "
-            "when it finds them by registration (odometry).")
+            "when it finds them by registration (odometry)."
+        )
     if missing:  # no poses at all: track the camera, each frame against the map so far
         poses = track_poses(frames, camera)
-        print(f"no poses in {args.input}: {len(frames)} camera poses found by registration "
-              "(ihgmm track)")
-        frames = [DepthFrame(f.timestamp, f.depth, pose, f.path)
-                  for f, pose in zip(frames, poses)]
+        print(
+            f"no poses in {args.input}: {len(frames)} camera poses found by registration "
+            "(ihgmm track)"
+        )
+        frames = [DepthFrame(f.timestamp, f.depth, pose, f.path) for f, pose in zip(frames, poses)]
     gmap = GaussianMixtureMap(args.threshold, merge=args.merge)
     world, n_world, keep_world = [], 0, not args.no_refit
     start = time.perf_counter()
     for frame in progress(frames, "map"):
         try:
             points = DepthMapTransformer.from_intrinsics(camera, **depth_kw).fit_transform(
-                frame.depth)
+                frame.depth
+            )
             model = IHGaussianMixture().fit(points)
         except ValueError as exc:
             raise CommandError(f"{frame.path}: {exc}") from exc
@@ -716,19 +797,26 @@ def run_map(args):
     seconds = time.perf_counter() - start
     blob = gmap.to_bytes(args.precision)
     write_atomic(args.output, blob)
-    print(f"{len(frames)} frames -> {gmap.n_components_} components, {len(blob)} bytes "
-          f"({args.precision}) in {seconds:.1f} s -> {args.output}")
+    print(
+        f"{len(frames)} frames -> {gmap.n_components_} components, {len(blob)} bytes "
+        f"({args.precision}) in {seconds:.1f} s -> {args.output}"
+    )
     if world:
         X = voxel_filter(np.vstack(world), 0.1)
         refit = IHGaussianMixture().fit(X)
-        print(f"R on the sequence's {len(X)} world points (0.1 m voxels): map "
-              f"{reconstruction_accuracy(X, gmap.model_):.3f}, one refit on all of them "
-              f"{reconstruction_accuracy(X, refit):.3f} ({refit.n_components_} components)")
+        print(
+            f"R on the sequence's {len(X)} world points (0.1 m voxels): map "
+            f"{reconstruction_accuracy(X, gmap.model_):.3f}, one refit on all of them "
+            f"{reconstruction_accuracy(X, refit):.3f} ({refit.n_components_} components)"
+        )
     elif not args.no_refit:
-        print(f"R not measured: the sequence has more than {args.max_refit_points} "
-              "filtered points (--max-refit-points)")
-    picture = args.picture if args.picture is not None else \
-        str(Path(args.output).with_suffix(".png"))
+        print(
+            f"R not measured: the sequence has more than {args.max_refit_points} "
+            "filtered points (--max-refit-points)"
+        )
+    picture = (
+        args.picture if args.picture is not None else str(Path(args.output).with_suffix(".png"))
+    )
     if picture:
         import io
 
@@ -756,182 +844,283 @@ def build_parser():
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     demo = sub.add_parser(
-        "demo", help="compress frames and print what it costs and how accurate it is",
+        "demo",
+        help="compress frames and print what it costs and how accurate it is",
         description="Compress depth frames (by default a built-in synthetic room, no data "
-                    "needed) and print, per frame, valid pixels, filtered points, "
-                    "components, R, coverage, compression rate and time.",
+        "needed) and print, per frame, valid pixels, filtered points, "
+        "components, R, coverage, compression rate and time.",
     )
-    demo.add_argument("--input", metavar="PATH",
-                      help="a 16-bit depth PNG, a TUM-style folder or a ROS bag instead of "
-                           "the built-in scene")
+    demo.add_argument(
+        "--input",
+        metavar="PATH",
+        help="a 16-bit depth PNG, a TUM-style folder or a ROS bag instead of the built-in scene",
+    )
     demo.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     demo.add_argument("--frames", type=positive_int, default=5, help="number of frames (default 5)")
     demo.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the built-in scene")
     demo.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
-    demo.add_argument("--picture", metavar="PNG", default="ihgmm_demo.png",
-                      help="where to write the picture of the last frame "
-                           "(default ihgmm_demo.png; '' for none)")
+    demo.add_argument(
+        "--picture",
+        metavar="PNG",
+        default="ihgmm_demo.png",
+        help="where to write the picture of the last frame (default ihgmm_demo.png; '' for none)",
+    )
     add_camera_arguments(demo, "camera (needed with --input)")
     add_depth_arguments(demo)
     demo.set_defaults(run=run_demo)
 
     compress = sub.add_parser(
-        "compress", help="depth PNG or TUM-style folder to mixture file(s)",
+        "compress",
+        help="depth PNG or TUM-style folder to mixture file(s)",
         description="Compress a 16-bit depth PNG into one mixture file, or every frame of "
-                    "a TUM-style folder into one file per frame in the output folder.")
+        "a TUM-style folder into one file per frame in the output folder.",
+    )
     compress.add_argument("input", help="a 16-bit depth PNG, a TUM-style folder or a ROS bag")
-    compress.add_argument("--topic", metavar="NAME",
-                          help="the depth image topic of a ROS bag (16UC1 or 32FC1; "
-                               "`ihgmm info BAG` lists them)")
-    compress.add_argument("-o", "--output", required=True,
-                          help="output file (PNG input) or folder (folder input)")
+    compress.add_argument(
+        "--topic",
+        metavar="NAME",
+        help="the depth image topic of a ROS bag (16UC1 or 32FC1; `ihgmm info BAG` lists them)",
+    )
+    compress.add_argument(
+        "-o", "--output", required=True, help="output file (PNG input) or folder (folder input)"
+    )
     compress.add_argument("--criterion", choices=["E", "aic", "bic"], default="E")
-    compress.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
-                          default="float32",
-                          help="float32 (40 bytes a component), float16 (20) or quantized "
-                               "(16, plus 52 per file); default float32")
-    compress.add_argument("--no-camera", action="store_true",
-                          help="do not store the camera in the files (they are then format "
-                               "version 1, which older readers read, unless quantized)")
-    compress.add_argument("--jobs", type=n_jobs, default=None,
-                          help="frames compressed at once (-1: all cores)")
-    compress.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                          help="run the frames on the workers of a Dask cluster, e.g. "
-                               "tcp://10.0.0.1:8786 (every worker thread takes frames; "
-                               "--jobs is then not used; needs the dask extra)")
-    compress.add_argument("--pixel-stride", type=positive_int, default=1, metavar="N",
-                          help="read every N-th pixel of every N-th row (default 1: all; "
-                               "2: about 1.6 times faster end to end, R 0.004 lower on TUM frames)")
-    compress.add_argument("--skip-bad", action="store_true",
-                          help="skip frames that cannot be read or compressed, naming each "
-                               f"with its reason on stderr; exit status {EXIT_SKIPPED} if any "
-                               "was skipped (default: stop at the first)")
-    compress.add_argument("--resume", action="store_true",
-                          help="skip frames whose output file exists and is a valid mixture "
-                               "(e.g. after an interrupted run; the settings they were made "
-                               "with are not checked)")
+    compress.add_argument(
+        "--precision",
+        choices=["float32", "float16", "float64", "quantized"],
+        default="float32",
+        help="float32 (40 bytes a component), float16 (20) or quantized "
+        "(16, plus 52 per file); default float32",
+    )
+    compress.add_argument(
+        "--no-camera",
+        action="store_true",
+        help="do not store the camera in the files (they are then format "
+        "version 1, which older readers read, unless quantized)",
+    )
+    compress.add_argument(
+        "--jobs", type=n_jobs, default=None, help="frames compressed at once (-1: all cores)"
+    )
+    compress.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run the frames on the workers of a Dask cluster, e.g. "
+        "tcp://10.0.0.1:8786 (every worker thread takes frames; "
+        "--jobs is then not used; needs the dask extra)",
+    )
+    compress.add_argument(
+        "--pixel-stride",
+        type=positive_int,
+        default=1,
+        metavar="N",
+        help="read every N-th pixel of every N-th row (default 1: all; "
+        "2: about 1.6 times faster end to end, R 0.004 lower on TUM frames)",
+    )
+    compress.add_argument(
+        "--skip-bad",
+        action="store_true",
+        help="skip frames that cannot be read or compressed, naming each "
+        f"with its reason on stderr; exit status {EXIT_SKIPPED} if any "
+        "was skipped (default: stop at the first)",
+    )
+    compress.add_argument(
+        "--resume",
+        action="store_true",
+        help="skip frames whose output file exists and is a valid mixture "
+        "(e.g. after an interrupted run; the settings they were made "
+        "with are not checked)",
+    )
     add_camera_arguments(compress)
     add_depth_arguments(compress)
     compress.set_defaults(run=run_compress)
 
-    info = sub.add_parser("info", help="describe a mixture file (or list a ROS bag's topics)",
-                          description="Print the size, format, components, extent and stored "
-                                      "camera of a mixture file, or the image topics of a "
-                                      "ROS bag.")
-    info.add_argument("model", help="a file written by ihgmm compress or ihgmm fuse, or a "
-                                    "ROS bag")
+    info = sub.add_parser(
+        "info",
+        help="describe a mixture file (or list a ROS bag's topics)",
+        description="Print the size, format, components, extent and stored "
+        "camera of a mixture file, or the image topics of a "
+        "ROS bag.",
+    )
+    info.add_argument("model", help="a file written by ihgmm compress or ihgmm fuse, or a ROS bag")
     info.set_defaults(run=run_info)
 
     render = sub.add_parser(
-        "render", help="a mixture file back to a 16-bit depth PNG",
+        "render",
+        help="a mixture file back to a 16-bit depth PNG",
         description="Render the most likely depth along each pixel's ray (camera frame of "
-                    "the model) into a 16-bit PNG. The camera and image size default to "
-                    "those stored in the file (ihgmm compress stores them); options "
-                    "override them one by one.")
+        "the model) into a 16-bit PNG. The camera and image size default to "
+        "those stored in the file (ihgmm compress stores them); options "
+        "override them one by one.",
+    )
     render.add_argument("model", help="a mixture file")
     render.add_argument("-o", "--output", required=True, help="output PNG")
-    render.add_argument("--width", type=positive_int, default=None,
-                        help="image width (default: the file's camera, else 640)")
-    render.add_argument("--height", type=positive_int, default=None,
-                        help="image height (default: the file's camera, else 480)")
-    render.add_argument("--n-sigma", type=positive_float, default=3.0,
-                        help="ellipsoid bound of each component (default 3)")
-    render.add_argument("--preview", metavar="PNG", default=None,
-                        help="colour-mapped picture of the depth for an image viewer "
-                             "(default: OUTPUT_preview.png beside the output; '' for none)")
+    render.add_argument(
+        "--width",
+        type=positive_int,
+        default=None,
+        help="image width (default: the file's camera, else 640)",
+    )
+    render.add_argument(
+        "--height",
+        type=positive_int,
+        default=None,
+        help="image height (default: the file's camera, else 480)",
+    )
+    render.add_argument(
+        "--n-sigma",
+        type=positive_float,
+        default=3.0,
+        help="ellipsoid bound of each component (default 3)",
+    )
+    render.add_argument(
+        "--preview",
+        metavar="PNG",
+        default=None,
+        help="colour-mapped picture of the depth for an image viewer "
+        "(default: OUTPUT_preview.png beside the output; '' for none)",
+    )
     add_camera_arguments(render)
     render.set_defaults(run=run_render)
 
-    mesh = sub.add_parser("mesh", help="a mixture file to ellipsoid meshes (PLY, GLB...)",
-                          description="Export each component's n-sigma ellipsoid as a mesh.")
+    mesh = sub.add_parser(
+        "mesh",
+        help="a mixture file to ellipsoid meshes (PLY, GLB...)",
+        description="Export each component's n-sigma ellipsoid as a mesh.",
+    )
     mesh.add_argument("model", help="a mixture file")
     mesh.add_argument("-o", "--output", required=True, help="output .ply, .glb, .obj or .stl")
     mesh.add_argument("--n-sigma", type=positive_float, default=3.0)
     mesh.set_defaults(run=run_mesh)
 
     fuse = sub.add_parser(
-        "fuse", help="a TUM-style folder with poses to one global mixture",
+        "fuse",
+        help="a TUM-style folder with poses to one global mixture",
         description="Compress every frame of a TUM-style folder with ground-truth poses and "
-                    "fuse them into one world-frame mixture, merging components that "
-                    "describe the same surface.")
-    fuse.add_argument("input", help="a TUM-style folder with groundtruth.txt, or a ROS bag "
-                                    "with /tf")
+        "fuse them into one world-frame mixture, merging components that "
+        "describe the same surface.",
+    )
+    fuse.add_argument(
+        "input", help="a TUM-style folder with groundtruth.txt, or a ROS bag with /tf"
+    )
     fuse.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     fuse.add_argument("-o", "--output", required=True, help="output mixture file")
-    fuse.add_argument("--frames", type=positive_int, default=None,
-                      help="use only the first N frames")
-    fuse.add_argument("--threshold", type=hellinger_threshold, default=None,
-                      help="merge gate (Hellinger, default 0.999; see ihgmm map)")
-    fuse.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
-                      default="float32")
+    fuse.add_argument(
+        "--frames", type=positive_int, default=None, help="use only the first N frames"
+    )
+    fuse.add_argument(
+        "--threshold",
+        type=hellinger_threshold,
+        default=None,
+        help="merge gate (Hellinger, default 0.999; see ihgmm map)",
+    )
+    fuse.add_argument(
+        "--precision", choices=["float32", "float16", "float64", "quantized"], default="float32"
+    )
     add_camera_arguments(fuse)
     add_depth_arguments(fuse)
     fuse.set_defaults(run=run_fuse)
 
     reg = sub.add_parser(
-        "register", help="the rigid pose between two mixture files",
+        "register",
+        help="the rigid pose between two mixture files",
         description="Find the rigid motion that carries the SOURCE mixture onto the TARGET "
-                    "mixture (e.g. two frames, or two robots' maps) and print it with its "
-                    "fitness (normalised overlap in [0, 1]).")
+        "mixture (e.g. two frames, or two robots' maps) and print it with its "
+        "fitness (normalised overlap in [0, 1]).",
+    )
     reg.add_argument("source", help="a mixture file (ihgmm compress / fuse)")
     reg.add_argument("target", help="a mixture file")
-    reg.add_argument("--global", dest="global_search", action="store_true",
-                     help="no initial guess: search over all rotations first (two maps)")
+    reg.add_argument(
+        "--global",
+        dest="global_search",
+        action="store_true",
+        help="no initial guess: search over all rotations first (two maps)",
+    )
     reg.add_argument("--method", choices=["l2", "likelihood"], default="l2")
     reg.add_argument("-o", "--output", help="also write the 4x4 pose as text")
     reg.set_defaults(run=run_register)
 
     trk = sub.add_parser(
-        "track", help="camera poses of a folder without poses (odometry)",
+        "track",
+        help="camera poses of a folder without poses (odometry)",
         description="Compress every frame of a TUM-style folder and register each to the map "
-                    "of the frames before it (or to the previous frame); write the camera-"
-                    "to-world trajectory in the TUM format.")
+        "of the frames before it (or to the previous frame); write the camera-"
+        "to-world trajectory in the TUM format.",
+    )
     trk.add_argument("input", help="a TUM-style folder")
     trk.add_argument("-o", "--output", required=True, help="output trajectory (.txt)")
-    trk.add_argument("--frames", type=positive_int, default=None,
-                     help="use only the first N frames")
-    trk.add_argument("--to", choices=["map", "previous"], default="map",
-                     help="register each frame to the map so far (default) or the previous "
-                          "frame")
+    trk.add_argument(
+        "--frames", type=positive_int, default=None, help="use only the first N frames"
+    )
+    trk.add_argument(
+        "--to",
+        choices=["map", "previous"],
+        default="map",
+        help="register each frame to the map so far (default) or the previous frame",
+    )
     add_camera_arguments(trk)
     trk.set_defaults(run=run_track)
     gmap = sub.add_parser(
-        "map", help="a TUM-style folder to one global map, with a picture",
+        "map",
+        help="a TUM-style folder to one global map, with a picture",
         description="Compress every frame of a TUM-style folder in its camera frame, move "
-                    "it by its pose (ground truth, or found by registration when the folder "
-                    "has no poses, as ihgmm track) and add it to one "
-                    "GaussianMixtureMap; print frames, components, bytes and R against "
-                    "one refit on all the sequence's points; draw the map from above with "
-                    "the camera path.")
-    gmap.add_argument("input", help="a TUM-style folder (poses from groundtruth.txt, else "
-                                    "tracked), or a ROS bag")
+        "it by its pose (ground truth, or found by registration when the folder "
+        "has no poses, as ihgmm track) and add it to one "
+        "GaussianMixtureMap; print frames, components, bytes and R against "
+        "one refit on all the sequence's points; draw the map from above with "
+        "the camera path.",
+    )
+    gmap.add_argument(
+        "input", help="a TUM-style folder (poses from groundtruth.txt, else tracked), or a ROS bag"
+    )
     gmap.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     gmap.add_argument("-o", "--output", required=True, help="output map file (.ihgm)")
-    gmap.add_argument("--frames", type=positive_int, default=None,
-                      help="use only the first N frames")
-    gmap.add_argument("--merge", choices=["criterion", "nearest"], default="criterion",
-                      help="merge rule (default criterion; nearest is GMMap's)")
-    gmap.add_argument("--threshold", type=hellinger_threshold, default=None,
-                      help="merge gate (Hellinger; default 0.999 for criterion, 0.9 for "
-                           "nearest)")
-    gmap.add_argument("--precision", choices=["float32", "float16", "float64", "quantized"],
-                      default="float32")
-    gmap.add_argument("--picture", default=None, metavar="PNG",
-                      help="where to draw the map from above (default: the output with "
-                           ".png; '' for none)")
-    gmap.add_argument("--no-refit", action="store_true",
-                      help="do not refit all points to measure R (saves time and memory)")
-    gmap.add_argument("--max-refit-points", type=positive_int, default=2_000_000,
-                      help="skip the refit beyond this many filtered points (default 2e6)")
+    gmap.add_argument(
+        "--frames", type=positive_int, default=None, help="use only the first N frames"
+    )
+    gmap.add_argument(
+        "--merge",
+        choices=["criterion", "nearest"],
+        default="criterion",
+        help="merge rule (default criterion; nearest is GMMap's)",
+    )
+    gmap.add_argument(
+        "--threshold",
+        type=hellinger_threshold,
+        default=None,
+        help="merge gate (Hellinger; default 0.999 for criterion, 0.9 for nearest)",
+    )
+    gmap.add_argument(
+        "--precision", choices=["float32", "float16", "float64", "quantized"], default="float32"
+    )
+    gmap.add_argument(
+        "--picture",
+        default=None,
+        metavar="PNG",
+        help="where to draw the map from above (default: the output with .png; '' for none)",
+    )
+    gmap.add_argument(
+        "--no-refit",
+        action="store_true",
+        help="do not refit all points to measure R (saves time and memory)",
+    )
+    gmap.add_argument(
+        "--max-refit-points",
+        type=positive_int,
+        default=2_000_000,
+        help="skip the refit beyond this many filtered points (default 2e6)",
+    )
     add_camera_arguments(gmap)
     add_depth_arguments(gmap)
     gmap.set_defaults(run=run_map)
 
     warm = sub.add_parser(
-        "warmup", help="compile the kernels ahead of time (e.g. in a Dockerfile)",
+        "warmup",
+        help="compile the kernels ahead of time (e.g. in a Dockerfile)",
         description="Compile every numba kernel the commands use and cache it on disk, so "
-                    "that the first real run starts at full speed (the first run after an "
-                    "install otherwise compiles them, over a minute on 2 cores).")
+        "that the first real run starts at full speed (the first run after an "
+        "install otherwise compiles them, over a minute on 2 cores).",
+    )
     warm.set_defaults(run=run_warmup)
     return parser
 
@@ -946,8 +1135,10 @@ def run_warmup(args):
     from .warmup import cache_dir, warmup
 
     seconds = warmup()
-    print(f"kernels ready in {seconds:.1f} s (cached in {cache_dir()}); later runs start "
-          "without compiling")
+    print(
+        f"kernels ready in {seconds:.1f} s (cached in {cache_dir()}); later runs start "
+        "without compiling"
+    )
     return EXIT_OK
 
 
@@ -970,8 +1161,12 @@ def _announce_compilation():
             if self.said or not getattr(func, "__module__", "").startswith("sklearn_ihgmm"):
                 return
             self.said = True
-            print(f"ihgmm: compiling kernels, first run only, about {COMPILE_SECONDS} s "
-                  "(`ihgmm warmup` does it ahead of time)", file=sys.stderr, flush=True)
+            print(
+                f"ihgmm: compiling kernels, first run only, about {COMPILE_SECONDS} s "
+                "(`ihgmm warmup` does it ahead of time)",
+                file=sys.stderr,
+                flush=True,
+            )
 
         def on_end(self, ev):
             pass

@@ -48,8 +48,19 @@ class CandidateModel:
         Cell size of the voxel grid behind ``reconstruction_accuracy``.
     """
 
-    def __init__(self, X, labels, weights, means, covariances, precisions_cholesky,
-                 log_likelihood, mahalanobis_sq, grid_size, cells=None):
+    def __init__(
+        self,
+        X,
+        labels,
+        weights,
+        means,
+        covariances,
+        precisions_cholesky,
+        log_likelihood,
+        mahalanobis_sq,
+        grid_size,
+        cells=None,
+    ):
         self.X = X
         self.labels = labels
         self.weights = weights
@@ -103,8 +114,12 @@ class CandidateModel:
                 self._cells = point_cells(self.X, self.grid_size)
             covered = self.mahalanobis_sq.min(axis=1) <= SIGMA2
             self._voxel_counts = counts_from_cells(
-                covered, *self._cells, self.means, self.covariances,
-                self.precisions_cholesky, self.grid_size,
+                covered,
+                *self._cells,
+                self.means,
+                self.covariances,
+                self.precisions_cholesky,
+                self.grid_size,
             )
         return self._voxel_counts
 
@@ -204,8 +219,10 @@ class EvaluationIndex(Criterion):
         self.lambda_r = lambda_r
 
     def score(self, candidate):
-        e = (self.lambda_h * candidate.mean_log_likelihood
-             - self.lambda_c * candidate.n_components / candidate.n_samples)
+        e = (
+            self.lambda_h * candidate.mean_log_likelihood
+            - self.lambda_c * candidate.n_components / candidate.n_samples
+        )
         if candidate.n_features == 3 and self.lambda_r != 0.0:
             e += self.lambda_r * candidate.reconstruction_accuracy
         return e
@@ -226,9 +243,7 @@ class BIC(Criterion):
     needs_voxels = False
 
     def score(self, candidate):
-        return 2.0 * candidate.log_likelihood - candidate.n_parameters * np.log(
-            candidate.n_samples
-        )
+        return 2.0 * candidate.log_likelihood - candidate.n_parameters * np.log(candidate.n_samples)
 
 
 # The built-in criteria in one table: the name ``IHGaussianMixture(criterion=...)``

@@ -122,8 +122,9 @@ def _check_mesh(mesh):
             f"mesh must have vertices (n, 3) and faces (m, 3), got {vertices.shape} and "
             f"{faces.shape}"
         )
-    if faces.size and (faces.dtype.kind not in "iu" or faces.min() < 0
-                       or faces.max() >= len(vertices)):
+    if faces.size and (
+        faces.dtype.kind not in "iu" or faces.min() < 0 or faces.max() >= len(vertices)
+    ):
         raise ValueError("mesh faces must be integer indices into its vertices")
     if not np.all(np.isfinite(vertices)):
         raise ValueError("mesh vertices must be finite; the mesh contains NaN or inf")
@@ -141,11 +142,23 @@ def _check_seed(seed):
     return int(seed)
 
 
-def camera_path(n_frames, *, room_size=(6.0, 5.0, 3.0), bounds=None, seed=0, fps=30.0,
-                height=None, speed=0.25, pitch=-20.0):
+def camera_path(
+    n_frames,
+    *,
+    room_size=(6.0, 5.0, 3.0),
+    bounds=None,
+    seed=0,
+    fps=30.0,
+    height=None,
+    speed=0.25,
+    pitch=-20.0,
+):
     # validation only; the trajectory is _scene.camera_path (docstring below)
-    if isinstance(n_frames, (bool, np.bool_)) or not isinstance(n_frames, numbers.Integral) \
-            or n_frames < 0:
+    if (
+        isinstance(n_frames, (bool, np.bool_))
+        or not isinstance(n_frames, numbers.Integral)
+        or n_frames < 0
+    ):
         raise ValueError(f"n_frames must be a non-negative integer, got {n_frames!r}")
     if bounds is not None:
         try:
@@ -160,8 +173,14 @@ def camera_path(n_frames, *, room_size=(6.0, 5.0, 3.0), bounds=None, seed=0, fps
     pitch = check_real(pitch, "pitch")
     with np.errstate(over="ignore", invalid="ignore"):  # checked just below
         poses = _scene.camera_path(
-            n_frames, room_size=room_size, bounds=bounds, seed=seed, fps=fps,
-            height=height, speed=speed, pitch=pitch,
+            n_frames,
+            room_size=room_size,
+            bounds=bounds,
+            seed=seed,
+            fps=fps,
+            height=height,
+            speed=speed,
+            pitch=pitch,
         )
     if not np.all(np.isfinite(poses)):  # e.g. speed=1e308 or fps=1e-320: angles overflow
         raise ValueError(
@@ -335,8 +354,9 @@ def render_depth_image(
     depth_scale = check_real(depth_scale, "depth_scale", positive=True)
     max_depth = check_real(max_depth, "max_depth", allow_none=True)
     disparity_focal = check_real(disparity_focal, "disparity_focal", positive=True, allow_none=True)
-    z, _ = _render_float(mesh, pose, fx=fx, fy=fy, cx=cx, cy=cy, width=width, height=height,
-                         backend=backend)
+    z, _ = _render_float(
+        mesh, pose, fx=fx, fy=fy, cx=cx, cy=cy, width=width, height=height, backend=backend
+    )
     if noise == "kinect":
         focal = float(fx if disparity_focal is None else disparity_focal)
         z = _kinect_noise(z, focal, np.random.default_rng(seed))
@@ -425,8 +445,11 @@ def make_depth_sequence(
     >>> data.fx, data.cx, data.timestamps.tolist()
     (131.25, 79.5, [0.0, 0.03333333333333333])
     """
-    if (isinstance(n_frames, (bool, np.bool_)) or not isinstance(n_frames, numbers.Integral)
-            or n_frames < 0):
+    if (
+        isinstance(n_frames, (bool, np.bool_))
+        or not isinstance(n_frames, numbers.Integral)
+        or n_frames < 0
+    ):
         raise ValueError(f"n_frames must be a non-negative integer, got {n_frames!r}")
     width, height = _check_size(width, "width"), _check_size(height, "height")
     if noise not in (None, "kinect"):
@@ -500,8 +523,11 @@ def make_scene_points(n_points=100_000, *, seed=0, scene=None):
     >>> P.shape, bool(P[:, 2].min() >= 0.0)
     ((1000, 3), True)
     """
-    if (isinstance(n_points, (bool, np.bool_)) or not isinstance(n_points, numbers.Integral)
-            or n_points < 0):
+    if (
+        isinstance(n_points, (bool, np.bool_))
+        or not isinstance(n_points, numbers.Integral)
+        or n_points < 0
+    ):
         raise ValueError(f"n_points must be a non-negative integer, got {n_points!r}")
     seed = _check_seed(seed)
     mesh = make_indoor_scene(seed=seed) if scene is None else scene

@@ -279,8 +279,11 @@ def voxel_filter(points, voxel_size=0.1):
 
 def _pixels_read(depth, stride):
     """The pixels a ``stride`` reads, as an array the kernels take (no copy for 1)."""
-    return depth if stride == 1 else _check_depth_image(
-        np.ascontiguousarray(depth[::stride, ::stride]))
+    return (
+        depth
+        if stride == 1
+        else _check_depth_image(np.ascontiguousarray(depth[::stride, ::stride]))
+    )
 
 
 class DepthMapTransformer(TransformerMixin, BaseEstimator):
@@ -437,8 +440,13 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         )
 
     def _validate_image(self, X, reset):
-        if (type(X) is np.ndarray and X.ndim == 2 and X.dtype.kind in "iuf" and X.size
-                and bare_array_checked(self, X, reset=reset)):
+        if (
+            type(X) is np.ndarray
+            and X.ndim == 2
+            and X.dtype.kind in "iuf"
+            and X.size
+            and bare_array_checked(self, X, reset=reset)
+        ):
             # the common case, per frame: only the width check of check_array matters
             return _check_depth_image(X, "X")
         if not sparse.issparse(X):  # explain a wrong rank before scikit-learn does
@@ -500,7 +508,8 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         # beyond any image the same as infinite (pixel (0, 0) only), and no int64 overflow
         stride = min(int(self.pixel_stride), 2**40)
         voxel_size = (
-            None if self.voxel_size is None
+            None
+            if self.voxel_size is None
             else check_real(self.voxel_size, "voxel_size (metres)", positive=True)  # e.g. 10**400
         )
         return camera, (pose, use_pose), stride, voxel_size
@@ -547,8 +556,7 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         if not indexable(out, size):
             # rare: points, voxel sums or voxel indices overflow float64; the two-step
             # path then raises a clear error, or scales the sums safely
-            points = _check_finite_points(
-                backproject(X, *camera, pose, use_pose, stride), camera)
+            points = _check_finite_points(backproject(X, *camera, pose, use_pose, stride), camera)
             out = _voxel_means(points, size)
         return out
 
@@ -575,4 +583,3 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         # No tag says "output rows are not input rows" (scikit-learn 1.9): the checks
         # that assume a row-wise mapping are listed as not applicable in the docstring.
         return tags
-

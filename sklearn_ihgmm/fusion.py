@@ -110,14 +110,20 @@ from ._wire import nbytes as _wire_nbytes
 from ._wire import to_bytes as _wire_to_bytes
 from .camera import Intrinsics
 
-__all__ = ["GaussianMixtureMap", "context_prefers_merge", "criterion_prefers_merge",
-           "gaussian_distance", "merge_moments"]
+__all__ = [
+    "GaussianMixtureMap",
+    "context_prefers_merge",
+    "criterion_prefers_merge",
+    "gaussian_distance",
+    "merge_moments",
+]
 
 _DISTANCES = ("hellinger", "bhattacharyya")
 _DEFAULT_HELLINGER = {"nearest": 0.9, "criterion": 0.999}
 _MERGES = ("criterion", "nearest")
-_EMPTY_DIGEST = _delta.state_digest(np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)),
-                                    np.zeros((0, 3, 3)), 0, 0, 0.0)
+_EMPTY_DIGEST = _delta.state_digest(
+    np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), 0, 0, 0.0
+)
 
 
 def _bhattacharyya(m1, c1, m2, c2, logdet1=None, logdet2=None):
@@ -214,8 +220,10 @@ def merge_moments(masses, means, covariances):
     """
     m = np.asarray(masses, dtype=float)
     if m.ndim != 1 or m.shape[0] == 0 or not np.all(np.isfinite(m)) or np.any(m <= 0):
-        raise ValueError(f"masses must be a non-empty 1-D array of finite positive numbers; "
-                         f"got {np.asarray(masses)!r:.80}.")
+        raise ValueError(
+            f"masses must be a non-empty 1-D array of finite positive numbers; "
+            f"got {np.asarray(masses)!r:.80}."
+        )
     with np.errstate(over="ignore"):
         total = m.sum()
     if not np.isfinite(total):
@@ -286,18 +294,21 @@ def _candidate(X, counts, means, covs, grid_size, mass=None):
     for j in range(k):
         y = (X - means[j]) @ prec[j]
         maha[:, j] = np.einsum("ij,ij->i", y, y)
-        logp[:, j] = (np.log(weights[j]) + np.log(np.diagonal(prec[j])).sum()
-                      - 0.5 * (X.shape[1] * np.log(2 * np.pi) + maha[:, j]))
+        logp[:, j] = (
+            np.log(weights[j])
+            + np.log(np.diagonal(prec[j])).sum()
+            - 0.5 * (X.shape[1] * np.log(2 * np.pi) + maha[:, j])
+        )
     top = logp.max(axis=1)
     log_lik = np.sum(top + np.log(np.exp(logp - top[:, None]).sum(axis=1)))
     labels = np.repeat(np.arange(k), counts)
     if mass is None:
         return CandidateModel(X, labels, weights, means, covs, prec, log_lik, maha, grid_size)
-    cand = _MassCandidate(X, labels, weights, means, covs, prec,
-                          log_lik * mass / X.shape[0], maha, grid_size)
+    cand = _MassCandidate(
+        X, labels, weights, means, covs, prec, log_lik * mass / X.shape[0], maha, grid_size
+    )
     cand.mass = mass
     return cand
-
 
 
 def _mass_candidate_class():
@@ -344,11 +355,16 @@ def criterion_prefers_merge(criterion, masses, means, covariances, grid_size=0.1
     merged = _merge_moments(masses, means, covariances)
     na, nb = _proxy_counts(masses[0], masses[1])
     d = np.shape(means)[1]
-    X = np.vstack([means[0] + _unit_pattern(na, d) @ np.linalg.cholesky(covariances[0]).T,
-                   means[1] + _unit_pattern(nb, d) @ np.linalg.cholesky(covariances[1]).T])
+    X = np.vstack(
+        [
+            means[0] + _unit_pattern(na, d) @ np.linalg.cholesky(covariances[0]).T,
+            means[1] + _unit_pattern(nb, d) @ np.linalg.cholesky(covariances[1]).T,
+        ]
+    )
     split = _candidate(X, np.array([na, nb]), means, covariances, grid_size, merged[0])
-    whole = _candidate(X, np.array([na + nb]), merged[1][None], merged[2][None], grid_size,
-                       merged[0])
+    whole = _candidate(
+        X, np.array([na + nb]), merged[1][None], merged[2][None], grid_size, merged[0]
+    )
     return not criterion.score(split) > criterion.score(whole), merged
 
 
@@ -382,19 +398,18 @@ def context_prefers_merge(criterion, masses, means, covariances, target, grid_si
     k, d = np.shape(means)
     new = k - 1
     counts = _context_counts(masses)
-    parts = [means[i] + _unit_pattern(int(counts[i]), d) @ np.linalg.cholesky(covariances[i]).T
-             for i in range(k)]
-    merged = _merge_moments(masses[[target, new]], means[[target, new]],
-                            covariances[[target, new]])
-    appended = _candidate(np.vstack(parts), counts, means, covariances, grid_size,
-                          masses.sum())
+    parts = [
+        means[i] + _unit_pattern(int(counts[i]), d) @ np.linalg.cholesky(covariances[i]).T
+        for i in range(k)
+    ]
+    merged = _merge_moments(masses[[target, new]], means[[target, new]], covariances[[target, new]])
+    appended = _candidate(np.vstack(parts), counts, means, covariances, grid_size, masses.sum())
     kept = [i for i in range(new)]
     m2, c2 = means[kept].copy(), covariances[kept].copy()
     m2[target], c2[target] = merged[1], merged[2]
     n2 = counts[kept].copy()
     n2[target] += counts[new]
-    X2 = np.vstack([parts[i] if i != target else np.vstack([parts[i], parts[new]])
-                    for i in kept])
+    X2 = np.vstack([parts[i] if i != target else np.vstack([parts[i], parts[new]]) for i in kept])
     absorbed = _candidate(X2, n2, m2, c2, grid_size, masses.sum())
     return not criterion.score(appended) > criterion.score(absorbed), merged
 
@@ -476,9 +491,11 @@ class GaussianMixtureMap(BaseEstimator):
     """
 
     # add()'s keywords are not metadata to route (no set_partial_fit_request)
-    __metadata_request__partial_fit = {"pose": metadata_routing.UNUSED,
-                                       "intrinsics": metadata_routing.UNUSED,
-                                       "n_points": metadata_routing.UNUSED}
+    __metadata_request__partial_fit = {
+        "pose": metadata_routing.UNUSED,
+        "intrinsics": metadata_routing.UNUSED,
+        "n_points": metadata_routing.UNUSED,
+    }
 
     _parameter_constraints: dict = {
         "merge_threshold": [Interval(Real, 0, None, closed="left"), None],
@@ -536,9 +553,7 @@ class GaussianMixtureMap(BaseEstimator):
     # ------------------------------------------------------------ the state
     def _check_started(self):
         if not hasattr(self, "_masses"):
-            raise NotFittedError(
-                "This GaussianMixtureMap holds no frame yet; call add() first."
-            )
+            raise NotFittedError("This GaussianMixtureMap holds no frame yet; call add() first.")
 
     @property
     def masses_(self):
@@ -621,23 +636,37 @@ class GaussianMixtureMap(BaseEstimator):
             :meth:`apply_delta` on the older map reproduces this one bit for bit.
         """
         self._check_started()
-        if isinstance(since, bool) or not isinstance(since, Integral) or not (
-                0 <= since <= self._version):
-            raise ValueError(f"since must be a version between 0 and version_ = "
-                             f"{self._version}; got {since!r}.")
+        if (
+            isinstance(since, bool)
+            or not isinstance(since, Integral)
+            or not (0 <= since <= self._version)
+        ):
+            raise ValueError(
+                f"since must be a version between 0 and version_ = {self._version}; got {since!r}."
+            )
         if since not in self._digests:
-            raise ValueError(f"This map has no record of version {since} (it received "
-                             "that version range as one delta); use a version it was at.")
+            raise ValueError(
+                f"This map has no record of version {since} (it received "
+                "that version range as one delta); use a version it was at."
+            )
         if since == self._version:
             raise ValueError(f"since = version_ = {since}: nothing changed; send nothing.")
         rows = np.flatnonzero(self._changed > since)
         removed = sorted(i for i, v in self._removed.items() if v > since)
         return _delta.encode(
-            base_version=since, new_version=self._version, base_digest=self._digests[since],
-            new_digest=self._digests[self._version], n_frames=self._n_frames,
-            n_merged=self._n_merged, mass_total=self._frame_mass_total, ids=self._ids[rows],
-            masses=self._masses[rows], means=self._means[rows], covariances=self._covs[rows],
-            removed=removed)
+            base_version=since,
+            new_version=self._version,
+            base_digest=self._digests[since],
+            new_digest=self._digests[self._version],
+            n_frames=self._n_frames,
+            n_merged=self._n_merged,
+            mass_total=self._frame_mass_total,
+            ids=self._ids[rows],
+            masses=self._masses[rows],
+            means=self._means[rows],
+            covariances=self._covs[rows],
+            removed=removed,
+        )
 
     def apply_delta(self, blob):
         """Apply a :meth:`delta` of the map this one is a copy of.
@@ -663,30 +692,44 @@ class GaussianMixtureMap(BaseEstimator):
         version = getattr(self, "_version", 0)
         digest = self._digests[version] if hasattr(self, "_digests") else _EMPTY_DIGEST
         if f["base_version"] != version:
-            why = ("it was applied already, or an older delta arrived late"
-                   if f["base_version"] < version else "an earlier delta is missing")
-            raise ValueError(f"Map delta out of order: it applies to version "
-                             f"{f['base_version']}, this map is at version {version} ({why}).")
+            why = (
+                "it was applied already, or an older delta arrived late"
+                if f["base_version"] < version
+                else "an earlier delta is missing"
+            )
+            raise ValueError(
+                f"Map delta out of order: it applies to version "
+                f"{f['base_version']}, this map is at version {version} ({why})."
+            )
         if f["base_digest"] != digest:
-            raise ValueError(f"Map delta for another map: its base (version "
-                             f"{f['base_version']}) has digest {f['base_digest']:#010x}, this "
-                             f"map's state has {digest:#010x}.")
+            raise ValueError(
+                f"Map delta for another map: its base (version "
+                f"{f['base_version']}) has digest {f['base_digest']:#010x}, this "
+                f"map's state has {digest:#010x}."
+            )
         d = f["d"]
         if hasattr(self, "_masses") and self._means.shape[1] != d:
             raise ValueError(f"Map delta has {d} features; the map has {self._means.shape[1]}.")
-        old = (self._ids, self._masses, self._means, self._covs) if hasattr(self, "_masses") \
+        old = (
+            (self._ids, self._masses, self._means, self._covs)
+            if hasattr(self, "_masses")
             else (np.zeros(0, np.int64), np.zeros(0), np.zeros((0, d)), np.zeros((0, d, d)))
+        )
         ids, masses, means, covs = (a.copy() for a in old)
         changed = self._changed.copy() if hasattr(self, "_changed") else np.zeros(0, np.int64)
         if f["removed"].shape[0]:
             gone = np.isin(ids, f["removed"])
             if gone.sum() != f["removed"].shape[0]:
                 raise ValueError("Map delta removes a component this map does not hold.")
-            ids, masses, means, covs, changed = (a[~gone] for a in (ids, masses, means, covs,
-                                                                    changed))
+            ids, masses, means, covs, changed = (
+                a[~gone] for a in (ids, masses, means, covs, changed)
+            )
         pos = np.searchsorted(ids, f["ids"])
-        known = (pos < ids.shape[0]) & (ids[np.minimum(pos, max(ids.shape[0] - 1, 0))]
-                                        == f["ids"]) if ids.shape[0] else np.zeros(0, bool)
+        known = (
+            (pos < ids.shape[0]) & (ids[np.minimum(pos, max(ids.shape[0] - 1, 0))] == f["ids"])
+            if ids.shape[0]
+            else np.zeros(0, bool)
+        )
         known = known if ids.shape[0] else np.zeros(f["ids"].shape[0], dtype=bool)
         masses[pos[known]] = f["masses"][known]
         means[pos[known]] = f["means"][known]
@@ -704,16 +747,24 @@ class GaussianMixtureMap(BaseEstimator):
         changed = np.r_[changed, np.full(int(fresh.sum()), f["new_version"])][order]
         if ids.shape[0] == 0:
             raise ValueError("Map delta would leave the map without components.")
-        new_digest = _delta.state_digest(ids, masses, means, covs, f["n_frames"],
-                                         f["n_merged"], f["mass_total"])
+        new_digest = _delta.state_digest(
+            ids, masses, means, covs, f["n_frames"], f["n_merged"], f["mass_total"]
+        )
         if new_digest != f["new_digest"]:
-            raise ValueError("Map delta does not reproduce the sender's map (digest "
-                             f"{new_digest:#010x}, expected {f['new_digest']:#010x}).")
+            raise ValueError(
+                "Map delta does not reproduce the sender's map (digest "
+                f"{new_digest:#010x}, expected {f['new_digest']:#010x})."
+            )
         # every check passed: commit
         if not hasattr(self, "_masses"):
             self._reset_state(d)
         self._ids, self._masses, self._means, self._covs, self._changed = (
-            ids, masses, means, covs, changed)
+            ids,
+            masses,
+            means,
+            covs,
+            changed,
+        )
         for i in f["removed"]:
             self._removed[int(i)] = f["new_version"]
         self._next_id = max(self._next_id, int(ids.max()) + 1)
@@ -761,15 +812,16 @@ class GaussianMixtureMap(BaseEstimator):
             pose = None  # the points were posed already
         weights = np.asarray(model.weights_, dtype=float) / np.sum(model.weights_)
         if pose is not None:  # checks the parameters, as check_mixture does
-            weights, means, covs = transform_params(weights, model.means_,
-                                                    model.covariances_, pose)
+            weights, means, covs = transform_params(weights, model.means_, model.covariances_, pose)
         else:
             weights, means, covs = check_mixture(weights, model.means_, model.covariances_)
         masses = self._frame_masses(model, weights, n_points)
         keep = masses > 0  # a zero-weight component stands for no point: nothing to add
         if not keep.any():
-            raise ValueError("The frame's components all have zero mass (weights times "
-                             "n_points); there is nothing to add.")
+            raise ValueError(
+                "The frame's components all have zero mass (weights times "
+                "n_points); there is nothing to add."
+            )
         self._add_components(masses[keep], means[keep], covs[keep], threshold, checked=True)
         return self
 
@@ -805,8 +857,11 @@ class GaussianMixtureMap(BaseEstimator):
         if isinstance(intr, str):
             intr = Intrinsics.preset(intr)
         transformer = DepthMapTransformer.from_intrinsics(
-            intr, voxel_size=self.voxel_size, pose=pose,
-            min_depth=self.min_depth, max_depth=self.max_depth,
+            intr,
+            voxel_size=self.voxel_size,
+            pose=pose,
+            min_depth=self.min_depth,
+            max_depth=self.max_depth,
         )
         points = transformer.fit_transform(depth)
         est = clone(self.estimator) if self.estimator is not None else IHGaussianMixture()
@@ -854,8 +909,7 @@ class GaussianMixtureMap(BaseEstimator):
             self._reset_state(means.shape[1])
         elif means.shape[1] != self._means.shape[1]:
             raise ValueError(
-                f"The frame has {means.shape[1]} features; "
-                f"the map has {self._means.shape[1]}."
+                f"The frame has {means.shape[1]} features; the map has {self._means.shape[1]}."
             )
         saved = (self._masses.copy(), self._means.copy(), self._covs.copy())
         try:  # a criterion that raises leaves the map as it was
@@ -896,8 +950,15 @@ class GaussianMixtureMap(BaseEstimator):
         self._model = None
 
     def _digest(self):
-        return _delta.state_digest(self._ids, self._masses, self._means, self._covs,
-                                   self._n_frames, self._n_merged, self._frame_mass_total)
+        return _delta.state_digest(
+            self._ids,
+            self._masses,
+            self._means,
+            self._covs,
+            self._n_frames,
+            self._n_merged,
+            self._frame_mass_total,
+        )
 
     def _merge(self, masses, means, covs, threshold):
         """GMMap's rule: each new Gaussian into its nearest map component, moment matched."""
@@ -909,7 +970,7 @@ class GaussianMixtureMap(BaseEstimator):
         for t in np.unique(target[target >= 0]):
             js = np.nonzero(target == t)[0]
             self._masses[t], self._means[t], self._covs[t] = _merge_moments(
-                np.concatenate([self._masses[t:t + 1], masses[js]]),
+                np.concatenate([self._masses[t : t + 1], masses[js]]),
                 np.vstack([self._means[t][None], means[js]]),
                 np.concatenate([self._covs[t][None], covs[js]]),
             )
@@ -938,7 +999,7 @@ class GaussianMixtureMap(BaseEstimator):
         lam_new = np.linalg.eigvalsh(covs)[:, -1]
         found = []
         for start in range(0, lam_map.shape[0], _PAIR_BLOCK):  # bounded memory
-            mm, lm = self._means[start:start + _PAIR_BLOCK], lam_map[start:start + _PAIR_BLOCK]
+            mm, lm = self._means[start : start + _PAIR_BLOCK], lam_map[start : start + _PAIR_BLOCK]
             d2 = np.einsum("ijk,ijk->ij", means[:, None] - mm[None], means[:, None] - mm[None])
             bound = 4.0 * threshold * (lam_new[:, None] + lm[None]) * (1 + 1e-9)
             j, i = np.nonzero(d2 <= bound)
@@ -949,9 +1010,14 @@ class GaussianMixtureMap(BaseEstimator):
             return cand_new, cand_map, np.zeros(0)
         logdet_map = np.linalg.slogdet(self._covs)[1]  # per component, not per pair
         logdet_new = np.linalg.slogdet(covs)[1]
-        dist = _bhattacharyya(self._means[cand_map], self._covs[cand_map],
-                              means[cand_new], covs[cand_new],
-                              logdet_map[cand_map], logdet_new[cand_new])
+        dist = _bhattacharyya(
+            self._means[cand_map],
+            self._covs[cand_map],
+            means[cand_new],
+            covs[cand_new],
+            logdet_map[cand_map],
+            logdet_new[cand_new],
+        )
         keep = dist <= threshold
         cand_new, cand_map, dist = cand_new[keep], cand_map[keep], dist[keep]
         order = np.lexsort((cand_map, dist, cand_new))
@@ -962,8 +1028,12 @@ class GaussianMixtureMap(BaseEstimator):
         if target[j] >= 0:
             return  # merged into a nearer one already
         ok, (M, mu, C) = criterion_prefers_merge(
-            criterion, np.r_[self._masses[t], masses[j]],
-            np.stack([self._means[t], means[j]]), np.stack([self._covs[t], covs[j]]), grid)
+            criterion,
+            np.r_[self._masses[t], masses[j]],
+            np.stack([self._means[t], means[j]]),
+            np.stack([self._covs[t], covs[j]]),
+            grid,
+        )
         if ok:
             self._masses[t], self._means[t], self._covs[t] = M, mu, C
             target[j] = t
@@ -984,31 +1054,54 @@ class GaussianMixtureMap(BaseEstimator):
         if code is not None:  # the kernel walks the pairs; the Python path takes the
             start, patterns = 0, _pattern_table()  # pairs whose cells it cannot pack
             while start < cand_new.shape[0]:
-                stop = merge_pairs(self._masses, self._means, self._covs, masses, means,
-                                   covs, cand_new, cand_map, start, target, patterns,
-                                   code, lambdas, grid)
+                stop = merge_pairs(
+                    self._masses,
+                    self._means,
+                    self._covs,
+                    masses,
+                    means,
+                    covs,
+                    cand_new,
+                    cand_map,
+                    start,
+                    target,
+                    patterns,
+                    code,
+                    lambdas,
+                    grid,
+                )
                 if stop < 0:
                     break
-                self._merge_pair_python(criterion, grid, masses, means, covs,
-                                        int(cand_new[stop]), int(cand_map[stop]), target)
+                self._merge_pair_python(
+                    criterion,
+                    grid,
+                    masses,
+                    means,
+                    covs,
+                    int(cand_new[stop]),
+                    int(cand_map[stop]),
+                    target,
+                )
                 start = stop + 1
         for p in python_pairs:
-            self._merge_pair_python(criterion, grid, masses, means, covs,
-                                    int(cand_new[p]), int(cand_map[p]), target)
+            self._merge_pair_python(
+                criterion, grid, masses, means, covs, int(cand_new[p]), int(cand_map[p]), target
+            )
         # second chance, in context: merge into one of the nearest map components if the
         # neighbourhood is better with it absorbed than appended
         for j in np.unique(cand_new[target[cand_new] < 0]).tolist():
             around = cand_map[cand_new == j][:_CONTEXT]
             if around.shape[0] < 2:
                 continue
-            ms = np.concatenate([self._masses[around], masses[j:j + 1]])
+            ms = np.concatenate([self._masses[around], masses[j : j + 1]])
             mus = np.vstack([self._means[around], means[j][None]])
             cs = np.concatenate([self._covs[around], covs[j][None]])
             if code is not None:
                 counts = _context_counts(ms)
                 pattern = np.vstack([_unit_pattern(int(c)) for c in counts])
-                pos, M, mu, C = context_first_merge(ms, mus, cs, counts, pattern, code,
-                                                    lambdas, grid)
+                pos, M, mu, C = context_first_merge(
+                    ms, mus, cs, counts, pattern, code, lambdas, grid
+                )
                 if pos >= 0:
                     t = int(around[pos])
                     self._masses[t], self._means[t], self._covs[t] = M, mu, C

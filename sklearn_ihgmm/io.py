@@ -18,8 +18,15 @@ from PIL import Image, UnidentifiedImageError
 #: header is refused before any pixel is decoded (a small PNG can declare a huge image).
 MAX_PIXELS = 7680 * 4320
 
-__all__ = ["DepthFrame", "MAX_PIXELS", "read_depth_png", "read_tum_folder", "read_rosbag",
-           "rosbag_topics", "quaternion_to_matrix"]
+__all__ = [
+    "DepthFrame",
+    "MAX_PIXELS",
+    "read_depth_png",
+    "read_tum_folder",
+    "read_rosbag",
+    "rosbag_topics",
+    "quaternion_to_matrix",
+]
 
 _MODES = {
     "1": "1-bit black and white",
@@ -121,7 +128,8 @@ def read_depth_png(path, *, max_pixels=MAX_PIXELS):
     except Image.DecompressionBombError as exc:
         raise ValueError(
             f"{path!r}: {exc} Pillow refuses it before this package's limit; raise "
-            "PIL.Image.MAX_IMAGE_PIXELS as well if the image is genuine.") from None
+            "PIL.Image.MAX_IMAGE_PIXELS as well if the image is genuine."
+        ) from None
     except FileNotFoundError:  # removed since the check above
         raise FileNotFoundError(f"No depth image at {path!r} (the file vanished).") from None
     except UnidentifiedImageError as exc:
@@ -151,8 +159,15 @@ def read_depth_png(path, *, max_pixels=MAX_PIXELS):
 
 # what Pillow raises for a damaged file: OSError ("image file is truncated", "broken
 # data stream"), SyntaxError ("broken PNG file"), zlib and struct errors, ...
-_DAMAGED = (OSError, SyntaxError, ValueError, EOFError, struct.error, zlib.error,
-            Image.DecompressionBombError)
+_DAMAGED = (
+    OSError,
+    SyntaxError,
+    ValueError,
+    EOFError,
+    struct.error,
+    zlib.error,
+    Image.DecompressionBombError,
+)
 
 
 def _check_max_pixels(max_pixels):
@@ -169,7 +184,8 @@ def _check_size(path, size, max_pixels):
         raise ValueError(
             f"{path!r} is a {w}x{h} image ({w * h:,} pixels), above the limit of "
             f"{max_pixels:,} pixels (8K = 7680x4320 by default, see docs/limits.rst); "
-            "pass max_pixels= (ihgmm: --max-pixels N) to read larger images.")
+            "pass max_pixels= (ihgmm: --max-pixels N) to read larger images."
+        )
 
 
 def _check_png_size(path, max_pixels):
@@ -274,8 +290,11 @@ def _real_vector(value, n, name):
         raise ValueError(f"{name} must be {n} real numbers, got shape {arr.shape}: {value!r:.80}.")
     if not np.all(np.isfinite(arr)):
         what = "quaternion" if n == 4 else name
-        raise ValueError(f"{what} must be finite and non-zero, got {arr.tolist()}." if n == 4
-                         else f"{name} must be finite, got {arr.tolist()}.")
+        raise ValueError(
+            f"{what} must be finite and non-zero, got {arr.tolist()}."
+            if n == 4
+            else f"{name} must be finite, got {arr.tolist()}."
+        )
     return arr
 
 

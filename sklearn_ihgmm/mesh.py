@@ -131,14 +131,18 @@ def to_trimesh(model, n_sigma=3.0, color_by="weight", subdivisions=2):
     """
     import trimesh
 
-    if isinstance(n_sigma, bool) or not isinstance(n_sigma, Real) or not (
-        np.isfinite(n_sigma) and n_sigma > 0
+    if (
+        isinstance(n_sigma, bool)
+        or not isinstance(n_sigma, Real)
+        or not (np.isfinite(n_sigma) and n_sigma > 0)
     ):
         raise ValueError(f"n_sigma must be a positive number; got {n_sigma!r}.")
     if color_by not in ("weight", "component"):
         raise ValueError(f"color_by must be 'weight' or 'component'; got {color_by!r}.")
-    if isinstance(subdivisions, bool) or not isinstance(subdivisions, Integral) or not (
-        0 <= subdivisions <= 5
+    if (
+        isinstance(subdivisions, bool)
+        or not isinstance(subdivisions, Integral)
+        or not (0 <= subdivisions <= 5)
     ):
         raise ValueError(f"subdivisions must be an integer in 0..5; got {subdivisions!r}.")
     weights, means, covs = mixture_arrays(model)

@@ -30,6 +30,7 @@ __all__ = [
     "compression_rate",
 ]
 
+
 class VoxelCounts(namedtuple("VoxelCounts", ["overlap", "point_only", "model_only", "exact"])):
     """Cell counts behind R and the coverage rate.
 
@@ -65,8 +66,9 @@ def point_cells(X, grid_size):
     return np.ascontiguousarray(ids.ravel(), dtype=np.int64), np.ascontiguousarray(centres)
 
 
-def counts_from_cells(covered, cell_ids, centres, means, covariances, prec_chol, grid_size,
-                      scratch=None, stamp=0):
+def counts_from_cells(
+    covered, cell_ids, centres, means, covariances, prec_chol, grid_size, scratch=None, stamp=0
+):
     """VoxelCounts of a mixture on points whose cells and coverage are known.
 
     ``covered[i]`` tells whether point ``i`` lies in some 3-sigma ellipsoid.
@@ -102,8 +104,11 @@ def _validate_points(X, model, grid_size):
         )
     if not np.all(np.isfinite(X)):
         raise ValueError("X contains NaN or infinity; drop invalid points first.")
-    if isinstance(grid_size, bool) or not isinstance(grid_size, Real) or not (
-            np.isfinite(grid_size) and grid_size > 0):
+    if (
+        isinstance(grid_size, bool)
+        or not isinstance(grid_size, Real)
+        or not (np.isfinite(grid_size) and grid_size > 0)
+    ):
         raise ValueError(f"grid_size must be a positive number of metres; got {grid_size!r}.")
     means, covs, prec = _components_and_precisions(model)
     if means.shape[1] != 3:
@@ -232,21 +237,17 @@ def compression_rate(X, model):
     """
     shape = np.shape(X)
     if len(shape) != 2 or shape[0] == 0 or shape[1] == 0:
-        raise ValueError(
-            f"X must be a non-empty (n_points, n_features) array; got shape {shape}."
-        )
+        raise ValueError(f"X must be a non-empty (n_points, n_features) array; got shape {shape}.")
     n, d = shape
     try:
         means_shape = np.shape(model.means_)
     except AttributeError as exc:
         raise TypeError(
-            f"model must be a fitted mixture with means_; got {type(model).__name__}. "
-            "Fit it first."
+            f"model must be a fitted mixture with means_; got {type(model).__name__}. Fit it first."
         ) from exc
     if len(means_shape) != 2 or means_shape[1] != d:
         raise ValueError(
-            f"model.means_ must have shape (n_components, {d}) to match X; "
-            f"got {means_shape}."
+            f"model.means_ must have shape (n_components, {d}) to match X; got {means_shape}."
         )
     k = means_shape[0]
     return k * (1 + d + d * (d + 1) // 2) / (n * d)

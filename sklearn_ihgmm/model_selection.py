@@ -75,8 +75,7 @@ def _fit_and_score(estimator, params, frame, scoring):
     est.fit(frame)
     elapsed = time.perf_counter() - start
     points, mixture = _points_and_mixture(est, frame)
-    return (scoring(est, frame), compression_rate(points, mixture),
-            mixture.n_components_, elapsed)
+    return (scoring(est, frame), compression_rate(points, mixture), mixture.n_components_, elapsed)
 
 
 class FrameGridSearch:
@@ -125,8 +124,7 @@ class FrameGridSearch:
     ['lambda_c']
     """
 
-    def __init__(self, estimator, param_grid, *, scoring=None, max_compression=None,
-                 n_jobs=None):
+    def __init__(self, estimator, param_grid, *, scoring=None, max_compression=None, n_jobs=None):
         self.estimator = estimator
         self.param_grid = param_grid
         self.scoring = scoring

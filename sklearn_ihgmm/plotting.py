@@ -35,8 +35,12 @@ import numpy as np
 from ._checks import mixture_arrays
 from ._mixture import to_camera_frame
 
-__all__ = ["plot_depth_and_model", "plot_depth_comparison", "plot_map_from_above",
-           "projected_ellipses"]
+__all__ = [
+    "plot_depth_and_model",
+    "plot_depth_comparison",
+    "plot_map_from_above",
+    "projected_ellipses",
+]
 
 
 def _pyplot():
@@ -138,8 +142,9 @@ def _axes(ax, n, figsize):
     return axes[0].figure, axes
 
 
-def plot_depth_and_model(depth, model, intrinsics, ax=None, *, pose=None, n_sigma=3.0,
-                         cmap="viridis"):
+def plot_depth_and_model(
+    depth, model, intrinsics, ax=None, *, pose=None, n_sigma=3.0, cmap="viridis"
+):
     """Draw a depth image beside its mixture's ellipses projected into the image.
 
     Parameters
@@ -174,7 +179,8 @@ def plot_depth_and_model(depth, model, intrinsics, ax=None, *, pose=None, n_sigm
     z = _metres(depth, intr.depth_scale, "depth")
     fig, axes = _axes(ax, 2, (11, 4.2))
     centres, widths, heights, angles, index, zc = projected_ellipses(
-        model, intr, pose=pose, n_sigma=n_sigma)
+        model, intr, pose=pose, n_sigma=n_sigma
+    )
     valid = z.compressed()
     lo, hi = (valid.min(), valid.max()) if valid.size else (0.0, 1.0)
     norm = Normalize(vmin=lo, vmax=hi if hi > lo else lo + 1.0)
@@ -189,9 +195,16 @@ def plot_depth_and_model(depth, model, intrinsics, ax=None, *, pose=None, n_sigm
         target = axes[0]
         target.imshow(z, cmap=cmap, norm=norm, interpolation="nearest")
     ellipses = EllipseCollection(
-        widths, heights, angles, units="xy", offsets=centres,
-        offset_transform=target.transData, cmap=cmap, norm=norm,
-        facecolors="none", linewidths=1.2,
+        widths,
+        heights,
+        angles,
+        units="xy",
+        offsets=centres,
+        offset_transform=target.transData,
+        cmap=cmap,
+        norm=norm,
+        facecolors="none",
+        linewidths=1.2,
     )
     ellipses.set_array(zc)
     ellipses.set_facecolor("none")
@@ -206,8 +219,9 @@ def plot_depth_and_model(depth, model, intrinsics, ax=None, *, pose=None, n_sigm
     return fig
 
 
-def plot_depth_comparison(original, rendered, *, depth_scale=1.0, ax=None, max_error=None,
-                          cmap="viridis"):
+def plot_depth_comparison(
+    original, rendered, *, depth_scale=1.0, ax=None, max_error=None, cmap="viridis"
+):
     """Draw an original depth image, a rendered one and their difference.
 
     Parameters
@@ -253,8 +267,13 @@ def plot_depth_comparison(original, rendered, *, depth_scale=1.0, ax=None, max_e
     if max_error is None:
         max_error = float(np.percentile(np.abs(e), 99)) if e.size else 1.0
     max_error = max_error if max_error > 0 else 1.0
-    im = axes[2].imshow(np.ma.masked_invalid(err), cmap="RdBu_r", vmin=-max_error,
-                        vmax=max_error, interpolation="nearest")
+    im = axes[2].imshow(
+        np.ma.masked_invalid(err),
+        cmap="RdBu_r",
+        vmin=-max_error,
+        vmax=max_error,
+        interpolation="nearest",
+    )
     if e.size:
         title = f"error: MAE {np.mean(np.abs(e)):.3f} m, RMSE {np.sqrt(np.mean(e**2)):.3f} m"
     else:
@@ -293,8 +312,9 @@ def plot_map_from_above(model, poses=None, ax=None, *, n_sigma=2.0, points=None)
 
     weights, means, covs = mixture_arrays(model)
     if means.shape[1] != 3:
-        raise ValueError(f"plot_map_from_above needs a 3-D model; this one has "
-                         f"{means.shape[1]} features.")
+        raise ValueError(
+            f"plot_map_from_above needs a 3-D model; this one has {means.shape[1]} features."
+        )
     fig, (ax,) = _axes(ax, 1, (7, 6))
     if points is not None:
         P = np.asarray(points, dtype=float)
@@ -303,9 +323,18 @@ def plot_map_from_above(model, poses=None, ax=None, *, n_sigma=2.0, points=None)
     widths = 2 * n_sigma * np.sqrt(np.maximum(vals[:, 1], 0.0))
     heights = 2 * n_sigma * np.sqrt(np.maximum(vals[:, 0], 0.0))
     angles = np.degrees(np.arctan2(vecs[:, 1, 1], vecs[:, 0, 1]))
-    ellipses = EllipseCollection(widths, heights, angles, units="xy", offsets=means[:, :2],
-                                 offset_transform=ax.transData, cmap="viridis",
-                                 alpha=0.45, edgecolors="k", linewidths=0.3)
+    ellipses = EllipseCollection(
+        widths,
+        heights,
+        angles,
+        units="xy",
+        offsets=means[:, :2],
+        offset_transform=ax.transData,
+        cmap="viridis",
+        alpha=0.45,
+        edgecolors="k",
+        linewidths=0.3,
+    )
     ellipses.set_array(means[:, 2])
     ax.add_collection(ellipses)
     fig.colorbar(ellipses, ax=ax, label="component height z (m)", shrink=0.8)

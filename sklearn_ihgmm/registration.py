@@ -69,8 +69,7 @@ from scipy.spatial import cKDTree
 from ._checks import check_rigid_pose
 from ._kernels import registration as _k
 
-__all__ = ["register", "track", "RegistrationResult", "RegistrationWarning",
-           "rotation_grid"]
+__all__ = ["register", "track", "RegistrationResult", "RegistrationWarning", "rotation_grid"]
 
 _METHODS = ("l2", "likelihood")
 #: Pairs further apart than this many standard deviations (of the widest axes) are
@@ -147,8 +146,9 @@ class RegistrationResult:
         Seconds spent.
     """
 
-    def __init__(self, pose, fitness, objective, converged, n_iter, information, n_pairs,
-                 message, seconds):
+    def __init__(
+        self, pose, fitness, objective, converged, n_iter, information, n_pairs, message, seconds
+    ):
         self.pose = pose
         self.fitness = float(fitness)
         self.objective = float(objective)
@@ -165,8 +165,10 @@ class RegistrationResult:
         return np.linalg.pinv(self.information, hermitian=True)
 
     def __repr__(self):
-        return (f"RegistrationResult(fitness={self.fitness:.4f}, converged={self.converged}, "
-                f"n_iter={self.n_iter}, message={self.message!r})")
+        return (
+            f"RegistrationResult(fitness={self.fitness:.4f}, converged={self.converged}, "
+            f"n_iter={self.n_iter}, message={self.message!r})"
+        )
 
 
 # ------------------------------------------------------------------ inputs
@@ -207,8 +209,9 @@ class _Mixture:
 def _point_gaussians(points, name, n_neighbors=20):
     n = points.shape[0]
     if n < 4:
-        raise ValueError(f"{name}: a point array needs at least 4 points to estimate local "
-                         f"covariances; got {n}.")
+        raise ValueError(
+            f"{name}: a point array needs at least 4 points to estimate local covariances; got {n}."
+        )
     k = min(n_neighbors, n)
     _, idx = cKDTree(points).query(points, k=k)
     nb = points[idx]
@@ -226,14 +229,19 @@ def _as_mixture(obj, name):
             m = np.ascontiguousarray(obj.means_, dtype=np.float64)
             c = np.ascontiguousarray(obj.covariances_, dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name}: its weights_, means_ and covariances_ must be numeric "
-                             f"arrays ({exc}).") from None
+            raise ValueError(
+                f"{name}: its weights_, means_ and covariances_ must be numeric arrays ({exc})."
+            ) from None
         if w.ndim != 1 or w.shape[0] == 0 or m.shape != (w.shape[0], 3):
-            raise ValueError(f"{name} must be a non-empty 3-D mixture: weights_ (k,), means_ "
-                             f"(k, 3); got {w.shape} and {m.shape}.")
+            raise ValueError(
+                f"{name} must be a non-empty 3-D mixture: weights_ (k,), means_ "
+                f"(k, 3); got {w.shape} and {m.shape}."
+            )
         if c.shape != (w.shape[0], 3, 3):
-            raise ValueError(f"{name} must have full covariances_ of shape ({w.shape[0]}, 3, 3) "
-                             f"(covariance_type='full'); got {c.shape}.")
+            raise ValueError(
+                f"{name} must have full covariances_ of shape ({w.shape[0]}, 3, 3) "
+                f"(covariance_type='full'); got {c.shape}."
+            )
         if not (np.isfinite(w).all() and np.isfinite(m).all() and np.isfinite(c).all()):
             raise ValueError(f"{name}: its parameters contain NaN or inf.")
         if np.any(w < 0) or not w.sum() > 0:
@@ -246,11 +254,15 @@ def _as_mixture(obj, name):
     try:
         points = np.array(obj, dtype=np.float64, order="C")
     except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a fitted mixture (weights_, means_, covariances_) "
-                        f"or an (n, 3) point array; got {type(obj).__name__}.") from None
+        raise TypeError(
+            f"{name} must be a fitted mixture (weights_, means_, covariances_) "
+            f"or an (n, 3) point array; got {type(obj).__name__}."
+        ) from None
     if points.ndim != 2 or points.shape[1] != 3:
-        raise ValueError(f"{name} must be a fitted mixture or an (n, 3) point array; got an "
-                         f"array of shape {points.shape}.")
+        raise ValueError(
+            f"{name} must be a fitted mixture or an (n, 3) point array; got an "
+            f"array of shape {points.shape}."
+        )
     if not np.isfinite(points).all():
         raise ValueError(f"{name}: the points contain NaN or inf.")
     return _point_gaussians(points, name)
@@ -262,8 +274,9 @@ def _check_pose(init):
     try:  # the package's rule: R within 1e-3 of a rotation, made exact
         R, t = check_rigid_pose(init)
     except ValueError as exc:
-        raise ValueError(f"init must be rigid, a finite 4x4 transform [[R, t], [0, 0, 0, 1]]: "
-                         f"{exc}") from None
+        raise ValueError(
+            f"init must be rigid, a finite 4x4 transform [[R, t], [0, 0, 0, 1]]: {exc}"
+        ) from None
     return _orthonormal(R), t
 
 
@@ -285,8 +298,9 @@ def _check_scales(scales):
     except (TypeError, ValueError):
         arr = np.array([np.nan])
     if arr.shape[0] == 0 or not np.isfinite(arr).all() or np.any(arr < 0):
-        raise ValueError(f"scales must be a non-empty sequence of finite numbers >= 0 "
-                         f"(metres); got {scales!r}.")
+        raise ValueError(
+            f"scales must be a non-empty sequence of finite numbers >= 0 (metres); got {scales!r}."
+        )
     return arr
 
 
@@ -309,8 +323,7 @@ def _pairs(src, tgt, R, t, s2, margin=_MARGIN):
     indices = np.ascontiguousarray(found["j"][order], dtype=np.int64)
     indptr = np.zeros(src.n + 1, dtype=np.int64)
     np.cumsum(np.bincount(ii, minlength=src.n), out=indptr[1:])
-    return _k.prune_pairs(moved, src.lmax, tgt.m, tgt.lmax, indptr, indices, s2, _N_SIGMA,
-                          margin)
+    return _k.prune_pairs(moved, src.lmax, tgt.m, tgt.lmax, indptr, indices, s2, _N_SIGMA, margin)
 
 
 def _refine(src, tgt, R, t, scales, outlier, max_iter, tol, weights=None):
@@ -335,9 +348,28 @@ def _refine(src, tgt, R, t, scales, outlier, max_iter, tol, weights=None):
             pairs = indptr, indices = _pairs(src, tgt, R, t, s2)
             if indices.shape[0] == 0:
                 return 0.0, n_iter, 3, np.zeros((6, 6)), pairs
-            f, n, status = _k.optimise(R, t, ws, src.m, src.c, wt, tgt.m, tgt.c, indptr,
-                                       indices, s2, outlier, max(max_iter - n_iter, 1), stage_tol,
-                                       src.centroid, _MARGIN, work_m, work_c, grad, hess)
+            f, n, status = _k.optimise(
+                R,
+                t,
+                ws,
+                src.m,
+                src.c,
+                wt,
+                tgt.m,
+                tgt.c,
+                indptr,
+                indices,
+                s2,
+                outlier,
+                max(max_iter - n_iter, 1),
+                stage_tol,
+                src.centroid,
+                _MARGIN,
+                work_m,
+                work_c,
+                grad,
+                hess,
+            )
             n_iter += n
             if status != 2:
                 break
@@ -355,18 +387,21 @@ def _reweighted(src, tgt, R, t, refined, max_iter, tol):
     work_m, work_c = np.empty_like(src.m), np.empty_like(src.c)
     _k.move_mixture(R, t, src.m, src.c, work_m, work_c)
     ws, wt = np.empty(src.n), np.empty(tgt.n)
-    _k.robust_weights(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, indptr, indices,
-                      _ROBUST_SCALE, ws, wt)
+    _k.robust_weights(
+        src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, indptr, indices, _ROBUST_SCALE, ws, wt
+    )
     R0, t0 = R.copy(), t.copy()
-    _, n, status, hess, pairs = _refine(src, tgt, R, t, (0.0,), -1.0,
-                                        max(max_iter - n_iter, 1), tol, (ws, wt))
+    _, n, status, hess, pairs = _refine(
+        src, tgt, R, t, (0.0,), -1.0, max(max_iter - n_iter, 1), tol, (ws, wt)
+    )
     if status < 0 or pairs[1].shape[0] == 0:  # pragma: no cover - keep the start
         R[:, :], t[:] = R0, t0
         pairs = _pairs(src, tgt, R, t, 0.0)
     _k.move_mixture(R, t, src.m, src.c, work_m, work_c)
     grad = np.empty(6)
-    f = _k.cross_term(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, pairs[0], pairs[1], 0.0,
-                      -1.0, True, grad, hess)
+    f = _k.cross_term(
+        src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, pairs[0], pairs[1], 0.0, -1.0, True, grad, hess
+    )
     return f, n_iter + n, status, hess, pairs
 
 
@@ -376,8 +411,7 @@ def _overlap(src, tgt, R, t, pairs=None):
     work_m, work_c = np.empty_like(src.m), np.empty_like(src.c)
     _k.move_mixture(R, t, src.m, src.c, work_m, work_c)
     g, h = np.empty(6), np.empty((6, 6))
-    return _k.cross_term(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, ip, ix, 0.0, -1.0,
-                         False, g, h)
+    return _k.cross_term(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, ip, ix, 0.0, -1.0, False, g, h)
 
 
 def _fitness(src, tgt, pq):
@@ -395,9 +429,11 @@ def _degeneracy(src, info):
     if not lam[-1] > 0:
         return "the two mixtures do not overlap at the pose"
     if lam[0] < _DEGENERATE_CURVATURE:
-        return (f"the overlap does not constrain all six degrees of freedom (weakest "
-                f"curvature {max(lam[0], 0.0):.2g} / extent^2 < {_DEGENERATE_CURVATURE:g}; "
-                "e.g. a single plane or a corridor)")
+        return (
+            f"the overlap does not constrain all six degrees of freedom (weakest "
+            f"curvature {max(lam[0], 0.0):.2g} / extent^2 < {_DEGENERATE_CURVATURE:g}; "
+            "e.g. a single plane or a corridor)"
+        )
     return None
 
 
@@ -405,10 +441,16 @@ def _check_options(method, scales, outlier_density, max_iter, tol):
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}; got {method!r}.")
     scales = _check_scales(scales)
-    if isinstance(outlier_density, bool) or not isinstance(outlier_density, Real) or \
-            not np.isfinite(outlier_density) or outlier_density <= 0:
-        raise ValueError(f"outlier_density must be a finite number > 0 (per cubic metre); "
-                         f"got {outlier_density!r}.")
+    if (
+        isinstance(outlier_density, bool)
+        or not isinstance(outlier_density, Real)
+        or not np.isfinite(outlier_density)
+        or outlier_density <= 0
+    ):
+        raise ValueError(
+            f"outlier_density must be a finite number > 0 (per cubic metre); "
+            f"got {outlier_density!r}."
+        )
     if isinstance(max_iter, bool) or not isinstance(max_iter, Integral) or max_iter < 1:
         raise ValueError(f"max_iter must be a positive integer; got {max_iter!r}.")
     if isinstance(tol, bool) or not isinstance(tol, Real) or not np.isfinite(tol) or tol <= 0:
@@ -417,9 +459,21 @@ def _check_options(method, scales, outlier_density, max_iter, tol):
     return scales, outlier, int(max_iter), float(tol)
 
 
-def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
-             global_search=False, robust=False, outlier_density=1.0, max_iter=100, tol=1e-6,
-             coarse_size=0.5, n_rotations=256):
+def register(
+    source,
+    target,
+    init=None,
+    *,
+    method="l2",
+    scales=(0.02, 0.0),
+    global_search=False,
+    robust=False,
+    outlier_density=1.0,
+    max_iter=100,
+    tol=1e-6,
+    coarse_size=0.5,
+    n_rotations=256,
+):
     """The rigid motion that carries ``source`` onto ``target``.
 
     Parameters
@@ -491,16 +545,16 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
     (True, True)
     """
     start = time.perf_counter()
-    scales, outlier, max_iter, tol = _check_options(method, scales, outlier_density,
-                                                    max_iter, tol)
+    scales, outlier, max_iter, tol = _check_options(method, scales, outlier_density, max_iter, tol)
     if not isinstance(robust, (bool, np.bool_)):
         raise ValueError(f"robust must be True or False; got {robust!r}.")
     src = _as_mixture(source, "source")
     tgt = _as_mixture(target, "target")
     R, t = _check_pose(init)
     if global_search:
-        R, t, n_iter = _global(src, tgt, R, t, outlier, scales, max_iter, tol, coarse_size,
-                               n_rotations)
+        R, t, n_iter = _global(
+            src, tgt, R, t, outlier, scales, max_iter, tol, coarse_size, n_rotations
+        )
         refined = _refine(src, tgt, R, t, scales[-1:], outlier, max_iter, tol)
         n_iter += refined[1]
         refined = refined[:1] + (n_iter,) + refined[2:]
@@ -509,8 +563,16 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
     exact_l2 = outlier < 0 and scales[-1] == 0
     if refined is None:
         # robust: the weights need the exact optimum only roughly (_WEIGHTS_TOL)
-        refined = _refine(src, tgt, R, t, scales, outlier, max_iter,
-                          max(tol, _WEIGHTS_TOL) if robust and exact_l2 else tol)
+        refined = _refine(
+            src,
+            tgt,
+            R,
+            t,
+            scales,
+            outlier,
+            max_iter,
+            max(tol, _WEIGHTS_TOL) if robust and exact_l2 else tol,
+        )
         n_iter = refined[1]
     if robust and exact_l2:
         refined = _reweighted(src, tgt, R, t, refined, max_iter, tol)
@@ -522,8 +584,13 @@ def register(source, target, init=None, *, method="l2", scales=(0.02, 0.0),
     return _result(src, tgt, R, t, f, n_iter, status, hess, pairs, exact_l2, start)
 
 
-_STATUS = {0: "converged", 1: "max_iter reached", 2: "moved beyond the pair search",
-           3: "no step increases the objective", -1: "a pair covariance is not positive definite"}
+_STATUS = {
+    0: "converged",
+    1: "max_iter reached",
+    2: "moved beyond the pair search",
+    3: "no step increases the objective",
+    -1: "a pair covariance is not positive definite",
+}
 
 
 def _result(src, tgt, R, t, f, n_iter, status, hess, pairs, exact_l2, start):
@@ -541,24 +608,40 @@ def _result(src, tgt, R, t, f, n_iter, status, hess, pairs, exact_l2, start):
     message = _STATUS[status]
     problem = None
     if src.n < 2 or tgt.n < 2:
-        problem = (f"the {'source' if src.n < 2 else 'target'} has a single component: one "
-                   "Gaussian does not determine a pose")
+        problem = (
+            f"the {'source' if src.n < 2 else 'target'} has a single component: one "
+            "Gaussian does not determine a pose"
+        )
     elif n_pairs == 0 or not pq > 0:
         problem = "the two mixtures do not overlap (no component pair within 3 sigma)"
     elif min(src.flatness, tgt.flatness) < _FLAT:
         which = "source" if src.flatness <= tgt.flatness else "target"
-        problem = (f"the {which} is a single plane (thickness / extent "
-                   f"{min(src.flatness, tgt.flatness):.2g} < {_FLAT:g}): sliding and "
-                   "turning in the plane are not determined")
+        problem = (
+            f"the {which} is a single plane (thickness / extent "
+            f"{min(src.flatness, tgt.flatness):.2g} < {_FLAT:g}): sliding and "
+            "turning in the plane are not determined"
+        )
     else:
         problem = _degeneracy(src, info)
     if problem is not None:
-        warnings.warn(f"register: {problem}; the pose is not determined (converged=False).",
-                      RegistrationWarning, stacklevel=3)
+        warnings.warn(
+            f"register: {problem}; the pose is not determined (converged=False).",
+            RegistrationWarning,
+            stacklevel=3,
+        )
         message = problem
     converged = status == 0 and problem is None
-    return RegistrationResult(_pose(R, t), fitness, f, converged, n_iter, info * src.n_points,
-                              n_pairs, message, time.perf_counter() - start)
+    return RegistrationResult(
+        _pose(R, t),
+        fitness,
+        f,
+        converged,
+        n_iter,
+        info * src.n_points,
+        n_pairs,
+        message,
+        time.perf_counter() - start,
+    )
 
 
 # ----------------------------------------------------------- global search
@@ -590,11 +673,14 @@ def rotation_grid(n):
     beta = 2.0 * np.pi * s / psi
     x, y = r * np.sin(alpha), r * np.cos(alpha)
     z, w = big * np.sin(beta), big * np.cos(beta)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-    ], 1)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        1,
+    )
 
 
 def _coarse(mix, size):
@@ -605,26 +691,35 @@ def _coarse(mix, size):
     w = np.bincount(inv, mix.w)
     mean = np.stack([np.bincount(inv, mix.w * mix.m[:, a]) for a in range(3)], 1) / w[:, None]
     second = mix.c + mix.m[:, :, None] * mix.m[:, None, :]
-    cov = np.stack([np.bincount(inv, mix.w * second[:, a, b])
-                    for a in range(3) for b in range(3)], 1).reshape(-1, 3, 3) / w[:, None, None]
+    cov = (
+        np.stack(
+            [np.bincount(inv, mix.w * second[:, a, b]) for a in range(3) for b in range(3)], 1
+        ).reshape(-1, 3, 3)
+        / w[:, None, None]
+    )
     cov -= mean[:, :, None] * mean[:, None, :]
     cov = 0.5 * (cov + np.swapaxes(cov, 1, 2)) + 1e-6 * np.eye(3)
-    return _Mixture(w, np.ascontiguousarray(mean), np.ascontiguousarray(cov), mix.n_points,
-                    "coarse mixture")
+    return _Mixture(
+        w, np.ascontiguousarray(mean), np.ascontiguousarray(cov), mix.n_points, "coarse mixture"
+    )
 
 
 def _global(src, tgt, R0, t0, outlier, scales, max_iter, tol, coarse_size, n_rotations):
     """The best pose over a rotation grid: coarse candidates, then the full refinement."""
-    if isinstance(coarse_size, bool) or not isinstance(coarse_size, Real) or \
-            not coarse_size > 0 or not np.isfinite(coarse_size):
+    if (
+        isinstance(coarse_size, bool)
+        or not isinstance(coarse_size, Real)
+        or not coarse_size > 0
+        or not np.isfinite(coarse_size)
+    ):
         raise ValueError(f"coarse_size must be a finite number > 0; got {coarse_size!r}.")
-    if isinstance(n_rotations, bool) or not isinstance(n_rotations, Integral) or \
-            n_rotations < 1:
+    if isinstance(n_rotations, bool) or not isinstance(n_rotations, Integral) or n_rotations < 1:
         raise ValueError(f"n_rotations must be a positive integer; got {n_rotations!r}.")
     cs, ct = _coarse(src, coarse_size), _coarse(tgt, coarse_size)
     wide = (coarse_size / 2.0,)
-    candidates = [(R0, t0)] + [(Rc, ct.centroid - Rc @ cs.centroid)
-                               for Rc in rotation_grid(int(n_rotations))]
+    candidates = [(R0, t0)] + [
+        (Rc, ct.centroid - Rc @ cs.centroid) for Rc in rotation_grid(int(n_rotations))
+    ]
     scored = []
     n_iter = 0
     for Rc, tc in candidates:
@@ -635,8 +730,9 @@ def _global(src, tgt, R0, t0, outlier, scales, max_iter, tol, coarse_size, n_rot
     scored.sort(key=lambda x: -x[0])
     best = None
     for _, R, t in scored[:4]:
-        f, n, _, _, _ = _refine(src, tgt, R, t, (coarse_size / 4.0,) + tuple(scales[:-1]),
-                                outlier, max_iter, 1e-6)
+        f, n, _, _, _ = _refine(
+            src, tgt, R, t, (coarse_size / 4.0,) + tuple(scales[:-1]), outlier, max_iter, 1e-6
+        )
         n_iter += n
         score = _fitness(src, tgt, _overlap(src, tgt, R, t))
         if best is None or score > best[0]:
@@ -699,16 +795,20 @@ def track(frames, *, map=None, initial_pose=None, return_results=False, **option
     [[0.0, 0.0, 0.0], [0.02, 0.0, 0.01], [0.04, 0.0, 0.02]]
     """
     if "init" in options or "global_search" in options:
-        raise TypeError("track() chooses each registration's init itself; init and "
-                        "global_search are not options of track().")
+        raise TypeError(
+            "track() chooses each registration's init itself; init and "
+            "global_search are not options of track()."
+        )
     current = np.eye(4) if initial_pose is None else _pose(*_check_pose(initial_pose))
     poses, results = [current], []
     previous, motion = None, np.eye(4)
     for k, frame in enumerate(frames):
         if map is not None and not hasattr(frame, "means_"):
-            raise ValueError(f"frame {k}: frame-to-map tracking adds fitted mixtures to the "
-                             "map; fit the points first (e.g. IHGaussianMixture().fit), or "
-                             "track point arrays with map=None.")
+            raise ValueError(
+                f"frame {k}: frame-to-map tracking adds fitted mixtures to the "
+                "map; fit the points first (e.g. IHGaussianMixture().fit), or "
+                "track point arrays with map=None."
+            )
         if k == 0:
             if map is not None:
                 map.add(frame, pose=current)

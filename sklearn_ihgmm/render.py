@@ -97,8 +97,12 @@ def _camera(fx, fy, cx, cy, intrinsics):
         return intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy
     if any(v is None for v in (fx, fy, cx, cy)):
         raise ValueError("Pass the camera: fx, fy, cx and cy, or intrinsics=.")
-    return (check_real(fx, "fx", positive=True), check_real(fy, "fy", positive=True),
-            check_real(cx, "cx"), check_real(cy, "cy"))
+    return (
+        check_real(fx, "fx", positive=True),
+        check_real(fy, "fy", positive=True),
+        check_real(cx, "cx"),
+        check_real(cy, "cy"),
+    )
 
 
 def render_depth(
@@ -171,8 +175,13 @@ def render_depth(
         raise ValueError(f"method must be one of {sorted(RENDER_METHODS)}; got {method!r}.")
     fx, fy, cx, cy = _camera(fx, fy, cx, cy, intrinsics)
     for name, v in (("width", width), ("height", height)):
-        if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v) \
-                or int(v) != v or int(v) < 1:
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, Real)
+            or not math.isfinite(v)
+            or int(v) != v
+            or int(v) < 1
+        ):
             raise ValueError(f"{name} must be a positive integer; got {v!r}.")
     width, height = int(width), int(height)
     if width * height > MAX_PIXELS:
@@ -192,17 +201,32 @@ def render_depth(
     with np.errstate(divide="ignore"):
         scores = np.log(weights) - 0.5 * np.linalg.slogdet(covs)[1]
     boxes = ellipsoid_boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near)
-    return render_components(means, np.ascontiguousarray(precs), scores, boxes, n_sigma,
-                   fx, fy, cx, cy, width, height, near, RENDER_METHODS[method])
+    return render_components(
+        means,
+        np.ascontiguousarray(precs),
+        scores,
+        boxes,
+        n_sigma,
+        fx,
+        fy,
+        cx,
+        cy,
+        width,
+        height,
+        near,
+        RENDER_METHODS[method],
+    )
 
 
 # Turbo colour map (Mikhailov, Google AI blog 2019, Apache 2.0): its polynomial fit,
 # coefficients of 1, x, ..., x^5 for red, green and blue
-_TURBO = np.array([
-    [0.13572138, 4.61539260, -42.66032258, 132.13108234, -152.94239396, 59.28637943],
-    [0.09140261, 2.19418839, 4.84296658, -14.18503333, 4.27729857, 2.82956604],
-    [0.10667330, 12.64194608, -60.58204836, 110.36276771, -89.90310912, 27.34824973],
-])
+_TURBO = np.array(
+    [
+        [0.13572138, 4.61539260, -42.66032258, 132.13108234, -152.94239396, 59.28637943],
+        [0.09140261, 2.19418839, 4.84296658, -14.18503333, 4.27729857, 2.82956604],
+        [0.10667330, 12.64194608, -60.58204836, 110.36276771, -89.90310912, 27.34824973],
+    ]
+)
 
 
 def depth_preview(depth):

@@ -89,8 +89,12 @@ def progress(items, label, *, total=None, enabled=None):
     for item in items:
         if show:
             filled = int(30 * done / total)
-            print(f"\r{label} [{'#' * filled}{'.' * (30 - filled)}] {done}/{total}",
-                  end="", file=sys.stderr, flush=True)
+            print(
+                f"\r{label} [{'#' * filled}{'.' * (30 - filled)}] {done}/{total}",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
         yield item
         done += 1
     if show:
@@ -170,9 +174,21 @@ def _dask_client(scheduler, stack):
     return client
 
 
-def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, pixel_stride=1,
-                    n_jobs=None, prefer="threads", scheduler=None, show_progress=None,
-                    return_as="list", min_depth=0.0, max_depth=None):
+def compress_frames(
+    depths,
+    intrinsics,
+    *,
+    estimator=None,
+    voxel_size=0.1,
+    pixel_stride=1,
+    n_jobs=None,
+    prefer="threads",
+    scheduler=None,
+    show_progress=None,
+    return_as="list",
+    min_depth=0.0,
+    max_depth=None,
+):
     """Compress a sequence of depth images, each into its own mixture.
 
     Parameters
@@ -249,15 +265,21 @@ def compress_frames(depths, intrinsics, *, estimator=None, voxel_size=0.1, pixel
     if return_as not in ("list", "generator"):
         raise ValueError(f"return_as must be 'list' or 'generator', got {return_as!r}.")
     camera = Intrinsics.coerce(intrinsics)
-    transformer = DepthMapTransformer.from_intrinsics(camera, voxel_size=voxel_size,
-                                                      pixel_stride=pixel_stride,
-                                                      min_depth=min_depth, max_depth=max_depth)
+    transformer = DepthMapTransformer.from_intrinsics(
+        camera,
+        voxel_size=voxel_size,
+        pixel_stride=pixel_stride,
+        min_depth=min_depth,
+        max_depth=max_depth,
+    )
     check_parameters(transformer)  # a bad voxel_size or pixel_stride fails here, not per frame
     estimator = IHGaussianMixture() if estimator is None else estimator
     frames = list(depths)
     fitted = {}  # image width -> fitted transformer (shared by threads; per process otherwise)
-    jobs = (delayed(_compress_one)(i, *_frame_source(d), transformer, clone(estimator), fitted)
-            for i, d in enumerate(frames))
+    jobs = (
+        delayed(_compress_one)(i, *_frame_source(d), transformer, clone(estimator), fitted)
+        for i, d in enumerate(frames)
+    )
     stack = contextlib.ExitStack()  # a Dask client opened here lives until the last frame
     try:
         if scheduler is None:

@@ -50,7 +50,18 @@ def write_tum_folder(root, seq):
         Image.fromarray(depth).save(root / "depth" / f"{100 + t:.6f}.png")
         q = Rotation.from_matrix(pose[:3, :3]).as_quat()
         lines.append(f"{100 + t:.6f} " + " ".join(f"{v:.9f}" for v in (*pose[:3, 3], *q)))
-    (root / "groundtruth.txt").write_text("# timestamp tx ty tz qx qy qz qw\n"
-                                          + "\n".join(lines) + "\n")
-    return ["--fx", str(seq.fx), "--fy", str(seq.fy), "--cx", str(seq.cx), "--cy",
-            str(seq.cy), "--depth-scale", str(seq.depth_scale)]
+    (root / "groundtruth.txt").write_text(
+        "# timestamp tx ty tz qx qy qz qw\n" + "\n".join(lines) + "\n"
+    )
+    return [
+        "--fx",
+        str(seq.fx),
+        "--fy",
+        str(seq.fy),
+        "--cx",
+        str(seq.cx),
+        "--cy",
+        str(seq.cy),
+        "--depth-scale",
+        str(seq.depth_scale),
+    ]

@@ -21,8 +21,16 @@ INT_DTYPES = [np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16, np.uin
 
 FLOAT_DTYPES = [np.float16, np.float32, np.float64]
 
-LEAKS = (IndexError, ZeroDivisionError, KeyError, AttributeError, OverflowError,
-         FloatingPointError, UnboundLocalError, SystemError)
+LEAKS = (
+    IndexError,
+    ZeroDivisionError,
+    KeyError,
+    AttributeError,
+    OverflowError,
+    FloatingPointError,
+    UnboundLocalError,
+    SystemError,
+)
 
 
 def check_message(exc, *words):
@@ -36,8 +44,24 @@ def check_message(exc, *words):
 finite_big = st.floats(-1e308, 1e308, allow_nan=False, allow_infinity=False)
 
 special_floats = st.sampled_from(
-    [0.0, -0.0, 5e-324, -5e-324, 2.2e-308, 1e-300, 1e-30, 1.0, 1e30, 1e300, 1.7e308,
-     -1.0, -1e30, np.nan, np.inf, -np.inf]
+    [
+        0.0,
+        -0.0,
+        5e-324,
+        -5e-324,
+        2.2e-308,
+        1e-300,
+        1e-30,
+        1.0,
+        1e30,
+        1e300,
+        1.7e308,
+        -1.0,
+        -1e30,
+        np.nan,
+        np.inf,
+        -np.inf,
+    ]
 )
 
 # a camera parameter: in range, at and beyond the bounds, or not a number at all
@@ -46,16 +70,30 @@ param = st.one_of(
     st.floats(0.01, 2000.0),
     special_floats,
     st.integers(-5, 5000),
-    st.sampled_from([10**400, -(10**400), True, None, "525", np.float32(500.0),
-                     np.int64(300), [500.0], complex(1, 1)]),
+    st.sampled_from(
+        [
+            10**400,
+            -(10**400),
+            True,
+            None,
+            "525",
+            np.float32(500.0),
+            np.int64(300),
+            [500.0],
+            complex(1, 1),
+        ]
+    ),
 )
 
 
 @st.composite
 def depth_images(draw, max_side=24):
     """Depth images of every dtype and layout, with invalid and extreme values."""
-    dtype = draw(st.sampled_from(INT_DTYPES + FLOAT_DTYPES + [np.float64] * 3
-                                 + [bool, object, np.complex128]))
+    dtype = draw(
+        st.sampled_from(
+            INT_DTYPES + FLOAT_DTYPES + [np.float64] * 3 + [bool, object, np.complex128]
+        )
+    )
     h = draw(st.sampled_from([0, 1, 1, 2, 3]) | st.integers(1, max_side))
     w = draw(st.sampled_from([0, 1, 1, 2, 3]) | st.integers(1, max_side))
     fill = draw(st.sampled_from(["random", "zeros", "single", "extreme", "constant"]))
@@ -68,9 +106,19 @@ def depth_images(draw, max_side=24):
             finfo = np.finfo(dt)
             elements = st.one_of(
                 st.floats(0, 20000, width=dt.itemsize * 8),
-                st.sampled_from([0.0, -1.0, np.nan, np.inf, -np.inf, float(finfo.max),
-                                 float(finfo.tiny), float(finfo.smallest_subnormal),
-                                 1e30 if dt.itemsize > 2 else 6e4]),
+                st.sampled_from(
+                    [
+                        0.0,
+                        -1.0,
+                        np.nan,
+                        np.inf,
+                        -np.inf,
+                        float(finfo.max),
+                        float(finfo.tiny),
+                        float(finfo.smallest_subnormal),
+                        1e30 if dt.itemsize > 2 else 6e4,
+                    ]
+                ),
             )
         else:
             info = np.iinfo(dt)
@@ -104,8 +152,23 @@ def depth_images(draw, max_side=24):
 
 @st.composite
 def poses(draw):
-    kind = draw(st.sampled_from(["none", "none", "rigid", "rigid", "affine", "nan", "shape",
-                                 "lastrow", "huge", "list", "text"]))
+    kind = draw(
+        st.sampled_from(
+            [
+                "none",
+                "none",
+                "rigid",
+                "rigid",
+                "affine",
+                "nan",
+                "shape",
+                "lastrow",
+                "huge",
+                "list",
+                "text",
+            ]
+        )
+    )
     if kind == "none":
         return None
     seed = draw(st.integers(0, 2**32 - 1))
@@ -116,7 +179,8 @@ def poses(draw):
         pose[:3, :3] *= draw(st.floats(-3, 3))
     elif kind == "nan":
         pose[draw(st.integers(0, 3)), draw(st.integers(0, 3))] = draw(
-            st.sampled_from([np.nan, np.inf, -np.inf]))
+            st.sampled_from([np.nan, np.inf, -np.inf])
+        )
     elif kind == "shape":
         return draw(st.sampled_from([np.eye(3), np.eye(4)[:3], np.eye(5), np.ones(16), 1.0]))
     elif kind == "lastrow":
@@ -183,8 +247,9 @@ def pose_problem(pose):
     return None
 
 
-def reference_points(depth, fx, fy, cx, cy, scale, min_depth=0.0, max_depth=None, pose=None,
-                     magnitude=False):
+def reference_points(
+    depth, fx, fy, cx, cy, scale, min_depth=0.0, max_depth=None, pose=None, magnitude=False
+):
     """Vectorised pinhole back-projection of the valid pixels, straight from the formula."""
     values = np.asarray(depth).astype(np.float64)
     max_depth = np.inf if max_depth is None else float(max_depth)
@@ -193,8 +258,9 @@ def reference_points(depth, fx, fy, cx, cy, scale, min_depth=0.0, max_depth=None
         valid = (values > 0) & np.isfinite(z) & (z > float(min_depth)) & (z <= max_depth)
         v, u = np.nonzero(valid)
         z = z[v, u]
-        rays = np.stack([(u - float(cx)) / float(fx), (v - float(cy)) / float(fy),
-                         np.ones(u.shape)], axis=1)
+        rays = np.stack(
+            [(u - float(cx)) / float(fx), (v - float(cy)) / float(fy), np.ones(u.shape)], axis=1
+        )
         if pose is None:
             points = rays * z[:, None]
         else:  # z (R ray) + t, as R (z ray) + t would overflow where R shrinks the point
@@ -231,8 +297,9 @@ def pose_magnitude(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose):
     """Size of the terms of R p + t, for a tolerance that survives cancellation."""
     if pose is None:
         return None
-    return reference_points(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose,
-                            magnitude=True)
+    return reference_points(
+        depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, magnitude=True
+    )
 
 
 _TILTED = np.eye(4)
@@ -245,8 +312,9 @@ _TILTED[:3, 3] = [1.5, -2.0, 0.25]
 @st.composite
 def clouds(draw, n_features=3, max_n=12):
     n = draw(st.integers(0, max_n))
-    kind = draw(st.sampled_from(["raw", "duplicates", "collinear", "mixed", "extreme", "ints",
-                                 "nan"]))
+    kind = draw(
+        st.sampled_from(["raw", "duplicates", "collinear", "mixed", "extreme", "ints", "nan"])
+    )
     scale = draw(st.sampled_from([1e-9, 1e-3, 1.0, 1e3, 1e6]))
     X = draw(arrays(np.float64, (n, n_features), elements=st.floats(-1, 1))) * scale
     if kind == "duplicates" and n:
@@ -254,16 +322,21 @@ def clouds(draw, n_features=3, max_n=12):
     elif kind == "collinear":
         X = np.outer(X[:, 0], np.arange(1.0, n_features + 1))
     elif kind == "mixed" and n:
-        X = X * np.asarray(draw(arrays(np.float64, n, elements=st.sampled_from(
-            [1e-9, 1.0, 1e6, 1e12]))))[:, None]
+        X = (
+            X
+            * np.asarray(
+                draw(arrays(np.float64, n, elements=st.sampled_from([1e-9, 1.0, 1e6, 1e12])))
+            )[:, None]
+        )
     elif kind == "extreme" and n:
-        X.flat[draw(st.integers(0, X.size - 1))] = draw(st.sampled_from(
-            [1.7e308, -1.7e308, 1e300, 5e-324, 1e-310]))
+        X.flat[draw(st.integers(0, X.size - 1))] = draw(
+            st.sampled_from([1.7e308, -1.7e308, 1e300, 5e-324, 1e-310])
+        )
     elif kind == "ints":
         X = np.round(X * 10).astype(draw(st.sampled_from(INT_DTYPES)))
     elif kind == "nan" and n:
         X.flat[draw(st.integers(0, X.size - 1))] = draw(st.sampled_from([np.nan, np.inf]))
-    X = X + draw(st.sampled_from([0.0, 0.0, 1e4, -1e6]))  if X.dtype.kind == "f" else X
+    X = X + draw(st.sampled_from([0.0, 0.0, 1e4, -1e6])) if X.dtype.kind == "f" else X
     layout = draw(st.sampled_from(["c", "fortran", "steps", "readonly", "list"]))
     if layout == "fortran":
         X = np.asfortranarray(X)
@@ -277,8 +350,12 @@ def clouds(draw, n_features=3, max_n=12):
     return X
 
 
-size_values = st.one_of(st.floats(1e-3, 10.0), st.sampled_from([1e-9, 1e6, 1e150, 1e-150]),
-                        special_floats, st.sampled_from([1, 3, None, "0.1", 10**400]))
+size_values = st.one_of(
+    st.floats(1e-3, 10.0),
+    st.sampled_from([1e-9, 1e6, 1e150, 1e-150]),
+    special_floats,
+    st.sampled_from([1, 3, None, "0.1", 10**400]),
+)
 
 
 def segments_bounds(X, distance):
@@ -303,7 +380,8 @@ def png_bytes(array, mode=None):
 
     buf = io.BytesIO()
     (Image.fromarray(array) if mode is None else Image.fromarray(array).convert(mode)).save(
-        buf, format="PNG")
+        buf, format="PNG"
+    )
     return buf.getvalue()
 
 
@@ -332,8 +410,18 @@ def png_files(draw):
     return data[:cut], (array if cut == len(data) else ("cut", array))
 
 
-LINE_KINDS = ["ok", "ok", "ok", "comment", "blank", "absent", "no_name", "bad_ts", "nan_ts",
-              "garbage"]
+LINE_KINDS = [
+    "ok",
+    "ok",
+    "ok",
+    "comment",
+    "blank",
+    "absent",
+    "no_name",
+    "bad_ts",
+    "nan_ts",
+    "garbage",
+]
 
 GT_KINDS = ["none", "ok", "ok", "short", "nan", "zero_q", "text", "empty", "binary"]
 
@@ -342,8 +430,13 @@ GT_KINDS = ["none", "ok", "ok", "short", "nan", "zero_q", "text", "empty", "bina
 def tum_folders(draw):
     lines = draw(st.lists(st.sampled_from(LINE_KINDS), max_size=6))
     listing = draw(st.sampled_from(["listing", "listing", "names", "binary"]))
-    images = draw(st.lists(st.sampled_from(["16", "16", "16", "8", "cut"]), min_size=len(lines),
-                           max_size=len(lines)))
+    images = draw(
+        st.lists(
+            st.sampled_from(["16", "16", "16", "8", "cut"]),
+            min_size=len(lines),
+            max_size=len(lines),
+        )
+    )
     gt = draw(st.sampled_from(GT_KINDS))
     max_frames = draw(st.sampled_from([None, None, 1, 2, 0, -1, 1.5, True]))
     vanish = draw(st.booleans())
@@ -365,9 +458,16 @@ def _write_folder(root, lines, listing, images, gt):
             if image == "cut":
                 data = data[: len(data) // 2]
             (root / name).write_bytes(data)
-        line = {"ok": f"{t} {name}", "comment": "# a comment", "blank": "   ",
-                "absent": f"{t} {name}", "no_name": t, "bad_ts": f"t{t} {name}",
-                "nan_ts": f"nan {name}", "garbage": "\x07 !? "}[kind]
+        line = {
+            "ok": f"{t} {name}",
+            "comment": "# a comment",
+            "blank": "   ",
+            "absent": f"{t} {name}",
+            "no_name": t,
+            "bad_ts": f"t{t} {name}",
+            "nan_ts": f"nan {name}",
+            "garbage": "\x07 !? ",
+        }[kind]
         text.append(line)
         if kind in ("no_name", "bad_ts", "nan_ts", "garbage") and bad_line is None:
             bad_line = len(text)
@@ -379,9 +479,12 @@ def _write_folder(root, lines, listing, images, gt):
         (root / "depth.txt").write_bytes(b"\xff\xfe\x00bad")
     gt_text = {
         "ok": "# gt\n1.0 1 2 3 0 0 0 1\n2.0 1 2 3 0.1 0.2 0.3 0.9\n",
-        "short": "1.0 2.0 3.0\n", "nan": "1.0 nan 0 0 0 0 0 1\n",
-        "zero_q": "1.0 0 0 0 0 0 0 0\n", "text": "one two three four five six seven eight\n",
-        "empty": "# nothing\n", "binary": None,
+        "short": "1.0 2.0 3.0\n",
+        "nan": "1.0 nan 0 0 0 0 0 1\n",
+        "zero_q": "1.0 0 0 0 0 0 0 0\n",
+        "text": "one two three four five six seven eight\n",
+        "empty": "# nothing\n",
+        "binary": None,
     }.get(gt)
     if gt == "binary":
         (root / "groundtruth.txt").write_bytes(b"\xff\xfe\x00\x01")
@@ -392,13 +495,16 @@ def _write_folder(root, lines, listing, images, gt):
 
 def tum_outcome(lines, listing, images, gt, max_frames, vanish):
     """What read_tum_folder must do, from the folder's spec: (error type, words) or None."""
-    if not (isinstance(max_frames, int) and not isinstance(max_frames, bool) and max_frames >= 1
-            or max_frames is None):
+    if not (
+        isinstance(max_frames, int)
+        and not isinstance(max_frames, bool)
+        and max_frames >= 1
+        or max_frames is None
+    ):
         return ValueError, "max_frames"
     if listing == "binary":
         return ValueError, "depth.txt: not a UTF-8"
-    written = [(k, im) for k, im in zip(lines, images)
-               if k not in ("absent", "comment", "blank")]
+    written = [(k, im) for k, im in zip(lines, images) if k not in ("absent", "comment", "blank")]
     if listing == "listing":
         text_lines = ["# depth maps"] + list(lines)
         for number, kind in enumerate(text_lines[1:], start=2):

@@ -96,9 +96,35 @@ def fit_quietly(X, **params):
         return IHGaussianMixture(**params).fit(X)
 
 
-WEIRD = [0, 1, -1, 0.0, -0.0, 1.5, -1e-300, 1e-300, 1e300, np.nan, np.inf, -np.inf, 2**63,
-         2**70, -(2**70), True, False, "1", "", None, [1], (), object(), np.float32(2.5),
-         np.int64(7), np.int8(-3), 1 + 2j]
+WEIRD = [
+    0,
+    1,
+    -1,
+    0.0,
+    -0.0,
+    1.5,
+    -1e-300,
+    1e-300,
+    1e300,
+    np.nan,
+    np.inf,
+    -np.inf,
+    2**63,
+    2**70,
+    -(2**70),
+    True,
+    False,
+    "1",
+    "",
+    None,
+    [1],
+    (),
+    object(),
+    np.float32(2.5),
+    np.int64(7),
+    np.int8(-3),
+    1 + 2j,
+]
 
 
 @st.composite
@@ -109,7 +135,9 @@ def extreme_valid_params(draw):
     max_iter = draw(st.sampled_from([1, 2, 100, 2**64]))
     return dict(
         criterion=draw(st.sampled_from(["E", "aic", "bic"])),
-        lambda_h=draw(nonneg), lambda_c=draw(nonneg), lambda_r=draw(nonneg),
+        lambda_h=draw(nonneg),
+        lambda_c=draw(nonneg),
+        lambda_r=draw(nonneg),
         grid_size=draw(pos),
         split_threshold=draw(st.sampled_from([0, 1, 5, 200, 2**40, 2**64])),
         min_samples_leaf=draw(st.sampled_from([1, 2, 4, 100, 2**64])),
@@ -117,8 +145,7 @@ def extreme_valid_params(draw):
         reg_covar=draw(st.sampled_from([1e-300, 1e-12, 1e-6, 1.0, 1e6, 1e100])),
         max_iter=max_iter,
         # tol=0 with an unbounded max_iter may legitimately iterate for ever
-        tol=draw(st.sampled_from([0.0, 1e-300, 1e-3, 1e300] if max_iter <= 100
-                                 else [1e-3, 1e300])),
+        tol=draw(st.sampled_from([0.0, 1e-300, 1e-3, 1e300] if max_iter <= 100 else [1e-3, 1e300])),
         init=draw(st.sampled_from(["pca", "k-means++"])),
         random_state=draw(st.sampled_from([None, 0, 2**32 - 1])),
     )
@@ -128,14 +155,22 @@ def extreme_valid_params(draw):
 # raise of a degenerate covariance made EM's bound alternate between two values 0.9
 # apart, so with an unbounded max_iter and tol=1e-3 the fit never returned
 _CYCLING_ENTRIES = [
-    (0, 0, 3.3946336871584594e-10), (1, 3, 1.6715559678132404e-140),
-    (2, 1, 9.999999999999999e-10), (2, 2, 8.571378352137043e-10),
-    (8, 1, -6.638610709286047e-10), (9, 3, -7.932021251957378e-11),
-    (10, 1, 1.4284805476421325e-10), (11, 0, 5.588612774036927e-10),
-    (11, 4, 9.290118604383336e-11), (15, 1, -4.0692823347369156e-10),
-    (16, 3, 7.072105119292776e-10), (17, 4, -3.9260999107435827e-10),
-    (20, 1, 5.014736973813272e-11), (20, 2, -9.059000478644479e-10),
-    (21, 2, 1.9082149292705878e-19), (22, 1, 5.860021274110273e-10),
+    (0, 0, 3.3946336871584594e-10),
+    (1, 3, 1.6715559678132404e-140),
+    (2, 1, 9.999999999999999e-10),
+    (2, 2, 8.571378352137043e-10),
+    (8, 1, -6.638610709286047e-10),
+    (9, 3, -7.932021251957378e-11),
+    (10, 1, 1.4284805476421325e-10),
+    (11, 0, 5.588612774036927e-10),
+    (11, 4, 9.290118604383336e-11),
+    (15, 1, -4.0692823347369156e-10),
+    (16, 3, 7.072105119292776e-10),
+    (17, 4, -3.9260999107435827e-10),
+    (20, 1, 5.014736973813272e-11),
+    (20, 2, -9.059000478644479e-10),
+    (21, 2, 1.9082149292705878e-19),
+    (22, 1, 5.860021274110273e-10),
 ]
 
 
@@ -255,8 +290,9 @@ def valid_blobs(draw):
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     w = rng.random(k) + 0.01
     covs = np.stack([np.eye(d) * 0.01 + 0.001 * np.outer(v, v) for v in rng.normal(size=(k, d))])
-    return _wire.to_bytes(w / w.sum(), rng.normal(size=(k, d)), covs,
-                          precision=draw(st.sampled_from(PRECISIONS)))
+    return _wire.to_bytes(
+        w / w.sum(), rng.normal(size=(k, d)), covs, precision=draw(st.sampled_from(PRECISIONS))
+    )
 
 
 def small_cloud(X):

@@ -61,22 +61,38 @@ def test_depth_error_against_numpy(bench, rng):
     e = bench.depth_error(rendered, ref)
     diff = np.abs(rendered[10:] - ref[10:])
     assert e["mae"] == pytest.approx(diff.mean())
-    assert e["rmse"] == pytest.approx(np.sqrt((diff ** 2).mean()))
+    assert e["rmse"] == pytest.approx(np.sqrt((diff**2).mean()))
     assert e["median"] == pytest.approx(np.median(diff))
     assert e["missed"] == pytest.approx(0.2)
 
 
 def test_docs_tables_from_json_and_a_note_without(table, tmp_path):
     assert "No byte benchmark results" in "\n".join(table.render(tmp_path / "absent.json"))
-    results = {"machine": {"cpu": "test CPU", "cores": 2},
-               "settings": {"command": "python benchmarks/bench_bytes.py"},
-               "datasets": {"toy": {"title": "toy", "n_frames": 1, "components_mean": 3,
-                                    "options": {"GMM quantized": {
-                                        "group": "GMM", "bytes_mean": 124.0,
-                                        "share_of_raw": 0.001, "mae": 0.0123, "rmse": 0.05,
-                                        "median": 0.004, "missed": 0.0, "R": 0.95}},
-                                    "quantized_vs_float64": {"dR_max_abs": 0.0011}}},
-               "stream": {"hz": 30, "kbit_s": {"GMM quantized": 29.76}}}
+    results = {
+        "machine": {"cpu": "test CPU", "cores": 2},
+        "settings": {"command": "python benchmarks/bench_bytes.py"},
+        "datasets": {
+            "toy": {
+                "title": "toy",
+                "n_frames": 1,
+                "components_mean": 3,
+                "options": {
+                    "GMM quantized": {
+                        "group": "GMM",
+                        "bytes_mean": 124.0,
+                        "share_of_raw": 0.001,
+                        "mae": 0.0123,
+                        "rmse": 0.05,
+                        "median": 0.004,
+                        "missed": 0.0,
+                        "R": 0.95,
+                    }
+                },
+                "quantized_vs_float64": {"dR_max_abs": 0.0011},
+            }
+        },
+        "stream": {"hz": 30, "kbit_s": {"GMM quantized": 29.76}},
+    }
     path = tmp_path / "bytes.json"
     path.write_text(json.dumps(results))
     text = "\n".join(table.render(path))

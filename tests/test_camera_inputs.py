@@ -60,8 +60,13 @@ def test_intrinsics_store_finite_floats_or_raise_type_and_value_errors(fx, fy, c
 
 
 @settings(max_examples=EXAMPLES, **SETTINGS)
-@given(st.one_of(st.sampled_from(sorted(PRESETS)), st.text(max_size=10),
-                 st.sampled_from([" Tum_FR1 ", "KINECT", None, 1, 2.5, b"redwood", ("kinect",)])))
+@given(
+    st.one_of(
+        st.sampled_from(sorted(PRESETS)),
+        st.text(max_size=10),
+        st.sampled_from([" Tum_FR1 ", "KINECT", None, 1, 2.5, b"redwood", ("kinect",)]),
+    )
+)
 def test_presets_and_coerce(name):
     key = str(name).strip().lower()
     try:

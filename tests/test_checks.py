@@ -28,11 +28,13 @@ def orthonormality(R):
 def unnormalised_quaternion_matrix(q):
     """The textbook unit-quaternion formula applied to q as given (no normalisation)."""
     x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def pose_of(R, t=(0.5, -1.0, 2.0)):
@@ -79,14 +81,20 @@ def test_exact_rotations_are_used_bit_for_bit(rng):
         np.testing.assert_array_equal(check_rigid_pose(T)[0], T[:3, :3])
 
 
-@pytest.mark.parametrize("block, what", [
-    (np.diag([1.002, 1.0, 1.0]), "scaled by 0.2 %"),
-    (np.eye(3) * 0.999, "shrunk by 0.1 %"),
-    (np.array([[1.0, 0.01, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), "sheared by 0.01"),
-])
+@pytest.mark.parametrize(
+    "block, what",
+    [
+        (np.diag([1.002, 1.0, 1.0]), "scaled by 0.2 %"),
+        (np.eye(3) * 0.999, "shrunk by 0.1 %"),
+        (np.array([[1.0, 0.01, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), "sheared by 0.01"),
+    ],
+)
 def test_scaling_and_shear_beyond_the_tolerance_are_refused(block, what):
-    with pytest.raises(ValueError, match=r"pose is not rigid: .* tolerance 0\.001\); scaling "
-                                         r"and shear are not allowed"):
+    with pytest.raises(
+        ValueError,
+        match=r"pose is not rigid: .* tolerance 0\.001\); scaling "
+        r"and shear are not allowed",
+    ):
         check_rigid_pose(pose_of(block))
 
 
@@ -125,8 +133,10 @@ def test_read_tum_folder_gives_rotations_from_4_decimal_quaternions(rng, tmp_pat
     Image.fromarray(np.full((4, 4), 5000, np.uint16)).save(tmp_path / "depth" / "1.0.png")
     q = np.round(Rotation.random(random_state=rng).as_quat(), 4)
     (tmp_path / "groundtruth.txt").write_text(
-        "# timestamp tx ty tz qx qy qz qw\n1.0 0.1 0.2 0.3 " + " ".join(f"{v:.4f}" for v in q)
-        + "\n")
+        "# timestamp tx ty tz qx qy qz qw\n1.0 0.1 0.2 0.3 "
+        + " ".join(f"{v:.4f}" for v in q)
+        + "\n"
+    )
     (frame,) = read_tum_folder(tmp_path)
     R = frame.pose[:3, :3]
     assert orthonormality(R) <= 1e-12
@@ -143,14 +153,17 @@ def test_affine_poses_are_taken_as_given():
         check_affine_pose("pose")
 
 
-@pytest.mark.parametrize("value, kwargs, match", [
-    (True, {}, "must be a real number, got True"),
-    ("3", {}, "must be a real number, got '3'"),
-    (10**400, {}, r"must be finite, got 1000000000000000000000000\.\.\. \(beyond float64\)"),
-    (float("nan"), {}, "must be finite, got nan"),
-    (0.0, dict(positive=True), "must be positive, got 0.0"),
-    (-1, dict(nonnegative=True), "must be >= 0, got -1.0"),
-])
+@pytest.mark.parametrize(
+    "value, kwargs, match",
+    [
+        (True, {}, "must be a real number, got True"),
+        ("3", {}, "must be a real number, got '3'"),
+        (10**400, {}, r"must be finite, got 1000000000000000000000000\.\.\. \(beyond float64\)"),
+        (float("nan"), {}, "must be finite, got nan"),
+        (0.0, dict(positive=True), "must be positive, got 0.0"),
+        (-1, dict(nonnegative=True), "must be >= 0, got -1.0"),
+    ],
+)
 def test_check_real_names_the_problem(value, kwargs, match):
     with pytest.raises(ValueError, match=rf"^n_sigma {match}"):
         check_real(value, "n_sigma", **kwargs)

@@ -19,8 +19,9 @@ def run(capsys, *argv):
 
 
 def table_rows(out):
-    return [line.split() for line in out.splitlines() if line.split()[:1] and
-            line.split()[0].isdigit()]
+    return [
+        line.split() for line in out.splitlines() if line.split()[:1] and line.split()[0].isdigit()
+    ]
 
 
 def test_demo_on_the_built_in_scene(capsys, tmp_path):
@@ -46,18 +47,30 @@ def test_demo_without_picture(capsys, tmp_path):
 @pytest.mark.skipif(DATA is None, reason="shared data not found (set IHGMM_DATA)")
 def test_demo_on_a_tum_png_and_folder(capsys):
     png = sorted((DATA / "tum_fr1_xyz" / "depth").glob("*.png"))[0]
-    code, out, _ = run(capsys, "demo", "--input", str(png), "--intrinsics", "tum_fr1",
-                       "--picture", "")
+    code, out, _ = run(
+        capsys, "demo", "--input", str(png), "--intrinsics", "tum_fr1", "--picture", ""
+    )
     assert code == 0 and len(table_rows(out)) == 1
     with pytest.warns(UserWarning, match="images listed .* are missing"):
-        code, out, _ = run(capsys, "demo", "--input", str(DATA / "tum_fr1_xyz"), "--frames",
-                           "3", "--intrinsics", "tum_fr1", "--picture", "")
+        code, out, _ = run(
+            capsys,
+            "demo",
+            "--input",
+            str(DATA / "tum_fr1_xyz"),
+            "--frames",
+            "3",
+            "--intrinsics",
+            "tum_fr1",
+            "--picture",
+            "",
+        )
     assert code == 0 and len(table_rows(out)) == 3
 
 
 def test_demo_errors(capsys, tmp_path):
-    code, _, err = run(capsys, "demo", "--input", str(tmp_path / "nope.png"),
-                       "--intrinsics", "kinect")
+    code, _, err = run(
+        capsys, "demo", "--input", str(tmp_path / "nope.png"), "--intrinsics", "kinect"
+    )
     assert code == 1 and "nope.png: no such file or folder" in err
     code, _, err = run(capsys, "demo", "--input", str(tmp_path), "--fx", "500")
     assert code == 1 and "intrinsics are missing (fy, cx, cy)" in err
@@ -65,10 +78,12 @@ def test_demo_errors(capsys, tmp_path):
     assert code == 1 and "nosuch" in err
     bad = tmp_path / "colour.png"
     from PIL import Image
+
     Image.new("RGB", (4, 4)).save(bad)
     code, _, err = run(capsys, "demo", "--input", str(bad), "--intrinsics", "kinect")
     assert code == 1 and "colour.png" in err and "16-bit" in err
     import numpy as np
+
     empty = tmp_path / "empty.png"
     Image.fromarray(np.zeros((8, 8), dtype=np.uint16)).save(empty)
     code, _, err = run(capsys, "demo", "--input", str(empty), "--intrinsics", "kinect")
@@ -80,8 +95,12 @@ def test_demo_errors(capsys, tmp_path):
 
 
 def test_module_entry_point_and_help():
-    out = subprocess.run([sys.executable, "-m", "sklearn_ihgmm", "demo", "--help"],
-                         capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "sklearn_ihgmm", "demo", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert "--intrinsics" in out and "built-in" in out
 
 
@@ -116,8 +135,18 @@ def test_compress_info_render_mesh_round_trip(capsys, tmp_path, tum_like_folder)
     assert code == 0 and f"components  {model.n_components_}" in out
 
     rendered = tmp_path / "rendered.png"
-    code, out, _ = run(capsys, "render", str(blob), "-o", str(rendered), *camera,
-                       "--width", str(seq.width), "--height", str(seq.height))
+    code, out, _ = run(
+        capsys,
+        "render",
+        str(blob),
+        "-o",
+        str(rendered),
+        *camera,
+        "--width",
+        str(seq.width),
+        "--height",
+        str(seq.height),
+    )
     assert code == 0
     back = read_depth_png(rendered).astype(float) / seq.depth_scale
     orig = seq.depth[0].astype(float) / seq.depth_scale
@@ -155,11 +184,13 @@ def test_compress_with_a_pixel_stride(capsys, tmp_path, tum_like_folder):
     root, camera, seq = tum_like_folder
     png = sorted((root / "depth").glob("*.png"))[0]
     blob = tmp_path / "frame.ihgm"
-    code, out, _ = run(capsys, "compress", str(png), "-o", str(blob), *camera,
-                       "--pixel-stride", "2")
+    code, out, _ = run(
+        capsys, "compress", str(png), "-o", str(blob), *camera, "--pixel-stride", "2"
+    )
     assert code == 0
-    points = DepthMapTransformer(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale,
-                                 pixel_stride=2).fit_transform(read_depth_png(png))
+    points = DepthMapTransformer(
+        seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale, pixel_stride=2
+    ).fit_transform(read_depth_png(png))
     expected = IHGaussianMixture().fit(points).n_components_
     assert IHGaussianMixture.from_bytes(blob.read_bytes()).n_components_ == expected
     with pytest.raises(SystemExit) as stop:
@@ -173,14 +204,14 @@ def test_exchange_command_errors(capsys, tmp_path, tum_like_folder):
     assert code == 1 and "missing.ihgm: no such file" in err
     junk = tmp_path / "junk.ihgm"
     junk.write_bytes(b"IHGM" + bytes(40))
-    code, _, err = run(capsys, "render", str(junk), "-o", str(tmp_path / "x.png"),
-                       "--intrinsics", "kinect")
+    code, _, err = run(
+        capsys, "render", str(junk), "-o", str(tmp_path / "x.png"), "--intrinsics", "kinect"
+    )
     assert code == 1 and "not a valid mixture file" in err
     code, _, err = run(capsys, "mesh", str(junk), "-o", str(tmp_path / "x.txt"))
     assert code == 1 and "not a valid mixture file" in err
     png = sorted((root / "depth").glob("*.png"))[0]
-    code, _, err = run(capsys, "compress", str(png), "-o", str(tmp_path / "no" / "x.ihgm"),
-                       *camera)
+    code, _, err = run(capsys, "compress", str(png), "-o", str(tmp_path / "no" / "x.ihgm"), *camera)
     assert code == 1 and "no such folder" in err
     no_poses = tmp_path / "no_poses"
     (no_poses / "depth").mkdir(parents=True)

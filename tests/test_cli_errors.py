@@ -49,10 +49,14 @@ def files(tmp_path_factory):
     X = np.vstack([rng.normal(c, 0.05, (200, 3)) for c in ((0, 0, 2), (0.5, 0, 2.5))])
     blob = IHGaussianMixture().fit(X).to_bytes()
     paths = {}
-    for name, data in {"model.ihgm": blob, "truncated.ihgm": blob[: len(blob) // 2],
-                       "header_only.ihgm": blob[:16], "garbage.ihgm": bytes(range(256)) * 3,
-                       "empty.ihgm": b"", "flipped.ihgm": blob[:20] + bytes([blob[20] ^ 1])
-                       + blob[21:]}.items():
+    for name, data in {
+        "model.ihgm": blob,
+        "truncated.ihgm": blob[: len(blob) // 2],
+        "header_only.ihgm": blob[:16],
+        "garbage.ihgm": bytes(range(256)) * 3,
+        "empty.ihgm": b"",
+        "flipped.ihgm": blob[:20] + bytes([blob[20] ^ 1]) + blob[21:],
+    }.items():
         (root / name).write_bytes(data)
         paths[name] = root / name
     Image.fromarray(wall_depth()).save(root / "depth.png")
@@ -67,12 +71,19 @@ def files(tmp_path_factory):
         stamp = f"{100 + i:.6f}"
         Image.fromarray(wall_depth(z=2000 + 20 * i)).save(folder / "depth" / f"{stamp}.png")
         lines.append(f"{stamp} {0.01 * i:.3f} 0 0 0 0 0 1")
-    (folder / "groundtruth.txt").write_text("# timestamp tx ty tz qx qy qz qw\n"
-                                            + "\n".join(lines) + "\n")
+    (folder / "groundtruth.txt").write_text(
+        "# timestamp tx ty tz qx qy qz qw\n" + "\n".join(lines) + "\n"
+    )
     no_poses = root / "no_poses"
     shutil.copytree(folder / "depth", no_poses / "depth")
-    paths.update({"tum": folder, "no_poses": no_poses, "emptydir": root / "emptydir",
-                  "missing": root / "missing.ihgm"})
+    paths.update(
+        {
+            "tum": folder,
+            "no_poses": no_poses,
+            "emptydir": root / "emptydir",
+            "missing": root / "missing.ihgm",
+        }
+    )
     (root / "emptydir").mkdir()
     return paths
 
@@ -94,8 +105,7 @@ def check_outcome(code, err, argv):
         assert "usage: ihgmm" in err and "error:" in err, (argv, err)
     elif code == 1:
         lines = err.strip().splitlines()
-        assert lines and lines[-1].startswith("ihgmm: error: ") and len(lines[-1]) > 20, \
-            (argv, err)
+        assert lines and lines[-1].startswith("ihgmm: error: ") and len(lines[-1]) > 20, (argv, err)
     else:
         assert code == 0, (argv, code, err)
 
@@ -110,24 +120,63 @@ def check_outputs(out_dir, target, code, existed):
         assert target.read_bytes() == OLD  # a failure never touches an existing output
 
 
-NUMBERS = ["1", "3", "0", "-1", "nan", "inf", "-inf", "1e999", "abc", "", "1e308", "2.5",
-           "99999999999999999999", "16", "0.5"]
-CAMERAS = [["--intrinsics", "kinect"], ["--intrinsics", "tum_fr1"], ["--intrinsics", "nosuch"],
-           [], ["--fx", "500"], ["--fx", "50", "--fy", "50", "--cx", "32", "--cy", "24"],
-           ["--intrinsics", "kinect", "--depth-scale", "0"],
-           ["--intrinsics", "kinect", "--fx", "nan"]]
-MODELS = ["model.ihgm", "truncated.ihgm", "header_only.ihgm", "garbage.ihgm", "empty.ihgm",
-          "flipped.ihgm", "missing", "emptydir", "depth.png", ""]
-INPUTS = ["depth.png", "zeros.png", "colour.png", "text.png", "tum", "no_poses", "emptydir",
-          "missing", ""]
+NUMBERS = [
+    "1",
+    "3",
+    "0",
+    "-1",
+    "nan",
+    "inf",
+    "-inf",
+    "1e999",
+    "abc",
+    "",
+    "1e308",
+    "2.5",
+    "99999999999999999999",
+    "16",
+    "0.5",
+]
+CAMERAS = [
+    ["--intrinsics", "kinect"],
+    ["--intrinsics", "tum_fr1"],
+    ["--intrinsics", "nosuch"],
+    [],
+    ["--fx", "500"],
+    ["--fx", "50", "--fy", "50", "--cx", "32", "--cy", "24"],
+    ["--intrinsics", "kinect", "--depth-scale", "0"],
+    ["--intrinsics", "kinect", "--fx", "nan"],
+]
+MODELS = [
+    "model.ihgm",
+    "truncated.ihgm",
+    "header_only.ihgm",
+    "garbage.ihgm",
+    "empty.ihgm",
+    "flipped.ihgm",
+    "missing",
+    "emptydir",
+    "depth.png",
+    "",
+]
+INPUTS = [
+    "depth.png",
+    "zeros.png",
+    "colour.png",
+    "text.png",
+    "tum",
+    "no_poses",
+    "emptydir",
+    "missing",
+    "",
+]
 OUTPUTS = ["new", "existing", "no_such_dir", "the_dir", "empty", "wrong_suffix"]
 SUFFIX = {"render": ".png", "mesh": ".ply", "compress": ".ihgm", "fuse": ".ihgm"}
 
 
 @st.composite
 def command_lines(draw, files):
-    command = draw(st.sampled_from(["info", "render", "mesh", "compress", "fuse", "demo",
-                                    "bogus"]))
+    command = draw(st.sampled_from(["info", "render", "mesh", "compress", "fuse", "demo", "bogus"]))
     argv = [command]
     number = st.sampled_from(NUMBERS)
     if command in ("info", "render", "mesh"):
@@ -152,8 +201,7 @@ def command_lines(draw, files):
             argv += ["--n-sigma", draw(number)]
     elif command in ("compress", "fuse"):
         argv += draw(st.sampled_from(CAMERAS))
-        argv += ["--precision", draw(st.sampled_from(["float32", "float16", "float64",
-                                                      "float8"]))]
+        argv += ["--precision", draw(st.sampled_from(["float32", "float16", "float64", "float8"]))]
         if command == "compress" and draw(st.booleans()):
             argv += ["--jobs", draw(st.sampled_from(["1", "0", "-1", "x"]))]
         if command == "fuse" and draw(st.booleans()):
@@ -179,9 +227,12 @@ def test_random_command_lines_exit_cleanly(files, data):
         if output is not None:
             suffix = SUFFIX.get(argv[0], ".png")
             target = {
-                "new": out_dir / f"out{suffix}", "existing": out_dir / f"old{suffix}",
-                "no_such_dir": out_dir / "nope" / f"out{suffix}", "the_dir": out_dir,
-                "empty": "", "wrong_suffix": out_dir / "out.txt",
+                "new": out_dir / f"out{suffix}",
+                "existing": out_dir / f"old{suffix}",
+                "no_such_dir": out_dir / "nope" / f"out{suffix}",
+                "the_dir": out_dir,
+                "empty": "",
+                "wrong_suffix": out_dir / "out.txt",
             }[output]
             if output == "existing":
                 target.write_bytes(OLD)
@@ -189,14 +240,14 @@ def test_random_command_lines_exit_cleanly(files, data):
             argv += ["--picture" if argv[0] == "demo" else "-o", target]
         code, _, err = run_main(argv)
         check_outcome(code, err, argv)
-        check_outputs(out_dir, target if output not in ("the_dir", "empty") else None,
-                      code, existed)
+        check_outputs(
+            out_dir, target if output not in ("the_dir", "empty") else None, code, existed
+        )
         if code == 0 and target is not None and output in ("new", "existing", "wrong_suffix"):
             written = Path(target)
             if written.is_file():
                 assert written.stat().st_size > 0 and written.read_bytes() != OLD
-                if argv[0] in ("fuse",) or (argv[0] == "compress" and
-                                            Path(argv[1]).is_file()):
+                if argv[0] in ("fuse",) or (argv[0] == "compress" and Path(argv[1]).is_file()):
                     IHGaussianMixture.from_bytes(written.read_bytes())
         assert not list(here.iterdir()), list(here.iterdir())
     finally:
@@ -206,17 +257,37 @@ def test_random_command_lines_exit_cleanly(files, data):
 
 
 # ---------------------------------------------------------- targeted cases
-@pytest.mark.parametrize("argv, message", [
-    (["render", "{model}", "-o", "{out}/r.png", "--intrinsics", "kinect", "--n-sigma", "nan"],
-     "argument --n-sigma: must be a finite number above 0"),  # was a ValueError traceback
-    (["render", "{model}", "-o", "{out}/r.png", "--intrinsics", "kinect", "--n-sigma", "-1"],
-     "argument --n-sigma: must be a finite number above 0"),
-    (["mesh", "{model}", "-o", "{out}/m.ply", "--n-sigma", "0"],
-     "argument --n-sigma: must be a finite number above 0"),
-    (["demo", "--seed", "-1", "--picture", ""], "argument --seed: must be 0 or more"),
-    (["fuse", "{tum}", "-o", "{out}/f.ihgm", "--intrinsics", "kinect", "--threshold", "2"],
-     r"argument --threshold: must be a Hellinger distance in \[0, 1\)"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            [
+                "render",
+                "{model}",
+                "-o",
+                "{out}/r.png",
+                "--intrinsics",
+                "kinect",
+                "--n-sigma",
+                "nan",
+            ],
+            "argument --n-sigma: must be a finite number above 0",
+        ),  # was a ValueError traceback
+        (
+            ["render", "{model}", "-o", "{out}/r.png", "--intrinsics", "kinect", "--n-sigma", "-1"],
+            "argument --n-sigma: must be a finite number above 0",
+        ),
+        (
+            ["mesh", "{model}", "-o", "{out}/m.ply", "--n-sigma", "0"],
+            "argument --n-sigma: must be a finite number above 0",
+        ),
+        (["demo", "--seed", "-1", "--picture", ""], "argument --seed: must be 0 or more"),
+        (
+            ["fuse", "{tum}", "-o", "{out}/f.ihgm", "--intrinsics", "kinect", "--threshold", "2"],
+            r"argument --threshold: must be a Hellinger distance in \[0, 1\)",
+        ),
+    ],
+)
 def test_bad_numbers_are_usage_errors(files, tmp_path, argv, message):
     argv = [a.format(model=files["model.ihgm"], tum=files["tum"], out=tmp_path) for a in argv]
     code, _, err = run_main(argv)
@@ -226,29 +297,61 @@ def test_bad_numbers_are_usage_errors(files, tmp_path, argv, message):
     assert re.search(message, err), err
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["mesh", "{model}", "-o", "{out}/m.ply", "--n-sigma", "1e308"],
-     "exceeds the float32 range of PLY files"),  # was a PLY of inf vertices and exit 0
-    (["render", "{model}", "-o", "", "--intrinsics", "kinect"],
-     "the output must be a file name"),  # was ValueError: PosixPath('.') has an empty name
-    (["render", "{model}", "-o", "{out}", "--intrinsics", "kinect"],
-     "the output must be a file name"),
-    (["render", "{model}", "-o", "{out}/r.png", "--intrinsics", "kinect",
-      "--width", "99999999", "--height", "99999999"], "too large to render"),
-    (["demo", "--input", "{png}", "--intrinsics", "kinect", "--picture", "{out}/no/x.png"],
-     "no such folder for the output"),  # was FileNotFoundError traceback from savefig
-    (["demo", "--input", "{png}", "--intrinsics", "kinect", "--picture", "{out}/x.unknown"],
-     "cannot write the picture"),  # was a matplotlib ValueError traceback
-    (["compress", "{tum}", "-o", "{model}", "--intrinsics", "kinect"],
-     "cannot create the output folder"),  # was FileExistsError traceback
-    (["compress", "{tum}", "-o", "", "--intrinsics", "kinect"],
-     "the output must be a folder name"),  # wrote the frames into the current folder
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            ["mesh", "{model}", "-o", "{out}/m.ply", "--n-sigma", "1e308"],
+            "exceeds the float32 range of PLY files",
+        ),  # was a PLY of inf vertices and exit 0
+        (
+            ["render", "{model}", "-o", "", "--intrinsics", "kinect"],
+            "the output must be a file name",
+        ),  # was ValueError: PosixPath('.') has an empty name
+        (
+            ["render", "{model}", "-o", "{out}", "--intrinsics", "kinect"],
+            "the output must be a file name",
+        ),
+        (
+            [
+                "render",
+                "{model}",
+                "-o",
+                "{out}/r.png",
+                "--intrinsics",
+                "kinect",
+                "--width",
+                "99999999",
+                "--height",
+                "99999999",
+            ],
+            "too large to render",
+        ),
+        (
+            ["demo", "--input", "{png}", "--intrinsics", "kinect", "--picture", "{out}/no/x.png"],
+            "no such folder for the output",
+        ),  # was FileNotFoundError traceback from savefig
+        (
+            ["demo", "--input", "{png}", "--intrinsics", "kinect", "--picture", "{out}/x.unknown"],
+            "cannot write the picture",
+        ),  # was a matplotlib ValueError traceback
+        (
+            ["compress", "{tum}", "-o", "{model}", "--intrinsics", "kinect"],
+            "cannot create the output folder",
+        ),  # was FileExistsError traceback
+        (
+            ["compress", "{tum}", "-o", "", "--intrinsics", "kinect"],
+            "the output must be a folder name",
+        ),  # wrote the frames into the current folder
+    ],
+)
 def test_runtime_failures_exit_1_with_a_message(files, tmp_path, monkeypatch, argv, message):
     pytest.importorskip("matplotlib")
     monkeypatch.chdir(tmp_path)  # relative outputs ('' is '.') would land here
-    argv = [a.format(model=files["model.ihgm"], tum=files["tum"], png=files["depth.png"],
-                     out=tmp_path) for a in argv]
+    argv = [
+        a.format(model=files["model.ihgm"], tum=files["tum"], png=files["depth.png"], out=tmp_path)
+        for a in argv
+    ]
     before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
     code, _, err = run_main(argv)
     assert code == 1 and "Traceback" not in err
@@ -261,25 +364,46 @@ def test_runtime_failures_exit_1_with_a_message(files, tmp_path, monkeypatch, ar
 def test_a_failed_write_leaves_no_partial_output(files, tmp_path, monkeypatch, command):
     """The rename fails (a read-only folder, a full disk): no temporary, old file intact."""
     pytest.importorskip("matplotlib")
-    target = tmp_path / ("out.png" if command in ("render", "demo") else
-                         "out.ply" if command == "mesh" else "out.ihgm")
+    target = tmp_path / (
+        "out.png"
+        if command in ("render", "demo")
+        else "out.ply"
+        if command == "mesh"
+        else "out.ihgm"
+    )
     target.write_bytes(OLD)
     argv = {
-        "render": ["render", files["model.ihgm"], "-o", target, "--intrinsics", "kinect",
-                   "--width", "32", "--height", "24"],
+        "render": [
+            "render",
+            files["model.ihgm"],
+            "-o",
+            target,
+            "--intrinsics",
+            "kinect",
+            "--width",
+            "32",
+            "--height",
+            "24",
+        ],
         "mesh": ["mesh", files["model.ihgm"], "-o", target],
         "compress": ["compress", files["depth.png"], "-o", target, "--intrinsics", "kinect"],
         "fuse": ["fuse", files["tum"], "-o", target, "--intrinsics", "kinect"],
-        "demo": ["demo", "--input", files["depth.png"], "--intrinsics", "kinect",
-                 "--picture", target],
+        "demo": [
+            "demo",
+            "--input",
+            files["depth.png"],
+            "--intrinsics",
+            "kinect",
+            "--picture",
+            target,
+        ],
     }[command]
     real_replace = os.replace
     seen = []
 
     def failing_replace(src, dst, *args, **kwargs):
         src = Path(src)
-        if not (src.name.startswith(".") and src.name.endswith(".tmp")
-                and Path(dst) == target):
+        if not (src.name.startswith(".") and src.name.endswith(".tmp") and Path(dst) == target):
             return real_replace(src, dst, *args, **kwargs)  # not the CLI's output
         assert src.read_bytes()  # the whole file was written under the temporary name
         seen.append(src)
@@ -294,8 +418,9 @@ def test_a_failed_write_leaves_no_partial_output(files, tmp_path, monkeypatch, c
     assert not list(tmp_path.glob(".*.tmp"))
 
 
-@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0,
-                    reason="root writes into read-only folders")
+@pytest.mark.skipif(
+    not hasattr(os, "geteuid") or os.geteuid() == 0, reason="root writes into read-only folders"
+)
 def test_read_only_output_folder(files, tmp_path):
     ro = tmp_path / "ro"
     ro.mkdir()
@@ -319,11 +444,18 @@ def test_unexpected_value_errors_are_reported_not_raised(monkeypatch, files):
 
 
 def test_garbage_and_truncated_model_files(files, tmp_path):
-    for name in ("truncated.ihgm", "header_only.ihgm", "garbage.ihgm", "empty.ihgm",
-                 "flipped.ihgm"):
-        for argv in (["info", files[name]], ["mesh", files[name], "-o", tmp_path / "m.ply"],
-                     ["render", files[name], "-o", tmp_path / "r.png", "--intrinsics",
-                      "kinect"]):
+    for name in (
+        "truncated.ihgm",
+        "header_only.ihgm",
+        "garbage.ihgm",
+        "empty.ihgm",
+        "flipped.ihgm",
+    ):
+        for argv in (
+            ["info", files[name]],
+            ["mesh", files[name], "-o", tmp_path / "m.ply"],
+            ["render", files[name], "-o", tmp_path / "r.png", "--intrinsics", "kinect"],
+        ):
             code, _, err = run_main(argv)
             assert code == 1 and f"{name}: not a valid mixture file: " in err
     assert not list(tmp_path.iterdir())
@@ -331,8 +463,12 @@ def test_garbage_and_truncated_model_files(files, tmp_path):
 
 # ------------------------------------------------------------- subprocesses
 def ihgmm(*argv):
-    return subprocess.run([sys.executable, "-m", "sklearn_ihgmm", *map(str, argv)],
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "sklearn_ihgmm", *map(str, argv)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_subprocess_exit_codes_and_messages(files, tmp_path):

@@ -58,8 +58,7 @@ def test_map_without_poses_tracks_the_camera(capsys, tmp_path, folder):
     # the map is in the first camera's frame: moved by the first true pose it lies where
     # the map built with the true poses does
     tracked = IHGaussianMixture.from_bytes((tmp_path / "m.ihgm").read_bytes())
-    assert main(["map", str(root), "-o", str(tmp_path / "gt.ihgm"), "--picture", "",
-                 *camera]) == 0
+    assert main(["map", str(root), "-o", str(tmp_path / "gt.ihgm"), "--picture", "", *camera]) == 0
     truth = IHGaussianMixture.from_bytes((tmp_path / "gt.ihgm").read_bytes())
     moved = tracked.apply_pose(seq.poses[0])
     assert np.linalg.norm(moved.weights_ @ moved.means_ - truth.weights_ @ truth.means_) < 0.02

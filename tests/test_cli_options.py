@@ -36,7 +36,8 @@ def folder(tmp_path_factory):
 
 
 def test_progress_bar_ends_at_n_of_n_and_the_summary_has_its_own_line(
-        capsys, monkeypatch, tmp_path, folder):
+    capsys, monkeypatch, tmp_path, folder
+):
     root, camera, _ = folder
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     code, out, err = run(capsys, "compress", str(root), "-o", str(tmp_path / "out"), *camera)
@@ -49,34 +50,52 @@ def test_depth_options_reach_the_transformer(capsys, tmp_path, folder):
     root, camera, seq = folder
     png = sorted((root / "depth").glob("*.png"))[0]
     depth = read_depth_png(png)
-    for options in ({"voxel_size": 0.2}, {"min_depth": 1.5}, {"max_depth": 2.0},
-                    {"voxel_size": 0.05, "min_depth": 1.0, "max_depth": 3.0}):
+    for options in (
+        {"voxel_size": 0.2},
+        {"min_depth": 1.5},
+        {"max_depth": 2.0},
+        {"voxel_size": 0.05, "min_depth": 1.0, "max_depth": 3.0},
+    ):
         argv = [f"--{k.replace('_', '-')}={v}" for k, v in options.items()]
         blob = tmp_path / "f.ihgm"
         code, out, _ = run(capsys, "compress", str(png), "-o", str(blob), *camera, *argv)
         assert code == 0
-        points = DepthMapTransformer(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale,
-                                     **options).fit_transform(depth)
+        points = DepthMapTransformer(
+            seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale, **options
+        ).fit_transform(depth)
         assert f": {len(points)} points" in out
         expected = IHGaussianMixture().fit(points)
         got = IHGaussianMixture.from_bytes(blob.read_bytes())
         assert got.n_components_ == expected.n_components_
-    code, _, err = run(capsys, "compress", str(png), "-o", str(blob), *camera,
-                       "--min-depth", "2", "--max-depth", "1")
+    code, _, err = run(
+        capsys,
+        "compress",
+        str(png),
+        "-o",
+        str(blob),
+        *camera,
+        "--min-depth",
+        "2",
+        "--max-depth",
+        "1",
+    )
     assert code == 1 and "--max-depth 1 must be greater than --min-depth 2" in err
     for bad in (["--voxel-size", "0"], ["--min-depth", "-1"], ["--max-depth", "nan"]):
         with pytest.raises(SystemExit) as stop:
             main(["compress", str(png), "-o", str(blob), *camera, *bad])
         assert stop.value.code == 2 and bad[0] in capsys.readouterr().err
     # fuse and demo take them too: a 0.5 m voxel leaves fewer points than 0.1 m
-    code, out, _ = run(capsys, "demo", "--input", str(png), *camera, "--picture", "",
-                       "--voxel-size", "0.5")
+    code, out, _ = run(
+        capsys, "demo", "--input", str(png), *camera, "--picture", "", "--voxel-size", "0.5"
+    )
     rows = [line.split() for line in out.splitlines() if line.split()[:1] == ["0"]]
-    points = DepthMapTransformer(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale,
-                                 voxel_size=0.5).fit_transform(depth)
+    points = DepthMapTransformer(
+        seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale, voxel_size=0.5
+    ).fit_transform(depth)
     assert code == 0 and int(rows[0][2]) == len(points)
-    code, out, _ = run(capsys, "fuse", str(root), "-o", str(tmp_path / "m.ihgm"), *camera,
-                       "--max-depth", "2.5")
+    code, out, _ = run(
+        capsys, "fuse", str(root), "-o", str(tmp_path / "m.ihgm"), *camera, "--max-depth", "2.5"
+    )
     assert code == 0 and "3 frames fused" in out
 
 
@@ -88,8 +107,9 @@ def test_jobs_zero_is_a_usage_error(capsys, tmp_path, folder):
     assert stop.value.code == 2
     assert "argument --jobs: must be a number of frames at once" in err and "got 0" in err
     assert "ValueError" not in err
-    code, out, _ = run(capsys, "compress", str(root), "-o", str(tmp_path / "o"), *camera,
-                       "--jobs", "-1")
+    code, out, _ = run(
+        capsys, "compress", str(root), "-o", str(tmp_path / "o"), *camera, "--jobs", "-1"
+    )
     assert code == 0 and "3 frames" in out
 
 
@@ -118,13 +138,27 @@ def test_warnings_are_one_line(tmp_path, folder):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     env.pop("PYTHONWARNINGS", None)
     proc = subprocess.run(
-        [sys.executable, "-m", "sklearn_ihgmm", "compress", str(listing), "-o",
-         str(tmp_path / "out"), *camera], capture_output=True, text=True, env=env, cwd=tmp_path)
+        [
+            sys.executable,
+            "-m",
+            "sklearn_ihgmm",
+            "compress",
+            str(listing),
+            "-o",
+            str(tmp_path / "out"),
+            *camera,
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr
     warning_lines = [line for line in proc.stderr.splitlines() if "warning" in line.lower()]
     assert warning_lines == [
         f"ihgmm: warning: 1 of the 3 images listed in {str(listing / 'depth.txt')!r} are "
-        "missing; reading the 2 present."]
+        "missing; reading the 2 present."
+    ]
     assert "cli.py" not in proc.stderr and "warnings.warn" not in proc.stderr
 
 
@@ -151,14 +185,33 @@ def test_render_writes_a_colour_preview(capsys, tmp_path, folder):
     assert near[:, 0].mean() > far[:, 0].mean() and near[:, 2].mean() < far[:, 2].mean()
     # --preview NAME, and '' for none
     chosen = tmp_path / "look.png"
-    code, out, _ = run(capsys, "render", str(blob), "-o", str(tmp_path / "b2.png"), *camera,
-                       *size, "--preview", str(chosen))
+    code, out, _ = run(
+        capsys,
+        "render",
+        str(blob),
+        "-o",
+        str(tmp_path / "b2.png"),
+        *camera,
+        *size,
+        "--preview",
+        str(chosen),
+    )
     assert code == 0 and chosen.is_file() and not (tmp_path / "b2_preview.png").exists()
-    code, out, _ = run(capsys, "render", str(blob), "-o", str(tmp_path / "b3.png"), *camera,
-                       *size, "--preview", "")
+    code, out, _ = run(
+        capsys, "render", str(blob), "-o", str(tmp_path / "b3.png"), *camera, *size, "--preview", ""
+    )
     assert code == 0 and "preview" not in out and not (tmp_path / "b3_preview.png").exists()
-    code, _, err = run(capsys, "render", str(blob), "-o", str(tmp_path / "b4.png"), *camera,
-                       *size, "--preview", str(tmp_path / "b4.png"))
+    code, _, err = run(
+        capsys,
+        "render",
+        str(blob),
+        "-o",
+        str(tmp_path / "b4.png"),
+        *camera,
+        *size,
+        "--preview",
+        str(tmp_path / "b4.png"),
+    )
     assert code == 1 and "would overwrite the depth image" in err
     assert not (tmp_path / "b4.png").exists()
 

@@ -27,21 +27,36 @@ def sequence(tmp_path_factory):
 
 def test_register_prints_and_writes_the_pose(capsys, tmp_path, sequence):
     root, camera, seq = sequence
-    code, _, _ = run(capsys, "compress", str(next((root / "depth").glob("*.png"))),
-                     "-o", str(tmp_path / "a.ihgm"), "--precision", "float64", *camera)
+    code, _, _ = run(
+        capsys,
+        "compress",
+        str(next((root / "depth").glob("*.png"))),
+        "-o",
+        str(tmp_path / "a.ihgm"),
+        "--precision",
+        "float64",
+        *camera,
+    )
     assert code == 0
     a = IHGaussianMixture.from_bytes((tmp_path / "a.ihgm").read_bytes())
     M = np.eye(4)
     M[:3, :3] = Rotation.from_rotvec([0.02, -0.03, 0.01]).as_matrix()
     M[:3, 3] = [0.04, 0.01, -0.02]
     (tmp_path / "b.ihgm").write_bytes(a.apply_pose(M).to_bytes("float64"))
-    code, out, err = run(capsys, "register", str(tmp_path / "a.ihgm"), str(tmp_path / "b.ihgm"),
-                         "-o", str(tmp_path / "pose.txt"))
+    code, out, err = run(
+        capsys,
+        "register",
+        str(tmp_path / "a.ihgm"),
+        str(tmp_path / "b.ihgm"),
+        "-o",
+        str(tmp_path / "pose.txt"),
+    )
     assert code == 0 and "fitness 1.0000" in out and "converged yes" in out, (out, err)
     pose = np.loadtxt(tmp_path / "pose.txt")
     np.testing.assert_allclose(pose, M, atol=1e-6)
-    code, out, _ = run(capsys, "register", str(tmp_path / "b.ihgm"), str(tmp_path / "a.ihgm"),
-                       "--global")
+    code, out, _ = run(
+        capsys, "register", str(tmp_path / "b.ihgm"), str(tmp_path / "a.ihgm"), "--global"
+    )
     assert code == 0 and "converged yes" in out
 
 

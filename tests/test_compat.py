@@ -37,7 +37,9 @@ def test_installed_version_is_within_the_tested_range(name):
 def test_private_api_is_imported_only_in_compat():
     private = re.compile(
         r"^\s*(from|import)\s+(sklearn(\.\w+)*\.(_\w+)|numba\.core)|"
-        r"^\s*from\s+sklearn(\.\w+)*\s+import\s+.*\b_[a-z]\w*", re.M)
+        r"^\s*from\s+sklearn(\.\w+)*\s+import\s+.*\b_[a-z]\w*",
+        re.M,
+    )
     offenders = []
     for path in PACKAGE.rglob("*.py"):
         if path.name == "_compat.py":

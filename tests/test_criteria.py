@@ -32,10 +32,13 @@ from .model_strategies import (  # noqa: E402
 
 
 @SETTINGS
-@given(clouds(min_n=2, max_n=30),
-       st.sampled_from([1.0, -1.0, 0.0, np.inf, -np.inf, 1e308, np.float32(3.0),
-                        np.int64(2), np.array(1.5)]),
-       st.booleans())
+@given(
+    clouds(min_n=2, max_n=30),
+    st.sampled_from(
+        [1.0, -1.0, 0.0, np.inf, -np.inf, 1e308, np.float32(3.0), np.int64(2), np.array(1.5)]
+    ),
+    st.booleans(),
+)
 def test_user_criteria_with_extreme_real_scores_give_valid_fits(X, value, split_only):
     gmm = fit_quietly(X, criterion=Constant(value, split_only), segment_distance=None)
     assert_valid_model(gmm, X.shape[1])
@@ -46,8 +49,7 @@ def test_user_criteria_with_extreme_real_scores_give_valid_fits(X, value, split_
 @given(clouds(min_n=8, max_n=30), st.sampled_from([np.nan, np.float32("nan")]))
 def test_user_criterion_returning_nan_is_a_clear_value_error(X, value):
     try:
-        gmm = fit_quietly(X, criterion=Constant(value), segment_distance=None,
-                          min_samples_leaf=1)
+        gmm = fit_quietly(X, criterion=Constant(value), segment_distance=None, min_samples_leaf=1)
     except ValueError as exc:
         assert "Constant.score(candidate) returned NaN" in str(exc)
     else:  # no split was ever tried (all points identical)
@@ -68,9 +70,12 @@ def test_user_criterion_exceptions_propagate_unchanged():
 
 
 @SETTINGS
-@given(clouds(min_n=2, max_n=40),
-       st.sampled_from([0.0, 1.0, 1e300]), st.sampled_from([0.0, 150.0, 1e300]),
-       st.sampled_from([0.0, 100.0, 1e300]))
+@given(
+    clouds(min_n=2, max_n=40),
+    st.sampled_from([0.0, 1.0, 1e300]),
+    st.sampled_from([0.0, 150.0, 1e300]),
+    st.sampled_from([0.0, 100.0, 1e300]),
+)
 def test_builtin_criteria_scores_on_real_candidates(X, lh, lc, lr):
     assume(np.ptp(X, axis=0).max() < 1e4)  # R enumerates cells of 0.1: keep grids bounded
     gmm = fit_quietly(X, criterion=Builtins(lh, lc, lr))

@@ -15,6 +15,7 @@ W, H = 80, 60
 INTR = {"fx": 66.0, "fy": 66.0, "cx": 39.5, "cy": 29.5}  # ~62 deg horizontal FOV, like a Kinect
 KINECT = {"fx": 525.0, "fy": 525.0, "cx": 39.5, "cy": 29.5}  # Kinect focal length (for its noise)
 
+
 def depth_to_points_reference(depth, fx, fy, cx, cy, depth_scale=1000.0, pose=None):
     """Back-project the valid pixels of ``depth`` (camera frame, or world with ``pose``)."""
     depth = np.asarray(depth)
@@ -167,8 +168,9 @@ def test_camera_path_rigid_and_smooth():
     P = D.camera_path(300, seed=2)
     assert P.shape == (300, 4, 4) and P.dtype == np.float64
     R = P[:, :3, :3]
-    np.testing.assert_allclose(R.transpose(0, 2, 1) @ R, np.broadcast_to(np.eye(3), R.shape),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        R.transpose(0, 2, 1) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-12
+    )
     np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
     np.testing.assert_array_equal(P[:, 3], np.broadcast_to([0, 0, 0, 1.0], (300, 4)))
     # inside the room, at hand height, looking down a little (optical axis = 3rd column)
@@ -204,8 +206,9 @@ def test_render_shape_dtype_and_axial_depth():
     assert depth.shape == (H, W) and depth.dtype == np.uint16
     # depth along the optical axis, not the ray length: constant on a fronto-parallel wall
     np.testing.assert_array_equal(depth, 2500)
-    scaled = D.render_depth_image(_wall(2.5), np.eye(4), **INTR, width=W, height=H,
-                                  depth_scale=5000.0)
+    scaled = D.render_depth_image(
+        _wall(2.5), np.eye(4), **INTR, width=W, height=H, depth_scale=5000.0
+    )
     np.testing.assert_array_equal(scaled, 12500)
 
 
@@ -218,10 +221,12 @@ def test_render_misses_are_zero():
     assert np.all(depth[:, cols < INTR["cx"]] == 0)
     # beyond max_depth or beyond the uint16 range -> 0
     assert not D.render_depth_image(_wall(12.0), np.eye(4), **INTR, width=W, height=H).any()
-    assert D.render_depth_image(_wall(12.0), np.eye(4), **INTR, width=W, height=H,
-                                max_depth=None).all()
-    far = D.render_depth_image(_wall(70.0, 500.0), np.eye(4), **INTR, width=W, height=H,
-                               max_depth=None)
+    assert D.render_depth_image(
+        _wall(12.0), np.eye(4), **INTR, width=W, height=H, max_depth=None
+    ).all()
+    far = D.render_depth_image(
+        _wall(70.0, 500.0), np.eye(4), **INTR, width=W, height=H, max_depth=None
+    )
     assert not far.any()
     # everything behind the camera is invisible
     assert not D.render_depth_image(_wall(-2.0), np.eye(4), **INTR, width=W, height=H).any()
@@ -232,8 +237,9 @@ def test_render_near_plane_clipping_floor():
     # extends behind the camera, and row v sees it at depth h fy / (v - cy)
     h = 1.5
     L = 1000.0
-    floor = trimesh.Trimesh([[-L, -L, 0], [L, -L, 0], [L, L, 0], [-L, L, 0]],
-                            [[0, 1, 2], [0, 2, 3]])
+    floor = trimesh.Trimesh(
+        [[-L, -L, 0], [L, -L, 0], [L, L, 0], [-L, L, 0]], [[0, 1, 2], [0, 2, 3]]
+    )
     pose = np.eye(4)
     # camera looking along +x: columns right = -y, down = -z, forward = +x
     pose[:3, :3] = np.array([[0, -1, 0], [0, 0, -1], [1, 0, 0]]).T
@@ -242,8 +248,9 @@ def test_render_near_plane_clipping_floor():
     rows = np.arange(H)
     below = rows > INTR["cy"]
     expected = h * INTR["fy"] / (rows[below] - INTR["cy"])
-    np.testing.assert_allclose(z[below], np.broadcast_to(expected[:, None], (below.sum(), W)),
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        z[below], np.broadcast_to(expected[:, None], (below.sum(), W)), rtol=1e-9
+    )
     assert not z[~below].any()
 
 
@@ -284,8 +291,9 @@ def test_backprojection_lands_on_mesh(scene, poses):
     for pose in poses[2:4]:
         depth = D.render_depth_image(scene, pose, **intr, width=320, height=240)
         assert depth.all()  # a closed room: every ray hits something
-        pts = depth_to_points_reference(depth, intr["fx"], intr["fy"], intr["cx"], intr["cy"],
-                                        1000.0, pose)
+        pts = depth_to_points_reference(
+            depth, intr["fx"], intr["fy"], intr["cx"], intr["cy"], 1000.0, pose
+        )
         sub = pts[rng.choice(len(pts), 300, replace=False)]
         assert _distance_to_mesh(sub, scene).max() < 1e-3
         if _has_ray_backend():

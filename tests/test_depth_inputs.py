@@ -55,43 +55,72 @@ from .depth_strategies import (  # noqa: E402
 
 
 @settings(max_examples=EXAMPLES, **SETTINGS)
-@given(depth_images(), param, param, param, param,
-       st.one_of(st.sampled_from([1.0, 1000.0, 5000.0]), param),
-       st.one_of(st.just(0.0), st.floats(0, 10), special_floats),
-       st.one_of(st.none(), st.floats(0.1, 20), special_floats),
-       poses())
+@given(
+    depth_images(),
+    param,
+    param,
+    param,
+    param,
+    st.one_of(st.sampled_from([1.0, 1000.0, 5000.0]), param),
+    st.one_of(st.just(0.0), st.floats(0, 10), special_floats),
+    st.one_of(st.none(), st.floats(0.1, 20), special_floats),
+    poses(),
+)
 def test_depth_to_points_returns_the_pinhole_points_or_a_clear_error(
     depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose
 ):
-    problem = (depth_problem(depth) or camera_problem(fx, fy, cx, cy, scale, min_depth, max_depth)
-               or pose_problem(pose))
+    problem = (
+        depth_problem(depth)
+        or camera_problem(fx, fy, cx, cy, scale, min_depth, max_depth)
+        or pose_problem(pose)
+    )
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # no RuntimeWarning or ComplexWarning either
-            out = depth_to_points(depth, fx, fy, cx, cy, scale, min_depth=min_depth,
-                                  max_depth=max_depth, pose=pose)
+            out = depth_to_points(
+                depth, fx, fy, cx, cy, scale, min_depth=min_depth, max_depth=max_depth, pose=pose
+            )
     except ValueError as exc:
         if problem is None:  # only an overflow of float64 may still refuse valid input
             check_message(exc, "float64")
         else:
-            check_message(exc, "depth", "fx", "fy", "cx", "cy", "pose", "min_depth",
-                          "max_depth", "colour", "shape", "dtype", "empty")
+            check_message(
+                exc,
+                "depth",
+                "fx",
+                "fy",
+                "cx",
+                "cy",
+                "pose",
+                "min_depth",
+                "max_depth",
+                "colour",
+                "shape",
+                "dtype",
+                "empty",
+            )
         return
     assert problem is None, f"accepted bad input ({problem})"
     assert out.dtype == np.float64 and out.ndim == 2 and out.shape[1] == 3
     assert out.flags.c_contiguous and np.all(np.isfinite(out))
     ref = reference_points(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose)
-    assert_close_points(out, ref, pose_magnitude(depth, fx, fy, cx, cy, scale, min_depth,
-                                                 max_depth, pose))
+    assert_close_points(
+        out, ref, pose_magnitude(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose)
+    )
 
 
 @settings(max_examples=EXAMPLES, **SETTINGS)
-@given(depth_images(), depth_images(),
-       st.one_of(st.floats(1.0, 600.0), param), st.floats(1.0, 600.0),
-       st.floats(-50, 50), st.one_of(st.floats(-50, 50), param),
-       st.sampled_from([1.0, 1000.0, 5000.0, 1e-300, 1e300]),
-       st.one_of(st.none(), st.sampled_from([0.05, 0.1, 1.0, 1e-12, 1e12]), param),
-       poses())
+@given(
+    depth_images(),
+    depth_images(),
+    st.one_of(st.floats(1.0, 600.0), param),
+    st.floats(1.0, 600.0),
+    st.floats(-50, 50),
+    st.one_of(st.floats(-50, 50), param),
+    st.sampled_from([1.0, 1000.0, 5000.0, 1e-300, 1e300]),
+    st.one_of(st.none(), st.sampled_from([0.05, 0.1, 1.0, 1e-12, 1e12]), param),
+    poses(),
+)
 def test_transformer_fit_transform_match_the_two_step_references(
     depth, other, fx, fy, cx, cy, scale, voxel_size, pose
 ):
@@ -101,9 +130,23 @@ def test_transformer_fit_transform_match_the_two_step_references(
             warnings.simplefilter("error", RuntimeWarning)
             out = tr.fit_transform(depth)
     except ValueError as exc:  # InvalidParameterError is a ValueError
-        check_message(exc, "parameter", "depth", "pose", "valid pixel", "colour", "shape",
-                      "dtype", "empty", "float64", "sample", "feature", "complex", "X ",
-                      "must be")
+        check_message(
+            exc,
+            "parameter",
+            "depth",
+            "pose",
+            "valid pixel",
+            "colour",
+            "shape",
+            "dtype",
+            "empty",
+            "float64",
+            "sample",
+            "feature",
+            "complex",
+            "X ",
+            "must be",
+        )
         return
     assert camera_problem(fx, fy, cx, cy, scale) is None and pose_problem(pose) is None
     for image in (depth, other):
@@ -112,33 +155,49 @@ def test_transformer_fit_transform_match_the_two_step_references(
             if np.asarray(image).dtype == object:  # scikit-learn converted it to float
                 image = np.asarray(image).astype(np.float64)
         except ValueError as exc:
-            check_message(exc, "features", "depth", "colour", "shape", "dtype", "empty",
-                          "float64", "sample", "complex", "X ")
+            check_message(
+                exc,
+                "features",
+                "depth",
+                "colour",
+                "shape",
+                "dtype",
+                "empty",
+                "float64",
+                "sample",
+                "complex",
+                "X ",
+            )
             continue
         assert out.dtype == np.float64 and out.ndim == 2 and out.shape[1] == 3
         assert np.all(np.isfinite(out))
         points = reference_points(image, fx, fy, cx, cy, scale, pose=pose)
         if voxel_size is None:
-            assert_close_points(out, points, pose_magnitude(image, fx, fy, cx, cy, scale, 0.0,
-                                                            None, pose))
+            assert_close_points(
+                out, points, pose_magnitude(image, fx, fy, cx, cy, scale, 0.0, None, pose)
+            )
         else:
             # the fused pass equals the public two-step path, exactly
-            two_step = voxel_filter(depth_to_points(image, fx, fy, cx, cy, scale, pose=pose),
-                                    voxel_size)
+            two_step = voxel_filter(
+                depth_to_points(image, fx, fy, cx, cy, scale, pose=pose), voxel_size
+            )
             np.testing.assert_array_equal(out, two_step)
             if pose is None:  # the reference points are the kernel's to the last bit
-                ref = reference_voxels(depth_to_points(image, fx, fy, cx, cy, scale),
-                                       voxel_size)
+                ref = reference_voxels(depth_to_points(image, fx, fy, cx, cy, scale), voxel_size)
                 assert_close_points(out, ref)
 
 
 @settings(max_examples=EXAMPLES, **SETTINGS)
-@given(arrays(st.sampled_from([np.uint16, np.int32, np.float32, np.float64]),
-              st.tuples(st.integers(1, 30), st.integers(1, 30))),
-       st.sampled_from([1, 2, 3, 5, 2**70]), st.sampled_from([None, _TILTED]),
-       st.sampled_from([None, 0.1, 1e-3]))
-def test_pixel_stride_equals_the_two_step_path_on_the_pixels_read(depth, stride, pose,
-                                                                 voxel_size):
+@given(
+    arrays(
+        st.sampled_from([np.uint16, np.int32, np.float32, np.float64]),
+        st.tuples(st.integers(1, 30), st.integers(1, 30)),
+    ),
+    st.sampled_from([1, 2, 3, 5, 2**70]),
+    st.sampled_from([None, _TILTED]),
+    st.sampled_from([None, 0.1, 1e-3]),
+)
+def test_pixel_stride_equals_the_two_step_path_on_the_pixels_read(depth, stride, pose, voxel_size):
     read = np.zeros_like(depth)  # the pixels read, in their place: the reference
     read[::stride, ::stride] = depth[::stride, ::stride]
     cam = dict(fx=40.0, fy=41.0, cx=14.5, cy=15.2, depth_scale=1000.0, pose=pose)
@@ -160,11 +219,19 @@ def test_pixel_stride_equals_the_two_step_path_on_the_pixels_read(depth, stride,
 
 
 @settings(max_examples=EXAMPLES, **SETTINGS)
-@given(st.one_of(st.sampled_from(sorted(PRESETS)), st.sampled_from([s.upper() for s in PRESETS]),
-                 st.text(max_size=8), st.sampled_from([None, 3, (1.0, 2.0), b"kinect"])),
-       st.dictionaries(st.sampled_from(["min_depth", "max_depth", "voxel_size", "pose",
-                                        "fx", "bogus"]), st.sampled_from([0.0, 0.5, None, -1.0]),
-                       max_size=2))
+@given(
+    st.one_of(
+        st.sampled_from(sorted(PRESETS)),
+        st.sampled_from([s.upper() for s in PRESETS]),
+        st.text(max_size=8),
+        st.sampled_from([None, 3, (1.0, 2.0), b"kinect"]),
+    ),
+    st.dictionaries(
+        st.sampled_from(["min_depth", "max_depth", "voxel_size", "pose", "fx", "bogus"]),
+        st.sampled_from([0.0, 0.5, None, -1.0]),
+        max_size=2,
+    ),
+)
 def test_from_intrinsics_accepts_presets_and_refuses_the_rest(name, kwargs):
     try:
         tr = DepthMapTransformer.from_intrinsics(name, **kwargs)
@@ -172,22 +239,34 @@ def test_from_intrinsics_accepts_presets_and_refuses_the_rest(name, kwargs):
         check_message(exc, "intrinsics", "preset", "argument", "multiple values")
         return
     cam = Intrinsics.preset(name)
-    assert (tr.fx, tr.fy, tr.cx, tr.cy, tr.depth_scale) == (cam.fx, cam.fy, cam.cx, cam.cy,
-                                                            cam.depth_scale)
+    assert (tr.fx, tr.fy, tr.cx, tr.cy, tr.depth_scale) == (
+        cam.fx,
+        cam.fy,
+        cam.cx,
+        cam.cy,
+        cam.depth_scale,
+    )
 
 
 @settings(max_examples=FEW, **SETTINGS)
-@given(st.integers(1, 30), st.integers(1, 30), st.floats(0.0, 0.95), st.integers(0, 2**32 - 1),
-       st.sampled_from([np.uint16, np.float32, np.int64]), st.sampled_from([None, 0.3]))
+@given(
+    st.integers(1, 30),
+    st.integers(1, 30),
+    st.floats(0.0, 0.95),
+    st.integers(0, 2**32 - 1),
+    st.sampled_from([np.uint16, np.float32, np.int64]),
+    st.sampled_from([None, 0.3]),
+)
 def test_pipeline_with_the_mixture_fits_a_finite_model_or_says_why_not(
     h, w, invalid, seed, dtype, segments
 ):
     rng = np.random.default_rng(seed)
     depth = (rng.uniform(0.5, 4.0, size=(h, w)) * 1000).astype(dtype)
     depth[rng.random((h, w)) < invalid] = 0
-    pipe = make_pipeline(DepthMapTransformer(w / 2 + 1, w / 2 + 1, w / 2, h / 2, 1000.0,
-                                             voxel_size=0.05),
-                         IHGaussianMixture(segment_distance=segments))
+    pipe = make_pipeline(
+        DepthMapTransformer(w / 2 + 1, w / 2 + 1, w / 2, h / 2, 1000.0, voxel_size=0.05),
+        IHGaussianMixture(segment_distance=segments),
+    )
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # ConvergenceWarning is allowed
@@ -210,8 +289,12 @@ def test_voxel_filter_gives_the_cell_means_or_a_clear_error(X, size):
         out = voxel_filter(X, size)
     except ValueError as exc:
         check_message(exc, "voxel_size", "points")
-        bad_size = not isinstance(size, (int, float)) or isinstance(size, bool) or not (
-            0 < size < np.inf) or size == 10**400
+        bad_size = (
+            not isinstance(size, (int, float))
+            or isinstance(size, bool)
+            or not (0 < size < np.inf)
+            or size == 10**400
+        )
         with np.errstate(all="ignore"):
             overflow = arr.size and not bad_size and not np.isfinite(np.max(np.abs(arr)) / size)
         assert bad_size or not np.all(np.isfinite(arr)) or overflow
@@ -230,12 +313,20 @@ def test_euclidean_segments_are_the_components_or_a_clear_error(X, distance):
         labels = euclidean_segments(X, distance)
     except ValueError as exc:
         check_message(exc, "distance", "X ", "X must")
-        bad = not isinstance(distance, (int, float)) or isinstance(distance, bool) or not (
-            0 < distance < np.inf) or distance == 10**400
+        bad = (
+            not isinstance(distance, (int, float))
+            or isinstance(distance, bool)
+            or not (0 < distance < np.inf)
+            or distance == 10**400
+        )
         arr = arr.astype(np.float64) if arr.dtype.kind in "iuf" else arr
         with np.errstate(all="ignore"):
-            overflow = (not bad and arr.size and np.isfinite(arr).all()
-                        and not np.isfinite(np.max(np.abs(arr)) / distance))
+            overflow = (
+                not bad
+                and arr.size
+                and np.isfinite(arr).all()
+                and not np.isfinite(np.max(np.abs(arr)) / distance)
+            )
         assert bad or arr.ndim != 2 or arr.size == 0 or not np.isfinite(arr).all() or overflow
         return
     n = arr.shape[0] if arr.ndim == 2 else 0
@@ -312,10 +403,10 @@ def test_voxel_sums_near_the_float64_limit_stay_finite():
 def test_voxel_sums_that_overflow_keep_every_point_in_its_own_voxel():
     # found by the soak: an exact power-of-two rescaling of the sums flushed -2.2e-322
     # to -0.0, moving it from voxel -1 to voxel 0
-    X = np.array([[1.7e308, 0.0, 0.0], [-2.2e-322, 0.0, 0.0], [0.0, 0.0, 0.0],
-                  [1.7e308, 0.0, 0.0]])
-    np.testing.assert_array_equal(voxel_filter(X, 1.0),
-                                  [[-2.2e-322, 0.0, 0.0], [0.0, 0.0, 0.0], [1.7e308, 0.0, 0.0]])
+    X = np.array([[1.7e308, 0.0, 0.0], [-2.2e-322, 0.0, 0.0], [0.0, 0.0, 0.0], [1.7e308, 0.0, 0.0]])
+    np.testing.assert_array_equal(
+        voxel_filter(X, 1.0), [[-2.2e-322, 0.0, 0.0], [0.0, 0.0, 0.0], [1.7e308, 0.0, 0.0]]
+    )
 
 
 def test_voxel_indices_that_overflow_are_a_clear_error():

@@ -20,15 +20,20 @@ print(h.hexdigest())
 
 
 def digest(unrelated=""):
-    out = subprocess.run([sys.executable, "-c", SCRIPT.format(unrelated=unrelated)],
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", SCRIPT.format(unrelated=unrelated)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return out.stdout.strip()
 
 
 def test_fits_are_bit_identical_across_processes_and_call_orders():
     first = digest()
     # unrelated work first (other fits, other seeds, global numpy RNG use) changes nothing
-    noisy = digest("IHGaussianMixture(init='k-means++').fit(X[::2]); np.random.seed(1); "
-                   "np.random.rand(10)")
+    noisy = digest(
+        "IHGaussianMixture(init='k-means++').fit(X[::2]); np.random.seed(1); np.random.rand(10)"
+    )
     assert len(first) == 64
     assert first == noisy == digest()

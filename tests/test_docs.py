@@ -23,9 +23,23 @@ EXAMPLES = ROOT / "examples"
 REFERENCE_JSON = ROOT / "benchmarks" / "results" / "reference.json"
 EXCHANGE_JSON = ROOT / "benchmarks" / "results" / "exchange.json"
 
-PUBLIC_MODULES = ["criteria", "metrics", "depth", "segmentation", "camera", "io", "datasets",
-                  "model_selection", "sequence", "registration", "fusion", "render", "mesh",
-                  "plotting", "warmup"]
+PUBLIC_MODULES = [
+    "criteria",
+    "metrics",
+    "depth",
+    "segmentation",
+    "camera",
+    "io",
+    "datasets",
+    "model_selection",
+    "sequence",
+    "registration",
+    "fusion",
+    "render",
+    "mesh",
+    "plotting",
+    "warmup",
+]
 TOP_LEVEL = [name for name in sklearn_ihgmm.__all__ if not name.startswith("_")]
 
 
@@ -62,8 +76,9 @@ def test_api_reference_lists_every_public_name():
     entries = set(re.findall(r"^   (\w+)$", text, flags=re.MULTILINE))
     assert set(TOP_LEVEL) <= entries, sorted(set(TOP_LEVEL) - entries)
     assert set(PUBLIC_MODULES) <= entries, sorted(set(PUBLIC_MODULES) - entries)
-    public = {p.stem for p in (ROOT / "sklearn_ihgmm").glob("*.py")
-              if not p.stem.startswith("_")} - {"cli"}
+    public = {
+        p.stem for p in (ROOT / "sklearn_ihgmm").glob("*.py") if not p.stem.startswith("_")
+    } - {"cli"}
     assert public == set(PUBLIC_MODULES), "a public module is missing from the docs"
 
 
@@ -83,17 +98,35 @@ def test_perf_table_without_results(tmp_path):
 
 def test_perf_table_renders_results(tmp_path):
     perf = _load(DOCS / "_ext" / "perf_table.py")
-    method = {"n_frames": 2, "ms_median": 3.25, "ms_min": 2.0, "ms_max": 4.5,
-              "components_mean": 27.0, "R_mean": 0.9641, "coverage_mean": 0.99,
-              "compression_mean": 0.2, "ratio_to_ours_median": 1.0, "note": ""}
-    results = {"machine": {"cpu": "test CPU", "cores": 2},
-               "settings": {"mode": "quick", "repeats": 2, "voxel_size": 0.1},
-               "datasets": {"toy": {"title": "toy frames", "n_frames": 2,
-                                    "points_median": 400.0,
-                                    "methods": {"IH-GMM E fit": method,
-                                                "IH-GMM E e2e": dict(method, ms_median=4.0),
-                                                "partial row": {"ms_median": 9.0}}}},
-               "startup": {"import_ms": {"median": 850.0, "n": 3}}}
+    method = {
+        "n_frames": 2,
+        "ms_median": 3.25,
+        "ms_min": 2.0,
+        "ms_max": 4.5,
+        "components_mean": 27.0,
+        "R_mean": 0.9641,
+        "coverage_mean": 0.99,
+        "compression_mean": 0.2,
+        "ratio_to_ours_median": 1.0,
+        "note": "",
+    }
+    results = {
+        "machine": {"cpu": "test CPU", "cores": 2},
+        "settings": {"mode": "quick", "repeats": 2, "voxel_size": 0.1},
+        "datasets": {
+            "toy": {
+                "title": "toy frames",
+                "n_frames": 2,
+                "points_median": 400.0,
+                "methods": {
+                    "IH-GMM E fit": method,
+                    "IH-GMM E e2e": dict(method, ms_median=4.0),
+                    "partial row": {"ms_median": 9.0},
+                },
+            }
+        },
+        "startup": {"import_ms": {"median": 850.0, "n": 3}},
+    }
     path = tmp_path / "results.json"
     path.write_text(json.dumps(results), encoding="utf-8")
     text = "\n".join(perf.render(path))
@@ -108,17 +141,39 @@ def test_exchange_tables_render_results_or_a_note(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(DOCS / "_ext"))  # it reuses perf_table's helpers
     tables = _load(DOCS / "_ext" / "exchange_tables.py")
     assert "bench_exchange.py" in "\n".join(tables.render(tmp_path / "absent.json", "wire"))
-    meta = {"title": "toy frames", "n_frames": 2, "components_mean": 27.0,
-            "points_mean": 439.0}
+    meta = {"title": "toy frames", "n_frames": 2, "components_mean": 27.0, "points_mean": 439.0}
     results = {
         "machine": {"cpu": "test CPU", "numpy": "2.0"},
-        "wire": {"toy": {**meta, "rows": {
-            "fitted": {"bytes_mean": None, "R_mean": 0.96354, "H_mean": 2.4531},
-            "float16": {"bytes_mean": 559.0, "R_mean": 0.9634, "H_mean": 2.4518,
-                        "H_max_loss": 0.003}}}},
-        "render": {"toy": {**meta, "rows": {"mode 3": {
-            "method": "mode", "n_sigma": 3.0, "MAE": 0.0331, "RMSE": 0.106, "empty": 0.0,
-            "overfilled": 0.225, "ms_median": 7.25}}}},
+        "wire": {
+            "toy": {
+                **meta,
+                "rows": {
+                    "fitted": {"bytes_mean": None, "R_mean": 0.96354, "H_mean": 2.4531},
+                    "float16": {
+                        "bytes_mean": 559.0,
+                        "R_mean": 0.9634,
+                        "H_mean": 2.4518,
+                        "H_max_loss": 0.003,
+                    },
+                },
+            }
+        },
+        "render": {
+            "toy": {
+                **meta,
+                "rows": {
+                    "mode 3": {
+                        "method": "mode",
+                        "n_sigma": 3.0,
+                        "MAE": 0.0331,
+                        "RMSE": 0.106,
+                        "empty": 0.0,
+                        "overfilled": 0.225,
+                        "ms_median": 7.25,
+                    }
+                },
+            }
+        },
     }
     path = tmp_path / "exchange.json"
     path.write_text(json.dumps(results), encoding="utf-8")
@@ -139,15 +194,20 @@ def test_perf_directive_builds_without_results(tmp_path):
     src = tmp_path / "src"
     src.mkdir()
     (src / "conf.py").write_text(
-        f"import sys\nsys.path.insert(0, {str(DOCS / '_ext')!r})\n"
-        "extensions = ['perf_table']\n", encoding="utf-8")
+        f"import sys\nsys.path.insert(0, {str(DOCS / '_ext')!r})\nextensions = ['perf_table']\n",
+        encoding="utf-8",
+    )
     (src / "index.rst").write_text(
         "Performance\n===========\n\n.. benchmark-results:: missing/reference.json\n",
-        encoding="utf-8")
+        encoding="utf-8",
+    )
     out = tmp_path / "html"
     result = subprocess.run(
         [sys.executable, "-m", "sphinx", "-W", "-q", "-b", "html", str(src), str(out)],
-        capture_output=True, text=True, timeout=300)
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "No benchmark results yet" in (out / "index.html").read_text(encoding="utf-8")
 
@@ -164,19 +224,38 @@ def test_docs_build_without_warnings(tmp_path):
     for name in ("numpydoc", "sphinx_gallery", "pydata_sphinx_theme", "matplotlib"):
         pytest.importorskip(name)
     repo = tmp_path / "repo"
-    shutil.copytree(DOCS, repo / "docs", ignore=shutil.ignore_patterns(
-        "_build", "auto_examples", "generated", "sg_execution_times.rst"))
-    shutil.copytree(EXAMPLES, repo / "examples",
-                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(
+        DOCS,
+        repo / "docs",
+        ignore=shutil.ignore_patterns(
+            "_build", "auto_examples", "generated", "sg_execution_times.rst"
+        ),
+    )
+    shutil.copytree(EXAMPLES, repo / "examples", ignore=shutil.ignore_patterns("__pycache__"))
     (repo / "benchmarks" / "results").mkdir(parents=True)
     for results in (REFERENCE_JSON, REFERENCE_JSON.with_name("bytes.json")):
         if results.is_file():
             shutil.copy2(results, repo / "benchmarks" / "results" / results.name)
     out = tmp_path / "html"
     result = subprocess.run(
-        [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-b", "html",
-         str(repo / "docs"), str(out), "-d", str(tmp_path / "doctrees")],
-        capture_output=True, text=True, timeout=1800, cwd=repo)
+        [
+            sys.executable,
+            "-m",
+            "sphinx",
+            "-W",
+            "--keep-going",
+            "-b",
+            "html",
+            str(repo / "docs"),
+            str(out),
+            "-d",
+            str(tmp_path / "doctrees"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+        cwd=repo,
+    )
     log = result.stdout[-5000:] + result.stderr[-5000:]
     assert result.returncode == 0, log
 
@@ -185,10 +264,11 @@ def test_docs_build_without_warnings(tmp_path):
 
     with open(out / "objects.inv", "rb") as f:
         inventory = InventoryFile.load(f, "", lambda base, uri: uri)
-    documented = {name for kind in inventory.data if kind.startswith("py:")
-                  for name in inventory.data[kind]} if hasattr(inventory, "data") else {
-        name for kind, items in inventory.items() if kind.startswith("py:")
-        for name in items}
+    documented = (
+        {name for kind in inventory.data if kind.startswith("py:") for name in inventory.data[kind]}
+        if hasattr(inventory, "data")
+        else {name for kind, items in inventory.items() if kind.startswith("py:") for name in items}
+    )
     expected = {f"sklearn_ihgmm.{name}" for name in TOP_LEVEL}
     for modname in PUBLIC_MODULES:
         module = importlib.import_module(f"sklearn_ihgmm.{modname}")
@@ -198,23 +278,45 @@ def test_docs_build_without_warnings(tmp_path):
                 continue  # documented once, at the top level
             expected.add(f"{module.__name__}.{name}")
     assert expected <= documented, sorted(expected - documented)
-    for page in ("index", "install", "quickstart", "user_guide", "exchange", "api",
-                 "performance", "auto_examples/index"):
+    for page in (
+        "index",
+        "install",
+        "quickstart",
+        "user_guide",
+        "exchange",
+        "api",
+        "performance",
+        "auto_examples/index",
+    ):
         assert (out / f"{page}.html").is_file(), page
     assert (out / "auto_examples" / "plot_hierarchy_levels.html").is_file()
-    assert "sphx_glr_plot_hierarchy_levels_001.png" in (
-        out / "user_guide.html").read_text(encoding="utf-8")
+    assert "sphx_glr_plot_hierarchy_levels_001.png" in (out / "user_guide.html").read_text(
+        encoding="utf-8"
+    )
 
 
 def test_perf_table_renders_the_speed_of_light(tmp_path):
     perf = _load(DOCS / "_ext" / "perf_table.py")
-    sol = {"n_frames": 2, "ms_median": {"plain voxel kernel": 1.132, "transform": 0.925},
-           "ratios_median": {"transform / plain voxel kernel": 0.8172,
-                             "pipeline fit - (transform + fit), ms": 0.3271}}
-    results = {"machine": {"cpu": "test CPU"},
-               "datasets": {"toy": {"title": "toy frames", "speed_of_light": sol,
-                                    "hem_over_e2e_median": 91.6, "methods": {}}},
-               "startup": {"import_ms": {"median": 850.0, "n": 3}}}
+    sol = {
+        "n_frames": 2,
+        "ms_median": {"plain voxel kernel": 1.132, "transform": 0.925},
+        "ratios_median": {
+            "transform / plain voxel kernel": 0.8172,
+            "pipeline fit - (transform + fit), ms": 0.3271,
+        },
+    }
+    results = {
+        "machine": {"cpu": "test CPU"},
+        "datasets": {
+            "toy": {
+                "title": "toy frames",
+                "speed_of_light": sol,
+                "hem_over_e2e_median": 91.6,
+                "methods": {},
+            }
+        },
+        "startup": {"import_ms": {"median": 850.0, "n": 3}},
+    }
     path = tmp_path / "results.json"
     path.write_text(json.dumps(results), encoding="utf-8")
     full = "\n".join(perf.render(path))

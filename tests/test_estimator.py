@@ -31,7 +31,9 @@ def assert_valid_model(gmm):
         assert np.linalg.eigvalsh(c).min() > 0
     np.testing.assert_allclose(
         np.einsum("kij,kjl->kil", gmm.covariances_, gmm.precisions_),
-        np.broadcast_to(np.eye(gmm.means_.shape[1]), gmm.covariances_.shape), atol=1e-6)
+        np.broadcast_to(np.eye(gmm.means_.shape[1]), gmm.covariances_.shape),
+        atol=1e-6,
+    )
 
 
 # ---------------------------------------------------------------- the method
@@ -43,7 +45,7 @@ def test_segments_are_clustered_separately(rng):
     # no component mixes two segments: each blob's points go to its own components
     labels = gmm.predict(X)
     for s in range(3):
-        seg_of_component = gmm.leaf_segments_[labels[s * 200:(s + 1) * 200]]
+        seg_of_component = gmm.leaf_segments_[labels[s * 200 : (s + 1) * 200]]
         assert len(set(seg_of_component)) == 1
 
 
@@ -56,7 +58,7 @@ def test_leaves_account_for_every_point(rng):
     # each segment's leaves are those of a full binary tree (every split makes two
     # children): Kraft's equality, sum of 2**-depth over its leaves is exactly one
     assert gmm.n_splits_ > 0 and gmm.leaf_depths_.max() >= 1
-    kraft = np.bincount(gmm.leaf_segments_, weights=2.0 ** -gmm.leaf_depths_)
+    kraft = np.bincount(gmm.leaf_segments_, weights=2.0**-gmm.leaf_depths_)
     np.testing.assert_array_equal(kraft, np.ones(gmm.n_segments_))
 
 
@@ -69,8 +71,9 @@ def test_leaf_parameters_are_ml_estimates_of_leaf_points(rng):
     total_mean = (gmm.weights_[:, None] * gmm.means_).sum(0)
     np.testing.assert_allclose(total_mean, X.mean(0), atol=1e-12)
     within = (gmm.weights_[:, None, None] * (gmm.covariances_ - 1e-6 * np.eye(3))).sum(0)
-    between = sum(w * np.outer(m - total_mean, m - total_mean)
-                  for w, m in zip(gmm.weights_, gmm.means_))
+    between = sum(
+        w * np.outer(m - total_mean, m - total_mean) for w, m in zip(gmm.weights_, gmm.means_)
+    )
     np.testing.assert_allclose(within + between, np.cov(X.T, bias=True), atol=1e-12)
 
 
@@ -91,8 +94,10 @@ def test_split_threshold_switches_between_kmeans_and_em(rng):
 
 def test_larger_lambda_c_never_gives_more_components(rng):
     X = wall(rng, n=3000)
-    counts = [IHGaussianMixture(lambda_c=c, segment_distance=None).fit(X).n_components_
-              for c in (0.0, 50.0, 150.0, 600.0, 5000.0)]
+    counts = [
+        IHGaussianMixture(lambda_c=c, segment_distance=None).fit(X).n_components_
+        for c in (0.0, 50.0, 150.0, 600.0, 5000.0)
+    ]
     assert counts == sorted(counts, reverse=True)
     assert counts[0] > counts[-1]
 
@@ -136,8 +141,11 @@ class RecordingCriterion(Criterion):
 
     def score(self, candidate):
         # a user's index: mean log-likelihood, a flat cost per component, and R
-        return (candidate.mean_log_likelihood - self.threshold * candidate.n_components
-                + candidate.reconstruction_accuracy)
+        return (
+            candidate.mean_log_likelihood
+            - self.threshold * candidate.n_components
+            + candidate.reconstruction_accuracy
+        )
 
 
 def test_custom_criteria(rng):
@@ -165,8 +173,10 @@ def test_candidate_model_statistics_match_scipy(rng):
     whole, split = sorted(seen, key=lambda c: c.n_components)
     assert whole.n_components == 1 and split.n_components == 2
     for c in (whole, split):
-        dens = sum(w * stats.multivariate_normal(m, s).pdf(c.X)
-                   for w, m, s in zip(c.weights, c.means, c.covariances))
+        dens = sum(
+            w * stats.multivariate_normal(m, s).pdf(c.X)
+            for w, m, s in zip(c.weights, c.means, c.covariances)
+        )
         assert c.log_likelihood == pytest.approx(np.log(dens).sum(), rel=1e-10)
         assert c.n_parameters == c.n_components * 10 - 1
         for k in range(c.n_components):
@@ -174,6 +184,7 @@ def test_candidate_model_statistics_match_scipy(rng):
             np.testing.assert_allclose(c.means[k], Xk.mean(0))
             assert c.weights[k] == len(Xk) / len(c.X)
     from sklearn_ihgmm.metrics import reconstruction_accuracy
+
     gm = IHGaussianMixture(NeverSplit(), segment_distance=None).fit(X)
     assert whole.reconstruction_accuracy == pytest.approx(reconstruction_accuracy(X, gm))
 
@@ -181,7 +192,8 @@ def test_candidate_model_statistics_match_scipy(rng):
 def test_criterion_base_class_requires_score():
     with pytest.raises(NotImplementedError, match="must implement score"):
         IHGaussianMixture(Criterion(), segment_distance=None).fit(
-            np.random.default_rng(0).normal(size=(50, 3)))
+            np.random.default_rng(0).normal(size=(50, 3))
+        )
 
 
 def test_e_on_other_dimensions_uses_h_and_c_only(rng):
@@ -209,8 +221,9 @@ def test_sample(rng):
     gmm = IHGaussianMixture(random_state=0).fit(X)
     S, y = gmm.sample(5000)
     assert S.shape == (5000, 3) and y.shape == (5000,)
-    np.testing.assert_allclose(np.bincount(y, minlength=gmm.n_components_) / 5000,
-                               gmm.weights_, atol=0.03)
+    np.testing.assert_allclose(
+        np.bincount(y, minlength=gmm.n_components_) / 5000, gmm.weights_, atol=0.03
+    )
     S2, _ = gmm.sample(5000)
     np.testing.assert_array_equal(S, S2)  # random_state fixed: same draws
     with pytest.raises(ValueError, match="at least one sample"):
@@ -250,8 +263,10 @@ def test_fixed_random_state_gives_identical_results(rng, init):
 
 def test_kmeanspp_depends_on_random_state(rng):
     X = wall(rng, n=3000)
-    fits = {IHGaussianMixture(init="k-means++", random_state=s).fit(X).means_.tobytes()
-            for s in range(4)}
+    fits = {
+        IHGaussianMixture(init="k-means++", random_state=s).fit(X).means_.tobytes()
+        for s in range(4)
+    }
     assert len(fits) > 1
 
 
@@ -279,8 +294,9 @@ def test_too_few_samples():
 
 def test_wrong_dimensionality_at_predict(rng):
     gmm = IHGaussianMixture().fit(rng.normal(size=(50, 3)))
-    with pytest.raises(ValueError, match="X has 2 features, but IHGaussianMixture is "
-                                         "expecting 3 features"):
+    with pytest.raises(
+        ValueError, match="X has 2 features, but IHGaussianMixture is expecting 3 features"
+    ):
         gmm.predict(np.zeros((4, 2)))
 
 
@@ -289,24 +305,39 @@ def test_unfitted():
         IHGaussianMixture().predict(np.zeros((2, 3)))
 
 
-@pytest.mark.parametrize("param, value, match", [
-    ("grid_size", 0.0, "'grid_size' parameter of IHGaussianMixture must be a float in "
-                       r"the range \(0.0, inf\)"),
-    ("grid_size", -0.1, "'grid_size' parameter"),
-    ("lambda_c", -1.0, r"'lambda_c' parameter of IHGaussianMixture must be a float in the "
-                       r"range \[0.0, inf\)"),
-    ("lambda_h", -1.0, "'lambda_h' parameter"),
-    ("lambda_r", -1.0, "'lambda_r' parameter"),
-    ("reg_covar", 0.0, "'reg_covar' parameter"),
-    ("segment_distance", 0.0, "'segment_distance' parameter .* or None"),
-    ("min_samples_leaf", 0, "'min_samples_leaf' parameter .* int in the range"),
-    ("split_threshold", -1, "'split_threshold' parameter"),
-    ("max_iter", 0, "'max_iter' parameter"),
-    ("tol", -1e-3, "'tol' parameter"),
-    ("criterion", "aicc", r"'criterion' parameter .* \{.*'aic'.*\} or an instance of "
-                          "'sklearn_ihgmm.criteria.Criterion'"),
-    ("init", "random", "'init' parameter"),
-])
+@pytest.mark.parametrize(
+    "param, value, match",
+    [
+        (
+            "grid_size",
+            0.0,
+            "'grid_size' parameter of IHGaussianMixture must be a float in "
+            r"the range \(0.0, inf\)",
+        ),
+        ("grid_size", -0.1, "'grid_size' parameter"),
+        (
+            "lambda_c",
+            -1.0,
+            r"'lambda_c' parameter of IHGaussianMixture must be a float in the "
+            r"range \[0.0, inf\)",
+        ),
+        ("lambda_h", -1.0, "'lambda_h' parameter"),
+        ("lambda_r", -1.0, "'lambda_r' parameter"),
+        ("reg_covar", 0.0, "'reg_covar' parameter"),
+        ("segment_distance", 0.0, "'segment_distance' parameter .* or None"),
+        ("min_samples_leaf", 0, "'min_samples_leaf' parameter .* int in the range"),
+        ("split_threshold", -1, "'split_threshold' parameter"),
+        ("max_iter", 0, "'max_iter' parameter"),
+        ("tol", -1e-3, "'tol' parameter"),
+        (
+            "criterion",
+            "aicc",
+            r"'criterion' parameter .* \{.*'aic'.*\} or an instance of "
+            "'sklearn_ihgmm.criteria.Criterion'",
+        ),
+        ("init", "random", "'init' parameter"),
+    ],
+)
 def test_invalid_parameters(rng, param, value, match):
     with pytest.raises(ValueError, match=match):
         IHGaussianMixture(**{param: value}).fit(rng.normal(size=(20, 3)))
@@ -319,11 +350,11 @@ DEGENERATE = {
     "collinear": lambda r: np.outer(r.uniform(0, 2, 300), [1.0, 0.5, -0.2]),
     "coplanar_floor": lambda r: np.c_[r.uniform(0, 3, (800, 2)), np.zeros(800)],
     "duplicates": lambda r: np.repeat(r.normal(size=(20, 3)) * 0.05, 30, axis=0),
-    "tiny_clusters": lambda r: np.repeat(np.arange(12)[:, None] * [1.0, 0, 0], 3, axis=0)
-    + r.normal(0, 1e-3, (36, 3)),
+    "tiny_clusters": lambda r: (
+        np.repeat(np.arange(12)[:, None] * [1.0, 0, 0], 3, axis=0) + r.normal(0, 1e-3, (36, 3))
+    ),
     "far_from_origin": lambda r: wall(r, n=600) + [1e4, -1e4, 1e4],
-    "mixed_scales": lambda r: np.vstack([r.normal(0, 1e-4, (100, 3)),
-                                         r.normal(50, 5.0, (100, 3))]),
+    "mixed_scales": lambda r: np.vstack([r.normal(0, 1e-4, (100, 3)), r.normal(50, 5.0, (100, 3))]),
 }
 
 
@@ -335,8 +366,13 @@ def test_degenerate_clouds_give_finite_models(rng, case, criterion):
         warnings.simplefilter("error", RuntimeWarning)  # no NaN/overflow on the way
         gmm = IHGaussianMixture(criterion).fit(X)
         assert_valid_model(gmm)
-        for out in (gmm.score_samples(X), gmm.predict_proba(X), [gmm.score(X)],
-                    [gmm.aic(X), gmm.bic(X)], gmm.sample(10)[0]):
+        for out in (
+            gmm.score_samples(X),
+            gmm.predict_proba(X),
+            [gmm.score(X)],
+            [gmm.aic(X), gmm.bic(X)],
+            gmm.sample(10)[0],
+        ):
             assert np.all(np.isfinite(out))
     np.testing.assert_allclose(gmm.predict_proba(X).sum(1), 1.0)
 
@@ -354,20 +390,35 @@ class PythonBIC(BIC):
     pass
 
 
-@pytest.mark.parametrize("builtin, python", [
-    ("E", PythonE()), ("aic", PythonAIC()), ("bic", PythonBIC()),
-])
+@pytest.mark.parametrize(
+    "builtin, python",
+    [
+        ("E", PythonE()),
+        ("aic", PythonAIC()),
+        ("bic", PythonBIC()),
+    ],
+)
 @pytest.mark.parametrize("init", ["pca", "k-means++"])
 @pytest.mark.parametrize("cloud", ["blobs", "wall", "5d"])
 def test_jitted_and_python_loops_make_identical_fits(rng, builtin, python, init, cloud):
-    X = {"blobs": lambda: blobs(rng), "wall": lambda: wall(rng, n=2000),
-         "5d": lambda: np.vstack([rng.normal(0, 1, (150, 5)), rng.normal(4, 1, (150, 5))])}[cloud]()
+    X = {
+        "blobs": lambda: blobs(rng),
+        "wall": lambda: wall(rng, n=2000),
+        "5d": lambda: np.vstack([rng.normal(0, 1, (150, 5)), rng.normal(4, 1, (150, 5))]),
+    }[cloud]()
     params = dict(init=init, random_state=0, segment_distance=None if cloud == "5d" else 0.3)
     fast = IHGaussianMixture(builtin, **params).fit(X)
     slow = IHGaussianMixture(python, **params).fit(X)
     assert fast.n_components_ > 1
-    for name in ("means_", "covariances_", "precisions_cholesky_", "weights_",
-                 "leaf_sizes_", "leaf_depths_", "leaf_segments_"):
+    for name in (
+        "means_",
+        "covariances_",
+        "precisions_cholesky_",
+        "weights_",
+        "leaf_sizes_",
+        "leaf_depths_",
+        "leaf_segments_",
+    ):
         np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
     for name in ("n_iter_", "n_splits_", "n_splits_rejected_", "n_em_runs_", "converged_"):
         assert getattr(fast, name) == getattr(slow, name), name

@@ -51,11 +51,21 @@ def test_tiny_spreads_give_a_valid_model():
 
 
 @SETTINGS
-@given(clouds(), st.sampled_from(["E", "aic", "bic"]), st.sampled_from([None, 0.3]),
-       st.sampled_from(["pca", "k-means++"]), st.integers(1, 6))
+@given(
+    clouds(),
+    st.sampled_from(["E", "aic", "bic"]),
+    st.sampled_from([None, 0.3]),
+    st.sampled_from(["pca", "k-means++"]),
+    st.integers(1, 6),
+)
 def test_every_inference_method_on_tiny_degenerate_clouds(X, criterion, segments, init, leaf):
-    params = dict(criterion=criterion, segment_distance=segments, init=init,
-                  min_samples_leaf=leaf, random_state=0)
+    params = dict(
+        criterion=criterion,
+        segment_distance=segments,
+        init=init,
+        min_samples_leaf=leaf,
+        random_state=0,
+    )
     if X.shape[0] < 2:
         with pytest.raises(ValueError, match="minimum of 2 is required"):
             IHGaussianMixture(**params).fit(X)
@@ -79,8 +89,7 @@ def test_every_inference_method_on_tiny_degenerate_clouds(X, criterion, segments
 
 
 @SETTINGS
-@given(clouds(min_n=1, max_n=12), st.sampled_from([np.nan, np.inf, -np.inf]),
-       st.data())
+@given(clouds(min_n=1, max_n=12), st.sampled_from([np.nan, np.inf, -np.inf]), st.data())
 def test_non_finite_points_raise_a_clear_value_error(X, bad, data):
     i = data.draw(st.integers(0, X.shape[0] - 1))
     j = data.draw(st.integers(0, X.shape[1] - 1))
@@ -96,8 +105,7 @@ def test_non_finite_points_raise_a_clear_value_error(X, bad, data):
 
 
 @SETTINGS
-@given(st.integers(1, 5), st.floats(1e150, 1e300).map(lambda v: v * 1.0001),
-       st.booleans())
+@given(st.integers(1, 5), st.floats(1e150, 1e300).map(lambda v: v * 1.0001), st.booleans())
 def test_coordinates_too_large_to_square_are_refused(d, big, negative):
     X = np.random.default_rng(0).normal(size=(12, d))
     X[3, d - 1] = -big if negative else big
@@ -113,8 +121,11 @@ def test_largest_accepted_coordinates_fit_finitely():
 
 
 @SETTINGS
-@given(st.sampled_from(sorted(IHGaussianMixture._parameter_constraints)),
-       st.sampled_from(WEIRD), clouds(d=3, min_n=2, max_n=30))
+@given(
+    st.sampled_from(sorted(IHGaussianMixture._parameter_constraints)),
+    st.sampled_from(WEIRD),
+    clouds(d=3, min_n=2, max_n=30),
+)
 def test_every_parameter_at_and_beyond_its_bounds(name, value, X):
     est = IHGaussianMixture(**{name: value})
     try:
@@ -136,15 +147,25 @@ def test_extreme_valid_parameter_combinations_give_valid_fits(params, X):
     assert_inference_is_valid(gmm, X)
 
 
-@pytest.mark.parametrize("params", [
-    dict(grid_size=1e-300),  # the volume estimate's g**3 underflowed: ZeroDivisionError
-    dict(reg_covar=1e-300),  # singleton leaves' covariance singular to rounding: the same
-    dict(grid_size=1e-300, reg_covar=1e-300, lambda_h=0.0, lambda_c=0.0, lambda_r=1e-300),
-])
+@pytest.mark.parametrize(
+    "params",
+    [
+        dict(grid_size=1e-300),  # the volume estimate's g**3 underflowed: ZeroDivisionError
+        dict(reg_covar=1e-300),  # singleton leaves' covariance singular to rounding: the same
+        dict(grid_size=1e-300, reg_covar=1e-300, lambda_h=0.0, lambda_c=0.0, lambda_r=1e-300),
+    ],
+)
 def test_tiny_grid_or_regularisation_give_a_valid_fit(params):
     X = np.array([[0.0, 1e-9, 1e-9], [1e-9, 1e-9, 1e-9]])
-    gmm = fit_quietly(X, split_threshold=0, min_samples_leaf=1, segment_distance=None,
-                      max_iter=1, tol=0.0, **params)
+    gmm = fit_quietly(
+        X,
+        split_threshold=0,
+        min_samples_leaf=1,
+        segment_distance=None,
+        max_iter=1,
+        tol=0.0,
+        **params,
+    )
     assert_valid_model(gmm)
     assert 0.0 <= reconstruction_accuracy(X, gmm, grid_size=params.get("grid_size", 0.1)) <= 1
 
@@ -155,9 +176,17 @@ def test_em_whose_bound_cycles_stops_at_the_repeat():
         X[i, j] = v
     # a bounded max_iter, so that a regression fails instead of hanging the suite
     with pytest.warns(ConvergenceWarning, match="EM's likelihood overflowed or cycled"):
-        gmm = IHGaussianMixture("bic", lambda_h=1e300, lambda_c=1.0, lambda_r=1e-300,
-                                min_samples_leaf=1, segment_distance=1e300,
-                                reg_covar=1e-300, max_iter=10**6, tol=1e-3).fit(X)
+        gmm = IHGaussianMixture(
+            "bic",
+            lambda_h=1e300,
+            lambda_c=1.0,
+            lambda_r=1e-300,
+            min_samples_leaf=1,
+            segment_distance=1e300,
+            reg_covar=1e-300,
+            max_iter=10**6,
+            tol=1e-3,
+        ).fit(X)
     assert gmm.n_iter_ < 1000  # was 10**6 iterations in one EM run: the cycle
     assert_valid_model(gmm, 5)
     assert not gmm.converged_

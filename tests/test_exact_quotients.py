@@ -44,8 +44,9 @@ def test_fma_rounds_once(rng):
     assert _fma_each(one + e, one - e, -one)[0] == -(e * e)
 
 
-@pytest.mark.parametrize("scale", [1000.0, 5000.0, 5000.5, 1.0, 3.0, 7.0, 1e-3, 4096.0,
-                                   65535.0, 0.1, 1e-300, 1e300])
+@pytest.mark.parametrize(
+    "scale", [1000.0, 5000.0, 5000.5, 1.0, 3.0, 7.0, 1e-3, 4096.0, 65535.0, 0.1, 1e-300, 1e300]
+)
 def test_uint16_depths_divide_exactly(scale):
     inv = uint16_reciprocal(scale)
     assert inv == 1.0 / scale  # the check passed: the kernels take the fast quotient
@@ -59,13 +60,18 @@ def test_uint16_reciprocal_refuses_a_reciprocal_that_overflows():
 
 @pytest.mark.parametrize("size", [0.1, 0.05, 0.03, 0.2, 1.0 / 3.0, 1.0, 1e-3, 2.0**-900])
 def test_quotients_near_voxel_faces_are_correctly_rounded(rng, size):
-    k = rng.integers(-2**20, 2**20, size=20000).astype(float)
+    k = rng.integers(-(2**20), 2**20, size=20000).astype(float)
     x = k * size
     for _ in range(3):  # a few ulps on either side of each face
         step = rng.choice([-np.inf, np.inf], size=x.shape)
         x = np.where(rng.random(x.shape) < 0.5, np.nextafter(x, step), x)
-    x = np.concatenate([x, rng.uniform(-1, 1, 20000) * 2.0**20 * size,
-                        rng.standard_normal(2000) * 10.0 ** rng.integers(-300, 0, 2000)])
+    x = np.concatenate(
+        [
+            x,
+            rng.uniform(-1, 1, 20000) * 2.0**20 * size,
+            rng.standard_normal(2000) * 10.0 ** rng.integers(-300, 0, 2000),
+        ]
+    )
     q = _quotient_each(x, size, 1.0 / size)
     np.testing.assert_array_equal(np.floor(q), np.floor(x / size))
     normal = np.abs(x) > 1e-290 * max(size, 1.0)  # (tiny x: q may be off by an ulp, never
@@ -78,9 +84,11 @@ def test_voxel_filter_on_faces_matches_numpy_floor_division(rng, size):
     k = rng.integers(-300, 300, size=(6000, 3)).astype(float)
     points = k * size
     for _ in range(2):
-        points = np.where(rng.random(points.shape) < 0.5,
-                          np.nextafter(points, rng.choice([-np.inf, np.inf], points.shape)),
-                          points)
+        points = np.where(
+            rng.random(points.shape) < 0.5,
+            np.nextafter(points, rng.choice([-np.inf, np.inf], points.shape)),
+            points,
+        )
     expected = voxel_reference(points, size)
     got = voxel_filter(points, size)
     assert got.shape == expected.shape  # the same voxels: no point in a neighbour
@@ -92,8 +100,9 @@ def test_voxel_filter_on_faces_matches_numpy_floor_division(rng, size):
 def test_uint16_image_fused_path_equals_the_two_step_path(rng, scale, with_pose):
     # depths on voxel faces (multiples of 0.1 m) and random ones, in sensor units
     faces = (rng.integers(3, 60, size=(96, 128)) * 0.1 * scale).astype(np.uint16)
-    depth = np.where(rng.random(faces.shape) < 0.5, faces,
-                     rng.integers(0, 65536, size=faces.shape)).astype(np.uint16)
+    depth = np.where(
+        rng.random(faces.shape) < 0.5, faces, rng.integers(0, 65536, size=faces.shape)
+    ).astype(np.uint16)
     depth[rng.random(depth.shape) < 0.2] = 0
     pose = None
     if with_pose:
@@ -117,8 +126,13 @@ def test_max_abs_if_finite_matches_numpy(rng):
 
 @pytest.mark.parametrize("size", [0.1, 1e-300])
 def test_indexable_matches_numpy(size):
-    cases = [np.zeros((0, 3)), np.ones((2, 3)), np.array([[1e307, 0.0, 0.0]]),
-             np.array([[np.nan, 0.0, 0.0]]), np.array([[0.0, -np.inf, 0.0]])]
+    cases = [
+        np.zeros((0, 3)),
+        np.ones((2, 3)),
+        np.array([[1e307, 0.0, 0.0]]),
+        np.array([[np.nan, 0.0, 0.0]]),
+        np.array([[0.0, -np.inf, 0.0]]),
+    ]
     for means in cases:
         with np.errstate(over="ignore", invalid="ignore"):
             expected = bool(np.all(np.isfinite(means / size)))

@@ -46,16 +46,33 @@ def check_quickstart(out):
 
 
 def check_render_depth(out):
-    k, nbytes, image = map(int, rows(out, r"^(\d+) components, (\d+) bytes \(the uint16 "
-                                          r"image: (\d+) bytes\)$")[0])
+    k, nbytes, image = map(
+        int,
+        rows(
+            out,
+            r"^(\d+) components, (\d+) bytes \(the uint16 "
+            r"image: (\d+) bytes\)$",
+        )[0],
+    )
     assert nbytes == wire_bytes(k) and image == 640 * 480 * 2
-    mae, median, within = map(float, rows(out, rf"^mean absolute error ({NUMBER}) m, "
-                                               rf"median ({NUMBER}) m, (\d+)% of the "
-                                               r"pixels within 5 cm$")[0])
+    mae, median, within = map(
+        float,
+        rows(
+            out,
+            rf"^mean absolute error ({NUMBER}) m, "
+            rf"median ({NUMBER}) m, (\d+)% of the "
+            r"pixels within 5 cm$",
+        )[0],
+    )
     assert 0 < median < mae < 0.2 and 50 < within <= 100
-    sweep = [(float(s), float(m), float(e)) for s, m, e in rows(
-        out, rf"^n_sigma ({NUMBER}): MAE ({NUMBER}) m, ({NUMBER})% of the valid pixels "
-             r"left empty$")]
+    sweep = [
+        (float(s), float(m), float(e))
+        for s, m, e in rows(
+            out,
+            rf"^n_sigma ({NUMBER}): MAE ({NUMBER}) m, ({NUMBER})% of the valid pixels "
+            r"left empty$",
+        )
+    ]
     assert [s for s, _, _ in sweep] == sorted((s for s, _, _ in sweep), reverse=True)
     empty = [e for _, _, e in sweep]
     assert empty == sorted(empty)  # smaller ellipsoids leave more pixels empty
@@ -63,9 +80,14 @@ def check_render_depth(out):
 
 
 def check_hierarchy_levels(out):
-    levels = [(float(lc), int(k), int(depth), float(r)) for lc, k, depth, r in rows(
-        out, rf"^lambda_c\s+({NUMBER}):\s+(\d+) components, deepest leaf at depth (\d+), "
-             rf"R ({NUMBER})$")]
+    levels = [
+        (float(lc), int(k), int(depth), float(r))
+        for lc, k, depth, r in rows(
+            out,
+            rf"^lambda_c\s+({NUMBER}):\s+(\d+) components, deepest leaf at depth (\d+), "
+            rf"R ({NUMBER})$",
+        )
+    ]
     assert [lc for lc, *_ in levels] == sorted((lc for lc, *_ in levels), reverse=True)
     ks = [k for _, k, _, _ in levels]
     assert ks == sorted(ks) and ks[0] == 1 and levels[0][2] == 0  # one leaf: the root
@@ -77,9 +99,14 @@ def check_hierarchy_levels(out):
 
 
 def check_fusion(out):
-    table = {name.strip(): (int(k), int(b), float(r), float(ll)) for name, k, b, r, ll in rows(
-        out, rf"^(GaussianMixtureMap\(merge='\w+'\)|one IHGaussianMixture on all points)"
-             rf"\s+(\d+)\s+(\d+)\s+({NUMBER})\s+({NUMBER})$")}
+    table = {
+        name.strip(): (int(k), int(b), float(r), float(ll))
+        for name, k, b, r, ll in rows(
+            out,
+            rf"^(GaussianMixtureMap\(merge='\w+'\)|one IHGaussianMixture on all points)"
+            rf"\s+(\d+)\s+(\d+)\s+({NUMBER})\s+({NUMBER})$",
+        )
+    }
     assert len(table) == 3
     for k, nbytes, r, _ in table.values():
         assert nbytes == wire_bytes(k) and 0.8 < r <= 1
@@ -91,11 +118,20 @@ def check_fusion(out):
 
 
 def check_export_trimesh(out):
-    k, vertices, faces = map(int, rows(out, r"^(\d+) ellipsoids: (\d+) vertices, (\d+) "
-                                            r"faces$")[0])
+    k, vertices, faces = map(
+        int,
+        rows(
+            out,
+            r"^(\d+) ellipsoids: (\d+) vertices, (\d+) "
+            r"faces$",
+        )[0],
+    )
     assert (vertices, faces) == (162 * k, 320 * k)  # one twice-subdivided icosphere each
-    for _, size, back in rows(out, r"^(ellipsoids\.\w+)\s+(\d+) bytes, (\d+) faces read "
-                                   r"back$"):
+    for _, size, back in rows(
+        out,
+        r"^(ellipsoids\.\w+)\s+(\d+) bytes, (\d+) faces read "
+        r"back$",
+    ):
         assert int(back) == faces and int(size) > 0
     assert int(rows(out, r"^the mixture itself: (\d+) bytes$")[0]) == wire_bytes(k)
     extent = [float(v) for v in rows(out, r"^extent of the points: \[(.*)\] m$")[0].split()]
@@ -108,8 +144,11 @@ def _grid(out, n_values):
 
 
 def _best(out):
-    lc, lr = rows(out, rf"^best: {{'ihgaussianmixture__lambda_c': ({NUMBER}), "
-                       rf"'ihgaussianmixture__lambda_r': ({NUMBER})}}")[0]
+    lc, lr = rows(
+        out,
+        rf"^best: {{'ihgaussianmixture__lambda_c': ({NUMBER}), "
+        rf"'ihgaussianmixture__lambda_r': ({NUMBER})}}",
+    )[0]
     return float(lc), float(lr)
 
 
@@ -136,8 +175,10 @@ def check_gridsearch_lambdas(out):
 
 
 def check_criteria_comparison(out):
-    table = {c: (float(k), float(r), float(b)) for c, k, r, b in rows(
-        out, rf"^(E|aic|bic)\s+({NUMBER})\s+({NUMBER})\s+({NUMBER})$")}
+    table = {
+        c: (float(k), float(r), float(b))
+        for c, k, r, b in rows(out, rf"^(E|aic|bic)\s+({NUMBER})\s+({NUMBER})\s+({NUMBER})$")
+    }
     assert set(table) == {"E", "aic", "bic"}
     assert table["bic"][0] < table["aic"][0]  # BIC's penalty is the larger for n > 7
     points = float(rows(out, r"frames, (\d+) filtered points each$")[0])
@@ -147,8 +188,10 @@ def check_criteria_comparison(out):
 
 
 def check_custom_criterion(out):
-    table = {name.strip(): (int(k), float(r)) for name, k, r in rows(
-        out, rf"^(.+?)\s+components\s+(\d+)\s+R ({NUMBER})$")}
+    table = {
+        name.strip(): (int(k), float(r))
+        for name, k, r in rows(out, rf"^(.+?)\s+components\s+(\d+)\s+R ({NUMBER})$")
+    }
     assert {"E", "bic"} <= set(table)
     assert all(0 <= r <= 1 for _, r in table.values())
     pricey = table["CoveragePerComponent(price=0.02)"]

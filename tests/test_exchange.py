@@ -26,10 +26,13 @@ def test_bytes_round_trip_keeps_the_model(fitted):
     np.testing.assert_allclose(exact.covariances_, gmm.covariances_, rtol=1e-12, atol=1e-15)
 
 
-@pytest.mark.parametrize("blob, match", [
-    (b"", "header"),
-    (b"XXXX" + bytes(52), "magic"),
-])
+@pytest.mark.parametrize(
+    "blob, match",
+    [
+        (b"", "header"),
+        (b"XXXX" + bytes(52), "magic"),
+    ],
+)
 def test_from_bytes_refuses_bad_blobs(blob, match):
     with pytest.raises(ValueError, match=match):
         IHGaussianMixture.from_bytes(blob)
@@ -50,8 +53,9 @@ def test_from_params_builds_a_fitted_estimator_and_validates():
     w, m = [0.25, 0.75], [[0, 0, 0], [1, 1, 1]]
     c = [np.eye(3) * 0.1, np.diag([0.2, 0.1, 1e-4])]
     gmm = IHGaussianMixture.from_params(w, m, c, random_state=0)
-    ref = 0.25 * stats.multivariate_normal(m[0], c[0]).pdf(m[1]) \
-        + 0.75 * stats.multivariate_normal(m[1], c[1]).pdf(m[1])
+    ref = 0.25 * stats.multivariate_normal(m[0], c[0]).pdf(m[1]) + 0.75 * stats.multivariate_normal(
+        m[1], c[1]
+    ).pdf(m[1])
     assert gmm.score_samples([m[1]])[0] == pytest.approx(np.log(ref))
     assert gmm.sample(10)[0].shape == (10, 3)
     with pytest.raises(ValueError, match="sum to one"):
@@ -73,11 +77,14 @@ def test_apply_pose_moves_the_density_exactly(fitted, rng):
     assert moved is not gmm and gmm.means_[0, 0] != moved.means_[0, 0]
 
 
-@pytest.mark.parametrize("pose, match", [
-    (np.diag([2.0, 1.0, 1.0, 1.0]), "rigid|rotation|orthonormal"),
-    (np.diag([-1.0, 1.0, 1.0, 1.0]), "reflection|det"),
-    (np.eye(3), "4x4|shape"),
-])
+@pytest.mark.parametrize(
+    "pose, match",
+    [
+        (np.diag([2.0, 1.0, 1.0, 1.0]), "rigid|rotation|orthonormal"),
+        (np.diag([-1.0, 1.0, 1.0, 1.0]), "reflection|det"),
+        (np.eye(3), "4x4|shape"),
+    ],
+)
 def test_apply_pose_refuses_non_rigid_transforms(fitted, pose, match):
     _, gmm = fitted
     with pytest.raises(ValueError, match=match):

@@ -26,8 +26,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def digest(model):
     h = hashlib.sha256()
-    for a in (model.weights_, model.means_, model.covariances_, model.precisions_cholesky_,
-              getattr(model, "leaf_sizes_", [])):  # a decoded file has no fit statistics
+    for a in (
+        model.weights_,
+        model.means_,
+        model.covariances_,
+        model.precisions_cholesky_,
+        getattr(model, "leaf_sizes_", []),
+    ):  # a decoded file has no fit statistics
         h.update(np.ascontiguousarray(a).tobytes())
     return h.hexdigest()
 
@@ -49,8 +54,10 @@ def tum_like(tmp_path_factory):
 
 def decoded(folder):
     """{name: digest} of every .ihgm in folder; fails on a file that does not decode."""
-    return {p.name: digest(IHGaussianMixture.from_bytes(p.read_bytes()))
-            for p in sorted(Path(folder).glob("*.ihgm"))}
+    return {
+        p.name: digest(IHGaussianMixture.from_bytes(p.read_bytes()))
+        for p in sorted(Path(folder).glob("*.ihgm"))
+    }
 
 
 def leftovers(folder):
@@ -69,14 +76,19 @@ def test_parallel_backends_bitwise_equal_serial(sequence, prefer):
 
 def test_threads_fitting_side_by_side_match_serial(sequence):
     seq, camera = sequence
-    clouds = [DepthMapTransformer.from_intrinsics(camera, voxel_size=v).fit_transform(d)
-              for d in seq.depth for v in (0.05, 0.1)]
+    clouds = [
+        DepthMapTransformer.from_intrinsics(camera, voxel_size=v).fit_transform(d)
+        for d in seq.depth
+        for v in (0.05, 0.1)
+    ]
 
     def work(i):
         points = DepthMapTransformer.from_intrinsics(
-            camera, voxel_size=(0.05, 0.1)[i % 2]).fit_transform(seq.depth[i // 2])
-        return digest(IHGaussianMixture(random_state=i, init="k-means++").fit(points)), \
-            points.tobytes()
+            camera, voxel_size=(0.05, 0.1)[i % 2]
+        ).fit_transform(seq.depth[i // 2])
+        return digest(
+            IHGaussianMixture(random_state=i, init="k-means++").fit(points)
+        ), points.tobytes()
 
     serial = [work(i) for i in range(len(clouds))]
     assert [s[1] for s in serial] == [c.tobytes() for c in clouds]
@@ -133,9 +145,14 @@ def test_write_atomic_racing_threads_never_half_a_file(tmp_path):
 
 
 def cli(*argv, **kwargs):
-    return subprocess.Popen([sys.executable, "-m", "sklearn_ihgmm", *argv],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=ROOT, **kwargs)
+    return subprocess.Popen(
+        [sys.executable, "-m", "sklearn_ihgmm", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        **kwargs,
+    )
 
 
 def test_processes_compressing_at_once_into_the_same_output(tmp_path, tum_like):
@@ -199,15 +216,19 @@ def test_resume_skips_frames_done_and_redoes_broken_ones(tmp_path, tum_like, cap
     assert main(["compress", str(root), "-o", str(out), *camera]) == 0
     reference = decoded(out)
     names = sorted(reference)
-    (out / names[0]).unlink()                                  # never written
+    (out / names[0]).unlink()  # never written
     (out / names[1]).write_bytes((out / names[1]).read_bytes()[:30])  # truncated
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True, check=True).stdout.strip()
-    stale = out / f".{names[2]}.{dead}-0123abcd.tmp"          # a killed run's temp file
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    stale = out / f".{names[2]}.{dead}-0123abcd.tmp"  # a killed run's temp file
     stale.write_bytes(b"partial")
-    mine = out / f".{names[2]}.{os.getpid()}-0123abcd.tmp"   # a live writer's: kept
+    mine = out / f".{names[2]}.{os.getpid()}-0123abcd.tmp"  # a live writer's: kept
     mine.write_bytes(b"in progress")
-    foreign = out / ".notes.txt.tmp"                          # not ours: kept
+    foreign = out / ".notes.txt.tmp"  # not ours: kept
     foreign.write_bytes(b"x")
     before = {n: (out / n).stat().st_ino for n in names[2:]}
     capsys.readouterr()
@@ -241,14 +262,29 @@ sys.exit(main(sys.argv[1:]))
 """
 
 
-@pytest.mark.parametrize("sig, jobs", [(signal.SIGINT, "1"), (signal.SIGINT, "2"),
-                                       (signal.SIGKILL, "1")])
+@pytest.mark.parametrize(
+    "sig, jobs", [(signal.SIGINT, "1"), (signal.SIGINT, "2"), (signal.SIGKILL, "1")]
+)
 def test_interrupted_run_then_resume(tmp_path, tum_like, capsys, sig, jobs):
     root, camera = tum_like
     out = tmp_path / "out"
-    run = subprocess.Popen([sys.executable, "-c", SLOW_RUN, "compress", str(root), "-o",
-                            str(out), *camera, "--jobs", jobs],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    run = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            SLOW_RUN,
+            "compress",
+            str(root),
+            "-o",
+            str(out),
+            *camera,
+            "--jobs",
+            jobs,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 60
     while len(list(out.glob("*.ihgm"))) < 2 and time.monotonic() < deadline:
         assert run.poll() is None, run.communicate()
@@ -291,10 +327,12 @@ def break_when_read(monkeypatch, victim, how):
 
 
 @pytest.mark.parametrize("command", ["compress", "fuse"])
-@pytest.mark.parametrize("how, why", [("delete", "vanished|No depth image"),
-                                      ("truncate", "truncated")])
-def test_file_vanishing_or_truncated_mid_read(tmp_path, tum_like, monkeypatch, capsys,
-                                              command, how, why):
+@pytest.mark.parametrize(
+    "how, why", [("delete", "vanished|No depth image"), ("truncate", "truncated")]
+)
+def test_file_vanishing_or_truncated_mid_read(
+    tmp_path, tum_like, monkeypatch, capsys, command, how, why
+):
     import re
 
     root, camera = tum_like

@@ -101,8 +101,9 @@ def test_overlapping_frames_merge_mass_weighted(rng):
     b = fitted_from_params(IHGaussianMixture, [1.0], [[0, 0, 2.002]], [np.diag([0.1, 0.1, 1e-4])])
     gmap = GaussianMixtureMap(merge="nearest").add(a, n_points=100).add(b, n_points=300)
     assert gmap.n_components_ == 1
-    M, mean, cov = merge_moments([100, 300], [a.means_[0], b.means_[0]],
-                                 [a.covariances_[0], b.covariances_[0]])
+    M, mean, cov = merge_moments(
+        [100, 300], [a.means_[0], b.means_[0]], [a.covariances_[0], b.covariances_[0]]
+    )
     np.testing.assert_allclose(gmap.means_[0], mean)
     np.testing.assert_allclose(gmap.covariances_[0], cov)
     assert gmap.masses_[0] == M == 400
@@ -115,8 +116,12 @@ def brute_force_targets(map_means, map_covs, means, covs, threshold):
     """Nearest map component within the Bhattacharyya threshold, by full search."""
     target = []
     for m, c in zip(means, covs):
-        d = np.array([gaussian_distance(m, c, mm, mc, "bhattacharyya")
-                      for mm, mc in zip(map_means, map_covs)])
+        d = np.array(
+            [
+                gaussian_distance(m, c, mm, mc, "bhattacharyya")
+                for mm, mc in zip(map_means, map_covs)
+            ]
+        )
         j = int(np.argmin(d))
         target.append(j if d[j] <= threshold else -1)
     return np.array(target)
@@ -195,8 +200,11 @@ def test_errors(rng):
         _ = gmap.model_
     assert not hasattr(gmap, "n_components_")
     frame = IHGaussianMixture().fit(wall_points(rng, (0, 0, 2)))
-    for bad, match in ((1.0, "below 1"), (-0.1, "'merge_threshold' parameter .* must be a "
-                       "float in the range \\[0.0, inf\\)"), ("x", "'merge_threshold' parameter")):
+    for bad, match in (
+        (1.0, "below 1"),
+        (-0.1, "'merge_threshold' parameter .* must be a float in the range \\[0.0, inf\\)"),
+        ("x", "'merge_threshold' parameter"),
+    ):
         with pytest.raises(ValueError, match=match):
             GaussianMixtureMap(bad).add(frame)
     with pytest.raises(ValueError, match="'distance' parameter .* must be a str among"):
@@ -211,8 +219,10 @@ def test_errors(rng):
         GaussianMixtureMap().add(frame).add(two_d)
 
 
-@pytest.mark.skipif(DATA is None or not (DATA / "tum_fr1_xyz").is_dir(),
-                    reason="shared TUM frames not found (set IHGMM_DATA)")
+@pytest.mark.skipif(
+    DATA is None or not (DATA / "tum_fr1_xyz").is_dir(),
+    reason="shared TUM frames not found (set IHGMM_DATA)",
+)
 def test_tum_sequence_grows_sublinearly():
     from sklearn_ihgmm.camera import Intrinsics
     from sklearn_ihgmm.depth import DepthMapTransformer
@@ -236,8 +246,7 @@ def test_tum_sequence_grows_sublinearly():
 # ------------------------------------------------------- criterion-gated merges
 def exact_model(X):
     """One Gaussian with the exact (biased) moments of X, and its point count."""
-    model = fitted_from_params(IHGaussianMixture, [1.0], [X.mean(axis=0)],
-                               [np.cov(X.T, bias=True)])
+    model = fitted_from_params(IHGaussianMixture, [1.0], [X.mean(axis=0)], [np.cov(X.T, bias=True)])
     return model, X.shape[0]
 
 
@@ -260,10 +269,18 @@ def test_criterion_merge_is_the_moments_of_all_points(rng):
 def test_criterion_keeps_parallel_walls_apart(rng):
     # the same 3 mm thin wall seen again 1.5 cm (5 sigma) further: within the gate
     # (Hellinger 0.98), but E prefers two thin Gaussians to one 8 mm thick one
-    walls = [exact_model(wall_points(rng, (0, 0, z), n=400, size=(1.0, 1.0)))[0]
-             for z in (2.0, 2.015)]
-    assert gaussian_distance(walls[0].means_[0], walls[0].covariances_[0],
-                             walls[1].means_[0], walls[1].covariances_[0]) < 0.99
+    walls = [
+        exact_model(wall_points(rng, (0, 0, z), n=400, size=(1.0, 1.0)))[0] for z in (2.0, 2.015)
+    ]
+    assert (
+        gaussian_distance(
+            walls[0].means_[0],
+            walls[0].covariances_[0],
+            walls[1].means_[0],
+            walls[1].covariances_[0],
+        )
+        < 0.99
+    )
     gmap = GaussianMixtureMap().add(walls[0], n_points=400).add(walls[1], n_points=400)
     assert gmap.n_components_ == 2
     old = GaussianMixtureMap(0.99, merge="nearest").add(walls[0]).add(walls[1])
@@ -317,18 +334,29 @@ def tum_world():
     with pytest.warns(UserWarning, match="missing"):
         frames = read_tum_folder(DATA / "tum_fr1_xyz")
     cam = Intrinsics.preset("tum_fr1")
-    posed = [IHGaussianMixture().fit(DepthMapTransformer.from_intrinsics(cam)
-                                     .fit_transform(f.depth)).apply_pose(f.pose)
-             for f in frames]
-    world = voxel_filter(np.vstack([
-        DepthMapTransformer.from_intrinsics(cam, voxel_size=None, pose=f.pose)
-        .fit_transform(f.depth) for f in frames]), 0.1)
+    posed = [
+        IHGaussianMixture()
+        .fit(DepthMapTransformer.from_intrinsics(cam).fit_transform(f.depth))
+        .apply_pose(f.pose)
+        for f in frames
+    ]
+    world = voxel_filter(
+        np.vstack(
+            [
+                DepthMapTransformer.from_intrinsics(
+                    cam, voxel_size=None, pose=f.pose
+                ).fit_transform(f.depth)
+                for f in frames
+            ]
+        ),
+        0.1,
+    )
     return posed, world
 
 
 def tum_map(posed, order=None, **kwargs):
     gmap = GaussianMixtureMap(**kwargs)
-    for i in (range(len(posed)) if order is None else order):
+    for i in range(len(posed)) if order is None else order:
         gmap.add(posed[i])
     return gmap
 
@@ -338,8 +366,10 @@ def test_tum_order_changes_r_by_at_most_001(tum_world):
     from sklearn_ihgmm.metrics import reconstruction_accuracy
 
     posed, world = tum_world
-    r = [reconstruction_accuracy(world, tum_map(posed, order).model_) for order in
-         (None, np.arange(30)[::-1], np.random.default_rng(1).permutation(30))]
+    r = [
+        reconstruction_accuracy(world, tum_map(posed, order).model_)
+        for order in (None, np.arange(30)[::-1], np.random.default_rng(1).permutation(30))
+    ]
     assert max(r) - min(r) <= 0.01, r
 
 
@@ -349,22 +379,28 @@ def test_tum_criterion_map_beats_the_gmmap_rule(tum_world):
 
     posed, world = tum_world
     new, old = tum_map(posed), tum_map(posed, merge="nearest")
-    assert reconstruction_accuracy(world, new.model_) > \
-        reconstruction_accuracy(world, old.model_) + 0.01
+    assert (
+        reconstruction_accuracy(world, new.model_)
+        > reconstruction_accuracy(world, old.model_) + 0.01
+    )
     assert new.model_.score(world) > old.model_.score(world)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 12 target not met: measured R 0.921 and "
-                   "0.26 nats/point against the refit's 0.978 and 1.02 (bench_fusion.py)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 12 target not met: measured R 0.921 and "
+    "0.26 nats/point against the refit's 0.978 and 1.02 (bench_fusion.py)",
+)
 def test_tum_map_is_within_the_targets_of_a_refit(tum_world):
     from sklearn_ihgmm.metrics import reconstruction_accuracy
 
     posed, world = tum_world
     gmap, refit = tum_map(posed), IHGaussianMixture().fit(world)
     assert gmap.n_components_ <= 1.5 * refit.n_components_
-    assert reconstruction_accuracy(world, gmap.model_) >= \
-        reconstruction_accuracy(world, refit) - 0.02
+    assert (
+        reconstruction_accuracy(world, gmap.model_) >= reconstruction_accuracy(world, refit) - 0.02
+    )
     assert gmap.model_.score(world) >= refit.score(world) - 0.15
 
 
@@ -391,11 +427,15 @@ def test_the_kernel_and_the_python_criterion_path_agree(rng):
     class PythonE(EvaluationIndex):
         pass
 
-    frames = [IHGaussianMixture().fit(np.vstack([
-        wall_points(rng, (0.3 * i, 0, 2), n=400), wall_points(rng, (0, 0.2 * i, 3), n=400)]))
-        for i in range(4)]
-    maps = [GaussianMixtureMap(estimator=IHGaussianMixture(criterion=c))
-            for c in ("E", PythonE())]
+    frames = [
+        IHGaussianMixture().fit(
+            np.vstack(
+                [wall_points(rng, (0.3 * i, 0, 2), n=400), wall_points(rng, (0, 0.2 * i, 3), n=400)]
+            )
+        )
+        for i in range(4)
+    ]
+    maps = [GaussianMixtureMap(estimator=IHGaussianMixture(criterion=c)) for c in ("E", PythonE())]
     for gmap in maps:
         for frame in frames:
             gmap.add(frame)

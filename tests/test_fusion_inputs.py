@@ -30,11 +30,19 @@ from .model_strategies import (  # noqa: E402
 
 
 @SETTINGS
-@given(st.lists(st.tuples(mixtures(), st.one_of(st.none(), rigid_poses(10.0)),
-                          st.one_of(st.none(), st.sampled_from([1e-6, 1.0, 1e6]))),
-                min_size=1, max_size=4),
-       st.sampled_from([None, 0.0, 0.5, 0.9, 0.999999]),
-       st.sampled_from(["hellinger", "bhattacharyya"]))
+@given(
+    st.lists(
+        st.tuples(
+            mixtures(),
+            st.one_of(st.none(), rigid_poses(10.0)),
+            st.one_of(st.none(), st.sampled_from([1e-6, 1.0, 1e6])),
+        ),
+        min_size=1,
+        max_size=4,
+    ),
+    st.sampled_from([None, 0.0, 0.5, 0.9, 0.999999]),
+    st.sampled_from(["hellinger", "bhattacharyya"]),
+)
 def test_map_of_random_frames_stays_a_valid_mixture(frames, threshold, distance):
     if distance == "bhattacharyya" and threshold is not None:
         threshold = threshold * 10
@@ -57,27 +65,33 @@ def test_map_of_random_frames_stays_a_valid_mixture(frames, threshold, distance)
 
 
 @SETTINGS
-@given(st.sampled_from([-0.1, 1.0, 1.5, np.nan, np.inf, "0.5", True, [0.5]]),
-       st.sampled_from(["hellinger", "bhattacharyya", "euclid", None]),
-       st.sampled_from([None, 0, -1.0, np.nan, np.inf, "3", True]))
+@given(
+    st.sampled_from([-0.1, 1.0, 1.5, np.nan, np.inf, "0.5", True, [0.5]]),
+    st.sampled_from(["hellinger", "bhattacharyya", "euclid", None]),
+    st.sampled_from([None, 0, -1.0, np.nan, np.inf, "3", True]),
+)
 def test_map_refuses_bad_thresholds_distances_and_masses(threshold, distance, n_points):
     gmap = GaussianMixtureMap(threshold, distance)
     model = from_params([1.0], [[0.0, 0.0, 1.0]], [np.eye(3)])
     try:
         gmap.add(model, n_points=n_points)
     except ValueError as exc:
-        assert any(word in str(exc) for word in ("merge_threshold", "distance", "n_points",
-                                                 "masses"))
+        assert any(
+            word in str(exc) for word in ("merge_threshold", "distance", "n_points", "masses")
+        )
     else:
         assert_valid_mixture(gmap.weights_, gmap.means_, gmap.covariances_)
 
 
-@pytest.mark.parametrize("args, match", [
-    (([0.0, 0.0], [1.0, 1.0], [[1.0, 0.0]]), "masses must be"),
-    (([1.0], [[0.0, 0.0]], [[[1.0, 2.0], [2.0, 1.0]]]), "not positive definite"),
-    (([np.nan], [[0.0]], [[[1.0]]]), "masses must be"),
-    (([1e308, 1e308], [[0.0], [1.0]], [[[1.0]], [[1.0]]]), "masses overflow"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (([0.0, 0.0], [1.0, 1.0], [[1.0, 0.0]]), "masses must be"),
+        (([1.0], [[0.0, 0.0]], [[[1.0, 2.0], [2.0, 1.0]]]), "not positive definite"),
+        (([np.nan], [[0.0]], [[[1.0]]]), "masses must be"),
+        (([1e308, 1e308], [[0.0], [1.0]], [[[1.0]], [[1.0]]]), "masses overflow"),
+    ],
+)
 def test_merge_moments_refuses_invalid_input(args, match):
     with pytest.raises(ValueError, match=match):
         merge_moments(*args)  # was NaN (zero masses) or a silent indefinite covariance

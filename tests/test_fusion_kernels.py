@@ -27,12 +27,14 @@ def test_candidate_pairs_are_all_pairs_within_the_threshold(rng, threshold):
     mm, cm = _components(rng, 50, spread=1.0)
     new, old, dist = candidate_pairs(mn, cn, mm, cm, threshold)
     j, i = np.meshgrid(np.arange(30), np.arange(50), indexing="ij")
-    ref = gaussian_distance(mn[j.ravel()], cn[j.ravel()], mm[i.ravel()], cm[i.ravel()],
-                            "bhattacharyya")
+    ref = gaussian_distance(
+        mn[j.ravel()], cn[j.ravel()], mm[i.ravel()], cm[i.ravel()], "bhattacharyya"
+    )
     within = ref <= threshold
     assert 0 < within.sum() < ref.shape[0]
-    assert set(zip(new.tolist(), old.tolist())) == set(zip(j.ravel()[within].tolist(),
-                                                           i.ravel()[within].tolist()))
+    assert set(zip(new.tolist(), old.tolist())) == set(
+        zip(j.ravel()[within].tolist(), i.ravel()[within].tolist())
+    )
     np.testing.assert_allclose(dist, ref.reshape(30, 50)[new, old], rtol=1e-10, atol=1e-12)
     # ordered by new component, then nearest first, then map index
     np.testing.assert_array_equal(np.lexsort((old, dist, new)), np.arange(new.shape[0]))
@@ -44,8 +46,7 @@ def _reference_r(X, covered, means, covs, g):
     ids, centres, ok = cell_ids_packed(X, g)
     assert ok
     scratch = np.full((2, centres.shape[0]), -1, dtype=np.int64)
-    n_cells, n_overlap, n_in = point_cell_counts(ids, covered, centres, means, precs,
-                                                 scratch, 0)
+    n_cells, n_overlap, n_in = point_cell_counts(ids, covered, centres, means, precs, scratch, 0)
     union, _ = union_cell_count(means, covs, g)
     model_only = max(union - n_in, 0.0)
     return 2.0 * n_overlap / (2.0 * n_overlap + model_only + (n_cells - n_overlap)), precs
@@ -60,5 +61,19 @@ def test_hashed_cell_counts_equal_the_sorted_ones(rng):
         ref1, precs1 = _reference_r(X, ~covered, means[2:], covs[2:], 0.1)
         assert _r_one(X, covered, means[:2], covs[:2], precs2, 0.1) == ref2
         (ca, ea), (cb, eb) = (ellipsoid_cell_count(means[i], covs[i], 0.1) for i in (0, 1))
-        assert _r_pair(X, covered, ~covered, means[:2], covs[:2], precs2, means[2:],
-                       covs[2:], precs1, 0.1, ca, ea, cb, eb) == (ref2, ref1)
+        assert _r_pair(
+            X,
+            covered,
+            ~covered,
+            means[:2],
+            covs[:2],
+            precs2,
+            means[2:],
+            covs[2:],
+            precs1,
+            0.1,
+            ca,
+            ea,
+            cb,
+            eb,
+        ) == (ref2, ref1)

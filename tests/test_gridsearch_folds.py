@@ -22,23 +22,28 @@ def points():
         from sklearn_ihgmm.datasets import make_depth_sequence
 
         seq = make_depth_sequence(1, seed=0)
-        return DepthMapTransformer(seq.fx, seq.fy, seq.cx, seq.cy,
-                                   seq.depth_scale).fit_transform(seq.depth[0])
+        return DepthMapTransformer(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale).fit_transform(
+            seq.depth[0]
+        )
     png = sorted((DATA / "tum_fr1_xyz" / "depth").glob("*.png"))[0]
     return DepthMapTransformer.from_intrinsics("tum_fr1").fit_transform(read_depth_png(png))
 
 
 def test_naive_call_points_at_the_recipe(points):
-    with pytest.warns(UserWarning, match=r"Shuffle the folds: GridSearchCV\(\.\.\., "
-                                         r"cv=KFold\(3, shuffle=True, random_state=0\)\)"):
+    with pytest.warns(
+        UserWarning,
+        match=r"Shuffle the folds: GridSearchCV\(\.\.\., "
+        r"cv=KFold\(3, shuffle=True, random_state=0\)\)",
+    ):
         GridSearchCV(IHGaussianMixture(), GRID, cv=3).fit(points)
 
 
 def test_shuffled_folds_choose_sensibly_and_do_not_warn(points):
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
-        search = GridSearchCV(IHGaussianMixture(), GRID,
-                              cv=KFold(3, shuffle=True, random_state=0)).fit(points)
+        search = GridSearchCV(
+            IHGaussianMixture(), GRID, cv=KFold(3, shuffle=True, random_state=0)
+        ).fit(points)
     assert search.best_params_["lambda_c"] in GRID["lambda_c"]
     assert np.all(np.isfinite(search.cv_results_["mean_test_score"]))
 

@@ -1,6 +1,5 @@
 """Reading depth PNGs and TUM-style folders."""
 
-
 import numpy as np
 import pytest
 from PIL import Image

@@ -38,11 +38,17 @@ from .depth_strategies import (  # noqa: E402
 
 
 @settings(max_examples=EXAMPLES, **SETTINGS)
-@given(st.one_of(arrays(np.float64, 3, elements=vector_entries),
-                 st.sampled_from([np.zeros(2), np.zeros(4), 1.0, "xyz", [1, 2, [3]], None])),
-       st.one_of(arrays(np.float64, 4, elements=vector_entries),
-                 arrays(np.float64, 4, elements=st.floats(-1e-3, 1e-3)).map(lambda q: q * 1e-310),
-                 st.sampled_from([np.zeros(3), np.zeros((2, 4)), 1.0, "abcd", None])))
+@given(
+    st.one_of(
+        arrays(np.float64, 3, elements=vector_entries),
+        st.sampled_from([np.zeros(2), np.zeros(4), 1.0, "xyz", [1, 2, [3]], None]),
+    ),
+    st.one_of(
+        arrays(np.float64, 4, elements=vector_entries),
+        arrays(np.float64, 4, elements=st.floats(-1e-3, 1e-3)).map(lambda q: q * 1e-310),
+        st.sampled_from([np.zeros(3), np.zeros((2, 4)), 1.0, "abcd", None]),
+    ),
+)
 def test_quaternion_to_matrix_is_a_rigid_transform_or_a_clear_error(t, q):
     try:
         m = quaternion_to_matrix(t, q)
@@ -133,8 +139,10 @@ def test_quaternion_and_translation_are_validated():
     # finite quaternions whose squared norm under- or overflows are fine
     expected = quaternion_to_matrix([0, 0, 0], [1, 1, 0, 0])
     np.testing.assert_array_equal(quaternion_to_matrix([0, 0, 0], [1e200, 1e200, 0, 0]), expected)
-    np.testing.assert_allclose(quaternion_to_matrix([0, 0, 0], [5e-324, 0, 0, 0]),
-                               quaternion_to_matrix([0, 0, 0], [1, 0, 0, 0]))
+    np.testing.assert_allclose(
+        quaternion_to_matrix([0, 0, 0], [5e-324, 0, 0, 0]),
+        quaternion_to_matrix([0, 0, 0], [1, 0, 0, 0]),
+    )
 
 
 def test_truncated_png_is_a_value_error_naming_the_file(tmp_path):
@@ -176,8 +184,9 @@ def test_tum_listing_and_groundtruth_errors_name_file_and_line(tmp_path):
     with pytest.raises(ValueError, match=r"groundtruth.txt: data row 1 holds NaN or inf"):
         read_tum_folder(tmp_path)
     (tmp_path / "groundtruth.txt").write_text("1.0 0 0 0 0 0 0 0\n")
-    with pytest.raises(ValueError,
-                       match=r"groundtruth.txt: quaternion must be finite and non-zero"):
+    with pytest.raises(
+        ValueError, match=r"groundtruth.txt: quaternion must be finite and non-zero"
+    ):
         read_tum_folder(tmp_path)
     (tmp_path / "groundtruth.txt").write_text("# empty\n")
     with warnings.catch_warnings():

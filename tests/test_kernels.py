@@ -64,8 +64,10 @@ def test_mixture_log_prob_matches_scipy(rng):
     covs = np.stack([random_spd(rng, 3) for _ in range(2)])
     prec = np.stack([precision_cholesky(c.copy(), 0.0) for c in covs])
     log_p, log_resp = mixture_log_prob(X, weights, means, prec)
-    dens = np.stack([w * stats.multivariate_normal(m, c).pdf(X)
-                     for w, m, c in zip(weights, means, covs)], axis=1)
+    dens = np.stack(
+        [w * stats.multivariate_normal(m, c).pdf(X) for w, m, c in zip(weights, means, covs)],
+        axis=1,
+    )
     np.testing.assert_allclose(log_p, np.log(dens.sum(1)), rtol=1e-10)
     np.testing.assert_allclose(np.exp(log_resp), dens / dens.sum(1, keepdims=True), rtol=1e-9)
 
@@ -91,9 +93,15 @@ def test_one_em_iteration_matches_sklearn(rng):
     e_step(X, weights, means, prec, log_resp)
     w1, m1, c1, _ = m_step(X, log_resp, 1e-6)
 
-    gm = GaussianMixture(2, covariance_type="full", max_iter=1, reg_covar=1e-6,
-                         weights_init=weights, means_init=means,
-                         precisions_init=np.linalg.inv(covs))
+    gm = GaussianMixture(
+        2,
+        covariance_type="full",
+        max_iter=1,
+        reg_covar=1e-6,
+        weights_init=weights,
+        means_init=means,
+        precisions_init=np.linalg.inv(covs),
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         gm.fit(X)
@@ -107,9 +115,15 @@ def test_em_from_labels_matches_sklearn_fit(rng):
     labels0 = (X[:, 0] > 1.0).astype(np.int64)
     labels, n_iter, converged = em_from_labels(X, labels0, 2, 1e-6, 100, 1e-3)
     counts, means, covs, prec = labelled_moments(X, labels0, 2, 1e-6)
-    gm = GaussianMixture(2, covariance_type="full", tol=1e-3, reg_covar=1e-6,
-                         weights_init=counts / counts.sum(), means_init=means,
-                         precisions_init=np.linalg.inv(covs)).fit(X)
+    gm = GaussianMixture(
+        2,
+        covariance_type="full",
+        tol=1e-3,
+        reg_covar=1e-6,
+        weights_init=counts / counts.sum(),
+        means_init=means,
+        precisions_init=np.linalg.inv(covs),
+    ).fit(X)
     assert converged and gm.converged_
     assert n_iter == gm.n_iter_
     np.testing.assert_array_equal(labels, gm.predict(X))
@@ -160,9 +174,22 @@ def test_one_pass_3d_iteration_equals_e_step_plus_m_step(rng):
     w, m, p = weights.copy(), means.copy(), prec.copy()
     c = np.empty((2, 3, 3))
     x, y, z = (np.ascontiguousarray(X[:, j]) for j in range(3))
-    lower2, n_iter, _ = _em_3d_two(x, y, z, w, m, c, p, 1e-6, np.empty((3, 100)),
-                                   np.empty(100, dtype=np.int64), np.empty(10),
-                                   np.empty((3, 3)), 1, 0.0)  # one iteration
+    lower2, n_iter, _ = _em_3d_two(
+        x,
+        y,
+        z,
+        w,
+        m,
+        c,
+        p,
+        1e-6,
+        np.empty((3, 100)),
+        np.empty(100, dtype=np.int64),
+        np.empty(10),
+        np.empty((3, 3)),
+        1,
+        0.0,
+    )  # one iteration
     assert n_iter == 1
     assert lower2 == pytest.approx(lower, rel=1e-13)
     np.testing.assert_allclose(w, w_ref, rtol=1e-12)

@@ -39,8 +39,12 @@ def valid_mixture(model):
 @pytest.mark.skipif(not os.path.exists("/proc/self/clear_refs"), reason="Linux /proc only")
 @pytest.mark.parametrize("case", list(MEASURED), ids=lambda c: "-".join(map(str, c)))
 def test_big_inputs_fit_within_bounds(case):
-    out = subprocess.run([sys.executable, str(BENCH), "--case", *map(str, case)],
-                         capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, str(BENCH), "--case", *map(str, case)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout.strip().splitlines()[-1])
     seconds, peak_mb = MEASURED[case]

@@ -15,17 +15,29 @@ from .test_fusion import wall_points
 
 def frames(rng, n=4):
     """Fitted frames of walls that overlap from frame to frame."""
-    return [IHGaussianMixture().fit(np.vstack([wall_points(rng, (0.4 * i, 0, 2), n=300),
-                                               wall_points(rng, (0.4 * i, 1.2, 2.5), n=300)]))
-            for i in range(n)]
+    return [
+        IHGaussianMixture().fit(
+            np.vstack(
+                [
+                    wall_points(rng, (0.4 * i, 0, 2), n=300),
+                    wall_points(rng, (0.4 * i, 1.2, 2.5), n=300),
+                ]
+            )
+        )
+        for i in range(n)
+    ]
 
 
 def same_state(a, b):
     for name in ("_ids", "_masses", "_means", "_covs", "_changed"):
         x, y = getattr(a, name), getattr(b, name)
         assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), name
-    assert (a._version, a._n_frames, a._n_merged, a._frame_mass_total) == \
-           (b._version, b._n_frames, b._n_merged, b._frame_mass_total)
+    assert (a._version, a._n_frames, a._n_merged, a._frame_mass_total) == (
+        b._version,
+        b._n_frames,
+        b._n_merged,
+        b._frame_mass_total,
+    )
 
 
 @pytest.fixture
@@ -81,8 +93,11 @@ def test_bad_deltas_are_refused_and_leave_the_map_unchanged(sender_and_deltas, r
     refused(receiver, b"IHGD" + blob[4:], "Not a GMM blob: magic")
     refused(receiver, blob[:4] + b"\x03" + blob[5:], "version 3 is newer than this reader")
     refused(receiver, sender.to_bytes(), "holds a mixture record, not a delta record")
-    refused(receiver, deltas[1], "out of order: .*version 1, this map is at version 2 "
-                                 "\\(it was applied already")  # replayed
+    refused(
+        receiver,
+        deltas[1],
+        "out of order: .*version 1, this map is at version 2 \\(it was applied already",
+    )  # replayed
     refused(receiver, deltas[3], "out of order: .*version 3, .*an earlier delta is missing")
     # another robot's map at the same version: the base digest differs
     other = GaussianMixtureMap(merge="nearest")

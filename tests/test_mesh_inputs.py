@@ -26,9 +26,12 @@ from .model_strategies import (  # noqa: E402
 
 
 @SETTINGS
-@given(mixtures(), st.sampled_from([1e-3, 1.0, 3.0, 1e3]), st.sampled_from(["weight",
-                                                                          "component"]),
-       st.integers(0, 2))
+@given(
+    mixtures(),
+    st.sampled_from([1e-3, 1.0, 3.0, 1e3]),
+    st.sampled_from(["weight", "component"]),
+    st.integers(0, 2),
+)
 def test_to_trimesh_gives_finite_ellipsoids(mix, n_sigma, color_by, subdivisions):
     gmm = from_params(*mix)
     mesh = to_trimesh(gmm, n_sigma=n_sigma, color_by=color_by, subdivisions=subdivisions)
@@ -39,8 +42,10 @@ def test_to_trimesh_gives_finite_ellipsoids(mix, n_sigma, color_by, subdivisions
 
 
 @SETTINGS
-@given(st.sampled_from(["n_sigma", "color_by", "subdivisions"]),
-       st.sampled_from([0, -1, np.nan, np.inf, 1e308, "3", None, True, 6, 2.5, "weight"]))
+@given(
+    st.sampled_from(["n_sigma", "color_by", "subdivisions"]),
+    st.sampled_from([0, -1, np.nan, np.inf, 1e308, "3", None, True, 6, 2.5, "weight"]),
+)
 def test_to_trimesh_refuses_bad_arguments_with_a_message(name, value):
     gmm = from_params([1.0], [[0.0, 0.0, 2.0]], [np.eye(3) * 100.0])
     try:

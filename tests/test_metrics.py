@@ -39,10 +39,12 @@ def fitted_mixture(X, k, seed=0):
 
 CASES = {
     "blob": lambda r: r.normal(0.0, 0.15, (300, 3)),
-    "two_blobs": lambda r: np.vstack([r.normal(0.0, 0.1, (200, 3)),
-                                      r.normal([0.3, 0.1, 0.0], 0.08, (150, 3))]),
-    "tilted_wall": lambda r: (lambda uv: uv @ np.array([[0.8, 0.1, 0.59], [-0.2, 0.9, 0.1]])
-                              + r.normal(0, 0.01, (400, 3)))(r.uniform(-0.5, 0.5, (400, 2))),
+    "two_blobs": lambda r: np.vstack(
+        [r.normal(0.0, 0.1, (200, 3)), r.normal([0.3, 0.1, 0.0], 0.08, (150, 3))]
+    ),
+    "tilted_wall": lambda r: (
+        lambda uv: uv @ np.array([[0.8, 0.1, 0.59], [-0.2, 0.9, 0.1]]) + r.normal(0, 0.01, (400, 3))
+    )(r.uniform(-0.5, 0.5, (400, 2))),
     "far_from_origin": lambda r: r.normal(0.0, 0.2, (300, 3)) + [1e4, -2e3, 37.0],
 }
 
@@ -92,10 +94,13 @@ def test_huge_ellipsoid_is_estimated_not_enumerated():
     assert c.model_only == pytest.approx(expected, rel=1e-6)
 
 
-@pytest.mark.parametrize("bad, match", [
-    (np.zeros((5, 2)), r"\(n_points, 3\)"),
-    (np.full((5, 3), np.nan), "NaN"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (np.zeros((5, 2)), r"\(n_points, 3\)"),
+        (np.full((5, 3), np.nan), "NaN"),
+    ],
+)
 def test_bad_points(bad, match, rng):
     gm = fitted_mixture(rng.normal(size=(50, 3)), 1)
     with pytest.raises(ValueError, match=match):

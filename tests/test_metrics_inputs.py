@@ -43,8 +43,9 @@ from .model_strategies import (  # noqa: E402
 
 
 @SETTINGS
-@given(clouds(d=3, min_n=1, max_n=10), mixtures(),
-       st.sampled_from([1e-3, 0.05, 0.1, 1.0, 1e3, 1e300]))
+@given(
+    clouds(d=3, min_n=1, max_n=10), mixtures(), st.sampled_from([1e-3, 0.05, 0.1, 1.0, 1e3, 1e300])
+)
 def test_voxel_metrics_are_in_range(X, mix, grid):
     assume(small_cloud(X) and np.abs(X).max() < 1e5 and np.abs(mix[1]).max() < 1e3)
     gmm = from_params(*mix)
@@ -60,21 +61,30 @@ def test_voxel_metrics_are_in_range(X, mix, grid):
 
 
 @SETTINGS
-@given(st.sampled_from(BAD_GRIDS + [0.1]),
-       st.sampled_from(["ok", "2d", "empty", "1d", "nan", "list"]),
-       st.sampled_from(["ok", "unfitted", "diag", "nan_cov", "indefinite", "1d_means",
-                        "2d_model"]))
+@given(
+    st.sampled_from(BAD_GRIDS + [0.1]),
+    st.sampled_from(["ok", "2d", "empty", "1d", "nan", "list"]),
+    st.sampled_from(["ok", "unfitted", "diag", "nan_cov", "indefinite", "1d_means", "2d_model"]),
+)
 def test_voxel_metrics_refuse_bad_input_with_a_message(grid, x_kind, model_kind):
     from sklearn.mixture import GaussianMixture
 
     X = np.random.default_rng(0).normal(size=(20, 3))
-    X = {"ok": X, "2d": X[:, :2], "empty": X[:0], "1d": X[0], "nan": np.where(X > 1, np.nan, X),
-         "list": X.tolist()}[x_kind]
+    X = {
+        "ok": X,
+        "2d": X[:, :2],
+        "empty": X[:0],
+        "1d": X[0],
+        "nan": np.where(X > 1, np.nan, X),
+        "list": X.tolist(),
+    }[x_kind]
     gmm = from_params([0.5, 0.5], [[0, 0, 0], [1, 1, 1]], [np.eye(3)] * 2)
     model = {
-        "ok": gmm, "unfitted": IHGaussianMixture(),
-        "diag": GaussianMixture(2, covariance_type="diag").fit(np.random.default_rng(0)
-                                                                 .normal(size=(20, 3))),
+        "ok": gmm,
+        "unfitted": IHGaussianMixture(),
+        "diag": GaussianMixture(2, covariance_type="diag").fit(
+            np.random.default_rng(0).normal(size=(20, 3))
+        ),
         "nan_cov": _with(gmm, covariances_=np.full((2, 3, 3), np.nan)),
         "indefinite": _with(gmm, covariances_=np.stack([np.diag([1.0, -1.0, 1.0])] * 2)),
         "1d_means": _with(gmm, means_=np.zeros(3)),
@@ -90,11 +100,14 @@ def test_voxel_metrics_refuse_bad_input_with_a_message(grid, x_kind, model_kind)
         assert str(exc.value)
 
 
-@pytest.mark.parametrize("X, match", [
-    (np.zeros((0, 3)), "non-empty"),  # was ZeroDivisionError
-    (np.zeros(3), "non-empty"),  # was 'not enough values to unpack'
-    (np.zeros((4, 2)), r"shape \(n_components, 2\)"),
-])
+@pytest.mark.parametrize(
+    "X, match",
+    [
+        (np.zeros((0, 3)), "non-empty"),  # was ZeroDivisionError
+        (np.zeros(3), "non-empty"),  # was 'not enough values to unpack'
+        (np.zeros((4, 2)), r"shape \(n_components, 2\)"),
+    ],
+)
 def test_compression_rate_refuses_bad_shapes(X, match):
     gmm = from_params([1.0], [[0.0, 0.0, 1.0]], [np.eye(3)])
     with pytest.raises(ValueError, match=match):
@@ -138,11 +151,13 @@ def test_frame_grid_search_with_nan_scores():
     def half_nan(est, frame):
         return np.nan if est.lambda_c > 100 else 0.5
 
-    search = FrameGridSearch(IHGaussianMixture(), {"lambda_c": [50.0, 500.0]},
-                             scoring=half_nan).fit(frames)
+    search = FrameGridSearch(
+        IHGaussianMixture(), {"lambda_c": [50.0, 500.0]}, scoring=half_nan
+    ).fit(frames)
     assert search.best_params_ == {"lambda_c": 50.0} and search.best_score_ == 0.5
     with pytest.raises(ValueError, match="scoring returned NaN for every setting"):
-        FrameGridSearch(IHGaussianMixture(), {"lambda_c": [50.0]},
-                        scoring=lambda est, frame: np.nan).fit(frames)
+        FrameGridSearch(
+            IHGaussianMixture(), {"lambda_c": [50.0]}, scoring=lambda est, frame: np.nan
+        ).fit(frames)
     with pytest.raises(ValueError, match="frames is empty"):
         FrameGridSearch(IHGaussianMixture(), {"lambda_c": [50.0]}).fit([])

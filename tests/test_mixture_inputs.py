@@ -36,8 +36,7 @@ from .model_strategies import (  # noqa: E402
 def test_from_params_models_support_every_inference_method(mix, data):
     gmm = from_params(*mix, random_state=0)
     assert_valid_model(gmm, 3)
-    X = gmm.means_ + data.draw(arrays(np.float64, gmm.means_.shape,
-                                      elements=st.floats(-1, 1)))
+    X = gmm.means_ + data.draw(arrays(np.float64, gmm.means_.shape, elements=st.floats(-1, 1)))
     assert_inference_is_valid(gmm, X)
     S, y = gmm.sample(5)
     assert np.all(np.isfinite(S)) and S.shape == (5, 3)
@@ -45,8 +44,11 @@ def test_from_params_models_support_every_inference_method(mix, data):
 
 
 @SETTINGS
-@given(mixtures(), st.sampled_from(sorted(IHGaussianMixture._parameter_constraints)),
-       st.sampled_from(WEIRD))
+@given(
+    mixtures(),
+    st.sampled_from(sorted(IHGaussianMixture._parameter_constraints)),
+    st.sampled_from(WEIRD),
+)
 def test_from_params_checks_constructor_parameters(mix, name, value):
     try:
         gmm = from_params(*mix, **{name: value})
@@ -77,9 +79,21 @@ def test_apply_pose_keeps_the_density_of_moved_points(mix, pose):
 
 
 @SETTINGS
-@given(mixtures(), st.sampled_from([np.eye(3), np.eye(4) * 2, np.full((4, 4), np.nan),
-                                    np.diag([1.0, 1.0, -1.0, 1.0]), "pose", None,
-                                    np.eye(5), [[1, 0], [0, 1]]]))
+@given(
+    mixtures(),
+    st.sampled_from(
+        [
+            np.eye(3),
+            np.eye(4) * 2,
+            np.full((4, 4), np.nan),
+            np.diag([1.0, 1.0, -1.0, 1.0]),
+            "pose",
+            None,
+            np.eye(5),
+            [[1, 0], [0, 1]],
+        ]
+    ),
+)
 def test_apply_pose_refuses_non_rigid_poses(mix, pose):
     with pytest.raises(ValueError, match="pose"):
         from_params(*mix).apply_pose(pose)

@@ -73,8 +73,11 @@ def _cache_files(folder):
 
 
 def _env(root, **extra):
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME", "PYTHONPATH")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME", "PYTHONPATH")
+    }
     env.update(PYTHONPATH=str(root), PYTHONDONTWRITEBYTECODE="1", TMPDIR=str(root / "tmp"))
     (root / "tmp").mkdir(exist_ok=True)
     env.update(extra)
@@ -87,8 +90,9 @@ def _run(root, env, wrap=None, timeout=300, prelude="", raw=False):
     cmd = [sys.executable, str(script)]
     if wrap is not None:
         cmd = wrap(cmd)
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout,
-                          cwd=str(root))
+    proc = subprocess.run(
+        cmd, env=env, capture_output=True, text=True, timeout=timeout, cwd=str(root)
+    )
     assert proc.returncode == 0, f"subprocess failed:\n{proc.stdout}\n{proc.stderr}"
     if raw:
         return proc.stdout
@@ -122,7 +126,7 @@ def _drop_kernel(folder, kernel):
 class Warm:
     pkg: Path
     kernels: list  # cache-file stems ("node.split_labels-13") the fit script loads,
-                   # smallest compiled code first
+    # smallest compiled code first
 
 
 @pytest.fixture(scope="module")
@@ -147,8 +151,11 @@ def warm_package(tmp_path_factory):
 
 
 def _files_of(folder, kernel, suffix=".nb"):
-    return [f for f in _cache_files(folder)
-            if f.name.startswith(kernel + ".") and f.suffix.startswith(suffix)]
+    return [
+        f
+        for f in _cache_files(folder)
+        if f.name.startswith(kernel + ".") and f.suffix.startswith(suffix)
+    ]
 
 
 def _kernels_sub(cache_dir, pkg):
@@ -232,8 +239,10 @@ def _read_only_wrapper(tmp_path, pkg):
 
     probe = subprocess.run(wrap(["touch", str(pkg / "probe")]), capture_output=True)
     if probe.returncode == 0 or "Read-only" not in probe.stderr.decode():
-        return None, ("running as root (chmod does not stop root) and a read-only bind "
-                      f"mount is not permitted here: {probe.stderr.decode().strip()}")
+        return None, (
+            "running as root (chmod does not stop root) and a read-only bind "
+            f"mount is not permitted here: {probe.stderr.decode().strip()}"
+        )
     return wrap, None
 
 

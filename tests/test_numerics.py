@@ -71,23 +71,27 @@ def test_exp_neg_abs_is_even_in_its_argument():
     np.testing.assert_array_equal(exp_neg_abs_of(x), exp_neg_abs_of(-x))
 
 
-@pytest.mark.parametrize("x, expected", [
-    (0.0, 1.0),
-    (-0.0, 1.0),
-    (5e-324, 1.0),  # smallest subnormal
-    (1e-300, 1.0),
-    (1e-17, 1.0),  # below half an ulp of 1
-    (1e-16, np.nextafter(1.0, 0.0)),
-    (1.0, np.exp(-1.0)),
-    (708.0, np.exp(-708.0)),  # the last exact point: the floor itself
-])
+@pytest.mark.parametrize(
+    "x, expected",
+    [
+        (0.0, 1.0),
+        (-0.0, 1.0),
+        (5e-324, 1.0),  # smallest subnormal
+        (1e-300, 1.0),
+        (1e-17, 1.0),  # below half an ulp of 1
+        (1e-16, np.nextafter(1.0, 0.0)),
+        (1.0, np.exp(-1.0)),
+        (708.0, np.exp(-708.0)),  # the last exact point: the floor itself
+    ],
+)
 def test_exp_neg_abs_edge_values(x, expected):
     got = exp_neg_abs_of(np.array([x, -x]))
     assert ulps(got, np.array([expected, expected])).max() <= 1.0
 
 
-@pytest.mark.parametrize("x", [np.nextafter(708.0, 1e3), 709.0, 745.0, 746.0, 1e300,
-                               np.finfo(np.float64).max, np.inf])
+@pytest.mark.parametrize(
+    "x", [np.nextafter(708.0, 1e3), 709.0, 745.0, 746.0, 1e300, np.finfo(np.float64).max, np.inf]
+)
 def test_exp_neg_abs_floors_at_exp_minus_708(x):
     # documented: arguments past the underflow boundary give exp(-708), not a
     # subnormal or zero (these are weights added to terms of order one)
@@ -127,4 +131,3 @@ def test_log1p_sum_within_its_bound_of_numpy_log1p(n, kind):
     ref = math.fsum(np.log1p(e))  # each term within 1 ulp, summed exactly
     assert np.isfinite(got)
     assert abs(got - ref) <= log1p_sum_bound(e) + EPS * ref  # + the reference's own error
-

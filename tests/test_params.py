@@ -47,21 +47,24 @@ def test_validate_params_normalises_and_copies(rng):
     np.testing.assert_array_equal(c3, np.swapaxes(c3, 1, 2))  # symmetrised exactly
 
 
-@pytest.mark.parametrize("change, match", [
-    (lambda w, m, c: ([], m, c), "weights must be a non-empty 1-D"),
-    (lambda w, m, c: (w[:, None], m, c), "weights must be a non-empty 1-D"),
-    (lambda w, m, c: (w, m[:2], c), r"means must have shape \(n_components, n_features\)"),
-    (lambda w, m, c: (w, m, c[:, :2]), "covariances must have shape"),
-    (lambda w, m, c: (np.r_[np.nan, w[1:]], m, c), "weights must be finite"),
-    (lambda w, m, c: (np.r_[-0.1, w[1:] + 0.1 / 3], m, c), "weights must be non-negative"),
-    (lambda w, m, c: (w * 1.1, m, c), "weights must sum to one"),
-    (lambda w, m, c: (w, np.where(m > 0, np.inf, m), c), "means must be finite"),
-    (lambda w, m, c: (w, m, c * np.nan), "covariances must be finite"),
-    (lambda w, m, c: (w, m, c + np.triu(np.ones((3, 3)), 1)), r"covariances\[0\] is not symm"),
-    (lambda w, m, c: (w, m, np.r_[c[:1], -c[1:]]), r"covariances\[1\] is not positive def"),
-    (lambda w, m, c: (w, m, np.zeros_like(c)), "not positive definite"),
-    (lambda w, m, c: (w, "abc", c), "means must be an array of real numbers"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (lambda w, m, c: ([], m, c), "weights must be a non-empty 1-D"),
+        (lambda w, m, c: (w[:, None], m, c), "weights must be a non-empty 1-D"),
+        (lambda w, m, c: (w, m[:2], c), r"means must have shape \(n_components, n_features\)"),
+        (lambda w, m, c: (w, m, c[:, :2]), "covariances must have shape"),
+        (lambda w, m, c: (np.r_[np.nan, w[1:]], m, c), "weights must be finite"),
+        (lambda w, m, c: (np.r_[-0.1, w[1:] + 0.1 / 3], m, c), "weights must be non-negative"),
+        (lambda w, m, c: (w * 1.1, m, c), "weights must sum to one"),
+        (lambda w, m, c: (w, np.where(m > 0, np.inf, m), c), "means must be finite"),
+        (lambda w, m, c: (w, m, c * np.nan), "covariances must be finite"),
+        (lambda w, m, c: (w, m, c + np.triu(np.ones((3, 3)), 1)), r"covariances\[0\] is not symm"),
+        (lambda w, m, c: (w, m, np.r_[c[:1], -c[1:]]), r"covariances\[1\] is not positive def"),
+        (lambda w, m, c: (w, m, np.zeros_like(c)), "not positive definite"),
+        (lambda w, m, c: (w, "abc", c), "means must be an array of real numbers"),
+    ],
+)
 def test_validate_params_errors(rng, change, match):
     with pytest.raises(ValueError, match=match):
         validate_params(*change(*mixture(rng)))
@@ -86,8 +89,11 @@ def test_fitted_from_params_supports_every_method(rng):
     gm = gmm.to_gaussian_mixture()
     assert isinstance(gm, GaussianMixture)
     np.testing.assert_allclose(gm.score_samples(X), gmm.score_samples(X), rtol=1e-10)
-    np.testing.assert_allclose(np.einsum("kij,kjl->kil", gmm.covariances_, gmm.precisions_),
-                               np.broadcast_to(np.eye(3), (4, 3, 3)), atol=1e-8)
+    np.testing.assert_allclose(
+        np.einsum("kij,kjl->kil", gmm.covariances_, gmm.precisions_),
+        np.broadcast_to(np.eye(3), (4, 3, 3)),
+        atol=1e-8,
+    )
     assert gmm.n_components_ == 4 and gmm.n_features_in_ == 3
     assert gmm.converged_ and gmm.n_iter_ == 0
     assert not hasattr(gmm, "leaf_sizes_")
@@ -127,8 +133,9 @@ def test_transform_preserves_the_density_of_moved_points(rng):
     X = rng.normal(0, 1, (200, 3))
     Y = X @ T[:3, :3].T + T[:3, 3]
     # rigid: |det| = 1, so the moved density equals the original at the moved point
-    np.testing.assert_allclose(reference_logpdf(Y, w2, m2, c2), reference_logpdf(X, w, m, c),
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        reference_logpdf(Y, w2, m2, c2), reference_logpdf(X, w, m, c), rtol=1e-9
+    )
     np.testing.assert_array_equal(w2, w)
     np.testing.assert_array_equal(c2, np.swapaxes(c2, 1, 2))
 
@@ -153,16 +160,19 @@ def test_transform_identity_and_inverse(rng):
     np.testing.assert_allclose(c2, c, atol=1e-12)
 
 
-@pytest.mark.parametrize("pose, match", [
-    (np.eye(3), r"4x4 homogeneous transform .* got shape \(3, 3\)"),
-    (np.diag([1.0, 1.0, 1.0, 2.0]), "last row"),
-    (np.diag([1.0, 1.0, 1.001, 1.0]), "not orthonormal"),
-    (np.diag([2.0, 2.0, 2.0, 1.0]), "scaling and shear"),
-    (np.array([[1, 0.1, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]]), "not orthonormal"),
-    (np.diag([1.0, 1.0, -1.0, 1.0]), "reflection"),
-    (np.full((4, 4), np.nan), "finite"),
-    ("pose", "numeric"),
-])
+@pytest.mark.parametrize(
+    "pose, match",
+    [
+        (np.eye(3), r"4x4 homogeneous transform .* got shape \(3, 3\)"),
+        (np.diag([1.0, 1.0, 1.0, 2.0]), "last row"),
+        (np.diag([1.0, 1.0, 1.001, 1.0]), "not orthonormal"),
+        (np.diag([2.0, 2.0, 2.0, 1.0]), "scaling and shear"),
+        (np.array([[1, 0.1, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]]), "not orthonormal"),
+        (np.diag([1.0, 1.0, -1.0, 1.0]), "reflection"),
+        (np.full((4, 4), np.nan), "finite"),
+        ("pose", "numeric"),
+    ],
+)
 def test_transform_rejects_non_rigid_poses(rng, pose, match):
     with pytest.raises(ValueError, match=match):
         transform_params(*mixture(rng), pose)

@@ -71,12 +71,13 @@ def test_frame_grid_search_chooses_one_setting_for_many_frames(sequence):
     search = FrameGridSearch(pipe, grid).fit(sequence.depth)
     res = search.cv_results_
     # reference: fit each setting to each frame by hand
-    for params, mean_r, mean_rate in zip(res["params"], res["mean_score"],
-                                         res["mean_compression"]):
+    for params, mean_r, mean_rate in zip(res["params"], res["mean_score"], res["mean_compression"]):
         rs, rates = [], []
         for depth in sequence.depth:
-            p = make_pipeline(transformer(sequence),
-                              IHGaussianMixture(lambda_c=params["ihgaussianmixture__lambda_c"]))
+            p = make_pipeline(
+                transformer(sequence),
+                IHGaussianMixture(lambda_c=params["ihgaussianmixture__lambda_c"]),
+            )
             p.fit(depth)
             pts = p[0].transform(depth)
             rs.append(reconstruction_accuracy(pts, p[-1]))
@@ -99,5 +100,6 @@ def test_frame_grid_search_errors(sequence):
         FrameGridSearch(IHGaussianMixture(), {"lambda_c": [1.0]}).fit([])
     points = transformer(sequence).fit_transform(sequence.depth[0])
     with pytest.raises(ValueError, match="no setting meets max_compression=1e-06"):
-        FrameGridSearch(IHGaussianMixture(), {"lambda_c": [150.0]},
-                        max_compression=1e-6).fit([points])
+        FrameGridSearch(IHGaussianMixture(), {"lambda_c": [150.0]}, max_compression=1e-6).fit(
+            [points]
+        )

@@ -102,7 +102,8 @@ def test_depth_scale_thresholds():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         DepthMapTransformer(**cam, depth_scale=1000, max_depth=0.3).fit(
-            np.where(np.arange(64) < 8, 250, 2000).astype(np.uint16)[None].repeat(48, 0))
+            np.where(np.arange(64) < 8, 250, 2000).astype(np.uint16)[None].repeat(48, 0)
+        )
 
 
 def test_principal_point_thresholds():

@@ -44,8 +44,14 @@ def test_fit_always_gives_a_finite_positive_definite_mixture(X, criterion, segme
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # ConvergenceWarning is allowed
         gmm = IHGaussianMixture(criterion, segment_distance=segments).fit(X)
-    for values in (gmm.weights_, gmm.means_, gmm.covariances_, gmm.precisions_cholesky_,
-                   gmm.score_samples(X), gmm.predict_proba(X)):
+    for values in (
+        gmm.weights_,
+        gmm.means_,
+        gmm.covariances_,
+        gmm.precisions_cholesky_,
+        gmm.score_samples(X),
+        gmm.predict_proba(X),
+    ):
         assert np.all(np.isfinite(values))
     assert gmm.weights_.sum() == pytest.approx(1.0)
     for cov in gmm.covariances_:

@@ -41,4 +41,7 @@ def test_quantized_changes_r_and_log_likelihood_within_bounds_on_every_shared_fr
         assert d_ll <= 0.01, (path.name, d_ll)
         assert np.all(np.linalg.eigvalsh(back.covariances_)[:, 0] > 0)
     assert {k: v[2] for k, v in worst.items()} == {
-        "tum_fr1_xyz": 30, "synthetic_iclnuim_livingroom": 5, "synthetic_redwood_livingroom1": 5}
+        "tum_fr1_xyz": 30,
+        "synthetic_iclnuim_livingroom": 5,
+        "synthetic_redwood_livingroom1": 5,
+    }

@@ -37,9 +37,16 @@ def _errors(E):
 def room():
     """A fitted mixture of a box corner with a table: constrains all six directions."""
     rng = np.random.default_rng(3)
-    parts = [rng.uniform(0, 1, (600, 3)) * s + o for s, o in (
-        ([2, 2, 0.01], [0, 0, 0]), ([2, 0.01, 1.5], [0, 0, 0]), ([0.01, 2, 1.5], [0, 0, 0]),
-        ([0.6, 0.4, 0.01], [0.8, 0.9, 0.7]), ([0.3, 0.3, 0.3], [1.4, 0.3, 0.0]))]
+    parts = [
+        rng.uniform(0, 1, (600, 3)) * s + o
+        for s, o in (
+            ([2, 2, 0.01], [0, 0, 0]),
+            ([2, 0.01, 1.5], [0, 0, 0]),
+            ([0.01, 2, 1.5], [0, 0, 0]),
+            ([0.6, 0.4, 0.01], [0.8, 0.9, 0.7]),
+            ([0.3, 0.3, 0.3], [1.4, 0.3, 0.0]),
+        )
+    ]
     return IHGaussianMixture(random_state=0).fit(np.vstack(parts))
 
 
@@ -60,16 +67,23 @@ def _cross(a, b, R, t, s2=0.0, outlier=-1.0):
 def test_l2_cross_term_matches_monte_carlo(rng):
     # <p, q> = E_{x ~ p} q(x), estimated from samples of the moved source
     p = IHGaussianMixture.from_params(
-        [0.3, 0.7], [[0, 0, 0], [0.3, 0.1, 0]],
-        [np.diag([0.04, 0.01, 0.002]), np.diag([0.01, 0.03, 0.005])], random_state=1)
+        [0.3, 0.7],
+        [[0, 0, 0], [0.3, 0.1, 0]],
+        [np.diag([0.04, 0.01, 0.002]), np.diag([0.01, 0.03, 0.005])],
+        random_state=1,
+    )
     q = IHGaussianMixture.from_params(
-        [0.5, 0.2, 0.3], [[0.1, 0, 0], [0.2, 0.2, 0.05], [-0.1, 0.1, 0]],
-        [np.diag([0.02, 0.02, 0.01]), np.eye(3) * 0.01, np.diag([0.05, 0.01, 0.003])])
+        [0.5, 0.2, 0.3],
+        [[0.1, 0, 0], [0.2, 0.2, 0.05], [-0.1, 0.1, 0]],
+        [np.diag([0.02, 0.02, 0.01]), np.eye(3) * 0.01, np.diag([0.05, 0.01, 0.003])],
+    )
     M = _motion([0.2, -0.1, 0.3], [0.05, -0.02, 0.03])
     f, _, _ = _cross(_as_mixture(p, "p"), _as_mixture(q, "q"), M[:3, :3], M[:3, 3])
     x = p.sample(400_000)[0] @ M[:3, :3].T + M[:3, 3]
-    density = sum(w * multivariate_normal(m, c).pdf(x)
-                  for w, m, c in zip(q.weights_, q.means_, q.covariances_))
+    density = sum(
+        w * multivariate_normal(m, c).pdf(x)
+        for w, m, c in zip(q.weights_, q.means_, q.covariances_)
+    )
     mc, se = density.mean(), density.std() / np.sqrt(x.shape[0])
     assert abs(f - mc) < 4 * se
 
@@ -99,11 +113,14 @@ def test_gradient_matches_finite_differences(room, outlier):
 # only the L2 distance has its optimum exactly at the truth for two copies (Cauchy-Schwarz);
 # the likelihood of Gaussians convolved with each other is off by a few micrometres
 @pytest.mark.parametrize("method, tol", [("l2", 1e-6), ("likelihood", 1e-4)])
-@pytest.mark.parametrize("rotvec, t", [
-    ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]),
-    ([0.02, -0.01, 0.03], [0.03, -0.02, 0.01]),
-    ([-0.05, 0.04, 0.02], [-0.06, 0.05, 0.04]),
-])
+@pytest.mark.parametrize(
+    "rotvec, t",
+    [
+        ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]),
+        ([0.02, -0.01, 0.03], [0.03, -0.02, 0.01]),
+        ([-0.05, 0.04, 0.02], [-0.06, 0.05, 0.04]),
+    ],
+)
 def test_known_motion_recovered(room, method, tol, rotvec, t):
     M = _motion(rotvec, t)
     result = register(room.apply_pose(M), room, method=method)
@@ -117,8 +134,9 @@ def test_known_motion_recovered(room, method, tol, rotvec, t):
 
 
 def test_large_motion_recovered_with_global_search(room):
-    M = _motion(Rotation.from_euler("zyx", [155, 12, -15], degrees=True).as_rotvec(),
-                [0.6, -0.7, 0.3])
+    M = _motion(
+        Rotation.from_euler("zyx", [155, 12, -15], degrees=True).as_rotvec(), [0.6, -0.7, 0.3]
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RegistrationWarning)
         assert _errors(register(room.apply_pose(M), room).pose @ M)[1] > 0.5  # local: lost
@@ -131,7 +149,8 @@ def test_large_motion_recovered_with_global_search(room):
 def test_symmetric(room, rng, robust):
     # two different fits of noisy samples of the same scene, slightly moved
     other = IHGaussianMixture(random_state=1).fit(
-        room.sample(3000)[0] + rng.normal(0, 0.003, (3000, 3)))
+        room.sample(3000)[0] + rng.normal(0, 0.003, (3000, 3))
+    )
     M = _motion([0.02, 0.01, -0.02], [0.02, 0.01, 0.0])
     a, b = other.apply_pose(M), room
     ab, ba = register(a, b, robust=robust), register(b, a, robust=robust)
@@ -177,33 +196,38 @@ def test_robust_stage_reports_the_plain_objective(room, rng):
 
 
 def test_point_arrays(rng):
-    pts = np.vstack([rng.uniform(0, 1, (300, 3)) * s for s in
-                     ([1, 1, 0.01], [1, 0.01, 1], [0.01, 1, 1])])
+    pts = np.vstack(
+        [rng.uniform(0, 1, (300, 3)) * s for s in ([1, 1, 0.01], [1, 0.01, 1], [0.01, 1, 1])]
+    )
     M = _motion([0.01, 0.02, -0.01], [0.02, 0.0, 0.01])
     result = register(pts @ M[:3, :3].T + M[:3, 3], pts)
-    assert result.converged and max(_errors(np.linalg.inv(M) @ np.linalg.inv(result.pose))) \
-        < 1e-6
+    assert result.converged and max(_errors(np.linalg.inv(M) @ np.linalg.inv(result.pose))) < 1e-6
 
 
 def _plane():
     """A fitted 4 m x 4 m floor (5 components)."""
     rng = np.random.default_rng(0)
-    return IHGaussianMixture().fit(np.c_[rng.uniform(0, 4, (6000, 2)),
-                                         rng.normal(0, 0.005, 6000)])
+    return IHGaussianMixture().fit(np.c_[rng.uniform(0, 4, (6000, 2)), rng.normal(0, 0.005, 6000)])
 
 
 @pytest.mark.parametrize("case", ["plane", "one component", "no overlap"])
 def test_degenerate_input_warns_and_does_not_converge(room, rng, case):
     if case == "plane":
         plane = _plane()
-        source, target, match = plane.apply_pose(_motion([0, 0, 0.01], [0.01, 0, 0])), plane, \
-            "is a single plane"
+        source, target, match = (
+            plane.apply_pose(_motion([0, 0, 0.01], [0.01, 0, 0])),
+            plane,
+            "is a single plane",
+        )
     elif case == "one component":
         one = IHGaussianMixture.from_params([1.0], [[0, 0, 1.0]], [np.diag([0.1, 0.02, 0.001])])
         source, target, match = one, room, "single component"
     else:
-        source, target, match = room.apply_pose(_motion([0, 0, 0], [100.0, 0, 0])), room, \
-            "do not overlap"
+        source, target, match = (
+            room.apply_pose(_motion([0, 0, 0], [100.0, 0, 0])),
+            room,
+            "do not overlap",
+        )
     with pytest.warns(RegistrationWarning, match=match):
         result = register(source, target)
     assert not result.converged
@@ -214,15 +238,18 @@ def test_degenerate_input_warns_and_does_not_converge(room, rng, case):
         assert result.fitness == 0.0
 
 
-@pytest.mark.parametrize("kwargs, error, match", [
-    (dict(method="icp"), ValueError, "method must be one of"),
-    (dict(init=np.diag([2.0, 2, 2, 1])), ValueError, "init must be rigid"),
-    (dict(init=np.eye(3)), ValueError, r"init must be rigid, a finite 4x4.*shape \(3, 3\)"),
-    (dict(scales=()), ValueError, "scales must be a non-empty"),
-    (dict(max_iter=0), ValueError, "max_iter must be a positive integer"),
-    (dict(tol=np.nan), ValueError, "tol must be a finite number"),
-    (dict(robust="yes"), ValueError, "robust must be True or False"),
-])
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        (dict(method="icp"), ValueError, "method must be one of"),
+        (dict(init=np.diag([2.0, 2, 2, 1])), ValueError, "init must be rigid"),
+        (dict(init=np.eye(3)), ValueError, r"init must be rigid, a finite 4x4.*shape \(3, 3\)"),
+        (dict(scales=()), ValueError, "scales must be a non-empty"),
+        (dict(max_iter=0), ValueError, "max_iter must be a positive integer"),
+        (dict(tol=np.nan), ValueError, "tol must be a finite number"),
+        (dict(robust="yes"), ValueError, "robust must be True or False"),
+    ],
+)
 def test_bad_options(room, kwargs, error, match):
     with pytest.raises(error, match=match):
         register(room, room, **kwargs)
@@ -239,9 +266,9 @@ def test_bad_inputs(room):
 
 def test_rotation_grid_covers_so3():
     R = rotation_grid(256)
-    np.testing.assert_allclose(np.einsum("kji,kjl->kil", R, R), np.broadcast_to(np.eye(3),
-                                                                                 R.shape),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        np.einsum("kji,kjl->kil", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-12
+    )
     probes = Rotation.random(200, random_state=0).as_matrix()
     cos = (np.einsum("pij,kij->pk", probes, R) - 1) / 2
     worst = np.degrees(np.arccos(np.clip(cos.max(axis=1), -1, 1))).max()
@@ -292,8 +319,10 @@ def test_tum_pairs_and_odometry():
     these bounds guard the measured levels, the others are the targets.
     """
     frames, models = _tum_models()
-    bounds = {False: ((1, (0.0075, 0.45)), (5, (0.0125, 0.70))),
-              True: ((1, (0.0067, 0.45)), (5, (0.0115, 0.70)))}
+    bounds = {
+        False: ((1, (0.0075, 0.45)), (5, (0.0125, 0.70))),
+        True: ((1, (0.0067, 0.45)), (5, (0.0115, 0.70))),
+    }
     for robust, gaps in bounds.items():
         for gap, (t_med, r_med) in gaps:
             errs = []
@@ -328,15 +357,38 @@ def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     assert "No registration results" in "\n".join(module.render(tmp_path / "absent.json"))
-    row = dict(method="register (l2)", voxel=0.1, gap=1, t_median_cm=0.7, t_p90_cm=1.5,
-               t_max_cm=1.8, r_median_deg=0.45, r_p90_deg=0.86, r_max_deg=1.36,
-               ms_median=0.6, time_ratio_to_register=1.0)
-    maps = dict(trials=100, recovered=99, seconds_median=0.2, seconds_max=0.3,
-                t_median_cm=1.2, r_median_deg=0.45, n_components=[96, 26])
-    (tmp_path / "r.json").write_text(__import__("json").dumps(dict(
-        machine=dict(cpu="CPU X"), pairs=[row, dict(row, gap=5)],
-        odometry={"frame to map": dict(ate_cm=1.59, seconds=1.2, unconverged=0)},
-        two_maps_tum=maps)))
+    row = dict(
+        method="register (l2)",
+        voxel=0.1,
+        gap=1,
+        t_median_cm=0.7,
+        t_p90_cm=1.5,
+        t_max_cm=1.8,
+        r_median_deg=0.45,
+        r_p90_deg=0.86,
+        r_max_deg=1.36,
+        ms_median=0.6,
+        time_ratio_to_register=1.0,
+    )
+    maps = dict(
+        trials=100,
+        recovered=99,
+        seconds_median=0.2,
+        seconds_max=0.3,
+        t_median_cm=1.2,
+        r_median_deg=0.45,
+        n_components=[96, 26],
+    )
+    (tmp_path / "r.json").write_text(
+        __import__("json").dumps(
+            dict(
+                machine=dict(cpu="CPU X"),
+                pairs=[row, dict(row, gap=5)],
+                odometry={"frame to map": dict(ate_cm=1.59, seconds=1.2, unconverged=0)},
+                two_maps_tum=maps,
+            )
+        )
+    )
     text = "\n".join(module.render(tmp_path / "r.json"))
     assert "CPU X" in text and "0.70 / 1.50 / 1.80" in text and "99 of 100" in text
     assert "1.59" in text and "25 pairs 5 frames apart" in text
@@ -357,9 +409,14 @@ def test_tum_two_maps_without_a_guess():
         maps.append(gmap)
     rng = np.random.default_rng(5)
     for _ in range(4):
-        M = _motion(Rotation.from_euler("zyx", [rng.uniform(-180, 180), rng.uniform(-20, 20),
-                                                 rng.uniform(-20, 20)], degrees=True).as_rotvec(),
-                    rng.uniform(-0.55, 0.55, 3))
+        M = _motion(
+            Rotation.from_euler(
+                "zyx",
+                [rng.uniform(-180, 180), rng.uniform(-20, 20), rng.uniform(-20, 20)],
+                degrees=True,
+            ).as_rotvec(),
+            rng.uniform(-0.55, 0.55, 3),
+        )
         result = register(maps[0].model_.apply_pose(M), maps[1], global_search=True)
         dt, dr = _errors(result.pose @ M)
         assert dt < 0.05 and np.degrees(dr) < 2.0

@@ -65,8 +65,11 @@ def test_off_axis_rays_match_dense_sampling(rng):
                     continue
                 t_in, t_mode = ts[q <= 4.0][0], ts[np.argmin(q)]
                 if method == "mode":
-                    key = -(np.log(gmm.weights_[k]) - 0.5 * np.linalg.slogdet(
-                        gmm.covariances_[k])[1] - 0.5 * q.min())
+                    key = -(
+                        np.log(gmm.weights_[k])
+                        - 0.5 * np.linalg.slogdet(gmm.covariances_[k])[1]
+                        - 0.5 * q.min()
+                    )
                 else:
                     key = t_in
                 if key < best_key:
@@ -88,7 +91,8 @@ def test_bounding_boxes_lose_no_pixel(rng):
         for code in (0, 1, 2):
             np.testing.assert_array_equal(
                 _render(means, precs, scores, boxes, *args, 1e-3, code),
-                _render(means, precs, scores, full, *args, 1e-3, code))
+                _render(means, precs, scores, full, *args, 1e-3, code),
+            )
 
 
 def test_empty_pixels_are_zero_and_behind_camera_is_empty():
@@ -108,15 +112,17 @@ def test_pose_moves_the_camera(rng):
     pose[:3, 3] = [0.3, -0.2, 0.1]
     w, m, c = transform_params(gmm.weights_, gmm.means_, gmm.covariances_, pose)
     world = fitted_from_params(IHGaussianMixture, w, m, c)
-    np.testing.assert_allclose(render_depth(world, **CAM, pose=pose), render_depth(gmm, **CAM),
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        render_depth(world, **CAM, pose=pose), render_depth(gmm, **CAM), atol=1e-9
+    )
 
 
 def test_intrinsics_argument_and_errors(rng):
     gmm = random_model(rng)
     cam = Intrinsics(40.0, 40.0, 16.0, 12.0, 1000)
     np.testing.assert_array_equal(
-        render_depth(gmm, intrinsics=cam, width=33, height=25), render_depth(gmm, **CAM))
+        render_depth(gmm, intrinsics=cam, width=33, height=25), render_depth(gmm, **CAM)
+    )
     assert render_depth(gmm, intrinsics="kinect").shape == (480, 640)
     with pytest.raises(ValueError, match="not both"):
         render_depth(gmm, 40.0, 40.0, 16.0, 12.0, intrinsics=cam)
@@ -163,8 +169,10 @@ def test_render_is_fast(rng):
     assert depth.shape == (480, 640) and depth.dtype == np.float64 and depth.any()
 
 
-@pytest.mark.skipif(DATA is None or not (DATA / "tum_fr1_xyz").is_dir(),
-                    reason="shared TUM frames not found (set IHGMM_DATA)")
+@pytest.mark.skipif(
+    DATA is None or not (DATA / "tum_fr1_xyz").is_dir(),
+    reason="shared TUM frames not found (set IHGMM_DATA)",
+)
 def test_tum_frames_render_close_to_the_sensor():
     from sklearn_ihgmm.io import read_depth_png
 
@@ -236,8 +244,9 @@ def test_projected_ellipse_matches_projected_samples(rng):
     np.testing.assert_allclose(centre, uv.mean(axis=0), atol=0.2)
     np.testing.assert_allclose([w / 2, h / 2], np.sqrt(lam[::-1]), rtol=0.02)
     major = np.degrees(np.arctan2(V[1, 1], V[0, 1]))
-    assert (angle - major) % 180 == pytest.approx(0, abs=1.0) or \
-        (angle - major) % 180 == pytest.approx(180, abs=1.0)
+    assert (angle - major) % 180 == pytest.approx(0, abs=1.0) or (
+        angle - major
+    ) % 180 == pytest.approx(180, abs=1.0)
 
 
 def test_plot_depth_comparison(agg):
@@ -249,8 +258,10 @@ def test_plot_depth_comparison(agg):
     titles = [a.get_title() for a in fig.axes[:3]]
     z = depth / 1000.0
     both = (z > 0) & (rendered > 0)
-    assert titles[2] == (f"error: MAE {np.mean(np.abs(rendered - z)[both]):.3f} m, "
-                         f"RMSE {np.sqrt(np.mean((rendered - z)[both] ** 2)):.3f} m")
+    assert titles[2] == (
+        f"error: MAE {np.mean(np.abs(rendered - z)[both]):.3f} m, "
+        f"RMSE {np.sqrt(np.mean((rendered - z)[both] ** 2)):.3f} m"
+    )
     fig.canvas.draw()
     _, axes = agg.subplots(1, 3)
     plot_depth_comparison(depth, np.zeros((48, 64)), depth_scale=1000, ax=axes)

@@ -28,8 +28,10 @@ def frames():
     from sklearn_ihgmm.io import DepthFrame
 
     seq = make_depth_sequence(3, width=160, height=120, seed=1)
-    return [DepthFrame(float(t), d, p, f"s{i}")
-            for i, (t, d, p) in enumerate(zip(seq.timestamps, seq.depth, seq.poses))]
+    return [
+        DepthFrame(float(t), d, p, f"s{i}")
+        for i, (t, d, p) in enumerate(zip(seq.timestamps, seq.depth, seq.poses))
+    ]
 
 
 def stamp(ts, t):
@@ -46,9 +48,15 @@ def header(ts, ros1, t, frame):
 def image_msg(ts, ros1, t, pixels, encoding):
     Image = ts.types["sensor_msgs/msg/Image"]
     data = np.frombuffer(np.ascontiguousarray(pixels).tobytes(), np.uint8)
-    return Image(header=header(ts, ros1, t, "camera_depth_optical_frame"),
-                 height=pixels.shape[0], width=pixels.shape[1], encoding=encoding,
-                 is_bigendian=0, step=pixels.shape[1] * pixels.itemsize, data=data)
+    return Image(
+        header=header(ts, ros1, t, "camera_depth_optical_frame"),
+        height=pixels.shape[0],
+        width=pixels.shape[1],
+        encoding=encoding,
+        is_bigendian=0,
+        step=pixels.shape[1] * pixels.itemsize,
+        data=data,
+    )
 
 
 def info_msg(ts, ros1, t, h, w):
@@ -57,9 +65,16 @@ def info_msg(ts, ros1, t, h, w):
     k = np.array([TUM["fx"], 0, TUM["cx"], 0, TUM["fy"], TUM["cy"], 0, 0, 1.0])
     names = ("D", "K", "R", "P") if ros1 else ("d", "k", "r", "p")
     arrays = dict(zip(names, (np.zeros(5), k, np.eye(3).ravel(), np.zeros(12))))
-    return Info(header=header(ts, ros1, t, "camera_depth_optical_frame"), height=h, width=w,
-                distortion_model="plumb_bob", **arrays, binning_x=0, binning_y=0,
-                roi=Roi(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
+    return Info(
+        header=header(ts, ros1, t, "camera_depth_optical_frame"),
+        height=h,
+        width=w,
+        distortion_model="plumb_bob",
+        **arrays,
+        binning_x=0,
+        binning_y=0,
+        roi=Roi(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
+    )
 
 
 def tf_msg(ts, ros1, t, pose):
@@ -68,10 +83,13 @@ def tf_msg(ts, ros1, t, pose):
     T = ts.types
     q = Rotation.from_matrix(pose[:3, :3]).as_quat()
     tr = T["geometry_msgs/msg/TransformStamped"](
-        header=header(ts, ros1, t, "world"), child_frame_id="camera_depth_optical_frame",
+        header=header(ts, ros1, t, "world"),
+        child_frame_id="camera_depth_optical_frame",
         transform=T["geometry_msgs/msg/Transform"](
             translation=T["geometry_msgs/msg/Vector3"](x=pose[0, 3], y=pose[1, 3], z=pose[2, 3]),
-            rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])))
+            rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
+        ),
+    )
     return T["tf2_msgs/msg/TFMessage"](transforms=[tr])
 
 
@@ -82,34 +100,46 @@ def write_bag(path, frames, version, encoding="16UC1", storage=None, colour=Fals
     if ros1:  # rosbags' Noetic store has no tf2_msgs
         from rosbags.typesys import get_types_from_msg
 
-        ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
-                                       "tf2_msgs/msg/TFMessage"))
+        ts.register(
+            get_types_from_msg(
+                "geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"
+            )
+        )
     serialize = ts.serialize_ros1 if ros1 else ts.serialize_cdr
     writer = Writer1(path) if ros1 else Writer2(path, version=9, storage_plugin=storage)
     written = []
     with writer:
         conns = {}
-        for topic, msgtype in ((TOPIC, "sensor_msgs/msg/Image"),
-                               ("/camera/depth/camera_info", "sensor_msgs/msg/CameraInfo"),
-                               ("/tf", "tf2_msgs/msg/TFMessage"),
-                               ("/camera/color/image_raw", "sensor_msgs/msg/Image")):
+        for topic, msgtype in (
+            (TOPIC, "sensor_msgs/msg/Image"),
+            ("/camera/depth/camera_info", "sensor_msgs/msg/CameraInfo"),
+            ("/tf", "tf2_msgs/msg/TFMessage"),
+            ("/camera/color/image_raw", "sensor_msgs/msg/Image"),
+        ):
             conns[topic] = writer.add_connection(topic, msgtype, typestore=ts)
         for f in frames:
             t = f.timestamp
             ns = int(round(t * 1e9))
             pixels = f.depth if encoding == "16UC1" else (f.depth / 5000.0).astype(np.float32)
             written.append(pixels)
-            for topic, msg in ((TOPIC, image_msg(ts, ros1, t, pixels, encoding)),
-                               ("/camera/depth/camera_info", info_msg(ts, ros1, t, *pixels.shape)),
-                               ("/tf", tf_msg(ts, ros1, t, f.pose)),
-                               ("/camera/color/image_raw",
-                                image_msg(ts, ros1, t, np.zeros((4, 6), np.uint8), "rgb8"))):
+            for topic, msg in (
+                (TOPIC, image_msg(ts, ros1, t, pixels, encoding)),
+                ("/camera/depth/camera_info", info_msg(ts, ros1, t, *pixels.shape)),
+                ("/tf", tf_msg(ts, ros1, t, f.pose)),
+                (
+                    "/camera/color/image_raw",
+                    image_msg(ts, ros1, t, np.zeros((4, 6), np.uint8), "rgb8"),
+                ),
+            ):
                 writer.write(conns[topic], ns, serialize(msg, conns[topic].msgtype))
     return written
 
 
-BAGS = [(1, None, "x.bag"), (2, StoragePlugin.SQLITE3, "x_sqlite"),
-        (2, StoragePlugin.MCAP, "x_mcap")]
+BAGS = [
+    (1, None, "x.bag"),
+    (2, StoragePlugin.SQLITE3, "x_sqlite"),
+    (2, StoragePlugin.MCAP, "x_mcap"),
+]
 
 
 @pytest.mark.parametrize("version, storage, name", BAGS)
@@ -136,8 +166,11 @@ def test_frames_read_back_bit_for_bit(tmp_path, frames, version, storage, name, 
 def test_bag_errors(tmp_path, frames):
     path = tmp_path / "x.bag"
     write_bag(path, frames[:1], 1)
-    with pytest.raises(ValueError, match=r"has no topic '/nope'; its image topics: "
-                                         r"/camera/color/image_raw, /camera/depth/image_raw"):
+    with pytest.raises(
+        ValueError,
+        match=r"has no topic '/nope'; its image topics: "
+        r"/camera/color/image_raw, /camera/depth/image_raw",
+    ):
         read_rosbag(path, topic="/nope")
     with pytest.raises(ValueError, match=r"holds 'rgb8' images, not depth: expected 16UC1"):
         read_rosbag(path, topic="/camera/color/image_raw")
@@ -147,8 +180,11 @@ def test_bag_errors(tmp_path, frames):
         read_rosbag(path, topic="/tf")
     truncated = tmp_path / "cut.bag"
     truncated.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
-    with pytest.raises(ValueError, match=r"cut.bag': cannot read the bag, it is damaged or "
-                                         r"truncated"):
+    with pytest.raises(
+        ValueError,
+        match=r"cut.bag': cannot read the bag, it is damaged or "
+        r"truncated",
+    ):
         read_rosbag(truncated, topic=TOPIC)
     with pytest.raises(FileNotFoundError, match="No ROS bag at"):
         read_rosbag(tmp_path / "missing.bag")
@@ -193,8 +229,22 @@ def test_cli_takes_bags(tmp_path, frames, capsys):
     assert got.n_components_ == expected.n_components_
     assert main(["fuse", str(path), "--topic", TOPIC, "-o", str(tmp_path / "m.ihgm")]) == 0
     assert f"{len(frames)} frames fused" in capsys.readouterr().out
-    assert main(["map", str(path), "--topic", TOPIC, "-o", str(tmp_path / "g.ihgm"),
-                 "--no-refit", "--picture", ""]) == 0
+    assert (
+        main(
+            [
+                "map",
+                str(path),
+                "--topic",
+                TOPIC,
+                "-o",
+                str(tmp_path / "g.ihgm"),
+                "--no-refit",
+                "--picture",
+                "",
+            ]
+        )
+        == 0
+    )
     assert f"{len(frames)} frames -> " in capsys.readouterr().out
     assert main(["compress", str(path), "--topic", "/nope", "-o", str(out_dir)]) == 1
     assert "has no topic '/nope'" in capsys.readouterr().err

@@ -15,12 +15,12 @@ def sequence():
     return seq, Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale)
 
 
-@pytest.mark.parametrize("n_jobs, prefer", [(None, "threads"), (2, "threads"),
-                                             (2, "processes")])
+@pytest.mark.parametrize("n_jobs, prefer", [(None, "threads"), (2, "threads"), (2, "processes")])
 def test_models_equal_frame_by_frame_fits(sequence, n_jobs, prefer):
     seq, camera = sequence
-    out = compress_frames(seq.depth, camera, n_jobs=n_jobs, prefer=prefer,
-                          estimator=IHGaussianMixture(lambda_c=100.0))
+    out = compress_frames(
+        seq.depth, camera, n_jobs=n_jobs, prefer=prefer, estimator=IHGaussianMixture(lambda_c=100.0)
+    )
     assert [f.index for f in out] == list(range(4))
     for depth, frame in zip(seq.depth, out):
         points = DepthMapTransformer.from_intrinsics(camera).fit_transform(depth)
@@ -56,7 +56,6 @@ def test_compress_frames_reads_with_a_pixel_stride():
     for frame, depth in zip(out, seq.depth):
         points = DepthMapTransformer.from_intrinsics(camera, pixel_stride=2).fit_transform(depth)
         assert frame.n_points == len(points)
-        np.testing.assert_array_equal(frame.model.means_,
-                                      IHGaussianMixture().fit(points).means_)
+        np.testing.assert_array_equal(frame.model.means_, IHGaussianMixture().fit(points).means_)
     with pytest.raises(InvalidParameterError, match="pixel_stride"):  # at once, not per frame
         compress_frames(seq.depth, camera, pixel_stride=0)

@@ -31,8 +31,7 @@ def folder(tmp_path):
     good = sorted((root / "depth").glob("*.png"))
     (root / "depth" / "junk.png").write_text("not an image")
     Image.fromarray(np.zeros((120, 160), np.uint16)).save(root / "depth" / "empty.png")
-    names = [f"depth/{good[0].name}", "depth/junk.png", f"depth/{good[1].name}",
-             "depth/empty.png"]
+    names = [f"depth/{good[0].name}", "depth/junk.png", f"depth/{good[1].name}", "depth/empty.png"]
     (root / "depth.txt").write_text("".join(f"{i}.0 {n}\n" for i, n in enumerate(names)))
     return root, camera
 
@@ -62,8 +61,9 @@ def test_skip_bad_compresses_the_rest_and_names_each_skipped_frame(capsys, tmp_p
     # the same with the good frames alone: exit 0
     for bad in ("junk.png", "empty.png"):
         (root / "depth" / bad).unlink()
-    code, _, err = run(capsys, "compress", str(root), "-o", str(tmp_path / "o2"), *camera,
-                       "--skip-bad")
+    code, _, err = run(
+        capsys, "compress", str(root), "-o", str(tmp_path / "o2"), *camera, "--skip-bad"
+    )
     assert code == 0 and "skipped" not in err
 
 
@@ -88,8 +88,11 @@ def test_image_size_checked_from_the_header(tmp_path, capsys):
     assert big.stat().st_size < 1_000_000
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no DecompressionBombWarning, nor any other
-        with pytest.raises(ValueError, match=r"is a 12000x12000 image \(144,000,000 pixels\), "
-                                             r"above the limit of 33,177,600 pixels"):
+        with pytest.raises(
+            ValueError,
+            match=r"is a 12000x12000 image \(144,000,000 pixels\), "
+            r"above the limit of 33,177,600 pixels",
+        ):
             read_depth_png(big)
     assert MAX_PIXELS == 7680 * 4320
     small = huge_png(tmp_path / "small.png", 64, 48)
@@ -100,9 +103,19 @@ def test_image_size_checked_from_the_header(tmp_path, capsys):
     with pytest.raises(ValueError, match="max_pixels must be a positive integer"):
         read_depth_png(small, max_pixels=0)
     # the command line: a clear error, and --max-pixels to raise the limit
-    code, _, err = run(capsys, "compress", str(big), "-o", str(tmp_path / "b.ihgm"),
-                       "--intrinsics", "kinect")
+    code, _, err = run(
+        capsys, "compress", str(big), "-o", str(tmp_path / "b.ihgm"), "--intrinsics", "kinect"
+    )
     assert code == 1 and "--max-pixels" in err and "DecompressionBomb" not in err
-    code, _, err = run(capsys, "compress", str(small), "-o", str(tmp_path / "s.ihgm"),
-                       "--intrinsics", "kinect", "--max-pixels", "100")
+    code, _, err = run(
+        capsys,
+        "compress",
+        str(small),
+        "-o",
+        str(tmp_path / "s.ihgm"),
+        "--intrinsics",
+        "kinect",
+        "--max-pixels",
+        "100",
+    )
     assert code == 1 and "above the limit of 100 pixels" in err

@@ -45,8 +45,10 @@ def test_defaults_meet_the_accuracy_and_size_targets(tum_clouds):
 @pytest.mark.slow
 def test_larger_lambda_c_never_gives_more_components(tum_clouds):
     for X in tum_clouds[::3]:
-        counts = [IHGaussianMixture(lambda_c=c).fit(X).n_components_
-                  for c in (50.0, 100.0, 150.0, 300.0, 1000.0)]
+        counts = [
+            IHGaussianMixture(lambda_c=c).fit(X).n_components_
+            for c in (50.0, 100.0, 150.0, 300.0, 1000.0)
+        ]
         assert counts == sorted(counts, reverse=True), counts
 
 

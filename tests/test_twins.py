@@ -37,7 +37,7 @@ EPS = np.finfo(np.float64).eps
 def general_loop(kernel, branch):
     """``kernel`` compiled from its own source with the 3-D ``branch`` switched off."""
     source = textwrap.dedent(inspect.getsource(kernel.py_func))
-    source = source[source.index("def "):]  # without the decorator
+    source = source[source.index("def ") :]  # without the decorator
     assert source.count(branch) == 1, f"{kernel.__name__} no longer has {branch!r}"
     namespace = dict(kernel.py_func.__globals__)
     exec(compile(source.replace(branch, "if False:"), kernel.__name__, "exec"), namespace)
@@ -102,8 +102,9 @@ def test_assign_3d_is_assign(rng):
         for first in (True, False):
             labels = rng.integers(0, 2, n).astype(np.int64)
             labels_3d, sums, sums_3d = labels.copy(), np.empty((2, 3)), np.empty((2, 3))
-            assert _assign_3d(X, centres, labels_3d, sums_3d, first) == \
-                _assign(X, centres, labels, sums, first)
+            assert _assign_3d(X, centres, labels_3d, sums_3d, first) == _assign(
+                X, centres, labels, sums, first
+            )
             assert_same_bits(labels_3d, labels)
             assert_same_bits(sums_3d, sums)
 
@@ -124,8 +125,9 @@ def test_labelled_moments_3d_is_the_general_loop(rng):
 
 
 def test_precision_cholesky_3d_is_the_general_loop(rng):
-    general = general_loop(precision_cholesky_at,
-                           "if d == 3 and precision_cholesky_3d(covs, k, precs):")
+    general = general_loop(
+        precision_cholesky_at, "if d == 3 and precision_cholesky_3d(covs, k, precs):"
+    )
     accepted = 0
     for cov in covariances(rng):
         covs = cov[None].copy()
@@ -178,8 +180,9 @@ def test_point_cell_counts_mahalanobis_is_the_general_loop(rng):
         for _ in range(8):
             centre = np.nextafter(centre, centre + rng.choice([-1.0, 1.0], 3))
             stamp += 1
-            _, _, n_in = point_cell_counts(np.zeros(1, dtype=np.int64), np.zeros(1, bool),
-                                           centre, mean, prec, scratch, stamp)
+            _, _, n_in = point_cell_counts(
+                np.zeros(1, dtype=np.int64), np.zeros(1, bool), centre, mean, prec, scratch, stamp
+            )
             expected = general(centre, mean, prec)[1][0, 0] <= SIGMA2
             assert n_in == expected
             inside += n_in
@@ -268,9 +271,22 @@ def test_em_3d_two_within_its_bound_of_e_step_plus_m_step(rng):
         w_ref, m_ref, c_ref, _ = m_step(X, log_resp, reg)
         w, m, p, c = weights.copy(), means.copy(), prec.copy(), np.empty((2, 3, 3))
         x, y, z = (np.ascontiguousarray(X[:, j]) for j in range(3))
-        lower_3d, n_iter, _ = _em_3d_two(x, y, z, w, m, c, p, reg, np.empty((3, n)),
-                                         np.empty(n, dtype=np.int64), np.empty(10),
-                                         np.empty((3, 3)), 1, 0.0)
+        lower_3d, n_iter, _ = _em_3d_two(
+            x,
+            y,
+            z,
+            w,
+            m,
+            c,
+            p,
+            reg,
+            np.empty((3, n)),
+            np.empty(n, dtype=np.int64),
+            np.empty(10),
+            np.empty((3, 3)),
+            1,
+            0.0,
+        )
         assert n_iter == 1
         log_dens, _ = log_gaussian_and_mahalanobis(X, means, prec)
         L = 1.0 + np.abs(log_dens + np.log(weights)).max()

@@ -13,8 +13,9 @@ from .conftest import shared_data_dir
 
 DATA = shared_data_dir()
 INDEX = DATA / "datasets.json" if DATA is not None else None
-pytestmark = pytest.mark.skipif(INDEX is None or not INDEX.is_file(),
-                                reason="shared frames not found (set IHGMM_DATA)")
+pytestmark = pytest.mark.skipif(
+    INDEX is None or not INDEX.is_file(), reason="shared frames not found (set IHGMM_DATA)"
+)
 
 
 def voxel_reference(points, size):
@@ -37,8 +38,13 @@ def shared_sets():
 def test_every_frame_has_the_numpy_reference_voxels(key, meta):
     paths = sorted((DATA / meta.get("dir", key)).glob(meta["depth_glob"]))
     assert paths
-    camera = dict(fx=meta["fx"], fy=meta["fy"], cx=meta["cx"], cy=meta["cy"],
-                  depth_scale=meta["depth_units_per_metre"])
+    camera = dict(
+        fx=meta["fx"],
+        fy=meta["fy"],
+        cx=meta["cx"],
+        cy=meta["cy"],
+        depth_scale=meta["depth_units_per_metre"],
+    )
     transformer = None
     for path in paths:
         depth = read_depth_png(path)

@@ -50,7 +50,13 @@ def test_header_layout_and_sizes(rng):
         assert len(blob) == HEADER_SIZE + 7 * 10 * itemsize == nbytes(7, 3, precision)
         magic, version, code, d, reserved, k = struct.unpack_from("<4sBBBBI", blob)
         assert (magic, version, code, d, reserved, k) == (
-            b"IHGM", 1, PRECISIONS[precision], 3, 0, 7)
+            b"IHGM",
+            1,
+            PRECISIONS[precision],
+            3,
+            0,
+            7,
+        )
     assert len(to_bytes(w, m, c)) == 16 + 7 * 40  # float32 default: 40 bytes per component
 
 
@@ -110,8 +116,9 @@ def test_tiny_positive_weight_survives_float16(rng):
 def test_estimator_round_trip_scores_agree(rng):
     X = np.vstack([rng.normal(cen, 0.05, (300, 3)) for cen in ((0, 0, 1), (1, 0, 2))])
     gmm = IHGaussianMixture().fit(X)
-    back = fitted_from_params(IHGaussianMixture, *from_bytes(
-        to_bytes(gmm.weights_, gmm.means_, gmm.covariances_)))
+    back = fitted_from_params(
+        IHGaussianMixture, *from_bytes(to_bytes(gmm.weights_, gmm.means_, gmm.covariances_))
+    )
     np.testing.assert_allclose(back.score_samples(X), gmm.score_samples(X), atol=1e-4)
 
 
@@ -138,8 +145,9 @@ def test_flat_component_likelihood_survives_float16(rng):
     mean = np.array([0.3, -0.2, 0.1])
     gm = fitted_from_params(IHGaussianMixture, [1.0], [mean], [c])
     X = rng.multivariate_normal(mean, c, 2000)
-    back = fitted_from_params(IHGaussianMixture, *from_bytes(
-        to_bytes([1.0], [mean], [c], precision="float16")))
+    back = fitted_from_params(
+        IHGaussianMixture, *from_bytes(to_bytes([1.0], [mean], [c], precision="float16"))
+    )
     assert abs(back.score(X) - gm.score(X)) < 0.5  # of ~5 nats: the wall is still there
 
 
@@ -203,8 +211,9 @@ def test_reserved_dimension_and_zero_count(blob):
 
 
 def test_count_does_not_match_length(blob):
-    with pytest.raises(ValueError,
-                       match=r"length 116 does not match its header \(truncated\).*need 136"):
+    with pytest.raises(
+        ValueError, match=r"length 116 does not match its header \(truncated\).*need 136"
+    ):
         from_bytes(blob[:-20])
     with pytest.raises(ValueError, match=r"\(trailing bytes\)"):
         from_bytes(blob + b"\0" * 40)
@@ -238,8 +247,7 @@ def test_negative_and_zero_weights():
 
 def test_non_positive_definite_covariance():
     with pytest.raises(ValueError, match=r"covariance 1 is not positive definite"):
-        from_bytes(raw_blob([[0.5, 0, 0, 0, 1, 0, 0, 1, 0, 1],
-                             [0.5, 0, 0, 0, 1, 0, 0, 1, 0, -1]]))
+        from_bytes(raw_blob([[0.5, 0, 0, 0, 1, 0, 0, 1, 0, 1], [0.5, 0, 0, 0, 1, 0, 0, 1, 0, -1]]))
     with pytest.raises(ValueError, match="not positive definite"):
         from_bytes(raw_blob([[1.0, 0, 0, 0, 1, 0, 0, 0, 0, 1]]))
     # a positive but vanishing diagonal: U^T U is singular in float64

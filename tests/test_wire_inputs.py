@@ -36,8 +36,9 @@ from .model_strategies import (  # noqa: E402
 def test_random_bytes_decode_or_raise_value_error(data):
     decodes_or_value_error(data)
     decodes_or_value_error(b"IHGM\x01" + data)
-    decodes_or_value_error(recrc(b"IHGM\x01\x02\x03\x00\x01\x00\x00\x00" + bytes(4)
-                                 + data[:40].ljust(40, b"\0")))
+    decodes_or_value_error(
+        recrc(b"IHGM\x01\x02\x03\x00\x01\x00\x00\x00" + bytes(4) + data[:40].ljust(40, b"\0"))
+    )
 
 
 @SETTINGS
@@ -72,8 +73,11 @@ def test_mutated_blobs_decode_or_raise_value_error(blob, data):
         code, d = blob[5], blob[6]
         dtype = _wire._DTYPES[code]
         values = np.frombuffer(bytes(mutated[16:]), dtype=dtype).copy()
-        special = data.draw(st.sampled_from([np.nan, np.inf, -np.inf, 0.0, -0.0, -1.0, 1e-45,
-                                             5e-324, 6e4, 1e38, 1e300, -1e300]))
+        special = data.draw(
+            st.sampled_from(
+                [np.nan, np.inf, -np.inf, 0.0, -0.0, -1.0, 1e-45, 5e-324, 6e4, 1e38, 1e300, -1e300]
+            )
+        )
         with np.errstate(all="ignore"):
             values[data.draw(st.integers(0, values.size - 1))] = special
         mutated = mutated[:16] + values.tobytes()
@@ -98,8 +102,11 @@ def test_to_bytes_round_trips_or_raises_value_error(mix, precision):
     try:
         blob = gmm.to_bytes(precision)
     except ValueError as exc:
-        assert ("precision must be one of" in str(exc) or "exceeds the range" in str(exc)
-                or "too ill-conditioned" in str(exc))
+        assert (
+            "precision must be one of" in str(exc)
+            or "exceeds the range" in str(exc)
+            or "too ill-conditioned" in str(exc)
+        )
         return
     assert len(blob) == _wire.nbytes(gmm.n_components_, 3, precision)
     assert decodes_or_value_error(blob)

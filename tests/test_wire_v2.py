@@ -57,7 +57,8 @@ def test_writer_keeps_version_1_when_it_holds_the_record(rng):
 #: diag(0.04, 0.01, 1e-4) and [[0.02, 0.005, 0], [0.005, 0.02, 0], [0, 0, 0.001]].
 V1_BLOB = bytes.fromhex(
     "4948474d0101030002000000583c8c3a0034003800b40040663200000000662e00001f21003a003c"
-    "00000042873087280000623000000c28")
+    "00000042873087280000623000000c28"
+)
 
 
 def test_version_1_blobs_are_still_read():
@@ -66,8 +67,9 @@ def test_version_1_blobs_are_still_read():
     np.testing.assert_allclose(w, [0.25, 0.75], rtol=1e-3)
     np.testing.assert_allclose(m, [[0.5, -0.25, 2.0], [1.0, 0.0, 3.0]], rtol=1e-3)
     np.testing.assert_allclose(c[0], np.diag([0.04, 0.01, 1e-4]), rtol=2e-3, atol=1e-7)
-    np.testing.assert_allclose(c[1], [[0.02, 0.005, 0], [0.005, 0.02, 0], [0, 0, 0.001]],
-                               rtol=2e-3, atol=1e-6)
+    np.testing.assert_allclose(
+        c[1], [[0.02, 0.005, 0], [0.005, 0.02, 0], [0, 0, 0.001]], rtol=2e-3, atol=1e-6
+    )
     assert IHGaussianMixture.from_bytes(V1_BLOB).n_components_ == 2
 
 
@@ -84,18 +86,25 @@ def v1_reader_header_check(data):
 
 
 def test_version_1_readers_refuse_version_2_with_the_version(rng):
-    for blob in (to_bytes(*mixture(rng), camera=CAM), to_bytes(*mixture(rng), "quantized"),
-                 pack_record("delta", b"", precision="float32", n_features=3, n_components=0)):
-        with pytest.raises(ValueError, match="Unknown GMM blob format version 2; this reader "
-                                             "knows version 1"):
+    for blob in (
+        to_bytes(*mixture(rng), camera=CAM),
+        to_bytes(*mixture(rng), "quantized"),
+        pack_record("delta", b"", precision="float32", n_features=3, n_components=0),
+    ):
+        with pytest.raises(
+            ValueError, match="Unknown GMM blob format version 2; this reader knows version 1"
+        ):
             v1_reader_header_check(blob)
 
 
 def test_newer_version_refused_clearly(rng):
     blob = bytearray(to_bytes(*mixture(rng), camera=CAM))
     blob[4] = 3
-    with pytest.raises(ValueError, match="version 3 is newer than this reader, which reads "
-                                         "versions 1 to 2: upgrade sklearn-ihgmm"):
+    with pytest.raises(
+        ValueError,
+        match="version 3 is newer than this reader, which reads "
+        "versions 1 to 2: upgrade sklearn-ihgmm",
+    ):
         from_bytes(bytes(blob))
 
 
@@ -144,8 +153,13 @@ def test_quantized_accuracy_against_exact_moments(rng):
     for k in range(50):  # KL(N(m, c) || N(m2, c2)), closed form
         P = np.linalg.inv(c2[k])
         d = m2[k] - m[k]
-        kl = 0.5 * (np.trace(P @ c[k]) + d @ P @ d - 3
-                    + np.linalg.slogdet(c2[k])[1] - np.linalg.slogdet(c[k])[1])
+        kl = 0.5 * (
+            np.trace(P @ c[k])
+            + d @ P @ d
+            - 3
+            + np.linalg.slogdet(c2[k])[1]
+            - np.linalg.slogdet(c[k])[1]
+        )
         assert kl < 0.02, (k, kl)
 
 
@@ -161,8 +175,9 @@ def test_quantized_scores_match_scipy(rng):
     w2, m2, c2 = from_bytes(to_bytes(w, m, c, "quantized"))
     X = rng.normal(size=(50, 3)) + [0, 0, 3]
     gmm = IHGaussianMixture.from_params(w2, m2, c2)
-    ref = logsumexp([np.log(w2[k]) + multivariate_normal(m2[k], c2[k]).logpdf(X)
-                     for k in range(4)], axis=0)
+    ref = logsumexp(
+        [np.log(w2[k]) + multivariate_normal(m2[k], c2[k]).logpdf(X) for k in range(4)], axis=0
+    )
     np.testing.assert_allclose(gmm.score_samples(X), ref, rtol=1e-9)
 
 
@@ -237,11 +252,14 @@ def test_bad_kind_precision_and_flags(v2_blob):
         from_bytes(patched(7, 2))
 
 
-@pytest.mark.parametrize("field, value, match", [
-    (0, -1.0, "fx must be positive"),
-    (4, 0.0, "depth_scale must be positive"),
-    (2, float("nan"), "cx must be finite"),
-])
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        (0, -1.0, "fx must be positive"),
+        (4, 0.0, "depth_scale must be positive"),
+        (2, float("nan"), "cx must be finite"),
+    ],
+)
 def test_bad_camera_block(v2_blob, field, value, match):
     bad = bytearray(v2_blob)
     struct.pack_into("<d", bad, HEADER_SIZE_V2 + 8 * field, value)
@@ -314,12 +332,13 @@ def test_any_record_bits_decode_to_a_positive_definite_mixture(records, seed):
     rng = np.random.default_rng(seed)
     k = len(records) // 16
     template = to_bytes(*mixture(rng, k), precision="quantized")
-    head = template[:HEADER_SIZE_V2 + BLOCK_SIZE]
-    blob = recrc_v2(head + records[:16 * k])
+    head = template[: HEADER_SIZE_V2 + BLOCK_SIZE]
+    blob = recrc_v2(head + records[: 16 * k])
     if not _valid_or_value_error(blob):  # only an all-zero mass is refused
         assert all(
-            (int.from_bytes(records[16 * j:16 * j + 16], "little") >> 42) & 0x3FF == 0
-            for j in range(k))
+            (int.from_bytes(records[16 * j : 16 * j + 16], "little") >> 42) & 0x3FF == 0
+            for j in range(k)
+        )
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -332,8 +351,10 @@ def test_random_bytes_with_valid_crc_never_give_a_bad_model(data):
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(block=st.lists(st.floats(width=32, allow_nan=False), min_size=13, max_size=13),
-       records=st.binary(min_size=32, max_size=32))
+@given(
+    block=st.lists(st.floats(width=32, allow_nan=False), min_size=13, max_size=13),
+    records=st.binary(min_size=32, max_size=32),
+)
 def test_hostile_quantisation_blocks_refused_or_valid(block, records):
     head = to_bytes([0.5, 0.5], np.zeros((2, 3)), [np.eye(3)] * 2, "quantized")[:HEADER_SIZE_V2]
     blob = recrc_v2(head + struct.pack("<13f", *block) + records)

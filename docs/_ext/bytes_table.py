@@ -43,32 +43,58 @@ def _table(title, header, rows):
 def _dataset(data):
     rows = []
     for name, r in (data.get("options") or {}).items():
-        rows.append([name, r.get("group", "--"), _num(r.get("bytes_mean"), ",.0f"),
-                     _num(100 * r["share_of_raw"] if r.get("share_of_raw") is not None
-                          else None, ".2f"),
-                     _num(r.get("mae"), ".4f"), _num(r.get("rmse"), ".4f"),
-                     _num(r.get("median"), ".4f"),
-                     _num(100 * r["missed"] if r.get("missed") is not None else None, ".1f"),
-                     _num(100 * r["extra"] if r.get("extra") is not None else None, ".1f"),
-                     _num(r.get("R"), ".3f")])
-    title = (f"{data.get('title', '?')}: {data.get('n_frames', '?')} frames, "
-             f"{_num(data.get('components_mean'), '.1f')} components a frame (means)")
-    return _table(title, ["option", "kind", "bytes/frame", "% of raw", "MAE (m)", "RMSE (m)",
-                          "median (m)", "missed %", "extra %", "R"], rows)
+        rows.append(
+            [
+                name,
+                r.get("group", "--"),
+                _num(r.get("bytes_mean"), ",.0f"),
+                _num(100 * r["share_of_raw"] if r.get("share_of_raw") is not None else None, ".2f"),
+                _num(r.get("mae"), ".4f"),
+                _num(r.get("rmse"), ".4f"),
+                _num(r.get("median"), ".4f"),
+                _num(100 * r["missed"] if r.get("missed") is not None else None, ".1f"),
+                _num(100 * r["extra"] if r.get("extra") is not None else None, ".1f"),
+                _num(r.get("R"), ".3f"),
+            ]
+        )
+    title = (
+        f"{data.get('title', '?')}: {data.get('n_frames', '?')} frames, "
+        f"{_num(data.get('components_mean'), '.1f')} components a frame (means)"
+    )
+    return _table(
+        title,
+        [
+            "option",
+            "kind",
+            "bytes/frame",
+            "% of raw",
+            "MAE (m)",
+            "RMSE (m)",
+            "median (m)",
+            "missed %",
+            "extra %",
+            "R",
+        ],
+        rows,
+    )
 
 
 def _stream(stream):
     if not stream:
         return []
     rows = [[name, _num(v, ",.1f")] for name, v in (stream.get("kbit_s") or {}).items()]
-    lines = _table(f"TUM fr1/xyz, 30 frames as a {stream.get('hz', 30)} Hz stream",
-                   ["option", "kbit/s"], rows)
+    lines = _table(
+        f"TUM fr1/xyz, 30 frames as a {stream.get('hz', 30)} Hz stream", ["option", "kbit/s"], rows
+    )
     m = stream.get("map")
     if m:
-        lines += [f"The fused map ends with {m['components_final']} components; a delta is "
-                  f"{_num(m['delta_bytes_mean'], ',.0f')} bytes a frame on average, the whole "
-                  f"map {_num(m['whole_float32_bytes_mean'], ',.0f')} bytes in float32 and "
-                  f"{_num(m['whole_quantized_bytes_mean'], ',.0f')} quantized.", ""]
+        lines += [
+            f"The fused map ends with {m['components_final']} components; a delta is "
+            f"{_num(m['delta_bytes_mean'], ',.0f')} bytes a frame on average, the whole "
+            f"map {_num(m['whole_float32_bytes_mean'], ',.0f')} bytes in float32 and "
+            f"{_num(m['whole_quantized_bytes_mean'], ',.0f')} quantized.",
+            "",
+        ]
     return lines
 
 
@@ -76,12 +102,26 @@ def _quantized(datasets):
     rows = []
     for data in datasets.values():
         q = data.get("quantized_vs_float64") or {}
-        rows.append([data.get("title", "?"), _num(q.get("dR_max_abs"), ".4f"),
-                     _num(q.get("dR_mean"), "+.5f"), _num(q.get("dLL_max_abs"), ".4f"),
-                     _num(q.get("dLL_mean"), "+.5f")])
-    return _table("Quantized record against the float64 model, per frame",
-                  ["data", "max abs change of R", "mean change of R",
-                   "max abs change of mean log-likelihood (nats/point)", "mean change"], rows)
+        rows.append(
+            [
+                data.get("title", "?"),
+                _num(q.get("dR_max_abs"), ".4f"),
+                _num(q.get("dR_mean"), "+.5f"),
+                _num(q.get("dLL_max_abs"), ".4f"),
+                _num(q.get("dLL_mean"), "+.5f"),
+            ]
+        )
+    return _table(
+        "Quantized record against the float64 model, per frame",
+        [
+            "data",
+            "max abs change of R",
+            "mean change of R",
+            "max abs change of mean log-likelihood (nats/point)",
+            "mean change",
+        ],
+        rows,
+    )
 
 
 def results_to_rst(results):
@@ -89,11 +129,14 @@ def results_to_rst(results):
         raise ValueError("the JSON must hold an object at the top level")
     m = results.get("machine") or {}
     s = results.get("settings") or {}
-    lines = [f"Measured on {m.get('cpu', 'an unknown CPU')} ({m.get('cores', '?')} cores, "
-             f"shared with other jobs), {m.get('date', '?')}, with ``{s.get('command', '?')}``"
-             f" (voxel {s.get('voxel_size', '?')} m, zstd level {s.get('zstd_level', '?')}, "
-             f"Draco compression level {s.get('draco_compression_level', '?')}, "
-             f"GMM render {s.get('render', '?')}).", ""]
+    lines = [
+        f"Measured on {m.get('cpu', 'an unknown CPU')} ({m.get('cores', '?')} cores, "
+        f"shared with other jobs), {m.get('date', '?')}, with ``{s.get('command', '?')}``"
+        f" (voxel {s.get('voxel_size', '?')} m, zstd level {s.get('zstd_level', '?')}, "
+        f"Draco compression level {s.get('draco_compression_level', '?')}, "
+        f"GMM render {s.get('render', '?')}).",
+        "",
+    ]
     datasets = results.get("datasets") or {}
     for data in datasets.values():
         lines += _dataset(data)
@@ -104,8 +147,13 @@ def results_to_rst(results):
 
 def missing_note(path, reason):
     reason = str(reason).replace("`", "'")
-    return [".. note::", "", f"   **No byte benchmark results** ({reason}): ``{path}``.",
-            f"   Produce them with ``{REGENERATE}`` and build the documentation again.", ""]
+    return [
+        ".. note::",
+        "",
+        f"   **No byte benchmark results** ({reason}): ``{path}``.",
+        f"   Produce them with ``{REGENERATE}`` and build the documentation again.",
+        "",
+    ]
 
 
 def render(path, shown_path=None):
@@ -136,8 +184,8 @@ def setup(app):
             self.env.note_dependency(path)  # rebuild the page when the results change
             container = nodes.container()
             nested_parse_with_titles(
-                self.state, StringList(render(path, self.arguments[0]), source=str(path)),
-                container)
+                self.state, StringList(render(path, self.arguments[0]), source=str(path)), container
+            )
             return container.children
 
     app.add_directive("bytes-results", BytesResults)
@@ -145,5 +193,4 @@ def setup(app):
 
 
 if __name__ == "__main__":
-    print("\n".join(render(sys.argv[1] if len(sys.argv) > 1 else
-                           "benchmarks/results/bytes.json")))
+    print("\n".join(render(sys.argv[1] if len(sys.argv) > 1 else "benchmarks/results/bytes.json")))

@@ -46,8 +46,11 @@ def _signed(value, decimals=4):
 def _machine(results):
     m = results.get("machine") or {}
     parts = [m[k] for k in ("cpu",) if m.get(k)]
-    parts += [f"{name} {m[k]}" for name, k in (("numpy", "numpy"), ("numba", "numba"),
-                                               ("sklearn-ihgmm", "sklearn_ihgmm")) if m.get(k)]
+    parts += [
+        f"{name} {m[k]}"
+        for name, k in (("numpy", "numpy"), ("numba", "numba"), ("sklearn-ihgmm", "sklearn_ihgmm"))
+        if m.get(k)
+    ]
     if m.get("date"):
         parts.append(f"measured {str(m['date'])[:10]}")
     if (results.get("settings") or {}).get("quick"):
@@ -56,11 +59,15 @@ def _machine(results):
 
 
 def _caption(data):
-    facts = [f"{data['n_frames']} frames" if data.get("n_frames") else None,
-             f"{_fixed(data.get('components_mean'), 1)} components" if data.get(
-                 "components_mean") else None,
-             f"{_number(data.get('points_mean'), 3)} points a frame" if data.get(
-                 "points_mean") else None]
+    facts = [
+        f"{data['n_frames']} frames" if data.get("n_frames") else None,
+        f"{_fixed(data.get('components_mean'), 1)} components"
+        if data.get("components_mean")
+        else None,
+        f"{_number(data.get('points_mean'), 3)} points a frame"
+        if data.get("points_mean")
+        else None,
+    ]
     facts = [f for f in facts if f]
     return (data.get("title") or "") + (" (" + ", ".join(facts) + ")" if facts else "")
 
@@ -70,10 +77,16 @@ def wire_table(results):
     for data in (results.get("wire") or {}).values():
         first = True
         for name, r in (data.get("rows") or {}).items():
-            rows.append([_caption(data) if first else "\\", name,
-                         _count(r.get("bytes_mean")),
-                         _fixed(r.get("R_mean"), 4), _fixed(r.get("H_mean"), 4),
-                         _signed(r.get("H_max_loss")) if name != "fitted" else "--"])
+            rows.append(
+                [
+                    _caption(data) if first else "\\",
+                    name,
+                    _count(r.get("bytes_mean")),
+                    _fixed(r.get("R_mean"), 4),
+                    _fixed(r.get("H_mean"), 4),
+                    _signed(r.get("H_max_loss")) if name != "fitted" else "--",
+                ]
+            )
             first = False
     if not rows:
         return ["No wire-format results in the file.", ""]
@@ -86,25 +99,42 @@ def render_table(results):
     for data in (results.get("render") or {}).values():
         first = True
         for r in (data.get("rows") or {}).values():
-            rows.append([_caption(data) if first else "\\", r.get("method", "--"),
-                         f"{r.get('n_sigma', 0):g}", _fixed(r.get("MAE"), 4),
-                         _fixed(r.get("RMSE"), 4),
-                         _fixed(100 * r["empty"], 1) + " %" if "empty" in r else "--",
-                         _fixed(100 * r["overfilled"], 1) + " %" if "overfilled" in r else "--"])
+            rows.append(
+                [
+                    _caption(data) if first else "\\",
+                    r.get("method", "--"),
+                    f"{r.get('n_sigma', 0):g}",
+                    _fixed(r.get("MAE"), 4),
+                    _fixed(r.get("RMSE"), 4),
+                    _fixed(100 * r["empty"], 1) + " %" if "empty" in r else "--",
+                    _fixed(100 * r["overfilled"], 1) + " %" if "overfilled" in r else "--",
+                ]
+            )
             first = False
     if not rows:
         return ["No rendering results in the file.", ""]
     # (the JSON also has the render time of each row; speed is measured as ratios in
     # benchmarks/run_benchmarks.py, not tabled here from one loaded machine)
-    header = ["data", "method", "n_sigma", "MAE (m)", "RMSE (m)", "valid pixels left empty",
-              "filled, original 0"]
+    header = [
+        "data",
+        "method",
+        "n_sigma",
+        "MAE (m)",
+        "RMSE (m)",
+        "valid pixels left empty",
+        "filled, original 0",
+    ]
     return _list_table("", header, rows, widths=[30, 8, 8, 10, 10, 14, 14])
 
 
 def missing_note(path, reason="no results yet"):
-    return [".. note::", "",
-            f"   **No measured table yet** ({reason}): ``{path}`` is not there to read.",
-            f"   Produce it with ``{REGENERATE}`` and build the documentation again.", ""]
+    return [
+        ".. note::",
+        "",
+        f"   **No measured table yet** ({reason}): ``{path}`` is not there to read.",
+        f"   Produce it with ``{REGENERATE}`` and build the documentation again.",
+        "",
+    ]
 
 
 def render(path, table, shown_path=None):
@@ -136,17 +166,21 @@ def setup(app):
         """``.. exchange-results:: PATH`` with ``:table: wire|render``."""
 
         required_arguments = 1
-        option_spec = {"table": lambda arg: directives.choice(arg, TABLES),
-                       "shown-path": directives.unchanged}
+        option_spec = {
+            "table": lambda arg: directives.choice(arg, TABLES),
+            "shown-path": directives.unchanged,
+        }
 
         def run(self):
             _, path = self.env.relfn2path(self.arguments[0], self.env.docname)
             self.env.note_dependency(path)  # rebuild the page when the results change
-            lines = render(path, self.options.get("table", "wire"),
-                           self.options.get("shown-path", self.arguments[0]))
+            lines = render(
+                path,
+                self.options.get("table", "wire"),
+                self.options.get("shown-path", self.arguments[0]),
+            )
             container = nodes.container()
-            nested_parse_with_titles(self.state, StringList(lines, source=str(path)),
-                                     container)
+            nested_parse_with_titles(self.state, StringList(lines, source=str(path)), container)
             return container.children
 
     app.add_directive("exchange-results", ExchangeResults)
@@ -155,7 +189,10 @@ def setup(app):
 
 if __name__ == "__main__":
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    target = sys.argv[1] if len(sys.argv) > 1 else str(
-        Path(__file__).resolve().parents[2] / "benchmarks" / "results" / "exchange.json")
+    target = (
+        sys.argv[1]
+        if len(sys.argv) > 1
+        else str(Path(__file__).resolve().parents[2] / "benchmarks" / "results" / "exchange.json")
+    )
     for name in TABLES:
         print("\n".join(render(target, name)))

@@ -18,11 +18,12 @@ import sys
 from pathlib import Path
 
 REGENERATE = "python benchmarks/bench_fusion.py -o benchmarks/results/fusion.json"
-_NAMES = {"tum_fr1_xyz": "TUM fr1/xyz (real Kinect frames, ground-truth poses)",
-          "icl_nuim": "ICL-NUIM living room (rendered)",
-          "redwood": "Redwood living room 1 (rendered, Kinect noise)",
-          "synthetic_room_100": "synthetic room, one lap of the camera path, then the same "
-                                "poses again"}
+_NAMES = {
+    "tum_fr1_xyz": "TUM fr1/xyz (real Kinect frames, ground-truth poses)",
+    "icl_nuim": "ICL-NUIM living room (rendered)",
+    "redwood": "Redwood living room 1 (rendered, Kinect noise)",
+    "synthetic_room_100": "synthetic room, one lap of the camera path, then the same poses again",
+}
 
 
 def _table(title, header, rows):
@@ -37,23 +38,44 @@ def _accuracy(key, data):
     rows = []
     for r in data["rows"]:
         growth = r.get("second_half_growth")
-        rows.append([r["method"], r["components"], f"{r['R']:.3f}", f"{r['ll']:.2f}",
-                     "--" if growth is None else f"{growth:+.0%}",
-                     "--" if "R_shuffled" not in r else f"{r['R_shuffled']:.3f}",
-                     "--" if "ms_per_add" not in r else f"{r['ms_per_add']:.1f}"])
-    title = (f"{_NAMES.get(key, key)}: {data['n_frames']} frames, "
-             f"{data['n_points']} world points")
+        rows.append(
+            [
+                r["method"],
+                r["components"],
+                f"{r['R']:.3f}",
+                f"{r['ll']:.2f}",
+                "--" if growth is None else f"{growth:+.0%}",
+                "--" if "R_shuffled" not in r else f"{r['R_shuffled']:.3f}",
+                "--" if "ms_per_add" not in r else f"{r['ms_per_add']:.1f}",
+            ]
+        )
+    title = f"{_NAMES.get(key, key)}: {data['n_frames']} frames, {data['n_points']} world points"
     if data.get("surface_growth") is not None:
-        title += (f"; the surface itself (0.1 m cells of the world points) grows "
-                  f"{data['surface_growth']:+.0%} over the second half of the frames")
-    return _table(title, ["map", "components", "R", "mean log-likelihood (nats/point)",
-                          "growth over the second half of the frames",
-                          "R, frames shuffled", "ms per add"], rows)
+        title += (
+            f"; the surface itself (0.1 m cells of the world points) grows "
+            f"{data['surface_growth']:+.0%} over the second half of the frames"
+        )
+    return _table(
+        title,
+        [
+            "map",
+            "components",
+            "R",
+            "mean log-likelihood (nats/point)",
+            "growth over the second half of the frames",
+            "R, frames shuffled",
+            "ms per add",
+        ],
+        rows,
+    )
 
 
 def results_to_rst(res):
-    lines = [f"Measured on {res.get('cpu', 'an unknown CPU')} (one thread; the machine was "
-             f"shared), with ``{res.get('command', REGENERATE)}``.", ""]
+    lines = [
+        f"Measured on {res.get('cpu', 'an unknown CPU')} (one thread; the machine was "
+        f"shared), with ``{res.get('command', REGENERATE)}``.",
+        "",
+    ]
     for key, data in res.get("datasets", {}).items():
         lines += _accuracy(key, data)
     add = res.get("add_time")
@@ -62,40 +84,72 @@ def results_to_rst(res):
             f"Time of one add ({add['dataset']}, a frame of {add['nearest']['frame_components']}"
             " components, best of the repeats)",
             ["merge rule", "map components", "best ms", "median ms"],
-            [[m, add[m]["map_components"], f"{add[m]['best_ms']:.2f}",
-              f"{add[m]['median_ms']:.2f}"] for m in ("criterion", "nearest")])
+            [
+                [
+                    m,
+                    add[m]["map_components"],
+                    f"{add[m]['best_ms']:.2f}",
+                    f"{add[m]['median_ms']:.2f}",
+                ]
+                for m in ("criterion", "nearest")
+            ],
+        )
     d = res.get("deltas")
     if d:
-        rows = [[f"full map each frame (float32), {m}", f"{d[m]['full_map_float32']:.0f}"]
-                for m in ("criterion", "nearest")]
-        rows += [[f"delta since the previous frame, {m} (float64, exact)",
-                  f"{d[m]['delta']:.0f} (first {d[m]['delta_first']}, then "
-                  f"{d[m]['delta_rest']:.0f})"] for m in ("criterion", "nearest")]
-        rows += [["the frame's own model, float32", f"{d['frame_model_float32']:.0f}"],
-                 ["the frame's own model, float16", f"{d['frame_model_float16']:.0f}"]]
-        lines += _table(f"Bytes sent per frame over the {d['n_frames']} TUM frames",
-                        ["what is sent", "bytes per frame"], rows)
+        rows = [
+            [f"full map each frame (float32), {m}", f"{d[m]['full_map_float32']:.0f}"]
+            for m in ("criterion", "nearest")
+        ]
+        rows += [
+            [
+                f"delta since the previous frame, {m} (float64, exact)",
+                f"{d[m]['delta']:.0f} (first {d[m]['delta_first']}, then {d[m]['delta_rest']:.0f})",
+            ]
+            for m in ("criterion", "nearest")
+        ]
+        rows += [
+            ["the frame's own model, float32", f"{d['frame_model_float32']:.0f}"],
+            ["the frame's own model, float16", f"{d['frame_model_float16']:.0f}"],
+        ]
+        lines += _table(
+            f"Bytes sent per frame over the {d['n_frames']} TUM frames",
+            ["what is sent", "bytes per frame"],
+            rows,
+        )
     r = res.get("render")
     if r:
         lines += _table(
             f"Rendering at each TUM frame's pose against its depth image ({r['n_frames']} "
             "frames, pixels valid in both)",
             ["model rendered", "MAE (m)", "RMSE (m)", "empty", "overfilled"],
-            [[k, f"{v['mae_m']:.4f}", f"{v['rmse_m']:.4f}", f"{v['empty']:.1%}",
-              f"{v['overfilled']:.1%}"] for k, v in r["rows"].items()])
+            [
+                [
+                    k,
+                    f"{v['mae_m']:.4f}",
+                    f"{v['rmse_m']:.4f}",
+                    f"{v['empty']:.1%}",
+                    f"{v['overfilled']:.1%}",
+                ]
+                for k, v in r["rows"].items()
+            ],
+        )
     return lines
 
 
 def render(path, shown_path=None):
     path = Path(path)
     if not path.is_file():
-        return [f".. note:: No fusion results at ``{shown_path or path}`` yet; run "
-                f"``{REGENERATE}``.", ""]
+        return [
+            f".. note:: No fusion results at ``{shown_path or path}`` yet; run ``{REGENERATE}``.",
+            "",
+        ]
     try:
         return results_to_rst(json.loads(path.read_text(encoding="utf-8")))
     except (OSError, ValueError, TypeError, KeyError) as exc:
-        return [f".. note:: ``{shown_path or path}`` could not be read: "
-                f"{str(exc).replace('`', '')}", ""]
+        return [
+            f".. note:: ``{shown_path or path}`` could not be read: {str(exc).replace('`', '')}",
+            "",
+        ]
 
 
 def setup(app):
@@ -111,8 +165,9 @@ def setup(app):
             _, path = self.env.relfn2path(self.arguments[0], self.env.docname)
             self.env.note_dependency(path)
             container = nodes.container()
-            nested_parse_with_titles(self.state, StringList(render(path, self.arguments[0]),
-                                                            source=str(path)), container)
+            nested_parse_with_titles(
+                self.state, StringList(render(path, self.arguments[0]), source=str(path)), container
+            )
             return container.children
 
     app.add_directive("fusion-results", FusionResults)
@@ -120,6 +175,9 @@ def setup(app):
 
 
 if __name__ == "__main__":
-    target = sys.argv[1] if len(sys.argv) > 1 else str(
-        Path(__file__).resolve().parents[2] / "benchmarks" / "results" / "fusion.json")
+    target = (
+        sys.argv[1]
+        if len(sys.argv) > 1
+        else str(Path(__file__).resolve().parents[2] / "benchmarks" / "results" / "fusion.json")
+    )
     print("\n".join(render(target)))

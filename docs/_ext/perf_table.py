@@ -60,8 +60,7 @@ def _cell(text):
 
 
 def _list_table(title, header, rows, widths=None):
-    lines = [f".. list-table:: {title}" if title else ".. list-table::",
-             "   :header-rows: 1"]
+    lines = [f".. list-table:: {title}" if title else ".. list-table::", "   :header-rows: 1"]
     if widths:
         lines.append("   :widths: " + " ".join(str(w) for w in widths))
     lines.append("")
@@ -80,14 +79,25 @@ def _machine(results):
     if m.get("cpu"):
         cores = m.get("cores_available", m.get("cores"))
         parts.append(f"{m['cpu']}" + (f", {cores} cores" if cores else ""))
-    versions = [f"{name} {m[key]}" for name, key in (
-        ("Python", "python"), ("numpy", "numpy"), ("scipy", "scipy"), ("numba", "numba"),
-        ("scikit-learn", "sklearn"), ("sklearn-ihgmm", "sklearn_ihgmm")) if m.get(key)]
+    versions = [
+        f"{name} {m[key]}"
+        for name, key in (
+            ("Python", "python"),
+            ("numpy", "numpy"),
+            ("scipy", "scipy"),
+            ("numba", "numba"),
+            ("scikit-learn", "sklearn"),
+            ("sklearn-ihgmm", "sklearn_ihgmm"),
+        )
+        if m.get(key)
+    ]
     if versions:
         parts.append(", ".join(versions))
     if git.get("repo_head"):
-        parts.append(f"git {str(git['repo_head'])[:10]}"
-                     + (" with local changes" if git.get("package_modified") else ""))
+        parts.append(
+            f"git {str(git['repo_head'])[:10]}"
+            + (" with local changes" if git.get("package_modified") else "")
+        )
     if m.get("date"):
         parts.append(f"measured {str(m['date'])[:10]}")
     run = []
@@ -120,28 +130,31 @@ def _dataset_table(key, data):
         facts.append(f"median {_number(points, 4)} filtered points")
     if facts:
         caption += " (" + ", ".join(facts) + ")"
-    header = ["method", "ms/frame (median)", "min-max", "K", "R", "coverage", "bytes %",
-              "x ours"]
+    header = ["method", "ms/frame (median)", "min-max", "K", "R", "coverage", "bytes %", "x ours"]
     rows = []
     for name, rec in methods.items():
         rec = rec or {}
-        rows.append([
-            name,
-            _number(rec.get("ms_median")),
-            f"{_number(rec.get('ms_min'))}-{_number(rec.get('ms_max'))}",
-            _fixed(rec.get("components_mean"), 1),
-            _fixed(rec.get("R_mean"), 3),
-            _fixed(rec.get("coverage_mean"), 3),
-            _fixed(100 * rec["compression_mean"], 1)
-            if isinstance(rec.get("compression_mean"), (int, float)) else "--",
-            _number(rec.get("ratio_to_ours_median")),
-        ])
+        rows.append(
+            [
+                name,
+                _number(rec.get("ms_median")),
+                f"{_number(rec.get('ms_min'))}-{_number(rec.get('ms_max'))}",
+                _fixed(rec.get("components_mean"), 1),
+                _fixed(rec.get("R_mean"), 3),
+                _fixed(rec.get("coverage_mean"), 3),
+                _fixed(100 * rec["compression_mean"], 1)
+                if isinstance(rec.get("compression_mean"), (int, float))
+                else "--",
+                _number(rec.get("ratio_to_ours_median")),
+            ]
+        )
     lines = [f".. rubric:: {caption}", ""]
     if not rows:
         return lines + ["No method was measured on this data set.", ""]
     lines += _list_table("", header, rows, widths=[26, 12, 14, 7, 7, 8, 8, 8])
-    notes = [data.get("note")] + [f"{n}: {r.get('note')}" for n, r in methods.items()
-                                  if isinstance(r, dict) and r.get("note")]
+    notes = [data.get("note")] + [
+        f"{n}: {r.get('note')}" for n, r in methods.items() if isinstance(r, dict) and r.get("note")
+    ]
     notes = [" ".join(str(n).split()) for n in notes if n]
     if notes:
         lines += ["*Note:* " + "; ".join(notes) + ".", ""]
@@ -174,8 +187,10 @@ def _speed_of_light(key, data):
         plain = _fixed(ratios["transform / plain voxel kernel"], 2)
         said.append(f"transform / plain voxel kernel {plain}")
     if "pipeline fit - (transform + fit), ms" in ratios:
-        said.append("Pipeline fit - (transform + fit) "
-                    f"{_fixed(ratios['pipeline fit - (transform + fit), ms'], 3)} ms")
+        said.append(
+            "Pipeline fit - (transform + fit) "
+            f"{_fixed(ratios['pipeline fit - (transform + fit), ms'], 3)} ms"
+        )
     if "fit / EM sweep" in ratios:
         said.append(f"fit = {_fixed(ratios['fit / EM sweep'], 0)} EM sweeps")
     hem = data.get("hem_over_e2e_median")
@@ -187,29 +202,41 @@ def _speed_of_light(key, data):
 
 
 def _summary(datasets):
-    header = ["data set", "frames", "points", "IH-GMM E end to end (ms)", "fit (ms)", "K",
-              "R", "bytes %"]
+    header = [
+        "data set",
+        "frames",
+        "points",
+        "IH-GMM E end to end (ms)",
+        "fit (ms)",
+        "K",
+        "R",
+        "bytes %",
+    ]
     rows = []
     for key, data in datasets.items():
         methods = data.get("methods") or {}
         e2e = methods.get("IH-GMM E e2e") or {}
         fit = methods.get("IH-GMM E fit") or {}
         rec = fit or e2e
-        rows.append([
-            data.get("title") or key,
-            data.get("n_frames", "--"),
-            _number(data.get("points_median"), 4),
-            _number(e2e.get("ms_median")),
-            _number(fit.get("ms_median")),
-            _fixed(rec.get("components_mean"), 1),
-            _fixed(rec.get("R_mean"), 3),
-            _fixed(100 * rec["compression_mean"], 1)
-            if isinstance(rec.get("compression_mean"), (int, float)) else "--",
-        ])
+        rows.append(
+            [
+                data.get("title") or key,
+                data.get("n_frames", "--"),
+                _number(data.get("points_median"), 4),
+                _number(e2e.get("ms_median")),
+                _number(fit.get("ms_median")),
+                _fixed(rec.get("components_mean"), 1),
+                _fixed(rec.get("R_mean"), 3),
+                _fixed(100 * rec["compression_mean"], 1)
+                if isinstance(rec.get("compression_mean"), (int, float))
+                else "--",
+            ]
+        )
     if not rows:
         return []
-    return _list_table("IHGaussianMixture() on every data set", header, rows,
-                       widths=[30, 8, 8, 14, 10, 7, 7, 8])
+    return _list_table(
+        "IHGaussianMixture() on every data set", header, rows, widths=[30, 8, 8, 14, 10, 7, 7, 8]
+    )
 
 
 def _startup(startup):
@@ -218,23 +245,40 @@ def _startup(startup):
     rows = []
     imp = startup.get("import_ms") or {}
     if imp:
-        rows.append(["``import sklearn_ihgmm``", f"{_number(imp.get('median'))} ms",
-                     f"median of {imp.get('n', '?')} fresh processes"])
+        rows.append(
+            [
+                "``import sklearn_ihgmm``",
+                f"{_number(imp.get('median'))} ms",
+                f"median of {imp.get('n', '?')} fresh processes",
+            ]
+        )
     warm = startup.get("first_fit_warm_cache_ms") or {}
     if warm:
-        rows.append(["first end-to-end fit, warm numba cache",
-                     f"{_number(warm.get('median'))} ms",
-                     f"then {_number(warm.get('second_fit_median'))} ms for the second"])
+        rows.append(
+            [
+                "first end-to-end fit, warm numba cache",
+                f"{_number(warm.get('median'))} ms",
+                f"then {_number(warm.get('second_fit_median'))} ms for the second",
+            ]
+        )
     cold = startup.get("first_fit_cold_cache_ms") or {}
     if cold:
-        rows.append(["first end-to-end fit, cold numba cache (compiles every kernel)",
-                     f"{_number(cold.get('value'))} ms", "one run"])
+        rows.append(
+            [
+                "first end-to-end fit, cold numba cache (compiles every kernel)",
+                f"{_number(cold.get('value'))} ms",
+                "one run",
+            ]
+        )
     mem = startup.get("peak_memory_MiB") or {}
     if mem:
-        rows.append(["peak extra memory of one frame end to end",
-                     f"{_number(mem.get('vmhwm_delta_median', mem.get('ru_maxrss_delta_median')))}"
-                     " MiB",
-                     f"tracemalloc peak {_number(mem.get('tracemalloc_peak'))} MiB"])
+        rows.append(
+            [
+                "peak extra memory of one frame end to end",
+                f"{_number(mem.get('vmhwm_delta_median', mem.get('ru_maxrss_delta_median')))} MiB",
+                f"tracemalloc peak {_number(mem.get('tracemalloc_peak'))} MiB",
+            ]
+        )
     if not rows:
         return []
     frame = startup.get("frame")
@@ -309,8 +353,10 @@ def setup(app):
 
         required_arguments = 1
         has_content = False
-        option_spec = {"shown-path": directives.unchanged,
-                       "sections": lambda arg: directives.choice(arg, SECTIONS)}
+        option_spec = {
+            "shown-path": directives.unchanged,
+            "sections": lambda arg: directives.choice(arg, SECTIONS),
+        }
 
         def run(self):
             rel, path = self.env.relfn2path(self.arguments[0], self.env.docname)
@@ -320,8 +366,7 @@ def setup(app):
             if not Path(path).is_file():
                 logger.info("benchmark-results: %s is absent; writing a note instead", path)
             container = nodes.container()
-            nested_parse_with_titles(self.state, StringList(lines, source=str(path)),
-                                     container)
+            nested_parse_with_titles(self.state, StringList(lines, source=str(path)), container)
             return container.children
 
     app.add_directive("benchmark-results", BenchmarkResults)
@@ -329,6 +374,9 @@ def setup(app):
 
 
 if __name__ == "__main__":
-    target = sys.argv[1] if len(sys.argv) > 1 else str(
-        Path(__file__).resolve().parents[2] / "benchmarks" / "results" / "reference.json")
+    target = (
+        sys.argv[1]
+        if len(sys.argv) > 1
+        else str(Path(__file__).resolve().parents[2] / "benchmarks" / "results" / "reference.json")
+    )
     print("\n".join(render(target)))

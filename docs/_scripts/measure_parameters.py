@@ -52,7 +52,8 @@ def synthetic_frames(n_frames):
     seq = make_depth_sequence(n_frames, seed=0)
     pre = DepthMapTransformer(seq.fx, seq.fy, seq.cx, seq.cy, depth_scale=seq.depth_scale)
     return [pre.fit_transform(d) for d in seq.depth], (
-        f"make_depth_sequence({n_frames}, seed=0), 640x480, Kinect noise")
+        f"make_depth_sequence({n_frames}, seed=0), 640x480, Kinect noise"
+    )
 
 
 def tum_frames(n_frames):
@@ -65,7 +66,8 @@ def tum_frames(n_frames):
         frames = read_tum_folder(root / "tum_fr1_xyz", max_frames=n_frames)
     pre = DepthMapTransformer.from_intrinsics(Intrinsics.preset("tum_fr1"))
     return [pre.fit_transform(f.depth) for f in frames], (
-        f"TUM RGB-D fr1/xyz, first {len(frames)} frames, intrinsics tum_fr1")
+        f"TUM RGB-D fr1/xyz, first {len(frames)} frames, intrinsics tum_fr1"
+    )
 
 
 def measure(clouds, params):
@@ -76,9 +78,17 @@ def measure(clouds, params):
             start = time.perf_counter()
             gmm = IHGaussianMixture(**params).fit(X)
             best = min(best, time.perf_counter() - start)
-        rows.append((gmm.n_components_, gmm.n_segments_, reconstruction_accuracy(X, gmm, 0.1),
-                     reconstruction_accuracy(X, gmm, gmm.grid_size),
-                     coverage_rate(X, gmm, 0.1), compression_rate(X, gmm), 1e3 * best))
+        rows.append(
+            (
+                gmm.n_components_,
+                gmm.n_segments_,
+                reconstruction_accuracy(X, gmm, 0.1),
+                reconstruction_accuracy(X, gmm, gmm.grid_size),
+                coverage_rate(X, gmm, 0.1),
+                compression_rate(X, gmm),
+                1e3 * best,
+            )
+        )
     rows = np.array(rows)
     return rows[:, :6].mean(0).tolist() + [float(np.median(rows[:, 6]))]
 
@@ -107,10 +117,13 @@ def rst_table(columns):
 
     rule = line(["=" * w for w in widths])
     group = sum(widths[1:5]) + 6
-    out = [rule,
-           "\\".ljust(widths[0]) + "".join("  " + t.ljust(group) for t in columns).rstrip(),
-           "  ".join(["-" * widths[0]] + ["-" * group] * len(columns)),
-           line(["setting"] + ["K", "R", "bytes %", "ms"] * len(columns)), rule]
+    out = [
+        rule,
+        "\\".ljust(widths[0]) + "".join("  " + t.ljust(group) for t in columns).rstrip(),
+        "  ".join(["-" * widths[0]] + ["-" * group] * len(columns)),
+        line(["setting"] + ["K", "R", "bytes %", "ms"] * len(columns)),
+        rule,
+    ]
     for name, values in RST_ROWS.items():
         for value in values:
             label = f"``{name}={_shown(value)}``"
@@ -127,37 +140,49 @@ def rst_table(columns):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", choices=["synthetic", "tum"], default="synthetic")
-    parser.add_argument("--frames", type=int, default=None,
-                        help="frames to use (default: 10 synthetic, 30 TUM)")
-    parser.add_argument("--rst", action="store_true",
-                        help="measure both data sets (TUM if present) and print the "
-                             "user guide's table")
+    parser.add_argument(
+        "--frames", type=int, default=None, help="frames to use (default: 10 synthetic, 30 TUM)"
+    )
+    parser.add_argument(
+        "--rst",
+        action="store_true",
+        help="measure both data sets (TUM if present) and print the user guide's table",
+    )
     args = parser.parse_args(argv)
     if args.rst:
         columns = {}
-        for loader, n, title in ((synthetic_frames, 10, "synthetic room (10 frames)"),
-                                 (tum_frames, 30, "TUM fr1/xyz (30 frames)")):
+        for loader, n, title in (
+            (synthetic_frames, 10, "synthetic room (10 frames)"),
+            (tum_frames, 30, "TUM fr1/xyz (30 frames)"),
+        ):
             try:
                 clouds, _ = loader(args.frames or n)
             except FileNotFoundError:
                 continue
             IHGaussianMixture().fit(clouds[0])
-            columns[title] = {(name, v): measure(clouds, {name: v})
-                              for name, values in RST_ROWS.items() for v in values}
+            columns[title] = {
+                (name, v): measure(clouds, {name: v})
+                for name, values in RST_ROWS.items()
+                for v in values
+            }
         print(rst_table(columns))
         return
     n = args.frames or (10 if args.data == "synthetic" else 30)
     clouds, what = (synthetic_frames if args.data == "synthetic" else tum_frames)(n)
     IHGaussianMixture().fit(clouds[0])  # compile (or load) the numba kernels
     print(f"{what}; {np.mean([len(c) for c in clouds]):.0f} filtered points a frame")
-    print(f"{'parameter':<17} {'value':>10} {'components':>10} {'segments':>8} {'R':>6} "
-          f"{'R@grid':>6} {'coverage':>8} {'bytes %':>7} {'fit ms':>7}")
+    print(
+        f"{'parameter':<17} {'value':>10} {'components':>10} {'segments':>8} {'R':>6} "
+        f"{'R@grid':>6} {'coverage':>8} {'bytes %':>7} {'fit ms':>7}"
+    )
     for name, values in SWEEPS.items():
         for value in values:
             k, segs, r, r_own, cov, rate, ms = measure(clouds, {name: value})
             mark = "*" if value == DEFAULTS[name] else " "
-            print(f"{name:<17} {_shown(value) + mark:>10} {k:>10.1f} {segs:>8.1f} {r:>6.3f} "
-                  f"{r_own:>6.3f} {cov:>8.3f} {100 * rate:>7.1f} {ms:>7.2f}")
+            print(
+                f"{name:<17} {_shown(value) + mark:>10} {k:>10.1f} {segs:>8.1f} {r:>6.3f} "
+                f"{r_own:>6.3f} {cov:>8.3f} {100 * rate:>7.1f} {ms:>7.2f}"
+            )
     print("* default")
 
 

@@ -182,8 +182,7 @@ def _update_component(acc, k, n, weights, means, covs, prec, reg_covar):
 
 
 @njit(cache=True)
-def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, L,
-               max_iter, tol):
+def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, L, max_iter, tol):
     """EM iterations for two 3-D components, updating the parameters in place.
 
     The hot case of the hierarchy: points as columns ``x, y, z`` so that every
@@ -255,8 +254,9 @@ def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
         bits = np.empty(n, dtype=np.int64)
         small = np.empty(19)
         acc, L = small[:10], small[10:].reshape(3, 3)
-        _, n_iter, converged = _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar,
-                                          work, bits, acc, L, max_iter, tol)
+        _, n_iter, converged = _em_3d_two(
+            x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, L, max_iter, tol
+        )
         gap = work[0]
         _log_density_gap(x, y, z, weights, means, prec, gap)
         for i in range(n):

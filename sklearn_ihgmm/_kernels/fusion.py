@@ -95,15 +95,17 @@ def _r_one(X, covered, means, covs, precs, g):
             lo[j] = min(lo[j], key[j])
             hi[j] = max(hi[j], key[j])
         h = ((key[0] * 73856093) ^ (key[1] * 19349663) ^ (key[2] * 83492791)) & (size - 1)
-        while used[h] and not (slot_key[h, 0] == key[0] and slot_key[h, 1] == key[1]
-                               and slot_key[h, 2] == key[2]):
+        while used[h] and not (
+            slot_key[h, 0] == key[0] and slot_key[h, 1] == key[1] and slot_key[h, 2] == key[2]
+        ):
             h = (h + 1) & (size - 1)
         if not used[h]:
             used[h] = True
             slot_key[h, 0], slot_key[h, 1], slot_key[h, 2] = key[0], key[1], key[2]
             n_cells += 1
-            n_in += _centre_in((key[0] + 0.5) * g, (key[1] + 0.5) * g, (key[2] + 0.5) * g,
-                               means, precs)
+            n_in += _centre_in(
+                (key[0] + 0.5) * g, (key[1] + 0.5) * g, (key[2] + 0.5) * g, means, precs
+            )
         if covered[i] and not hit[h]:
             hit[h] = True
             n_overlap += 1
@@ -116,8 +118,22 @@ def _r_one(X, covered, means, covs, precs, g):
 
 
 @njit(cache=True)
-def _r_pair(X, cov_split, cov_whole, means2, covs2, precs2, means1, covs1, precs1, g,
-            count_a, exact_a, count_b, exact_b):
+def _r_pair(
+    X,
+    cov_split,
+    cov_whole,
+    means2,
+    covs2,
+    precs2,
+    means1,
+    covs1,
+    precs1,
+    g,
+    count_a,
+    exact_a,
+    count_b,
+    exact_b,
+):
     """``_r`` of the pair and of the merge on the same proxies ``X``, in one pass.
 
     The counts of ``cell_ids_packed`` + ``point_cell_counts`` (distinct cells, covered cells,
@@ -148,8 +164,9 @@ def _r_pair(X, cov_split, cov_whole, means2, covs2, precs2, means1, covs1, precs
             lo[j] = min(lo[j], key[j])
             hi[j] = max(hi[j], key[j])
         h = ((key[0] * 73856093) ^ (key[1] * 19349663) ^ (key[2] * 83492791)) & (size - 1)
-        while used[h] and not (slot_key[h, 0] == key[0] and slot_key[h, 1] == key[1]
-                               and slot_key[h, 2] == key[2]):
+        while used[h] and not (
+            slot_key[h, 0] == key[0] and slot_key[h, 1] == key[1] and slot_key[h, 2] == key[2]
+        ):
             h = (h + 1) & (size - 1)
         if not used[h]:  # a new cell
             used[h] = True
@@ -175,8 +192,10 @@ def _r_pair(X, cov_split, cov_whole, means2, covs2, precs2, means1, covs1, precs
     union_whole, _ = union_cell_count(means1, covs1, g)
     model_split = max(union_split - in_split, 0.0)
     model_whole = max(union_whole - in_whole, 0.0)
-    return (2.0 * overlap_split / (2.0 * overlap_split + model_split + (n_cells - overlap_split)),
-            2.0 * overlap_whole / (2.0 * overlap_whole + model_whole + (n_cells - overlap_whole)))
+    return (
+        2.0 * overlap_split / (2.0 * overlap_split + model_split + (n_cells - overlap_split)),
+        2.0 * overlap_whole / (2.0 * overlap_whole + model_whole + (n_cells - overlap_whole)),
+    )
 
 
 @njit(cache=True)
@@ -200,13 +219,31 @@ def merge_scores(ma, mua, ca, mb, mub, cb, pa, pb, code, lambdas, g):
     """
     count_a, exact_a = ellipsoid_cell_count(mua, ca, g)
     count_b, exact_b = ellipsoid_cell_count(mub, cb, g)
-    return _merge_scores(ma, mua, ca, np.linalg.cholesky(ca), count_a, exact_a, mb, mub, cb,
-                         np.linalg.cholesky(cb), count_b, exact_b, pa, pb, code, lambdas, g)
+    return _merge_scores(
+        ma,
+        mua,
+        ca,
+        np.linalg.cholesky(ca),
+        count_a,
+        exact_a,
+        mb,
+        mub,
+        cb,
+        np.linalg.cholesky(cb),
+        count_b,
+        exact_b,
+        pa,
+        pb,
+        code,
+        lambdas,
+        g,
+    )
 
 
 @njit(cache=True)
-def _merge_scores(ma, mua, ca, La, count_a, exact_a, mb, mub, cb, Lb, count_b, exact_b,
-                  pa, pb, code, lambdas, g):
+def _merge_scores(
+    ma, mua, ca, La, count_a, exact_a, mb, mub, cb, Lb, count_b, exact_b, pa, pb, code, lambdas, g
+):
     """merge_scores with each part's Cholesky factor and ``ellipsoid_cell_count`` given."""
     M = ma + mb
     mu = (ma * mua + mb * mub) / M
@@ -265,14 +302,32 @@ def _merge_scores(ma, mua, ca, La, count_a, exact_a, mb, mub, cb, Lb, count_b, e
     if code == 0 and lambdas[2] != 0.0:
         covs1 = np.empty((1, 3, 3))
         covs1[0] = C
-        r_split, r_whole = _r_pair(X, cov_split, cov_whole, means2, covs2, precs2,
-                                   means1, covs1, precs1, g, count_a, exact_a, count_b,
-                                   exact_b)
+        r_split, r_whole = _r_pair(
+            X,
+            cov_split,
+            cov_whole,
+            means2,
+            covs2,
+            precs2,
+            means1,
+            covs1,
+            precs1,
+            g,
+            count_a,
+            exact_a,
+            count_b,
+            exact_b,
+        )
         if r_split != r_split:
             return np.nan, np.nan, M, mu, C
     scale = M / n  # the proxies stand for the parts' masses
-    return (_score(code, lambdas, ll_split * scale, 2, M, r_split),
-            _score(code, lambdas, ll_whole * scale, 1, M, r_whole), M, mu, C)
+    return (
+        _score(code, lambdas, ll_split * scale, 2, M, r_split),
+        _score(code, lambdas, ll_whole * scale, 1, M, r_whole),
+        M,
+        mu,
+        C,
+    )
 
 
 @njit(cache=True)
@@ -318,7 +373,7 @@ def _context_points(means, covs, counts, pattern):
     start = np.zeros(k + 1, dtype=np.int64)
     for c in range(k):
         start[c + 1] = start[c] + counts[c]
-        _place(X, start[c], means[c], covs[c], pattern[start[c]:start[c + 1]])
+        _place(X, start[c], means[c], covs[c], pattern[start[c] : start[c + 1]])
     return X, start
 
 
@@ -336,8 +391,9 @@ def _absorbed(X, start, masses, means, covs, counts, target, code, lambdas, g, m
     C = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
-            C[i, j] = (ma * (covs[target, i, j] + da[i] * da[j])
-                       + mb * (covs[new, i, j] + db[i] * db[j])) / M
+            C[i, j] = (
+                ma * (covs[target, i, j] + da[i] * da[j]) + mb * (covs[new, i, j] + db[i] * db[j])
+            ) / M
     C = 0.5 * (C + C.T)
     # the absorbed candidate: the new component's proxies after the target's
     X2 = np.empty((n, 3))
@@ -373,8 +429,9 @@ def context_scores(masses, means, covs, counts, pattern, target, code, lambdas, 
     X, start = _context_points(means, covs, counts, pattern)
     mass = masses.sum()
     appended = _mixture_score(X, counts, means, covs, code, lambdas, g, mass)
-    absorbed, M, mu, C = _absorbed(X, start, masses, means, covs, counts, target, code,
-                                   lambdas, g, mass)
+    absorbed, M, mu, C = _absorbed(
+        X, start, masses, means, covs, counts, target, code, lambdas, g, mass
+    )
     if appended != appended or absorbed != absorbed:  # cells beyond the packed range
         return np.nan, np.nan, M, mu, C
     return appended, absorbed, M, mu, C
@@ -391,8 +448,9 @@ def context_first_merge(masses, means, covs, counts, pattern, code, lambdas, g):
     appended = _mixture_score(X, counts, means, covs, code, lambdas, g, mass)
     M, mu, C = 0.0, np.zeros(3), np.zeros((3, 3))
     for target in range(masses.shape[0] - 1):
-        absorbed, M, mu, C = _absorbed(X, start, masses, means, covs, counts, target, code,
-                                       lambdas, g, mass)
+        absorbed, M, mu, C = _absorbed(
+            X, start, masses, means, covs, counts, target, code, lambdas, g, mass
+        )
         if appended != appended or absorbed != absorbed:
             return -2, M, mu, C
         if not appended > absorbed:
@@ -488,8 +546,22 @@ def candidate_pairs(means, covs, map_means, map_covs, threshold):
 
 
 @njit(cache=True)
-def merge_pairs(map_masses, map_means, map_covs, masses, means, covs, cand_new, cand_map,
-                start, target, patterns, code, lambdas, g):
+def merge_pairs(
+    map_masses,
+    map_means,
+    map_covs,
+    masses,
+    means,
+    covs,
+    cand_new,
+    cand_map,
+    start,
+    target,
+    patterns,
+    code,
+    lambdas,
+    g,
+):
     """The pair test of ``merge="criterion"`` over the candidate pairs from ``start``.
 
     Each new component merges into the first of its (nearest first) map components
@@ -524,11 +596,25 @@ def merge_pairs(map_masses, map_means, map_covs, masses, means, covs, cand_new, 
             chol_new[j] = np.linalg.cholesky(covs[j])
             count_new[j], exact_new[j] = ellipsoid_cell_count(means[j], covs[j], g)
             have_new[j] = True
-        split, whole, M, mu, C = _merge_scores(ma, map_means[t], map_covs[t], chol_map[t],
-                                               count_map[t], exact_map[t], mb, means[j],
-                                               covs[j], chol_new[j], count_new[j],
-                                               exact_new[j], patterns[na, :na],
-                                               patterns[nb, :nb], code, lambdas, g)
+        split, whole, M, mu, C = _merge_scores(
+            ma,
+            map_means[t],
+            map_covs[t],
+            chol_map[t],
+            count_map[t],
+            exact_map[t],
+            mb,
+            means[j],
+            covs[j],
+            chol_new[j],
+            count_new[j],
+            exact_new[j],
+            patterns[na, :na],
+            patterns[nb, :nb],
+            code,
+            lambdas,
+            g,
+        )
         if split != split:
             return p
         if not split > whole:
@@ -538,4 +624,3 @@ def merge_pairs(map_masses, map_means, map_covs, masses, means, covs, cand_new, 
             map_covs[t] = C
             target[j] = t
     return -1
-

@@ -79,9 +79,7 @@ def _estimated_columns(covs, g, a):
     q = (a + 2) % 3
     total = 0.0
     for k in range(covs.shape[0]):
-        total += (6.0 * np.sqrt(covs[k, p, p]) / g + 1.0) * (
-            6.0 * np.sqrt(covs[k, q, q]) / g + 1.0
-        )
+        total += (6.0 * np.sqrt(covs[k, p, p]) / g + 1.0) * (6.0 * np.sqrt(covs[k, q, q]) / g + 1.0)
     return total
 
 
@@ -115,7 +113,7 @@ def _q_range(mp, mq, cpp, cpq, cqq, g, ip):
     axes ``p, q``: scalars, as it runs once per row of columns (refcounts: see
     ``_kernels``).
     """
-    if not cpp * cqq - cpq ** 2 > 0.0:  # flat to rounding: no centre
+    if not cpp * cqq - cpq**2 > 0.0:  # flat to rounding: no centre
         return 0, -1
     ipp, ipq, iqq = _inv_sym2(cpp, cpq, cqq)
     dp = (ip + 0.5) * g - mp
@@ -206,8 +204,9 @@ def pair_intersection_count(means, covs, g):
     i, j = (0, 1) if area0 <= area1 else (1, 0)
     if not (_det3(covs[0]) > 0.0 and _det3(covs[1]) > 0.0):
         return 0.0
-    return float(_intersection_count(means[i], covs[i], _inv3(covs[i]), means[j],
-                                     _inv3(covs[j]), g, a))
+    return float(
+        _intersection_count(means[i], covs[i], _inv3(covs[i]), means[j], _inv3(covs[j]), g, a)
+    )
 
 
 @njit(cache=True)
@@ -248,8 +247,9 @@ def union_cell_count(means, covs, g):
         P = _inv3(covs[k])
         i0, i1 = _p_range(means[k], covs[k], g, p)
         for ip in range(i0, i1 + 1):
-            j0, j1 = _q_range(means[k, p], means[k, q], covs[k, p, p], covs[k, p, q],
-                              covs[k, q, q], g, ip)
+            j0, j1 = _q_range(
+                means[k, p], means[k, q], covs[k, p, p], covs[k, p, q], covs[k, q, q], g, ip
+            )
             for iq in range(j0, j1 + 1):
                 l0, l1 = _a_range(means[k], P, g, a, p, q, ip, iq)
                 if l1 < l0:
@@ -381,8 +381,9 @@ def cell_ids_packed(X, g):
             return np.empty(0, dtype=np.int64), np.empty((0, 3)), False
     packed = np.empty(n, dtype=np.int64)
     for i in range(n):
-        packed[i] = (((keys[i, 0] - lo[0]) << 42) | ((keys[i, 1] - lo[1]) << 21)
-                     | (keys[i, 2] - lo[2]))
+        packed[i] = (
+            ((keys[i, 0] - lo[0]) << 42) | ((keys[i, 1] - lo[1]) << 21) | (keys[i, 2] - lo[2])
+        )
     order = argsort_stable(packed)
     ids = np.empty(n, dtype=np.int64)
     centres = np.empty((n, 3))

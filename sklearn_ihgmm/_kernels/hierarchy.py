@@ -40,8 +40,9 @@ def _uses_voxels(code, d, lambdas):
 
 
 @njit(cache=True)
-def _score(code, lambdas, n, d, k, log_lik, maha, means, prec, union, cell_ids, centres,
-           scratch, stamp):
+def _score(
+    code, lambdas, n, d, k, log_lik, maha, means, prec, union, cell_ids, centres, scratch, stamp
+):
     """The criterion of one candidate; ``union`` is its cell count (E in 3-D only)."""
     if code == CRIT_AIC:
         return 2.0 * log_lik - 2.0 * n_parameters(k, d)
@@ -55,8 +56,9 @@ def _score(code, lambdas, n, d, k, log_lik, maha, means, prec, union, cell_ids, 
             for j in range(1, k):
                 m = min(m, maha[i, j])
             covered[i] = m <= SIGMA2
-        n_cells, n_overlap, n_centre_in = point_cell_counts(cell_ids, covered, centres,
-                                                            means, prec, scratch, stamp)
+        n_cells, n_overlap, n_centre_in = point_cell_counts(
+            cell_ids, covered, centres, means, prec, scratch, stamp
+        )
         e += lambdas[2] * reconstruction_from_counts(n_cells, n_overlap, n_centre_in, union)
     return e
 
@@ -139,9 +141,23 @@ COUNTER_NAMES = ("n_iter", "n_splits_tried", "n_splits_kept", "n_em_runs", "n_un
 
 
 @njit(cache=True, nogil=True)  # threads can run frames side by side
-def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
-                  min_samples_leaf, reg_covar, max_iter, tol, use_pca, uniforms,
-                  cell_ids, centres, grid_size):
+def fit_hierarchy(
+    X,
+    segment_labels,
+    n_segments,
+    code,
+    lambdas,
+    split_threshold,
+    min_samples_leaf,
+    reg_covar,
+    max_iter,
+    tol,
+    use_pca,
+    uniforms,
+    cell_ids,
+    centres,
+    grid_size,
+):
     """Leaves of the hierarchy over every segment.
 
     Returns ``(perm, leaf_start, leaf_stop, leaf_depth, leaf_segment, means,
@@ -203,10 +219,12 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
         Xn = _gather(X, perm, start, stop)
         if not stack_has_fit[top]:
             zeros = np.zeros(m, dtype=np.int64)
-            _, mean_whole, cov_whole, prec_whole, log_gauss_whole, maha_whole, _ = \
+            _, mean_whole, cov_whole, prec_whole, log_gauss_whole, maha_whole, _ = (
                 candidate_statistics(Xn, zeros, one, reg_covar)
-            _put_gaussian(stack_mean, stack_cov, stack_prec, top,
-                          mean_whole, cov_whole, prec_whole, zero)
+            )
+            _put_gaussian(
+                stack_mean, stack_cov, stack_prec, top, mean_whole, cov_whole, prec_whole, zero
+            )
             stack_cells[top] = -1.0
             for t in range(m):  # loops, not slice assignments: numba compiles a shape
                 node_logp[start + t] = log_gauss_whole[t, 0]  # check (and its string
@@ -219,12 +237,14 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
                 init = init_kmeanspp(Xn, uniforms[n_uniform], uniforms[n_uniform + 1])
                 n_uniform += 2
             labels, km_iter, km_conv, em_iter, em_conv = split_labels(
-                Xn, init, m <= split_threshold, reg_covar, max_iter, tol)
+                Xn, init, m <= split_threshold, reg_covar, max_iter, tol
+            )
             counters[N_ITER] += km_iter + em_iter
             counters[N_EM_RUNS] += em_iter > 0
             counters[N_UNCONVERGED] += (not km_conv) + (not em_conv)
             counts, means, covs, prec, log_gauss, maha, log_lik = candidate_statistics(
-                Xn, labels, two, reg_covar)
+                Xn, labels, two, reg_covar
+            )
             if min(counts[0], counts[1]) >= min_samples_leaf:
                 counters[N_SPLITS_TRIED] += 1
                 node_cells = cell_ids[perm[start:stop]]
@@ -232,26 +252,53 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
                 child_cells = (-1.0, -1.0)
                 if _uses_voxels(code, d, lambdas):
                     if stack_cells[top] < 0.0:
-                        stack_cells[top] = ellipsoid_cell_count(stack_mean[top], stack_cov[top],
-                                                                grid_size)[0]
+                        stack_cells[top] = ellipsoid_cell_count(
+                            stack_mean[top], stack_cov[top], grid_size
+                        )[0]
                     cells_whole = stack_cells[top]
                     cells_both, child_cells = _cells_of_children(means, covs, grid_size)
                 stamp = 2 * counters[N_SPLITS_TRIED]  # fresh cell marks for each score
-                whole = _score(code, lambdas, m, d, one,
-                               sequential_sum(node_logp[start:stop]),
-                               node_maha[start:stop].reshape(m, 1),
-                               stack_mean[top:top + 1], stack_prec[top:top + 1], cells_whole,
-                               node_cells, centres, scratch, stamp)
-                both = _score(code, lambdas, m, d, two, log_lik, maha, means, prec, cells_both,
-                              node_cells, centres, scratch, stamp + 1)
+                whole = _score(
+                    code,
+                    lambdas,
+                    m,
+                    d,
+                    one,
+                    sequential_sum(node_logp[start:stop]),
+                    node_maha[start:stop].reshape(m, 1),
+                    stack_mean[top : top + 1],
+                    stack_prec[top : top + 1],
+                    cells_whole,
+                    node_cells,
+                    centres,
+                    scratch,
+                    stamp,
+                )
+                both = _score(
+                    code,
+                    lambdas,
+                    m,
+                    d,
+                    two,
+                    log_lik,
+                    maha,
+                    means,
+                    prec,
+                    cells_both,
+                    node_cells,
+                    centres,
+                    scratch,
+                    stamp + 1,
+                )
                 split = both > whole
         if not split:
             leaf_start[n_leaves] = start
             leaf_stop[n_leaves] = stop
             leaf_depth[n_leaves] = depth
             leaf_seg[n_leaves] = seg
-            _put_gaussian(leaf_mean, leaf_cov, leaf_prec, n_leaves,
-                          stack_mean, stack_cov, stack_prec, top)
+            _put_gaussian(
+                leaf_mean, leaf_cov, leaf_prec, n_leaves, stack_mean, stack_cov, stack_prec, top
+            )
             n_leaves += 1
             continue
         counters[N_SPLITS_KEPT] += 1
@@ -267,6 +314,14 @@ def fit_hierarchy(X, segment_labels, n_segments, code, lambdas, split_threshold,
             _put_gaussian(stack_mean, stack_cov, stack_prec, n_stacked, means, covs, prec, k)
             stack_cells[n_stacked] = child_cells[k] if _uses_voxels(code, d, lambdas) else -1.0
             n_stacked += 1
-    return (perm, leaf_start[:n_leaves], leaf_stop[:n_leaves], leaf_depth[:n_leaves],
-            leaf_seg[:n_leaves], leaf_mean[:n_leaves], leaf_cov[:n_leaves],
-            leaf_prec[:n_leaves], counters)
+    return (
+        perm,
+        leaf_start[:n_leaves],
+        leaf_stop[:n_leaves],
+        leaf_depth[:n_leaves],
+        leaf_seg[:n_leaves],
+        leaf_mean[:n_leaves],
+        leaf_cov[:n_leaves],
+        leaf_prec[:n_leaves],
+        counters,
+    )

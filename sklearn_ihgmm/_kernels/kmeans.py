@@ -24,8 +24,11 @@ def principal_axis_3d(c):
         return axis, q
     # det((c - q I) / p) / 2, scaled first: p**3 itself underflows for spreads ~1e-54
     s00, s11, s22, s01, s02, s12 = b00 / p, b11 / p, b22 / p, a01 / p, a02 / p, a12 / p
-    det = (s00 * (s11 * s22 - s12 * s12) - s01 * (s01 * s22 - s12 * s02)
-           + s02 * (s01 * s12 - s11 * s02))
+    det = (
+        s00 * (s11 * s22 - s12 * s12)
+        - s01 * (s01 * s22 - s12 * s02)
+        + s02 * (s01 * s12 - s11 * s02)
+    )
     r = min(max(det / 2.0, -1.0), 1.0)
     lam = q + 2.0 * p * np.cos(np.arccos(r) / 3.0)
     r0 = (a00 - lam, a01, a02)

@@ -157,8 +157,9 @@ def _pair_terms(i, lo, hi, indices, src_m, src_c, tgt_w, tgt_m, tgt_c, s2, want,
 
 
 @njit(cache=True)
-def cross_term(src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2, outlier,
-               want, grad, hess):
+def cross_term(
+    src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2, outlier, want, grad, hess
+):
     """The objective over candidate pairs in CSR form, for *moved* source components.
 
     Source component ``i`` pairs with targets ``indices[indptr[i]:indptr[i + 1]]``;
@@ -188,8 +189,9 @@ def cross_term(src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2, ou
                 g[a] = 0.0
                 for b in range(a, 6):
                     h[a, b] = 0.0
-        li = _pair_terms(i, indptr[i], indptr[i + 1], indices, src_m, src_c, tgt_w, tgt_m,
-                         tgt_c, s2, want, g, h)
+        li = _pair_terms(
+            i, indptr[i], indptr[i + 1], indices, src_m, src_c, tgt_w, tgt_m, tgt_c, s2, want, g, h
+        )
         if li < 0.0:
             return np.nan
         if outlier < 0.0:
@@ -249,8 +251,28 @@ def _left_update(R, t, xi, R_out, t_out):
 
 
 @njit(cache=True)
-def optimise(R, t, src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2, outlier,
-             max_iter, tol, ref, max_move, work_m, work_c, grad, hess):
+def optimise(
+    R,
+    t,
+    src_w,
+    src_m,
+    src_c,
+    tgt_w,
+    tgt_m,
+    tgt_c,
+    indptr,
+    indices,
+    s2,
+    outlier,
+    max_iter,
+    tol,
+    ref,
+    max_move,
+    work_m,
+    work_c,
+    grad,
+    hess,
+):
     """Levenberg-Marquardt ascent of :func:`cross_term` from ``[R | t]`` (updated in place).
 
     Stops when a step is below ``tol`` (radians and metres), after ``max_iter``
@@ -275,8 +297,9 @@ def optimise(R, t, src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2
     for a in range(3):
         start[a] = t[a] + R[a, 0] * ref[0] + R[a, 1] * ref[1] + R[a, 2] * ref[2]
     move_mixture(R, t, src_m, src_c, work_m, work_c)
-    f = cross_term(src_w, work_m, work_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2, outlier,
-                   True, grad, hess)
+    f = cross_term(
+        src_w, work_m, work_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2, outlier, True, grad, hess
+    )
     if np.isnan(f):
         return f, 0, -1
     lam = 1e-4
@@ -296,8 +319,21 @@ def optimise(R, t, src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2
             xi = np.linalg.solve(A, grad)
             _left_update(R, t, xi, R_new, t_new)
             move_mixture(R_new, t_new, src_m, src_c, work_m, work_c)
-            f_new = cross_term(src_w, work_m, work_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2,
-                               outlier, True, g_new, h_new)
+            f_new = cross_term(
+                src_w,
+                work_m,
+                work_c,
+                tgt_w,
+                tgt_m,
+                tgt_c,
+                indptr,
+                indices,
+                s2,
+                outlier,
+                True,
+                g_new,
+                h_new,
+            )
             if np.isnan(f_new):
                 return f_new, n_iter, -1
             step = 0.0
@@ -324,8 +360,21 @@ def optimise(R, t, src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2
                     xi[a] *= alpha
                 _left_update(R, t, xi, R_try, t_try)
                 move_mixture(R_try, t_try, src_m, src_c, work_m, work_c)
-                f_try = cross_term(src_w, work_m, work_c, tgt_w, tgt_m, tgt_c, indptr, indices,
-                                   s2, outlier, True, g_try, h_try)
+                f_try = cross_term(
+                    src_w,
+                    work_m,
+                    work_c,
+                    tgt_w,
+                    tgt_m,
+                    tgt_c,
+                    indptr,
+                    indices,
+                    s2,
+                    outlier,
+                    True,
+                    g_try,
+                    h_try,
+                )
                 if f_try > f_new:
                     R_new[:, :] = R_try
                     t_new[:] = t_try
@@ -344,8 +393,7 @@ def optimise(R, t, src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2
             return f, n_iter, 0
         moved = 0.0
         for a in range(3):
-            moved += (t[a] + R[a, 0] * ref[0] + R[a, 1] * ref[1] + R[a, 2] * ref[2]
-                      - start[a]) ** 2
+            moved += (t[a] + R[a, 0] * ref[0] + R[a, 1] * ref[1] + R[a, 2] * ref[2] - start[a]) ** 2
         if np.sqrt(moved) > max_move:
             return f, n_iter, 2
     return f, n_iter, 1
@@ -410,8 +458,11 @@ def eigvalsh3(a00, a01, a02, a11, a12, a22):
     p = np.sqrt(p2 / 6.0)
     b00, b11, b22 = (a00 - q) / p, (a11 - q) / p, (a22 - q) / p
     b01, b02, b12 = a01 / p, a02 / p, a12 / p
-    r = 0.5 * (b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02)
-               + b02 * (b01 * b12 - b11 * b02))
+    r = 0.5 * (
+        b00 * (b11 * b22 - b12 * b12)
+        - b01 * (b01 * b22 - b12 * b02)
+        + b02 * (b01 * b12 - b11 * b02)
+    )
     r = min(max(r, -1.0), 1.0)
     phi = np.arccos(r) / 3.0
     hi = q + 2.0 * p * np.cos(phi)
@@ -429,8 +480,9 @@ def summarise(w, m, c, lmax, centroid):
     for a in range(3):
         centroid[a] = 0.0
     for k in range(n):
-        lo, _, hi = eigvalsh3(c[k, 0, 0], c[k, 0, 1], c[k, 0, 2], c[k, 1, 1], c[k, 1, 2],
-                              c[k, 2, 2])
+        lo, _, hi = eigvalsh3(
+            c[k, 0, 0], c[k, 0, 1], c[k, 0, 2], c[k, 1, 1], c[k, 1, 2], c[k, 2, 2]
+        )
         lmax[k] = hi
         if not lo > 0.0:
             all_pd = False
@@ -476,8 +528,7 @@ def orthonormalise(R):
 
 
 @njit(cache=True)
-def robust_weights(src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, c2,
-                   out_src, out_tgt):
+def robust_weights(src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, c2, out_src, out_tgt):
     """Geman-McClure weights ``w / (1 + d / c2)^2`` of both sides, ``d`` each
     component's smallest Mahalanobis distance ``r_ij^T C_ij^-1 r_ij`` over its
     candidate pairs (``C_ij = S_i + T_j``, moved source); a component without a
@@ -507,8 +558,11 @@ def robust_weights(src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, c2
             c11 = a00 * a22 - a02 * a02
             c12 = a01 * a02 - a00 * a12
             c22 = a00 * a11 - a01 * a01
-            d = (r0 * (c00 * r0 + c01 * r1 + c02 * r2) + r1 * (c01 * r0 + c11 * r1 + c12 * r2)
-                 + r2 * (c02 * r0 + c12 * r1 + c22 * r2)) / det
+            d = (
+                r0 * (c00 * r0 + c01 * r1 + c02 * r2)
+                + r1 * (c01 * r0 + c11 * r1 + c12 * r2)
+                + r2 * (c02 * r0 + c12 * r1 + c22 * r2)
+            ) / det
             if d < d_src[i]:
                 d_src[i] = d
             if d < d_tgt[j]:

@@ -60,8 +60,9 @@ def ellipsoid_boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near):
 
 
 @njit(cache=True)
-def render_components(means, precs, scores, boxes, n_sigma, fx, fy, cx, cy, width, height, near,
-                      method):
+def render_components(
+    means, precs, scores, boxes, n_sigma, fx, fy, cx, cy, width, height, near, method
+):
     """Depth image (0 = empty) of the components; ``method`` 0 first, 1 entry, 2 mode.
 
     See :mod:`sklearn_ihgmm.render` for the three methods and the ray model.

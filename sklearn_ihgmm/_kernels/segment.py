@@ -193,8 +193,11 @@ def _link_neighbours(X, order, starts, cells, whole, offsets, side, parent, d2):
         grid = np.full(dims[0] * dims[1] * dims[2], -1, np.int64)
         base = np.empty(m, np.int64)
         for k in range(m):
-            base[k] = ((cells[k, 0] - lo[0]) * dims[1] + cells[k, 1] - lo[1]) * dims[2] \
-                + cells[k, 2] - lo[2]
+            base[k] = (
+                ((cells[k, 0] - lo[0]) * dims[1] + cells[k, 1] - lo[1]) * dims[2]
+                + cells[k, 2]
+                - lo[2]
+            )
             grid[base[k]] = k
         for o in range(no):  # nearest offsets first: they link most cells already
             step = (offsets[o, 0] * dims[1] + offsets[o, 1]) * dims[2] + offsets[o, 2]

@@ -182,8 +182,9 @@ def _keys(bx, by, bz, n, size, inv, keys):
         vx, vy, vz = np.floor(qx), np.floor(qy), np.floor(qz)
         # |fraction - 1/2| > 1/2 - margin: near a face (one test for three axes)
         dev = max(abs(qx - vx - 0.5), abs(qy - vy - 0.5), abs(qz - vz - 0.5))
-        sure = ((dev <= 0.5 - FACE_MARGIN)
-                & (max(abs(vx), abs(vy), abs(vz)) < INDEX_OFFSET))  # False for NaN
+        sure = (dev <= 0.5 - FACE_MARGIN) & (
+            max(abs(vx), abs(vy), abs(vz)) < INDEX_OFFSET
+        )  # False for NaN
         keys[u] = _key(vx, vy, vz, sure, bz[u])
 
 
@@ -256,8 +257,22 @@ def _means_in_key_order(sums, counts, keys, m):
 
 @njit(cache=True)
 def _run_means(
-    depth, points, use_image, fx, fy, cx, cy, scale, inv_scale, min_depth, max_depth,
-    pose, use_pose, size, bits, stride,
+    depth,
+    points,
+    use_image,
+    fx,
+    fy,
+    cx,
+    cy,
+    scale,
+    inv_scale,
+    min_depth,
+    max_depth,
+    pose,
+    use_pose,
+    size,
+    bits,
+    stride,
 ):
     """Voxel means of ``points`` or of ``depth``'s points; returns (means, status).
 
@@ -409,8 +424,22 @@ def voxel_means(points, size):
     bits = np.int64(INITIAL_BITS)  # not a literal: one compiled variant per path
     while True:
         out, status = _run_means(
-            dummy, points, False, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, np.inf, pose, False, size,
-            bits, np.int64(1),
+            dummy,
+            points,
+            False,
+            1.0,
+            1.0,
+            0.0,
+            0.0,
+            1.0,
+            0.0,
+            0.0,
+            np.inf,
+            pose,
+            False,
+            size,
+            bits,
+            np.int64(1),
         )
         if status == OK:
             return out
@@ -432,8 +461,22 @@ def depth_voxel_means(
     dummy = np.zeros((0, 3))
     while True:
         out, status = _run_means(
-            depth, dummy, True, fx, fy, cx, cy, scale, inv_scale, min_depth, max_depth,
-            pose, use_pose, size, bits, stride,
+            depth,
+            dummy,
+            True,
+            fx,
+            fy,
+            cx,
+            cy,
+            scale,
+            inv_scale,
+            min_depth,
+            max_depth,
+            pose,
+            use_pose,
+            size,
+            bits,
+            stride,
         )
         if status == OK:
             return out
