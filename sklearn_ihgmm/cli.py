@@ -1126,9 +1126,9 @@ def build_parser():
 
 
 #: First-run compile time of the kernels a command needs on 2 idle cores: the first demo
-#: took 103 s there before issue 14 (6 s warm), and benchmarks/bench_cold_start.py
-#: measured 0.81 of the compile time since (the message says "about" this).
-COMPILE_SECONDS = 80
+#: on an empty numba cache took 42 s on the Xeon VM of docs/performance.rst (54 s before
+#: issue 14; benchmarks/bench_cold_start.py); slower CPUs take longer, hence "about".
+COMPILE_SECONDS = 45
 
 
 def run_warmup(args):
