@@ -19,6 +19,8 @@ import math
 import sys
 from pathlib import Path
 
+from perf_table import _list_table, add_results_directive
+
 REGENERATE = "python benchmarks/bench_bytes.py"
 
 
@@ -30,14 +32,6 @@ def _num(value, fmt):
     except (TypeError, ValueError):
         return "--"
     return format(value, fmt) if math.isfinite(value) else "--"
-
-
-def _table(title, header, rows):
-    lines = [f".. list-table:: {title}", "   :header-rows: 1", ""]
-    for row in [header] + rows:
-        lines.append(f"   * - {row[0]}")
-        lines.extend(f"     - {c}" for c in row[1:])
-    return lines + [""]
 
 
 def _dataset(data):
@@ -61,7 +55,7 @@ def _dataset(data):
         f"{data.get('title', '?')}: {data.get('n_frames', '?')} frames, "
         f"{_num(data.get('components_mean'), '.1f')} components a frame (means)"
     )
-    return _table(
+    return _list_table(
         title,
         [
             "option",
@@ -83,7 +77,7 @@ def _stream(stream):
     if not stream:
         return []
     rows = [[name, _num(v, ",.1f")] for name, v in (stream.get("kbit_s") or {}).items()]
-    lines = _table(
+    lines = _list_table(
         f"TUM fr1/xyz, 30 frames as a {stream.get('hz', 30)} Hz stream", ["option", "kbit/s"], rows
     )
     m = stream.get("map")
@@ -111,7 +105,7 @@ def _quantized(datasets):
                 _num(q.get("dLL_mean"), "+.5f"),
             ]
         )
-    return _table(
+    return _list_table(
         "Quantized record against the float64 model, per frame",
         [
             "data",
@@ -168,28 +162,7 @@ def render(path, shown_path=None):
 
 
 def setup(app):
-    from docutils import nodes
-    from docutils.statemachine import StringList
-    from sphinx.util.docutils import SphinxDirective
-    from sphinx.util.nodes import nested_parse_with_titles
-
-    class BytesResults(SphinxDirective):
-        """``.. bytes-results:: PATH`` (relative to the page, or /-rooted at srcdir)."""
-
-        required_arguments = 1
-        has_content = False
-
-        def run(self):
-            _, path = self.env.relfn2path(self.arguments[0], self.env.docname)
-            self.env.note_dependency(path)  # rebuild the page when the results change
-            container = nodes.container()
-            nested_parse_with_titles(
-                self.state, StringList(render(path, self.arguments[0]), source=str(path)), container
-            )
-            return container.children
-
-    app.add_directive("bytes-results", BytesResults)
-    return {"version": "1.0", "parallel_read_safe": True, "parallel_write_safe": True}
+    return add_results_directive(app, "bytes-results", render)
 
 
 if __name__ == "__main__":

@@ -17,6 +17,8 @@ import json
 import sys
 from pathlib import Path
 
+from perf_table import _list_table, add_results_directive
+
 REGENERATE = "python benchmarks/bench_fusion.py -o benchmarks/results/fusion.json"
 _NAMES = {
     "tum_fr1_xyz": "TUM fr1/xyz (real Kinect frames, ground-truth poses)",
@@ -24,14 +26,6 @@ _NAMES = {
     "redwood": "Redwood living room 1 (rendered, Kinect noise)",
     "synthetic_room_100": "synthetic room, one lap of the camera path, then the same poses again",
 }
-
-
-def _table(title, header, rows):
-    lines = [f".. list-table:: {title}", "   :header-rows: 1", ""]
-    for row in [header] + rows:
-        lines.append("   * - " + str(row[0]))
-        lines += [f"     - {cell}" for cell in row[1:]]
-    return lines + [""]
 
 
 def _accuracy(key, data):
@@ -55,7 +49,7 @@ def _accuracy(key, data):
             f"; the surface itself (0.1 m cells of the world points) grows "
             f"{data['surface_growth']:+.0%} over the second half of the frames"
         )
-    return _table(
+    return _list_table(
         title,
         [
             "map",
@@ -80,7 +74,7 @@ def results_to_rst(res):
         lines += _accuracy(key, data)
     add = res.get("add_time")
     if add:
-        lines += _table(
+        lines += _list_table(
             f"Time of one add ({add['dataset']}, a frame of {add['nearest']['frame_components']}"
             " components, best of the repeats)",
             ["merge rule", "map components", "best ms", "median ms"],
@@ -111,14 +105,14 @@ def results_to_rst(res):
             ["the frame's own model, float32", f"{d['frame_model_float32']:.0f}"],
             ["the frame's own model, float16", f"{d['frame_model_float16']:.0f}"],
         ]
-        lines += _table(
+        lines += _list_table(
             f"Bytes sent per frame over the {d['n_frames']} TUM frames",
             ["what is sent", "bytes per frame"],
             rows,
         )
     r = res.get("render")
     if r:
-        lines += _table(
+        lines += _list_table(
             f"Rendering at each TUM frame's pose against its depth image ({r['n_frames']} "
             "frames, pixels valid in both)",
             ["model rendered", "MAE (m)", "RMSE (m)", "empty", "overfilled"],
@@ -153,25 +147,7 @@ def render(path, shown_path=None):
 
 
 def setup(app):
-    from docutils import nodes
-    from docutils.statemachine import StringList
-    from sphinx.util.docutils import SphinxDirective
-    from sphinx.util.nodes import nested_parse_with_titles
-
-    class FusionResults(SphinxDirective):
-        required_arguments = 1
-
-        def run(self):
-            _, path = self.env.relfn2path(self.arguments[0], self.env.docname)
-            self.env.note_dependency(path)
-            container = nodes.container()
-            nested_parse_with_titles(
-                self.state, StringList(render(path, self.arguments[0]), source=str(path)), container
-            )
-            return container.children
-
-    app.add_directive("fusion-results", FusionResults)
-    return {"version": "1.0", "parallel_read_safe": True, "parallel_write_safe": True}
+    return add_results_directive(app, "fusion-results", render)
 
 
 if __name__ == "__main__":

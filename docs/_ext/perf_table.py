@@ -338,6 +338,31 @@ def render(path, shown_path=None, sections="all"):
 
 
 # ----------------------------------------------------------------- Sphinx
+def add_results_directive(app, name, render):
+    """Register ``.. NAME:: PATH``: the lines ``render(path, PATH)`` parsed in place.
+
+    ``path`` is PATH relative to the page; the page is rebuilt when the file changes.
+    """
+    from docutils import nodes
+    from docutils.statemachine import StringList
+    from sphinx.util.docutils import SphinxDirective
+    from sphinx.util.nodes import nested_parse_with_titles
+
+    class ResultsDirective(SphinxDirective):
+        required_arguments = 1
+
+        def run(self):
+            _, path = self.env.relfn2path(self.arguments[0], self.env.docname)
+            self.env.note_dependency(path)
+            lines = render(path, self.arguments[0])
+            container = nodes.container()
+            nested_parse_with_titles(self.state, StringList(lines, source=str(path)), container)
+            return container.children
+
+    app.add_directive(name, ResultsDirective)
+    return {"version": "1.0", "parallel_read_safe": True, "parallel_write_safe": True}
+
+
 def setup(app):
     from docutils import nodes
     from docutils.parsers.rst import directives

@@ -16,19 +16,13 @@ import json
 import sys
 from pathlib import Path
 
+from perf_table import _list_table, add_results_directive
+
 REGENERATE = "python benchmarks/bench_registration.py --json benchmarks/results/registration.json"
 
 
 def _f(value, fmt):
     return "--" if value is None else format(value, fmt)
-
-
-def _table(title, header, rows):
-    lines = [f".. list-table:: {title}", "   :header-rows: 1", ""]
-    for row in [header] + rows:
-        lines.append(f"   * - {row[0]}")
-        lines.extend(f"     - {c}" for c in row[1:])
-    return lines + [""]
 
 
 def render(path):
@@ -63,7 +57,7 @@ def render(path):
                 ]
             )
         n = 29 if gap == 1 else 25
-        lines += _table(
+        lines += _list_table(
             f"TUM fr1/xyz, {n} pairs {gap} frame{'s' if gap > 1 else ''} apart, from the identity",
             [
                 "method",
@@ -76,7 +70,7 @@ def render(path):
             rows,
         )
     odo = res.get("odometry", {})
-    lines += _table(
+    lines += _list_table(
         "Odometry over the 30 frames (track)",
         ["mode", "ATE cm", "seconds (30 frames)", "not converged"],
         [
@@ -100,7 +94,7 @@ def render(path):
                     f"{v['seconds_median']:.3f} / {v['seconds_max']:.3f}",
                 ]
             )
-    lines += _table(
+    lines += _list_table(
         "Two maps without a guess (register(..., global_search=True))",
         [
             "maps",
@@ -115,25 +109,7 @@ def render(path):
 
 
 def setup(app):
-    from docutils import nodes
-    from docutils.statemachine import StringList
-    from sphinx.util.docutils import SphinxDirective
-    from sphinx.util.nodes import nested_parse_with_titles
-
-    class RegistrationResults(SphinxDirective):
-        required_arguments = 1
-
-        def run(self):
-            _, path = self.env.relfn2path(self.arguments[0], self.env.docname)
-            self.env.note_dependency(path)
-            container = nodes.container()
-            nested_parse_with_titles(
-                self.state, StringList(render(path), source=str(path)), container
-            )
-            return container.children
-
-    app.add_directive("registration-results", RegistrationResults)
-    return {"version": "1.0", "parallel_read_safe": True, "parallel_write_safe": True}
+    return add_results_directive(app, "registration-results", lambda path, shown: render(path))
 
 
 if __name__ == "__main__":
