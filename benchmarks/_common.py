@@ -28,6 +28,22 @@ def shared_data():
     return path if path.is_dir() else None
 
 
+def cpu_model():
+    """The CPU's model name from ``lscpu``, else what ``platform`` knows."""
+    import platform
+    import subprocess
+
+    fallback = platform.processor() or platform.machine() or "unknown"
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
+    except OSError:
+        return fallback
+    for line in out.splitlines():
+        if line.startswith("Model name"):
+            return line.split(":", 1)[1].strip()
+    return fallback
+
+
 def best_ms(fn, repeats):
     """The best of ``repeats`` calls of ``fn()``, in milliseconds."""
     import time

@@ -32,7 +32,7 @@ points) against the float64 model, per data set.
 The JSON feeds the docs page ``docs/bytes.rst`` (table) and the plot.
 """
 
-from _common import shared_data  # noqa: I001  (first: one thread)
+from _common import cpu_model, shared_data  # noqa: I001  (first: one thread)
 
 import argparse  # noqa: E402
 import datetime  # noqa: E402
@@ -40,7 +40,6 @@ import io  # noqa: E402
 import json  # noqa: E402
 import os  # noqa: E402
 import platform  # noqa: E402
-import subprocess  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -345,15 +344,8 @@ def machine():
     import imagecodecs
     import zstandard
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in subprocess.run(["lscpu"], capture_output=True, text=True).stdout.splitlines():
-            if line.startswith("Model name"):
-                cpu = line.split(":", 1)[1].strip()
-    except OSError:
-        pass
     return {
-        "cpu": cpu,
+        "cpu": cpu_model(),
         "cores": os.cpu_count(),
         "python": platform.python_version(),
         "imagecodecs": imagecodecs.__version__,

@@ -27,7 +27,6 @@ import _common  # noqa: I001  (first: one thread everywhere, set before numpy lo
 import argparse  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from datetime import datetime, timezone  # noqa: E402
@@ -56,18 +55,7 @@ RENDERS = (
 
 
 def machine():
-    try:
-        lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        cpu = next(
-            (
-                line.split(":", 1)[1].strip()
-                for line in lscpu.splitlines()
-                if line.startswith("Model name")
-            ),
-            platform.processor(),
-        )
-    except (OSError, subprocess.CalledProcessError):
-        cpu = platform.processor()
+    cpu = _common.cpu_model()
     import numba
     import sklearn
 

@@ -17,7 +17,6 @@ Run from the repository root::
 import argparse
 import json
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -33,17 +32,6 @@ from sklearn_ihgmm.metrics import reconstruction_accuracy
 
 ROOT = Path(__file__).resolve().parent
 _FLIP_Y = np.diag([1.0, -1.0, 1.0])  # ICL-NUIM's poses are for fy = -480
-
-
-def _cpu():
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 #: Voxel grids shifted by these offsets (metres, all three axes) for the control rows.
@@ -300,7 +288,7 @@ def main(argv=None):
     data = _common.shared_data()
     names = ["tum_fr1_xyz"] if args.quick else list(DATASETS)
     result = dict(
-        cpu=_cpu(),
+        cpu=_common.cpu_model(),
         python=platform.python_version(),
         quick=args.quick,
         datasets={},

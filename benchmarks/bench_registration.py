@@ -39,7 +39,6 @@ the built-in synthetic room (``make_depth_sequence(30)``, Kinect noise).
 import argparse
 import json
 import platform
-import subprocess
 import sys
 import time
 import warnings
@@ -57,17 +56,6 @@ from sklearn_ihgmm.registration import RegistrationWarning, register, track
 
 GAPS = (1, 5)
 VOXELS = (0.02, 0.1)
-
-
-def cpu_model():
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def errors(estimate, truth):
@@ -286,7 +274,7 @@ def main(argv=None):
     register(models[0], models[1], global_search=True)  # compile / load the kernels
     results = dict(
         machine=dict(
-            cpu=cpu_model(),
+            cpu=_common.cpu_model(),
             python=platform.python_version(),
             note="shared machine (2 cores, 7 concurrent jobs): times are loaded",
         ),
