@@ -15,6 +15,7 @@ from .grid import SIGMA2, ellipsoid_cell_count, pair_intersection_count, union_c
 from .sort import argsort_stable
 
 _LOG_2PI = np.log(2.0 * np.pi)
+_NO_EXP = -37.0  # exp(-37) = 8.5e-17 < 2**-53: 1 + exp(x) == 1 below it
 PROXY_PAIR = 128  # proxy points of a pair at most (a cost cap; see merge_pairs)
 
 
@@ -293,8 +294,10 @@ def _merge_scores(
         la = lwa + logdet[0] - 0.5 * (3 * _LOG_2PI + qa)
         lb = lwb + logdet[1] - 0.5 * (3 * _LOG_2PI + qb)
         top = max(la, lb)
-        # exp(0) is 1 exactly: one exp fewer, the same bits
-        ll_split += top + np.log(1.0 + np.exp((lb if la >= lb else la) - top))
+        # exp(0) is 1 exactly: one exp fewer, the same bits; below exp(-37) < 2**-53,
+        # 1 + exp(gap) rounds to 1 and its log is 0: no exp, no log, the same bits
+        gap = (lb if la >= lb else la) - top
+        ll_split += top if gap < _NO_EXP else top + np.log(1.0 + np.exp(gap))
         ll_whole += logdet[2] - 0.5 * (3 * _LOG_2PI + qm)
         cov_split[i] = min(qa, qb) <= SIGMA2
         cov_whole[i] = qm <= SIGMA2
@@ -356,7 +359,9 @@ def _mixture_score(X, counts, means, covs, code, lambdas, g, mass):
             top = max(top, lp[c])
         s = 0.0
         for c in range(k):
-            s += np.exp(lp[c] - top)
+            # once s >= 1 (the top term is in), a term below exp(-37) leaves it unchanged
+            if not (s >= 1.0 and lp[c] - top < _NO_EXP):
+                s += np.exp(lp[c] - top)
         ll += top + np.log(s)
         covered[i] = qmin <= SIGMA2
     r = 0.0
@@ -503,13 +508,13 @@ def candidate_pairs(means, covs, map_means, map_covs, threshold):
     delta = np.empty(3)
     y = np.empty(3)
     for j in range(n):
+        mx, my, mz, tj = means[j, 0], means[j, 1], means[j, 2], tr_new[j]
         for i in range(m):
-            d2 = 0.0
-            for a in range(3):
-                delta[a] = map_means[i, a] - means[j, a]
-                d2 += delta[a] * delta[a]
-            if d2 > 4.0 * threshold * (tr_new[j] + tr_map[i]) * (1 + 1e-9):
+            dx, dy, dz = map_means[i, 0] - mx, map_means[i, 1] - my, map_means[i, 2] - mz
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 > 4.0 * threshold * (tj + tr_map[i]) * (1 + 1e-9):
                 continue
+            delta[0], delta[1], delta[2] = dx, dy, dz
             if ld_map[i] != ld_map[i]:
                 ld_map[i] = _chol3(map_covs[i], L)
             for a in range(3):
