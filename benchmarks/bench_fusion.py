@@ -9,6 +9,14 @@ camera-to-world pose and added to a :class:`~sklearn_ihgmm.fusion.GaussianMixtur
 filtered at 0.1 m, scored with ``reconstruction_accuracy`` and the mean log-likelihood
 (``score``), and one ``IHGaussianMixture()`` refitted on them.
 
+Beside the maps: control and reference rows (the same refit on a shifted voxel grid, on
+the raw points of half of the frames, on every point the frames' models were fitted
+on; each frame's model on its own points: what a map built from models alone can be
+expected to reach), the re-compression from pseudo voxel means that was tried and
+dropped, and a held-out comparison (models of the even frames scored on the odd frames'
+world points and the other way round, so that no model was fitted on what it is
+scored on).
+
 Run from the repository root::
 
     PYTHONPATH=$PWD python benchmarks/bench_fusion.py [--quick] [-o benchmarks/results/fusion.json]
@@ -38,6 +46,7 @@ _FLIP_Y = np.diag([1.0, -1.0, 1.0])  # ICL-NUIM's poses are for fy = -480
 GRID_SHIFTS = (0.03, 0.05)
 _SURFACE = {}  # id(world points) -> (cells seen by the first half of the frames, all)
 _SHIFTED = {}  # id(world points) -> {offset: the same raw points voxel filtered shifted}
+_PER_FRAME = {}  # id(world points) -> (each frame's world cell sums, its fitted points)
 
 
 def _cell_sums(P, offset, size=0.1):
@@ -65,13 +74,14 @@ def _combine(parts):
 
 def _frames(depths, poses, intr, flip_y=False):
     """(camera-frame fitted models, poses, world points of all frames voxel filtered)."""
-    models, world = [], []
+    models, world, fitted = [], [], []
     shifted = {off: [] for off in GRID_SHIFTS}
     for depth, pose in zip(depths, poses):
         cam = DepthMapTransformer.from_intrinsics(intr).fit_transform(depth)
         if flip_y:
             cam = cam @ _FLIP_Y
         models.append(IHGaussianMixture().fit(cam))
+        fitted.append(cam)
         raw = DepthMapTransformer.from_intrinsics(intr, voxel_size=None).fit_transform(depth)
         if flip_y:
             raw = raw @ _FLIP_Y
@@ -81,6 +91,7 @@ def _frames(depths, poses, intr, flip_y=False):
             shifted[off].append(_cell_sums(posed, off))
     points = _combine(world)
     _SHIFTED[id(points)] = {off: _combine(parts) for off, parts in shifted.items()}
+    _PER_FRAME[id(points)] = (world, fitted)
     half = len(world) // 2  # cells seen by the first half of the frames, and by all
     _SURFACE[id(points)] = (
         np.unique(np.concatenate([k for k, _, _ in world[:half]])).shape[0],
@@ -211,6 +222,9 @@ def accuracy(name, models, poses, world, order_seed=None):
                 control=True,
             )
         )
+    if id(world) in _PER_FRAME:
+        rows += reach_rows(models, poses, world, *_PER_FRAME[id(world)])
+        rows += pseudo_voxel_rows(models, poses, world)
     for label, kwargs in CANDIDATES:
         gmap, sizes, seconds = fuse(models, poses, **kwargs)
         half = len(sizes) // 2
@@ -238,12 +252,220 @@ def accuracy(name, models, poses, world, order_seed=None):
             flush=True,
         )
     first, every = _SURFACE.get(id(world), (None, None))
-    return dict(
+    out = dict(
         n_frames=len(models),
         n_points=int(world.shape[0]),
         rows=rows,
         surface_growth=None if first is None else every / first - 1.0,
     )
+    if id(world) in _PER_FRAME:
+        out["held_out"] = held_out(models, poses, *_PER_FRAME[id(world)])
+    return out
+
+
+def held_out(models, poses, cells, fitted):
+    """Models of the even frames scored on the odd frames' world points, and the other
+    way round: a yardstick that no model was fitted on."""
+    n = len(models)
+    splits = {"even -> odd": (slice(0, n, 2), slice(1, n, 2))}
+    splits["odd -> even"] = splits["even -> odd"][::-1]
+    out = {}
+    for split, (train, test) in splits.items():
+        X = _combine(cells[test])
+        idx = list(range(n))[train]
+        posed = np.vstack([fitted[i] @ poses[i][:3, :3].T + poses[i][:3, 3] for i in idx])
+        candidates = [
+            ("refit on the scored points (in-sample)", IHGaussianMixture().fit(X)),
+            (
+                "refit on the raw points of the other frames",
+                IHGaussianMixture().fit(_combine(cells[train])),
+            ),
+            (
+                "refit on the other frames' fitted points, voxel filtered in the world",
+                IHGaussianMixture().fit(_combine([_cell_sums(posed, 0.0)])),
+            ),
+        ]
+        for label, kwargs in (("criterion", {}), ("nearest", dict(merge="nearest"))):
+            gmap, _, _ = fuse([models[i] for i in idx], [poses[i] for i in idx], **kwargs)
+            candidates.append((f"GaussianMixtureMap(merge={label!r}) of the other frames", gmap))
+        rows = []
+        for label, model in candidates:
+            model = getattr(model, "model_", model)
+            rows.append(
+                dict(
+                    method=label,
+                    components=model.n_components_,
+                    R=reconstruction_accuracy(X, model),
+                    ll=_ll(model, X),
+                )
+            )
+            print(
+                f"  held out {split}: {label:<70} {model.n_components_:>5} "
+                f"R {rows[-1]['R']:.3f} LL {rows[-1]['ll']:+.2f}",
+                file=sys.stderr,
+                flush=True,
+            )
+        out[split] = dict(n_points=int(X.shape[0]), rows=rows)
+    return out
+
+
+def _scored(method, model, world, **flags):
+    row = dict(
+        method=method,
+        components=model.n_components_,
+        R=reconstruction_accuracy(world, model),
+        ll=_ll(model, world),
+        **flags,
+    )
+    print(
+        f"  {method:<72} {row['components']:>5} R {row['R']:.3f} LL {row['ll']:+.2f}",
+        file=sys.stderr,
+        flush=True,
+    )
+    return row
+
+
+def reach_rows(models, poses, world, cells, fitted):
+    """What a map built from the frames' models alone can be expected to reach.
+
+    Refits on the raw points of half of the frames (real points, but not all the ones
+    scored); refits on every point the frames' models were fitted on (their
+    camera-grid voxel means, posed: all a map's inputs summarise, and more); and the
+    frames' own models on their own points.
+    """
+    n = len(models)
+    rows = []
+    for label, part in (
+        ("even frames", slice(0, n, 2)),
+        ("odd frames", slice(1, n, 2)),
+        ("first half of the frames", slice(0, n // 2)),
+        ("second half of the frames", slice(n // 2, n)),
+    ):
+        rows.append(
+            _scored(
+                f"reference: refit on the raw points of the {label}",
+                IHGaussianMixture().fit(_combine(cells[part])),
+                world,
+                reference=True,
+            )
+        )
+    posed = np.vstack([x @ p[:3, :3].T + p[:3, 3] for x, p in zip(fitted, poses)])
+    rows.append(
+        _scored(
+            "reference: refit on the frames' fitted points, voxel filtered in the world",
+            IHGaussianMixture().fit(_combine([_cell_sums(posed, 0.0)])),
+            world,
+            reference=True,
+        )
+    )
+    rows.append(
+        _scored(
+            "reference: refit on the frames' fitted points, all together",
+            IHGaussianMixture().fit(posed),
+            world,
+            reference=True,
+        )
+    )
+    for label, scored_on in (
+        ("its own fitted points", lambda i: (fitted[i], models[i])),
+        (
+            "its own raw points voxel filtered in the world",
+            lambda i: (_combine([cells[i]]), models[i].apply_pose(poses[i])),
+        ),
+    ):
+        scores = np.array(
+            [
+                (
+                    reconstruction_accuracy(X, m),
+                    _ll(m, X),
+                    m.n_components_,
+                )
+                for X, m in (scored_on(i) for i in range(n))
+            ]
+        )
+        rows.append(
+            dict(
+                method=f"reference: each frame's model on {label} (mean over frames)",
+                components=float(scores[:, 2].mean()),
+                R=float(scores[:, 0].mean()),
+                ll=float(scores[:, 1].mean()),
+                reference=True,
+                per_frame=True,
+            )
+        )
+    return rows
+
+
+#: Re-compression from pseudo voxel means (tried, dropped): samples per component, and
+#: (sample kind, least mass of a cell) settings.
+PSEUDO_SAMPLES = 256
+PSEUDO_SETTINGS = [
+    (kind, tau) for kind in ("within 2 sigma", "uniform") for tau in (0.25, 0.5, 1.0)
+]
+
+
+def _pseudo_pattern(kind, n=PSEUDO_SAMPLES):
+    """A fixed quasi-random unit pattern: Gaussian within 2 sigma, or uniform in the
+    ellipsoid of the same covariance (radius sqrt 5)."""
+    from scipy.stats import norm, qmc
+
+    u = np.clip(qmc.Sobol(3, scramble=True, seed=0).random(n), 1e-9, 1 - 1e-9)
+    z = norm.ppf(u)
+    if kind == "within 2 sigma":
+        return z[np.linalg.norm(z, axis=1) <= 2.0]
+    radius = qmc.Sobol(1, scramble=True, seed=1).random(n)[:, 0] ** (1.0 / 3.0)
+    return z / np.linalg.norm(z, axis=1)[:, None] * radius[:, None] * np.sqrt(5.0)
+
+
+def pseudo_voxel_means(masses, means, covs, pattern, size=0.1):
+    """(cell keys, masses, means) of the Gaussians' samples in the world's 0.1 m cells:
+    each component's pattern scaled by its Cholesky factor, a sample weighing its
+    mass over the pattern's size."""
+    S = (means[:, None, :] + np.einsum("kij,nj->kni", np.linalg.cholesky(covs), pattern)).reshape(
+        -1, 3
+    )
+    w = np.repeat(masses / pattern.shape[0], pattern.shape[0])
+    keys, inverse = np.unique(_cell_keys(S, size), return_inverse=True)
+    mass = np.bincount(inverse, weights=w)
+    first = np.stack([np.bincount(inverse, weights=w * S[:, j]) for j in range(3)], axis=1)
+    return keys, mass, first / mass[:, None]
+
+
+def _cell_keys(P, size=0.1):
+    c = np.floor(P / size).astype(np.int64) + (1 << 20)
+    return (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
+
+
+def pseudo_voxel_rows(models, poses, world):
+    """Tried and dropped: ``IHGaussianMixture()`` refitted on pseudo voxel means, the
+    frames' Gaussians' mass and first moment in each world cell (no point seen)."""
+    posed = [m.apply_pose(p) for m, p in zip(models, poses)]
+    masses = np.concatenate([np.asarray(m.leaf_sizes_, float) for m in models])
+    means = np.vstack([m.means_ for m in posed])
+    covs = np.concatenate([m.covariances_ for m in posed])
+    rows = []
+    for kind, tau in PSEUDO_SETTINGS:
+        keys, mass, cell_means = pseudo_voxel_means(masses, means, covs, _pseudo_pattern(kind))
+        keep = mass >= tau
+        # how close they are to the real voxel means, in the cells both have
+        _, real, pseudo = np.intersect1d(
+            _cell_keys(world), keys[keep], assume_unique=True, return_indices=True
+        )
+        error = 1e3 * np.linalg.norm(world[real] - cell_means[keep][pseudo], axis=1)
+        rows.append(
+            _scored(
+                f"tried: refit on pseudo voxel means ({kind}, cells of mass >= {tau:g})",
+                IHGaussianMixture().fit(cell_means[keep]),
+                world,
+                tried=True,
+                pseudo_points=int(keep.sum()),
+                cells_found=real.shape[0] / world.shape[0],
+                cells_real=real.shape[0] / int(keep.sum()),
+                median_error_mm=float(np.median(error)),
+                p90_error_mm=float(np.percentile(error, 90)),
+            )
+        )
+    return rows
 
 
 def add_time(models, poses, repeats):

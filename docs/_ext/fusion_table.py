@@ -35,7 +35,7 @@ def _accuracy(key, data):
         rows.append(
             [
                 r["method"],
-                r["components"],
+                f"{r['components']:.0f}",
                 f"{r['R']:.3f}",
                 f"{r['ll']:.2f}",
                 "--" if growth is None else f"{growth:+.0%}",
@@ -64,6 +64,56 @@ def _accuracy(key, data):
     )
 
 
+def _pseudo(key, data):
+    rows = [
+        [
+            r["method"].removeprefix("tried: refit on pseudo voxel means "),
+            r["pseudo_points"],
+            f"{r['cells_found']:.0%}",
+            f"{r['cells_real']:.0%}",
+            f"{r['median_error_mm']:.0f} / {r['p90_error_mm']:.0f}",
+        ]
+        for r in data["rows"]
+        if "median_error_mm" in r
+    ]
+    if not rows:
+        return []
+    return _list_table(
+        f"{_NAMES.get(key, key)}: pseudo voxel means against the {data['n_points']} real ones",
+        [
+            "pseudo voxel means (samples, least mass of a cell)",
+            "cells",
+            "real cells found",
+            "pseudo cells that are real",
+            "distance to the real voxel mean, median / 90th percentile (mm)",
+        ],
+        rows,
+    )
+
+
+def _held_out(key, data):
+    splits = data.get("held_out")
+    if not splits:
+        return []
+    names = list(splits)
+    labels = [r["method"] for r in splits[names[0]]["rows"]]
+    rows = []
+    for i, label in enumerate(labels):
+        row = [label]
+        for split in names:
+            r = splits[split]["rows"][i]
+            row.append(f"{r['components']} / {r['R']:.3f} / {r['ll']:.2f}")
+        rows.append(row)
+    return _list_table(
+        f"{_NAMES.get(key, key)}, held out: models of half of the frames scored on the "
+        "other half's world points ("
+        + ", ".join(f"{s}: {splits[s]['n_points']} points" for s in names)
+        + ")",
+        ["model"] + [f"{s}: components / R / log-likelihood" for s in names],
+        rows,
+    )
+
+
 def results_to_rst(res):
     lines = [
         f"Measured on {res.get('cpu', 'an unknown CPU')} (one thread; the machine was "
@@ -72,6 +122,10 @@ def results_to_rst(res):
     ]
     for key, data in res.get("datasets", {}).items():
         lines += _accuracy(key, data)
+    for key, data in res.get("datasets", {}).items():
+        lines += _pseudo(key, data)
+    for key, data in res.get("datasets", {}).items():
+        lines += _held_out(key, data)
     add = res.get("add_time")
     if add:
         lines += _list_table(

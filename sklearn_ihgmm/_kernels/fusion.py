@@ -20,19 +20,9 @@ PROXY_PAIR = 128  # proxy points of a pair at most (a cost cap; see merge_pairs)
 
 
 @njit(cache=True)
-def _maha(x, mean, U):
-    s = 0.0
-    for j in range(3):
-        t = 0.0
-        for i in range(j + 1):
-            t += (x[i] - mean[i]) * U[i, j]
-        s += t * t
-    return s
-
-
-@njit(cache=True)
 def _maha_at(X, i, means, precs, k):
-    """``_maha(X[i], means[k], precs[k])`` written out on elements: the same bits."""
+    """Squared Mahalanobis distance of ``X[i]`` to component ``k`` (``precs``: upper
+    Cholesky factors of the precisions), on elements: no row views."""
     s = 0.0
     for j in range(3):
         t = 0.0
@@ -353,7 +343,7 @@ def _mixture_score(X, counts, means, covs, code, lambdas, g, mass):
         qmin = np.inf
         top = -np.inf
         for c in range(k):
-            q = _maha(X[i], means[c], precs[c])
+            q = _maha_at(X, i, means, precs, c)
             qmin = min(qmin, q)
             lp[c] = logw[c] - 0.5 * q
             top = max(top, lp[c])
