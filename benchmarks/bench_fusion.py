@@ -244,6 +244,16 @@ def accuracy(name, models, poses, world, order_seed=None):
             other, _, _ = fuse([models[i] for i in perm], [poses[i] for i in perm], **kwargs)
             row["R_shuffled"] = reconstruction_accuracy(world, other.model_)
         rows.append(row)
+        if kwargs == dict(merge="criterion"):  # tried: weights by surface, not by mass
+            rows.append(
+                _scored(
+                    "tried: the default map, weights by surface (one E-step on its pseudo "
+                    "voxel means)",
+                    surface_weighted(gmap),
+                    world,
+                    tried=True,
+                )
+            )
         print(
             f"  {name:<20} {label:<36} {row['components']:>5} R {row['R']:.3f} "
             f"LL {row['ll']:+.2f} growth {row['second_half_growth']:+.1%} "
@@ -466,6 +476,26 @@ def pseudo_voxel_rows(models, poses, world):
             )
         )
     return rows
+
+
+def surface_weighted(gmap, tau=0.5):
+    """The map with its weights re-estimated by one E-step on the pseudo voxel means of
+    its own components (cells of mass >= ``tau``): each world cell counts once, however
+    many frames saw it (the masses count observations). Tried, not adopted: R is
+    unchanged (weights do not enter it), the log-likelihood rises."""
+    from scipy.special import logsumexp
+    from scipy.stats import multivariate_normal
+
+    _, mass, X = pseudo_voxel_means(
+        gmap.masses_, gmap.means_, gmap.covariances_, _pseudo_pattern("within 2 sigma")
+    )
+    X = X[mass >= tau]
+    log_p = np.log(gmap.weights_)[None] + np.stack(
+        [multivariate_normal(m, c).logpdf(X) for m, c in zip(gmap.means_, gmap.covariances_)],
+        axis=1,
+    ).reshape(X.shape[0], -1)
+    w = np.exp(log_p - logsumexp(log_p, axis=1, keepdims=True)).mean(axis=0) + 1e-12
+    return IHGaussianMixture.from_params(w / w.sum(), gmap.means_, gmap.covariances_)
 
 
 def add_time(models, poses, repeats):

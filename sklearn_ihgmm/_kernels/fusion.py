@@ -125,6 +125,66 @@ def _r_pair(
     count_b,
     exact_b,
 ):
+    """:func:`_r_pair_into` with a table of its own."""
+    work = _pair_work(X.shape[0])
+    return _r_pair_into(
+        X,
+        cov_split,
+        cov_whole,
+        means2,
+        covs2,
+        precs2,
+        means1,
+        covs1,
+        precs1,
+        g,
+        count_a,
+        exact_a,
+        count_b,
+        exact_b,
+        work[5],
+        work[6],
+    )
+
+
+@njit(cache=True)
+def _pair_work(n):
+    """Scratch of one pair test of up to ``n`` proxies, made once per ``merge_pairs``:
+    (proxies, coverage flags, 3x3 blocks, 3-vectors, log-determinants, hash keys,
+    hash flags)."""
+    size = 16
+    while size < 2 * n:
+        size *= 2
+    return (
+        np.empty((n, 3)),
+        np.empty((2, n), dtype=np.bool_),
+        np.empty((6, 3, 3)),
+        np.empty((6, 3)),
+        np.empty(3),
+        np.empty((size, 3), dtype=np.int64),
+        np.zeros((3, size), dtype=np.bool_),
+    )
+
+
+@njit(cache=True)
+def _r_pair_into(
+    X,
+    cov_split,
+    cov_whole,
+    means2,
+    covs2,
+    precs2,
+    means1,
+    covs1,
+    precs1,
+    g,
+    count_a,
+    exact_a,
+    count_b,
+    exact_b,
+    slot_key,
+    flags,
+):
     """``_r`` of the pair and of the merge on the same proxies ``X``, in one pass.
 
     The counts of ``cell_ids_packed`` + ``point_cell_counts`` (distinct cells, covered cells,
@@ -132,38 +192,35 @@ def _r_pair(
     open-addressing table. ``count_a``, ``exact_a`` (and b) are the parts'
     ``ellipsoid_cell_count``. ``(NaN, NaN)`` when the cells span more than ``2**21``
     per axis, where ``cell_ids_packed`` gives up too (the caller's Python path).
+    ``slot_key`` (size, 3) and ``flags`` (3, size), ``size`` a power of two of at least
+    ``2 n``, are the table's scratch (:func:`_pair_work`); ``flags`` is cleared here.
     """
     n = X.shape[0]
-    size = 16
-    while size < 2 * n:
-        size *= 2
-    slot_key = np.empty((size, 3), dtype=np.int64)
-    used = np.zeros(size, dtype=np.bool_)
-    hit_split = np.zeros(size, dtype=np.bool_)
-    hit_whole = np.zeros(size, dtype=np.bool_)
-    lo = np.full(3, np.iinfo(np.int64).max)
-    hi = np.full(3, np.iinfo(np.int64).min)
-    key = np.empty(3, dtype=np.int64)
+    size = flags.shape[1]
+    for h in range(size):
+        flags[0, h] = flags[1, h] = flags[2, h] = False
+    used, hit_split, hit_whole = flags[0], flags[1], flags[2]
+    lo0 = lo1 = lo2 = np.iinfo(np.int64).max
+    hi0 = hi1 = hi2 = np.iinfo(np.int64).min
     n_cells = 0
     overlap_split = overlap_whole = in_split = in_whole = 0
     for i in range(n):
-        for j in range(3):
-            q = np.floor(X[i, j] / g)
-            if not abs(q) < 2.0**62:
-                return np.nan, np.nan
-            key[j] = int(q)
-            lo[j] = min(lo[j], key[j])
-            hi[j] = max(hi[j], key[j])
-        h = ((key[0] * 73856093) ^ (key[1] * 19349663) ^ (key[2] * 83492791)) & (size - 1)
+        q0, q1, q2 = np.floor(X[i, 0] / g), np.floor(X[i, 1] / g), np.floor(X[i, 2] / g)
+        if not (abs(q0) < 2.0**62 and abs(q1) < 2.0**62 and abs(q2) < 2.0**62):
+            return np.nan, np.nan
+        k0, k1, k2 = int(q0), int(q1), int(q2)
+        lo0, lo1, lo2 = min(lo0, k0), min(lo1, k1), min(lo2, k2)
+        hi0, hi1, hi2 = max(hi0, k0), max(hi1, k1), max(hi2, k2)
+        h = ((k0 * 73856093) ^ (k1 * 19349663) ^ (k2 * 83492791)) & (size - 1)
         while used[h] and not (
-            slot_key[h, 0] == key[0] and slot_key[h, 1] == key[1] and slot_key[h, 2] == key[2]
+            slot_key[h, 0] == k0 and slot_key[h, 1] == k1 and slot_key[h, 2] == k2
         ):
             h = (h + 1) & (size - 1)
         if not used[h]:  # a new cell
             used[h] = True
-            slot_key[h, 0], slot_key[h, 1], slot_key[h, 2] = key[0], key[1], key[2]
+            slot_key[h, 0], slot_key[h, 1], slot_key[h, 2] = k0, k1, k2
             n_cells += 1
-            x, y, z = (key[0] + 0.5) * g, (key[1] + 0.5) * g, (key[2] + 0.5) * g
+            x, y, z = (k0 + 0.5) * g, (k1 + 0.5) * g, (k2 + 0.5) * g
             in_split += _centre_in(x, y, z, means2, precs2)
             in_whole += _centre_in(x, y, z, means1, precs1)
         if cov_split[i] and not hit_split[h]:
@@ -172,9 +229,8 @@ def _r_pair(
         if cov_whole[i] and not hit_whole[h]:
             hit_whole[h] = True
             overlap_whole += 1
-    for j in range(3):
-        if hi[j] - lo[j] >= 1 << 21:
-            return np.nan, np.nan
+    if hi0 - lo0 >= 1 << 21 or hi1 - lo1 >= 1 << 21 or hi2 - lo2 >= 1 << 21:
+        return np.nan, np.nan
     union_split = 0.0  # union_cell_count(means2, covs2, g) with the parts' own counts
     union_split += count_a
     union_split += count_b
@@ -210,7 +266,7 @@ def merge_scores(ma, mua, ca, mb, mub, cb, pa, pb, code, lambdas, g):
     """
     count_a, exact_a = ellipsoid_cell_count(mua, ca, g)
     count_b, exact_b = ellipsoid_cell_count(mub, cb, g)
-    return _merge_scores(
+    split, whole, M, mu, C = _merge_scores(
         ma,
         mua,
         ca,
@@ -228,55 +284,75 @@ def merge_scores(ma, mua, ca, mb, mub, cb, pa, pb, code, lambdas, g):
         code,
         lambdas,
         g,
+        _pair_work(pa.shape[0] + pb.shape[0]),
     )
+    return split, whole, M, mu.copy(), C.copy()
 
 
 @njit(cache=True)
 def _merge_scores(
-    ma, mua, ca, La, count_a, exact_a, mb, mub, cb, Lb, count_b, exact_b, pa, pb, code, lambdas, g
+    ma,
+    mua,
+    ca,
+    La,
+    count_a,
+    exact_a,
+    mb,
+    mub,
+    cb,
+    Lb,
+    count_b,
+    exact_b,
+    pa,
+    pb,
+    code,
+    lambdas,
+    g,
+    work,
 ):
-    """merge_scores with each part's Cholesky factor and ``ellipsoid_cell_count`` given."""
+    """merge_scores with each part's Cholesky factor and ``ellipsoid_cell_count`` given,
+    in the scratch ``work`` (:func:`_pair_work` of at least ``na + nb`` proxies; the
+    returned ``mu`` and ``C`` are views of it, valid until its next use)."""
+    blocks, vectors = work[2], work[3]
+    C, covs2, precs2, precs1 = blocks[0], blocks[1:3], blocks[3:5], blocks[5:6]
+    covs1 = blocks[0:1]  # C as a one-component stack
+    mu, da, db, means2, means1 = vectors[0], vectors[1], vectors[2], vectors[3:5], vectors[5:6]
     M = ma + mb
-    mu = (ma * mua + mb * mub) / M
-    da, db = mua - mu, mub - mu
-    C = np.empty((3, 3))
+    for i in range(3):  # the same operations as the array expressions: the same bits
+        mu[i] = (ma * mua[i] + mb * mub[i]) / M
+        da[i], db[i] = mua[i] - mu[i], mub[i] - mu[i]
     for i in range(3):
         for j in range(3):
             C[i, j] = (ma * (ca[i, j] + da[i] * da[j]) + mb * (cb[i, j] + db[i] * db[j])) / M
-    C = 0.5 * (C + C.T)
+    for i in range(3):  # C = 0.5 (C + C^T)
+        for j in range(i + 1, 3):
+            C[i, j] = C[j, i] = 0.5 * (C[i, j] + C[j, i])
+        C[i, i] = 0.5 * (C[i, i] + C[i, i])
     na, nb = pa.shape[0], pb.shape[0]
     n = na + nb
-    X = np.empty((n, 3))
+    X = work[0][:n]
     _place_l(X, 0, mua, La, pa)
     _place_l(X, na, mub, Lb, pb)
-    means2 = np.empty((2, 3))
-    means2[0], means2[1] = mua, mub
-    covs2 = np.empty((2, 3, 3))
-    covs2[0], covs2[1] = ca, cb
-    precs2 = np.empty((2, 3, 3))
+    for i in range(3):
+        means2[0, i], means2[1, i], means1[0, i] = mua[i], mub[i], mu[i]
+        for j in range(3):
+            covs2[0, i, j], covs2[1, i, j] = ca[i, j], cb[i, j]
     if not precision_cholesky_3d(covs2, 0, precs2):  # as precision_cholesky: same bits
         precs2[0] = precision_cholesky(ca.copy(), 0.0)
     if not precision_cholesky_3d(covs2, 1, precs2):
         precs2[1] = precision_cholesky(cb.copy(), 0.0)
-    precs1 = np.empty((1, 3, 3))
-    C3 = np.empty((1, 3, 3))
-    C3[0] = C
-    if not precision_cholesky_3d(C3, 0, precs1):
+    if not precision_cholesky_3d(covs1, 0, precs1):
         precs1[0] = precision_cholesky(C.copy(), 0.0)
-    logdet = np.empty(3)  # log det U of a, b, merged
+    logdet = work[4]  # log det U of a, b, merged
     for k in range(3):
-        P = precs2[k] if k < 2 else precs1[0]
         s = 0.0
         for j in range(3):
-            s += np.log(P[j, j])
+            s += np.log(precs2[k, j, j] if k < 2 else precs1[0, j, j])
         logdet[k] = s
     lwa, lwb = np.log(na / n), np.log(nb / n)
-    means1 = np.empty((1, 3))
-    means1[0] = mu
     ll_split = 0.0
     ll_whole = 0.0
-    cov_split = np.empty(n, dtype=np.bool_)
-    cov_whole = np.empty(n, dtype=np.bool_)
+    cov_split, cov_whole = work[1][0, :n], work[1][1, :n]
     for i in range(n):  # element access, no row views (refcounts: see _kernels)
         qa = _maha_at(X, i, means2, precs2, 0)
         qb = _maha_at(X, i, means2, precs2, 1)
@@ -293,9 +369,7 @@ def _merge_scores(
         cov_whole[i] = qm <= SIGMA2
     r_split = r_whole = 0.0
     if code == 0 and lambdas[2] != 0.0:
-        covs1 = np.empty((1, 3, 3))
-        covs1[0] = C
-        r_split, r_whole = _r_pair(
+        r_split, r_whole = _r_pair_into(
             X,
             cov_split,
             cov_whole,
@@ -310,6 +384,8 @@ def _merge_scores(
             exact_a,
             count_b,
             exact_b,
+            work[5],
+            work[6],
         )
         if r_split != r_split:
             return np.nan, np.nan, M, mu, C
@@ -567,6 +643,7 @@ def merge_pairs(
     -1 when all pairs were tested.
     """
     cap = float(PROXY_PAIR)
+    work = _pair_work(PROXY_PAIR + 8)  # na + nb <= PROXY_PAIR + 5 (rounding, at least 4)
     chol_new = np.empty((means.shape[0], 3, 3))  # Cholesky factors, once per component
     have_new = np.zeros(means.shape[0], dtype=np.bool_)
     count_new = np.empty(means.shape[0])
@@ -609,6 +686,7 @@ def merge_pairs(
             code,
             lambdas,
             g,
+            work if na + nb <= work[0].shape[0] else _pair_work(na + nb),
         )
         if split != split:
             return p
