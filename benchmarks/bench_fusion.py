@@ -184,6 +184,7 @@ CANDIDATES = [
     ("nearest, Hellinger 0.99", dict(merge="nearest", merge_threshold=0.99)),
     ("criterion, gate 0.99", dict(merge="criterion", merge_threshold=0.99)),
     ("criterion, gate 0.999 (default)", dict(merge="criterion")),
+    ("criterion, weights='surface'", dict(merge="criterion", weights="surface")),
 ]
 
 
@@ -295,9 +296,13 @@ def held_out(models, poses, cells, fitted):
                 IHGaussianMixture().fit(_combine([_cell_sums(posed, 0.0)])),
             ),
         ]
-        for label, kwargs in (("criterion", {}), ("nearest", dict(merge="nearest"))):
+        for label, kwargs in (
+            ("merge='criterion'", {}),
+            ("merge='criterion', weights='surface'", dict(weights="surface")),
+            ("merge='nearest'", dict(merge="nearest")),
+        ):
             gmap, _, _ = fuse([models[i] for i in idx], [poses[i] for i in idx], **kwargs)
-            candidates.append((f"GaussianMixtureMap(merge={label!r}) of the other frames", gmap))
+            candidates.append((f"GaussianMixtureMap({label}) of the other frames", gmap))
         rows = []
         for label, model in candidates:
             model = getattr(model, "model_", model)

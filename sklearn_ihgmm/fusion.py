@@ -64,7 +64,10 @@ lambda_max(Sigma_2))`` (the log-determinant term is never negative), tested for 
 pair of a new and a map component, so no pair is missed and the distance itself is
 computed only for those within it.
 
-The global weights are the masses over their total. Accuracy, size, growth and the
+The global weights are the masses over their total, or with ``weights="surface"`` the
+share of the grid's cells each component explains (:func:`surface_weights`: how a fit
+on voxel-filtered points weighs its leaves, whatever how often a surface was seen).
+Accuracy, size, growth and the
 cost of ``add`` of both rules on real and synthetic sequences are measured by
 ``benchmarks/bench_fusion.py`` and tabulated in the user guide.
 
@@ -116,11 +119,15 @@ __all__ = [
     "criterion_prefers_merge",
     "gaussian_distance",
     "merge_moments",
+    "surface_weights",
 ]
 
 _DISTANCES = ("hellinger", "bhattacharyya")
 _DEFAULT_HELLINGER = {"nearest": 0.9, "criterion": 0.999}
 _MERGES = ("criterion", "nearest")
+_WEIGHTS = ("mass", "surface")
+_SURFACE_SAMPLES = 256  # samples of a component for weights="surface", at least
+_SURFACE_SAMPLES_MAX = 16384  # and at most (four per cell of its footprint between)
 _EMPTY_DIGEST = _delta.state_digest(
     np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), 0, 0, 0.0
 )
@@ -239,6 +246,75 @@ def _merge_moments(m, mu_i, c_i):
     dev = mu_i - mu
     cov = np.einsum("i,ijk->jk", m, c_i + dev[:, :, None] * dev[:, None, :]) / total
     return float(total), mu, 0.5 * (cov + cov.T)
+
+
+def surface_weights(masses, means, covariances, grid_size=0.1):
+    """Mixture weights by the surface each Gaussian explains (``weights="surface"``).
+
+    Each component is represented by 256 fixed samples (a pattern uniform in its
+    ellipsoid with exactly its mean and covariance), each sample weighing the
+    component's mass over 256. Every cell of the grid (side ``grid_size``, aligned at
+    its multiples) that holds a sample counts once, shared between the components in
+    proportion to the mass they put in it; a component's weight is its total share
+    over the number of cells. This is how a fit on voxel-filtered points weighs its
+    leaves (by the cells they hold), whereas the masses count how often a surface was
+    seen.
+
+    Parameters
+    ----------
+    masses : array-like of shape (n,)
+        Positive masses.
+    means : array-like of shape (n, 3)
+    covariances : array-like of shape (n, 3, 3)
+    grid_size : float, default=0.1
+
+    Returns
+    -------
+    weights : ndarray of shape (n,)
+        Positive, summing to one.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm.fusion import surface_weights
+    >>> wall = np.diag([0.1, 0.1, 1e-4])  # two equal walls, one seen ten times as often
+    >>> w = surface_weights([1000, 100], [[0, 0, 0], [0, 0, 1]], [wall, wall])
+    >>> np.round(w, 2).tolist()
+    [0.5, 0.5]
+    """
+    from .metrics import point_cells
+
+    m = np.asarray(masses, dtype=float)
+    if m.ndim != 1 or m.shape[0] == 0 or not np.all(np.isfinite(m)) or np.any(m <= 0):
+        raise ValueError("masses must be a non-empty 1-D array of finite positive numbers.")
+    _, mu, c = check_mixture(m / m.sum(), means, covariances)
+    if mu.shape[1] != 3:
+        raise ValueError(f"surface_weights needs 3-D Gaussians; got {mu.shape[1]} features.")
+    if isinstance(grid_size, bool) or not (isinstance(grid_size, Real) and grid_size > 0):
+        raise ValueError(f"grid_size must be a positive number; got {grid_size!r}.")
+    k = m.shape[0]
+    # enough samples to reach every cell of a component's footprint: its ellipse (the
+    # pattern's radius, sqrt 5 sigma, on its two largest axes) in cells, four times
+    lam = np.linalg.eigvalsh(c)
+    footprint = 5.0 * np.pi * np.sqrt(lam[:, 1] * lam[:, 2]) / grid_size**2 + 1.0
+    steps = np.ceil(np.log(np.maximum(4.0 * footprint / _SURFACE_SAMPLES, 1.0)) / np.log(4.0))
+    n = np.minimum(_SURFACE_SAMPLES * 4**steps, _SURFACE_SAMPLES_MAX).astype(np.int64)
+    chol = np.linalg.cholesky(c)
+    samples, sample_mass, owner = [], [], []
+    for size in np.unique(n).tolist():
+        rows = np.flatnonzero(n == size)
+        pattern = _unit_pattern(size)
+        samples.append(
+            (mu[rows, None, :] + np.einsum("kij,nj->kni", chol[rows], pattern)).reshape(-1, 3)
+        )
+        sample_mass.append(np.repeat(m[rows] / size, size))
+        owner.append(np.repeat(rows, size))
+    cells, _ = point_cells(np.ascontiguousarray(np.vstack(samples)), float(grid_size))
+    sample_mass = np.concatenate(sample_mass)
+    cell_mass = np.bincount(cells, weights=sample_mass)
+    share = sample_mass / cell_mass[cells]
+    weights = np.bincount(np.concatenate(owner), weights=share, minlength=k)
+    return weights / weights.sum()
 
 
 # ------------------------------------------------ criterion-gated merges
@@ -454,13 +530,25 @@ class GaussianMixtureMap(BaseEstimator):
     min_depth, max_depth : float, float or None
         Depth range of depth images, metres (see
         :class:`~sklearn_ihgmm.depth.DepthMapTransformer`).
+    weights : {"mass", "surface"}, default="mass"
+        The weights of the map's mixture (``weights_``, ``model_``, :meth:`to_bytes`).
+        ``"mass"``: the masses over their total, so a surface seen in many frames
+        weighs as many times more. ``"surface"``: the share of the surface each
+        component explains, as a fit on voxel-filtered points weighs its leaves: 256
+        fixed samples of every component (each weighing its mass over 256) are put in
+        the cells of the estimator's ``grid_size``, every cell counts once, shared
+        between the components in proportion to the mass they put in it. The masses,
+        merges and deltas are the same either way; only the weights differ (R does not
+        depend on them; the mean log-likelihood of the frames' points rises, see the
+        user guide). Computed when first asked for after a change, in about
+        ``n_components * 256`` samples' time; 3-D maps only.
 
     Attributes
     ----------
     masses_ : ndarray of shape (n_components,)
         Points each component stands for.
     weights_ : ndarray of shape (n_components,)
-        ``masses_ / masses_.sum()``.
+        ``masses_ / masses_.sum()``, or the surface shares (``weights="surface"``).
     means_ : ndarray of shape (n_components, 3)
     covariances_ : ndarray of shape (n_components, 3, 3)
     n_components_ : int
@@ -506,6 +594,7 @@ class GaussianMixtureMap(BaseEstimator):
         "voxel_size": [Interval(Real, 0, None, closed="neither"), None],
         "min_depth": [Interval(Real, 0, None, closed="left")],
         "max_depth": [Interval(Real, 0, None, closed="neither"), None],
+        "weights": [StrOptions(set(_WEIGHTS))],
     }
 
     def __init__(
@@ -519,6 +608,7 @@ class GaussianMixtureMap(BaseEstimator):
         voxel_size=0.1,
         min_depth=0.0,
         max_depth=None,
+        weights="mass",
     ):
         self.merge_threshold = merge_threshold
         self.distance = distance
@@ -528,6 +618,7 @@ class GaussianMixtureMap(BaseEstimator):
         self.voxel_size = voxel_size
         self.min_depth = min_depth
         self.max_depth = max_depth
+        self.weights = weights
 
     # ----------------------------------------------------------- parameters
     def _bhattacharyya_threshold(self):
@@ -536,6 +627,8 @@ class GaussianMixtureMap(BaseEstimator):
             raise ValueError(f"distance must be one of {_DISTANCES}; got {self.distance!r}.")
         if self.merge not in _MERGES:
             raise ValueError(f"merge must be one of {_MERGES}; got {self.merge!r}.")
+        if self.weights not in _WEIGHTS:
+            raise ValueError(f"weights must be one of {_WEIGHTS}; got {self.weights!r}.")
         t = self.merge_threshold
         if t is None:
             h = _DEFAULT_HELLINGER[self.merge]
@@ -563,7 +656,25 @@ class GaussianMixtureMap(BaseEstimator):
     @property
     def weights_(self):
         self._check_started()
-        return self._masses / self._masses.sum()
+        return self._weights().copy()
+
+    def _weights(self):
+        if self.weights != "surface":
+            return self._masses / self._masses.sum()
+        if self._surface is None:
+            if self._means.shape[1] != 3:
+                raise ValueError(
+                    f"weights='surface' needs a 3-D map; this one has {self._means.shape[1]} "
+                    "features. Use weights='mass'."
+                )
+            self._surface = surface_weights(self._masses, self._means, self._covs, self._grid())
+        return self._surface
+
+    def _grid(self):
+        from ._estimator import IHGaussianMixture
+
+        est = self.estimator if self.estimator is not None else IHGaussianMixture()
+        return float(est.grid_size)
 
     @property
     def means_(self):
@@ -588,11 +699,12 @@ class GaussianMixtureMap(BaseEstimator):
     @property
     def model_(self):
         self._check_started()
-        if self._model is None:
+        if self._model is None or self._model_weights != self.weights:
             from ._estimator import IHGaussianMixture
 
             cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
-            self._model = fitted_from_params(cls, self.weights_, self._means, self._covs)
+            self._model = fitted_from_params(cls, self._weights(), self._means, self._covs)
+            self._model_weights = self.weights
         return self._model
 
     def to_bytes(self, precision="float32"):
@@ -772,7 +884,7 @@ class GaussianMixtureMap(BaseEstimator):
         self._n_frames, self._n_merged = f["n_frames"], f["n_merged"]
         self._frame_mass_total = f["mass_total"]
         self._digests[self._version] = new_digest
-        self._model = None
+        self._model = self._surface = None
         return self
 
     # ------------------------------------------------------------------ add
@@ -936,7 +1048,7 @@ class GaussianMixtureMap(BaseEstimator):
         self._n_frames += 1
         self._frame_mass_total += float(masses.sum())
         self._digests[self._version] = self._digest()
-        self._model = None
+        self._model = self._surface = None
         return self
 
     def _reset_state(self, d):
@@ -947,7 +1059,7 @@ class GaussianMixtureMap(BaseEstimator):
         self._n_frames, self._frame_mass_total, self._n_merged = 0, 0.0, 0
         self._removed = {}  # id -> version that removed it
         self._digests = {0: self._digest()}
-        self._model = None
+        self._model = self._surface = None
 
     def _digest(self):
         return _delta.state_digest(
