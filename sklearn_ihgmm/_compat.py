@@ -151,3 +151,18 @@ def reload_numba_config():
     config = sys.modules.get("numba.core.config")
     if config is not None and hasattr(config, "reload_config"):
         config.reload_config()
+
+
+def numba_has_cached_code(dispatcher):
+    """Whether numba's on-disk cache holds machine code of ``dispatcher`` for this CPU.
+
+    True or False; None when numba's cache internals (``_cache._cache_file``,
+    ``magic_tuple``) are not where numba 0.59-0.68 keeps them. An index written
+    for older source, another numba or another CPU does not count.
+    """
+    try:
+        index = dispatcher._cache._cache_file._load_index()
+        magic = dispatcher.targetctx.codegen().magic_tuple()
+    except (AttributeError, OSError, EOFError, ValueError, TypeError):
+        return None
+    return any(isinstance(key, tuple) and len(key) > 1 and key[1] == magic for key in index)

@@ -867,7 +867,7 @@ def build_parser():
     )
     add_camera_arguments(demo, "camera (needed with --input)")
     add_depth_arguments(demo)
-    demo.set_defaults(run=run_demo)
+    demo.set_defaults(run=run_demo, kernel_parts=DEPTH_TO_MODEL)
 
     compress = sub.add_parser(
         "compress",
@@ -933,7 +933,7 @@ def build_parser():
     )
     add_camera_arguments(compress)
     add_depth_arguments(compress)
-    compress.set_defaults(run=run_compress)
+    compress.set_defaults(run=run_compress, kernel_parts=DEPTH_TO_MODEL)
 
     info = sub.add_parser(
         "info",
@@ -1019,7 +1019,7 @@ def build_parser():
     )
     add_camera_arguments(fuse)
     add_depth_arguments(fuse)
-    fuse.set_defaults(run=run_fuse)
+    fuse.set_defaults(run=run_fuse, kernel_parts=DEPTH_TO_MODEL)
 
     reg = sub.add_parser(
         "register",
@@ -1059,7 +1059,7 @@ def build_parser():
         help="register each frame to the map so far (default) or the previous frame",
     )
     add_camera_arguments(trk)
-    trk.set_defaults(run=run_track)
+    trk.set_defaults(run=run_track, kernel_parts=DEPTH_TO_MODEL)
     gmap = sub.add_parser(
         "map",
         help="a TUM-style folder to one global map, with a picture",
@@ -1112,14 +1112,18 @@ def build_parser():
     )
     add_camera_arguments(gmap)
     add_depth_arguments(gmap)
-    gmap.set_defaults(run=run_map)
+    gmap.set_defaults(run=run_map, kernel_parts=DEPTH_TO_MODEL)
 
     warm = sub.add_parser(
         "warmup",
         help="compile the kernels ahead of time (e.g. in a Dockerfile)",
         description="Compile every numba kernel the commands use and cache it on disk, so "
         "that the first real run starts at full speed (the first run after an "
-        "install otherwise compiles them, over a minute on 2 cores).",
+        "install otherwise compiles them, one at a time). The kernels are compiled in "
+        "parallel processes, one per core.",
+    )
+    warm.add_argument(
+        "--jobs", type=n_jobs, default=-1, help="processes that compile at once (-1: all cores)"
     )
     warm.set_defaults(run=run_warmup)
     return parser
@@ -1134,12 +1138,39 @@ COMPILE_SECONDS = 45
 def run_warmup(args):
     from .warmup import cache_dir, warmup
 
-    seconds = warmup()
+    seconds = warmup(n_jobs=args.jobs)
     print(
         f"kernels ready in {seconds:.1f} s (cached in {cache_dir()}); later runs start "
         "without compiling"
     )
     return EXIT_OK
+
+
+#: The warm-up parts (:mod:`sklearn_ihgmm.warmup`) of the commands that turn depth
+#: images into models; their first run compiles them in parallel.
+DEPTH_TO_MODEL = ("fit", "depth")
+
+
+def _compile_notice():
+    return (
+        f"ihgmm: compiling kernels, first run only, about {COMPILE_SECONDS} s "
+        "(`ihgmm warmup` does it ahead of time)"
+    )
+
+
+def _compile_in_parallel_if_cold(parts, listener):
+    """On a cold cache, compile the command's kernels on every core before it starts."""
+    from .warmup import warm_up_if_cold
+
+    def announce():
+        print(_compile_notice(), file=sys.stderr, flush=True)
+        if listener is not None:
+            listener.said = True
+
+    try:
+        warm_up_if_cold(parts, announce=announce)
+    except Exception:  # noqa: BLE001 - a speed-up only: the kernels compile on first use
+        pass
 
 
 def _announce_compilation():
@@ -1161,12 +1192,7 @@ def _announce_compilation():
             if self.said or not getattr(func, "__module__", "").startswith("sklearn_ihgmm"):
                 return
             self.said = True
-            print(
-                f"ihgmm: compiling kernels, first run only, about {COMPILE_SECONDS} s "
-                "(`ihgmm warmup` does it ahead of time)",
-                file=sys.stderr,
-                flush=True,
-            )
+            print(_compile_notice(), file=sys.stderr, flush=True)
 
         def on_end(self, ev):
             pass
@@ -1191,6 +1217,8 @@ def main(argv=None):
     formatwarning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
     listener = _announce_compilation()
     try:
+        if getattr(args, "kernel_parts", None):
+            _compile_in_parallel_if_cold(args.kernel_parts, listener)
         return _run(args)
     finally:
         warnings.formatwarning = formatwarning

@@ -1,16 +1,40 @@
 """Compile the numba kernels ahead of time, e.g. in a Dockerfile or at deployment.
 
 The kernels are compiled on their first call and cached on disk (see
-``_numba_config``), so only the first run after an install pays for it. A
-small synthetic scene run through every command's code path (depth image to
-points, for uint16 and float images; the three criteria; the accuracy metrics;
-fusion; rendering) compiles every kernel those paths call.
+``_numba_config``), so only the first run after an install pays for it. numba
+compiles one kernel at a time, in one process, so :func:`warmup` splits the
+work into *parts* that share no kernel and compiles them in parallel worker
+processes, one per core, into the same cache; the calling process then loads
+them from there. A part runs a small input through the code paths of some
+commands, which compiles every kernel those paths call, for the same argument
+types as real data:
+
+``fit``
+    the hierarchy, for the three built-in criteria (the largest kernels);
+``depth``
+    synthetic depth images, depth images to points (uint16 and float images),
+    Euclidean segments and the accuracy metrics;
+``map`` and ``render``
+    fusion, and rendering and registration; they call the fit kernels, so they
+    run after ``fit`` and ``depth``.
+
+The ``ihgmm`` commands call :func:`warm_up_if_cold` first, so that the first
+command after an install compiles in parallel too.
 """
 
 import os
+import subprocess
+import sys
 import time
 
-__all__ = ["warmup", "cache_dir"]
+__all__ = ["warmup", "cache_dir", "warm_up_if_cold"]
+
+#: The parts, in waves: the parts of a wave share no kernel and run at once; a wave
+#: starts when the one before has ended (its kernels are then loaded, not compiled).
+WAVES = (("fit", "depth"), ("map", "render"))
+PARTS = tuple(part for wave in WAVES for part in wave)
+
+_PACKAGE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def cache_dir():
@@ -22,8 +46,17 @@ def cache_dir():
     return os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels", "__pycache__")
 
 
-def warmup():
+def warmup(n_jobs=-1, parts=PARTS):
     """Compile (or load from the cache) every kernel the ``ihgmm`` commands use.
+
+    Parameters
+    ----------
+    n_jobs : int, default=-1
+        Worker processes that compile at once; -1 for one per core, 1 to
+        compile in this process only (no worker process).
+    parts : sequence of str, default=PARTS
+        Which parts to compile (see the module docstring): any of
+        ``"fit"``, ``"depth"``, ``"map"`` and ``"render"``.
 
     Returns
     -------
@@ -34,31 +67,200 @@ def warmup():
     Examples
     --------
     >>> from sklearn_ihgmm.warmup import warmup
-    >>> warmup() >= 0
+    >>> warmup(n_jobs=1, parts=["depth"]) >= 0
     True
     """
+    unknown = sorted(set(parts) - set(PARTS))
+    if unknown:
+        raise ValueError(f"unknown warm-up part(s) {unknown}; choose among {list(PARTS)}.")
+    if n_jobs == -1:
+        n_jobs = os.cpu_count() or 1
+    if not (isinstance(n_jobs, int) and n_jobs >= 1):
+        raise ValueError(f"n_jobs must be -1 or a positive number of processes, got {n_jobs!r}.")
+    start = time.perf_counter()
+    for wave in WAVES:
+        _run_wave([part for part in wave if part in parts], n_jobs, check=True)
+    return time.perf_counter() - start
+
+
+def warm_up_if_cold(parts=("fit", "depth"), announce=None):
+    """Compile ``parts`` in parallel when their kernels are not cached yet.
+
+    Called by the ``ihgmm`` commands before their work. Does nothing when the
+    kernels are cached (for this numba, CPU and source), on one core, when
+    only one part of a wave is cold, or when numba's cache cannot be
+    inspected: the kernels then compile on first use, one at a time, as
+    usual. A worker that fails is ignored for the same reason.
+
+    Parameters
+    ----------
+    parts : sequence of str, default=("fit", "depth")
+        The parts the command needs (see the module docstring).
+    announce : callable, default=None
+        Called with no argument just before compiling starts.
+
+    Returns
+    -------
+    compiled : bool
+        Whether a wave was compiled in parallel.
+    """
+    n_jobs = os.cpu_count() or 1
+    if n_jobs < 2:
+        return False
+    waves = [[p for p in wave if p in parts and not _part_is_cached(p)] for wave in WAVES]
+    waves = [wave for wave in waves if len(wave) > 1]
+    if waves and announce is not None:
+        announce()
+    for wave in waves:
+        _run_wave(wave, n_jobs, check=False)
+    return bool(waves)
+
+
+# ----------------------------------------------------------------- workers
+def _run_wave(parts, n_jobs, check):
+    """Run ``parts``: the first here, the others in fresh Python processes at once.
+
+    The worker processes write their kernels to the cache; this process then
+    loads them from there when it runs their parts (``check``) or when the
+    command calls them. A failed worker's part runs here when ``check`` (so a
+    real error shows as itself), else it is left to compile on first use.
+    """
+    if not parts:
+        return
+    workers = [_start_worker(part) for part in parts[1 : max(n_jobs, 1)]]
+    run_part(parts[0])
+    for part, proc in zip(parts[1:], workers):
+        proc.communicate()
+        if check:
+            run_part(part)  # loads what the worker compiled, or compiles what it did not
+    for part in parts[len(workers) + 1 :]:  # more parts than processes
+        run_part(part)
+
+
+def _start_worker(part):
+    # the same copy of the package as this process, wherever it was imported from
+    code = (
+        "import sys\n"
+        f"if {_PACKAGE_PARENT!r} not in sys.path: sys.path.insert(0, {_PACKAGE_PARENT!r})\n"
+        "from sklearn_ihgmm.warmup import run_part\n"
+        "run_part(sys.argv[1])"
+    )
+    return subprocess.Popen(
+        [sys.executable, "-c", code, part],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def run_part(part):
+    """Run the small inputs of one part through its code paths (compiles or loads)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # tiny synthetic inputs: not the user's data
+        _RUNNERS[part]()
+
+
+def _points(n=600, seed=0):
+    """Noisy points on three planes of a box corner, in metres (no kernel needed)."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    uv = rng.uniform(0.0, 2.0, size=(n, 2))
+    planes = np.zeros((n, 3))
+    side = np.arange(n) % 3
+    for axis in range(3):
+        rows = side == axis
+        others = [a for a in range(3) if a != axis]
+        planes[np.ix_(rows, others)] = uv[rows]
+    return planes + rng.normal(0.0, 0.005, size=planes.shape) + [0.0, 0.0, 2.0]
+
+
+def _sequence():
+    from .camera import Intrinsics
+    from .datasets import make_depth_sequence
+
+    seq = make_depth_sequence(2, width=160, height=120, seed=0)
+    return seq, Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale)
+
+
+def _fit_part():
+    from ._estimator import IHGaussianMixture
+
+    X = _points()
+    # no segmentation here: the segments' kernels are the depth part's. "E" last:
+    # only it needs the voxel cells, whose sort and cell kernels the depth part
+    # compiles meanwhile (so they load from the cache here, not compile twice)
+    for criterion in ("aic", "bic", "E"):
+        IHGaussianMixture(criterion, segment_distance=None).fit(X)
+
+
+def _depth_part():
     import numpy as np
 
     from ._estimator import IHGaussianMixture
-    from .camera import Intrinsics
-    from .datasets import make_depth_sequence
     from .depth import DepthMapTransformer
-    from .fusion import GaussianMixtureMap
     from .metrics import compression_rate, coverage_rate, reconstruction_accuracy
-    from .render import render_depth
+    from .segmentation import segment_labels
 
-    start = time.perf_counter()
-    seq = make_depth_sequence(2, width=160, height=120, seed=0)
-    camera = Intrinsics(seq.fx, seq.fy, seq.cx, seq.cy, seq.depth_scale)
+    # first the metrics, on a mixture made without fitting (fitting is the fit
+    # part's job): the hierarchy's reconstruction term calls the same cell-count
+    # kernels, late in its compile, and then loads them from the cache
+    X = _points()
+    parts = np.arange(len(X)) % 3
+    means = np.array([X[parts == k].mean(axis=0) for k in range(3)])
+    covs = np.array([np.cov(X[parts == k].T) + 1e-6 * np.eye(3) for k in range(3)])
+    model = IHGaussianMixture.from_params(np.full(3, 1 / 3), means, covs)
+    reconstruction_accuracy(X, model)
+    coverage_rate(X, model)
+    compression_rate(X, model)
+    seq, camera = _sequence()
     for depth in (seq.depth[0], seq.depth[0].astype(np.float64)):  # PNGs, and float images
         points = DepthMapTransformer.from_intrinsics(camera).fit_transform(depth)
-    for criterion in ("E", "aic", "bic"):
-        model = IHGaussianMixture(criterion).fit(points)
-    reconstruction_accuracy(points, model)
-    coverage_rate(points, model)
-    compression_rate(points, model)
+    segment_labels(points, 0.3)
+
+
+def _map_part():
+    from .fusion import GaussianMixtureMap
+
+    seq, camera = _sequence()
     fused = GaussianMixtureMap(intrinsics=camera)
     for depth, pose in zip(seq.depth, seq.poses):
         fused.add(depth, pose=pose)
-    render_depth(fused, camera.fx, camera.fy, camera.cx, camera.cy, 32, 24, pose=seq.poses[0])
-    return time.perf_counter() - start
+
+
+def _render_part():
+    from ._estimator import IHGaussianMixture
+    from .registration import register
+    from .render import render_depth
+
+    seq, camera = _sequence()
+    model = IHGaussianMixture().fit(_points())
+    render_depth(model, camera.fx, camera.fy, camera.cx, camera.cy, 32, 24, pose=seq.poses[0])
+    register(model, model)
+
+
+_RUNNERS = {"fit": _fit_part, "depth": _depth_part, "map": _map_part, "render": _render_part}
+
+
+# ------------------------------------------------------------- cold or warm
+#: One kernel per part that only that part's code path compiles: when it is
+#: cached, the part ran to the end before (a part compiles its kernels in order).
+_SENTINELS = {
+    "fit": ("hierarchy", "fit_hierarchy"),
+    "depth": ("grid", "union_cell_count"),
+    "map": ("fusion", "merge_pairs"),
+    "render": ("registration", "cross_term"),
+}
+
+
+def _part_is_cached(part):
+    import importlib
+
+    from ._compat import numba_has_cached_code
+
+    module, name = _SENTINELS[part]
+    kernel = getattr(importlib.import_module(f"sklearn_ihgmm._kernels.{module}"), name)
+    cached = numba_has_cached_code(kernel)
+    return True if cached is None else cached  # None: cannot tell, so do not spawn

@@ -1,0 +1,142 @@
+"""The warm-up: parts compiled in parallel processes, cold-cache detection, the CLI."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numba
+import pytest
+
+from sklearn_ihgmm import warmup as warmup_module
+from sklearn_ihgmm._compat import numba_has_cached_code
+from sklearn_ihgmm.cli import main
+from sklearn_ihgmm.warmup import PARTS, WAVES, warm_up_if_cold, warmup
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_waves_hold_every_part_once():
+    assert sorted(PARTS) == sorted({part for wave in WAVES for part in wave})
+    assert set(warmup_module._RUNNERS) == set(PARTS) == set(warmup_module._SENTINELS)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"parts": ["fit", "mesh"]}, r"unknown warm-up part\(s\) \['mesh'\]; choose among"),
+        ({"n_jobs": 0}, r"n_jobs must be -1 or a positive number of processes, got 0"),
+        ({"n_jobs": 1.5}, r"n_jobs must be -1 or a positive number of processes, got 1.5"),
+    ],
+)
+def test_warmup_refuses_bad_arguments(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        warmup(**kwargs)
+
+
+def test_cli_warmup_refuses_zero_jobs(capsys):
+    with pytest.raises(SystemExit):
+        main(["warmup", "--jobs", "0"])
+    assert "argument --jobs" in capsys.readouterr().err
+
+
+def test_has_cached_code_follows_numba_s_own_cache(tmp_path, monkeypatch):
+    """False before the first call, True once numba has written the kernel's cache."""
+    module = tmp_path / "probe_kernel_mod.py"
+    module.write_text("import numba\n\n@numba.njit(cache=True)\ndef twice(x):\n    return 2 * x\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import probe_kernel_mod
+
+    assert numba_has_cached_code(probe_kernel_mod.twice) is False
+    assert probe_kernel_mod.twice(2.0) == 4.0
+    assert numba_has_cached_code(probe_kernel_mod.twice) is True
+    # a kernel without a disk cache cannot tell
+    assert numba_has_cached_code(numba.njit(lambda x: x)) is None
+
+
+def test_no_worker_when_cached_or_on_one_core(monkeypatch):
+    started = []
+    monkeypatch.setattr(warmup_module, "_start_worker", lambda part: started.append(part))
+    monkeypatch.setattr(warmup_module, "_part_is_cached", lambda part: True)
+    assert warm_up_if_cold(("fit", "depth")) is False
+    monkeypatch.setattr(warmup_module, "_part_is_cached", lambda part: False)
+    monkeypatch.setattr(os, "cpu_count", lambda: 1)
+    assert warm_up_if_cold(("fit", "depth")) is False
+    assert started == []
+
+
+def test_a_failed_worker_is_run_here_by_warmup(monkeypatch):
+    """warmup() runs a part whose worker failed in-process, so its error shows."""
+    ran = []
+
+    class Failed:
+        returncode = 1
+
+        def communicate(self):
+            return b"", b""
+
+    monkeypatch.setattr(warmup_module, "_start_worker", lambda part: Failed())
+    monkeypatch.setattr(warmup_module, "run_part", lambda part: ran.append(part))
+    warmup(n_jobs=2, parts=["fit", "depth"])
+    assert ran == ["fit", "depth"]
+    ran.clear()
+    # the commands' cold start leaves it to compile on first use instead
+    monkeypatch.setattr(warmup_module, "_part_is_cached", lambda part: False)
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    said = []
+    assert warm_up_if_cold(("fit", "depth"), announce=lambda: said.append(1)) is True
+    assert ran == ["fit"] and said == [1]
+
+
+_COUNT = textwrap.dedent(
+    """
+    import contextlib, io, json, sys
+    from numba.core import event
+
+    compiled = []
+
+    class Count(event.Listener):
+        def on_start(self, ev):
+            func = ev.data["dispatcher"].py_func
+            if func.__module__.startswith("sklearn_ihgmm"):
+                compiled.append(func.__module__.rsplit(".", 1)[-1])
+
+        def on_end(self, ev):
+            pass
+
+    event.register("numba:compile", Count())
+    from sklearn_ihgmm.cli import main
+
+    with contextlib.redirect_stdout(io.StringIO()) as out:
+        code = main(["demo", "--frames", "2", "--picture", ""])
+    print(json.dumps({"code": code, "compiled": compiled, "out": out.getvalue()}))
+    """
+)
+
+
+def _demo_in_fresh_process(cache):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), PYTHONPATH=str(ROOT))
+    out = subprocess.run(
+        [sys.executable, "-c", _COUNT], env=env, capture_output=True, text=True, cwd=cache
+    )
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1]), out.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one core: nothing runs in parallel")
+def test_first_demo_compiles_the_depth_kernels_in_a_worker(tmp_path):
+    """On an empty cache the demo's process compiles only the fit part itself; a
+    worker process compiles the depth part meanwhile; the next run compiles nothing."""
+    first, err = _demo_in_fresh_process(tmp_path)
+    assert first["code"] == 0
+    assert err.count("ihgmm: compiling kernels, first run only") == 1
+    here = set(first["compiled"])
+    assert {"hierarchy", "em", "kmeans"} <= here  # the fit part, in this process
+    assert not here & {"voxel", "raster", "segment"}  # the depth part: by the worker
+    second, err = _demo_in_fresh_process(tmp_path)
+    assert second["compiled"] == [] and "compiling" not in err
+    table = [line[:52] for line in second["out"].splitlines()]
+    assert table == [line[:52] for line in first["out"].splitlines()]  # same numbers
