@@ -72,13 +72,15 @@ from ._kernels import registration as _k
 __all__ = ["register", "track", "RegistrationResult", "RegistrationWarning", "rotation_grid"]
 
 _METHODS = ("l2", "likelihood")
+_DEFAULT_SCALES = (0.02, 0.0)
 #: Pairs further apart than this many standard deviations (of the widest axes) are
 #: left out: their terms are below exp(-4.5) = 1 % of their peak.
 _N_SIGMA = 3.0
 #: How far the source may move before its candidate pairs are searched again (metres).
 _MARGIN = 0.05
-#: Step tolerance of the widened stages (radians and metres).
-_COARSE_TOL = 1e-3
+#: Step tolerance of the widened stages (radians and metres): 1e-3 and 3e-3 give the
+#: same errors on the TUM pairs to 0.001 cm, 3e-3 in fewer steps.
+_COARSE_TOL = 3e-3
 #: Up to this many component pairs, all are checked directly instead of by a k-d tree.
 _BRUTE_FORCE = 65536
 #: A mixture whose smallest standard deviation is below this fraction of its largest
@@ -150,7 +152,7 @@ class RegistrationResult:
         self, pose, fitness, objective, converged, n_iter, information, n_pairs, message, seconds
     ):
         self.pose = pose
-        self.fitness = float(fitness)
+        self._fitness = fitness  # a float, or a function computing it when first read
         self.objective = float(objective)
         self.converged = bool(converged)
         self.n_iter = int(n_iter)
@@ -158,6 +160,13 @@ class RegistrationResult:
         self.n_pairs = int(n_pairs)
         self.message = message
         self.time = float(seconds)
+
+    @property
+    def fitness(self):
+        """Normalised overlap in [0, 1] (see the class docstring)."""
+        if callable(self._fitness):  # <p, p> and <q, q> cost a pass over each mixture
+            self._fitness = float(self._fitness())
+        return self._fitness
 
     @property
     def covariance(self):
@@ -181,7 +190,9 @@ class _Mixture:
         self.w, self.m, self.c = weights, means, covs
         self.lmax = np.empty(weights.shape[0])
         self.centroid = np.empty(3)
-        all_pd, self.flatness = _k.summarise(weights, means, covs, self.lmax, self.centroid)
+        all_pd, self.flatness, self.extent = _k.summarise(
+            weights, means, covs, self.lmax, self.centroid
+        )
         if not all_pd:
             raise ValueError(f"{name}: a covariance is not positive definite.")
         self.n_points = float(n_points)
@@ -242,15 +253,17 @@ def _as_mixture(obj, name):
                 f"{name} must have full covariances_ of shape ({w.shape[0]}, 3, 3) "
                 f"(covariance_type='full'); got {c.shape}."
             )
-        if not (np.isfinite(w).all() and np.isfinite(m).all() and np.isfinite(c).all()):
+        status, total = _k.check_parameters(w, m, c)  # one pass in numba: per call
+        if status == 1:
             raise ValueError(f"{name}: its parameters contain NaN or inf.")
-        if np.any(w < 0) or not w.sum() > 0:
+        if status == 2:
             raise ValueError(f"{name}: its weights_ must be non-negative with a positive sum.")
         sizes = getattr(obj, "masses_", None)
         if sizes is None:
             sizes = getattr(obj, "leaf_sizes_", None)
         n_points = float(np.sum(sizes)) if sizes is not None else float(w.shape[0])
-        return _Mixture(w / w.sum(), m, c, n_points, name)
+        w /= total
+        return _Mixture(w, m, c, n_points, name)
     try:
         points = np.array(obj, dtype=np.float64, order="C")
     except (TypeError, ValueError):
@@ -293,6 +306,10 @@ def _pose(R, t):
 
 
 def _check_scales(scales):
+    if (
+        isinstance(scales, tuple) and scales == _DEFAULT_SCALES
+    ):  # the common case, without numpy's per-call cost
+        return np.array(_DEFAULT_SCALES)
     try:
         arr = np.array(scales, dtype=np.float64).ravel()
     except (TypeError, ValueError):
@@ -313,9 +330,9 @@ def _pairs(src, tgt, R, t, s2, margin=_MARGIN):
     on the target's means (:meth:`scipy.spatial.cKDTree.sparse_distance_matrix`);
     below ``_BRUTE_FORCE`` pairs, checking every pair in numba is faster.
     """
-    moved = np.ascontiguousarray(src.m @ R.T + t)
     if src.n * tgt.n <= _BRUTE_FORCE:
-        return _k.all_pairs(moved, src.lmax, tgt.m, tgt.lmax, s2, _N_SIGMA, margin)
+        return _k.all_pairs_moved(R, t, src.m, src.lmax, tgt.m, tgt.lmax, s2, _N_SIGMA, margin)
+    moved = np.ascontiguousarray(src.m @ R.T + t)
     radius = _N_SIGMA * np.sqrt(src.lmax.max() + tgt.lmax.max() + s2) + margin
     found = cKDTree(moved).sparse_distance_matrix(tgt.tree, radius, output_type="ndarray")
     order = np.lexsort((found["j"], found["i"]))
@@ -422,16 +439,13 @@ def _fitness(src, tgt, pq):
 def _degeneracy(src, info):
     """Why the pose is not determined by ``info`` (a message), or None."""
     # rotation scaled by the source's extent, so that both blocks are in 1/m^2
-    spread = np.sum((src.m - src.centroid) ** 2, axis=1) + np.einsum("kii->k", src.c)
-    extent = np.sqrt(max(float(src.w @ spread), 1e-12))
-    D = np.r_[np.full(3, 1.0 / extent), np.ones(3)]
-    lam = np.linalg.eigvalsh(info / np.outer(D, D)) * extent**2
-    if not lam[-1] > 0:
+    weakest, largest = _k.weakest_curvature(info, max(src.extent, 1e-6))
+    if not largest > 0:
         return "the two mixtures do not overlap at the pose"
-    if lam[0] < _DEGENERATE_CURVATURE:
+    if weakest < _DEGENERATE_CURVATURE:
         return (
             f"the overlap does not constrain all six degrees of freedom (weakest "
-            f"curvature {max(lam[0], 0.0):.2g} / extent^2 < {_DEGENERATE_CURVATURE:g}; "
+            f"curvature {max(weakest, 0.0):.2g} / extent^2 < {_DEGENERATE_CURVATURE:g}; "
             "e.g. a single plane or a corridor)"
         )
     return None
@@ -465,7 +479,7 @@ def register(
     init=None,
     *,
     method="l2",
-    scales=(0.02, 0.0),
+    scales=_DEFAULT_SCALES,
     global_search=False,
     robust=False,
     outlier_density=1.0,
@@ -599,7 +613,10 @@ def _result(src, tgt, R, t, f, n_iter, status, hess, pairs, exact_l2, start):
     n_pairs = pairs[1].shape[0]
     # the last stage's f and curvature are those of <p, q> when it was exact L2
     pq = f if exact_l2 else (_overlap(src, tgt, R, t, pairs) if n_pairs else 0.0)
-    fitness = _fitness(src, tgt, pq)
+
+    def fitness():
+        return _fitness(src, tgt, pq)
+
     if exact_l2:
         info = hess / f if f > 0 else np.zeros((6, 6))
     else:

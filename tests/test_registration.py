@@ -348,11 +348,13 @@ def test_tum_pairs_and_odometry():
         assert ate <= 0.02
 
 
-def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path):
+def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path, monkeypatch):
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "docs" / "_ext" / "registration_table.py"
+    ext = Path(__file__).resolve().parents[1] / "docs" / "_ext"
+    monkeypatch.syspath_prepend(str(ext))  # it reuses perf_table's helpers
+    path = ext / "registration_table.py"
     spec = importlib.util.spec_from_file_location("registration_table", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

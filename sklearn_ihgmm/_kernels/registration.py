@@ -25,6 +25,13 @@ from numba import njit
 
 LOG_2PI = np.log(2.0 * np.pi)
 _NORM = np.exp(-1.5 * LOG_2PI)
+#: The step is rescaled to the maximum of the parabola through f(0), f'(0), f(1) when
+#: that lies beyond this many steps (Gauss-Newton's curvature too high) ...
+_LONGER = 1.5
+#: ... or short of this fraction of the step (curvature too low: on the TUM pairs the
+#: exact curvature is up to 2x Gauss-Newton's in one direction, whose steps then
+#: overshoot and oscillate; shortening halved the iterations, 26 to 14 median).
+_SHORTER = 0.7
 
 
 @njit(cache=True)
@@ -347,15 +354,16 @@ def optimise(
             lam *= 4.0
         if not improved:
             return f, n_iter, 3
-        # Gauss-Newton overstates the curvature where pairs overlap only partly, so its
-        # steps fall short: try the maximum of the parabola through f(0), f'(0), f(1)
+        # Gauss-Newton misstates the curvature where pairs overlap only partly, so its
+        # steps fall short or overshoot: try the maximum of the parabola through
+        # f(0), f'(0), f(1)
         slope = 0.0
         for a in range(6):
             slope += grad[a] * xi[a]
         curv = f_new - f - slope
         if curv < 0.0:
             alpha = min(-slope / (2.0 * curv), 8.0)
-            if alpha > 1.5:
+            if alpha > _LONGER or alpha < _SHORTER:
                 for a in range(6):
                     xi[a] *= alpha
                 _left_update(R, t, xi, R_try, t_try)
@@ -448,6 +456,36 @@ def all_pairs(src_m, src_l, tgt_m, tgt_l, s2, n_sigma, margin):
 
 
 @njit(cache=True)
+def all_pairs_moved(R, t, src_m, src_l, tgt_m, tgt_l, s2, n_sigma, margin):
+    """:func:`all_pairs` of the source means moved by ``x -> R x + t``."""
+    moved = np.empty_like(src_m)
+    for k in range(src_m.shape[0]):
+        for a in range(3):
+            moved[k, a] = (
+                t[a] + R[a, 0] * src_m[k, 0] + R[a, 1] * src_m[k, 1] + R[a, 2] * src_m[k, 2]
+            )
+    return all_pairs(moved, src_l, tgt_m, tgt_l, s2, n_sigma, margin)
+
+
+@njit(cache=True)
+def check_parameters(w, m, c):
+    """``(status, sum of w)``: status 1 if anything is NaN or inf, 2 if a weight is
+    negative or their sum is not positive, else 0."""
+    for x in (m.ravel(), c.ravel(), w):
+        for v in x:
+            if not np.isfinite(v):
+                return 1, 0.0
+    total = 0.0
+    for v in w:
+        if v < 0.0:
+            return 2, 0.0
+        total += v
+    if not total > 0.0:
+        return 2, total
+    return 0, total
+
+
+@njit(cache=True)
 def eigvalsh3(a00, a01, a02, a11, a12, a22):
     """Eigenvalues of a symmetric 3x3, ascending (trigonometric closed form)."""
     p1 = a01 * a01 + a02 * a02 + a12 * a12
@@ -473,8 +511,9 @@ def eigvalsh3(a00, a01, a02, a11, a12, a22):
 @njit(cache=True)
 def summarise(w, m, c, lmax, centroid):
     """Fill the largest eigenvalue of every covariance and the weighted centroid;
-    return ``(all_pd, flatness)`` with ``flatness`` the smallest over the largest
-    standard deviation of the whole mixture (0 for a plane)."""
+    return ``(all_pd, flatness, extent)`` with ``flatness`` the smallest over the
+    largest standard deviation of the whole mixture (0 for a plane) and ``extent``
+    its RMS distance from the centroid."""
     n = w.shape[0]
     all_pd = True
     for a in range(3):
@@ -495,7 +534,20 @@ def summarise(w, m, c, lmax, centroid):
                 tot[a, b] += w[k] * (c[k, a, b] + (m[k, a] - centroid[a]) * (m[k, b] - centroid[b]))
     lo, _, hi = eigvalsh3(tot[0, 0], tot[0, 1], tot[0, 2], tot[1, 1], tot[1, 2], tot[2, 2])
     flat = np.sqrt(max(lo, 0.0) / hi) if hi > 0.0 else 0.0
-    return all_pd, flat
+    return all_pd, flat, np.sqrt(max(tot[0, 0] + tot[1, 1] + tot[2, 2], 0.0))
+
+
+@njit(cache=True)
+def weakest_curvature(info, extent):
+    """Smallest eigenvalue of the 6x6 ``info`` with its rotation block scaled by
+    ``extent^2`` and its cross block by ``extent`` (all in 1 / m^2), times
+    ``extent^2``: the weakest direction's curvature per extent^2, and the largest."""
+    A = np.empty((6, 6))
+    for a in range(6):
+        for b in range(6):
+            A[a, b] = info[a, b] * (extent if a < 3 else 1.0) * (extent if b < 3 else 1.0)
+    lam = np.linalg.eigvalsh(A)
+    return lam[0] * extent * extent, lam[5]
 
 
 @njit(cache=True)
