@@ -13,9 +13,9 @@ percentile over the pairs, and the worst pair.
 
 Methods, all from the identity:
 
-- ``register`` (``method="l2"``, the default, also with ``robust=True``, and
-  ``"likelihood"``) on the two frames' ``IHGaussianMixture()`` models of their 0.1 m
-  voxel-filtered points; the fits are not timed.
+- ``register`` (``method="l2"`` with ``robust=True``, the default, also with
+  ``robust=False``, and ``"likelihood"``) on the two frames' ``IHGaussianMixture()``
+  models of their 0.1 m voxel-filtered points; the fits are not timed.
 - Open3D point-to-plane ICP and generalized ICP, and small_gicp GICP, on the raw points
   of the depth images (every valid pixel, ``depth_to_points``) voxel-downsampled at 0.02 m
   and 0.1 m, normals / covariances from 20 neighbours; maximum correspondence distance
@@ -124,20 +124,23 @@ def summarise(errs, times):
     }
 
 
-def pairs_table(frames, models, repeats):
-    methods = {}  # name -> (voxel, fn(i, j) -> pose)
-    for method in ("l2", "likelihood"):
-        methods[f"register ({method})"] = (
+def pairs_table(frames, models, repeats, quick=False):
+    methods = {  # name -> (voxel, fn(i, j) -> pose); the first is the default
+        "register (l2, robust: default)": (0.1, lambda i, j: register(models[i], models[j]).pose),
+        "register (l2, robust=False)": (
             0.1,
-            lambda i, j, m=method: register(models[i], models[j], method=m).pose,
-        )
-    methods["register (l2, robust=True)"] = (
-        0.1,
-        lambda i, j: register(models[i], models[j], robust=True).pose,
-    )
+            lambda i, j: register(models[i], models[j], robust=False).pose,
+        ),
+        "register (likelihood)": (
+            0.1,
+            lambda i, j: register(models[i], models[j], method="likelihood").pose,
+        ),
+    }
     raw = [depth_to_points(f.depth, 517.3, 516.5, 318.6, 255.3, 5000.0) for f in frames]
     for name, (prepare, align) in baselines().items():
-        for voxel in VOXELS:
+        if quick and name != "small_gicp GICP":
+            continue
+        for voxel in (0.1,) if quick else VOXELS:
             clouds = [prepare(p, voxel) for p in raw]
             methods[f"{name}|{voxel}"] = (
                 voxel,
@@ -167,7 +170,7 @@ def pairs_table(frames, models, repeats):
                     start = time.perf_counter()
                     poses[name, k] = fn(i, j)
                     best[name][k] = min(best[name][k], time.perf_counter() - start)
-        ours = np.median(1e3 * best["register (l2)"])
+        ours = np.median(1e3 * best[names[0]])
         for name, (voxel, _) in methods.items():
             ms = 1e3 * best[name]
             row = dict(
@@ -192,10 +195,10 @@ def odometry(frames, models):
     truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
     out = {}
     for name, gmap, robust in (
-        ("frame to previous", None, False),
-        ("frame to map", GaussianMixtureMap(), False),
-        ("frame to previous, robust=True", None, True),
-        ("frame to map, robust=True", GaussianMixtureMap(), True),
+        ("frame to previous (default)", None, True),
+        ("frame to map", GaussianMixtureMap(), True),
+        ("frame to previous, robust=False", None, False),
+        ("frame to map, robust=False", GaussianMixtureMap(), False),
     ):
         start = time.perf_counter()
         poses, results = track(models, map=gmap, return_results=True, robust=robust)
@@ -261,6 +264,11 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--json", help="write the results here")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="only the pairs, register against small_gicp at 0.1 m, and odometry (exploring)",
+    )
     args = parser.parse_args(argv)
     data = _common.shared_data()
     if data is None:
@@ -279,9 +287,11 @@ def main(argv=None):
             note="shared machine (2 cores, 7 concurrent jobs): times are loaded",
         ),
         settings=dict(repeats=args.repeats, trials=args.trials, threads=1),
-        pairs=pairs_table(frames, models, args.repeats),
+        pairs=pairs_table(frames, models, args.repeats, args.quick),
         odometry=odometry(frames, models),
     )
+    if args.quick:
+        return results
     A, B = maps_of([f.depth for f in frames], [f.pose for f in frames], "tum_fr1")
     results["two_maps_tum"] = two_maps(A, B, np.eye(4), args.trials, 0)
     print(f"two maps TUM: {results['two_maps_tum']}", file=sys.stderr)

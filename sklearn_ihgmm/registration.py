@@ -29,7 +29,7 @@ under the target (each source component counts by its weight; the uniform outlie
 density bounds the pull of components that have no partner), measured as the
 alternative in the registration benchmark.
 
-With ``robust=True`` (``"l2"`` only), the L2 optimum is followed by one
+With ``robust=True`` (the default; ``"l2"`` only), the L2 optimum is followed by one
 more exact stage in which every component of both sides counts by its weight times
 ``1 / (1 + d / 5)^2`` (Geman-McClure), ``d`` its squared Mahalanobis distance
 ``r^T (S_i + T_j)^-1 r`` to its nearest partner on the other side at that optimum:
@@ -98,9 +98,9 @@ _DEGENERATE_CURVATURE = 0.35
 #: (3, 5, 9, 15, 30 tried: 5 best in median translation at both gaps and in odometry).
 _ROBUST_SCALE = 5.0
 #: Step tolerance of the plain exact stage before ``robust``: the weights need its
-#: optimum only roughly (1e-6, 1e-5, 1e-4, 1e-3 tried: the same errors to 0.01 cm up
-#: to 1e-5, at two thirds of the time of 1e-6).
-_WEIGHTS_TOL = 1e-5
+#: optimum only roughly (1e-6, 1e-5, 1e-4, 3e-4, 1e-3 tried: the same errors to 0.01 cm
+#: in median up to 1e-4, at 0.92 times the time of 1e-5; 0.02 cm worse at 1e-3).
+_WEIGHTS_TOL = 1e-4
 
 
 class RegistrationWarning(UserWarning):
@@ -481,7 +481,7 @@ def register(
     method="l2",
     scales=_DEFAULT_SCALES,
     global_search=False,
-    robust=False,
+    robust=True,
     outlier_density=1.0,
     max_iter=100,
     tol=1e-6,
@@ -511,7 +511,7 @@ def register(
     global_search : bool, default=False
         Search over rotations for a pose without a guess (e.g. two robots' maps of
         the same place); see the module docstring. Costs about 0.1-0.3 s.
-    robust : bool, default=False
+    robust : bool, default=True
         With ``method="l2"`` and a last scale of 0: from the L2 optimum, one more
         stage in which every component of both sides counts by its weight times
         ``1 / (1 + d / 5)^2`` (Geman-McClure), ``d`` the squared Mahalanobis
@@ -519,9 +519,10 @@ def register(
         so that parts seen by only one side (the edges of the field of view) pull
         less. Symmetric; for two copies of one mixture it changes nothing.
         ``objective``, ``fitness`` and ``information`` are those of the plain
-        ``<p, q>`` at the returned pose. On the TUM frames more accurate in median
-        (0.62 against 0.69 cm one frame apart, 1.08 against 1.17 cm five apart) at
-        about 1.7 times the time; see the docs page "Registration".
+        ``<p, q>`` at the returned pose. False stops at the plain L2 optimum: on
+        the TUM frames less accurate in median (0.69 against 0.62 cm one frame
+        apart, 1.17 against 1.08 cm five apart) and in odometry, in about 0.65
+        times the time; see the docs page "Registration".
     outlier_density : float, default=1.0
         Uniform outlier density (per cubic metre) of ``method="likelihood"``.
     max_iter : int, default=100

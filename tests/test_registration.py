@@ -184,8 +184,8 @@ def test_robust_stage_reports_the_plain_objective(room, rng):
     pts = pts[pts[:, 2] < 0.6]
     part = IHGaussianMixture(random_state=2).fit(pts + rng.normal(0, 0.003, pts.shape))
     M = _motion([0.01, -0.02, 0.01], [0.02, 0.01, -0.01])
-    plain = register(part.apply_pose(M), room)
-    robust = register(part.apply_pose(M), room, robust=True)
+    plain = register(part.apply_pose(M), room, robust=False)
+    robust = register(part.apply_pose(M), room)  # robust=True is the default
     assert robust.converged and plain.converged
     assert _errors(np.linalg.inv(plain.pose) @ robust.pose)[0] > 1e-5  # a different pose
     src, tgt = _as_mixture(part.apply_pose(M), "s"), _as_mixture(room, "t")
@@ -315,8 +315,9 @@ def test_tum_pairs_and_odometry():
     """Measured levels on the shared TUM fr1/xyz frames (docs/registration.rst).
 
     The issue's targets of 0.6 cm (gap 1) and 1.0 cm (gap 5) median translation
-    error are NOT met (0.69 and 1.17 cm measured; 0.62 and 1.08 cm with robust=True);
-    these bounds guard the measured levels, the others are the targets.
+    error are NOT met (0.62 and 1.08 cm measured with the default robust=True,
+    0.69 and 1.17 cm with robust=False); these bounds guard the measured levels,
+    the others are the targets.
     """
     frames, models = _tum_models()
     bounds = {
@@ -341,7 +342,7 @@ def test_tum_pairs_and_odometry():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RegistrationWarning)
         to_map = track(models, map=GaussianMixtureMap())
-        to_previous = track(models, robust=True)  # 2.06 cm without: NOT met
+        to_previous = track(models)  # robust=True, the default (2.06 cm with False)
     truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
     for poses in (to_map, to_previous):
         ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
