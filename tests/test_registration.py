@@ -264,6 +264,50 @@ def test_bad_inputs(room):
         register(np.full((10, 3), np.nan), room)
 
 
+class _Mixture:
+    def __init__(self, weights, means, covariances):
+        self.weights_, self.means_, self.covariances_ = weights, means, covariances
+
+
+@pytest.mark.parametrize(
+    "part, value, match",
+    [
+        ("covariances_", np.nan, "NaN or inf"),
+        ("means_", np.inf, "NaN or inf"),
+        ("weights_", np.nan, "NaN or inf"),
+        ("weights_", -0.1, "non-negative with a positive sum"),
+    ],
+)
+def test_bad_mixture_parameters(room, part, value, match):
+    bad = _Mixture(room.weights_.copy(), room.means_.copy(), room.covariances_.copy())
+    getattr(bad, part).flat[1] = value
+    with pytest.raises(ValueError, match=f"source: its .*{match}"):
+        register(bad, room)
+    zero = _Mixture(np.zeros_like(room.weights_), room.means_, room.covariances_)
+    with pytest.raises(ValueError, match="target: its weights_ must be non-negative"):
+        register(room, zero)
+
+
+def test_fitness_is_the_normalised_overlap(room):
+    # <p, q> summed over every pair with scipy's normal density: independent of the kernels
+    other = IHGaussianMixture(random_state=1).fit(room.sample(2000)[0])
+    result = register(other, room)
+    R, t = result.pose[:3, :3], result.pose[:3, 3]
+
+    def inner(w, m, c, v, n, d):
+        return sum(
+            wi * vj * multivariate_normal(nj, ci + dj).pdf(mi)
+            for wi, mi, ci in zip(w, m, c)
+            for vj, nj, dj in zip(v, n, d)
+        )
+
+    moved = (other.weights_, other.means_ @ R.T + t, R @ other.covariances_ @ R.T)
+    target = (room.weights_, room.means_, room.covariances_)
+    expected = inner(*moved, *target) / np.sqrt(inner(*moved, *moved) * inner(*target, *target))
+    assert 0.5 < expected < 1.0
+    assert result.fitness == pytest.approx(expected, rel=1e-3)  # pairs beyond 3 sigma left out
+
+
 def test_rotation_grid_covers_so3():
     R = rotation_grid(256)
     np.testing.assert_allclose(
@@ -331,8 +375,9 @@ def test_tum_pairs_and_odometry():
                 warnings.simplefilter("ignore", RegistrationWarning)
                 for i in range(30 - gap):
                     truth = np.linalg.inv(frames[i + gap].pose) @ frames[i].pose
-                    pose = register(models[i], models[i + gap], robust=robust).pose
-                    errs.append(_errors(np.linalg.inv(truth) @ pose))
+                    result = register(models[i], models[i + gap], robust=robust)
+                    assert result.converged, (gap, i, result.message)
+                    errs.append(_errors(np.linalg.inv(truth) @ result.pose))
             errs = np.array(errs)
             assert np.median(errs[:, 0]) <= t_med
             assert np.degrees(np.median(errs[:, 1])) <= r_med
