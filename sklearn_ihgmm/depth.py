@@ -286,6 +286,22 @@ def _pixels_read(depth, stride):
     )
 
 
+def _image_points(depth, camera, pose, use_pose, stride, size):
+    """The points of a checked image: voxel means, or every valid pixel's (size None)."""
+    pose = np.array(pose)  # writable even if unpickled as a read-only memmap
+    depth = _pixels_read(depth, stride)
+    if size is None:
+        return _check_finite_points(backproject(depth, *camera, pose, use_pose, stride), camera)
+    inv_scale = uint16_reciprocal(camera[4]) if depth.dtype == np.uint16 else 0.0
+    out = depth_voxel_means(depth, *camera, pose, use_pose, size, inv_scale, stride)
+    if not indexable(out, size):
+        # rare: points, voxel sums or voxel indices overflow float64; the two-step
+        # path then raises a clear error, or scales the sums safely
+        points = _check_finite_points(backproject(depth, *camera, pose, use_pose, stride), camera)
+        out = _voxel_means(points, size)
+    return out
+
+
 class DepthMapTransformer(TransformerMixin, BaseEstimator):
     """Turn one depth image into voxel-filtered 3-D points.
 
@@ -470,6 +486,50 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         self : DepthMapTransformer
             The fitted transformer.
         """
+        X, checked, fresh = self._fit_image(X)
+        _, camera, _, stride, _ = checked
+        # a kernel that stops at the first valid pixel: no image-sized temporaries
+        if not has_valid_pixel(_pixels_read(X, stride), *camera[4:]):
+            raise self._no_valid_pixel(camera)
+        self._take(checked, fresh, X, stacklevel=5)
+        return self
+
+    @fit_context(prefer_skip_nested_validation=True)
+    def fit_transform(self, X, y=None):
+        """Fit to the depth image, then return its voxel-filtered points.
+
+        The same as ``fit(X).transform(X)`` in one pass over the image (what a
+        ``Pipeline`` calls every frame): the image and the parameters are
+        checked once, and "no valid pixel" is seen in the points.
+
+        Parameters
+        ----------
+        X : array-like of shape (H, W)
+            One depth image, as read (e.g. uint16 PNG values).
+        y : None
+            Ignored.
+
+        Returns
+        -------
+        points : ndarray of shape (n_points, 3), dtype float64
+            As :meth:`transform` returns them.
+
+        Raises
+        ------
+        ValueError
+            As :meth:`fit` and :meth:`transform` raise; a refused image leaves
+            the fit as it was.
+        """
+        X, checked, fresh = self._fit_image(X)
+        _, camera, (pose, use_pose), stride, voxel_size = checked
+        out = _image_points(X, camera, pose, use_pose, stride, voxel_size)
+        if out.shape[0] == 0:  # a valid pixel gives a point: as fit's check
+            raise self._no_valid_pixel(camera)
+        self._take(checked, fresh, X, stacklevel=6)  # under set_output's wrapper too
+        return out
+
+    def _fit_image(self, X):
+        """(checked image, checked parameters, whether they were checked afresh)."""
         X = self._validate_image(X, reset=True)
         # a re-fit with the same plain parameters on an image of the same shape and
         # dtype (a Pipeline's, every frame) reuses the checked parameters: about 0.1 ms
@@ -478,25 +538,32 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         fresh = fit_key[0] is None or checked is None or checked[0] != fit_key
         if fresh:
             checked = (fit_key, *self._checked_parameters(X.shape))
-        _, camera, pose, stride, voxel_size = checked
+        return X, checked, fresh
+
+    @staticmethod
+    def _no_valid_pixel(camera):
         _, _, _, _, scale, min_depth, max_depth = camera
-        # a kernel that stops at the first valid pixel: no image-sized temporaries
-        if not has_valid_pixel(_pixels_read(X, stride), scale, min_depth, max_depth):
-            raise ValueError(
-                f"The depth image has no valid pixel: every value is 0, NaN, inf or outside "
-                f"(min_depth, max_depth] = ({min_depth}, {max_depth}] metres after dividing by "
-                f"depth_scale={scale}. Check depth_scale and the depth range."
-            )
+        return ValueError(
+            f"The depth image has no valid pixel: every value is 0, NaN, inf or outside "
+            f"(min_depth, max_depth] = ({min_depth}, {max_depth}] metres after dividing by "
+            f"depth_scale={scale}. Check depth_scale and the depth range."
+        )
+
+    def _take(self, checked, fresh, X, stacklevel):
+        """Take the checked parameters for ``transform`` (scikit-learn takes them at fit).
+
+        ``stacklevel`` of the implausible-camera warning: the caller of ``fit`` or
+        ``fit_transform``, past scikit-learn's wrappers.
+        """
+        _, camera, pose, stride, voxel_size = checked
         if fresh:  # a valid camera that does not fit the image: once per camera and shape
-            warn_if_implausible(X, *camera[:5])
-        # parameters are taken at fit, as in scikit-learn
+            warn_if_implausible(X, *camera[:5], stacklevel=stacklevel)
         self._checked = checked
         self._camera = camera
         self._pose = pose
         self._stride = stride
         self._voxel_size = voxel_size
         self.image_shape_ = X.shape
-        return self
 
     def _checked_parameters(self, shape):
         """(camera, (pose, use_pose), stride, voxel size), validated for images of ``shape``."""
@@ -543,22 +610,9 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
             check_is_fitted(self)
         X = self._validate_image(X, reset=False)
         pose, use_pose = self._pose
-        pose = np.array(pose)  # writable even if unpickled as a read-only memmap
         if X.shape != self.image_shape_:  # fit checked its own shape; the height may differ
             _check_rays(X.shape, self._camera, pose)
-        camera, stride = self._camera, self._stride
-        X = _pixels_read(X, stride)
-        if self._voxel_size is None:
-            return _check_finite_points(backproject(X, *camera, pose, use_pose, stride), camera)
-        size = self._voxel_size
-        inv_scale = uint16_reciprocal(camera[4]) if X.dtype == np.uint16 else 0.0
-        out = depth_voxel_means(X, *camera, pose, use_pose, size, inv_scale, stride)
-        if not indexable(out, size):
-            # rare: points, voxel sums or voxel indices overflow float64; the two-step
-            # path then raises a clear error, or scales the sums safely
-            points = _check_finite_points(backproject(X, *camera, pose, use_pose, stride), camera)
-            out = _voxel_means(points, size)
-        return out
+        return _image_points(X, self._camera, pose, use_pose, self._stride, self._voxel_size)
 
     def get_feature_names_out(self, input_features=None):
         """Names of the output columns: ``["x", "y", "z"]``.
