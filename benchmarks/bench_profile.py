@@ -13,6 +13,7 @@ Single-threaded, after warm-up; every figure is per frame the best of
 - ``end to end``: both, as a user calls them; ``pipeline fit``:
   ``make_pipeline(DepthMapTransformer(...), IHGaussianMixture()).fit(depth)``,
   and ``no-op pipeline`` scikit-learn's own cost of a two-step ``Pipeline.fit``;
+  both also in ``sklearn.config_context(skip_parameter_validation=True)``;
 - the least work of each stage, in the same process (``speed_of_light.py``): the
   plain one-pass voxel kernel, one EM sweep and one 2-means sweep over the
   frame's filtered points; the report ends with each stage's ratio to them.
@@ -33,6 +34,7 @@ from sklearn_ihgmm._hierarchy import build_hierarchy  # noqa: E402
 from sklearn_ihgmm._kernels.voxel import depth_voxel_means, uint16_reciprocal  # noqa: E402
 from sklearn_ihgmm.depth import DepthMapTransformer, euclidean_segments  # noqa: E402
 from sklearn_ihgmm.metrics import point_cells  # noqa: E402
+from sklearn import config_context  # noqa: E402
 from sklearn.base import BaseEstimator, TransformerMixin  # noqa: E402
 from sklearn.pipeline import make_pipeline  # noqa: E402
 
@@ -76,6 +78,8 @@ def main():
             "end to end",
             "pipeline fit",
             "no-op pipeline",
+            "end to end, skip validation",
+            "pipeline fit, skip validation",
             "plain voxel kernel",
             "EM sweep",
             "2-means sweep",
@@ -115,6 +119,11 @@ def main():
         )
         rows["pipeline fit"].append(best_ms(lambda: pipe.fit(depth), r))
         rows["no-op pipeline"].append(best_ms(lambda: noop.fit(depth), r))
+        with config_context(skip_parameter_validation=True):  # scikit-learn's public switch
+            rows["end to end, skip validation"].append(
+                best_ms(lambda: IHGaussianMixture().fit(transformer.transform(depth)), r)
+            )
+            rows["pipeline fit, skip validation"].append(best_ms(lambda: pipe.fit(depth), r))
         rows["plain voxel kernel"].append(
             best_ms(lambda: sol.plain_voxel_means(depth, *camera[:5], 0.1), r)
         )
@@ -149,6 +158,10 @@ def main():
         f"{np.median(ratio['pipeline fit'] - ratio['end to end']):+6.3f}"
         f"  (no-op pipeline {np.median(ratio['no-op pipeline']):.3f} ms)"
     )
+    rest = ratio["pipeline fit"] - ratio["end to end"] - ratio["no-op pipeline"]
+    print(f"  ... - no-op pipeline, ms           {np.median(rest):+6.3f}")
+    skip = ratio["pipeline fit, skip validation"] - ratio["end to end, skip validation"]
+    print(f"  the same, skip validation, ms      {np.median(skip):+6.3f}")
     print("fit with parts switched off (ms per frame, components):")
     for name, params in (
         ("defaults", {}),

@@ -271,6 +271,9 @@ SOL_ROWS = (
     "transform + fit",
     "pipeline fit",
     "no-op pipeline",
+    "transform + fit, skip validation",
+    "pipeline fit, skip validation",
+    "no-op pipeline, skip validation",
     "fit",
     "EM sweep",
     "2-means sweep",
@@ -280,8 +283,16 @@ SOL_ROWS = (
 def measure_speed_of_light(dataset, repeats):
     """Per frame of a depth-image data set, interleaved, best of ``repeats`` (ms):
     the product's stages and the least work of each (benchmarks/speed_of_light.py)."""
+    from sklearn import config_context
     from sklearn.base import BaseEstimator, TransformerMixin
     from sklearn.pipeline import make_pipeline
+
+    def skipping_validation(fn):  # scikit-learn's public switch (set_config / config_context)
+        def run():
+            with config_context(skip_parameter_validation=True):
+                return fn()
+
+        return run
 
     class NoOp(TransformerMixin, BaseEstimator):  # scikit-learn's own Pipeline cost
         def fit(self, X, y=None):
@@ -309,6 +320,9 @@ def measure_speed_of_light(dataset, repeats):
             "EM sweep": lambda: speed_of_light.em_sweep(X, *start),
             "2-means sweep": lambda: speed_of_light.two_means_sweep(X, centres),
         }
+        for name in ("transform + fit", "pipeline fit", "no-op pipeline"):
+            fns[f"{name}, skip validation"] = skipping_validation(fns[name])
+        fns = {name: fns[name] for name in SOL_ROWS}
         best = {name: np.inf for name in fns}
         for _ in range(max(1, repeats)):  # interleaved: load on the machine hits all alike
             for name, fn in fns.items():
@@ -328,6 +342,20 @@ def measure_speed_of_light(dataset, repeats):
             "pipeline fit - (transform + fit), ms": float(
                 np.median(per_frame["pipeline fit"] - per_frame["transform + fit"])
             ),
+            # what is left of it beyond scikit-learn's own two-step Pipeline.fit
+            "pipeline fit - (transform + fit) - no-op pipeline, ms": float(
+                np.median(
+                    per_frame["pipeline fit"]
+                    - per_frame["transform + fit"]
+                    - per_frame["no-op pipeline"]
+                )
+            ),
+            "pipeline fit - (transform + fit), skip validation, ms": float(
+                np.median(
+                    per_frame["pipeline fit, skip validation"]
+                    - per_frame["transform + fit, skip validation"]
+                )
+            ),
             "fit / EM sweep": float(np.median(per_frame["fit"] / per_frame["EM sweep"])),
             "fit / 2-means sweep": float(np.median(per_frame["fit"] / per_frame["2-means sweep"])),
         },
@@ -344,7 +372,18 @@ def speed_of_light_table(title, sol):
             f"make_pipeline(DepthMapTransformer, IHGaussianMixture).fit: "
             f"{ratios['pipeline fit - (transform + fit), ms']:+.3f} ms"
         ),
-        "no-op pipeline": "scikit-learn's Pipeline.fit of two no-op steps",
+        "no-op pipeline": (
+            "scikit-learn's Pipeline.fit of two no-op steps; the rest of the Pipeline's "
+            f"difference: {ratios['pipeline fit - (transform + fit) - no-op pipeline, ms']:+.3f} ms"
+        ),
+        "transform + fit, skip validation": (
+            "the same in sklearn.config_context(skip_parameter_validation=True)"
+        ),
+        "pipeline fit, skip validation": (
+            f"{ratios['pipeline fit - (transform + fit), skip validation, ms']:+.3f} ms "
+            "over transform + fit, both skipping validation"
+        ),
+        "no-op pipeline, skip validation": "scikit-learn's floor without parameter validation",
         "fit": (
             f"{ratios['fit / EM sweep']:.0f} EM sweeps, "
             f"{ratios['fit / 2-means sweep']:.0f} 2-means sweeps"

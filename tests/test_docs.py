@@ -303,6 +303,8 @@ def test_perf_table_renders_the_speed_of_light(tmp_path):
         "ratios_median": {
             "transform / plain voxel kernel": 0.8172,
             "pipeline fit - (transform + fit), ms": 0.3271,
+            "pipeline fit - (transform + fit) - no-op pipeline, ms": 0.0384,
+            "pipeline fit - (transform + fit), skip validation, ms": 0.1291,
         },
     }
     results = {
@@ -322,6 +324,7 @@ def test_perf_table_renders_the_speed_of_light(tmp_path):
     full = "\n".join(perf.render(path))
     assert "Speed of light: toy frames" in full and "1.13" in full and "850 ms" in full
     assert "transform / plain voxel kernel 0.82" in full and "0.327 ms" in full
+    assert "no-op Pipeline 0.038 ms" in full and "validation 0.129 ms" in full
     assert "H-EM-GMM / IH-GMM E e2e 92x" in full
     only = "\n".join(perf.render(path, sections="speed-of-light"))
     assert "Speed of light: toy frames" in only and "850 ms" not in only

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from numba import njit
 
-from sklearn_ihgmm._kernels.checks import indexable, max_abs_if_finite
+from sklearn_ihgmm._kernels.checks import column_bounds, indexable, max_abs_if_finite
 from sklearn_ihgmm._kernels.fma import fma
 from sklearn_ihgmm._kernels.voxel import _fma_quotient, uint16_reciprocal
 from sklearn_ihgmm.depth import DepthMapTransformer, depth_to_points, voxel_filter
@@ -122,6 +122,14 @@ def test_max_abs_if_finite_matches_numpy(rng):
         Y = X.copy()
         Y[rng.integers(500), rng.integers(3)] = bad
         assert np.isnan(max_abs_if_finite(Y))
+
+
+def test_column_bounds_match_numpy(rng):
+    X = rng.standard_normal((500, 3)) * 1e3
+    for A in (X, X[::-7], X[:1], rng.integers(-9, 9, (40, 2)).astype(float)):
+        lo, hi = column_bounds(np.ascontiguousarray(A))
+        np.testing.assert_array_equal(lo, A.min(axis=0))
+        np.testing.assert_array_equal(hi, A.max(axis=0))
 
 
 @pytest.mark.parametrize("size", [0.1, 1e-300])

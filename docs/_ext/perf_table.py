@@ -167,6 +167,9 @@ _SOL_WHAT = {
     "transform + fit": "depth image to mixture, as a user calls it",
     "pipeline fit": "make_pipeline(DepthMapTransformer(...), IHGaussianMixture()).fit",
     "no-op pipeline": "scikit-learn's own Pipeline.fit of two no-op steps",
+    "transform + fit, skip validation": "the same, skip_parameter_validation=True",
+    "pipeline fit, skip validation": "the Pipeline, skipping parameter validation likewise",
+    "no-op pipeline, skip validation": "scikit-learn's own floor, skipping parameter validation",
     "fit": "IHGaussianMixture().fit of the filtered points",
     "EM sweep": "the least work of an EM step: one E+M step, 2 components, all points",
     "2-means sweep": "one 2-means assignment and update over all points",
@@ -191,6 +194,12 @@ def _speed_of_light(key, data):
             "Pipeline fit - (transform + fit) "
             f"{_fixed(ratios['pipeline fit - (transform + fit), ms'], 3)} ms"
         )
+    if "pipeline fit - (transform + fit) - no-op pipeline, ms" in ratios:
+        rest = _fixed(ratios["pipeline fit - (transform + fit) - no-op pipeline, ms"], 3)
+        said.append(f"beyond scikit-learn's no-op Pipeline {rest} ms")
+    if "pipeline fit - (transform + fit), skip validation, ms" in ratios:
+        skip = _fixed(ratios["pipeline fit - (transform + fit), skip validation, ms"], 3)
+        said.append(f"skipping parameter validation {skip} ms")
     if "fit / EM sweep" in ratios:
         said.append(f"fit = {_fixed(ratios['fit / EM sweep'], 0)} EM sweeps")
     hem = data.get("hem_over_e2e_median")

@@ -28,3 +28,18 @@ def indexable(means, size):
         if not np.isfinite(x / size):  # NaN or inf for a non-finite x, too
             return False
     return True
+
+
+@njit(cache=True)
+def column_bounds(X):
+    """``(X.min(axis=0), X.max(axis=0))`` of a non-empty 2-D array in one pass."""
+    lo = X[0].copy()
+    hi = X[0].copy()
+    for i in range(1, X.shape[0]):
+        for j in range(X.shape[1]):
+            x = X[i, j]
+            if x < lo[j]:
+                lo[j] = x
+            if x > hi[j]:
+                hi[j] = x
+    return lo, hi
