@@ -1217,9 +1217,7 @@ def main(argv=None):
     formatwarning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
     listener = _announce_compilation()
     try:
-        if getattr(args, "kernel_parts", None):
-            _compile_in_parallel_if_cold(args.kernel_parts, listener)
-        return _run(args)
+        return _run(args, listener)
     finally:
         warnings.formatwarning = formatwarning
         if listener is not None:
@@ -1228,8 +1226,10 @@ def main(argv=None):
             numba_event_module().unregister("numba:compile", listener)
 
 
-def _run(args):
+def _run(args, listener=None):
     try:
+        if getattr(args, "kernel_parts", None):
+            _compile_in_parallel_if_cold(args.kernel_parts, listener)
         return args.run(args)
     except CommandError as exc:
         print(f"ihgmm: error: {exc}", file=sys.stderr)

@@ -33,6 +33,8 @@ __all__ = ["warmup", "cache_dir", "warm_up_if_cold"]
 #: starts when the one before has ended (its kernels are then loaded, not compiled).
 WAVES = (("fit", "depth"), ("map", "render"))
 PARTS = tuple(part for wave in WAVES for part in wave)
+#: Seconds a worker may take (a part compiles in under a minute on a slow laptop core).
+WORKER_TIMEOUT = 900
 
 _PACKAGE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -130,7 +132,11 @@ def _run_wave(parts, n_jobs, check):
     workers = [_start_worker(part) for part in parts[1 : max(n_jobs, 1)]]
     run_part(parts[0])
     for part, proc in zip(parts[1:], workers):
-        proc.communicate()
+        try:
+            proc.communicate(timeout=WORKER_TIMEOUT)
+        except subprocess.TimeoutExpired:  # stuck: leave its kernels to compile on use
+            proc.kill()
+            proc.communicate()
         if check:
             run_part(part)  # loads what the worker compiled, or compiles what it did not
     for part in parts[len(workers) + 1 :]:  # more parts than processes
