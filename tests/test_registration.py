@@ -184,8 +184,8 @@ def test_robust_stage_reports_the_plain_objective(room, rng):
     pts = pts[pts[:, 2] < 0.6]
     part = IHGaussianMixture(random_state=2).fit(pts + rng.normal(0, 0.003, pts.shape))
     M = _motion([0.01, -0.02, 0.01], [0.02, 0.01, -0.01])
-    plain = register(part.apply_pose(M), room)
-    robust = register(part.apply_pose(M), room, robust=True)
+    plain = register(part.apply_pose(M), room, robust=False)
+    robust = register(part.apply_pose(M), room)  # robust=True is the default
     assert robust.converged and plain.converged
     assert _errors(np.linalg.inv(plain.pose) @ robust.pose)[0] > 1e-5  # a different pose
     src, tgt = _as_mixture(part.apply_pose(M), "s"), _as_mixture(room, "t")
@@ -264,6 +264,50 @@ def test_bad_inputs(room):
         register(np.full((10, 3), np.nan), room)
 
 
+class _Mixture:
+    def __init__(self, weights, means, covariances):
+        self.weights_, self.means_, self.covariances_ = weights, means, covariances
+
+
+@pytest.mark.parametrize(
+    "part, value, match",
+    [
+        ("covariances_", np.nan, "NaN or inf"),
+        ("means_", np.inf, "NaN or inf"),
+        ("weights_", np.nan, "NaN or inf"),
+        ("weights_", -0.1, "non-negative with a positive sum"),
+    ],
+)
+def test_bad_mixture_parameters(room, part, value, match):
+    bad = _Mixture(room.weights_.copy(), room.means_.copy(), room.covariances_.copy())
+    getattr(bad, part).flat[1] = value
+    with pytest.raises(ValueError, match=f"source: its .*{match}"):
+        register(bad, room)
+    zero = _Mixture(np.zeros_like(room.weights_), room.means_, room.covariances_)
+    with pytest.raises(ValueError, match="target: its weights_ must be non-negative"):
+        register(room, zero)
+
+
+def test_fitness_is_the_normalised_overlap(room):
+    # <p, q> summed over every pair with scipy's normal density: independent of the kernels
+    other = IHGaussianMixture(random_state=1).fit(room.sample(2000)[0])
+    result = register(other, room)
+    R, t = result.pose[:3, :3], result.pose[:3, 3]
+
+    def inner(w, m, c, v, n, d):
+        return sum(
+            wi * vj * multivariate_normal(nj, ci + dj).pdf(mi)
+            for wi, mi, ci in zip(w, m, c)
+            for vj, nj, dj in zip(v, n, d)
+        )
+
+    moved = (other.weights_, other.means_ @ R.T + t, R @ other.covariances_ @ R.T)
+    target = (room.weights_, room.means_, room.covariances_)
+    expected = inner(*moved, *target) / np.sqrt(inner(*moved, *moved) * inner(*target, *target))
+    assert 0.5 < expected < 1.0
+    assert result.fitness == pytest.approx(expected, rel=1e-3)  # pairs beyond 3 sigma left out
+
+
 def test_rotation_grid_covers_so3():
     R = rotation_grid(256)
     np.testing.assert_allclose(
@@ -315,8 +359,9 @@ def test_tum_pairs_and_odometry():
     """Measured levels on the shared TUM fr1/xyz frames (docs/registration.rst).
 
     The issue's targets of 0.6 cm (gap 1) and 1.0 cm (gap 5) median translation
-    error are NOT met (0.69 and 1.17 cm measured; 0.62 and 1.08 cm with robust=True);
-    these bounds guard the measured levels, the others are the targets.
+    error are NOT met (0.62 and 1.08 cm measured with the default robust=True,
+    0.69 and 1.17 cm with robust=False); these bounds guard the measured levels,
+    the others are the targets.
     """
     frames, models = _tum_models()
     bounds = {
@@ -330,8 +375,9 @@ def test_tum_pairs_and_odometry():
                 warnings.simplefilter("ignore", RegistrationWarning)
                 for i in range(30 - gap):
                     truth = np.linalg.inv(frames[i + gap].pose) @ frames[i].pose
-                    pose = register(models[i], models[i + gap], robust=robust).pose
-                    errs.append(_errors(np.linalg.inv(truth) @ pose))
+                    result = register(models[i], models[i + gap], robust=robust)
+                    assert result.converged, (gap, i, result.message)
+                    errs.append(_errors(np.linalg.inv(truth) @ result.pose))
             errs = np.array(errs)
             assert np.median(errs[:, 0]) <= t_med
             assert np.degrees(np.median(errs[:, 1])) <= r_med
@@ -341,18 +387,20 @@ def test_tum_pairs_and_odometry():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RegistrationWarning)
         to_map = track(models, map=GaussianMixtureMap())
-        to_previous = track(models, robust=True)  # 2.06 cm without: NOT met
+        to_previous = track(models)  # robust=True, the default (2.06 cm with False)
     truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
     for poses in (to_map, to_previous):
         ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
         assert ate <= 0.02
 
 
-def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path):
+def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path, monkeypatch):
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "docs" / "_ext" / "registration_table.py"
+    ext = Path(__file__).resolve().parents[1] / "docs" / "_ext"
+    monkeypatch.syspath_prepend(str(ext))  # it reuses perf_table's helpers
+    path = ext / "registration_table.py"
     spec = importlib.util.spec_from_file_location("registration_table", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
