@@ -175,6 +175,14 @@ def _ll(model, X):
     return float(np.mean(model.score_samples(X)))
 
 
+def _cells(X, model):
+    """The cell counts behind R: where a map loses it."""
+    from sklearn_ihgmm.metrics import voxel_counts
+
+    v = voxel_counts(X, model)
+    return dict(overlap=v.overlap, point_only=v.point_only, model_only=float(v.model_only))
+
+
 #: (label, GaussianMixtureMap keyword arguments) of the candidates; merge_threshold 0
 #: merges only identical Gaussians, i.e. all frames' components side by side.
 CANDIDATES = [
@@ -206,6 +214,7 @@ def accuracy(name, models, poses, world, order_seed=None):
             method="one IHGaussianMixture() refit on all world points",
             components=refit.n_components_,
             R=reconstruction_accuracy(world, refit),
+            cells=_cells(world, refit),
             ll=_ll(refit, world),
             refit=True,
         )
@@ -235,6 +244,7 @@ def accuracy(name, models, poses, world, order_seed=None):
             components=gmap.n_components_,
             bytes=gmap.nbytes_,
             R=reconstruction_accuracy(world, gmap.model_),
+            cells=_cells(world, gmap.model_),
             ll=_ll(gmap.model_, world),
             sizes=sizes,
             second_half_growth=sizes[-1] / sizes[half - 1] - 1.0,

@@ -251,9 +251,10 @@ def _merge_moments(m, mu_i, c_i):
 def surface_weights(masses, means, covariances, grid_size=0.1):
     """Mixture weights by the surface each Gaussian explains (``weights="surface"``).
 
-    Each component is represented by 256 fixed samples (a pattern uniform in its
-    ellipsoid with exactly its mean and covariance), each sample weighing the
-    component's mass over 256. Every cell of the grid (side ``grid_size``, aligned at
+    Each component is represented by fixed samples (a pattern uniform in its
+    ellipsoid with exactly its mean and covariance; 256, or four per cell of its
+    footprint up to 16384 for a wide one), each sample weighing the component's mass
+    over their number. Every cell of the grid (side ``grid_size``, aligned at
     its multiples) that holds a sample counts once, shared between the components in
     proportion to the mass they put in it; a component's weight is its total share
     over the number of cells. This is how a fit on voxel-filtered points weighs its
@@ -534,14 +535,15 @@ class GaussianMixtureMap(BaseEstimator):
         The weights of the map's mixture (``weights_``, ``model_``, :meth:`to_bytes`).
         ``"mass"``: the masses over their total, so a surface seen in many frames
         weighs as many times more. ``"surface"``: the share of the surface each
-        component explains, as a fit on voxel-filtered points weighs its leaves: 256
-        fixed samples of every component (each weighing its mass over 256) are put in
-        the cells of the estimator's ``grid_size``, every cell counts once, shared
-        between the components in proportion to the mass they put in it. The masses,
-        merges and deltas are the same either way; only the weights differ (R does not
-        depend on them; the mean log-likelihood of the frames' points rises, see the
-        user guide). Computed when first asked for after a change, in about
-        ``n_components * 256`` samples' time; 3-D maps only.
+        component explains, as a fit on voxel-filtered points weighs its leaves: fixed
+        samples of every component (at least 256, each weighing its share of the
+        component's mass) are put in the cells of the estimator's ``grid_size``, every
+        cell counts once, shared between the components in proportion to the mass they
+        put in it (:func:`surface_weights`). The masses, merges and deltas are the
+        same either way; only the weights differ (R does not depend on them; the mean
+        log-likelihood of the frames' points rises, see the user guide). Computed
+        when first asked for after a change (tens of milliseconds for a few hundred
+        components), never in :meth:`add`; 3-D maps only.
 
     Attributes
     ----------

@@ -41,6 +41,9 @@ def _accuracy(key, data):
                 "--" if growth is None else f"{growth:+.0%}",
                 "--" if "R_shuffled" not in r else f"{r['R_shuffled']:.3f}",
                 "--" if "ms_per_add" not in r else f"{r['ms_per_add']:.1f}",
+                "--"
+                if "cells" not in r
+                else f"{r['cells']['point_only']} / {r['cells']['model_only']:.0f}",
             ]
         )
     title = f"{_NAMES.get(key, key)}: {data['n_frames']} frames, {data['n_points']} world points"
@@ -59,6 +62,7 @@ def _accuracy(key, data):
             "growth over the second half of the frames",
             "R, frames shuffled",
             "ms per add",
+            "cells with points outside the model / model cells without points",
         ],
         rows,
     )
