@@ -74,7 +74,7 @@ def test_a_failed_worker_is_run_here_by_warmup(monkeypatch):
     class Failed:
         returncode = 1
 
-        def communicate(self):
+        def communicate(self, timeout=None):
             return b"", b""
 
     monkeypatch.setattr(warmup_module, "_start_worker", lambda part: Failed())
@@ -88,6 +88,29 @@ def test_a_failed_worker_is_run_here_by_warmup(monkeypatch):
     said = []
     assert warm_up_if_cold(("fit", "depth"), announce=lambda: said.append(1)) is True
     assert ran == ["fit"] and said == [1]
+
+
+def test_a_stuck_worker_is_killed(monkeypatch):
+    import subprocess as sp
+
+    events = []
+
+    class Stuck:
+        returncode = -9
+
+        def communicate(self, timeout=None):
+            events.append(("wait", timeout))
+            if len(events) == 1:
+                raise sp.TimeoutExpired("python", timeout)
+            return b"", b""
+
+        def kill(self):
+            events.append(("kill", None))
+
+    monkeypatch.setattr(warmup_module, "_start_worker", lambda part: Stuck())
+    monkeypatch.setattr(warmup_module, "run_part", lambda part: None)
+    warmup_module._run_wave(["fit", "depth"], 2, check=False)
+    assert events == [("wait", warmup_module.WORKER_TIMEOUT), ("kill", None), ("wait", None)]
 
 
 _COUNT = textwrap.dedent(
