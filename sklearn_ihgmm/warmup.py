@@ -224,6 +224,7 @@ def _depth_part():
     seq, camera = _sequence()
     for depth in (seq.depth[0], seq.depth[0].astype(np.float64)):  # PNGs, and float images
         points = DepthMapTransformer.from_intrinsics(camera).fit_transform(depth)
+        DepthMapTransformer.from_intrinsics(camera).fit(depth).transform(depth)
     segment_labels(points, 0.3)
 
 
