@@ -153,16 +153,24 @@ def reload_numba_config():
         config.reload_config()
 
 
-def numba_has_cached_code(dispatcher):
+def numba_has_cached_code(dispatcher, first_arg=None):
     """Whether numba's on-disk cache holds machine code of ``dispatcher`` for this CPU.
 
-    True or False; None when numba's cache internals (``_cache._cache_file``,
-    ``magic_tuple``) are not where numba 0.59-0.68 keeps them. An index written
-    for older source, another numba or another CPU does not count.
+    With ``first_arg`` (a numba type as text, e.g. ``"array(float64, 2d, C)"``),
+    only code compiled for that first argument counts. True or False; None when
+    numba's cache internals (``_cache._cache_file``, ``magic_tuple``) are not where
+    numba 0.59-0.68 keeps them. An index written for older source, another numba
+    or another CPU does not count.
     """
     try:
         index = dispatcher._cache._cache_file._load_index()
         magic = dispatcher.targetctx.codegen().magic_tuple()
     except (AttributeError, OSError, EOFError, ValueError, TypeError):
         return None
-    return any(isinstance(key, tuple) and len(key) > 1 and key[1] == magic for key in index)
+
+    def counts(key):
+        if not (isinstance(key, tuple) and len(key) > 1 and key[1] == magic):
+            return False
+        return first_arg is None or (len(key[0]) > 0 and str(key[0][0]) == first_arg)
+
+    return any(counts(key) for key in index)

@@ -12,11 +12,12 @@ types as real data:
 ``fit``
     the hierarchy, for the three built-in criteria (the largest kernels);
 ``depth``
-    synthetic depth images, depth images to points (uint16 and float images),
-    Euclidean segments and the accuracy metrics;
-``map`` and ``render``
-    fusion, and rendering and registration; they call the fit kernels, so they
-    run after ``fit`` and ``depth``.
+    synthetic depth images, 16-bit depth images (PNGs) to points, Euclidean
+    segments and the accuracy metrics;
+``map``, ``render`` and ``float``
+    fusion; rendering and registration; float depth images (ROS ``32FC1``,
+    numpy) to points. They call kernels of the first two, so they run after
+    ``fit`` and ``depth``.
 
 The ``ihgmm`` commands call :func:`warm_up_if_cold` first, so that the first
 command after an install compiles in parallel too.
@@ -31,7 +32,7 @@ __all__ = ["warmup", "cache_dir", "warm_up_if_cold"]
 
 #: The parts, in waves: the parts of a wave share no kernel and run at once; a wave
 #: starts when the one before has ended (its kernels are then loaded, not compiled).
-WAVES = (("fit", "depth"), ("map", "render"))
+WAVES = (("fit", "depth"), ("map", "render", "float"))
 PARTS = tuple(part for wave in WAVES for part in wave)
 #: Seconds a worker may take (a part compiles in under a minute on a slow laptop core).
 WORKER_TIMEOUT = 900
@@ -222,10 +223,23 @@ def _depth_part():
     coverage_rate(X, model)
     compression_rate(X, model)
     seq, camera = _sequence()
-    for depth in (seq.depth[0], seq.depth[0].astype(np.float64)):  # PNGs, and float images
-        points = DepthMapTransformer.from_intrinsics(camera).fit_transform(depth)
+    _depth_images([seq.depth[0]], camera)  # PNGs; float images are the float part's
+    segment_labels(DepthMapTransformer.from_intrinsics(camera).fit_transform(seq.depth[0]), 0.3)
+
+
+def _depth_images(images, camera):
+    from .depth import DepthMapTransformer
+
+    for depth in images:
+        DepthMapTransformer.from_intrinsics(camera).fit_transform(depth)
         DepthMapTransformer.from_intrinsics(camera).fit(depth).transform(depth)
-    segment_labels(points, 0.3)
+
+
+def _float_part():
+    import numpy as np
+
+    seq, camera = _sequence()
+    _depth_images([seq.depth[0].astype(np.float64)], camera)
 
 
 def _map_part():
@@ -248,17 +262,25 @@ def _render_part():
     register(model, model)
 
 
-_RUNNERS = {"fit": _fit_part, "depth": _depth_part, "map": _map_part, "render": _render_part}
+_RUNNERS = {
+    "fit": _fit_part,
+    "depth": _depth_part,
+    "map": _map_part,
+    "render": _render_part,
+    "float": _float_part,
+}
 
 
 # ------------------------------------------------------------- cold or warm
-#: One kernel per part that only that part's code path compiles: when it is
-#: cached, the part ran to the end before (a part compiles its kernels in order).
+#: One kernel per part that only that part's code path compiles (for that first
+#: argument type, if given): when it is cached, the part ran to the end before (a
+#: part compiles its kernels in order).
 _SENTINELS = {
     "fit": ("hierarchy", "fit_hierarchy"),
     "depth": ("grid", "union_cell_count"),
     "map": ("fusion", "merge_pairs"),
     "render": ("registration", "cross_term"),
+    "float": ("voxel", "depth_voxel_means", "array(float64, 2d, C)"),
 }
 
 
@@ -267,7 +289,7 @@ def _part_is_cached(part):
 
     from ._compat import numba_has_cached_code
 
-    module, name = _SENTINELS[part]
+    module, name, *first_arg = _SENTINELS[part]
     kernel = getattr(importlib.import_module(f"sklearn_ihgmm._kernels.{module}"), name)
-    cached = numba_has_cached_code(kernel)
+    cached = numba_has_cached_code(kernel, *first_arg)
     return True if cached is None else cached  # None: cannot tell, so do not spawn

@@ -52,6 +52,10 @@ def test_has_cached_code_follows_numba_s_own_cache(tmp_path, monkeypatch):
     assert numba_has_cached_code(probe_kernel_mod.twice) is False
     assert probe_kernel_mod.twice(2.0) == 4.0
     assert numba_has_cached_code(probe_kernel_mod.twice) is True
+    assert numba_has_cached_code(probe_kernel_mod.twice, "float64") is True
+    assert numba_has_cached_code(probe_kernel_mod.twice, "int64") is False
+    assert probe_kernel_mod.twice(2) == 4
+    assert numba_has_cached_code(probe_kernel_mod.twice, "int64") is True
     # a kernel without a disk cache cannot tell
     assert numba_has_cached_code(numba.njit(lambda x: x)) is None
 

@@ -271,7 +271,8 @@ def union_cell_count(means, covs, g):
 @njit(cache=True)
 def _grow(arr, cap):
     out = np.empty(cap, dtype=arr.dtype)
-    out[: arr.shape[0]] = arr
+    for i in range(arr.shape[0]):  # a slice assignment would compile numba's shape-error
+        out[i] = arr[i]  # formatting: 38 more kernels, a tenth of the metrics' compile time
     return out
 
 
