@@ -128,6 +128,7 @@ _MERGES = ("criterion", "nearest")
 _WEIGHTS = ("mass", "surface")
 _SURFACE_SAMPLES = 256  # samples of a component for weights="surface", at least
 _SURFACE_SAMPLES_MAX = 16384  # and at most (four per cell of its footprint between)
+_SURFACE_TOTAL_MAX = 1 << 21  # samples of all components together, at most (~50 MB)
 _EMPTY_DIGEST = _delta.state_digest(
     np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), 0, 0, 0.0
 )
@@ -300,6 +301,8 @@ def surface_weights(masses, means, covariances, grid_size=0.1):
     footprint = 5.0 * np.pi * np.sqrt(lam[:, 1] * lam[:, 2]) / grid_size**2 + 1.0
     steps = np.ceil(np.log(np.maximum(4.0 * footprint / _SURFACE_SAMPLES, 1.0)) / np.log(4.0))
     n = np.minimum(_SURFACE_SAMPLES * 4**steps, _SURFACE_SAMPLES_MAX).astype(np.int64)
+    while n.sum() > max(_SURFACE_TOTAL_MAX, _SURFACE_SAMPLES * k) and n.max() > _SURFACE_SAMPLES:
+        n = np.maximum(n // 4, _SURFACE_SAMPLES)  # bounded memory: a grid far finer than the map
     chol = np.linalg.cholesky(c)
     samples, sample_mass, owner = [], [], []
     for size in np.unique(n).tolist():

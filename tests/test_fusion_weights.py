@@ -85,3 +85,13 @@ def test_surface_weights_refuse_bad_input():
         surface_weights([1.0], [[0, 0]], [np.eye(2)])
     with pytest.raises(ValueError, match="grid_size"):
         surface_weights([1.0], [[0, 0, 0]], [np.eye(3)], grid_size=0)
+
+
+def test_surface_weights_of_huge_components_on_a_fine_grid_stay_bounded():
+    # 200 walls of 1 m on a 1 mm grid: 16384 samples each would be 3.3 million
+    rng = np.random.default_rng(0)
+    means = rng.uniform(-5, 5, (200, 3))
+    covs = np.tile(np.diag([0.1, 0.1, 1e-4]), (200, 1, 1))
+    w = surface_weights(np.ones(200), means, covs, grid_size=0.001)
+    assert w.shape == (200,) and np.all(w > 0) and w.sum() == pytest.approx(1.0)
+    np.testing.assert_allclose(w, 1 / 200, rtol=0.05)  # equal walls, apart: equal shares
