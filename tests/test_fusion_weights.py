@@ -95,3 +95,11 @@ def test_surface_weights_of_huge_components_on_a_fine_grid_stay_bounded():
     w = surface_weights(np.ones(200), means, covs, grid_size=0.001)
     assert w.shape == (200,) and np.all(w > 0) and w.sum() == pytest.approx(1.0)
     np.testing.assert_allclose(w, 1 / 200, rtol=0.05)  # equal walls, apart: equal shares
+
+
+def test_surface_weights_of_degenerate_components_are_finite():
+    # a point-like component (a one-pixel cluster) beside a wall, and a huge one
+    covs = np.array([np.eye(3) * 1e-300, np.diag([0.1, 0.1, 1e-4]), np.eye(3) * 1e12])
+    w = surface_weights([4.0, 1000.0, 10.0], [[0, 0, 0], [0, 0, 0], [0, 0, 0]], covs)
+    assert np.all(np.isfinite(w)) and np.all(w > 0) and w.sum() == pytest.approx(1.0)
+    assert w[2] > w[1] > w[0]  # the huge one reaches the most cells, the point one cell
