@@ -121,6 +121,7 @@ def summarise(errs, times):
         "r_p90_deg": float(np.percentile(e[:, 1], 90)),
         "r_max_deg": float(e[:, 1].max()),
         "ms_median": float(np.median(times)) if times is not None else None,
+        "ms_max": float(np.max(times)) if times is not None else None,
     }
 
 
@@ -284,7 +285,7 @@ def main(argv=None):
         machine=dict(
             cpu=_common.cpu_model(),
             python=platform.python_version(),
-            note="shared machine (2 cores, 7 concurrent jobs): times are loaded",
+            note="shared machine (2 cores, four agents working at once): times are loaded",
         ),
         settings=dict(repeats=args.repeats, trials=args.trials, threads=1),
         pairs=pairs_table(frames, models, args.repeats, args.quick),

@@ -377,6 +377,7 @@ def test_tum_pairs_and_odometry():
                     truth = np.linalg.inv(frames[i + gap].pose) @ frames[i].pose
                     result = register(models[i], models[i + gap], robust=robust)
                     assert result.converged, (gap, i, result.message)
+                    assert result.n_iter <= 40, (gap, i, result.n_iter)  # 23 measured
                     errs.append(_errors(np.linalg.inv(truth) @ result.pose))
             errs = np.array(errs)
             assert np.median(errs[:, 0]) <= t_med
@@ -416,6 +417,7 @@ def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path, monkeypatch):
         r_p90_deg=0.86,
         r_max_deg=1.36,
         ms_median=0.6,
+        ms_max=0.9,
         time_ratio_to_register=1.0,
     )
     maps = dict(
@@ -439,6 +441,7 @@ def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path, monkeypatch):
     )
     text = "\n".join(module.render(tmp_path / "r.json"))
     assert "CPU X" in text and "0.70 / 1.50 / 1.80" in text and "99 of 100" in text
+    assert "0.600 / 0.900" in text
     assert "1.59" in text and "25 pairs 5 frames apart" in text
 
 

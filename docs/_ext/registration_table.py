@@ -52,7 +52,8 @@ def render(path):
                     _f(r["voxel"], "g"),
                     f"{r['t_median_cm']:.2f} / {r['t_p90_cm']:.2f} / {r['t_max_cm']:.2f}",
                     f"{r['r_median_deg']:.2f} / {r['r_p90_deg']:.2f} / {r['r_max_deg']:.2f}",
-                    _f(r.get("ms_median"), ".3f"),
+                    _f(r.get("ms_median"), ".3f")
+                    + ("" if r.get("ms_max") is None else f" / {r['ms_max']:.3f}"),
                     _f(r.get("time_ratio_to_register"), ".2f"),
                 ]
             )
@@ -64,7 +65,7 @@ def render(path):
                 "voxel (m)",
                 "translation error cm (median / 90 % / max)",
                 "rotation error deg (median / 90 % / max)",
-                "ms (median)",
+                "ms (median / max)",
                 "time / register's",
             ],
             rows,

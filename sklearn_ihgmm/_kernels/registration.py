@@ -32,6 +32,12 @@ _LONGER = 1.5
 #: exact curvature is up to 2x Gauss-Newton's in one direction, whose steps then
 #: overshoot and oscillate; shortening halved the iterations, 26 to 14 median).
 _SHORTER = 0.7
+#: When a step is more than this fraction of the one before (slow, linear convergence:
+#: Gauss-Newton's curvature is up to 20x too low in a direction on some TUM pairs), the
+#: missing curvature is measured once, by finite differences of the gradient ...
+_SLOW = 0.3
+#: ... with steps of this size (radians, metres).
+_FD_STEP = 1e-6
 
 
 @njit(cache=True)
@@ -129,6 +135,8 @@ def _pair_terms(i, lo, hi, indices, src_m, src_c, tgt_w, tgt_m, tgt_c, s2, want,
         g[3] -= fk * u0
         g[4] -= fk * u1
         g[5] -= fk * u2
+        if want == 2:
+            continue
         # J = [-[p]x, I]: J^T P J = [[-A [p]x, A], [A^T, P]] with A = [p]x P
         A00 = p1 * P02 - p2 * P01
         A01 = p1 * P12 - p2 * P11
@@ -182,6 +190,29 @@ def cross_term(
     covariances matter. Returns the objective, or NaN
     when a pair's covariance is not positive definite.
     """
+    return _objective(
+        src_w,
+        src_m,
+        src_c,
+        tgt_w,
+        tgt_m,
+        tgt_c,
+        indptr,
+        indices,
+        s2,
+        outlier,
+        1 if want else 0,
+        grad,
+        hess,
+    )
+
+
+@njit(cache=True)
+def _objective(
+    src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2, outlier, want, grad, hess
+):
+    """:func:`cross_term` with ``want`` 0 (the value), 1 (and the derivatives) or 2
+    (and only the gradient: ``hess`` is left as zeros)."""
     g = np.zeros(6)
     h = np.zeros((6, 6))
     if want:
@@ -217,6 +248,36 @@ def cross_term(
             for b in range(a):
                 hess[a, b] = hess[b, a]
     return total
+
+
+@njit(cache=True)
+def solve_spd6(A, b, x):
+    """``x = A^-1 b`` for a symmetric positive definite 6x6 ``A`` (Cholesky); False
+    (``x`` undefined) when ``A`` is not positive definite."""
+    L = np.empty((6, 6))
+    for i in range(6):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if not s > 0.0:
+                    return False
+                L[i, i] = np.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    y = np.empty(6)
+    for i in range(6):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    for i in range(5, -1, -1):
+        s = y[i]
+        for k in range(i + 1, 6):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return True
 
 
 @njit(cache=True)
@@ -282,6 +343,10 @@ def optimise(
 ):
     """Levenberg-Marquardt ascent of :func:`cross_term` from ``[R | t]`` (updated in place).
 
+    The curvature is Gauss-Newton's; once the steps shrink slowly (by less than
+    ``1 / _SLOW``), the difference between the exact curvature (finite differences of
+    the gradient) and Gauss-Newton's there is measured and added from then on (a
+    fixed correction, dropped in a step where the sum is not positive definite).
     Stops when a step is below ``tol`` (radians and metres), after ``max_iter``
     accepted steps, when no damping gives an increase, or when the source's
     reference point has moved more than ``max_move`` since the start (the
@@ -300,6 +365,12 @@ def optimise(
     g_try = np.empty(6)
     h_try = np.empty((6, 6))
     A = np.empty((6, 6))
+    correction = np.zeros((6, 6))
+    corrected = False
+    last_step = np.inf
+    prev_step = np.inf
+    e = np.zeros(6)
+    xi = np.empty(6)
     start = np.empty(3)
     for a in range(3):
         start[a] = t[a] + R[a, 0] * ref[0] + R[a, 1] * ref[1] + R[a, 2] * ref[2]
@@ -318,12 +389,52 @@ def optimise(
         for a in range(6):
             scale = max(scale, hess[a, a])
         improved = False
+        if (
+            not corrected
+            and n_iter >= 2
+            and last_step > 10.0 * tol
+            and last_step > _SLOW * prev_step
+        ):
+            # slow so far: the exact curvature from finite differences of the gradient
+            for b in range(6):
+                e[:] = 0.0
+                e[b] = _FD_STEP
+                _left_update(R, t, e, R_try, t_try)
+                move_mixture(R_try, t_try, src_m, src_c, work_m, work_c)
+                _objective(
+                    src_w,
+                    work_m,
+                    work_c,
+                    tgt_w,
+                    tgt_m,
+                    tgt_c,
+                    indptr,
+                    indices,
+                    s2,
+                    outlier,
+                    2,
+                    g_try,
+                    h_try,
+                )
+                for a in range(6):
+                    correction[a, b] = -(g_try[a] - grad[a]) / _FD_STEP
+            for a in range(6):
+                for b in range(a + 1):
+                    v = 0.5 * (correction[a, b] + correction[b, a])
+                    correction[a, b] = v - hess[a, b]
+                    correction[b, a] = v - hess[b, a]
+            corrected = True
         for _ in range(30):
             for a in range(6):
                 for b in range(6):
-                    A[a, b] = hess[a, b]
+                    A[a, b] = hess[a, b] + correction[a, b]
                 A[a, a] += lam * hess[a, a] + 1e-12 * scale
-            xi = np.linalg.solve(A, grad)
+            if not solve_spd6(A, grad, xi):  # the corrected curvature is not definite
+                for a in range(6):
+                    for b in range(6):
+                        A[a, b] = hess[a, b]
+                    A[a, a] += lam * hess[a, a] + 1e-12 * scale
+                xi[:] = np.linalg.solve(A, grad)
             _left_update(R, t, xi, R_new, t_new)
             move_mixture(R_new, t_new, src_m, src_c, work_m, work_c)
             f_new = cross_term(
@@ -396,6 +507,8 @@ def optimise(
         hess[:, :] = h_new
         f = f_new
         n_iter += 1
+        prev_step = last_step
+        last_step = step
         lam = max(lam / 3.0, 1e-7)
         if step < tol:
             return f, n_iter, 0
