@@ -510,7 +510,7 @@ def register(
         metres, added as ``s^2 I``); the last should be 0 (the exact objective).
     global_search : bool, default=False
         Search over rotations for a pose without a guess (e.g. two robots' maps of
-        the same place); see the module docstring. Costs about 0.1-0.3 s.
+        the same place); see the module docstring. Costs about 0.05-0.3 s.
     robust : bool, default=True
         With ``method="l2"`` and a last scale of 0: from the L2 optimum, one more
         stage in which every component of both sides counts by its weight times
@@ -521,7 +521,7 @@ def register(
         ``objective``, ``fitness`` and ``information`` are those of the plain
         ``<p, q>`` at the returned pose. False stops at the plain L2 optimum: on
         the TUM frames less accurate in median (0.69 against 0.62 cm one frame
-        apart, 1.17 against 1.08 cm five apart) and in odometry, in about 0.65
+        apart, 1.17 against 1.08 cm five apart) and in odometry, in about 0.6
         times the time; see the docs page "Registration".
     outlier_density : float, default=1.0
         Uniform outlier density (per cubic metre) of ``method="likelihood"``.
