@@ -168,6 +168,11 @@ class RegistrationResult:
             self._fitness = float(self._fitness())
         return self._fitness
 
+    def __getstate__(self):  # pickle the number, not the function that computes it
+        state = self.__dict__.copy()
+        state["_fitness"] = self.fitness
+        return state
+
     @property
     def covariance(self):
         """Pseudo-inverse of ``information`` (6, 6)."""

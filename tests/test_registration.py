@@ -308,6 +308,14 @@ def test_fitness_is_the_normalised_overlap(room):
     assert result.fitness == pytest.approx(expected, rel=1e-3)  # pairs beyond 3 sigma left out
 
 
+def test_result_pickles_with_its_fitness(room):
+    import pickle
+
+    result = register(room.apply_pose(_motion([0.01, 0.0, 0.0], [0.02, 0.0, 0.0])), room)
+    copy = pickle.loads(pickle.dumps(result))
+    assert copy.fitness == result.fitness and np.array_equal(copy.pose, result.pose)
+
+
 def test_rotation_grid_covers_so3():
     R = rotation_grid(256)
     np.testing.assert_allclose(
