@@ -367,7 +367,7 @@ def test_tum_pairs_and_odometry():
     """Measured levels on the shared TUM fr1/xyz frames (docs/registration.rst).
 
     The issue's targets of 0.6 cm (gap 1) and 1.0 cm (gap 5) median translation
-    error are NOT met (0.62 and 1.08 cm measured with the default robust=True,
+    error are NOT met (0.63 and 1.08 cm measured with the default robust=True,
     0.69 and 1.17 cm with robust=False); these bounds guard the measured levels,
     the others are the targets.
     """
