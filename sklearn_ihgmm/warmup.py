@@ -259,7 +259,7 @@ def _render_part():
     seq, camera = _sequence()
     model = IHGaussianMixture().fit(_points())
     render_depth(model, camera.fx, camera.fy, camera.cx, camera.cy, 32, 24, pose=seq.poses[0])
-    register(model, model)
+    _ = register(model, model).fitness  # computed when read: its kernel compiles last
 
 
 _RUNNERS = {
@@ -279,7 +279,7 @@ _SENTINELS = {
     "fit": ("hierarchy", "fit_hierarchy"),
     "depth": ("grid", "union_cell_count"),
     "map": ("fusion", "merge_pairs"),
-    "render": ("registration", "cross_term"),
+    "render": ("registration", "self_overlap"),
     "float": ("voxel", "depth_voxel_means", "array(float64, 2d, C)"),
 }
 
