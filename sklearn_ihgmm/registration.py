@@ -525,7 +525,7 @@ def register(
         less. Symmetric; for two copies of one mixture it changes nothing.
         ``objective``, ``fitness`` and ``information`` are those of the plain
         ``<p, q>`` at the returned pose. False stops at the plain L2 optimum: on
-        the TUM frames less accurate in median (0.69 against 0.62 cm one frame
+        the TUM frames less accurate in median (0.69 against 0.63 cm one frame
         apart, 1.17 against 1.08 cm five apart) and in odometry, in about 0.6
         times the time; see the docs page "Registration".
     outlier_density : float, default=1.0
