@@ -167,3 +167,11 @@ def test_first_demo_compiles_the_depth_kernels_in_a_worker(tmp_path):
     assert second["compiled"] == [] and "compiling" not in err
     table = [line[:52] for line in second["out"].splitlines()]
     assert table == [line[:52] for line in first["out"].splitlines()]  # same numbers
+
+
+def test_every_part_compiles_its_sentinel():
+    """After a warm-up, every part reads as cached: each sentinel is on its part's path."""
+    warmup(n_jobs=1)
+    assert {part: warmup_module._part_is_cached(part) for part in PARTS} == dict.fromkeys(
+        PARTS, True
+    )
