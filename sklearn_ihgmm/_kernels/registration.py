@@ -319,6 +319,21 @@ def _left_update(R, t, xi, R_out, t_out):
 
 
 @njit(cache=True)
+def _copy_state(R, t, g, h, R_out, t_out, g_out, h_out):
+    """Copy a pose and its derivatives element by element: slice assignments would
+    compile numba's shape-error formatting (60 kernels, a third of the compile time
+    of registration)."""
+    for a in range(3):
+        t_out[a] = t[a]
+        for b in range(3):
+            R_out[a, b] = R[a, b]
+    for a in range(6):
+        g_out[a] = g[a]
+        for b in range(6):
+            h_out[a, b] = h[a, b]
+
+
+@njit(cache=True)
 def optimise(
     R,
     t,
@@ -434,7 +449,9 @@ def optimise(
                     for b in range(6):
                         A[a, b] = hess[a, b]
                     A[a, a] += lam * hess[a, a] + 1e-12 * scale
-                xi[:] = np.linalg.solve(A, grad)
+                solved = np.linalg.solve(A, grad)
+                for a in range(6):
+                    xi[a] = solved[a]
             _left_update(R, t, xi, R_new, t_new)
             move_mixture(R_new, t_new, src_m, src_c, work_m, work_c)
             f_new = cross_term(
@@ -495,16 +512,10 @@ def optimise(
                     h_try,
                 )
                 if f_try > f_new:
-                    R_new[:, :] = R_try
-                    t_new[:] = t_try
-                    g_new[:] = g_try
-                    h_new[:, :] = h_try
+                    _copy_state(R_try, t_try, g_try, h_try, R_new, t_new, g_new, h_new)
                     f_new = f_try
                     step *= alpha
-        R[:, :] = R_new
-        t[:] = t_new
-        grad[:] = g_new
-        hess[:, :] = h_new
+        _copy_state(R_new, t_new, g_new, h_new, R, t, grad, hess)
         f = f_new
         n_iter += 1
         prev_step = last_step
