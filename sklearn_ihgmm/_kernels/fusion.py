@@ -611,8 +611,10 @@ def candidate_pairs(means, covs, map_means, map_covs, threshold):
             first -= 1
         if count - first > 1:
             order = argsort_stable(out_d[first:count]) + first
-            out_map[first:count] = out_map[order]
-            out_d[first:count] = out_d[order]
+            sorted_map, sorted_d = out_map[order], out_d[order]
+            for q in range(count - first):  # a loop: a slice assignment compiles numba's
+                out_map[first + q] = sorted_map[q]  # shape-error formatting
+                out_d[first + q] = sorted_d[q]
     return out_new[:count], out_map[:count], out_d[:count]
 
 
