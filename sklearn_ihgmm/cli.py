@@ -249,7 +249,9 @@ compress_frame = fit_demo_frame  # its former name, read like sequence.compress_
 def run_demo(args):
     from .metrics import compression_rate, coverage_rate, reconstruction_accuracy
 
+    depth_kw = depth_options(args)
     if args.input is None:
+        compile_if_cold(args)  # before the scene is rendered: its kernels are a part's too
         frames, camera = synthetic_frames(args.frames, args.seed)
         source = f"built-in synthetic room (seed {args.seed})"
     else:
@@ -259,8 +261,8 @@ def run_demo(args):
         )
         camera = camera or camera_of(args, frames)
         source = str(args.input)
+        compile_if_cold(args)
     print(f"IH-GMM demo: {len(frames)} frame(s) from {source}, criterion {args.criterion}")
-    depth_kw = depth_options(args)
     fit_demo_frame(frames[0].depth, camera, args.criterion, **depth_kw)  # warm-up: numba
     header = (
         f"{'frame':>5} {'valid px':>9} {'points':>7} {'comps':>6} {'R':>6} "
@@ -419,6 +421,8 @@ def run_compress(args):
 
     pending = list(todo)
     n_read = len(skipped)
+    if todo:
+        compile_if_cold(args)
     try:
         while pending:  # once, unless --skip-bad resumes after a frame that failed
             try:
@@ -637,6 +641,7 @@ def run_fuse(args):
             f"{args.input}: fusing needs a pose for every frame "
             "(groundtruth.txt in a TUM-style folder, /tf in a ROS bag)."
         )
+    compile_if_cold(args)
     fused = GaussianMixtureMap(args.threshold, intrinsics=camera, **depth_kw)
     n_components = 0
     for frame in progress(frames, "fuse"):
@@ -733,6 +738,7 @@ def track_poses(frames, camera, to="map", report=None):
 def run_track(args):
     camera = camera_from_args(args)
     frames = read_frames(args.input, max_frames=args.frames)
+    compile_if_cold(args)
     start = time.perf_counter()
     poses = track_poses(frames, camera, args.to)
     seconds = time.perf_counter() - start
@@ -769,6 +775,7 @@ def run_map(args):
             "frame (a groundtruth.txt: timestamp tx ty tz qx qy qz qw), or for none, "
             "when it finds them by registration (odometry)."
         )
+    compile_if_cold(args)
     if missing:  # no poses at all: track the camera, each frame against the map so far
         poses = track_poses(frames, camera)
         print(
@@ -867,7 +874,7 @@ def build_parser():
     )
     add_camera_arguments(demo, "camera (needed with --input)")
     add_depth_arguments(demo)
-    demo.set_defaults(run=run_demo, kernel_parts=DEPTH_TO_MODEL)
+    demo.set_defaults(run=run_demo)
 
     compress = sub.add_parser(
         "compress",
@@ -933,7 +940,7 @@ def build_parser():
     )
     add_camera_arguments(compress)
     add_depth_arguments(compress)
-    compress.set_defaults(run=run_compress, kernel_parts=DEPTH_TO_MODEL)
+    compress.set_defaults(run=run_compress)
 
     info = sub.add_parser(
         "info",
@@ -1019,7 +1026,7 @@ def build_parser():
     )
     add_camera_arguments(fuse)
     add_depth_arguments(fuse)
-    fuse.set_defaults(run=run_fuse, kernel_parts=DEPTH_TO_MODEL)
+    fuse.set_defaults(run=run_fuse)
 
     reg = sub.add_parser(
         "register",
@@ -1059,7 +1066,7 @@ def build_parser():
         help="register each frame to the map so far (default) or the previous frame",
     )
     add_camera_arguments(trk)
-    trk.set_defaults(run=run_track, kernel_parts=DEPTH_TO_MODEL)
+    trk.set_defaults(run=run_track)
     gmap = sub.add_parser(
         "map",
         help="a TUM-style folder to one global map, with a picture",
@@ -1112,7 +1119,7 @@ def build_parser():
     )
     add_camera_arguments(gmap)
     add_depth_arguments(gmap)
-    gmap.set_defaults(run=run_map, kernel_parts=DEPTH_TO_MODEL)
+    gmap.set_defaults(run=run_map)
 
     warm = sub.add_parser(
         "warmup",
@@ -1158,12 +1165,19 @@ def _compile_notice():
     )
 
 
-def _compile_in_parallel_if_cold(parts, listener):
-    """On a cold cache, compile the command's kernels on every core before it starts."""
+def compile_if_cold(args, parts=DEPTH_TO_MODEL):
+    """On a cold cache, compile the command's kernels on every core (a speed-up only).
+
+    The commands call it once their input is read and checked, just before the
+    first kernel runs, so that a wrong path or option fails at once.
+    """
     from .warmup import warm_up_if_cold
 
+    listener = getattr(args, "compile_listener", None)
+
     def announce():
-        print(_compile_notice(), file=sys.stderr, flush=True)
+        if listener is None or not listener.said:  # said already if a kernel compiled
+            print(_compile_notice(), file=sys.stderr, flush=True)
         if listener is not None:
             listener.said = True
 
@@ -1217,7 +1231,8 @@ def main(argv=None):
     formatwarning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
     listener = _announce_compilation()
     try:
-        return _run(args, listener)
+        args.compile_listener = listener  # for compile_if_cold's notice
+        return _run(args)
     finally:
         warnings.formatwarning = formatwarning
         if listener is not None:
@@ -1226,10 +1241,8 @@ def main(argv=None):
             numba_event_module().unregister("numba:compile", listener)
 
 
-def _run(args, listener=None):
+def _run(args):
     try:
-        if getattr(args, "kernel_parts", None):
-            _compile_in_parallel_if_cold(args.kernel_parts, listener)
         return args.run(args)
     except CommandError as exc:
         print(f"ihgmm: error: {exc}", file=sys.stderr)

@@ -19,8 +19,10 @@ types as real data:
     numpy) to points. They call kernels of the first two, so they run after
     ``fit`` and ``depth``.
 
-The ``ihgmm`` commands call :func:`warm_up_if_cold` first, so that the first
-command after an install compiles in parallel too.
+The ``ihgmm`` commands that turn depth images into models call
+:func:`warm_up_if_cold` once their input is read and checked, so that the
+first command after an install compiles in parallel too (a wrong path still
+fails at once). ``SKLEARN_IHGMM_COMPILE_JOBS=1`` switches that off.
 """
 
 import os
@@ -36,6 +38,9 @@ WAVES = (("fit", "depth"), ("map", "render", "float"))
 PARTS = tuple(part for wave in WAVES for part in wave)
 #: Seconds a worker may take (a part compiles in under a minute on a slow laptop core).
 WORKER_TIMEOUT = 900
+#: Environment variable: the most processes a command's first-run compile uses (1: none
+#: besides the command's own, as before the parallel compile); all usable cores if unset.
+JOBS_VARIABLE = "SKLEARN_IHGMM_COMPILE_JOBS"
 
 _PACKAGE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -55,11 +60,11 @@ def warmup(n_jobs=-1, parts=PARTS):
     Parameters
     ----------
     n_jobs : int, default=-1
-        Worker processes that compile at once; -1 for one per core, 1 to
-        compile in this process only (no worker process).
+        Processes that compile at once, this one included; -1 for one per
+        usable core, -2 for all but one, ...; 1 to compile in this process only.
     parts : sequence of str, default=PARTS
         Which parts to compile (see the module docstring): any of
-        ``"fit"``, ``"depth"``, ``"map"`` and ``"render"``.
+        ``"fit"``, ``"depth"``, ``"map"``, ``"render"`` and ``"float"``.
 
     Returns
     -------
@@ -76,10 +81,13 @@ def warmup(n_jobs=-1, parts=PARTS):
     unknown = sorted(set(parts) - set(PARTS))
     if unknown:
         raise ValueError(f"unknown warm-up part(s) {unknown}; choose among {list(PARTS)}.")
-    if n_jobs == -1:
-        n_jobs = os.cpu_count() or 1
-    if not (isinstance(n_jobs, int) and n_jobs >= 1):
-        raise ValueError(f"n_jobs must be -1 or a positive number of processes, got {n_jobs!r}.")
+    if not (isinstance(n_jobs, int) and n_jobs != 0):
+        raise ValueError(
+            f"n_jobs must be a number of processes (1, 2, ...) or -1 for all cores (-2 all "
+            f"but one, ...), got {n_jobs!r}."
+        )
+    if n_jobs < 0:
+        n_jobs = max(1, usable_cores() + 1 + n_jobs)
     start = time.perf_counter()
     for wave in WAVES:
         _run_wave([part for part in wave if part in parts], n_jobs, check=True)
@@ -89,11 +97,12 @@ def warmup(n_jobs=-1, parts=PARTS):
 def warm_up_if_cold(parts=("fit", "depth"), announce=None):
     """Compile ``parts`` in parallel when their kernels are not cached yet.
 
-    Called by the ``ihgmm`` commands before their work. Does nothing when the
-    kernels are cached (for this numba, CPU and source), on one core, when
-    only one part of a wave is cold, or when numba's cache cannot be
-    inspected: the kernels then compile on first use, one at a time, as
-    usual. A worker that fails is ignored for the same reason.
+    Called by the ``ihgmm`` commands once their input is checked. Does nothing
+    when the kernels are cached (for this numba, CPU and source), on one usable
+    core, when ``SKLEARN_IHGMM_COMPILE_JOBS=1``, when only one part of a wave is
+    cold, or when numba's cache cannot be inspected: the kernels then compile
+    on first use, one at a time, as usual. A worker that fails is ignored for
+    the same reason.
 
     Parameters
     ----------
@@ -107,7 +116,10 @@ def warm_up_if_cold(parts=("fit", "depth"), announce=None):
     compiled : bool
         Whether a wave was compiled in parallel.
     """
-    n_jobs = os.cpu_count() or 1
+    try:
+        n_jobs = int(os.environ.get(JOBS_VARIABLE) or usable_cores())
+    except ValueError:
+        n_jobs = usable_cores()
     if n_jobs < 2:
         return False
     waves = [[p for p in wave if p in parts and not _part_is_cached(p)] for wave in WAVES]
@@ -120,28 +132,41 @@ def warm_up_if_cold(parts=("fit", "depth"), announce=None):
 
 
 # ----------------------------------------------------------------- workers
+def usable_cores():
+    """The cores this process may run on (its CPU affinity where the OS has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
+
+
 def _run_wave(parts, n_jobs, check):
     """Run ``parts``: the first here, the others in fresh Python processes at once.
 
-    The worker processes write their kernels to the cache; this process then
-    loads them from there when it runs their parts (``check``) or when the
-    command calls them. A failed worker's part runs here when ``check`` (so a
-    real error shows as itself), else it is left to compile on first use.
+    The worker processes write their kernels to the cache. With ``check``
+    (``warmup``) every part then runs here too, which loads what its worker
+    compiled, compiles what a failed worker did not, and shows a real error as
+    itself; else (a command's first run) the command loads them when it calls
+    them. Workers still running when this returns or raises are killed.
     """
     if not parts:
         return
     workers = [_start_worker(part) for part in parts[1 : max(n_jobs, 1)]]
-    run_part(parts[0])
-    for part, proc in zip(parts[1:], workers):
-        try:
-            proc.communicate(timeout=WORKER_TIMEOUT)
-        except subprocess.TimeoutExpired:  # stuck: leave its kernels to compile on use
-            proc.kill()
-            proc.communicate()
-        if check:
-            run_part(part)  # loads what the worker compiled, or compiles what it did not
-    for part in parts[len(workers) + 1 :]:  # more parts than processes
-        run_part(part)
+    try:
+        run_part(parts[0])
+        for part, proc in zip(parts[1:], workers):
+            try:
+                proc.communicate(timeout=WORKER_TIMEOUT)
+            except subprocess.TimeoutExpired:  # stuck: leave its kernels to compile on use
+                pass
+            if check:
+                run_part(part)
+        for part in parts[len(workers) + 1 :]:  # more parts than processes
+            run_part(part)
+    finally:
+        for proc in workers:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
 
 
 def _start_worker(part):
@@ -272,15 +297,20 @@ _RUNNERS = {
 
 
 # ------------------------------------------------------------- cold or warm
-#: One kernel per part that only that part's code path compiles (for that first
-#: argument type, if given): when it is cached, the part ran to the end before (a
-#: part compiles its kernels in order).
+#: Kernels each part compiles, (module, name) or (module, name, first argument type):
+#: the part counts as cached when all of its are. Each part's last kernel is among
+#: them, so a part stopped half way (a killed worker) counts as cold.
 _SENTINELS = {
-    "fit": ("hierarchy", "fit_hierarchy"),
-    "depth": ("grid", "union_cell_count"),
-    "map": ("fusion", "merge_pairs"),
-    "render": ("registration", "self_overlap"),
-    "float": ("voxel", "depth_voxel_means", "array(float64, 2d, C)"),
+    "fit": (("hierarchy", "fit_hierarchy"), ("grid", "cell_ids_packed")),
+    "depth": (
+        ("grid", "union_cell_count"),
+        ("voxel", "depth_voxel_means", "array(uint16, 2d, C)"),
+        ("voxel", "has_valid_pixel", "array(uint16, 2d, C)"),
+        ("segment", "euclidean_labels"),
+    ),
+    "map": (("fusion", "merge_pairs"),),
+    "render": (("render", "render_components"), ("registration", "self_overlap")),
+    "float": (("voxel", "has_valid_pixel", "array(float64, 2d, C)"),),
 }
 
 
@@ -289,7 +319,11 @@ def _part_is_cached(part):
 
     from ._compat import numba_has_cached_code
 
-    module, name, *first_arg = _SENTINELS[part]
-    kernel = getattr(importlib.import_module(f"sklearn_ihgmm._kernels.{module}"), name)
-    cached = numba_has_cached_code(kernel, *first_arg)
-    return True if cached is None else cached  # None: cannot tell, so do not spawn
+    for module, name, *first_arg in _SENTINELS[part]:
+        kernel = getattr(importlib.import_module(f"sklearn_ihgmm._kernels.{module}"), name)
+        cached = numba_has_cached_code(kernel, *first_arg)
+        if cached is None:  # cannot tell: do not spawn
+            return True
+        if not cached:
+            return False
+    return True

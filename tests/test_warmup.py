@@ -27,8 +27,8 @@ def test_waves_hold_every_part_once():
     "kwargs, message",
     [
         ({"parts": ["fit", "mesh"]}, r"unknown warm-up part\(s\) \['mesh'\]; choose among"),
-        ({"n_jobs": 0}, r"n_jobs must be -1 or a positive number of processes, got 0"),
-        ({"n_jobs": 1.5}, r"n_jobs must be -1 or a positive number of processes, got 1.5"),
+        ({"n_jobs": 0}, r"n_jobs must be a number of processes \(1, 2, ...\) or -1 .*got 0"),
+        ({"n_jobs": 1.5}, r"n_jobs must be a number of processes .*got 1.5"),
     ],
 )
 def test_warmup_refuses_bad_arguments(kwargs, message):
@@ -60,19 +60,57 @@ def test_has_cached_code_follows_numba_s_own_cache(tmp_path, monkeypatch):
     assert numba_has_cached_code(numba.njit(lambda x: x)) is None
 
 
-def test_no_worker_when_cached_or_on_one_core(monkeypatch):
+def test_no_worker_when_cached_on_one_core_or_switched_off(monkeypatch):
     started = []
     monkeypatch.setattr(warmup_module, "_start_worker", lambda part: started.append(part))
     monkeypatch.setattr(warmup_module, "_part_is_cached", lambda part: True)
     assert warm_up_if_cold(("fit", "depth")) is False
     monkeypatch.setattr(warmup_module, "_part_is_cached", lambda part: False)
-    monkeypatch.setattr(os, "cpu_count", lambda: 1)
+    monkeypatch.setattr(warmup_module, "usable_cores", lambda: 1)
+    assert warm_up_if_cold(("fit", "depth")) is False
+    monkeypatch.setattr(warmup_module, "usable_cores", lambda: 4)
+    monkeypatch.setenv("SKLEARN_IHGMM_COMPILE_JOBS", "1")
     assert warm_up_if_cold(("fit", "depth")) is False
     assert started == []
 
 
-def test_a_failed_worker_is_run_here_by_warmup(monkeypatch):
-    """warmup() runs a part whose worker failed in-process, so its error shows."""
+def test_negative_jobs_count_back_from_the_usable_cores(monkeypatch):
+    seen = []
+    monkeypatch.setattr(warmup_module, "usable_cores", lambda: 4)
+    monkeypatch.setattr(warmup_module, "_run_wave", lambda parts, n, check: seen.append(n))
+    for n_jobs in (-1, -2, -4, -9, 3):
+        warmup(n_jobs=n_jobs, parts=["fit"])
+    assert seen[:: len(WAVES)] == [4, 3, 1, 1, 3]
+
+
+def test_workers_are_killed_when_this_process_fails(monkeypatch):
+    class Running:
+        killed = False
+
+        def poll(self):
+            return None if not self.killed else -9
+
+        def kill(self):
+            self.killed = True
+
+        def communicate(self, timeout=None):
+            return b"", b""
+
+    worker = Running()
+    monkeypatch.setattr(warmup_module, "_start_worker", lambda part: worker)
+
+    def boom(part):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(warmup_module, "run_part", boom)
+    with pytest.raises(KeyboardInterrupt):
+        warmup_module._run_wave(["fit", "depth"], 2, check=False)
+    assert worker.killed
+
+
+def test_warmup_runs_every_part_here_too(monkeypatch):
+    """warmup() also runs each worker's part here (a load, or a compile when the
+    worker failed, so that a real error shows); a command's first run does not."""
     ran = []
 
     class Failed:
@@ -81,6 +119,9 @@ def test_a_failed_worker_is_run_here_by_warmup(monkeypatch):
         def communicate(self, timeout=None):
             return b"", b""
 
+        def poll(self):
+            return self.returncode
+
     monkeypatch.setattr(warmup_module, "_start_worker", lambda part: Failed())
     monkeypatch.setattr(warmup_module, "run_part", lambda part: ran.append(part))
     warmup(n_jobs=2, parts=["fit", "depth"])
@@ -88,7 +129,7 @@ def test_a_failed_worker_is_run_here_by_warmup(monkeypatch):
     ran.clear()
     # the commands' cold start leaves it to compile on first use instead
     monkeypatch.setattr(warmup_module, "_part_is_cached", lambda part: False)
-    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(warmup_module, "usable_cores", lambda: 2)
     said = []
     assert warm_up_if_cold(("fit", "depth"), announce=lambda: said.append(1)) is True
     assert ran == ["fit"] and said == [1]
@@ -100,7 +141,7 @@ def test_a_stuck_worker_is_killed(monkeypatch):
     events = []
 
     class Stuck:
-        returncode = -9
+        returncode = None
 
         def communicate(self, timeout=None):
             events.append(("wait", timeout))
@@ -108,8 +149,12 @@ def test_a_stuck_worker_is_killed(monkeypatch):
                 raise sp.TimeoutExpired("python", timeout)
             return b"", b""
 
+        def poll(self):
+            return self.returncode
+
         def kill(self):
             events.append(("kill", None))
+            self.returncode = -9
 
     monkeypatch.setattr(warmup_module, "_start_worker", lambda part: Stuck())
     monkeypatch.setattr(warmup_module, "run_part", lambda part: None)
@@ -153,7 +198,7 @@ def _demo_in_fresh_process(cache):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one core: nothing runs in parallel")
+@pytest.mark.skipif(warmup_module.usable_cores() < 2, reason="one core: nothing runs in parallel")
 def test_first_demo_compiles_the_depth_kernels_in_a_worker(tmp_path):
     """On an empty cache the demo's process compiles only the fit part itself; a
     worker process compiles the depth part meanwhile; the next run compiles nothing."""
@@ -169,9 +214,36 @@ def test_first_demo_compiles_the_depth_kernels_in_a_worker(tmp_path):
     assert table == [line[:52] for line in first["out"].splitlines()]  # same numbers
 
 
-def test_every_part_compiles_its_sentinel():
-    """After a warm-up, every part reads as cached: each sentinel is on its part's path."""
-    warmup(n_jobs=1)
-    assert {part: warmup_module._part_is_cached(part) for part in PARTS} == dict.fromkeys(
-        PARTS, True
-    )
+_PART_ALONE = textwrap.dedent(
+    """
+    import json, sys
+    from sklearn_ihgmm.warmup import PARTS, _part_is_cached, run_part
+
+    run_part(sys.argv[1])
+    print(json.dumps({part: _part_is_cached(part) for part in PARTS}))
+    """
+)
+
+
+@pytest.mark.slow
+def test_each_part_alone_reads_as_cached_and_no_other(tmp_path):
+    """A part run alone on an empty cache makes itself, and no other part, read as cached
+    (so a command's first run neither skips a cold part nor recompiles a warm one)."""
+    procs = {}
+    for part in ("fit", "depth"):
+        cache = tmp_path / part
+        cache.mkdir()
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), PYTHONPATH=str(ROOT))
+        procs[part] = subprocess.Popen(
+            [sys.executable, "-c", _PART_ALONE, part],
+            env=env,
+            cwd=cache,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+    for part, proc in procs.items():
+        out, err = proc.communicate()
+        assert proc.returncode == 0, err
+        cached = json.loads(out.strip().splitlines()[-1])
+        assert cached == {p: p == part for p in PARTS}, (part, cached)
