@@ -664,16 +664,19 @@ class GaussianMixtureMap(BaseEstimator):
         return self._weights().copy()
 
     def _weights(self):
-        if self.weights != "surface":
+        if self.weights == "mass":
             return self._masses / self._masses.sum()
-        if self._surface is None:
+        if self.weights != "surface":  # set after the first add (set_params, or by hand)
+            raise ValueError(f"weights must be 'mass' or 'surface'; got {self.weights!r}.")
+        grid = self._grid()
+        if self._surface is None or self._surface[0] != grid:  # cached for this grid only
             if self._means.shape[1] != 3:
                 raise ValueError(
                     f"weights='surface' needs a 3-D map; this one has {self._means.shape[1]} "
                     "features. Use weights='mass'."
                 )
-            self._surface = surface_weights(self._masses, self._means, self._covs, self._grid())
-        return self._surface
+            self._surface = (grid, surface_weights(self._masses, self._means, self._covs, grid))
+        return self._surface[1]
 
     def _grid(self):
         from ._estimator import IHGaussianMixture
@@ -704,12 +707,13 @@ class GaussianMixtureMap(BaseEstimator):
     @property
     def model_(self):
         self._check_started()
-        if self._model is None or self._model_weights != self.weights:
+        key = (self.weights, self._grid() if self.weights == "surface" else None)
+        if self._model is None or self._model_weights != key:
             from ._estimator import IHGaussianMixture
 
             cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
             self._model = fitted_from_params(cls, self._weights(), self._means, self._covs)
-            self._model_weights = self.weights
+            self._model_weights = key
         return self._model
 
     def to_bytes(self, precision="float32"):

@@ -848,7 +848,9 @@ def track(frames, *, map=None, initial_pose=None, return_results=False, **option
             motion = np.linalg.inv(poses[-1]) @ current
             map.add(frame, pose=current)
         poses.append(current)
-        results.append(result)
+        if return_results:  # fitness now: the result then no longer holds both mixtures
+            _ = result.fitness
+            results.append(result)
         previous = frame
     if previous is None:
         raise ValueError("track() needs at least one frame.")

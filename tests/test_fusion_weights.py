@@ -103,3 +103,24 @@ def test_surface_weights_of_degenerate_components_are_finite():
     w = surface_weights([4.0, 1000.0, 10.0], [[0, 0, 0], [0, 0, 0], [0, 0, 0]], covs)
     assert np.all(np.isfinite(w)) and np.all(w > 0) and w.sum() == pytest.approx(1.0)
     assert w[2] > w[1] > w[0]  # the huge one reaches the most cells, the point one cell
+
+
+def test_surface_weights_follow_a_new_grid_and_refuse_an_unknown_rule(rng):
+    """The cached weights and model are those of the estimator's grid now, and a
+    weights value set after the first add is checked when the weights are read."""
+    from sklearn_ihgmm import GaussianMixtureMap, IHGaussianMixture
+    from sklearn_ihgmm.fusion import surface_weights
+
+    big = np.c_[rng.uniform(0, 2, 600), rng.uniform(0, 1, 600), rng.normal(0, 0.003, 600)]
+    small = np.c_[rng.uniform(4, 4.3, 300), rng.uniform(0, 0.3, 300), rng.normal(0, 0.003, 300)]
+    gmap = GaussianMixtureMap(weights="surface")
+    gmap.add(IHGaussianMixture().fit(np.vstack([big, small])))
+    fine = gmap.weights_
+    gmap.set_params(estimator=IHGaussianMixture(grid_size=0.5))
+    coarse = surface_weights(gmap.masses_, gmap.means_, gmap.covariances_, 0.5)
+    np.testing.assert_allclose(gmap.weights_, coarse)
+    np.testing.assert_allclose(gmap.model_.weights_, coarse)
+    assert not np.allclose(fine, coarse)
+    gmap.set_params(weights="bogus")
+    with pytest.raises(ValueError, match=r"weights must be 'mass' or 'surface'; got 'bogus'"):
+        _ = gmap.weights_
