@@ -116,7 +116,8 @@ def depth_images(draw, max_side=24):
                         float(finfo.max),
                         float(finfo.tiny),
                         float(finfo.smallest_subnormal),
-                        1e30 if dt.itemsize > 2 else 6e4,
+                        # exactly representable: hypothesis refuses values the dtype rounds
+                        float(dt.type(1e30)) if dt.itemsize > 2 else 6e4,
                     ]
                 ),
             )

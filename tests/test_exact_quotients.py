@@ -145,3 +145,27 @@ def test_indexable_matches_numpy(size):
         with np.errstate(over="ignore", invalid="ignore"):
             expected = bool(np.all(np.isfinite(means / size)))
         assert indexable(means, size) == expected
+
+
+@pytest.mark.parametrize("dtype", [np.uint16, np.float64])
+def test_holes_inside_voxel_runs_change_no_bit(rng, dtype):
+    # runs of one voxel broken by holes (0, NaN, out of range) give, to the bit and the
+    # sign of zero, the means of the valid pixels' points alone (the two-step path)
+    depth = np.full((40, 64), 2000.0)
+    depth[:20] = 0.0
+    depth[:, ::3] = 0.0
+    depth[rng.random(depth.shape) < 0.3] = 0.0
+    if dtype == np.float64:
+        depth[rng.random(depth.shape) < 0.1] = np.nan
+    depth[25, 7] = 9000.0  # beyond max_depth
+    depth = depth.astype(dtype)
+    # y flipped with -0.0 entries: row cy (ray y 0) gives points with y = -0.0
+    pose = np.array([[1, 0, 0, 0], [-0.0, -1, -0.0, -0.0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    cam = dict(fx=50.0, fy=50.0, cx=32.0, cy=20.0, depth_scale=1000.0, max_depth=5.0)
+    for p in (None, pose):
+        fused = DepthMapTransformer(**cam, pose=p).fit_transform(depth)
+        points = depth_to_points(depth, **cam, pose=p)
+        two_step = voxel_filter(points, 0.1)
+        assert fused.shape == two_step.shape == voxel_reference(points, 0.1).shape
+        np.testing.assert_array_equal(fused.view(np.int64), two_step.view(np.int64))
+        np.testing.assert_allclose(fused, voxel_reference(points, 0.1), rtol=0, atol=1e-12)
