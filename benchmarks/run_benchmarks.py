@@ -690,6 +690,8 @@ def machine_info():
         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
         "threads": {v: os.environ[v] for v in THREAD_VARS},
         "git": git_state(),
+        # other jobs slow the long baselines more than IH-GMM's best-of-n: say how loaded
+        "loadavg_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
     }
     return info
 
@@ -867,6 +869,10 @@ def main(argv=None):
         f"# sklearn_ihgmm from {info['sklearn_ihgmm_path']}"
         + (f"; {args.label}" if args.label else "")
     )
+    if info["loadavg_start"]:
+        print(
+            "# load average at the start: " + ", ".join(f"{v:.2f}" for v in info["loadavg_start"])
+        )
     data_dir = shared_data_dir()
     datasets = []
     if data_dir is None:
@@ -928,6 +934,8 @@ def main(argv=None):
         )
         for key, ds in results["datasets"].items()
     }
+    if hasattr(os, "getloadavg"):
+        info["loadavg_end"] = list(os.getloadavg())
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
