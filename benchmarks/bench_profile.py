@@ -136,7 +136,7 @@ def main():
         f"{args.repeats})"
     )
     for name, values in rows.items():
-        print(f"  {name:<18}{np.median(values):8.3f}")
+        print(f"  {name:<30}{np.median(values):8.3f}")
     ratio = {name: np.array(v) for name, v in rows.items()}
     print("from the least work (per frame, median over frames):")
     print(
