@@ -286,6 +286,22 @@ def _pixels_read(depth, stride):
     )
 
 
+_INPUT_ATTRIBUTES = ("n_features_in_", "feature_names_in_")  # set by the input checks
+
+
+def _input_attributes(estimator):
+    """The attributes the input checks (re)set, as they are before a fit."""
+    return {k: estimator.__dict__[k] for k in _INPUT_ATTRIBUTES if k in estimator.__dict__}
+
+
+def _restore_input_attributes(estimator, before):
+    for name in _INPUT_ATTRIBUTES:
+        if name in before:
+            setattr(estimator, name, before[name])
+        else:
+            estimator.__dict__.pop(name, None)
+
+
 def _image_points(depth, camera, pose, use_pose, stride, size):
     """The points of a checked image: voxel means, or every valid pixel's (size None)."""
     pose = np.array(pose)  # writable even if unpickled as a read-only memmap
@@ -486,11 +502,16 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
         self : DepthMapTransformer
             The fitted transformer.
         """
-        X, checked, fresh = self._fit_image(X)
-        _, camera, _, stride, _ = checked
-        # a kernel that stops at the first valid pixel: no image-sized temporaries
-        if not has_valid_pixel(_pixels_read(X, stride), *camera[4:]):
-            raise self._no_valid_pixel(camera)
+        before = _input_attributes(self)
+        try:
+            X, checked, fresh = self._fit_image(X)
+            _, camera, _, stride, _ = checked
+            # a kernel that stops at the first valid pixel: no image-sized temporaries
+            if not has_valid_pixel(_pixels_read(X, stride), *camera[4:]):
+                raise self._no_valid_pixel(camera)
+        except Exception:
+            _restore_input_attributes(self, before)  # a refused image changes nothing
+            raise
         self._take(checked, fresh, X, stacklevel=5)
         return self
 
@@ -520,11 +541,16 @@ class DepthMapTransformer(TransformerMixin, BaseEstimator):
             As :meth:`fit` and :meth:`transform` raise; a refused image leaves
             the fit as it was.
         """
-        X, checked, fresh = self._fit_image(X)
-        _, camera, (pose, use_pose), stride, voxel_size = checked
-        out = _image_points(X, camera, pose, use_pose, stride, voxel_size)
-        if out.shape[0] == 0:  # a valid pixel gives a point: as fit's check
-            raise self._no_valid_pixel(camera)
+        before = _input_attributes(self)
+        try:
+            X, checked, fresh = self._fit_image(X)
+            _, camera, (pose, use_pose), stride, voxel_size = checked
+            out = _image_points(X, camera, pose, use_pose, stride, voxel_size)
+            if out.shape[0] == 0:  # a valid pixel gives a point: as fit's check
+                raise self._no_valid_pixel(camera)
+        except Exception:
+            _restore_input_attributes(self, before)  # a refused image changes nothing
+            raise
         self._take(checked, fresh, X, stacklevel=6)  # under set_output's wrapper too
         return out
 

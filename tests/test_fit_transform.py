@@ -79,7 +79,10 @@ def test_fit_transform_refuses_an_image_without_valid_pixels_and_keeps_the_fit()
         DepthMapTransformer(**CAMERA, pixel_stride=2).fit_transform(
             np.pad(np.ones((1, 1), np.uint16), ((1, 0), (1, 0))) * 2000
         )
-    assert t.image_shape_ == depth.shape
+    for method in ("fit", "fit_transform"):  # another width, refused: nothing changes
+        with pytest.raises(ValueError, match="no valid pixel"):
+            getattr(t, method)(np.zeros((37, 40), np.uint16))
+    assert t.image_shape_ == depth.shape and t.n_features_in_ == depth.shape[1]
     np.testing.assert_array_equal(t.transform(depth), first)
     t.set_params(fx=-1.0)
     with pytest.raises(ValueError, match="'fx' parameter"):
