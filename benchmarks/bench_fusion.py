@@ -175,6 +175,14 @@ def _ll(model, X):
     return float(np.mean(model.score_samples(X)))
 
 
+def _cells(X, model):
+    """The cell counts behind R: where a map loses it."""
+    from sklearn_ihgmm.metrics import voxel_counts
+
+    v = voxel_counts(X, model)
+    return dict(overlap=v.overlap, point_only=v.point_only, model_only=float(v.model_only))
+
+
 #: (label, GaussianMixtureMap keyword arguments) of the candidates; merge_threshold 0
 #: merges only identical Gaussians, i.e. all frames' components side by side.
 CANDIDATES = [
@@ -184,6 +192,7 @@ CANDIDATES = [
     ("nearest, Hellinger 0.99", dict(merge="nearest", merge_threshold=0.99)),
     ("criterion, gate 0.99", dict(merge="criterion", merge_threshold=0.99)),
     ("criterion, gate 0.999 (default)", dict(merge="criterion")),
+    ("criterion, weights='surface'", dict(merge="criterion", weights="surface")),
 ]
 
 
@@ -205,6 +214,7 @@ def accuracy(name, models, poses, world, order_seed=None):
             method="one IHGaussianMixture() refit on all world points",
             components=refit.n_components_,
             R=reconstruction_accuracy(world, refit),
+            cells=_cells(world, refit),
             ll=_ll(refit, world),
             refit=True,
         )
@@ -234,6 +244,7 @@ def accuracy(name, models, poses, world, order_seed=None):
             components=gmap.n_components_,
             bytes=gmap.nbytes_,
             R=reconstruction_accuracy(world, gmap.model_),
+            cells=_cells(world, gmap.model_),
             ll=_ll(gmap.model_, world),
             sizes=sizes,
             second_half_growth=sizes[-1] / sizes[half - 1] - 1.0,
@@ -295,9 +306,13 @@ def held_out(models, poses, cells, fitted):
                 IHGaussianMixture().fit(_combine([_cell_sums(posed, 0.0)])),
             ),
         ]
-        for label, kwargs in (("criterion", {}), ("nearest", dict(merge="nearest"))):
+        for label, kwargs in (
+            ("merge='criterion'", {}),
+            ("merge='criterion', weights='surface'", dict(weights="surface")),
+            ("merge='nearest'", dict(merge="nearest")),
+        ):
             gmap, _, _ = fuse([models[i] for i in idx], [poses[i] for i in idx], **kwargs)
-            candidates.append((f"GaussianMixtureMap(merge={label!r}) of the other frames", gmap))
+            candidates.append((f"GaussianMixtureMap({label}) of the other frames", gmap))
         rows = []
         for label, model in candidates:
             model = getattr(model, "model_", model)

@@ -308,6 +308,14 @@ def test_fitness_is_the_normalised_overlap(room):
     assert result.fitness == pytest.approx(expected, rel=1e-3)  # pairs beyond 3 sigma left out
 
 
+def test_result_pickles_with_its_fitness(room):
+    import pickle
+
+    result = register(room.apply_pose(_motion([0.01, 0.0, 0.0], [0.02, 0.0, 0.0])), room)
+    copy = pickle.loads(pickle.dumps(result))
+    assert copy.fitness == result.fitness and np.array_equal(copy.pose, result.pose)
+
+
 def test_rotation_grid_covers_so3():
     R = rotation_grid(256)
     np.testing.assert_allclose(
@@ -359,7 +367,7 @@ def test_tum_pairs_and_odometry():
     """Measured levels on the shared TUM fr1/xyz frames (docs/registration.rst).
 
     The issue's targets of 0.6 cm (gap 1) and 1.0 cm (gap 5) median translation
-    error are NOT met (0.62 and 1.08 cm measured with the default robust=True,
+    error are NOT met (0.63 and 1.08 cm measured with the default robust=True,
     0.69 and 1.17 cm with robust=False); these bounds guard the measured levels,
     the others are the targets.
     """
@@ -377,6 +385,7 @@ def test_tum_pairs_and_odometry():
                     truth = np.linalg.inv(frames[i + gap].pose) @ frames[i].pose
                     result = register(models[i], models[i + gap], robust=robust)
                     assert result.converged, (gap, i, result.message)
+                    assert result.n_iter <= 40, (gap, i, result.n_iter)  # 23 measured
                     errs.append(_errors(np.linalg.inv(truth) @ result.pose))
             errs = np.array(errs)
             assert np.median(errs[:, 0]) <= t_med
@@ -416,6 +425,7 @@ def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path, monkeypatch):
         r_p90_deg=0.86,
         r_max_deg=1.36,
         ms_median=0.6,
+        ms_max=0.9,
         time_ratio_to_register=1.0,
     )
     maps = dict(
@@ -439,6 +449,7 @@ def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path, monkeypatch):
     )
     text = "\n".join(module.render(tmp_path / "r.json"))
     assert "CPU X" in text and "0.70 / 1.50 / 1.80" in text and "99 of 100" in text
+    assert "0.600 / 0.900" in text
     assert "1.59" in text and "25 pairs 5 frames apart" in text
 
 
