@@ -4,8 +4,9 @@ Each row runs the demo in a fresh process with ``NUMBA_CACHE_DIR`` pointed at
 a new empty folder (cold: every kernel compiles), then again with the same
 folder (warm: every kernel loads from the cache). With ``--before REF`` the
 same rows run first for a copy of the package at git ``REF`` (``git archive``
-into a temporary folder), so that before and after are measured in one run on
-one machine. ``--by-module`` adds one more cold process per tree that records
+into a temporary folder; repeat the option for more), so that before and after
+are measured in one run on one machine; ratios are to the first. ``--by-module``
+adds one more cold process per tree that records
 numba's ``numba:compile`` events and prints the compile time by kernel module
 (exclusive: a kernel compiled while compiling its caller counts for its own
 module only).
@@ -108,7 +109,13 @@ def measure(label, tree, by_module):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--before", metavar="REF", help="also measure the package at git REF")
+    parser.add_argument(
+        "--before",
+        metavar="REF",
+        action="append",
+        default=[],
+        help="also measure the package at git REF (repeatable; the first is the baseline)",
+    )
     parser.add_argument(
         "--by-module",
         action="store_true",
@@ -118,10 +125,9 @@ def main():
     args = parser.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        if args.before:
-            rows.append(
-                measure(f"before ({args.before})", tree_at(args.before, tmp), args.by_module)
-            )
+        for ref in args.before:
+            into = Path(tmp) / ref.replace("/", "_")
+            rows.append(measure(f"at {ref}", tree_at(ref, into), args.by_module))
         rows.append(measure("this tree", ROOT, args.by_module))
     cpu = next(
         (
@@ -142,8 +148,10 @@ def main():
             f"{row['tree']:<16} {row['cold_s']:>8.1f} {row['warm_s']:>8.1f} "
             f"{row['cold_s'] / row['warm_s']:>10.1f}"
         )
-    if len(rows) == 2:
-        print(f"cold start after / before: {rows[1]['cold_s'] / rows[0]['cold_s']:.2f}")
+    for row in rows[1:]:
+        print(
+            f"cold start {row['tree']} / {rows[0]['tree']}: {row['cold_s'] / rows[0]['cold_s']:.2f}"
+        )
     for row in rows:
         if "compile_by_module" in row:
             print(f"\ncompile time by module, {row['tree']} (s, kernels compiled)")
