@@ -108,7 +108,7 @@ def main():
         rows["transform"].append(best_ms(lambda: transformer.transform(depth), r))
         inv_scale = uint16_reciprocal(camera[4]) if depth.dtype == np.uint16 else 0.0
         rows["voxel kernel"].append(
-            best_ms(lambda: depth_voxel_means(depth, *camera, pose, False, 0.1, inv_scale, 1), r)
+            best_ms(lambda: depth_voxel_means(depth, *camera, pose, False, 0.1, inv_scale, 1)[0], r)
         )
         rows["fit"].append(best_ms(lambda: IHGaussianMixture().fit(X), r))
         rows["segmentation"].append(best_ms(lambda: euclidean_segments(X, 0.3), r))

@@ -22,6 +22,7 @@ from ._kernels.voxel import (
     backproject,
     depth_voxel_means,
     has_valid_pixel,
+    sorted_voxel_means,
     uint16_reciprocal,
     voxel_means,
 )
@@ -309,7 +310,9 @@ def _image_points(depth, camera, pose, use_pose, stride, size):
     if size is None:
         return _check_finite_points(backproject(depth, *camera, pose, use_pose, stride), camera)
     inv_scale = uint16_reciprocal(camera[4]) if depth.dtype == np.uint16 else 0.0
-    out = depth_voxel_means(depth, *camera, pose, use_pose, size, inv_scale, stride)
+    out, packed = depth_voxel_means(depth, *camera, pose, use_pose, size, inv_scale, stride)
+    if not packed:  # a voxel index beyond the packed key: sort the points instead
+        out = sorted_voxel_means(backproject(depth, *camera, pose, use_pose, stride), size)
     if not indexable(out, size):
         # rare: points, voxel sums or voxel indices overflow float64; the two-step
         # path then raises a clear error, or scales the sums safely

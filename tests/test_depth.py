@@ -557,3 +557,17 @@ def test_pixel_stride_must_be_a_positive_integer(bad):
     depth = np.full((4, 4), 1000, dtype=np.uint16)
     with pytest.raises(InvalidParameterError, match="pixel_stride"):
         DepthMapTransformer(10.0, 10.0, 2.0, 2.0, pixel_stride=bad).fit(depth)
+
+
+@pytest.mark.parametrize("size", [1e-12, 1e-15])
+def test_transform_beyond_the_packed_voxel_key_matches_the_reference(rng, size):
+    """Voxel indices too large for the one-pass kernel's packed key take the sorted
+    path (from Python): the same voxels as the plain numpy reference."""
+    depth = rng.integers(500, 5000, size=(24, 32)).astype(np.uint16)
+    cam = dict(fx=30.0, fy=30.0, cx=16.0, cy=12.0, depth_scale=1000.0)
+    out = DepthMapTransformer(**cam, voxel_size=size).fit_transform(depth)
+    # the pixels' points as the kernels compute them (checked against the pinhole
+    # formula above): at 1e-12 m a last-bit difference moves a point to another voxel
+    points = DepthMapTransformer(**cam, voxel_size=None).fit_transform(depth)
+    np.testing.assert_allclose(points, points_reference(depth, **cam), rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(out, voxel_reference(points, size), rtol=1e-15, atol=0)

@@ -389,7 +389,7 @@ def _run_means(
 
 
 @njit(cache=True)
-def _sorted_means(points, size):
+def sorted_voxel_means(points, size):
     """Voxel means by a stable lexicographic sort of float voxel indices (any extent)."""
     n = points.shape[0]
     c = np.floor(points / size)
@@ -447,7 +447,7 @@ def voxel_means(points, size):
         if status == OK:
             return out
         if status == OUT_OF_RANGE:
-            return _sorted_means(points, size)
+            return sorted_voxel_means(points, size)
         bits += 3
 
 
@@ -459,6 +459,10 @@ def depth_voxel_means(
 
     ``inv_scale``: :func:`uint16_reciprocal` of ``scale`` for a uint16 image
     (faster, same result), else 0; ``stride`` as for :func:`backproject`.
+    Returns ``(means, True)``, or ``(empty, False)`` when a voxel index does not
+    fit the packed key: the caller then takes :func:`sorted_voxel_means` of the
+    back-projected points (a Python-level fallback, so that the first run does
+    not compile that rare path).
     """
     bits = np.int64(INITIAL_BITS)  # not a literal: one compiled variant per path
     dummy = np.zeros((0, 3))
@@ -482,10 +486,7 @@ def depth_voxel_means(
             stride,
         )
         if status == OK:
-            return out
+            return out, True
         if status == OUT_OF_RANGE:
-            points = backproject(
-                depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose, stride
-            )
-            return _sorted_means(points, size)
+            return out, False
         bits += 3
