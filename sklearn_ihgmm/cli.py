@@ -1137,9 +1137,9 @@ def build_parser():
 
 
 #: First-run compile time of the kernels a command needs on 2 idle cores: the first demo
-#: on an empty numba cache took 42 s on the Xeon VM of docs/performance.rst (54 s before
+#: on an empty numba cache took 21 s on the Xeon VM of docs/performance.rst (52 s before
 #: issue 14; benchmarks/bench_cold_start.py); slower CPUs take longer, hence "about".
-COMPILE_SECONDS = 45
+COMPILE_SECONDS = 25
 
 
 def run_warmup(args):
