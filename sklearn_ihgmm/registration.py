@@ -311,9 +311,7 @@ def _pose(R, t):
 
 
 def _check_scales(scales):
-    if (
-        isinstance(scales, tuple) and scales == _DEFAULT_SCALES
-    ):  # the common case, without numpy's per-call cost
+    if scales is _DEFAULT_SCALES:  # the common case (the default), without numpy's cost
         return np.array(_DEFAULT_SCALES)
     try:
         arr = np.array(scales, dtype=np.float64).ravel()

@@ -245,6 +245,7 @@ def test_degenerate_input_warns_and_does_not_converge(room, rng, case):
         (dict(init=np.diag([2.0, 2, 2, 1])), ValueError, "init must be rigid"),
         (dict(init=np.eye(3)), ValueError, r"init must be rigid, a finite 4x4.*shape \(3, 3\)"),
         (dict(scales=()), ValueError, "scales must be a non-empty"),
+        (dict(scales=(np.array([1.0, 2.0]), 3.0)), ValueError, "scales must be a non-empty"),
         (dict(max_iter=0), ValueError, "max_iter must be a positive integer"),
         (dict(tol=np.nan), ValueError, "tol must be a finite number"),
         (dict(robust="yes"), ValueError, "robust must be True or False"),
