@@ -16,8 +16,8 @@ types as real data:
     segments and the accuracy metrics;
 ``map``, ``render`` and ``float``
     fusion; rendering and registration; float depth images (ROS ``32FC1``,
-    numpy) to points. They call kernels of the first two, so they run after
-    ``fit`` and ``depth``.
+    numpy) to points, and a transformer's separate ``fit`` then ``transform``.
+    They call kernels of the first two, so they run after ``fit`` and ``depth``.
 
 The ``ihgmm`` commands that turn depth images into models call
 :func:`warm_up_if_cold` once their input is read and checked, so that the
@@ -257,14 +257,18 @@ def _depth_images(images, camera):
 
     for depth in images:
         DepthMapTransformer.from_intrinsics(camera).fit_transform(depth)
-        DepthMapTransformer.from_intrinsics(camera).fit(depth).transform(depth)
 
 
 def _float_part():
     import numpy as np
 
+    from .depth import DepthMapTransformer
+
     seq, camera = _sequence()
     _depth_images([seq.depth[0].astype(np.float64)], camera)
+    # fit, then transform, as a user may call them (the commands call fit_transform)
+    for depth in (seq.depth[0], seq.depth[0].astype(np.float64)):
+        DepthMapTransformer.from_intrinsics(camera).fit(depth).transform(depth)
 
 
 def _map_part():
@@ -305,12 +309,14 @@ _SENTINELS = {
     "depth": (
         ("grid", "union_cell_count"),
         ("voxel", "depth_voxel_means", "array(uint16, 2d, C)"),
-        ("voxel", "has_valid_pixel", "array(uint16, 2d, C)"),
         ("segment", "euclidean_labels"),
     ),
     "map": (("fusion", "merge_pairs"),),
     "render": (("render", "render_components"), ("registration", "self_overlap")),
-    "float": (("voxel", "has_valid_pixel", "array(float64, 2d, C)"),),
+    "float": (
+        ("voxel", "depth_voxel_means", "array(float64, 2d, C)"),
+        ("voxel", "has_valid_pixel", "array(float64, 2d, C)"),
+    ),
 }
 
 
