@@ -275,6 +275,14 @@ def surface_weights(masses, means, covariances, grid_size=0.1):
     weights : ndarray of shape (n,)
         Positive, summing to one.
 
+    Notes
+    -----
+    Memory: the samples of all components are held at once, at least 256 per
+    component (a peak of about 35 kB per component with their cells and shares,
+    measured on 20,000 components: 0.7 GB), so a map of 100,000 components needs
+    about 3.5 GB here; wide components get more samples only while the total stays
+    below about two million.
+
     Examples
     --------
     >>> import numpy as np
