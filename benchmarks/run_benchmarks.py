@@ -23,17 +23,9 @@ IH-GMM "E" per data set); ``--compare old.json`` prints the R change per data
 set against an earlier run and flags changes over 0.005. See README.md here.
 """
 
-import os
+from _common import THREAD_VARS  # noqa: I001  (first: one thread, set before numpy loads)
 
-THREAD_VARS = (
-    "OMP_NUM_THREADS",
-    "OPENBLAS_NUM_THREADS",
-    "MKL_NUM_THREADS",
-    "NUMBA_NUM_THREADS",
-    "VECLIB_MAXIMUM_THREADS",
-)
-for _var in THREAD_VARS:
-    os.environ[_var] = "1"
+import os  # noqa: E402
 
 import argparse  # noqa: E402
 import contextlib  # noqa: E402
