@@ -1153,11 +1153,6 @@ def run_warmup(args):
     return EXIT_OK
 
 
-#: The warm-up parts (:mod:`sklearn_ihgmm.warmup`) of the commands that turn depth
-#: images into models; their first run compiles them in parallel.
-DEPTH_TO_MODEL = ("fit", "depth")
-
-
 def _compile_notice():
     return (
         f"ihgmm: compiling kernels, first run only, about {COMPILE_SECONDS} s "
@@ -1165,24 +1160,25 @@ def _compile_notice():
     )
 
 
-def compile_if_cold(args, parts=DEPTH_TO_MODEL):
-    """On a cold cache, compile the command's kernels on every core (a speed-up only).
+def compile_if_cold(args):
+    """On a cold cache, compile the depth-to-model kernels on every core (a speed-up only).
 
-    The commands call it once their input is read and checked, just before the
-    first kernel runs, so that a wrong path or option fails at once.
+    The commands that turn depth images into models call it once their input is
+    read and checked, just before the first kernel runs, so that a wrong path or
+    option fails at once.
     """
     from .warmup import warm_up_if_cold
 
     listener = getattr(args, "compile_listener", None)
+    if listener is not None:
+        announce = listener.say  # once, with the listener's own notice
+    else:
 
-    def announce():
-        if listener is None or not listener.said:  # said already if a kernel compiled
+        def announce():
             print(_compile_notice(), file=sys.stderr, flush=True)
-        if listener is not None:
-            listener.said = True
 
     try:
-        warm_up_if_cold(parts, announce=announce)
+        warm_up_if_cold(announce=announce)
     except Exception:  # noqa: BLE001 - a speed-up only: the kernels compile on first use
         pass
 
@@ -1201,12 +1197,15 @@ def _announce_compilation():
     class Once(event.Listener):
         said = False
 
+        def say(self):
+            if not self.said:
+                self.said = True
+                print(_compile_notice(), file=sys.stderr, flush=True)
+
         def on_start(self, ev):
             func = getattr(ev.data.get("dispatcher"), "py_func", None)
-            if self.said or not getattr(func, "__module__", "").startswith("sklearn_ihgmm"):
-                return
-            self.said = True
-            print(_compile_notice(), file=sys.stderr, flush=True)
+            if getattr(func, "__module__", "").startswith("sklearn_ihgmm"):
+                self.say()
 
         def on_end(self, ev):
             pass

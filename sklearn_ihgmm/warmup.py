@@ -3,7 +3,7 @@
 The kernels are compiled on their first call and cached on disk (see
 ``_numba_config``), so only the first run after an install pays for it. numba
 compiles one kernel at a time, in one process, so :func:`warmup` splits the
-work into *parts* that share no kernel and compiles them in parallel worker
+work into *parts* that share few kernels and compiles them in parallel worker
 processes, one per core, into the same cache; the calling process then loads
 them from there. A part runs a small input through the code paths of some
 commands, which compiles every kernel those paths call, for the same argument
@@ -32,8 +32,9 @@ import time
 
 __all__ = ["warmup", "cache_dir", "warm_up_if_cold"]
 
-#: The parts, in waves: the parts of a wave share no kernel and run at once; a wave
+#: The parts, in waves: the parts of a wave share few kernels and run at once; a wave
 #: starts when the one before has ended (its kernels are then loaded, not compiled).
+#: The first wave is what the commands that turn depth images into models need.
 WAVES = (("fit", "depth"), ("map", "render", "float"))
 PARTS = tuple(part for wave in WAVES for part in wave)
 #: Seconds a worker may take (a part compiles in under a minute on a slow laptop core).
@@ -42,16 +43,15 @@ WORKER_TIMEOUT = 900
 #: besides the command's own, as before the parallel compile); all usable cores if unset.
 JOBS_VARIABLE = "SKLEARN_IHGMM_COMPILE_JOBS"
 
-_PACKAGE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+_PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
+_PACKAGE_PARENT = os.path.dirname(_PACKAGE_DIR)
 
 
 def cache_dir():
     """Where numba keeps this package's compiled kernels (``NUMBA_CACHE_DIR`` or in tree)."""
     from ._compat import numba_cache_dir
 
-    if numba_cache_dir():
-        return numba_cache_dir()
-    return os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels", "__pycache__")
+    return numba_cache_dir() or os.path.join(_PACKAGE_DIR, "_kernels", "__pycache__")
 
 
 def warmup(n_jobs=-1, parts=PARTS):
@@ -94,7 +94,7 @@ def warmup(n_jobs=-1, parts=PARTS):
     return time.perf_counter() - start
 
 
-def warm_up_if_cold(parts=("fit", "depth"), announce=None):
+def warm_up_if_cold(parts=WAVES[0], announce=None):
     """Compile ``parts`` in parallel when their kernels are not cached yet.
 
     Called by the ``ihgmm`` commands once their input is checked. Does nothing
@@ -107,7 +107,8 @@ def warm_up_if_cold(parts=("fit", "depth"), announce=None):
     Parameters
     ----------
     parts : sequence of str, default=("fit", "depth")
-        The parts the command needs (see the module docstring).
+        The parts the command needs (see the module docstring); by default the
+        first wave, what the commands that turn depth images into models need.
     announce : callable, default=None
         Called with no argument just before compiling starts.
 
