@@ -15,23 +15,17 @@ documentation always builds. As a script it prints the same reStructuredText::
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 
-from perf_table import _list_table, add_results_directive
+from perf_table import _finite, _list_table, add_results_directive
 
 REGENERATE = "python benchmarks/bench_bytes.py"
 
 
 def _num(value, fmt):
-    if value is None or isinstance(value, bool):
-        return "--"
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        return "--"
-    return format(value, fmt) if math.isfinite(value) else "--"
+    value = _finite(value)
+    return "--" if value is None else format(value, fmt)
 
 
 def _dataset(data):

@@ -28,15 +28,21 @@ REGENERATE = "python benchmarks/run_benchmarks.py --json benchmarks/results/refe
 _PERCENT = "percent"
 
 
-def _number(value, digits=3):
-    """``value`` with ``digits`` significant digits, or "--" when it is missing."""
+def _finite(value):
+    """``value`` as a finite float, or None when it is missing, not a number or not finite."""
     if value is None or isinstance(value, bool):
-        return "--"
+        return None
     try:
         value = float(value)
     except (TypeError, ValueError):
-        return "--"
-    if not math.isfinite(value):
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _number(value, digits=3):
+    """``value`` with ``digits`` significant digits, or "--" when it is missing."""
+    value = _finite(value)
+    if value is None:
         return "--"
     if value == 0:
         return "0"
