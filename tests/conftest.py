@@ -65,3 +65,12 @@ def write_tum_folder(root, seq):
         "--depth-scale",
         str(seq.depth_scale),
     ]
+
+
+def run_cli(capsys, *argv):
+    """``ihgmm ARGV...`` in this process: (exit code, stdout, stderr)."""
+    from sklearn_ihgmm.cli import main
+
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err

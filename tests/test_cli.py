@@ -7,15 +7,10 @@ import pytest
 
 from sklearn_ihgmm.cli import main
 
+from .conftest import run_cli as run
 from .conftest import shared_data_dir, write_tum_folder
 
 DATA = shared_data_dir()
-
-
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def table_rows(out):

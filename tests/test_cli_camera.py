@@ -6,15 +6,10 @@ from PIL import Image
 
 from sklearn_ihgmm import IHGaussianMixture
 from sklearn_ihgmm._wire import read_header
-from sklearn_ihgmm.cli import main
 from sklearn_ihgmm.datasets import make_depth_sequence
 from sklearn_ihgmm.render import render_depth
 
-
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
+from .conftest import run_cli as run
 
 
 @pytest.fixture(scope="module")

@@ -14,15 +14,10 @@ from sklearn_ihgmm import DepthMapTransformer, IHGaussianMixture
 from sklearn_ihgmm.cli import build_parser, main
 from sklearn_ihgmm.io import read_depth_png
 
+from .conftest import run_cli as run
 from .conftest import write_tum_folder
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.fixture(scope="module")

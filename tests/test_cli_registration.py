@@ -5,15 +5,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from sklearn_ihgmm import IHGaussianMixture
-from sklearn_ihgmm.cli import main
 
+from .conftest import run_cli as run
 from .conftest import write_tum_folder
-
-
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.fixture(scope="module")

@@ -7,16 +7,11 @@ import pytest
 from PIL import Image
 
 from sklearn_ihgmm import IHGaussianMixture
-from sklearn_ihgmm.cli import EXIT_SKIPPED, main
+from sklearn_ihgmm.cli import EXIT_SKIPPED
 from sklearn_ihgmm.io import MAX_PIXELS, read_depth_png, read_tum_folder
 
+from .conftest import run_cli as run
 from .conftest import write_tum_folder
-
-
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.fixture
