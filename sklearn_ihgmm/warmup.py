@@ -234,23 +234,34 @@ def _depth_part():
 
     from ._estimator import IHGaussianMixture
     from .depth import DepthMapTransformer
-    from .metrics import compression_rate, coverage_rate, reconstruction_accuracy
+    from .metrics import (
+        compression_rate,
+        counts_from_cells,
+        coverage_rate,
+        point_cells,
+        reconstruction_accuracy,
+    )
     from .segmentation import segment_labels
 
-    # first the metrics, on a mixture made without fitting (fitting is the fit
-    # part's job): the hierarchy's reconstruction term calls the same cell-count
-    # kernels, late in its compile, and then loads them from the cache
+    # The parts run at once, so the order matters: a kernel both need is compiled by
+    # whichever gets there first and loaded from the cache by the other, if it gets
+    # there later. First the cell counts, with precisions from numpy: the hierarchy's
+    # reconstruction term reaches them late in its compile. The metrics come last,
+    # as their Gaussian kernels are among the first that the fit part compiles.
     X = _points()
     parts = np.arange(len(X)) % 3
     means = np.array([X[parts == k].mean(axis=0) for k in range(3)])
     covs = np.array([np.cov(X[parts == k].T) + 1e-6 * np.eye(3) for k in range(3)])
+    prec = np.ascontiguousarray(np.linalg.cholesky(np.linalg.inv(covs)))
+    cell_ids, centres = point_cells(X, 0.1)
+    counts_from_cells(np.ones(len(X), dtype=bool), cell_ids, centres, means, covs, prec, 0.1)
+    seq, camera = _sequence()
+    _depth_images([seq.depth[0]], camera)  # PNGs; float images are the float part's
+    segment_labels(DepthMapTransformer.from_intrinsics(camera).fit_transform(seq.depth[0]), 0.3)
     model = IHGaussianMixture.from_params(np.full(3, 1 / 3), means, covs)
     reconstruction_accuracy(X, model)
     coverage_rate(X, model)
     compression_rate(X, model)
-    seq, camera = _sequence()
-    _depth_images([seq.depth[0]], camera)  # PNGs; float images are the float part's
-    segment_labels(DepthMapTransformer.from_intrinsics(camera).fit_transform(seq.depth[0]), 0.3)
 
 
 def _depth_images(images, camera):

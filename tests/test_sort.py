@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sklearn_ihgmm._kernels.sort import argsort_stable
+from sklearn_ihgmm._kernels.sort import argsort_stable, column_range, int_range
 
 
 @pytest.mark.parametrize("n", [0, 1, 2, 15, 16, 17, 33, 100, 1000, 4099])
@@ -20,3 +20,22 @@ def test_argsort_stable_equals_numpy_stable(n):
         assert np.array_equal(argsort_stable(keys), np.argsort(keys, kind="stable"))
     signed_zeros = np.array([0.0, -0.0, 0.0, -0.0] * (n // 4 + 1))[:n]
     assert np.array_equal(argsort_stable(signed_zeros), np.arange(n))  # -0.0 == 0.0: ties
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 17, 1000])
+def test_int_range_equals_numpy_min_and_max(n):
+    rng = np.random.default_rng(n)
+    for a in (
+        rng.integers(-(2**62), 2**62, size=n),
+        np.full(n, 7, dtype=np.int64),
+        np.arange(n, dtype=np.int64)[::-1].copy(),  # descending: the minimum comes last
+        np.arange(n, dtype=np.int64),
+    ):
+        assert int_range(a) == (a.min(), a.max())
+
+
+@pytest.mark.parametrize("n", [1, 2, 50])
+def test_column_range_equals_numpy_per_column(n):
+    c = np.random.default_rng(n).integers(-1000, 1000, size=(n, 3))
+    for j in range(3):
+        assert column_range(c, j) == (c[:, j].min(), c[:, j].max())

@@ -15,7 +15,7 @@ is ever materialised.
 import numpy as np
 from numba import njit
 
-from .sort import argsort_stable
+from .sort import argsort_stable, int_range
 
 SIGMA2 = 9.0  # squared 3-sigma bound
 MAX_COLUMNS = 4_000_000  # beyond this the count is estimated from volumes
@@ -87,7 +87,7 @@ def _estimated_columns(covs, g, a):
 def _volume_estimate(covs, g):
     total = 0.0
     for k in range(covs.shape[0]):
-        det = np.linalg.det(covs[k])
+        det = _det3(covs[k])  # not np.linalg.det: LAPACK's compiles for a second
         # (det^(1/6) / g)^3 rather than sqrt(det) / g^3: g^3 underflows for tiny g
         total += 4.0 / 3.0 * np.pi * SIGMA2**1.5 * (np.cbrt(np.sqrt(max(det, 0.0))) / g) ** 3
     return total
@@ -282,14 +282,14 @@ def _merged_interval_count(col_p, col_q, lo, hi):
     m = col_p.shape[0]
     if m == 0:
         return 0
-    pmin = col_p.min()
-    qmin = col_q.min()
-    span_q = col_q.max() - qmin + 1
-    lmin = lo.min()
-    span_l = hi.max() - lmin + 1
+    pmin = int_range(col_p)[0]
+    qmin, qmax = int_range(col_q)
+    span_q = qmax - qmin + 1
+    lmin = int_range(lo)[0]
+    span_l = int_range(hi)[1] - lmin + 1
     key = (col_p - pmin) * span_q + (col_q - qmin)
     # one sort by (column, start) when the packed key fits, else two passes
-    if (key.max() + 1) < (2**62) // span_l:
+    if (int_range(key)[1] + 1) < (2**62) // span_l:
         order = argsort_stable(key * span_l + (lo - lmin))
     else:
         order = argsort_stable(lo)

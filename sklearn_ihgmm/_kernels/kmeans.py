@@ -76,7 +76,10 @@ def init_pca(X):
     top = 0.0
     if d == 3:
         axis, top = principal_axis_3d(cov)
-    if not np.any(axis != 0.0):
+    found = False
+    for j in range(d):  # a loop, not np.any(axis != 0.0): that compiles two more kernels
+        found = found or axis[j] != 0.0
+    if not found:
         vals, vecs = np.linalg.eigh(cov)
         axis, top = vecs[:, d - 1].copy(), vals[d - 1]
     # a sign fixed by the data, not by the eigensolver: largest entry positive

@@ -16,7 +16,7 @@ even for dense raw clouds.
 import numpy as np
 from numba import njit
 
-from .sort import argsort_stable
+from .sort import argsort_stable, column_range
 
 SHRINK = 1.0 - 1e-9  # keeps the cell diagonal safely below the distance
 
@@ -63,8 +63,8 @@ def _lex_order(c):
     lo = np.empty(3, np.int64)
     span = np.empty(3, np.int64)
     for a in range(3):
-        lo[a] = c[:, a].min()
-        span[a] = c[:, a].max() - lo[a] + 1
+        lo[a], top = column_range(c, a)
+        span[a] = top - lo[a] + 1
     if float(span[0]) * float(span[1]) * float(span[2]) < 2.0**62:
         key = ((c[:, 0] - lo[0]) * span[1] + (c[:, 1] - lo[1])) * span[2] + (c[:, 2] - lo[2])
         return argsort_stable(key)
@@ -187,8 +187,9 @@ def _link_neighbours(X, order, starts, cells, whole, offsets, side, parent, d2):
     dims = np.empty(3, np.int64)
     lo = np.empty(3, np.int64)
     for a in range(3):
-        lo[a] = cells[:, a].min() - 2  # two cells of margin: offsets never leave the grid
-        dims[a] = cells[:, a].max() - lo[a] + 3
+        low, top = column_range(cells, a)
+        lo[a] = low - 2  # two cells of margin: offsets never leave the grid
+        dims[a] = top - lo[a] + 3
     if float(dims[0]) * float(dims[1]) * float(dims[2]) <= 64.0 * m + 4096.0:
         grid = np.full(dims[0] * dims[1] * dims[2], -1, np.int64)
         base = np.empty(m, np.int64)

@@ -1,4 +1,4 @@
-"""One stable argsort for every kernel (numba kernel).
+"""One stable argsort for every kernel, and integer ranges (numba kernels).
 
 numba's ``np.argsort`` compiles its generic quicksort or mergesort (and the
 string handling of ``kind=``) again for every key type and memory layout it
@@ -73,3 +73,31 @@ def argsort_stable(a):
         keys, kdst = kdst, keys
         width *= 2
     return src
+
+
+# numba's own ``a.min()`` and ``a.max()`` compile for every array layout they meet
+# (with an empty-array error message each): a second of the first run, for two loops.
+@njit(cache=True)
+def int_range(a):
+    """``(min, max)`` of a non-empty 1-D int64 array, in one pass."""
+    lo = hi = a[0]
+    for i in range(1, a.shape[0]):
+        v = a[i]
+        if v < lo:
+            lo = v
+        elif v > hi:
+            hi = v
+    return lo, hi
+
+
+@njit(cache=True)
+def column_range(c, j):
+    """``(min, max)`` of column ``j`` of a 2-D int64 array with at least one row."""
+    lo = hi = c[0, j]
+    for i in range(1, c.shape[0]):
+        v = c[i, j]
+        if v < lo:
+            lo = v
+        elif v > hi:
+            hi = v
+    return lo, hi
