@@ -125,6 +125,7 @@ def _jitted_hierarchy(
         cells[0],
         cells[1],
         float(grid_size),
+        _general(X),
     )
     return HierarchyResult(
         stop - start,
@@ -205,10 +206,18 @@ def _python_hierarchy(
     )
 
 
+def _general(X):
+    """The kernels' ``general`` argument: None for 3-D points, so that a depth map's
+    first fit compiles only the 3-D code of the splits and moments."""
+    return None if X.shape[1] == 3 else True
+
+
 def _node_gaussian(Xn, node, reg_covar):
     if node.stats is None:
         labels = np.zeros(Xn.shape[0], dtype=np.int64)
-        _, means, covs, prec, log_gauss, maha, _ = candidate_statistics(Xn, labels, 1, reg_covar)
+        _, means, covs, prec, log_gauss, maha, _ = candidate_statistics(
+            Xn, labels, 1, reg_covar, _general(Xn)
+        )
         node.stats = (means[0], covs[0], prec[0], log_gauss[:, 0], maha[:, 0])
 
 
@@ -238,13 +247,13 @@ def _try_split(
         return None
     centres = init_pca(Xn) if init == "pca" else init_kmeanspp(Xn, *draws.pair())
     labels, km_iter, km_conv, em_iter, em_conv = split_labels(
-        Xn, centres, n <= split_threshold, reg_covar, max_iter, tol
+        Xn, centres, n <= split_threshold, reg_covar, max_iter, tol, _general(Xn)
     )
     counters["n_iter"] += km_iter + em_iter
     counters["n_em_runs"] += em_iter > 0
     counters["n_unconverged"] += (not km_conv) + (not em_conv)
     counts, means, covs, prec, log_gauss, maha, log_lik = candidate_statistics(
-        Xn, labels, 2, reg_covar
+        Xn, labels, 2, reg_covar, _general(Xn)
     )
     if counts.min() < min_samples_leaf:
         return None

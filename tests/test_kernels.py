@@ -72,15 +72,33 @@ def test_mixture_log_prob_matches_scipy(rng):
     np.testing.assert_allclose(np.exp(log_resp), dens / dens.sum(1, keepdims=True), rtol=1e-9)
 
 
-def test_labelled_moments_match_numpy(rng):
-    X = rng.normal(size=(30, 3))
-    labels = (rng.random(30) < 0.4).astype(np.int64)
-    counts, means, covs, _ = labelled_moments(X, labels, 2, 1e-6)
-    for k in range(2):
+@pytest.mark.parametrize(
+    ("d", "n_labels", "general"),
+    [(3, 2, None), (3, 2, True), (2, 2, True), (5, 3, True), (3, 3, True)],
+)
+def test_labelled_moments_match_numpy(rng, d, n_labels, general):
+    X = rng.normal(size=(40, d))
+    labels = rng.integers(0, n_labels, 40).astype(np.int64)
+    counts, means, covs, _ = labelled_moments(X, labels, n_labels, 1e-6, general)
+    for k in range(n_labels):
         Xk = X[labels == k]
         assert counts[k] == len(Xk)
         np.testing.assert_allclose(means[k], Xk.mean(0))
-        np.testing.assert_allclose(covs[k], np.cov(Xk.T, bias=True) + 1e-6 * np.eye(3))
+        np.testing.assert_allclose(covs[k], np.cov(Xk.T, bias=True) + 1e-6 * np.eye(d))
+
+
+def test_the_3d_only_kernels_refuse_other_inputs(rng):
+    # general=None compiles only the 3-D code: anything else must fail, not be misread
+    X2 = rng.normal(size=(20, 2))
+    labels = (np.arange(20) % 2).astype(np.int64)
+    with pytest.raises(ValueError, match="general=None needs 3-D points"):
+        labelled_moments(X2, labels, 2, 1e-6)
+    with pytest.raises(ValueError, match="general=None needs 3-D points, <= 2 groups"):
+        labelled_moments(rng.normal(size=(20, 3)), labels % 3, 3, 1e-6)
+    with pytest.raises(ValueError, match="general=None needs 3-D points, two components"):
+        em_from_labels(X2, labels, 2, 1e-6, 10, 1e-3)
+    with pytest.raises(ValueError, match="general=None needs 3-D points"):
+        two_means(X2, X2[:2].copy(), 10, 1e-4)
 
 
 def test_one_em_iteration_matches_sklearn(rng):
@@ -110,11 +128,12 @@ def test_one_em_iteration_matches_sklearn(rng):
     np.testing.assert_allclose(c1, gm.covariances_, rtol=1e-9)
 
 
-def test_em_from_labels_matches_sklearn_fit(rng):
-    X = np.vstack([rng.normal(0, 1, (80, 3)), rng.normal(3, 0.5, (50, 3))])
+@pytest.mark.parametrize(("d", "general"), [(3, None), (3, True), (2, True), (4, True)])
+def test_em_from_labels_matches_sklearn_fit(rng, d, general):
+    X = np.vstack([rng.normal(0, 1, (80, d)), rng.normal(3, 0.5, (50, d))])
     labels0 = (X[:, 0] > 1.0).astype(np.int64)
-    labels, n_iter, converged = em_from_labels(X, labels0, 2, 1e-6, 100, 1e-3)
-    counts, means, covs, prec = labelled_moments(X, labels0, 2, 1e-6)
+    labels, n_iter, converged = em_from_labels(X, labels0, 2, 1e-6, 100, 1e-3, general)
+    counts, means, covs, prec = labelled_moments(X, labels0, 2, 1e-6, True)
     gm = GaussianMixture(
         2,
         covariance_type="full",
@@ -129,10 +148,11 @@ def test_em_from_labels_matches_sklearn_fit(rng):
     np.testing.assert_array_equal(labels, gm.predict(X))
 
 
-def test_two_means_matches_sklearn_kmeans(rng):
-    X = np.vstack([rng.normal(0, 1, (70, 3)), rng.normal(2.5, 1, (50, 3))])
+@pytest.mark.parametrize(("d", "general"), [(3, None), (3, True), (2, True)])
+def test_two_means_matches_sklearn_kmeans(rng, d, general):
+    X = np.vstack([rng.normal(0, 1, (70, d)), rng.normal(2.5, 1, (50, d))])
     init = init_pca(X)
-    labels, centres, n_iter, converged = two_means(X, init, 300, 1e-4)
+    labels, centres, n_iter, converged = two_means(X, init, 300, 1e-4, general)
     km = KMeans(2, init=init, n_init=1, tol=1e-4, algorithm="lloyd").fit(X)
     assert converged
     np.testing.assert_array_equal(labels, km.labels_)

@@ -119,7 +119,7 @@ def test_labelled_moments_3d_is_the_general_loop(rng):
                 labels[:] = 0  # an empty group
             for reg_covar in (1e-6, 0.0):
                 twin = _labelled_moments_3d(X, labels, n_labels, reg_covar)
-                ref = general(X, labels, n_labels, reg_covar)
+                ref = general(X, labels, n_labels, reg_covar, True)  # the general code
                 for a, b in zip(twin, ref):
                     assert_same_bits(a, b)
 

@@ -167,13 +167,14 @@ _COUNT = textwrap.dedent(
     import contextlib, io, json, sys
     from numba.core import event
 
-    compiled = []
+    compiled, kernels = [], []
 
     class Count(event.Listener):
         def on_start(self, ev):
             func = ev.data["dispatcher"].py_func
             if func.__module__.startswith("sklearn_ihgmm"):
                 compiled.append(func.__module__.rsplit(".", 1)[-1])
+                kernels.append(compiled[-1] + "." + func.__name__)
 
         def on_end(self, ev):
             pass
@@ -183,7 +184,8 @@ _COUNT = textwrap.dedent(
 
     with contextlib.redirect_stdout(io.StringIO()) as out:
         code = main(["demo", "--frames", "2", "--picture", ""])
-    print(json.dumps({"code": code, "compiled": compiled, "out": out.getvalue()}))
+    print(json.dumps({"code": code, "compiled": compiled, "kernels": kernels,
+                      "out": out.getvalue()}))
     """
 )
 
@@ -208,6 +210,11 @@ def test_first_demo_compiles_the_depth_kernels_in_a_worker(tmp_path):
     here = set(first["compiled"])
     assert {"hierarchy", "em", "kmeans"} <= here  # the fit part, in this process
     assert not here & {"voxel", "raster", "segment"}  # the depth part: by the worker
+    # 3-D points: the splits' code for any dimension (general=True) is not compiled
+    assert {"em._em_3d_two", "kmeans._assign_3d", "gaussian._labelled_moments_3d"} <= set(
+        first["kernels"]
+    )
+    assert not set(first["kernels"]) & {"em.e_step", "em.m_step", "kmeans._assign"}
     second, err = _demo_in_fresh_process(tmp_path)
     assert second["compiled"] == [] and "compiling" not in err
     table = [line[:52] for line in second["out"].splitlines()]

@@ -227,7 +227,7 @@ def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, 
 
 
 @njit(cache=True)
-def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
+def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol, general=None):
     """Run EM from a hard partition; return the final hard labels.
 
     Mirrors ``GaussianMixture.fit_predict``: parameters start from the labelled
@@ -236,16 +236,19 @@ def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol):
     consistent with the final parameters (largest responsibility). A bound that
     is no longer finite, or that repeats a cycle, ends the run unconverged
     (:func:`_run_ends`).
-    Two components in 3-D take the vectorised :func:`_em_3d_two`.
+    Two components in 3-D take the vectorised :func:`_em_3d_two`; with ``general``
+    None (3-D points, two components) only that path is compiled, with True any.
     Returns ``(labels, n_iter, converged)``.
     """
     n, d = X.shape
-    counts, means, covs, prec = labelled_moments(X, labels, n_components, reg_covar)
+    if general is None and (d != 3 or n_components != 2):
+        raise ValueError("em_from_labels: general=None needs 3-D points, two components")
+    counts, means, covs, prec = labelled_moments(X, labels, n_components, reg_covar, general)
     weights = counts.astype(np.float64) / n
     for k in range(n_components):
         weights[k] = max(weights[k], _EPS)
     out = np.empty(n, dtype=np.int64)
-    if d == 3 and n_components == 2:
+    if general is None or (d == 3 and n_components == 2):
         # the columns and scratch in one block (few allocations per node)
         block = np.empty((6, n))
         for i in range(n):

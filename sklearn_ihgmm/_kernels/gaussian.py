@@ -287,13 +287,18 @@ def _labelled_moments_3d(X, labels, n_labels, reg_covar):
 
 
 @njit(cache=True)
-def labelled_moments(X, labels, n_labels, reg_covar):
+def labelled_moments(X, labels, n_labels, reg_covar, general=None):
     """Counts, means, covariances and precision factors of each labelled group.
 
     Groups with no point get a zero mean and ``reg_covar`` I; callers reject
-    such splits before using them.
+    such splits before using them. ``general`` is None for 3-D points in at most
+    two groups (only the 3-D code is then compiled), True for any input.
     """
     n, d = X.shape
+    if general is None:
+        if d != 3 or n_labels > 2:
+            raise ValueError("labelled_moments: general=None needs 3-D points, <= 2 groups")
+        return _labelled_moments_3d(X, labels, n_labels, reg_covar)
     if d == 3 and n_labels <= 2:
         return _labelled_moments_3d(X, labels, n_labels, reg_covar)
     counts = np.zeros(n_labels, dtype=np.int64)

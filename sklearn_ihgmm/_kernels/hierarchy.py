@@ -157,8 +157,12 @@ def fit_hierarchy(
     cell_ids,
     centres,
     grid_size,
+    general,
 ):
     """Leaves of the hierarchy over every segment.
+
+    ``general`` is None for 3-D points, so that only the 3-D code of the splits
+    and moments is compiled for depth maps, and True for any other dimension.
 
     Returns ``(perm, leaf_start, leaf_stop, leaf_depth, leaf_segment, means,
     covs, prec, counters)`` with leaf ``i`` holding ``perm[start:stop]`` and
@@ -220,7 +224,7 @@ def fit_hierarchy(
         if not stack_has_fit[top]:
             zeros = np.zeros(m, dtype=np.int64)
             _, mean_whole, cov_whole, prec_whole, log_gauss_whole, maha_whole, _ = (
-                candidate_statistics(Xn, zeros, one, reg_covar)
+                candidate_statistics(Xn, zeros, one, reg_covar, general)
             )
             _put_gaussian(
                 stack_mean, stack_cov, stack_prec, top, mean_whole, cov_whole, prec_whole, zero
@@ -237,13 +241,13 @@ def fit_hierarchy(
                 init = init_kmeanspp(Xn, uniforms[n_uniform], uniforms[n_uniform + 1])
                 n_uniform += 2
             labels, km_iter, km_conv, em_iter, em_conv = split_labels(
-                Xn, init, m <= split_threshold, reg_covar, max_iter, tol
+                Xn, init, m <= split_threshold, reg_covar, max_iter, tol, general
             )
             counters[N_ITER] += km_iter + em_iter
             counters[N_EM_RUNS] += em_iter > 0
             counters[N_UNCONVERGED] += (not km_conv) + (not em_conv)
             counts, means, covs, prec, log_gauss, maha, log_lik = candidate_statistics(
-                Xn, labels, two, reg_covar
+                Xn, labels, two, reg_covar, general
             )
             if min(counts[0], counts[1]) >= min_samples_leaf:
                 counters[N_SPLITS_TRIED] += 1

@@ -192,16 +192,19 @@ def _assign_3d(X, centres, labels, sums, first):
 
 
 @njit(cache=True)
-def two_means(X, centres, max_iter, tol):
+def two_means(X, centres, max_iter, tol, general=None):
     """Lloyd's algorithm for k = 2 from the given centres.
 
     Stops when the labels no longer change or the squared centre shift falls
     below ``tol`` times the mean per-feature variance (scikit-learn's rule).
     Returns ``(labels, centres, n_iter, converged)``; a cluster that empties
     ends the run with ``converged`` True and one label present, which the
-    caller treats as "no split".
+    caller treats as "no split". ``general`` is None for 3-D points (only the 3-D
+    assignment is then compiled), True for any.
     """
     n, d = X.shape
+    if general is None and d != 3:
+        raise ValueError("two_means: general=None needs 3-D points")
     labels = np.zeros(n, dtype=np.int64)
     centres = centres.copy()
     # tolerance relative to the data's spread, as sklearn.cluster.KMeans
@@ -221,7 +224,7 @@ def two_means(X, centres, max_iter, tol):
     n_iter = 0
     for it in range(max_iter):
         n_iter = it + 1
-        if d == 3:
+        if general is None or d == 3:
             changed, c0 = _assign_3d(X, centres, labels, sums, it == 0)
         else:
             changed, c0 = _assign(X, centres, labels, sums, it == 0)

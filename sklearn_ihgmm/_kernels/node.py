@@ -11,33 +11,37 @@ KMEANS_TOL = 1e-4  # scikit-learn's KMeans default
 
 
 @njit(cache=True)
-def split_labels(X, centres, use_em, reg_covar, max_iter, tol):
+def split_labels(X, centres, use_em, reg_covar, max_iter, tol, general=None):
     """K-means from ``centres``, then (``use_em``) two-component EM from its labels.
 
     Returns ``(labels, kmeans_iter, kmeans_converged, em_iter, em_converged)``;
     ``em_iter`` is 0 when EM did not run (large node, or K-means found one
-    cluster only).
+    cluster only). ``general``: None for 3-D points, True for any (see
+    :func:`~sklearn_ihgmm._kernels.em.em_from_labels`).
     """
-    labels, _, km_iter, km_conv = two_means(X, centres, max_iter, KMEANS_TOL)
+    labels, _, km_iter, km_conv = two_means(X, centres, max_iter, KMEANS_TOL, general)
     n1 = labels.sum()
     em_iter = 0
     em_conv = True
     if use_em and 0 < n1 < X.shape[0]:
-        labels, em_iter, em_conv = em_from_labels(X, labels, np.int64(2), reg_covar, max_iter, tol)
+        labels, em_iter, em_conv = em_from_labels(
+            X, labels, np.int64(2), reg_covar, max_iter, tol, general
+        )
     return labels, km_iter, km_conv, em_iter, em_conv
 
 
 @njit(cache=True)
-def candidate_statistics(X, labels, n_labels, reg_covar):
+def candidate_statistics(X, labels, n_labels, reg_covar, general=None):
     """Hard-assignment mixture of labelled groups and its fit to ``X``.
 
     Weights are the groups' shares, each Gaussian is the maximum-likelihood fit
     to its group (the paper's "parameters estimated in each cluster").
     Returns ``(counts, means, covs, prec_chol, log_gauss, maha, log_likelihood)``
     with ``log_gauss`` and ``maha`` of shape (n, n_labels), unweighted.
+    ``general``: None for 3-D points and at most two groups, True for any.
     """
     n = X.shape[0]
-    counts, means, covs, prec = labelled_moments(X, labels, n_labels, reg_covar)
+    counts, means, covs, prec = labelled_moments(X, labels, n_labels, reg_covar, general)
     log_gauss, maha = log_gaussian_and_mahalanobis(X, means, prec)
     log_w = np.full(n_labels, -np.inf)
     for k in range(n_labels):
