@@ -39,3 +39,23 @@ def test_column_range_equals_numpy_per_column(n):
     c = np.random.default_rng(n).integers(-1000, 1000, size=(n, 3))
     for j in range(3):
         assert column_range(c, j) == (c[:, j].min(), c[:, j].max())
+
+
+@pytest.mark.parametrize(("side", "d2"), [(0.1, 0.01), (0.1732, 0.09), (0.3, 0.2), (0.1, 1.0)])
+def test_neighbour_offsets_are_numpys_stable_sort_by_gap(side, d2):
+    from sklearn_ihgmm._kernels.segment import _neighbour_offsets
+
+    rows, gaps = [], []
+    for dx in range(0, 3):
+        for dy in range(-2, 3):
+            for dz in range(-2, 3):
+                if dx == 0 and (dy < 0 or (dy == 0 and dz <= 0)):
+                    continue
+                g = (
+                    max(dx - 1, 0) ** 2 + max(abs(dy) - 1, 0) ** 2 + max(abs(dz) - 1, 0) ** 2
+                ) * side**2
+                if g < d2:
+                    rows.append((dx, dy, dz))
+                    gaps.append(max(abs(dx), abs(dy), abs(dz)) + g)
+    expected = np.array(rows)[np.argsort(gaps, kind="stable")]
+    np.testing.assert_array_equal(_neighbour_offsets(side, d2), expected)

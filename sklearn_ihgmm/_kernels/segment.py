@@ -174,7 +174,22 @@ def _neighbour_offsets(side, d2):
                     offsets[no, 0], offsets[no, 1], offsets[no, 2] = dx, dy, dz
                     gaps[no] = max(abs(dx), abs(dy), abs(dz)) + g
                     no += 1
-    return offsets[argsort_stable(gaps[:no])]
+    # nearest first by a stable insertion sort of these few rows: argsort_stable would
+    # be compiled for float keys for this alone (half a second of the first run)
+    for i in range(1, no):
+        gap, a0, a1, a2 = gaps[i], offsets[i, 0], offsets[i, 1], offsets[i, 2]
+        j = i - 1
+        while j >= 0 and gaps[j] > gap:
+            gaps[j + 1] = gaps[j]
+            offsets[j + 1, 0], offsets[j + 1, 1], offsets[j + 1, 2] = (
+                offsets[j, 0],
+                offsets[j, 1],
+                offsets[j, 2],
+            )
+            j -= 1
+        gaps[j + 1] = gap
+        offsets[j + 1, 0], offsets[j + 1, 1], offsets[j + 1, 2] = a0, a1, a2
+    return offsets[:no].copy()
 
 
 @njit(cache=True)
