@@ -13,7 +13,9 @@ types as real data:
     the hierarchy, for the three built-in criteria (the largest kernels);
 ``depth``
     synthetic depth images, 16-bit depth images (PNGs) to points, Euclidean
-    segments and the accuracy metrics;
+    segments and the accuracy metrics, and first the K-means and cell-count
+    kernels of the hierarchy (the ``fit`` part, running at the same time, then
+    loads them: the two parts share kernels, and each is compiled once);
 ``map``, ``render`` and ``float``
     fusion; rendering and registration; float depth images (ROS ``32FC1``,
     numpy) to points, and a transformer's separate ``fit`` then ``transform``.
@@ -233,6 +235,7 @@ def _depth_part():
     import numpy as np
 
     from ._estimator import IHGaussianMixture
+    from ._kernels.kmeans import init_kmeanspp, init_pca, two_means
     from .depth import DepthMapTransformer
     from .metrics import (
         compression_rate,
@@ -245,10 +248,15 @@ def _depth_part():
 
     # The parts run at once, so the order matters: a kernel both need is compiled by
     # whichever gets there first and loaded from the cache by the other, if it gets
-    # there later. First the cell counts, with precisions from numpy: the hierarchy's
-    # reconstruction term reaches them late in its compile. The metrics come last,
-    # as their Gaussian kernels are among the first that the fit part compiles.
+    # there later. First K-means (which the fit part reaches a few seconds in, after
+    # the moments) and the cell counts, with precisions from numpy (its hierarchy's
+    # reconstruction term reaches them late), so the fit part loads them: that also
+    # balances the two parts. The metrics come last, as their Gaussian kernels are
+    # among the first that the fit part compiles.
     X = _points()
+    centres = init_pca(X)
+    init_kmeanspp(X, 0.25, 0.75)
+    two_means(X, centres, 10, 1e-4, None)  # None: 3-D points, as in the hierarchy
     parts = np.arange(len(X)) % 3
     means = np.array([X[parts == k].mean(axis=0) for k in range(3)])
     covs = np.array([np.cov(X[parts == k].T) + 1e-6 * np.eye(3) for k in range(3)])

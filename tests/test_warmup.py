@@ -208,13 +208,9 @@ def test_first_demo_compiles_the_depth_kernels_in_a_worker(tmp_path):
     assert first["code"] == 0
     assert err.count("ihgmm: compiling kernels, first run only") == 1
     here = set(first["compiled"])
-    assert {"hierarchy", "em", "kmeans"} <= here  # the fit part, in this process
-    assert not here & {"voxel", "raster", "segment"}  # the depth part: by the worker
-    # 3-D points: the splits' code for any dimension (general=True) is not compiled
-    assert {"em._em_3d_two", "kmeans._assign_3d", "gaussian._labelled_moments_3d"} <= set(
-        first["kernels"]
-    )
-    assert not set(first["kernels"]) & {"em.e_step", "em.m_step", "kmeans._assign"}
+    assert {"hierarchy", "em", "node"} <= here  # the fit part, in this process
+    # the depth part, and the K-means kernels it compiles first for the fit part
+    assert not here & {"voxel", "raster", "segment", "kmeans"}
     second, err = _demo_in_fresh_process(tmp_path)
     assert second["compiled"] == [] and "compiling" not in err
     table = [line[:52] for line in second["out"].splitlines()]
@@ -254,3 +250,40 @@ def test_each_part_alone_reads_as_cached_and_no_other(tmp_path):
         assert proc.returncode == 0, err
         cached = json.loads(out.strip().splitlines()[-1])
         assert cached == {p: p == part for p in PARTS}, (part, cached)
+
+
+_THREE_D_ONLY = textwrap.dedent(
+    """
+    import json
+    import numpy as np
+    from sklearn_ihgmm._kernels import em, gaussian, kmeans
+
+    X = np.random.default_rng(0).normal(size=(60, 3))
+    labels = (X[:, 0] > 0).astype(np.int64)
+    kmeans.two_means(X, kmeans.init_pca(X), 20, 1e-4, None)
+    em.em_from_labels(X, labels, 2, 1e-6, 20, 1e-3, None)
+    kernels = {"_assign": kmeans._assign, "_assign_3d": kmeans._assign_3d,
+               "e_step": em.e_step, "m_step": em.m_step, "_em_3d_two": em._em_3d_two,
+               "_labelled_moments_3d": gaussian._labelled_moments_3d}
+    print(json.dumps({name: len(k.overloads) for name, k in kernels.items()}))
+    """
+)
+
+
+def test_3d_points_compile_only_the_3d_code_of_the_splits(tmp_path):
+    """With ``general=None`` (3-D points) numba prunes the any-dimension branches:
+    their kernels are never compiled (a fresh process, an empty cache)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(ROOT))
+    out = subprocess.run(
+        [sys.executable, "-c", _THREE_D_ONLY], env=env, capture_output=True, text=True, cwd=tmp_path
+    )
+    assert out.returncode == 0, out.stderr
+    compiled = json.loads(out.stdout.strip().splitlines()[-1])
+    assert compiled == {
+        "_assign": 0,
+        "_assign_3d": 1,
+        "e_step": 0,
+        "m_step": 0,
+        "_em_3d_two": 1,
+        "_labelled_moments_3d": 1,
+    }
