@@ -235,33 +235,36 @@ def _depth_part():
     import numpy as np
 
     from ._estimator import IHGaussianMixture
-    from ._kernels.kmeans import init_kmeanspp, init_pca, two_means
+    from ._kernels.kmeans import init_kmeanspp, two_means
     from .depth import DepthMapTransformer
     from .metrics import (
         compression_rate,
         counts_from_cells,
         coverage_rate,
-        point_cells,
         reconstruction_accuracy,
     )
     from .segmentation import segment_labels
 
     # The parts run at once, so the order matters: a kernel both need is compiled by
     # whichever gets there first and loaded from the cache by the other, if it gets
-    # there later. First K-means (which the fit part reaches a few seconds in, after
-    # the moments) and the cell counts, with precisions from numpy (its hierarchy's
-    # reconstruction term reaches them late), so the fit part loads them: that also
-    # balances the two parts. The metrics come last, as their Gaussian kernels are
+    # there later. First two K-means kernels (the fit part reaches them some seconds
+    # in, after the moments and the PCA start) and the cell counts, with precisions
+    # from numpy (its reconstruction term reaches them late), so the fit part loads
+    # them: that also balances the two parts, as this one starts about two seconds
+    # later (its own imports). The metrics come last: their Gaussian kernels are
     # among the first that the fit part compiles.
     X = _points()
-    centres = init_pca(X)
     init_kmeanspp(X, 0.25, 0.75)
-    two_means(X, centres, 10, 1e-4, None)  # None: 3-D points, as in the hierarchy
+    two_means(X, X[:2].copy(), 10, 1e-4, None)  # None: 3-D points, as in the hierarchy
     parts = np.arange(len(X)) % 3
     means = np.array([X[parts == k].mean(axis=0) for k in range(3)])
     covs = np.array([np.cov(X[parts == k].T) + 1e-6 * np.eye(3) for k in range(3)])
     prec = np.ascontiguousarray(np.linalg.cholesky(np.linalg.inv(covs)))
-    cell_ids, centres = point_cells(X, 0.1)
+    # the cells by numpy: their kernel (cell_ids_packed) is the fit part's, after the
+    # hierarchy, which balances the two parts; the metrics at the end load it
+    cells, cell_ids = np.unique(np.floor(X / 0.1), axis=0, return_inverse=True)
+    cell_ids = np.ascontiguousarray(cell_ids.ravel(), dtype=np.int64)
+    centres = np.ascontiguousarray((cells + 0.5) * 0.1)
     counts_from_cells(np.ones(len(X), dtype=bool), cell_ids, centres, means, covs, prec, 0.1)
     seq, camera = _sequence()
     _depth_images([seq.depth[0]], camera)  # PNGs; float images are the float part's
