@@ -209,8 +209,9 @@ def test_first_demo_compiles_the_depth_kernels_in_a_worker(tmp_path):
     assert err.count("ihgmm: compiling kernels, first run only") == 1
     here = set(first["compiled"])
     assert {"hierarchy", "em", "node"} <= here  # the fit part, in this process
-    # the depth part, and the K-means kernels it compiles first for the fit part
-    assert not here & {"voxel", "raster", "segment", "kmeans"}
+    # the depth part, and the two K-means kernels it compiles first for the fit part
+    assert not here & {"voxel", "raster", "segment"}
+    assert not set(first["kernels"]) & {"kmeans.two_means", "kmeans.init_kmeanspp"}
     second, err = _demo_in_fresh_process(tmp_path)
     assert second["compiled"] == [] and "compiling" not in err
     table = [line[:52] for line in second["out"].splitlines()]
