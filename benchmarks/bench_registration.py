@@ -9,7 +9,12 @@ Pairs: the 29 consecutive and 25 five-apart pairs of the 30 frames; frame ``i`` 
 source, frame ``i + gap`` the target, the truth ``inv(P_target) P_source`` from the
 ground-truth poses (nearest time stamp, as ``read_tum_folder`` pairs them). Errors of
 the estimated relative pose: translation (cm) and rotation angle (deg), median and 90th
-percentile over the pairs, and the worst pair.
+percentile over the pairs, and the worst pair. The ground truth is recorded at 100 Hz
+and the depth images at 30 Hz, so the nearest row is up to 5 ms off a depth image's
+time stamp (0.1-0.2 cm of camera motion on fr1/xyz); as a second, documented reference
+the same errors are also given against the ground truth interpolated to the depth time
+stamps (linear in translation, SLERP in rotation; ``*_interp`` in the JSON). The
+nearest-row reference is the issue's, and the headline.
 
 Methods, all from the identity:
 
@@ -46,7 +51,7 @@ from pathlib import Path
 
 import _common  # noqa: F401  (one thread; first)
 import numpy as np
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
 from sklearn_ihgmm import DepthMapTransformer, IHGaussianMixture
 from sklearn_ihgmm.depth import depth_to_points
@@ -62,6 +67,24 @@ def errors(estimate, truth):
     E = np.linalg.inv(truth) @ estimate
     angle = np.degrees(np.arccos(np.clip((np.trace(E[:3, :3]) - 1) / 2, -1, 1)))
     return 100 * float(np.linalg.norm(E[:3, 3])), float(angle)
+
+
+def interpolated_poses(folder, timestamps):
+    """Camera-to-world poses of ``groundtruth.txt`` interpolated to ``timestamps``:
+    linear in translation, SLERP in rotation, between the two rows around each stamp
+    (the nearest row at either end)."""
+    rows = np.loadtxt(Path(folder) / "groundtruth.txt", comments="#")
+    rows = rows[np.argsort(rows[:, 0], kind="stable")]
+    poses = []
+    for stamp in timestamps:
+        k = int(np.clip(np.searchsorted(rows[:, 0], stamp), 1, len(rows) - 1))
+        a, b = rows[k - 1], rows[k]
+        s = float(np.clip((stamp - a[0]) / (b[0] - a[0]), 0.0, 1.0))
+        pose = np.eye(4)
+        pose[:3, 3] = (1 - s) * a[1:4] + s * b[1:4]
+        pose[:3, :3] = Slerp([0.0, 1.0], Rotation.from_quat([a[4:8], b[4:8]]))(s).as_matrix()
+        poses.append(pose)
+    return poses
 
 
 def baselines():
@@ -111,9 +134,9 @@ def baselines():
     }
 
 
-def summarise(errs, times):
+def summarise(errs, times, errs_interp=None):
     e = np.asarray(errs)
-    return {
+    out = {
         "t_median_cm": float(np.median(e[:, 0])),
         "t_p90_cm": float(np.percentile(e[:, 0], 90)),
         "t_max_cm": float(e[:, 0].max()),
@@ -123,9 +146,18 @@ def summarise(errs, times):
         "ms_median": float(np.median(times)) if times is not None else None,
         "ms_max": float(np.max(times)) if times is not None else None,
     }
+    if errs_interp is not None:
+        ei = np.asarray(errs_interp)
+        out.update(
+            t_median_cm_interp=float(np.median(ei[:, 0])),
+            t_p90_cm_interp=float(np.percentile(ei[:, 0], 90)),
+            t_max_cm_interp=float(ei[:, 0].max()),
+            r_median_deg_interp=float(np.median(ei[:, 1])),
+        )
+    return out
 
 
-def pairs_table(frames, models, repeats, quick=False):
+def pairs_table(frames, models, repeats, quick=False, interp=None):
     methods = {  # name -> (voxel, fn(i, j) -> pose); the first is the default
         "register (l2, robust: default)": (0.1, lambda i, j: register(models[i], models[j]).pose),
         "register (l2, robust=False)": (
@@ -151,12 +183,20 @@ def pairs_table(frames, models, repeats, quick=False):
     for gap in GAPS:
         pairs = [(i, i + gap) for i in range(len(frames) - gap)]
         truth = [np.linalg.inv(frames[j].pose) @ frames[i].pose for i, j in pairs]
+        truth_i = [np.linalg.inv(interp[j]) @ interp[i] for i, j in pairs] if interp else None
+
+        def both(estimates, times):
+            near = [errors(E, T) for E, T in zip(estimates, truth)]
+            return summarise(
+                near, times, [errors(E, T) for E, T in zip(estimates, truth_i)] if interp else None
+            )
+
         rows.append(
             dict(
                 method="(ground-truth motion itself)",
                 voxel=None,
                 gap=gap,
-                **summarise([errors(np.eye(4), T) for T in truth], None),
+                **both([np.eye(4)] * len(pairs), None),
             )
         )
         best = {name: np.full(len(pairs), np.inf) for name in methods}
@@ -178,7 +218,7 @@ def pairs_table(frames, models, repeats, quick=False):
                 method=name.split("|")[0],
                 voxel=voxel,
                 gap=gap,
-                **summarise([errors(poses[name, k], T) for k, T in enumerate(truth)], ms),
+                **both([poses[name, k] for k in range(len(pairs))], ms),
             )
             row["time_ratio_to_register"] = float(np.median(ms) / ours)
             rows.append(row)
@@ -186,23 +226,30 @@ def pairs_table(frames, models, repeats, quick=False):
                 f"gap {gap} {name:36s} t {row['t_median_cm']:.2f}/{row['t_p90_cm']:.2f} "
                 f"(max {row['t_max_cm']:.2f}) cm  r {row['r_median_deg']:.2f}/"
                 f"{row['r_p90_deg']:.2f} (max {row['r_max_deg']:.2f}) deg  "
-                f"{row['ms_median']:.3f} ms  x{row['time_ratio_to_register']:.2f}",
+                f"{row['ms_median']:.3f} ms  x{row['time_ratio_to_register']:.2f}"
+                + (
+                    f"  [interp t {row['t_median_cm_interp']:.2f}/{row['t_p90_cm_interp']:.2f}"
+                    f" (max {row['t_max_cm_interp']:.2f}) r {row['r_median_deg_interp']:.2f}]"
+                    if interp
+                    else ""
+                ),
                 file=sys.stderr,
             )
     return rows
 
 
-def odometry(frames, models):
+def odometry(frames, models, interp=None):
     truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
+    truth_i = np.linalg.inv(interp[0]) @ np.stack(interp) if interp else None
     out = {}
-    for name, gmap, robust in (
-        ("frame to previous (default)", None, True),
-        ("frame to map", GaussianMixtureMap(), True),
-        ("frame to previous, robust=False", None, False),
-        ("frame to map, robust=False", GaussianMixtureMap(), False),
+    for name, gmap, options in (
+        ("frame to previous (default)", None, {}),
+        ("frame to map", GaussianMixtureMap(), {}),
+        ("frame to previous, robust=False", None, dict(robust=False)),
+        ("frame to map, robust=False", GaussianMixtureMap(), dict(robust=False)),
     ):
         start = time.perf_counter()
-        poses, results = track(models, map=gmap, return_results=True, robust=robust)
+        poses, results = track(models, map=gmap, return_results=True, **options)
         seconds = time.perf_counter() - start
         ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
         out[name] = dict(
@@ -210,7 +257,12 @@ def odometry(frames, models):
             seconds=seconds,
             unconverged=int(sum(not r.converged for r in results)),
         )
-        print(f"odometry {name}: ATE {100 * ate:.2f} cm, {seconds:.2f} s", file=sys.stderr)
+        extra = ""
+        if interp:
+            d = poses[:, :3, 3] - truth_i[:, :3, 3]
+            out[name]["ate_cm_interp"] = 100 * float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+            extra = f" (interpolated truth {out[name]['ate_cm_interp']:.2f} cm)"
+        print(f"odometry {name}: ATE {100 * ate:.2f} cm{extra}, {seconds:.2f} s", file=sys.stderr)
     return out
 
 
@@ -277,6 +329,7 @@ def main(argv=None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         frames = read_tum_folder(data / "tum_fr1_xyz")
+    interp = interpolated_poses(data / "tum_fr1_xyz", [f.timestamp for f in frames])
     transformer = DepthMapTransformer.from_intrinsics("tum_fr1")
     models = [IHGaussianMixture().fit(transformer.fit_transform(f.depth)) for f in frames]
     warnings.simplefilter("ignore", RegistrationWarning)
@@ -285,11 +338,14 @@ def main(argv=None):
         machine=dict(
             cpu=_common.cpu_model(),
             python=platform.python_version(),
-            note="shared machine (2 cores, four agents working at once): times are loaded",
+            note=(
+                "shared machine (2 cores, another agent compiling numba code at the same "
+                "time): times are loaded"
+            ),
         ),
         settings=dict(repeats=args.repeats, trials=args.trials, threads=1),
-        pairs=pairs_table(frames, models, args.repeats, args.quick),
-        odometry=odometry(frames, models),
+        pairs=pairs_table(frames, models, args.repeats, args.quick, interp),
+        odometry=odometry(frames, models, interp),
     )
     if args.quick:
         return results

@@ -404,6 +404,41 @@ def test_tum_pairs_and_odometry():
         assert ate <= 0.02
 
 
+def test_bench_interpolates_the_ground_truth_to_the_depth_time_stamps(tmp_path):
+    """The benchmark's second reference: linear translation, SLERP rotation (against a
+    rotation written out by hand), the rows themselves at their own stamps."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    bench_dir = Path(__file__).resolve().parents[1] / "benchmarks"
+    sys.path.insert(0, str(bench_dir))  # the script imports _common beside it
+    try:
+        spec = importlib.util.spec_from_file_location(
+            "bench_registration", bench_dir / "bench_registration.py"
+        )
+        bench = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(bench)
+    finally:
+        sys.path.remove(str(bench_dir))
+    h = float(np.sqrt(0.5))  # the second row: 90 degrees about z, at (1, 2, 3)
+    (tmp_path / "groundtruth.txt").write_text(
+        f"# timestamp tx ty tz qx qy qz qw\n1.0 0 0 0 0 0 0 1\n2.0 1 2 3 0 0 {h!r} {h!r}\n"
+    )
+    first, quarter, second, after = bench.interpolated_poses(tmp_path, [0.5, 1.25, 2.0, 3.0])
+    a = np.radians(22.5)
+    expected = np.eye(4)
+    expected[:3, :3] = [[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]
+    expected[:3, 3] = [0.25, 0.5, 0.75]
+    np.testing.assert_allclose(quarter, expected, atol=1e-12)
+    np.testing.assert_allclose(first, np.eye(4), atol=1e-12)  # before the first row: it
+    turned = np.eye(4)
+    turned[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    turned[:3, 3] = [1, 2, 3]
+    np.testing.assert_allclose(second, turned, atol=1e-12)
+    np.testing.assert_allclose(after, turned, atol=1e-12)
+
+
 def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path, monkeypatch):
     import importlib.util
     from pathlib import Path
@@ -442,8 +477,23 @@ def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path, monkeypatch):
         __import__("json").dumps(
             dict(
                 machine=dict(cpu="CPU X"),
-                pairs=[row, dict(row, gap=5)],
-                odometry={"frame to map": dict(ate_cm=1.59, seconds=1.2, unconverged=0)},
+                pairs=[
+                    row,
+                    dict(
+                        row,
+                        gap=5,
+                        t_median_cm_interp=0.61,
+                        t_p90_cm_interp=1.41,
+                        t_max_cm_interp=1.77,
+                        r_median_deg_interp=0.4,
+                    ),
+                ],
+                odometry={
+                    "frame to map": dict(ate_cm=1.59, seconds=1.2, unconverged=0),
+                    "frame to previous": dict(
+                        ate_cm=1.55, ate_cm_interp=1.49, seconds=1.1, unconverged=0
+                    ),
+                },
                 two_maps_tum=maps,
             )
         )
@@ -452,6 +502,8 @@ def test_docs_tables_render_the_benchmark_json_or_a_note(tmp_path, monkeypatch):
     assert "CPU X" in text and "0.70 / 1.50 / 1.80" in text and "99 of 100" in text
     assert "0.600 / 0.900" in text
     assert "1.59" in text and "25 pairs 5 frames apart" in text
+    # the interpolated-truth column: given for the row that has it, "--" for the other
+    assert "0.61 / 1.41 / 1.77" in text and "1.49" in text and "interpolated truth" in text
 
 
 @pytest.mark.slow

@@ -52,6 +52,10 @@ def render(path):
                     _f(r["voxel"], "g"),
                     f"{r['t_median_cm']:.2f} / {r['t_p90_cm']:.2f} / {r['t_max_cm']:.2f}",
                     f"{r['r_median_deg']:.2f} / {r['r_p90_deg']:.2f} / {r['r_max_deg']:.2f}",
+                    "--"
+                    if r.get("t_median_cm_interp") is None
+                    else f"{r['t_median_cm_interp']:.2f} / {r['t_p90_cm_interp']:.2f} / "
+                    f"{r['t_max_cm_interp']:.2f}",
                     _f(r.get("ms_median"), ".3f")
                     + ("" if r.get("ms_max") is None else f" / {r['ms_max']:.3f}"),
                     _f(r.get("time_ratio_to_register"), ".2f"),
@@ -65,6 +69,7 @@ def render(path):
                 "voxel (m)",
                 "translation error cm (median / 90 % / max)",
                 "rotation error deg (median / 90 % / max)",
+                "translation error cm against the interpolated truth (median / 90 % / max)",
                 "ms (median / max)",
                 "time / register's",
             ],
@@ -73,9 +78,15 @@ def render(path):
     odo = res.get("odometry", {})
     lines += _list_table(
         "Odometry over the 30 frames (track)",
-        ["mode", "ATE cm", "seconds (30 frames)", "not converged"],
+        ["mode", "ATE cm", "ATE cm, interpolated truth", "seconds (30 frames)", "not converged"],
         [
-            [k, f"{v['ate_cm']:.2f}", f"{v['seconds']:.2f}", str(v["unconverged"])]
+            [
+                k,
+                f"{v['ate_cm']:.2f}",
+                _f(v.get("ate_cm_interp"), ".2f"),
+                f"{v['seconds']:.2f}",
+                str(v["unconverged"]),
+            ]
             for k, v in odo.items()
         ],
     )
