@@ -356,12 +356,7 @@ def _refine(src, tgt, R, t, scales, outlier, max_iter, tol, weights=None, shape=
     the CSR ``(indptr, indices)`` of its candidates.
     """
     ws, wt = (src.w, tgt.w) if weights is None else weights
-    if shape is None:  # None: the plain kernels (compiled without the shape term)
-        src_f = src_q = tgt_q = R0 = work_q = work_t = None
-        beta = 0.0
-    else:
-        src_f, src_q, tgt_q, R0, beta = shape
-        work_q, work_t = np.empty_like(src_q), np.empty_like(tgt_q)
+    src_f, src_q, tgt_q, R0, beta = (src.c, src.c, tgt.c, R, 0.0) if shape is None else shape
     work_m = np.empty_like(src.m)
     work_c = np.empty_like(src.c)
     grad = np.zeros(6)
@@ -401,8 +396,6 @@ def _refine(src, tgt, R, t, scales, outlier, max_iter, tol, weights=None, shape=
                 src_q,
                 tgt_q,
                 R0,
-                work_q,
-                work_t,
                 beta,
             )
             n_iter += n
@@ -471,10 +464,10 @@ def _reweighted(src, tgt, R, t, refined, max_iter, tol, shape_term=0.0):
         True,
         grad,
         hess,
-        None,
-        None,
-        None,
-        None,
+        work_c,
+        work_c,
+        tgt.c,
+        tgt.c,
         0.0,
     )
     return f, n_iter + n, status, hess, pairs
@@ -500,10 +493,10 @@ def _overlap(src, tgt, R, t, pairs=None):
         False,
         g,
         h,
-        None,
-        None,
-        None,
-        None,
+        work_c,
+        work_c,
+        tgt.c,
+        tgt.c,
         0.0,
     )
 

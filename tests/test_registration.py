@@ -70,9 +70,9 @@ def _cross(a, b, R, t, s2=0.0, outlier=-1.0, beta=0.0, R0=None):
     if beta:
         roots, G = _roots(a.c), R @ R0.T
         shape = [R0 @ roots @ R0.T, R @ roots @ R.T, _roots(b.c), G @ _roots(b.c) @ G.T]
-        shape = [np.ascontiguousarray(x) for x in shape]
     else:
-        shape = [None] * 4
+        shape = [wc, wc, b.c, b.c]
+    shape = [np.ascontiguousarray(x) for x in shape]
     f = K.cross_term(a.w, wm, wc, b.w, b.m, b.c, ip, ix, s2, outlier, True, g, h, *shape, beta)
     return f, g, h
 

@@ -71,10 +71,10 @@ def move_mixture(R, t, means, covs, out_means, out_covs):
 
 @njit(cache=True)
 def _move_all(R, t, src_m, src_c, work_m, work_c, src_q, work_q, tgt_q, work_t, R0, beta):
-    """:func:`move_mixture`; with the shape term (``src_q`` not None) also
-    ``work_q = R src_q R^T`` and ``work_t = G tgt_q G^T``, ``G = R R0^T``."""
+    """:func:`move_mixture`; when ``beta > 0`` also ``work_q = R src_q R^T`` and
+    ``work_t = G tgt_q G^T``, ``G = R R0^T``."""
     move_mixture(R, t, src_m, src_c, work_m, work_c)
-    if src_q is not None:
+    if beta > 0.0:
         move_mixture(R, t, src_m, src_q, work_m, work_q)  # the means again: cheap
         G = R @ R0.T
         for j in range(tgt_q.shape[0]):
@@ -393,9 +393,9 @@ def cross_term(
     Gauss-Newton curvature (positive semi-definite; both overwritten). A
     Newton step with the outer products of the per-pair gradients subtracted
     was tried: it diverges, as the neglected second derivatives of the rotated
-    covariances matter. With the arrays ``src_f``, ``src_q`` (moved), ``tgt_q`` and
-    ``tgt_t`` every ``C_ij`` also holds the shape term of weight ``beta`` (see
-    :func:`_pair_terms_shape`); without it they are None.
+    covariances matter. With ``beta > 0`` every ``C_ij`` also holds the shape term of
+    ``src_f``, ``src_q`` (moved), ``tgt_q`` and ``tgt_t`` (see :func:`_pair_terms`;
+    with ``beta = 0`` they are not read, and may be any float64 (k, 3, 3) arrays).
     Returns the objective, or NaN when a pair's covariance is not positive definite.
     """
     return _evaluate(
@@ -560,10 +560,8 @@ def _evaluate(
     tgt_t,
     beta,
 ):
-    """:func:`_objective`, or :func:`_objective_shape` when the shape term's arrays
-    are given: None for them is pruned when compiled, so that the plain kernels
-    compile without the shape term's."""
-    if src_f is not None:
+    """:func:`_objective`, or :func:`_objective_shape` when ``beta > 0``."""
+    if beta > 0.0:
         return _objective_shape(
             src_w,
             src_m,
@@ -698,16 +696,13 @@ def optimise(
     src_q,
     tgt_q,
     R0,
-    work_q,
-    work_t,
     beta,
 ):
     """Levenberg-Marquardt ascent of :func:`cross_term` from ``[R | t]`` (updated in place).
 
     The shape term (``beta > 0``): ``src_f`` and ``tgt_q`` as in :func:`cross_term`,
     ``src_q`` in the source's coordinates, ``R0`` the rotation at which ``src_f``
-    was taken; ``src_q`` and ``tgt_q`` are turned here to every pose tried, into
-    ``work_q`` and ``work_t``. Without it all six are None (``beta`` is then unused).
+    was taken; ``src_q`` and ``tgt_q`` are turned here to every pose tried.
 
     The curvature is Gauss-Newton's; once the steps shrink slowly (by less than
     ``1 / _SLOW``), the difference between the exact curvature (finite differences of
@@ -722,6 +717,8 @@ def optimise(
     with status 0 converged, 1 out of iterations, 2 moved too far, 3 no
     ascent possible, -1 a non-PD pair covariance.
     """
+    work_q = np.empty_like(src_q)
+    work_t = np.empty_like(tgt_q)
     R_new = np.empty((3, 3))
     t_new = np.empty(3)
     g_new = np.empty(6)
@@ -1124,9 +1121,7 @@ def self_overlap(w, m, c, lmax, n_sigma):
     indptr, indices = all_pairs(m, lmax, m, lmax, 0.0, n_sigma, 0.0)
     g = np.empty(6)
     h = np.empty((6, 6))
-    return cross_term(
-        w, m, c, w, m, c, indptr, indices, 0.0, -1.0, False, g, h, None, None, None, None, 0.0
-    )
+    return cross_term(w, m, c, w, m, c, indptr, indices, 0.0, -1.0, False, g, h, c, c, c, c, 0.0)
 
 
 @njit(cache=True)
