@@ -19,9 +19,8 @@ nearest-row reference is the issue's, and the headline.
 Methods, all from the identity:
 
 - ``register`` (``method="l2"`` with ``robust=True``, the default, also with
-  ``robust=False``, with ``shape_term=0.25``, and ``"likelihood"``) on the two frames'
-  ``IHGaussianMixture()`` models of their 0.1 m voxel-filtered points; the fits are not
-  timed.
+  ``robust=False``, and ``"likelihood"``) on the two frames' ``IHGaussianMixture()``
+  models of their 0.1 m voxel-filtered points; the fits are not timed.
 - Open3D point-to-plane ICP and generalized ICP, and small_gicp GICP, on the raw points
   of the depth images (every valid pixel, ``depth_to_points``) voxel-downsampled at 0.02 m
   and 0.1 m, normals / covariances from 20 neighbours; maximum correspondence distance
@@ -169,10 +168,6 @@ def pairs_table(frames, models, repeats, quick=False, interp=None):
             0.1,
             lambda i, j: register(models[i], models[j], method="likelihood").pose,
         ),
-        "register (l2, robust, shape_term=0.25)": (
-            0.1,
-            lambda i, j: register(models[i], models[j], shape_term=0.25).pose,
-        ),
     }
     raw = [depth_to_points(f.depth, 517.3, 516.5, 318.6, 255.3, 5000.0) for f in frames]
     for name, (prepare, align) in baselines().items():
@@ -252,7 +247,6 @@ def odometry(frames, models, interp=None):
         ("frame to map", GaussianMixtureMap(), {}),
         ("frame to previous, robust=False", None, dict(robust=False)),
         ("frame to map, robust=False", GaussianMixtureMap(), dict(robust=False)),
-        ("frame to previous, shape_term=0.25", None, dict(shape_term=0.25)),
     ):
         start = time.perf_counter()
         poses, results = track(models, map=gmap, return_results=True, **options)

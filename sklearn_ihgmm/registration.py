@@ -346,17 +346,14 @@ def _pairs(src, tgt, R, t, s2, margin=_MARGIN):
     return _k.prune_pairs(moved, src.lmax, tgt.m, tgt.lmax, indptr, indices, s2, _N_SIGMA, margin)
 
 
-def _refine(src, tgt, R, t, scales, outlier, max_iter, tol, weights=None, shape=None):
+def _refine(src, tgt, R, t, scales, outlier, max_iter, tol, weights=None):
     """Coarse-to-fine optimisation from ``(R, t)`` (updated in place), with the
-    mixtures' own weights or ``weights = (source's, target's)``, and with every pair
-    covariance plus the shape term of ``robust`` when ``shape = (src_f, src_q, tgt_q,
-    R0, beta)`` (see :func:`sklearn_ihgmm._kernels.registration.optimise`).
+    mixtures' own weights or ``weights = (source's, target's)``.
 
     Returns ``(objective, n_iter, status, hess, pairs)`` of the last stage, ``pairs``
     the CSR ``(indptr, indices)`` of its candidates.
     """
     ws, wt = (src.w, tgt.w) if weights is None else weights
-    src_f, src_q, tgt_q, R0, beta = (src.c, src.c, tgt.c, R, 0.0) if shape is None else shape
     work_m = np.empty_like(src.m)
     work_c = np.empty_like(src.c)
     grad = np.zeros(6)
@@ -392,11 +389,6 @@ def _refine(src, tgt, R, t, scales, outlier, max_iter, tol, weights=None, shape=
                 work_c,
                 grad,
                 hess,
-                src_f,
-                src_q,
-                tgt_q,
-                R0,
-                beta,
             )
             n_iter += n
             if status != 2:
@@ -404,21 +396,11 @@ def _refine(src, tgt, R, t, scales, outlier, max_iter, tol, weights=None, shape=
     return f, n_iter, status, hess, pairs
 
 
-def _reweighted(src, tgt, R, t, refined, max_iter, tol, shape_term=0.0):
+def _reweighted(src, tgt, R, t, refined, max_iter, tol):
     """One more exact stage from the L2 optimum with both sides' weights scaled by
     Geman-McClure of each component's distance to its nearest partner (see
     ``robust`` of :func:`register`); returns :func:`_refine`'s tuple with ``f`` and
-    the curvature of the plain ``<p, q>`` (the mixtures' own weights) at the new pose.
-
-    With ``shape_term = beta > 0`` every pair covariance of that stage is
-    ``R S_i R^T + T_j + beta / 2 (D0^2 + G D0^2 G^T)``, ``D0 = R0 sqrt(S_i) R0^T -
-    sqrt(T_j)`` at the L2 optimum ``R0`` and ``G = R R0^T``: two fits of one surface
-    patch cut into components differently have means apart by about their difference
-    in extent, along the axes where their shapes differ. Half of the term stays in the
-    target's coordinates and half turns with the source: fully turning, it also turns
-    the source to align the components' (noisy) orientations, which measured worse;
-    fully fixed, two copies of one mixture would lose their optimum at the truth; half
-    and half keeps it (the objective is then even about ``R0``)."""
+    the curvature of the plain ``<p, q>`` (the mixtures' own weights) at the new pose."""
     f, n_iter, status, hess, (indptr, indices) = refined
     if indices.shape[0] == 0 or status < 0:
         return refined
@@ -428,22 +410,9 @@ def _reweighted(src, tgt, R, t, refined, max_iter, tol, shape_term=0.0):
     _k.robust_weights(
         src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, indptr, indices, _ROBUST_SCALE, ws, wt
     )
-    # the shape term: each pair covariance plus beta / 2 (D0^2 + G D0^2 G^T), D0 =
-    # R0 sqrt(S_i) R0^T - sqrt(T_j) at this optimum R0, G = R R0^T the turn since
-    shape = None
-    if shape_term > 0:
-        roots, fixed, target_roots = (
-            np.empty_like(src.c),
-            np.empty_like(src.c),
-            np.empty_like(tgt.c),
-        )
-        _k.sqrt_spd(src.c, roots)
-        _k.sqrt_spd(tgt.c, target_roots)
-        _k.move_mixture(R, t, src.m, roots, np.empty_like(src.m), fixed)  # R0 sqrt(S) R0^T
-        shape = (fixed, roots, target_roots, R.copy(), float(shape_term))
     R0, t0 = R.copy(), t.copy()
     _, n, status, hess, pairs = _refine(
-        src, tgt, R, t, (0.0,), -1.0, max(max_iter - n_iter, 1), tol, (ws, wt), shape
+        src, tgt, R, t, (0.0,), -1.0, max(max_iter - n_iter, 1), tol, (ws, wt)
     )
     if status < 0 or pairs[1].shape[0] == 0:  # pragma: no cover - keep the start
         R[:, :], t[:] = R0, t0
@@ -451,24 +420,7 @@ def _reweighted(src, tgt, R, t, refined, max_iter, tol, shape_term=0.0):
     _k.move_mixture(R, t, src.m, src.c, work_m, work_c)
     grad = np.empty(6)
     f = _k.cross_term(
-        src.w,
-        work_m,
-        work_c,
-        tgt.w,
-        tgt.m,
-        tgt.c,
-        pairs[0],
-        pairs[1],
-        0.0,
-        -1.0,
-        True,
-        grad,
-        hess,
-        work_c,
-        work_c,
-        tgt.c,
-        tgt.c,
-        0.0,
+        src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, pairs[0], pairs[1], 0.0, -1.0, True, grad, hess
     )
     return f, n_iter + n, status, hess, pairs
 
@@ -479,26 +431,7 @@ def _overlap(src, tgt, R, t, pairs=None):
     work_m, work_c = np.empty_like(src.m), np.empty_like(src.c)
     _k.move_mixture(R, t, src.m, src.c, work_m, work_c)
     g, h = np.empty(6), np.empty((6, 6))
-    return _k.cross_term(
-        src.w,
-        work_m,
-        work_c,
-        tgt.w,
-        tgt.m,
-        tgt.c,
-        ip,
-        ix,
-        0.0,
-        -1.0,
-        False,
-        g,
-        h,
-        work_c,
-        work_c,
-        tgt.c,
-        tgt.c,
-        0.0,
-    )
+    return _k.cross_term(src.w, work_m, work_c, tgt.w, tgt.m, tgt.c, ip, ix, 0.0, -1.0, False, g, h)
 
 
 def _fitness(src, tgt, pq):
@@ -552,7 +485,6 @@ def register(
     scales=_DEFAULT_SCALES,
     global_search=False,
     robust=True,
-    shape_term=0.0,
     outlier_density=1.0,
     max_iter=100,
     tol=1e-6,
@@ -594,18 +526,6 @@ def register(
         the TUM frames less accurate in median (0.69 against 0.63 cm one frame
         apart, 1.17 against 1.08 cm five apart) and in odometry, in about 0.6
         times the time; see the docs page "Registration".
-    shape_term : float, default=0.0
-        With ``robust``: in its stage, every pair covariance also holds
-        ``shape_term`` times the square of the difference of the two components'
-        covariance square roots (half of it fixed at the L2 optimum, half turning
-        with the source), so that two pieces of one surface that the two fits cut
-        differently pull less along the axes where their extents differ. 0 leaves
-        it out. On the TUM pairs 0.25 measured best: median translation error 0.57
-        against 0.63 cm one frame apart and 1.09 against 1.08 cm five apart (the
-        mean of the medians 1-5 frames apart 0.82 against 0.85 cm, odometry ATE
-        1.51 against 1.55 cm), within the noise of 29 and 25 pairs, at about 1.15
-        to 1.5 times the time of the robust stage; see the docs page
-        "Registration". Two copies of one mixture are still aligned exactly.
     outlier_density : float, default=1.0
         Uniform outlier density (per cubic metre) of ``method="likelihood"``.
     max_iter : int, default=100
@@ -646,13 +566,6 @@ def register(
     scales, outlier, max_iter, tol = _check_options(method, scales, outlier_density, max_iter, tol)
     if not isinstance(robust, (bool, np.bool_)):
         raise ValueError(f"robust must be True or False; got {robust!r}.")
-    if (
-        isinstance(shape_term, bool)
-        or not isinstance(shape_term, Real)
-        or not np.isfinite(shape_term)
-        or shape_term < 0
-    ):
-        raise ValueError(f"shape_term must be a finite number >= 0; got {shape_term!r}.")
     src = _as_mixture(source, "source")
     tgt = _as_mixture(target, "target")
     R, t = _check_pose(init)
@@ -680,7 +593,7 @@ def register(
         )
         n_iter = refined[1]
     if robust and exact_l2:
-        refined = _reweighted(src, tgt, R, t, refined, max_iter, tol, shape_term)
+        refined = _reweighted(src, tgt, R, t, refined, max_iter, tol)
         n_iter = refined[1]
     f, _, status, hess, pairs = refined
     if not (np.isfinite(R).all() and np.isfinite(t).all()):  # pragma: no cover - guard

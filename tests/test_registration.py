@@ -4,7 +4,6 @@ import warnings
 
 import numpy as np
 import pytest
-from scipy.linalg import sqrtm
 from scipy.spatial.transform import Rotation
 from scipy.stats import multivariate_normal
 
@@ -56,24 +55,12 @@ def _all_pairs(a, b):
     return np.arange(0, n * m + 1, m, dtype=np.int64), np.tile(np.arange(m, dtype=np.int64), n)
 
 
-def _roots(covs):
-    return np.ascontiguousarray([np.real(sqrtm(c)) for c in covs])
-
-
-def _cross(a, b, R, t, s2=0.0, outlier=-1.0, beta=0.0, R0=None):
-    """The kernel's objective, gradient and curvature over all pairs; with ``beta``
-    the shape term of the square roots (scipy's) taken at the rotation ``R0``."""
+def _cross(a, b, R, t, s2=0.0, outlier=-1.0):
     ip, ix = _all_pairs(a, b)
     wm, wc = np.empty_like(a.m), np.empty_like(a.c)
     K.move_mixture(R, t, a.m, a.c, wm, wc)
     g, h = np.empty(6), np.empty((6, 6))
-    if beta:
-        roots, G = _roots(a.c), R @ R0.T
-        shape = [R0 @ roots @ R0.T, R @ roots @ R.T, _roots(b.c), G @ _roots(b.c) @ G.T]
-    else:
-        shape = [wc, wc, b.c, b.c]
-    shape = [np.ascontiguousarray(x) for x in shape]
-    f = K.cross_term(a.w, wm, wc, b.w, b.m, b.c, ip, ix, s2, outlier, True, g, h, *shape, beta)
+    f = K.cross_term(a.w, wm, wc, b.w, b.m, b.c, ip, ix, s2, outlier, True, g, h)
     return f, g, h
 
 
@@ -101,13 +88,12 @@ def test_l2_cross_term_matches_monte_carlo(rng):
     assert abs(f - mc) < 4 * se
 
 
-@pytest.mark.parametrize("outlier, beta", [(-1.0, 0.0), (0.5, 0.0), (-1.0, 0.7), (0.5, 0.3)])
-def test_gradient_matches_finite_differences(room, outlier, beta):
+@pytest.mark.parametrize("outlier", [-1.0, 0.5])
+def test_gradient_matches_finite_differences(room, outlier):
     a = _as_mixture(room, "a")
     b = _as_mixture(room.apply_pose(_motion([0.05, 0.02, -0.04], [0.03, 0.02, -0.01])), "b")
     R, t = Rotation.from_rotvec([0.01, -0.02, 0.015]).as_matrix(), np.array([0.01, 0, 0.02])
-    R0 = Rotation.from_rotvec([0.02, 0.01, 0.0]).as_matrix()  # where the shape term is taken
-    f, g, _ = _cross(a, b, R, t, 1e-4, outlier, beta, R0)
+    f, g, _ = _cross(a, b, R, t, 1e-4, outlier)
     eps = 1e-6
     fd = np.empty(6)
     for k in range(6):
@@ -119,7 +105,7 @@ def test_gradient_matches_finite_differences(room, outlier, beta):
             E[:3, :3] = Rotation.from_rotvec(xi[:3]).as_matrix()
             E[:3, 3] = xi[3:]
             P = E @ np.block([[R, t[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
-            vals.append(_cross(a, b, P[:3, :3].copy(), P[:3, 3].copy(), 1e-4, outlier, beta, R0)[0])
+            vals.append(_cross(a, b, P[:3, :3].copy(), P[:3, 3].copy(), 1e-4, outlier)[0])
         fd[k] = (vals[0] - vals[1]) / (2 * eps)
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-7 * np.abs(fd).max())
 
@@ -173,42 +159,6 @@ def test_symmetric(room, rng, robust):
     assert dt < 1e-5 and dr < 1e-5
     assert _errors(ab.pose @ M)[0] > 1e-4  # a real registration problem, not a copy
     assert ab.fitness == pytest.approx(ba.fitness, rel=1e-6)
-
-
-def test_sqrt_spd_matches_scipy(rng):
-    X = rng.normal(size=(40, 3, 3))
-    covs = X @ np.swapaxes(X, 1, 2) + 1e-6 * np.eye(3)
-    covs[0] = np.diag([1e-6, 1e-4, 1e-2])  # a thin component, axis-aligned
-    covs[1] = np.zeros((3, 3))  # a zero matrix: zero root, no NaN
-    out = np.empty_like(covs)
-    K.sqrt_spd(covs, out)
-    np.testing.assert_allclose(out[1], 0.0)
-    for c, root in zip(covs[[0] + list(range(2, 40))], out[[0] + list(range(2, 40))]):
-        np.testing.assert_allclose(root, np.real(sqrtm(c)), rtol=1e-7, atol=1e-10)
-
-
-@pytest.mark.parametrize("rotvec, t", [([0.02, -0.01, 0.03], [0.03, -0.02, 0.01])])
-def test_shape_term_keeps_copies_exact_and_is_symmetric(room, rng, rotvec, t):
-    M = _motion(rotvec, t)
-    result = register(room.apply_pose(M), room, shape_term=0.5)
-    dt, dr = _errors(result.pose @ M)
-    assert result.converged and dt < 1e-6 and dr < 1e-6
-    other = IHGaussianMixture(random_state=1).fit(
-        room.sample(3000)[0] + rng.normal(0, 0.003, (3000, 3))
-    )
-    a, b = other.apply_pose(_motion([0.02, 0.01, -0.02], [0.02, 0.01, 0.0])), room
-    ab, ba = register(a, b, shape_term=0.5), register(b, a, shape_term=0.5)
-    assert ab.converged and ba.converged
-    dt, dr = _errors(ab.pose @ ba.pose)
-    assert dt < 1e-5 and dr < 1e-5
-    plain = register(a, b)  # the term moves the optimum of a real problem
-    assert _errors(np.linalg.inv(plain.pose) @ ab.pose)[0] > 1e-5
-
-
-@pytest.mark.parametrize("bad", [-0.1, np.nan, np.inf, True, "0.25"])
-def test_shape_term_must_be_a_finite_non_negative_number(room, bad):
-    with pytest.raises(ValueError, match="shape_term must be a finite number >= 0"):
-        register(room, room, shape_term=bad)
 
 
 def test_robust_weights_match_brute_force(room, rng):

@@ -17,10 +17,7 @@ respect to a left perturbation ``exp(xi) [R | t]`` with ``xi = (omega, v)``:
 
 and the ascent step uses the Gauss-Newton curvature ``sum f_ij J^T P J``
 (``J = [-[p]x, I]``), which is positive semi-definite. Pairs are given as index
-arrays (the candidates of a k-d tree); everything is float64. The shape term of
-``register(..., shape_term=beta)`` adds ``beta / 2 (D0^2 + D^2)`` to ``C_ij``
-(:func:`_pair_terms_shape`, a separate function so that the plain stages keep their
-speed).
+arrays (the candidates of a k-d tree); everything is float64.
 """
 
 import numpy as np
@@ -67,24 +64,6 @@ def move_mixture(R, t, means, covs, out_means, out_covs):
                     s += tmp[a, c] * R[b, c]
                 out_covs[k, a, b] = s
                 out_covs[k, b, a] = s
-
-
-@njit(cache=True)
-def _move_all(R, t, src_m, src_c, work_m, work_c, src_q, work_q, tgt_q, work_t, R0, beta):
-    """:func:`move_mixture`; when ``beta > 0`` also ``work_q = R src_q R^T`` and
-    ``work_t = G tgt_q G^T``, ``G = R R0^T``."""
-    move_mixture(R, t, src_m, src_c, work_m, work_c)
-    if beta > 0.0:
-        move_mixture(R, t, src_m, src_q, work_m, work_q)  # the means again: cheap
-        G = R @ R0.T
-        for j in range(tgt_q.shape[0]):
-            for a in range(3):
-                for b in range(3):
-                    v = 0.0
-                    for c in range(3):
-                        for d in range(3):
-                            v += G[a, c] * tgt_q[j, c, d] * G[b, d]
-                    work_t[j, a, b] = v
 
 
 @njit(cache=True, error_model="numpy")
@@ -192,194 +171,9 @@ def _pair_terms(i, lo, hi, indices, src_m, src_c, tgt_w, tgt_m, tgt_c, s2, want,
     return li
 
 
-@njit(cache=True, error_model="numpy")
-def _pair_terms_shape(
-    i,
-    lo,
-    hi,
-    indices,
-    src_m,
-    src_c,
-    tgt_w,
-    tgt_m,
-    tgt_c,
-    s2,
-    want,
-    g,
-    h,
-    src_f,
-    src_q,
-    tgt_q,
-    tgt_t,
-    beta,
-):
-    """:func:`_pair_terms` with the shape term (``beta > 0``): ``C_ij`` also holds
-    ``beta / 2 (D0^2 + D^2)``: ``D0 = src_f[i] - tgt_q[j]`` is fixed and
-    ``D = src_q[i] - tgt_t[j] = G D0 G^T`` turns with the source (``G`` the rotation
-    since ``D0`` was taken), so that ``W = beta / 2 D^2`` adds to the derivatives
-    what the moved source covariance ``S`` does (``S + W`` in place of ``S``).
-    (A separate function: the branches of the term in :func:`_pair_terms` made the
-    plain stages 30 % slower.)
-    """
-    li = 0.0
-    half = 0.5 * beta
-    f00, f01, f02 = src_f[i, 0, 0], src_f[i, 0, 1], src_f[i, 0, 2]
-    f11, f12, f22 = src_f[i, 1, 1], src_f[i, 1, 2], src_f[i, 2, 2]
-    e00, e01, e02 = src_q[i, 0, 0], src_q[i, 0, 1], src_q[i, 0, 2]
-    e11, e12, e22 = src_q[i, 1, 1], src_q[i, 1, 2], src_q[i, 2, 2]
-    p0 = src_m[i, 0]
-    p1 = src_m[i, 1]
-    p2 = src_m[i, 2]
-    s00 = src_c[i, 0, 0]
-    s01 = src_c[i, 0, 1]
-    s02 = src_c[i, 0, 2]
-    s11 = src_c[i, 1, 1]
-    s12 = src_c[i, 1, 2]
-    s22 = src_c[i, 2, 2]
-    for k in range(lo, hi):
-        j = indices[k]
-        r0 = p0 - tgt_m[j, 0]
-        r1 = p1 - tgt_m[j, 1]
-        r2 = p2 - tgt_m[j, 2]
-        a00 = s00 + tgt_c[j, 0, 0] + s2
-        a01 = s01 + tgt_c[j, 0, 1]
-        a02 = s02 + tgt_c[j, 0, 2]
-        a11 = s11 + tgt_c[j, 1, 1] + s2
-        a12 = s12 + tgt_c[j, 1, 2]
-        a22 = s22 + tgt_c[j, 2, 2] + s2
-        # + beta / 2 (D0 D0 + D D), both symmetric
-        d00 = f00 - tgt_q[j, 0, 0]
-        d01 = f01 - tgt_q[j, 0, 1]
-        d02 = f02 - tgt_q[j, 0, 2]
-        d11 = f11 - tgt_q[j, 1, 1]
-        d12 = f12 - tgt_q[j, 1, 2]
-        d22 = f22 - tgt_q[j, 2, 2]
-        a00 += half * (d00 * d00 + d01 * d01 + d02 * d02)
-        a01 += half * (d00 * d01 + d01 * d11 + d02 * d12)
-        a02 += half * (d00 * d02 + d01 * d12 + d02 * d22)
-        a11 += half * (d01 * d01 + d11 * d11 + d12 * d12)
-        a12 += half * (d01 * d02 + d11 * d12 + d12 * d22)
-        a22 += half * (d02 * d02 + d12 * d12 + d22 * d22)
-        d00 = e00 - tgt_t[j, 0, 0]
-        d01 = e01 - tgt_t[j, 0, 1]
-        d02 = e02 - tgt_t[j, 0, 2]
-        d11 = e11 - tgt_t[j, 1, 1]
-        d12 = e12 - tgt_t[j, 1, 2]
-        d22 = e22 - tgt_t[j, 2, 2]
-        w00 = half * (d00 * d00 + d01 * d01 + d02 * d02)
-        w01 = half * (d00 * d01 + d01 * d11 + d02 * d12)
-        w02 = half * (d00 * d02 + d01 * d12 + d02 * d22)
-        w11 = half * (d01 * d01 + d11 * d11 + d12 * d12)
-        w12 = half * (d01 * d02 + d11 * d12 + d12 * d22)
-        w22 = half * (d02 * d02 + d12 * d12 + d22 * d22)
-        a00 += w00
-        a01 += w01
-        a02 += w02
-        a11 += w11
-        a12 += w12
-        a22 += w22
-        z00 = s00 + w00  # W turns with the source like S
-        z01 = s01 + w01
-        z02 = s02 + w02
-        z11 = s11 + w11
-        z12 = s12 + w12
-        z22 = s22 + w22
-        c00 = a11 * a22 - a12 * a12
-        c01 = a02 * a12 - a01 * a22
-        c02 = a01 * a12 - a02 * a11
-        det = a00 * c00 + a01 * c01 + a02 * c02
-        if not det > 0.0:
-            return -1.0
-        inv = 1.0 / det
-        P00 = c00 * inv
-        P01 = c01 * inv
-        P02 = c02 * inv
-        P11 = (a00 * a22 - a02 * a02) * inv
-        P12 = (a01 * a02 - a00 * a12) * inv
-        P22 = (a00 * a11 - a01 * a01) * inv
-        u0 = P00 * r0 + P01 * r1 + P02 * r2
-        u1 = P01 * r0 + P11 * r1 + P12 * r2
-        u2 = P02 * r0 + P12 * r1 + P22 * r2
-        maha = r0 * u0 + r1 * u1 + r2 * u2
-        fk = tgt_w[j] * _NORM * np.exp(-0.5 * maha) * np.sqrt(inv)
-        li += fk
-        if not want or fk == 0.0:
-            continue
-        # the part of C_ij that turns with the source: S (+ W), S the moved covariance
-        q0 = z00 * u0 + z01 * u1 + z02 * u2  # Z u
-        q1 = z01 * u0 + z11 * u1 + z12 * u2
-        q2 = z02 * u0 + z12 * u1 + z22 * u2
-        m01 = z00 * P01 + z01 * P11 + z02 * P12  # M = Z P, antisymmetric part
-        m10 = z01 * P00 + z11 * P01 + z12 * P02
-        m02 = z00 * P02 + z01 * P12 + z02 * P22
-        m20 = z02 * P00 + z12 * P01 + z22 * P02
-        m12 = z01 * P02 + z11 * P12 + z12 * P22
-        m21 = z02 * P01 + z12 * P11 + z22 * P12
-        gl0 = -(p1 * u2 - p2 * u1) + (q1 * u2 - q2 * u1) - (m12 - m21)
-        gl1 = -(p2 * u0 - p0 * u2) + (q2 * u0 - q0 * u2) - (m20 - m02)
-        gl2 = -(p0 * u1 - p1 * u0) + (q0 * u1 - q1 * u0) - (m01 - m10)
-        g[0] += fk * gl0
-        g[1] += fk * gl1
-        g[2] += fk * gl2
-        g[3] -= fk * u0
-        g[4] -= fk * u1
-        g[5] -= fk * u2
-        if want == 2:
-            continue
-        # J = [-[p]x, I]: J^T P J = [[-A [p]x, A], [A^T, P]] with A = [p]x P
-        A00 = p1 * P02 - p2 * P01
-        A01 = p1 * P12 - p2 * P11
-        A02 = p1 * P22 - p2 * P12
-        A10 = p2 * P00 - p0 * P02
-        A11 = p2 * P01 - p0 * P12
-        A12 = p2 * P02 - p0 * P22
-        A20 = p0 * P01 - p1 * P00
-        A21 = p0 * P11 - p1 * P01
-        A22 = p0 * P12 - p1 * P02
-        h[0, 0] += fk * (A02 * p1 - A01 * p2)
-        h[0, 1] += fk * (A00 * p2 - A02 * p0)
-        h[0, 2] += fk * (A01 * p0 - A00 * p1)
-        h[1, 1] += fk * (A10 * p2 - A12 * p0)
-        h[1, 2] += fk * (A11 * p0 - A10 * p1)
-        h[2, 2] += fk * (A21 * p0 - A20 * p1)
-        h[0, 3] += fk * A00
-        h[0, 4] += fk * A01
-        h[0, 5] += fk * A02
-        h[1, 3] += fk * A10
-        h[1, 4] += fk * A11
-        h[1, 5] += fk * A12
-        h[2, 3] += fk * A20
-        h[2, 4] += fk * A21
-        h[2, 5] += fk * A22
-        h[3, 3] += fk * P00
-        h[3, 4] += fk * P01
-        h[3, 5] += fk * P02
-        h[4, 4] += fk * P11
-        h[4, 5] += fk * P12
-        h[5, 5] += fk * P22
-    return li
-
-
 @njit(cache=True)
 def cross_term(
-    src_w,
-    src_m,
-    src_c,
-    tgt_w,
-    tgt_m,
-    tgt_c,
-    indptr,
-    indices,
-    s2,
-    outlier,
-    want,
-    grad,
-    hess,
-    src_f,
-    src_q,
-    tgt_q,
-    tgt_t,
-    beta,
+    src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2, outlier, want, grad, hess
 ):
     """The objective over candidate pairs in CSR form, for *moved* source components.
 
@@ -393,12 +187,10 @@ def cross_term(
     Gauss-Newton curvature (positive semi-definite; both overwritten). A
     Newton step with the outer products of the per-pair gradients subtracted
     was tried: it diverges, as the neglected second derivatives of the rotated
-    covariances matter. With ``beta > 0`` every ``C_ij`` also holds the shape term of
-    ``src_f``, ``src_q`` (moved), ``tgt_q`` and ``tgt_t`` (see :func:`_pair_terms`;
-    with ``beta = 0`` they are not read, and may be any float64 (k, 3, 3) arrays).
-    Returns the objective, or NaN when a pair's covariance is not positive definite.
+    covariances matter. Returns the objective, or NaN
+    when a pair's covariance is not positive definite.
     """
-    return _evaluate(
+    return _objective(
         src_w,
         src_m,
         src_c,
@@ -412,11 +204,6 @@ def cross_term(
         1 if want else 0,
         grad,
         hess,
-        src_f,
-        src_q,
-        tgt_q,
-        tgt_t,
-        beta,
     )
 
 
@@ -461,130 +248,6 @@ def _objective(
             for b in range(a):
                 hess[a, b] = hess[b, a]
     return total
-
-
-@njit(cache=True)
-def _objective_shape(
-    src_w,
-    src_m,
-    src_c,
-    tgt_w,
-    tgt_m,
-    tgt_c,
-    indptr,
-    indices,
-    s2,
-    outlier,
-    want,
-    grad,
-    hess,
-    src_f,
-    src_q,
-    tgt_q,
-    tgt_t,
-    beta,
-):
-    """:func:`_objective` with the shape term (``beta > 0``)."""
-    g = np.zeros(6)
-    h = np.zeros((6, 6))
-    if want:
-        for a in range(6):
-            grad[a] = 0.0
-            for b in range(6):
-                hess[a, b] = 0.0
-    total = 0.0
-    for i in range(indptr.shape[0] - 1):
-        if want:
-            for a in range(6):
-                g[a] = 0.0
-                for b in range(a, 6):
-                    h[a, b] = 0.0
-        li = _pair_terms_shape(
-            i,
-            indptr[i],
-            indptr[i + 1],
-            indices,
-            src_m,
-            src_c,
-            tgt_w,
-            tgt_m,
-            tgt_c,
-            s2,
-            want,
-            g,
-            h,
-            src_f,
-            src_q,
-            tgt_q,
-            tgt_t,
-            beta,
-        )
-        if li < 0.0:
-            return np.nan
-        if outlier < 0.0:
-            total += src_w[i] * li
-            scale = src_w[i]
-        else:
-            total += src_w[i] * np.log(li + outlier)
-            scale = src_w[i] / (li + outlier)
-        if want:
-            for a in range(6):
-                grad[a] += scale * g[a]
-                for b in range(a, 6):
-                    hess[a, b] += scale * h[a, b]
-    if want:  # the upper triangles were accumulated
-        for a in range(6):
-            for b in range(a):
-                hess[a, b] = hess[b, a]
-    return total
-
-
-@njit(cache=True)
-def _evaluate(
-    src_w,
-    src_m,
-    src_c,
-    tgt_w,
-    tgt_m,
-    tgt_c,
-    indptr,
-    indices,
-    s2,
-    outlier,
-    want,
-    grad,
-    hess,
-    src_f,
-    src_q,
-    tgt_q,
-    tgt_t,
-    beta,
-):
-    """:func:`_objective`, or :func:`_objective_shape` when ``beta > 0``."""
-    if beta > 0.0:
-        return _objective_shape(
-            src_w,
-            src_m,
-            src_c,
-            tgt_w,
-            tgt_m,
-            tgt_c,
-            indptr,
-            indices,
-            s2,
-            outlier,
-            want,
-            grad,
-            hess,
-            src_f,
-            src_q,
-            tgt_q,
-            tgt_t,
-            beta,
-        )
-    return _objective(
-        src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2, outlier, want, grad, hess
-    )
 
 
 @njit(cache=True)
@@ -692,17 +355,8 @@ def optimise(
     work_c,
     grad,
     hess,
-    src_f,
-    src_q,
-    tgt_q,
-    R0,
-    beta,
 ):
     """Levenberg-Marquardt ascent of :func:`cross_term` from ``[R | t]`` (updated in place).
-
-    The shape term (``beta > 0``): ``src_f`` and ``tgt_q`` as in :func:`cross_term`,
-    ``src_q`` in the source's coordinates, ``R0`` the rotation at which ``src_f``
-    was taken; ``src_q`` and ``tgt_q`` are turned here to every pose tried.
 
     The curvature is Gauss-Newton's; once the steps shrink slowly (by less than
     ``1 / _SLOW``), the difference between the exact curvature (finite differences of
@@ -717,8 +371,6 @@ def optimise(
     with status 0 converged, 1 out of iterations, 2 moved too far, 3 no
     ascent possible, -1 a non-PD pair covariance.
     """
-    work_q = np.empty_like(src_q)
-    work_t = np.empty_like(tgt_q)
     R_new = np.empty((3, 3))
     t_new = np.empty(3)
     g_new = np.empty(6)
@@ -737,26 +389,9 @@ def optimise(
     start = np.empty(3)
     for a in range(3):
         start[a] = t[a] + R[a, 0] * ref[0] + R[a, 1] * ref[1] + R[a, 2] * ref[2]
-    _move_all(R, t, src_m, src_c, work_m, work_c, src_q, work_q, tgt_q, work_t, R0, beta)
+    move_mixture(R, t, src_m, src_c, work_m, work_c)
     f = cross_term(
-        src_w,
-        work_m,
-        work_c,
-        tgt_w,
-        tgt_m,
-        tgt_c,
-        indptr,
-        indices,
-        s2,
-        outlier,
-        True,
-        grad,
-        hess,
-        src_f,
-        work_q,
-        tgt_q,
-        work_t,
-        beta,
+        src_w, work_m, work_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2, outlier, True, grad, hess
     )
     if np.isnan(f):
         return f, 0, -1
@@ -780,21 +415,8 @@ def optimise(
                 e[:] = 0.0
                 e[b] = _FD_STEP
                 _left_update(R, t, e, R_try, t_try)
-                _move_all(
-                    R_try,
-                    t_try,
-                    src_m,
-                    src_c,
-                    work_m,
-                    work_c,
-                    src_q,
-                    work_q,
-                    tgt_q,
-                    work_t,
-                    R0,
-                    beta,
-                )
-                _evaluate(
+                move_mixture(R_try, t_try, src_m, src_c, work_m, work_c)
+                _objective(
                     src_w,
                     work_m,
                     work_c,
@@ -808,11 +430,6 @@ def optimise(
                     2,
                     g_try,
                     h_try,
-                    src_f,
-                    work_q,
-                    tgt_q,
-                    work_t,
-                    beta,
                 )
                 for a in range(6):
                     correction[a, b] = -(g_try[a] - grad[a]) / _FD_STEP
@@ -836,9 +453,7 @@ def optimise(
                 for a in range(6):
                     xi[a] = solved[a]
             _left_update(R, t, xi, R_new, t_new)
-            _move_all(
-                R_new, t_new, src_m, src_c, work_m, work_c, src_q, work_q, tgt_q, work_t, R0, beta
-            )
+            move_mixture(R_new, t_new, src_m, src_c, work_m, work_c)
             f_new = cross_term(
                 src_w,
                 work_m,
@@ -853,11 +468,6 @@ def optimise(
                 True,
                 g_new,
                 h_new,
-                src_f,
-                work_q,
-                tgt_q,
-                work_t,
-                beta,
             )
             if np.isnan(f_new):
                 return f_new, n_iter, -1
@@ -885,20 +495,7 @@ def optimise(
                 for a in range(6):
                     xi[a] *= alpha
                 _left_update(R, t, xi, R_try, t_try)
-                _move_all(
-                    R_try,
-                    t_try,
-                    src_m,
-                    src_c,
-                    work_m,
-                    work_c,
-                    src_q,
-                    work_q,
-                    tgt_q,
-                    work_t,
-                    R0,
-                    beta,
-                )
+                move_mixture(R_try, t_try, src_m, src_c, work_m, work_c)
                 f_try = cross_term(
                     src_w,
                     work_m,
@@ -913,11 +510,6 @@ def optimise(
                     True,
                     g_try,
                     h_try,
-                    src_f,
-                    work_q,
-                    tgt_q,
-                    work_t,
-                    beta,
                 )
                 if f_try > f_new:
                     _copy_state(R_try, t_try, g_try, h_try, R_new, t_new, g_new, h_new)
@@ -1018,38 +610,6 @@ def check_parameters(w, m, c):
 
 
 @njit(cache=True)
-def sqrt_spd(covs, out):
-    """``out[k]`` the symmetric square root of the positive semi-definite ``covs[k]``:
-    from its eigenvalues ``l`` (``m = sqrt(l)``), by Cayley-Hamilton
-    ``sqrt(A) = (-A^2 + (I1^2 - I2) A + I1 I3 1) / (I1 I2 - I3)`` with ``I1, I2, I3``
-    the invariants of ``m`` (Hoger and Carlson 1984); zero for a zero matrix."""
-    for k in range(covs.shape[0]):
-        a00, a01, a02 = covs[k, 0, 0], covs[k, 0, 1], covs[k, 0, 2]
-        a11, a12, a22 = covs[k, 1, 1], covs[k, 1, 2], covs[k, 2, 2]
-        l0, l1, l2 = eigvalsh3(a00, a01, a02, a11, a12, a22)
-        m0, m1, m2 = np.sqrt(max(l0, 0.0)), np.sqrt(max(l1, 0.0)), np.sqrt(max(l2, 0.0))
-        i1 = m0 + m1 + m2
-        i2 = m0 * m1 + m1 * m2 + m2 * m0
-        i3 = m0 * m1 * m2
-        den = i1 * i2 - i3  # (m0 + m1) (m1 + m2) (m2 + m0)
-        for a in range(3):
-            for b in range(3):
-                out[k, a, b] = 0.0
-        if not den > 0.0:
-            continue
-        c1 = (i1 * i1 - i2) / den
-        c0 = i1 * i3 / den
-        for a in range(3):
-            for b in range(a, 3):
-                sq = 0.0
-                for c in range(3):
-                    sq += covs[k, a, c] * covs[k, c, b]
-                v = -sq / den + c1 * covs[k, a, b] + (c0 if a == b else 0.0)
-                out[k, a, b] = v
-                out[k, b, a] = v
-
-
-@njit(cache=True)
 def eigvalsh3(a00, a01, a02, a11, a12, a22):
     """Eigenvalues of a symmetric 3x3, ascending (trigonometric closed form)."""
     p1 = a01 * a01 + a02 * a02 + a12 * a12
@@ -1121,7 +681,7 @@ def self_overlap(w, m, c, lmax, n_sigma):
     indptr, indices = all_pairs(m, lmax, m, lmax, 0.0, n_sigma, 0.0)
     g = np.empty(6)
     h = np.empty((6, 6))
-    return cross_term(w, m, c, w, m, c, indptr, indices, 0.0, -1.0, False, g, h, c, c, c, c, 0.0)
+    return cross_term(w, m, c, w, m, c, indptr, indices, 0.0, -1.0, False, g, h)
 
 
 @njit(cache=True)
