@@ -43,6 +43,7 @@ the built-in synthetic room (``make_depth_sequence(30)``, Kinect noise).
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -338,10 +339,8 @@ def main(argv=None):
         machine=dict(
             cpu=_common.cpu_model(),
             python=platform.python_version(),
-            note=(
-                "shared machine (2 cores, another agent compiling numba code at the same "
-                "time): times are loaded"
-            ),
+            # the load when the timed runs start (1 or less: an otherwise idle machine)
+            loadavg_start=list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         ),
         settings=dict(repeats=args.repeats, trials=args.trials, threads=1),
         pairs=pairs_table(frames, models, args.repeats, args.quick, interp),

@@ -36,9 +36,11 @@ def render(path):
         ]
     res = json.loads(path.read_text())
     m = res.get("machine", {})
+    load = m.get("loadavg_start")
+    where = m.get("note") or (f"load average {load[0]:.2f} at the start" if load else "")
     lines = [
         f"Measured on {m.get('cpu', 'unknown CPU')}, one thread, Python "
-        f"{m.get('python', '?')}; {m.get('note', '')}. Regenerate with ``{REGENERATE}``.",
+        f"{m.get('python', '?')}; {where}. Regenerate with ``{REGENERATE}``.",
         "",
     ]
     for gap in (1, 5):
