@@ -57,8 +57,13 @@ def point_cells(X, grid_size):
     ids, centres, ok = cell_ids_packed(X, float(grid_size))
     if ok:
         return ids, centres
-    # cells spread over more than 2**21 per axis: a lexicographic unique (of the
-    # float indices: they may be beyond int64)
+    # cells spread over more than 2**21 per axis
+    return point_cells_by_numpy(X, grid_size)
+
+
+def point_cells_by_numpy(X, grid_size):
+    """:func:`point_cells` by a lexicographic unique of the float cell indices (they
+    may be beyond int64), without a kernel."""
     with np.errstate(over="ignore"):
         keys = np.floor(X / grid_size)
     cells, ids = np.unique(keys, axis=0, return_inverse=True)

@@ -241,6 +241,7 @@ def _depth_part():
         compression_rate,
         counts_from_cells,
         coverage_rate,
+        point_cells_by_numpy,
         reconstruction_accuracy,
     )
     from .segmentation import segment_labels
@@ -262,9 +263,7 @@ def _depth_part():
     prec = np.ascontiguousarray(np.linalg.cholesky(np.linalg.inv(covs)))
     # the cells by numpy: their kernel (cell_ids_packed) is the fit part's, after the
     # hierarchy, which balances the two parts; the metrics at the end load it
-    cells, cell_ids = np.unique(np.floor(X / 0.1), axis=0, return_inverse=True)
-    cell_ids = np.ascontiguousarray(cell_ids.ravel(), dtype=np.int64)
-    centres = np.ascontiguousarray((cells + 0.5) * 0.1)
+    cell_ids, centres = point_cells_by_numpy(X, 0.1)
     counts_from_cells(np.ones(len(X), dtype=bool), cell_ids, centres, means, covs, prec, 0.1)
     seq, camera = _sequence()
     _depth_images([seq.depth[0]], camera)  # PNGs; float images are the float part's
