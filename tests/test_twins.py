@@ -110,7 +110,7 @@ def test_assign_3d_is_assign(rng):
 
 
 def test_labelled_moments_3d_is_the_general_loop(rng):
-    general = general_loop(labelled_moments, "if d == 3 and n_labels <= 2:")
+    general = general_loop(labelled_moments, "if general is None or (d == 3 and n_labels <= 2):")
     for X in point_sets(rng):
         n = X.shape[0]
         for n_labels in (1, 2):

@@ -295,11 +295,9 @@ def labelled_moments(X, labels, n_labels, reg_covar, general=None):
     two groups (only the 3-D code is then compiled), True for any input.
     """
     n, d = X.shape
-    if general is None:
-        if d != 3 or n_labels > 2:
-            raise ValueError("labelled_moments: general=None needs 3-D points, <= 2 groups")
-        return _labelled_moments_3d(X, labels, n_labels, reg_covar)
-    if d == 3 and n_labels <= 2:
+    if general is None and (d != 3 or n_labels > 2):
+        raise ValueError("labelled_moments: general=None needs 3-D points, <= 2 groups")
+    if general is None or (d == 3 and n_labels <= 2):
         return _labelled_moments_3d(X, labels, n_labels, reg_covar)
     counts = np.zeros(n_labels, dtype=np.int64)
     means = np.zeros((n_labels, d))
