@@ -57,7 +57,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from sklearn_ihgmm import DepthMapTransformer, IHGaussianMixture
 from sklearn_ihgmm.depth import depth_to_points
 from sklearn_ihgmm.fusion import GaussianMixtureMap
-from sklearn_ihgmm.io import read_tum_folder
+from sklearn_ihgmm.io import _read_groundtruth, read_tum_folder
 from sklearn_ihgmm.registration import RegistrationWarning, register, track
 
 GAPS = (1, 5)
@@ -71,19 +71,19 @@ def errors(estimate, truth):
 
 
 def interpolated_poses(folder, timestamps):
-    """Camera-to-world poses of ``groundtruth.txt`` interpolated to ``timestamps``:
-    linear in translation, SLERP in rotation, between the two rows around each stamp
-    (the nearest row at either end)."""
-    rows = np.loadtxt(Path(folder) / "groundtruth.txt", comments="#")
-    rows = rows[np.argsort(rows[:, 0], kind="stable")]
+    """Camera-to-world poses of ``groundtruth.txt`` (as ``read_tum_folder`` reads it)
+    interpolated to ``timestamps``: linear in translation, SLERP in rotation, between
+    the two rows around each stamp (the nearest row at either end)."""
+    times, rows = _read_groundtruth(Path(folder) / "groundtruth.txt")
     poses = []
     for stamp in timestamps:
-        k = int(np.clip(np.searchsorted(rows[:, 0], stamp), 1, len(rows) - 1))
-        a, b = rows[k - 1], rows[k]
-        s = float(np.clip((stamp - a[0]) / (b[0] - a[0]), 0.0, 1.0))
+        k = int(np.clip(np.searchsorted(times, stamp), 1, len(times) - 1))
+        s = float(np.clip((stamp - times[k - 1]) / (times[k] - times[k - 1]), 0.0, 1.0))
         pose = np.eye(4)
-        pose[:3, 3] = (1 - s) * a[1:4] + s * b[1:4]
-        pose[:3, :3] = Slerp([0.0, 1.0], Rotation.from_quat([a[4:8], b[4:8]]))(s).as_matrix()
+        pose[:3, 3] = (1 - s) * rows[k - 1, :3, 3] + s * rows[k, :3, 3]
+        pose[:3, :3] = Slerp([0.0, 1.0], Rotation.from_matrix(rows[k - 1 : k + 1, :3, :3]))(
+            s
+        ).as_matrix()
         poses.append(pose)
     return poses
 
