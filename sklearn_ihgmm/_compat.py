@@ -9,7 +9,8 @@ outside it. Where a name has a public equivalent or a safe fallback, the shim
 uses it when the private one is missing; otherwise the import fails with a message
 naming the supported range.
 
-scikit-learn
+scikit-learn (imported on first use of one of these names, so that the numba half
+serves the package's import without importing scikit-learn)
     ``_fit_context`` (parameter validation around ``fit``), ``_param_validation``
     (``Interval``, ``StrOptions``, ``HasMethods``, ``InvalidParameterError``: the
     constraint language of ``_parameter_constraints``), ``_check_feature_names_in``,
@@ -28,14 +29,19 @@ import sys
 
 import numpy as np
 
-__all__ = [
+# scikit-learn's names, imported on first use (see __getattr__ below)
+_SKLEARN_NAMES = (
     "HasMethods",
     "Interval",
     "InvalidParameterError",
     "StrOptions",
     "check_feature_names_in",
-    "check_parameters",
     "fit_context",
+)
+
+__all__ = [
+    *_SKLEARN_NAMES,
+    "check_parameters",
     "numba_cache_dir",
     "numba_cache_file_class",
     "numba_event_module",
@@ -56,62 +62,85 @@ def _missing(what, exc):
 
 
 # -------------------------------------------------------------- scikit-learn
-try:
-    from sklearn.utils._param_validation import (
-        HasMethods,
-        Interval,
-        InvalidParameterError,
-        StrOptions,
-    )
-except ImportError as exc:  # pragma: no cover - outside the supported range
-    raise _missing("sklearn.utils._param_validation (Interval, StrOptions)", exc) from None
+# Imported on first use (the module's __getattr__): the numba half is needed before
+# any kernel is decorated, and scikit-learn (about a second) would delay the start of
+# a first run's parallel compile (see sklearn_ihgmm.warmup).
 
-try:
-    from sklearn.base import _fit_context as fit_context
-except ImportError:  # pragma: no cover - outside the supported range
+
+def __getattr__(name):
+    if name in _SKLEARN_NAMES:
+        globals().update(_sklearn_names())
+        return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _sklearn_names():
+    try:
+        from sklearn.utils._param_validation import (
+            HasMethods,
+            Interval,
+            InvalidParameterError,
+            StrOptions,
+        )
+    except ImportError as exc:  # pragma: no cover - outside the supported range
+        raise _missing("sklearn.utils._param_validation (Interval, StrOptions)", exc) from None
+    try:
+        from sklearn.base import _fit_context as fit_context
+    except ImportError:  # pragma: no cover - outside the supported range
+        fit_context = _fit_context_fallback
+    try:
+        from sklearn.utils.validation import (
+            _check_feature_names_in as check_feature_names_in,
+        )
+    except ImportError:  # pragma: no cover - outside the supported range
+        check_feature_names_in = _check_feature_names_in_fallback
+    return {
+        "HasMethods": HasMethods,
+        "Interval": Interval,
+        "InvalidParameterError": InvalidParameterError,
+        "StrOptions": StrOptions,
+        "check_feature_names_in": check_feature_names_in,
+        "fit_context": fit_context,
+    }
+
+
+def _fit_context_fallback(*, prefer_skip_nested_validation):
+    """Fallback of scikit-learn's ``_fit_context``: validate the parameters, then fit."""
     import functools
 
-    def fit_context(*, prefer_skip_nested_validation):
-        """Fallback of scikit-learn's ``_fit_context``: validate the parameters, then fit."""
-        del prefer_skip_nested_validation  # nested validation is always on here
+    del prefer_skip_nested_validation  # nested validation is always on here
 
-        def decorator(fit_method):
-            @functools.wraps(fit_method)
-            def wrapper(estimator, *args, **kwargs):
-                estimator._validate_params()
-                return fit_method(estimator, *args, **kwargs)
+    def decorator(fit_method):
+        @functools.wraps(fit_method)
+        def wrapper(estimator, *args, **kwargs):
+            estimator._validate_params()
+            return fit_method(estimator, *args, **kwargs)
 
-            return wrapper
+        return wrapper
 
-        return decorator
+    return decorator
 
 
-try:
-    from sklearn.utils.validation import (
-        _check_feature_names_in as check_feature_names_in,
-    )
-except ImportError:  # pragma: no cover - outside the supported range
-
-    def check_feature_names_in(estimator, input_features=None):
-        """Fallback of scikit-learn's ``_check_feature_names_in`` (its documented rules)."""
-        names = getattr(estimator, "feature_names_in_", None)
-        if input_features is not None:
-            input_features = np.asarray(input_features, dtype=object)
-            if names is not None and not np.array_equal(names, input_features):
-                raise ValueError("input_features is not equal to feature_names_in_")
-            n = getattr(estimator, "n_features_in_", None)
-            if n is not None and len(input_features) != n:
-                raise ValueError(
-                    f"input_features should have length equal to number of features ({n}), "
-                    f"got {len(input_features)}"
-                )
-            return input_features
-        if names is not None:
-            return names
+def _check_feature_names_in_fallback(estimator, input_features=None):
+    """Fallback of scikit-learn's ``_check_feature_names_in`` (its documented rules)."""
+    names = getattr(estimator, "feature_names_in_", None)
+    if input_features is not None:
+        input_features = np.asarray(input_features, dtype=object)
+        if names is not None and not np.array_equal(names, input_features):
+            raise ValueError("input_features is not equal to feature_names_in_")
         n = getattr(estimator, "n_features_in_", None)
-        if n is None:
-            raise ValueError("Unable to generate feature names without n_features_in_")
-        return np.asarray([f"x{i}" for i in range(n)], dtype=object)
+        if n is not None and len(input_features) != n:
+            raise ValueError(
+                f"input_features should have length equal to number of features ({n}), "
+                f"got {len(input_features)}"
+            )
+        return input_features
+    if names is not None:
+        return names
+    n = getattr(estimator, "n_features_in_", None)
+    if n is None:
+        raise ValueError("Unable to generate feature names without n_features_in_")
+    return np.asarray([f"x{i}" for i in range(n)], dtype=object)
 
 
 def check_parameters(estimator):

@@ -13,9 +13,9 @@ types as real data:
     the hierarchy, for the three built-in criteria (the largest kernels);
 ``depth``
     synthetic depth images, 16-bit depth images (PNGs) to points, Euclidean
-    segments and the accuracy metrics, and first the K-means and cell-count
-    kernels of the hierarchy (the ``fit`` part, running at the same time, then
-    loads them: the two parts share kernels, and each is compiled once);
+    segments and the accuracy metrics, and first the cell-count kernels of the
+    hierarchy (the ``fit`` part, running at the same time, then loads them: the
+    two parts share kernels, and each is compiled once);
 ``map``, ``render`` and ``float``
     fusion; rendering and registration; float depth images (ROS ``32FC1``,
     numpy) to points, and a transformer's separate ``fit`` then ``transform``.
@@ -221,12 +221,17 @@ def _sequence():
 
 
 def _fit_part():
+    import numpy as np
+
     from ._estimator import IHGaussianMixture
 
     X = _points()
+    # first a model's precision factors, as the metrics take them: the depth part
+    # reaches them last and loads them (which balances the two parts)
+    IHGaussianMixture.from_params(np.ones(1), X[:1], np.eye(3)[None])
     # no segmentation here: the segments' kernels are the depth part's. "E" last:
     # only it needs the voxel cells, whose sort and cell kernels the depth part
-    # compiles meanwhile (so they load from the cache here, not compile twice)
+    # compiles first (so they load from the cache here, not compile twice)
     for criterion in ("aic", "bic", "E"):
         IHGaussianMixture(criterion, segment_distance=None).fit(X)
 
@@ -235,35 +240,28 @@ def _depth_part():
     import numpy as np
 
     from ._estimator import IHGaussianMixture
-    from ._kernels.kmeans import init_kmeanspp, two_means
     from .depth import DepthMapTransformer
     from .metrics import (
         compression_rate,
         counts_from_cells,
         coverage_rate,
-        point_cells_by_numpy,
+        point_cells,
         reconstruction_accuracy,
     )
     from .segmentation import segment_labels
 
     # The parts run at once, so the order matters: a kernel both need is compiled by
     # whichever gets there first and loaded from the cache by the other, if it gets
-    # there later. First two K-means kernels (the fit part reaches them some seconds
-    # in, after the moments and the PCA start) and the cell counts, with precisions
-    # from numpy (its reconstruction term reaches them late), so the fit part loads
-    # them: that also balances the two parts, as this one starts about two seconds
-    # later (its own imports). The metrics come last: their Gaussian kernels are
-    # among the first that the fit part compiles.
+    # there later. First the voxel cells and their counts, with precisions from numpy
+    # (the fit part's reconstruction term reaches them at its end), so the fit part
+    # loads them; the metrics come last: their Gaussian kernels are among the first
+    # that the fit part compiles.
     X = _points()
-    init_kmeanspp(X, 0.25, 0.75)
-    two_means(X, X[:2].copy(), 10, 1e-4, None)  # None: 3-D points, as in the hierarchy
     parts = np.arange(len(X)) % 3
     means = np.array([X[parts == k].mean(axis=0) for k in range(3)])
     covs = np.array([np.cov(X[parts == k].T) + 1e-6 * np.eye(3) for k in range(3)])
     prec = np.ascontiguousarray(np.linalg.cholesky(np.linalg.inv(covs)))
-    # the cells by numpy: their kernel (cell_ids_packed) is the fit part's, after the
-    # hierarchy, which balances the two parts; the metrics at the end load it
-    cell_ids, centres = point_cells_by_numpy(X, 0.1)
+    cell_ids, centres = point_cells(X, 0.1)
     counts_from_cells(np.ones(len(X), dtype=bool), cell_ids, centres, means, covs, prec, 0.1)
     seq, camera = _sequence()
     _depth_images([seq.depth[0]], camera)  # PNGs; float images are the float part's

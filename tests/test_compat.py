@@ -1,12 +1,17 @@
 """The private scikit-learn and numba API goes through _compat, within the tested range."""
 
+import os
 import re
+import subprocess
+import sys
 from importlib.metadata import version
 from pathlib import Path
 
 import pytest
 from packaging.requirements import Requirement
 from packaging.version import Version
+
+import sklearn_ihgmm
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "sklearn_ihgmm"
@@ -63,3 +68,31 @@ def test_compat_names_work():
     assert list(check_feature_names_in(est)) == ["x0", "x1"]
     cls = numba_cache_file_class()  # the corrupt-cache guard wraps its loaders
     assert cls is not None and hasattr(cls, "_load_index") and hasattr(cls, "_load_data")
+
+
+_LAZY = """
+import sys
+import sklearn_ihgmm
+before = "sklearn" in sys.modules
+model = sklearn_ihgmm.IHGaussianMixture()
+from sklearn_ihgmm import *  # noqa: F403
+print(before, "sklearn" in sys.modules, sklearn_ihgmm.io.MAX_PIXELS > 0, AIC.__name__)
+"""
+
+
+def test_import_is_lazy_and_every_public_name_resolves():
+    """``import sklearn_ihgmm`` imports no scikit-learn (the first run starts its parallel
+    compile sooner); a public name or a submodule imports it on first use."""
+    out = subprocess.run(
+        [sys.executable, "-c", _LAZY],
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "True", "True", "AIC"]
+    for name in sklearn_ihgmm.__all__:
+        assert getattr(sklearn_ihgmm, name) is not None
+    assert set(sklearn_ihgmm.__all__) <= set(dir(sklearn_ihgmm))
+    with pytest.raises(AttributeError, match="has no attribute 'no_such_name'"):
+        sklearn_ihgmm.no_such_name  # noqa: B018

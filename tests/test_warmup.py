@@ -209,9 +209,9 @@ def test_first_demo_compiles_the_depth_kernels_in_a_worker(tmp_path):
     assert err.count("ihgmm: compiling kernels, first run only") == 1
     here = set(first["compiled"])
     assert {"hierarchy", "em", "node"} <= here  # the fit part, in this process
-    # the depth part, and the two K-means kernels it compiles first for the fit part
+    # the depth part, and the voxel cells and counts it compiles first for the fit part
     assert not here & {"voxel", "raster", "segment"}
-    assert not set(first["kernels"]) & {"kmeans.two_means", "kmeans.init_kmeanspp"}
+    assert not set(first["kernels"]) & {"grid.cell_ids_packed", "grid.union_cell_count"}
     second, err = _demo_in_fresh_process(tmp_path)
     assert second["compiled"] == [] and "compiling" not in err
     table = [line[:52] for line in second["out"].splitlines()]
@@ -257,10 +257,16 @@ _THREE_D_ONLY = textwrap.dedent(
     """
     import json
     import numpy as np
-    from sklearn_ihgmm._kernels import em, gaussian, kmeans
+    from sklearn_ihgmm import IHGaussianMixture
+    from sklearn_ihgmm._kernels import em, gaussian, kmeans, node
 
     X = np.random.default_rng(0).normal(size=(60, 3))
     labels = (X[:, 0] > 0).astype(np.int64)
+    # the hierarchy's 3-D path skips the any-dimension dispatchers (a level less)
+    IHGaussianMixture(segment_distance=None, min_samples_leaf=5).fit(X)
+    levels = {"em_from_labels": em.em_from_labels, "labelled_moments": gaussian.labelled_moments,
+              "split_labels": node.split_labels, "em_3d_from_labels": em.em_3d_from_labels}
+    print(json.dumps({name: len(k.overloads) for name, k in levels.items()}))
     kmeans.two_means(X, kmeans.init_pca(X), 20, 1e-4, None)
     em.em_from_labels(X, labels, 2, 1e-6, 20, 1e-3, None)
     kernels = {"_assign": kmeans._assign, "_assign_3d": kmeans._assign_3d,
@@ -273,13 +279,20 @@ _THREE_D_ONLY = textwrap.dedent(
 
 def test_3d_points_compile_only_the_3d_code_of_the_splits(tmp_path):
     """With ``general=None`` (3-D points) numba prunes the any-dimension branches:
-    their kernels are never compiled (a fresh process, an empty cache)."""
+    their kernels are never compiled (a fresh process, an empty cache); the
+    hierarchy calls the 3-D kernels directly and inlines ``split_labels``."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(ROOT))
     out = subprocess.run(
         [sys.executable, "-c", _THREE_D_ONLY], env=env, capture_output=True, text=True, cwd=tmp_path
     )
     assert out.returncode == 0, out.stderr
-    compiled = json.loads(out.stdout.strip().splitlines()[-1])
+    levels, compiled = (json.loads(line) for line in out.stdout.strip().splitlines()[-2:])
+    assert levels == {
+        "em_from_labels": 0,
+        "labelled_moments": 0,
+        "split_labels": 0,
+        "em_3d_from_labels": 1,
+    }
     assert compiled == {
         "_assign": 0,
         "_assign_3d": 1,

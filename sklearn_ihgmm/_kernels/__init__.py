@@ -33,4 +33,16 @@ inlined function's array arguments (measured: the segmentation of a TUM frame to
 cells was an inlined helper taking the arrays). Measure with
 ``benchmarks/bench_profile.py``. Comments in the modules refer to this note as
 "(refcounts: see _kernels)".
+
+What the first run compiles: flags and levels
+---------------------------------------------
+Every kernel is ``nogil=True`` (also needed where threads run frames side by side):
+numba compiles its own helpers (``np.empty`` and the like) once per set of compile
+flags, so one set for all the package's kernels compiles each of them once. And
+numba links a callee's code into every caller's library and optimises and compiles
+it there again, so each level of calls costs the whole tree below it once more: the
+3-D path of the hierarchy calls the 3-D kernels directly (``em_3d_from_labels``,
+``_labelled_moments_3d``) rather than through the any-dimension dispatchers, and
+``split_labels`` (once per node) is inlined. Measure with
+``benchmarks/bench_cold_start.py --by-module``.
 """

@@ -5,6 +5,7 @@ from numba import njit
 
 from .gaussian import (
     LOG_2PI,
+    _labelled_moments_3d,
     exp_neg_abs,
     labelled_moments,
     log1p_sum,
@@ -17,7 +18,7 @@ from .gaussian import (
 _EPS = 10.0 * np.finfo(np.float64).eps
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def e_step(X, weights, means, prec_chol, log_resp):
     """Fill ``log_resp``; return the mean log-likelihood (the lower bound)."""
     log_prob, _ = log_gaussian_and_mahalanobis(X, means, prec_chol)
@@ -25,7 +26,7 @@ def e_step(X, weights, means, prec_chol, log_resp):
     return per_sample.mean()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def m_step(X, log_resp, reg_covar):
     """Weights, means, covariances and precision factors from responsibilities.
 
@@ -69,7 +70,7 @@ def m_step(X, log_resp, reg_covar):
     return weights, means, covs, prec
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _run_ends(lower, prev, back2, back3, back4, tol):
     """``(stop, converged)`` after an iteration whose E-step bound is ``lower``.
 
@@ -95,7 +96,7 @@ def _run_ends(lower, prev, back2, back3, back4, tol):
 _FASTMATH = {"reassoc", "contract", "nsz"}
 
 
-@njit(cache=True, fastmath=_FASTMATH)
+@njit(cache=True, nogil=True, fastmath=_FASTMATH)
 def _log_density_gap(x, y, z, weights, means, prec, gap):
     """``gap[i] = l0 - l1`` for ``lk = log(w_k N(x_i | k))``; returns ``sum max(l0, l1)``."""
     U, V = prec[0], prec[1]
@@ -118,7 +119,7 @@ def _log_density_gap(x, y, z, weights, means, prec, gap):
     return total
 
 
-@njit(cache=True, fastmath=_FASTMATH)
+@njit(cache=True, nogil=True, fastmath=_FASTMATH)
 def _responsibilities(gap, resp0, resp1):
     """Both responsibilities from the gap, with ``resp1`` holding ``exp(-|gap|)`` on entry.
 
@@ -132,7 +133,7 @@ def _responsibilities(gap, resp0, resp1):
         resp1[i] = small if gap[i] >= 0.0 else big
 
 
-@njit(cache=True, fastmath=_FASTMATH)
+@njit(cache=True, nogil=True, fastmath=_FASTMATH)
 def _weighted_moments(x, y, z, resp, means, k, acc):
     """``acc = [sum r, sum r d (3), sum r d d^T (xx xy xz yy yz zz)]``, ``d = x - means[k]``."""
     m0, m1, m2 = means[k, 0], means[k, 1], means[k, 2]
@@ -156,7 +157,7 @@ def _weighted_moments(x, y, z, resp, means, k, acc):
     acc[4], acc[5], acc[6], acc[7], acc[8], acc[9] = q00, q01, q02, q11, q12, q22
 
 
-@njit(cache=True, error_model="numpy")  # see precision_cholesky_3d; nk > 0, n > 0
+@njit(cache=True, nogil=True, error_model="numpy")  # see precision_cholesky_3d; nk > 0, n > 0
 def _update_component(acc, k, n, weights, means, covs, prec, reg_covar):
     """M-step of component ``k`` from its moments about its old mean, in place.
 
@@ -181,7 +182,7 @@ def _update_component(acc, k, n, weights, means, covs, prec, reg_covar):
     return precision_cholesky_3d(covs, k, prec)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, L, max_iter, tol):
     """EM iterations for two 3-D components, updating the parameters in place.
 
@@ -226,7 +227,38 @@ def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, 
     return lower, n_iter, converged
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
+def em_3d_from_labels(X, labels, reg_covar, max_iter, tol):
+    """:func:`em_from_labels` for 3-D points in two groups, by :func:`_em_3d_two`.
+
+    The hierarchy calls it directly for depth maps: one kernel level less to
+    compile than through :func:`em_from_labels`, whose 3-D case it is.
+    """
+    n = X.shape[0]
+    counts, means, covs, prec = _labelled_moments_3d(X, labels, np.int64(2), reg_covar)
+    weights = counts.astype(np.float64) / n
+    for k in range(2):
+        weights[k] = max(weights[k], _EPS)
+    out = np.empty(n, dtype=np.int64)
+    # the columns and scratch in one block (few allocations per node)
+    block = np.empty((6, n))
+    for i in range(n):
+        block[0, i], block[1, i], block[2, i] = X[i, 0], X[i, 1], X[i, 2]
+    x, y, z, work = block[0], block[1], block[2], block[3:]
+    bits = np.empty(n, dtype=np.int64)
+    small = np.empty(19)
+    acc, L = small[:10], small[10:].reshape(3, 3)
+    _, n_iter, converged = _em_3d_two(
+        x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, L, max_iter, tol
+    )
+    gap = work[0]
+    _log_density_gap(x, y, z, weights, means, prec, gap)
+    for i in range(n):
+        out[i] = 0 if gap[i] >= 0.0 else 1  # ties to the first, as argmax
+    return out, n_iter, converged
+
+
+@njit(cache=True, nogil=True)
 def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol, general=None):
     """Run EM from a hard partition; return the final hard labels.
 
@@ -236,35 +268,20 @@ def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol, general=No
     consistent with the final parameters (largest responsibility). A bound that
     is no longer finite, or that repeats a cycle, ends the run unconverged
     (:func:`_run_ends`).
-    Two components in 3-D take the vectorised :func:`_em_3d_two`; with ``general``
+    Two components in 3-D take :func:`em_3d_from_labels`; with ``general``
     None (3-D points, two components) only that path is compiled, with True any.
     Returns ``(labels, n_iter, converged)``.
     """
     n, d = X.shape
     if general is None and (d != 3 or n_components != 2):
         raise ValueError("em_from_labels: general=None needs 3-D points, two components")
+    if general is None or (d == 3 and n_components == 2):
+        return em_3d_from_labels(X, labels, reg_covar, max_iter, tol)
     counts, means, covs, prec = labelled_moments(X, labels, n_components, reg_covar, general)
     weights = counts.astype(np.float64) / n
     for k in range(n_components):
         weights[k] = max(weights[k], _EPS)
     out = np.empty(n, dtype=np.int64)
-    if general is None or (d == 3 and n_components == 2):
-        # the columns and scratch in one block (few allocations per node)
-        block = np.empty((6, n))
-        for i in range(n):
-            block[0, i], block[1, i], block[2, i] = X[i, 0], X[i, 1], X[i, 2]
-        x, y, z, work = block[0], block[1], block[2], block[3:]
-        bits = np.empty(n, dtype=np.int64)
-        small = np.empty(19)
-        acc, L = small[:10], small[10:].reshape(3, 3)
-        _, n_iter, converged = _em_3d_two(
-            x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, L, max_iter, tol
-        )
-        gap = work[0]
-        _log_density_gap(x, y, z, weights, means, prec, gap)
-        for i in range(n):
-            out[i] = 0 if gap[i] >= 0.0 else 1  # ties to the first, as argmax
-        return out, n_iter, converged
     log_resp = np.empty((n, n_components))
     lower = -np.inf
     prev = back2 = back3 = np.nan

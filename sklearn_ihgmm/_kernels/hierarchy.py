@@ -17,7 +17,7 @@ from .node import candidate_statistics, split_labels
 CRIT_E, CRIT_AIC, CRIT_BIC = 0, 1, 2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def sequential_sum(a):
     """Plain left-to-right sum: both loops use it, so totals agree to the bit."""
     s = 0.0
@@ -26,7 +26,7 @@ def sequential_sum(a):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def reconstruction_from_counts(n_cells, n_overlap, n_centre_in, union):
     a = float(n_overlap)
     a_point = float(n_cells - n_overlap)
@@ -34,12 +34,12 @@ def reconstruction_from_counts(n_cells, n_overlap, n_centre_in, union):
     return 2.0 * a / (2.0 * a + a_model + a_point)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _uses_voxels(code, d, lambdas):
     return code == CRIT_E and d == 3 and lambdas[2] != 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _score(
     code, lambdas, n, d, k, log_lik, maha, means, prec, union, cell_ids, centres, scratch, stamp
 ):
@@ -63,7 +63,7 @@ def _score(
     return e
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _put_gaussian(means, covs, precs, i, src_means, src_covs, src_precs, j):
     """Copy Gaussian ``j`` of the source arrays to slot ``i``, element by element."""
     d = means.shape[1]

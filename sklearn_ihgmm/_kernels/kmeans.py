@@ -4,7 +4,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def principal_axis_3d(c):
     """Unit eigenvector of the largest eigenvalue of a symmetric 3x3 ``c``, and that value.
 
@@ -51,7 +51,7 @@ def principal_axis_3d(c):
     return axis, lam
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def init_pca(X):
     """Centres at the mean +- one standard deviation along the principal axis.
 
@@ -97,7 +97,7 @@ def init_pca(X):
     return centres
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def init_kmeanspp(X, u0, u1):
     """k-means++ for two centres, driven by two uniform numbers in [0, 1)."""
     n, d = X.shape
@@ -132,7 +132,7 @@ def init_kmeanspp(X, u0, u1):
     return centres
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _assign(X, centres, labels, sums, first):
     """One Lloyd assignment: labels, per-cluster sums; returns (changed, count of 0)."""
     n, d = X.shape
@@ -158,7 +158,7 @@ def _assign(X, centres, labels, sums, first):
     return changed, c0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _assign_3d(X, centres, labels, sums, first):
     """:func:`_assign` in 3-D with the sums in registers (same additions, same bits)."""
     n = X.shape[0]
@@ -191,7 +191,7 @@ def _assign_3d(X, centres, labels, sums, first):
     return changed, c0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def two_means(X, centres, max_iter, tol, general=None):
     """Lloyd's algorithm for k = 2 from the given centres.
 

@@ -3,14 +3,23 @@
 import numpy as np
 from numba import njit
 
-from .em import em_from_labels
-from .gaussian import exp_neg_abs, labelled_moments, log1p_sum, log_gaussian_and_mahalanobis
+from .em import em_3d_from_labels, em_from_labels
+from .gaussian import (
+    _labelled_moments_3d,
+    exp_neg_abs,
+    labelled_moments,
+    log1p_sum,
+    log_gaussian_and_mahalanobis,
+)
 from .kmeans import two_means
 
 KMEANS_TOL = 1e-4  # scikit-learn's KMeans default
 
 
-@njit(cache=True)
+# inlined into its caller: a kernel level less to compile, and with it a second
+# compile of everything below (numba links and optimises a callee's code anew in
+# every caller's library)
+@njit(cache=True, inline="always")
 def split_labels(X, centres, use_em, reg_covar, max_iter, tol, general=None):
     """K-means from ``centres``, then (``use_em``) two-component EM from its labels.
 
@@ -24,13 +33,16 @@ def split_labels(X, centres, use_em, reg_covar, max_iter, tol, general=None):
     em_iter = 0
     em_conv = True
     if use_em and 0 < n1 < X.shape[0]:
-        labels, em_iter, em_conv = em_from_labels(
-            X, labels, np.int64(2), reg_covar, max_iter, tol, general
-        )
+        if general is None:  # 3-D points (two_means refused any other)
+            labels, em_iter, em_conv = em_3d_from_labels(X, labels, reg_covar, max_iter, tol)
+        else:
+            labels, em_iter, em_conv = em_from_labels(
+                X, labels, np.int64(2), reg_covar, max_iter, tol, general
+            )
     return labels, km_iter, km_conv, em_iter, em_conv
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def candidate_statistics(X, labels, n_labels, reg_covar, general=None):
     """Hard-assignment mixture of labelled groups and its fit to ``X``.
 
@@ -41,7 +53,12 @@ def candidate_statistics(X, labels, n_labels, reg_covar, general=None):
     ``general``: None for 3-D points and at most two groups, True for any.
     """
     n = X.shape[0]
-    counts, means, covs, prec = labelled_moments(X, labels, n_labels, reg_covar, general)
+    if general is None:  # straight to the 3-D moments: a kernel level less to compile
+        if X.shape[1] != 3 or n_labels > 2:
+            raise ValueError("candidate_statistics: general=None needs 3-D points, <= 2 groups")
+        counts, means, covs, prec = _labelled_moments_3d(X, labels, n_labels, reg_covar)
+    else:
+        counts, means, covs, prec = labelled_moments(X, labels, n_labels, reg_covar, general)
     log_gauss, maha = log_gaussian_and_mahalanobis(X, means, prec)
     log_w = np.full(n_labels, -np.inf)
     for k in range(n_labels):
@@ -62,7 +79,7 @@ def candidate_statistics(X, labels, n_labels, reg_covar, general=None):
     return counts, means, covs, prec, log_gauss, maha, total
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _two_log_likelihood(log_gauss, log_w):
     """``sum_i log(w0 N0 + w1 N1)`` as ``max + log(1 + exp(-|gap|))``: one exp a point."""
     n = log_gauss.shape[0]

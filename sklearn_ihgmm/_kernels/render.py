@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ellipsoid_boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near):
     """Pixel bounding box (u0, u1, v0, v1), inclusive, of each ellipsoid; u0 > u1 if none."""
     K = means.shape[0]
@@ -59,7 +59,7 @@ def ellipsoid_boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def render_components(
     means, precs, scores, boxes, n_sigma, fx, fy, cx, cy, width, height, near, method
 ):

@@ -77,7 +77,7 @@ def argsort_stable(a):
 
 # numba's own ``a.min()`` and ``a.max()`` compile for every array layout they meet
 # (with an empty-array error message each): a second of the first run, for two loops.
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def int_range(a):
     """``(min, max)`` of a non-empty 1-D int64 array, in one pass."""
     lo = hi = a[0]
@@ -90,7 +90,7 @@ def int_range(a):
     return lo, hi
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def column_range(c, j):
     """``(min, max)`` of column ``j`` of a 2-D int64 array with at least one row."""
     lo = hi = c[0, j]

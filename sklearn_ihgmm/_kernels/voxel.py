@@ -41,7 +41,7 @@ OK, OUT_OF_RANGE, TABLE_FULL = 0, 1, 2
 INITIAL_BITS = 14  # room for 8192 voxels; a 0.1 m TUM frame has about 800
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _rays(h, w, fx, fy, cx, cy, pose, stride):
     """Per-column and per-row parts of each pixel's ray ``((u-cx)/fx, (v-cy)/fy, 1)``.
 
@@ -83,7 +83,7 @@ def _fma_quotient(d, scale, inv):
     return fma(fma(-q, scale, d), inv, q)  # one Newton step on the exact residual
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _quotients_exact(scale, inv):
     for d in range(65536):
         if _fma_quotient(float(d), scale, inv) != d / scale:
@@ -114,7 +114,7 @@ def has_valid_pixel(depth, scale, min_depth, max_depth):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def backproject(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose, stride):
     """Valid pixels of ``depth`` (H, W) as points (n, 3), in row-major pixel order.
 
@@ -167,7 +167,7 @@ def _key(vx, vy, vz, sure, z):
     return key if sure else (-1 if z != z else -2)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _keys(bx, by, bz, n, size, inv, keys):
     """Packed voxel keys of the points (bx, by, bz)[:n]; branch-free, so it vectorises.
 
@@ -188,7 +188,7 @@ def _keys(bx, by, bz, n, size, inv, keys):
         keys[u] = _key(vx, vy, vz, sure, bz[u])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _keys_by_quotient(bx, by, bz, n, size, inv, keys):
     """:func:`_keys` from the correctly rounded quotients ``x / size``: no face test.
 
@@ -255,7 +255,7 @@ def _means_in_key_order(sums, counts, keys, m):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _run_means(
     depth,
     points,
@@ -388,7 +388,7 @@ def _run_means(
     return _means_in_key_order(sums, counts, keys, m), OK
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def sorted_voxel_means(points, size):
     """Voxel means by a stable lexicographic sort of float voxel indices (any extent)."""
     n = points.shape[0]
@@ -417,7 +417,7 @@ def sorted_voxel_means(points, size):
     return out[:m].copy()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def voxel_means(points, size):
     """Mean point of every occupied voxel of ``points`` (n, 3), sorted by voxel index."""
     if points.shape[0] == 0:
