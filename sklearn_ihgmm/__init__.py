@@ -11,7 +11,7 @@ __version__ = "0.1.0.dev0"
 
 #: Each public name and the module that defines it. They are imported on first use
 #: (PEP 562), so that ``import sklearn_ihgmm`` and the ``ihgmm`` command start without
-#: importing scikit-learn and scipy, and a first run starts its parallel compile
+#: importing scikit-learn, and a first run starts its parallel compile
 #: a second earlier (see :mod:`sklearn_ihgmm.warmup`).
 _PUBLIC = {
     "IHGaussianMixture": "_estimator",
