@@ -1240,6 +1240,38 @@ def main(argv=None):
             numba_event_module().unregister("numba:compile", listener)
 
 
+def console_main():
+    """The ``ihgmm`` console script (and ``python -m sklearn_ihgmm``): :func:`main`, then
+    a quick exit.
+
+    Once a command is done, the interpreter's teardown would free numba's and LLVM's
+    objects one by one, about half a second in which nothing is left to do. So, when no
+    other thread runs, the exit handlers run (they stop worker pools and remove temporary
+    files), the output is flushed and the process ends at once, with main's exit status.
+    Every file the commands write is complete and closed before ``main`` returns.
+    """
+    import atexit
+    import os
+    import threading
+
+    try:
+        code = main()
+    except SystemExit as exc:  # argparse: --help, or a usage error already printed
+        if not (exc.code is None or isinstance(exc.code, int)):
+            raise
+        code = exc.code or 0
+    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)  # CPython's own
+    if run_exit_handlers is None or threading.active_count() > 1:
+        return code
+    run_exit_handlers()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more can be said
+            pass
+    os._exit(code or 0)
+
+
 def _run(args):
     try:
         return args.run(args)

@@ -99,6 +99,39 @@ def test_module_entry_point_and_help():
     assert "--intrinsics" in out and "built-in" in out
 
 
+_EXIT_PROBE = """
+import atexit, sys
+sys.argv = ["ihgmm"] + sys.argv[1:]
+atexit.register(lambda: print("exit handler ran", file=sys.stderr))
+from sklearn_ihgmm.cli import console_main
+sys.exit(console_main())
+"""
+
+
+def test_console_entry_point_exits_at_once_with_status_output_and_exit_handlers(tmp_path):
+    """The console script skips the interpreter's teardown, but not the exit handlers,
+    the flushed output or the exit status (a pipe, not a terminal: all buffered)."""
+    missing = tmp_path / "missing.ihgmm"
+    out = subprocess.run(
+        [sys.executable, "-c", _EXIT_PROBE, "info", str(missing)], capture_output=True, text=True
+    )
+    assert out.returncode == 1
+    assert "ihgmm: error:" in out.stderr and str(missing) in out.stderr
+    assert out.stderr.rstrip().endswith("exit handler ran")
+    demo = subprocess.run(
+        [sys.executable, "-c", _EXIT_PROBE, "demo", "--frames", "1", "--picture", ""],
+        capture_output=True,
+        text=True,
+    )
+    assert demo.returncode == 0, demo.stderr
+    assert "frame" in demo.stdout and demo.stdout.endswith("\n")  # the whole table
+    usage = subprocess.run(
+        [sys.executable, "-c", _EXIT_PROBE, "demo", "--frames", "0"], capture_output=True, text=True
+    )
+    assert usage.returncode == 2 and "must be at least 1" in usage.stderr
+    assert usage.stderr.rstrip().endswith("exit handler ran")
+
+
 # ------------------------------------------------------- compress, info, render, mesh, fuse
 @pytest.fixture(scope="module")
 def tum_like_folder(tmp_path_factory):

@@ -216,3 +216,26 @@ def test_one_pass_3d_iteration_equals_e_step_plus_m_step(rng):
     np.testing.assert_allclose(m, m_ref, rtol=1e-13)
     np.testing.assert_allclose(c, c_ref, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(p, p_ref, rtol=1e-8)
+
+
+def test_every_kernel_has_the_one_set_of_compile_flags():
+    """One set of flags for all (``_kernels/_jit.py``): numba then compiles each of its
+    own helpers once, and no kernel compiles a C entry point nobody calls."""
+    import importlib
+    import pkgutil
+
+    from numba.extending import is_jitted
+
+    import sklearn_ihgmm._kernels as package
+
+    kernels = []
+    for info in pkgutil.iter_modules(package.__path__):
+        module = importlib.import_module(f"{package.__name__}.{info.name}")
+        for obj in vars(module).values():
+            if is_jitted(obj) and obj.py_func.__module__ == module.__name__:
+                kernels.append(obj)
+    assert len(kernels) > 100
+    for kernel in kernels:
+        options = kernel.targetoptions
+        assert options.get("nogil") and options.get("no_cfunc_wrapper"), kernel
+        assert type(kernel._cache).__name__ == "FunctionCache", kernel  # cache=True

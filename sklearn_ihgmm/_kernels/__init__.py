@@ -36,9 +36,10 @@ cells was an inlined helper taking the arrays). Measure with
 
 What the first run compiles: flags and levels
 ---------------------------------------------
-Every kernel is ``nogil=True`` (also needed where threads run frames side by side):
-numba compiles its own helpers (``np.empty`` and the like) once per set of compile
-flags, so one set for all the package's kernels compiles each of them once. And
+Every kernel is decorated with ``_jit.njit``, one set of compile flags for all
+(``cache``, ``nogil``, ``no_cfunc_wrapper``; a kernel adds only its ``fastmath``,
+``error_model`` or ``inline``): numba compiles its own helpers (``np.empty`` and the
+like) once per set of flags, so each of them is compiled once. And
 numba links a callee's code into every caller's library and optimises and compiles
 it there again, so each level of calls costs the whole tree below it once more: the
 3-D path of the hierarchy calls the 3-D kernels directly (``em_3d_from_labels``,

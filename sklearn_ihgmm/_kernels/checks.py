@@ -5,10 +5,11 @@ loop: a few microseconds a frame.
 """
 
 import numpy as np
-from numba import njit
+
+from ._jit import njit
 
 
-@njit(cache=True, nogil=True)
+@njit
 def max_abs_if_finite(X):
     """The largest ``|x|`` of the 2-D array ``X``, or NaN if some value is NaN or inf."""
     top = 0.0
@@ -21,7 +22,7 @@ def max_abs_if_finite(X):
     return top
 
 
-@njit(cache=True, nogil=True)
+@njit
 def indexable(means, size):
     """Whether every coordinate of ``means`` and its voxel index ``x / size`` are finite."""
     for x in means.flat:
@@ -30,7 +31,7 @@ def indexable(means, size):
     return True
 
 
-@njit(cache=True, nogil=True)
+@njit
 def column_bounds(X):
     """``(X.min(axis=0), X.max(axis=0))`` of a non-empty 2-D array in one pass."""
     lo = X[0].copy()

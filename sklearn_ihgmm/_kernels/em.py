@@ -1,8 +1,8 @@
 """EM for a full-covariance Gaussian mixture, as scikit-learn's GaussianMixture."""
 
 import numpy as np
-from numba import njit
 
+from ._jit import njit
 from .gaussian import (
     LOG_2PI,
     _labelled_moments_3d,
@@ -18,7 +18,7 @@ from .gaussian import (
 _EPS = 10.0 * np.finfo(np.float64).eps
 
 
-@njit(cache=True, nogil=True)
+@njit
 def e_step(X, weights, means, prec_chol, log_resp):
     """Fill ``log_resp``; return the mean log-likelihood (the lower bound)."""
     log_prob, _ = log_gaussian_and_mahalanobis(X, means, prec_chol)
@@ -26,7 +26,7 @@ def e_step(X, weights, means, prec_chol, log_resp):
     return per_sample.mean()
 
 
-@njit(cache=True, nogil=True)
+@njit
 def m_step(X, log_resp, reg_covar):
     """Weights, means, covariances and precision factors from responsibilities.
 
@@ -70,7 +70,7 @@ def m_step(X, log_resp, reg_covar):
     return weights, means, covs, prec
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _run_ends(lower, prev, back2, back3, back4, tol):
     """``(stop, converged)`` after an iteration whose E-step bound is ``lower``.
 
@@ -96,7 +96,7 @@ def _run_ends(lower, prev, back2, back3, back4, tol):
 _FASTMATH = {"reassoc", "contract", "nsz"}
 
 
-@njit(cache=True, nogil=True, fastmath=_FASTMATH)
+@njit(fastmath=_FASTMATH)
 def _log_density_gap(x, y, z, weights, means, prec, gap):
     """``gap[i] = l0 - l1`` for ``lk = log(w_k N(x_i | k))``; returns ``sum max(l0, l1)``."""
     U, V = prec[0], prec[1]
@@ -119,7 +119,7 @@ def _log_density_gap(x, y, z, weights, means, prec, gap):
     return total
 
 
-@njit(cache=True, nogil=True, fastmath=_FASTMATH)
+@njit(fastmath=_FASTMATH)
 def _responsibilities(gap, resp0, resp1):
     """Both responsibilities from the gap, with ``resp1`` holding ``exp(-|gap|)`` on entry.
 
@@ -133,7 +133,7 @@ def _responsibilities(gap, resp0, resp1):
         resp1[i] = small if gap[i] >= 0.0 else big
 
 
-@njit(cache=True, nogil=True, fastmath=_FASTMATH)
+@njit(fastmath=_FASTMATH)
 def _weighted_moments(x, y, z, resp, means, k, acc):
     """``acc = [sum r, sum r d (3), sum r d d^T (xx xy xz yy yz zz)]``, ``d = x - means[k]``."""
     m0, m1, m2 = means[k, 0], means[k, 1], means[k, 2]
@@ -157,7 +157,7 @@ def _weighted_moments(x, y, z, resp, means, k, acc):
     acc[4], acc[5], acc[6], acc[7], acc[8], acc[9] = q00, q01, q02, q11, q12, q22
 
 
-@njit(cache=True, nogil=True, error_model="numpy")  # see precision_cholesky_3d; nk > 0, n > 0
+@njit(error_model="numpy")  # see precision_cholesky_3d; nk > 0, n > 0
 def _update_component(acc, k, n, weights, means, covs, prec, reg_covar):
     """M-step of component ``k`` from its moments about its old mean, in place.
 
@@ -182,7 +182,7 @@ def _update_component(acc, k, n, weights, means, covs, prec, reg_covar):
     return precision_cholesky_3d(covs, k, prec)
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, L, max_iter, tol):
     """EM iterations for two 3-D components, updating the parameters in place.
 
@@ -227,7 +227,7 @@ def _em_3d_two(x, y, z, weights, means, covs, prec, reg_covar, work, bits, acc, 
     return lower, n_iter, converged
 
 
-@njit(cache=True, nogil=True)
+@njit
 def em_3d_from_labels(X, labels, reg_covar, max_iter, tol):
     """:func:`em_from_labels` for 3-D points in two groups, by :func:`_em_3d_two`.
 
@@ -258,7 +258,7 @@ def em_3d_from_labels(X, labels, reg_covar, max_iter, tol):
     return out, n_iter, converged
 
 
-@njit(cache=True, nogil=True)
+@njit
 def em_from_labels(X, labels, n_components, reg_covar, max_iter, tol, general=None):
     """Run EM from a hard partition; return the final hard labels.
 

@@ -8,8 +8,8 @@ user criteria take.
 """
 
 import numpy as np
-from numba import njit
 
+from ._jit import njit
 from .gaussian import n_parameters, precision_cholesky, precision_cholesky_3d
 from .grid import SIGMA2, ellipsoid_cell_count, pair_intersection_count, union_cell_count
 from .sort import argsort_stable
@@ -19,7 +19,7 @@ _NO_EXP = -37.0  # exp(-37) = 8.5e-17 < 2**-53: 1 + exp(x) == 1 below it
 PROXY_PAIR = 128  # proxy points of a pair at most (a cost cap; see merge_pairs)
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _maha_at(X, i, means, precs, k):
     """Squared Mahalanobis distance of ``X[i]`` to component ``k`` (``precs``: upper
     Cholesky factors of the precisions), on elements: no row views."""
@@ -32,12 +32,12 @@ def _maha_at(X, i, means, precs, k):
     return s
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _place(X, row, mean, cov, pattern):
     _place_l(X, row, mean, np.linalg.cholesky(cov), pattern)
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _place_l(X, row, mean, L, pattern):
     """Proxy points ``mean + L p`` of the unit ``pattern`` into ``X[row:]``."""
     for i in range(pattern.shape[0]):
@@ -48,7 +48,7 @@ def _place_l(X, row, mean, L, pattern):
             X[row + i, j] = s
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _centre_in(x, y, z, means, precs):
     """Whether a cell centre lies in the union of the 3-sigma ellipsoids (as
     point_cell_counts tests it)."""
@@ -62,7 +62,7 @@ def _centre_in(x, y, z, means, precs):
     return False
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _r_one(X, covered, means, covs, precs, g):
     """``_r`` of one candidate on the proxies ``X`` (see :func:`_r_pair`); NaN when
     the cells cannot be packed."""
@@ -108,7 +108,7 @@ def _r_one(X, covered, means, covs, precs, g):
     return 2.0 * n_overlap / (2.0 * n_overlap + model_only + (n_cells - n_overlap))
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _r_pair(
     X,
     cov_split,
@@ -147,7 +147,7 @@ def _r_pair(
     )
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _pair_work(n):
     """Scratch of one pair test of up to ``n`` proxies, made once per ``merge_pairs``:
     (proxies, coverage flags, 3x3 blocks, 3-vectors, log-determinants, hash keys,
@@ -166,7 +166,7 @@ def _pair_work(n):
     )
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _r_pair_into(
     X,
     cov_split,
@@ -245,7 +245,7 @@ def _r_pair_into(
     )
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _score(code, lambdas, log_lik, k, mass, r):
     if code == 0:  # E, on the mean log-likelihood of the proxies
         e = lambdas[0] * log_lik / mass - lambdas[1] * k / mass
@@ -257,7 +257,7 @@ def _score(code, lambdas, log_lik, k, mass, r):
     return 2.0 * log_lik - n_parameters(k, 3) * np.log(mass)  # BIC
 
 
-@njit(cache=True, nogil=True)
+@njit
 def merge_scores(ma, mua, ca, mb, mub, cb, pa, pb, code, lambdas, g):
     """Scores of the pair and of the merge, and the merge: (split, whole, M, mu, C).
 
@@ -289,7 +289,7 @@ def merge_scores(ma, mua, ca, mb, mub, cb, pa, pb, code, lambdas, g):
     return split, whole, M, mu.copy(), C.copy()
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _merge_scores(
     ma,
     mua,
@@ -399,7 +399,7 @@ def _merge_scores(
     )
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _mixture_score(X, counts, means, covs, code, lambdas, g, mass):
     """Score of the candidate ``(counts, means, covs)`` on the proxies ``X``."""
     k = means.shape[0]
@@ -436,7 +436,7 @@ def _mixture_score(X, counts, means, covs, code, lambdas, g, mass):
     return _score(code, lambdas, ll * mass / n, k, mass, r)
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _context_points(means, covs, counts, pattern):
     """The neighbourhood's proxies one component after the other, and their row starts."""
     k = means.shape[0]
@@ -448,7 +448,7 @@ def _context_points(means, covs, counts, pattern):
     return X, start
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _absorbed(X, start, masses, means, covs, counts, target, code, lambdas, g, mass):
     """Score of the neighbourhood with its last Gaussian merged into ``target``:
     (absorbed, M, mu, C)."""
@@ -489,7 +489,7 @@ def _absorbed(X, start, masses, means, covs, counts, target, code, lambdas, g, m
     return _mixture_score(X2, counts2, means2, covs2, code, lambdas, g, mass), M, mu, C
 
 
-@njit(cache=True, nogil=True)
+@njit
 def context_scores(masses, means, covs, counts, pattern, target, code, lambdas, g):
     """Scores of a neighbourhood with its last Gaussian appended, and with it merged
     into ``target`` (``fusion.context_prefers_merge``): (appended, absorbed, M, mu, C).
@@ -508,7 +508,7 @@ def context_scores(masses, means, covs, counts, pattern, target, code, lambdas, 
     return appended, absorbed, M, mu, C
 
 
-@njit(cache=True, nogil=True)
+@njit
 def context_first_merge(masses, means, covs, counts, pattern, code, lambdas, g):
     """:func:`context_scores` for each target in turn (the appended score once):
     (first target whose merge the criterion prefers, M, mu, C). The target is -1
@@ -529,7 +529,7 @@ def context_first_merge(masses, means, covs, counts, pattern, code, lambdas, g):
     return -1, M, mu, C
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _chol3(C, L):
     """Cholesky factor of a 3x3 positive-definite ``C`` into ``L``; returns log det C."""
     for j in range(3):
@@ -546,7 +546,7 @@ def _chol3(C, L):
     return 2.0 * (np.log(L[0, 0]) + np.log(L[1, 1]) + np.log(L[2, 2]))
 
 
-@njit(cache=True, nogil=True)
+@njit
 def candidate_pairs(means, covs, map_means, map_covs, threshold):
     """(new, map, distance) of the pairs within the Bhattacharyya ``threshold``.
 
@@ -618,7 +618,7 @@ def candidate_pairs(means, covs, map_means, map_covs, threshold):
     return out_new[:count], out_map[:count], out_d[:count]
 
 
-@njit(cache=True, nogil=True)
+@njit
 def merge_pairs(
     map_masses,
     map_means,

@@ -7,7 +7,8 @@ All arrays are float64; ``d`` is general, 3 is the hot case.
 """
 
 import numpy as np
-from numba import njit
+
+from ._jit import njit
 
 LOG_2PI = np.log(2.0 * np.pi)
 
@@ -22,7 +23,7 @@ _LN2_LO = 1.90821492927058770002e-10
 _EXP_MIN = -708.0  # exp(-708) ~ 3e-308, the smallest normal result
 
 
-@njit(cache=True, nogil=True, fastmath={"contract"})
+@njit(fastmath={"contract"})
 def exp_neg_abs(x, out, bits, scale):
     """``out[i] = exp(-|x[i]|)`` within 1 ulp; ``bits`` is int64 scratch.
 
@@ -57,7 +58,7 @@ def exp_neg_abs(x, out, bits, scale):
         out[i] *= scale[i]
 
 
-@njit(cache=True, nogil=True, fastmath={"reassoc"})
+@njit(fastmath={"reassoc"})
 def log1p_sum(e):
     """``sum log(1 + e_i)`` for ``e_i`` in [0, 1]: one ``log`` per 512 terms.
 
@@ -79,7 +80,7 @@ def log1p_sum(e):
     return total
 
 
-@njit(cache=True, nogil=True)
+@njit
 def n_parameters(k, d):
     """Free parameters of a full-covariance mixture: weights, means, covariances."""
     return k * d + k * d * (d + 1) // 2 + k - 1
@@ -90,7 +91,7 @@ def n_parameters(k, d):
 # (refcounts: see _kernels).
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _cholesky_lower(covs, k, L):
     """Write the lower Cholesky factor of ``covs[k]`` into ``L``; False if not PD.
 
@@ -124,7 +125,7 @@ def _cholesky_lower(covs, k, L):
 # numpy's error model: a zero pivot gives inf, not a raise, as no branch
 # precedes the divisions; a kernel with branches out (raises, early returns)
 # keeps its arrays' reference counts (refcounts: see _kernels)
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(error_model="numpy")
 def precision_cholesky_3d(covs, k, precs):
     """:func:`precision_cholesky_at` for 3x3, written out; False if a pivot is too small.
 
@@ -154,7 +155,7 @@ def precision_cholesky_3d(covs, k, precs):
     return s0 > tiny and s1 > tiny and s2 > tiny  # also False on NaN
 
 
-@njit(cache=True, nogil=True)
+@njit
 def precision_cholesky_at(covs, k, reg_covar, L, precs):
     """Write the upper ``U`` with ``inv(covs[k]) = U U^T`` into ``precs[k]`` (``L`` is scratch).
 
@@ -191,7 +192,7 @@ def precision_cholesky_at(covs, k, reg_covar, L, precs):
             precs[k, i, j] = 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit
 def precision_cholesky(cov, reg_covar):
     """Upper ``U`` with ``inv(cov) = U U^T``; see :func:`precision_cholesky_at`.
 
@@ -211,7 +212,7 @@ def precision_cholesky(cov, reg_covar):
     return precs[0]
 
 
-@njit(cache=True, nogil=True)
+@njit
 def mean_and_covariance(X, reg_covar):
     """Maximum-likelihood mean and covariance (+ ``reg_covar`` I) of all rows."""
     n, d = X.shape
@@ -237,7 +238,7 @@ def mean_and_covariance(X, reg_covar):
     return mean, cov
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _labelled_moments_3d(X, labels, n_labels, reg_covar):
     """:func:`labelled_moments` for one or two groups in 3-D, with sums in registers.
 
@@ -286,7 +287,7 @@ def _labelled_moments_3d(X, labels, n_labels, reg_covar):
     return counts, means, covs, prec
 
 
-@njit(cache=True, nogil=True)
+@njit
 def labelled_moments(X, labels, n_labels, reg_covar, general=None):
     """Counts, means, covariances and precision factors of each labelled group.
 
@@ -332,7 +333,7 @@ def labelled_moments(X, labels, n_labels, reg_covar, general=None):
     return counts, means, covs, prec
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def mahalanobis_sq(x, mean, U):
     """Squared Mahalanobis distance of one point, ``||(x - mean) U||^2``."""
     d = x.shape[0]
@@ -345,7 +346,7 @@ def mahalanobis_sq(x, mean, U):
     return q
 
 
-@njit(cache=True, nogil=True)
+@njit
 def log_gaussian_and_mahalanobis(X, means, prec_chol):
     """Per-sample, per-component log N(x | mu_k, Sigma_k) and squared Mahalanobis."""
     n, d = X.shape
@@ -376,7 +377,7 @@ def log_gaussian_and_mahalanobis(X, means, prec_chol):
     return log_prob, maha
 
 
-@njit(cache=True, nogil=True)
+@njit
 def weighted_log_prob_norm(log_prob, weights, log_resp):
     """Fill ``log_resp`` with log responsibilities; return per-sample log p(x)."""
     n, K = log_prob.shape
@@ -404,7 +405,7 @@ def weighted_log_prob_norm(log_prob, weights, log_resp):
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit
 def mixture_log_prob(X, weights, means, prec_chol):
     """log p(x) of a mixture and the log responsibilities, for every row."""
     log_prob, _ = log_gaussian_and_mahalanobis(X, means, prec_chol)

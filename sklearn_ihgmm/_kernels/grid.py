@@ -13,22 +13,22 @@ is ever materialised.
 """
 
 import numpy as np
-from numba import njit
 
+from ._jit import njit
 from .sort import argsort_stable, int_range
 
 SIGMA2 = 9.0  # squared 3-sigma bound
 MAX_COLUMNS = 4_000_000  # beyond this the count is estimated from volumes
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _inv_sym2(a, b, c):
     """Inverse of [[a, b], [b, c]] as (ia, ib, ic)."""
     det = a * c - b * b
     return c / det, -b / det, a / det
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _det3(S):
     """Determinant of a symmetric 3x3 matrix, by the cofactors :func:`_inv3` uses."""
     a, b, c = S[0, 0], S[0, 1], S[0, 2]
@@ -36,7 +36,7 @@ def _det3(S):
     return a * (d * f - e * e) + b * (c * e - b * f) + c * (b * e - c * d)
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _inv3(S):
     """Inverse of a symmetric 3x3 matrix by cofactors (no LAPACK call per node)."""
     a, b, c = S[0, 0], S[0, 1], S[0, 2]
@@ -55,7 +55,7 @@ def _inv3(S):
     return P
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _column_axis(covs):
     """Axis whose columns are fewest: the smallest summed projected area."""
     best = 0
@@ -73,7 +73,7 @@ def _column_axis(covs):
     return best
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _estimated_columns(covs, g, a):
     p = (a + 1) % 3
     q = (a + 2) % 3
@@ -83,7 +83,7 @@ def _estimated_columns(covs, g, a):
     return total
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _volume_estimate(covs, g):
     total = 0.0
     for k in range(covs.shape[0]):
@@ -93,19 +93,19 @@ def _volume_estimate(covs, g):
     return total
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _axes(a):
     return (a + 1) % 3, (a + 2) % 3
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _p_range(mean, cov, g, p):
     """Cell indices along ``p`` whose centres the ellipsoid's shadow can reach."""
     r = 3.0 * np.sqrt(cov[p, p])
     return int(np.ceil((mean[p] - r) / g - 0.5)), int(np.floor((mean[p] + r) / g - 0.5))
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _q_range(mp, mq, cpp, cpq, cqq, g, ip):
     """Cell indices along ``q`` inside the ellipsoid's shadow at column row ``ip``.
 
@@ -126,7 +126,7 @@ def _q_range(mp, mq, cpp, cpq, cqq, g, ip):
     return int(np.ceil(q_lo / g - 0.5)), int(np.floor(q_hi / g - 0.5))
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _a_range(mean, P, g, a, p, q, ip, iq):
     """Cell indices along ``a`` whose centres lie in the ellipsoid, in column (ip, iq)."""
     dp = (ip + 0.5) * g - mean[p]
@@ -142,7 +142,7 @@ def _a_range(mean, P, g, a, p, q, ip, iq):
     return int(np.ceil(a_lo / g - 0.5)), int(np.floor(a_hi / g - 0.5))
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _ellipsoid_count(mean, cov, P, g, a):
     """Cells whose centre lies in one ellipsoid, counted column by column."""
     p, q = _axes(a)
@@ -157,7 +157,7 @@ def _ellipsoid_count(mean, cov, P, g, a):
     return total
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _intersection_count(m0, c0, P0, m1, P1, g, a):
     """Cells whose centre lies in both ellipsoids: ellipsoid 0's columns, clipped by 1."""
     p, q = _axes(a)
@@ -176,7 +176,7 @@ def _intersection_count(m0, c0, P0, m1, P1, g, a):
     return total
 
 
-@njit(cache=True, nogil=True)
+@njit
 def ellipsoid_cell_count(mean, cov, g):
     """``(count, exact)``: cells whose centre lies in one 3-sigma ellipsoid.
 
@@ -193,7 +193,7 @@ def ellipsoid_cell_count(mean, cov, g):
     return float(_ellipsoid_count(mean, cov, _inv3(cov), g, a)), True
 
 
-@njit(cache=True, nogil=True)
+@njit
 def pair_intersection_count(means, covs, g):
     """Cells whose centre lies in both of two 3-sigma ellipsoids (exact)."""
     a = _column_axis(covs)
@@ -209,7 +209,7 @@ def pair_intersection_count(means, covs, g):
     )
 
 
-@njit(cache=True, nogil=True)
+@njit
 def union_cell_count(means, covs, g):
     """Number of cells whose centre lies in the union of the 3-sigma ellipsoids.
 
@@ -268,7 +268,7 @@ def union_cell_count(means, covs, g):
     return float(_merged_interval_count(col_p[:m], col_q[:m], lo[:m], hi[:m])), True
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _grow(arr, cap):
     out = np.empty(cap, dtype=arr.dtype)
     for i in range(arr.shape[0]):  # a slice assignment would compile numba's shape-error
@@ -276,7 +276,7 @@ def _grow(arr, cap):
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _merged_interval_count(col_p, col_q, lo, hi):
     """Integer points covered by the union of intervals, column by column."""
     m = col_p.shape[0]
@@ -312,7 +312,7 @@ def _merged_interval_count(col_p, col_q, lo, hi):
     return total
 
 
-@njit(cache=True, nogil=True)
+@njit
 def point_cell_counts(cell_ids, covered, centres, means, prec_chol, scratch, stamp):
     """Counts over the distinct cells holding the given points, in O(n).
 
@@ -356,7 +356,7 @@ def point_cell_counts(cell_ids, covered, centres, means, prec_chol, scratch, sta
     return n_cells, n_overlap, n_centre_in
 
 
-@njit(cache=True, nogil=True)  # threads can run frames side by side
+@njit
 def cell_ids_packed(X, g):
     """Cell index of each point among the distinct cells, and the cells' centres.
 

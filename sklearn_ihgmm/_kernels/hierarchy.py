@@ -7,8 +7,8 @@ partitions its range stably, child 0 first.
 """
 
 import numpy as np
-from numba import njit
 
+from ._jit import njit
 from .gaussian import n_parameters
 from .grid import SIGMA2, ellipsoid_cell_count, pair_intersection_count, point_cell_counts
 from .kmeans import init_kmeanspp, init_pca
@@ -17,7 +17,7 @@ from .node import candidate_statistics, split_labels
 CRIT_E, CRIT_AIC, CRIT_BIC = 0, 1, 2
 
 
-@njit(cache=True, nogil=True)
+@njit
 def sequential_sum(a):
     """Plain left-to-right sum: both loops use it, so totals agree to the bit."""
     s = 0.0
@@ -26,7 +26,7 @@ def sequential_sum(a):
     return s
 
 
-@njit(cache=True, nogil=True)
+@njit
 def reconstruction_from_counts(n_cells, n_overlap, n_centre_in, union):
     a = float(n_overlap)
     a_point = float(n_cells - n_overlap)
@@ -34,12 +34,12 @@ def reconstruction_from_counts(n_cells, n_overlap, n_centre_in, union):
     return 2.0 * a / (2.0 * a + a_model + a_point)
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _uses_voxels(code, d, lambdas):
     return code == CRIT_E and d == 3 and lambdas[2] != 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _score(
     code, lambdas, n, d, k, log_lik, maha, means, prec, union, cell_ids, centres, scratch, stamp
 ):
@@ -63,7 +63,7 @@ def _score(
     return e
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _put_gaussian(means, covs, precs, i, src_means, src_covs, src_precs, j):
     """Copy Gaussian ``j`` of the source arrays to slot ``i``, element by element."""
     d = means.shape[1]
@@ -74,7 +74,7 @@ def _put_gaussian(means, covs, precs, i, src_means, src_covs, src_precs, j):
             precs[i, a, b] = src_precs[j, a, b]
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _roots_by_segment(segment_labels, n_segments):
     """(perm, first): a stable counting sort of the points by segment; segment ``s``
     holds ``perm[first[s]:first[s + 1]]``."""
@@ -93,7 +93,7 @@ def _roots_by_segment(segment_labels, n_segments):
     return perm, first
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _gather(X, perm, start, stop):
     """The points ``X[perm[start:stop]]`` of a node, as a new array."""
     m, d = stop - start, X.shape[1]
@@ -105,7 +105,7 @@ def _gather(X, perm, start, stop):
     return Xn
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _partition(perm, start, labels, log_gauss, maha, n_first, tmp, node_logp, node_maha):
     """Reorder ``perm[start:start + m]`` stably, child 0 first, with the points' one-Gaussian
     terms of their new node."""
@@ -124,7 +124,7 @@ def _partition(perm, start, labels, log_gauss, maha, n_first, tmp, node_logp, no
         perm[t] = tmp[t]
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _cells_of_children(means, covs, grid_size):
     """(cells in the union of the two children's ellipsoids, (cells of each)) for R."""
     cells0, ok0 = ellipsoid_cell_count(means[0], covs[0], grid_size)
@@ -140,7 +140,7 @@ N_ITER, N_SPLITS_TRIED, N_SPLITS_KEPT, N_EM_RUNS, N_UNCONVERGED = 0, 1, 2, 3, 4
 COUNTER_NAMES = ("n_iter", "n_splits_tried", "n_splits_kept", "n_em_runs", "n_unconverged")
 
 
-@njit(cache=True, nogil=True)  # threads can run frames side by side
+@njit
 def fit_hierarchy(
     X,
     segment_labels,

@@ -1,10 +1,11 @@
 """Two-centre K-means (Lloyd) with deterministic initialisations."""
 
 import numpy as np
-from numba import njit
+
+from ._jit import njit
 
 
-@njit(cache=True, nogil=True)
+@njit
 def principal_axis_3d(c):
     """Unit eigenvector of the largest eigenvalue of a symmetric 3x3 ``c``, and that value.
 
@@ -51,7 +52,7 @@ def principal_axis_3d(c):
     return axis, lam
 
 
-@njit(cache=True, nogil=True)
+@njit
 def init_pca(X):
     """Centres at the mean +- one standard deviation along the principal axis.
 
@@ -97,7 +98,7 @@ def init_pca(X):
     return centres
 
 
-@njit(cache=True, nogil=True)
+@njit
 def init_kmeanspp(X, u0, u1):
     """k-means++ for two centres, driven by two uniform numbers in [0, 1)."""
     n, d = X.shape
@@ -132,7 +133,7 @@ def init_kmeanspp(X, u0, u1):
     return centres
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _assign(X, centres, labels, sums, first):
     """One Lloyd assignment: labels, per-cluster sums; returns (changed, count of 0)."""
     n, d = X.shape
@@ -158,7 +159,7 @@ def _assign(X, centres, labels, sums, first):
     return changed, c0
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _assign_3d(X, centres, labels, sums, first):
     """:func:`_assign` in 3-D with the sums in registers (same additions, same bits)."""
     n = X.shape[0]
@@ -191,7 +192,7 @@ def _assign_3d(X, centres, labels, sums, first):
     return changed, c0
 
 
-@njit(cache=True, nogil=True)
+@njit
 def two_means(X, centres, max_iter, tol, general=None):
     """Lloyd's algorithm for k = 2 from the given centres.
 

@@ -1,8 +1,8 @@
 """One node of the hierarchy: the two-way split and the candidates' statistics."""
 
 import numpy as np
-from numba import njit
 
+from ._jit import njit
 from .em import em_3d_from_labels, em_from_labels
 from .gaussian import (
     _labelled_moments_3d,
@@ -19,7 +19,7 @@ KMEANS_TOL = 1e-4  # scikit-learn's KMeans default
 # inlined into its caller: a kernel level less to compile, and with it a second
 # compile of everything below (numba links and optimises a callee's code anew in
 # every caller's library)
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def split_labels(X, centres, use_em, reg_covar, max_iter, tol, general=None):
     """K-means from ``centres``, then (``use_em``) two-component EM from its labels.
 
@@ -42,7 +42,7 @@ def split_labels(X, centres, use_em, reg_covar, max_iter, tol, general=None):
     return labels, km_iter, km_conv, em_iter, em_conv
 
 
-@njit(cache=True, nogil=True)
+@njit
 def candidate_statistics(X, labels, n_labels, reg_covar, general=None):
     """Hard-assignment mixture of labelled groups and its fit to ``X``.
 
@@ -79,7 +79,7 @@ def candidate_statistics(X, labels, n_labels, reg_covar, general=None):
     return counts, means, covs, prec, log_gauss, maha, total
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _two_log_likelihood(log_gauss, log_w):
     """``sum_i log(w0 N0 + w1 N1)`` as ``max + log(1 + exp(-|gap|))``: one exp a point."""
     n = log_gauss.shape[0]

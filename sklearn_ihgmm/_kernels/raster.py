@@ -6,10 +6,11 @@ drawn with perspective-correct depth (``1/z`` is affine in the image).
 """
 
 import numpy as np
-from numba import njit
+
+from ._jit import njit
 
 
-@njit(cache=True, nogil=True)
+@njit
 def raster_triangle(p, face, fx, fy, cx, cy, zbuf, fbuf):
     """Z-buffer one triangle ``p`` (3, 3) in camera coordinates, all z >= near."""
     height, width = zbuf.shape
@@ -53,7 +54,7 @@ def raster_triangle(p, face, fx, fy, cx, cy, zbuf, fbuf):
                 fbuf[v, u] = face
 
 
-@njit(cache=True, nogil=True)
+@njit
 def raster_mesh(tris, fx, fy, cx, cy, near, zbuf, fbuf):
     """Rasterise all triangles ``tris`` (T, 3, 3, camera frame) with near clipping."""
     poly = np.empty((4, 3))

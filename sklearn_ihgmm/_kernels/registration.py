@@ -21,7 +21,8 @@ arrays (the candidates of a k-d tree); everything is float64.
 """
 
 import numpy as np
-from numba import njit
+
+from ._jit import njit
 
 LOG_2PI = np.log(2.0 * np.pi)
 _NORM = np.exp(-1.5 * LOG_2PI)
@@ -40,7 +41,7 @@ _SLOW = 0.3
 _FD_STEP = 1e-6
 
 
-@njit(cache=True, nogil=True)
+@njit
 def move_mixture(R, t, means, covs, out_means, out_covs):
     """``out_means = means R^T + t`` and ``out_covs = R covs R^T`` (symmetric exactly)."""
     n = means.shape[0]
@@ -66,7 +67,7 @@ def move_mixture(R, t, means, covs, out_means, out_covs):
                 out_covs[k, b, a] = s
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(error_model="numpy")
 def _pair_terms(i, lo, hi, indices, src_m, src_c, tgt_w, tgt_m, tgt_c, s2, want, g, h):
     """``l_i = sum_j v_j N(r_ij; 0, C_ij)`` over the pairs ``lo:hi`` of source ``i``;
     adds its gradient to ``g`` and its Gauss-Newton curvature to ``h`` (upper
@@ -171,7 +172,7 @@ def _pair_terms(i, lo, hi, indices, src_m, src_c, tgt_w, tgt_m, tgt_c, s2, want,
     return li
 
 
-@njit(cache=True, nogil=True)
+@njit
 def cross_term(
     src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2, outlier, want, grad, hess
 ):
@@ -207,7 +208,7 @@ def cross_term(
     )
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _objective(
     src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, s2, outlier, want, grad, hess
 ):
@@ -250,7 +251,7 @@ def _objective(
     return total
 
 
-@njit(cache=True, nogil=True)
+@njit
 def solve_spd6(A, b, x):
     """``x = A^-1 b`` for a symmetric positive definite 6x6 ``A`` (Cholesky); False
     (``x`` undefined) when ``A`` is not positive definite."""
@@ -280,7 +281,7 @@ def solve_spd6(A, b, x):
     return True
 
 
-@njit(cache=True, nogil=True)
+@njit
 def so3_exp(w0, w1, w2, out):
     """Rotation matrix ``exp([w]x)`` (Rodrigues) into ``out``."""
     th2 = w0 * w0 + w1 * w1 + w2 * w2
@@ -302,7 +303,7 @@ def so3_exp(w0, w1, w2, out):
     out[2, 1] = b * w1 * w2 + a * w0
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _left_update(R, t, xi, R_out, t_out):
     """``[R_out | t_out] = exp(xi) [R | t]`` with ``exp`` applied to rotation and translation."""
     E = np.empty((3, 3))
@@ -318,7 +319,7 @@ def _left_update(R, t, xi, R_out, t_out):
         t_out[a] = s
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _copy_state(R, t, g, h, R_out, t_out, g_out, h_out):
     """Copy a pose and its derivatives element by element: slice assignments would
     compile numba's shape-error formatting (60 kernels, a third of the compile time
@@ -333,7 +334,7 @@ def _copy_state(R, t, g, h, R_out, t_out, g_out, h_out):
             h_out[a, b] = h[a, b]
 
 
-@njit(cache=True, nogil=True)
+@njit
 def optimise(
     R,
     t,
@@ -531,7 +532,7 @@ def optimise(
     return f, n_iter, 1
 
 
-@njit(cache=True, nogil=True)
+@njit
 def prune_pairs(src_m, src_l, tgt_m, tgt_l, indptr, indices, s2, n_sigma, margin):
     """Keep candidate pairs with ``|r_ij| <= n_sigma sqrt(l_i + l_j + s2) + margin``.
 
@@ -558,7 +559,7 @@ def prune_pairs(src_m, src_l, tgt_m, tgt_l, indptr, indices, s2, n_sigma, margin
     return out_ptr, out_idx[:m]
 
 
-@njit(cache=True, nogil=True)
+@njit
 def all_pairs(src_m, src_l, tgt_m, tgt_l, s2, n_sigma, margin):
     """:func:`prune_pairs` over every pair (small mixtures: faster than a k-d tree)."""
     n = src_m.shape[0]
@@ -579,7 +580,7 @@ def all_pairs(src_m, src_l, tgt_m, tgt_l, s2, n_sigma, margin):
     return indptr, indices[:k]
 
 
-@njit(cache=True, nogil=True)
+@njit
 def all_pairs_moved(R, t, src_m, src_l, tgt_m, tgt_l, s2, n_sigma, margin):
     """:func:`all_pairs` of the source means moved by ``x -> R x + t``."""
     moved = np.empty_like(src_m)
@@ -591,7 +592,7 @@ def all_pairs_moved(R, t, src_m, src_l, tgt_m, tgt_l, s2, n_sigma, margin):
     return all_pairs(moved, src_l, tgt_m, tgt_l, s2, n_sigma, margin)
 
 
-@njit(cache=True, nogil=True)
+@njit
 def check_parameters(w, m, c):
     """``(status, sum of w)``: status 1 if anything is NaN or inf, 2 if a weight is
     negative or their sum is not positive, else 0."""
@@ -609,7 +610,7 @@ def check_parameters(w, m, c):
     return 0, total
 
 
-@njit(cache=True, nogil=True)
+@njit
 def eigvalsh3(a00, a01, a02, a11, a12, a22):
     """Eigenvalues of a symmetric 3x3, ascending (trigonometric closed form)."""
     p1 = a01 * a01 + a02 * a02 + a12 * a12
@@ -632,7 +633,7 @@ def eigvalsh3(a00, a01, a02, a11, a12, a22):
     return lo, 3.0 * q - hi - lo, hi
 
 
-@njit(cache=True, nogil=True)
+@njit
 def summarise(w, m, c, lmax, centroid):
     """Fill the largest eigenvalue of every covariance and the weighted centroid;
     return ``(all_pd, flatness, extent)`` with ``flatness`` the smallest over the
@@ -661,7 +662,7 @@ def summarise(w, m, c, lmax, centroid):
     return all_pd, flat, np.sqrt(max(tot[0, 0] + tot[1, 1] + tot[2, 2], 0.0))
 
 
-@njit(cache=True, nogil=True)
+@njit
 def weakest_curvature(info, extent):
     """Smallest eigenvalue of the 6x6 ``info`` with its rotation block scaled by
     ``extent^2`` and its cross block by ``extent`` (all in 1 / m^2), times
@@ -674,7 +675,7 @@ def weakest_curvature(info, extent):
     return lam[0] * extent * extent, lam[5]
 
 
-@njit(cache=True, nogil=True)
+@njit
 def self_overlap(w, m, c, lmax, n_sigma):
     """``<p, p> = sum_ij w_i w_j N(m_i - m_j; 0, c_i + c_j)`` over pairs within
     ``n_sigma sqrt(l_i + l_j)`` (the pairs of :func:`prune_pairs` with no margin)."""
@@ -684,7 +685,7 @@ def self_overlap(w, m, c, lmax, n_sigma):
     return cross_term(w, m, c, w, m, c, indptr, indices, 0.0, -1.0, False, g, h)
 
 
-@njit(cache=True, nogil=True)
+@njit
 def orthonormalise(R):
     """The rows of ``R`` made orthonormal (Gram-Schmidt, third row their cross product)."""
     out = np.empty((3, 3))
@@ -703,7 +704,7 @@ def orthonormalise(R):
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit
 def robust_weights(src_w, src_m, src_c, tgt_w, tgt_m, tgt_c, indptr, indices, c2, out_src, out_tgt):
     """Geman-McClure weights ``w / (1 + d / c2)^2`` of both sides, ``d`` each
     component's smallest Mahalanobis distance ``r_ij^T C_ij^-1 r_ij`` over its

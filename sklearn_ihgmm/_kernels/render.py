@@ -7,10 +7,11 @@ meets it where its squared Mahalanobis distance ``a t^2 - 2 b t + c`` is at most
 """
 
 import numpy as np
-from numba import njit
+
+from ._jit import njit
 
 
-@njit(cache=True, nogil=True)
+@njit
 def ellipsoid_boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near):
     """Pixel bounding box (u0, u1, v0, v1), inclusive, of each ellipsoid; u0 > u1 if none."""
     K = means.shape[0]
@@ -59,7 +60,7 @@ def ellipsoid_boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near):
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit
 def render_components(
     means, precs, scores, boxes, n_sigma, fx, fy, cx, cy, width, height, near, method
 ):

@@ -14,14 +14,14 @@ even for dense raw clouds.
 """
 
 import numpy as np
-from numba import njit
 
+from ._jit import njit
 from .sort import argsort_stable, column_range
 
 SHRINK = 1.0 - 1e-9  # keeps the cell diagonal safely below the distance
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _find(parent, i):
     while parent[i] != i:
         parent[i] = parent[parent[i]]  # path halving
@@ -29,7 +29,7 @@ def _find(parent, i):
     return i
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _union(parent, a, b):
     ra = _find(parent, a)
     rb = _find(parent, b)
@@ -39,7 +39,7 @@ def _union(parent, a, b):
         parent[ra] = rb
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _close(X, i, j, d2):
     dx = X[i, 0] - X[j, 0]
     dy = X[i, 1] - X[j, 1]
@@ -47,7 +47,7 @@ def _close(X, i, j, d2):
     return dx * dx + dy * dy + dz * dz < d2
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _lex_less(cells, k, a, b, c):
     """Whether cell k sorts before (a, b, c)."""
     if cells[k, 0] != a:
@@ -57,7 +57,7 @@ def _lex_less(cells, k, a, b, c):
     return cells[k, 2] < c
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _lex_order(c):
     """Order of the rows of the int64 cells c (n, 3), lexicographically."""
     lo = np.empty(3, np.int64)
@@ -74,7 +74,7 @@ def _lex_order(c):
     return order[argsort_stable(c[order, 0])]
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _near(X, order, s, e, cell, side, d2, out):
     """Points of order[s:e] closer than the distance to the box of ``cell``; returns the count.
 
@@ -99,7 +99,7 @@ def _near(X, order, s, e, cell, side, d2, out):
     return k
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _link_cells(X, order, starts, cells, k, j, side, parent, d2, first_only, buf0, buf1):
     """Link the points of cells k and j; with ``first_only`` stop at the first link."""
     n0 = _near(X, order, starts[k], starts[k + 1], cells[j], side, d2, buf0)
@@ -112,7 +112,7 @@ def _link_cells(X, order, starts, cells, k, j, side, parent, d2, first_only, buf
                     return
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _sorted_cells(X, side):
     """(order, starts, cells): the points sorted by cell, cell ``k`` (its integer index in
     ``cells[k]``) holding ``order[starts[k]:starts[k + 1]]``."""
@@ -134,7 +134,7 @@ def _sorted_cells(X, side):
     return order, starts, cells[:m]
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _link_within_cells(X, order, starts, m, parent, d2):
     """Link the points of each cell; ``whole[k]``: every point of cell k is linked to its first."""
     whole = np.ones(m, np.bool_)
@@ -153,7 +153,7 @@ def _link_within_cells(X, order, starts, m, parent, d2):
     return whole
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _neighbour_offsets(side, d2):
     """The later cells of the 5x5x5 block that can hold a close point, nearest first.
 
@@ -192,7 +192,7 @@ def _neighbour_offsets(side, d2):
     return offsets[:no].copy()
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _link_neighbours(X, order, starts, cells, whole, offsets, side, parent, d2):
     """Link every cell with its neighbours at ``offsets``: through a dense grid of cell
     numbers when the cloud is compact (a depth frame), else by merging sorted cell lists."""
@@ -245,7 +245,7 @@ def _link_neighbours(X, order, starts, cells, whole, offsets, side, parent, d2):
             _link_cells(X, order, starts, cells, k, j, side, parent, d2, both, buf0, buf1)
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _labels_by_first_point(parent):
     """Segment of each point, numbered in order of each segment's lowest point index."""
     n = parent.shape[0]
@@ -261,7 +261,7 @@ def _labels_by_first_point(parent):
     return labels
 
 
-@njit(cache=True, nogil=True)  # threads can run frames side by side
+@njit
 def euclidean_labels(X, distance):
     """Segment labels of the points X (n, 3), numbered by their lowest point index.
 

@@ -9,12 +9,13 @@ keys, or counts per key), and where it used mergesort the order is the same.
 """
 
 import numpy as np
-from numba import njit
+
+from ._jit import njit
 
 RUN = 16  # insertion-sorted runs, then bottom-up merges
 
 
-@njit(cache=True, nogil=True)
+@njit
 def argsort_stable(a):
     """Indices that sort the 1-D array ``a`` ascending; equal keys keep their order.
 
@@ -77,7 +78,7 @@ def argsort_stable(a):
 
 # numba's own ``a.min()`` and ``a.max()`` compile for every array layout they meet
 # (with an empty-array error message each): a second of the first run, for two loops.
-@njit(cache=True, nogil=True)
+@njit
 def int_range(a):
     """``(min, max)`` of a non-empty 1-D int64 array, in one pass."""
     lo = hi = a[0]
@@ -90,7 +91,7 @@ def int_range(a):
     return lo, hi
 
 
-@njit(cache=True, nogil=True)
+@njit
 def column_range(c, j):
     """``(min, max)`` of column ``j`` of a 2-D int64 array with at least one row."""
     lo = hi = c[0, j]

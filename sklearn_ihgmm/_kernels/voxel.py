@@ -27,8 +27,8 @@ which cannot overflow.
 import functools
 
 import numpy as np
-from numba import njit
 
+from ._jit import njit
 from .fma import fma
 from .sort import argsort_stable
 
@@ -41,7 +41,7 @@ OK, OUT_OF_RANGE, TABLE_FULL = 0, 1, 2
 INITIAL_BITS = 14  # room for 8192 voxels; a 0.1 m TUM frame has about 800
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _rays(h, w, fx, fy, cx, cy, pose, stride):
     """Per-column and per-row parts of each pixel's ray ``((u-cx)/fx, (v-cy)/fy, 1)``.
 
@@ -64,26 +64,26 @@ def _rays(h, w, fx, fy, cx, cy, pose, stride):
     return xf, yf, col, row
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _valid(d, z, min_depth, max_depth):
     """Whether a pixel of value ``d`` and depth ``z`` is a measurement (branch-free)."""
     return (d > 0.0) & (z > min_depth) & (z <= max_depth) & (z < np.inf)  # False for NaN
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _z_or_nan(d, z, min_depth, max_depth):
     """``z`` for a valid pixel (:func:`_valid`), else NaN."""
     return z if _valid(d, z, min_depth, max_depth) else np.nan
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _fma_quotient(d, scale, inv):
     """``d / scale`` refined from ``d * inv``: exact where :func:`uint16_reciprocal` says so."""
     q = d * inv
     return fma(fma(-q, scale, d), inv, q)  # one Newton step on the exact residual
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _quotients_exact(scale, inv):
     for d in range(65536):
         if _fma_quotient(float(d), scale, inv) != d / scale:
@@ -102,7 +102,7 @@ def uint16_reciprocal(scale):
     return inv if np.isfinite(inv) and inv > 0.0 and _quotients_exact(scale, inv) else 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit
 def has_valid_pixel(depth, scale, min_depth, max_depth):
     """Whether some pixel is valid (as in :func:`backproject`); stops at the first."""
     h, w = depth.shape
@@ -114,7 +114,7 @@ def has_valid_pixel(depth, scale, min_depth, max_depth):
     return False
 
 
-@njit(cache=True, nogil=True)
+@njit
 def backproject(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose, stride):
     """Valid pixels of ``depth`` (H, W) as points (n, 3), in row-major pixel order.
 
@@ -149,13 +149,13 @@ def backproject(depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_po
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _hash(key, bits):
     """Slot of ``key`` in a table of ``2**bits`` slots (Fibonacci hashing)."""
     return np.int64((np.uint64(key) * FIBONACCI_MULTIPLIER) >> np.uint64(64 - bits))
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _key(vx, vy, vz, sure, z):
     """The packed key of the voxel with (float, integral) indices ``(vx, vy, vz)`` if
     ``sure``, else -1 for an invalid point (``z`` is NaN) or -2 for one the caller
@@ -167,7 +167,7 @@ def _key(vx, vy, vz, sure, z):
     return key if sure else (-1 if z != z else -2)
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _keys(bx, by, bz, n, size, inv, keys):
     """Packed voxel keys of the points (bx, by, bz)[:n]; branch-free, so it vectorises.
 
@@ -188,7 +188,7 @@ def _keys(bx, by, bz, n, size, inv, keys):
         keys[u] = _key(vx, vy, vz, sure, bz[u])
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _keys_by_quotient(bx, by, bz, n, size, inv, keys):
     """:func:`_keys` from the correctly rounded quotients ``x / size``: no face test.
 
@@ -209,7 +209,7 @@ def _keys_by_quotient(bx, by, bz, n, size, inv, keys):
         keys[u] = _key(vx, vy, vz, sure, bz[u])
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _row_depths(depth, v, scale, inv_scale, min_depth, max_depth, bz):
     """``bz[:W]``: the depths ``z`` of image row ``v``, NaN for an invalid pixel.
 
@@ -226,7 +226,7 @@ def _row_depths(depth, v, scale, inv_scale, min_depth, max_depth, bz):
             bz[u] = _z_or_nan(d, d / scale, min_depth, max_depth)
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _chunk_points(points, start, n, bx, by, bz):
     """Copy ``points[start:start + n]`` into ``(bx, by, bz)``."""
     for u in range(n):
@@ -234,7 +234,7 @@ def _chunk_points(points, start, n, bx, by, bz):
         bx[u], by[u], bz[u] = points[i, 0], points[i, 1], points[i, 2]
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _divided_key(x, y, z, size):
     """The key of point ``(x, y, z)`` from true divisions; -3 (no key) beyond +-2**20 voxels."""
     vx, vy, vz = np.floor(x / size), np.floor(y / size), np.floor(z / size)
@@ -243,7 +243,7 @@ def _divided_key(x, y, z, size):
     return _key(vx, vy, vz, True, 0.0)
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _means_in_key_order(sums, counts, keys, m):
     """The means of the ``m`` voxels, sorted by key (packed keys sort lexicographically)."""
     order = argsort_stable(keys[:m])
@@ -255,7 +255,7 @@ def _means_in_key_order(sums, counts, keys, m):
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _run_means(
     depth,
     points,
@@ -388,7 +388,7 @@ def _run_means(
     return _means_in_key_order(sums, counts, keys, m), OK
 
 
-@njit(cache=True, nogil=True)
+@njit
 def sorted_voxel_means(points, size):
     """Voxel means by a stable lexicographic sort of float voxel indices (any extent)."""
     n = points.shape[0]
@@ -417,7 +417,7 @@ def sorted_voxel_means(points, size):
     return out[:m].copy()
 
 
-@njit(cache=True, nogil=True)
+@njit
 def voxel_means(points, size):
     """Mean point of every occupied voxel of ``points`` (n, 3), sorted by voxel index."""
     if points.shape[0] == 0:
@@ -451,7 +451,7 @@ def voxel_means(points, size):
         bits += 3
 
 
-@njit(cache=True, nogil=True)  # threads can run frames side by side
+@njit
 def depth_voxel_means(
     depth, fx, fy, cx, cy, scale, min_depth, max_depth, pose, use_pose, size, inv_scale, stride
 ):
