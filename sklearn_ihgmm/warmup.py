@@ -13,9 +13,9 @@ types as real data:
     the hierarchy, for the three built-in criteria (the largest kernels);
 ``depth``
     synthetic depth images, 16-bit depth images (PNGs) to points, Euclidean
-    segments and the accuracy metrics, and first the cell-count kernels of the
-    hierarchy (the ``fit`` part, running at the same time, then loads them: the
-    two parts share kernels, and each is compiled once);
+    segments and the accuracy metrics, and first the K-means iteration and the
+    cell-count kernels of the hierarchy (the ``fit`` part, running at the same time, then
+    loads them: the two parts share kernels, and each is compiled once);
 ``map``, ``render`` and ``float``
     fusion; rendering and registration; float depth images (ROS ``32FC1``,
     numpy) to points, and a transformer's separate ``fit`` then ``transform``.
@@ -240,6 +240,7 @@ def _depth_part():
     import numpy as np
 
     from ._estimator import IHGaussianMixture
+    from ._kernels.kmeans import two_means
     from .depth import DepthMapTransformer
     from .metrics import (
         compression_rate,
@@ -252,11 +253,14 @@ def _depth_part():
 
     # The parts run at once, so the order matters: a kernel both need is compiled by
     # whichever gets there first and loaded from the cache by the other, if it gets
-    # there later. First the voxel cells and their counts, with precisions from numpy
-    # (the fit part's reconstruction term reaches them at its end), so the fit part
-    # loads them; the metrics come last: their Gaussian kernels are among the first
-    # that the fit part compiles.
+    # there later. First the K-means iteration (the fit part reaches it some seconds
+    # in, after the moments and the PCA start; that also balances the two parts), the
+    # voxel cells and their counts, with precisions from numpy (the fit part's
+    # reconstruction term reaches them at its end), so the fit part loads them; the
+    # metrics come last: their Gaussian kernels are among the first that the fit
+    # part compiles.
     X = _points()
+    two_means(X, X[:2].copy(), 10, 1e-4, None)  # None: 3-D points, as in the hierarchy
     parts = np.arange(len(X)) % 3
     means = np.array([X[parts == k].mean(axis=0) for k in range(3)])
     covs = np.array([np.cov(X[parts == k].T) + 1e-6 * np.eye(3) for k in range(3)])

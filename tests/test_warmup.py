@@ -209,9 +209,11 @@ def test_first_demo_compiles_the_depth_kernels_in_a_worker(tmp_path):
     assert err.count("ihgmm: compiling kernels, first run only") == 1
     here = set(first["compiled"])
     assert {"hierarchy", "em", "node"} <= here  # the fit part, in this process
-    # the depth part, and the voxel cells and counts it compiles first for the fit part
+    # the depth part, and the K-means iteration, voxel cells and counts it compiles
+    # first for the fit part
     assert not here & {"voxel", "raster", "segment"}
-    assert not set(first["kernels"]) & {"grid.cell_ids_packed", "grid.union_cell_count"}
+    first_in_worker = {"kmeans.two_means", "grid.cell_ids_packed", "grid.union_cell_count"}
+    assert not set(first["kernels"]) & first_in_worker
     second, err = _demo_in_fresh_process(tmp_path)
     assert second["compiled"] == [] and "compiling" not in err
     table = [line[:52] for line in second["out"].splitlines()]
