@@ -42,8 +42,8 @@ Every kernel is decorated with ``_jit.njit``, one set of compile flags for all
 like) once per set of flags, so each of them is compiled once. And
 numba links a callee's code into every caller's library and optimises and compiles
 it there again, so each level of calls costs the whole tree below it once more: the
-3-D path of the hierarchy calls the 3-D kernels directly (``em_3d_from_labels``,
-``_labelled_moments_3d``) rather than through the any-dimension dispatchers, and
-``split_labels`` (once per node) is inlined. Measure with
+3-D path of the hierarchy calls ``em_3d_from_labels`` directly rather than through
+the any-dimension ``em_from_labels``, and ``split_labels`` and ``labelled_moments``
+(once per node) are inlined, so that their dispatch on ``general`` costs no level. Measure with
 ``benchmarks/bench_cold_start.py --by-module``.
 """

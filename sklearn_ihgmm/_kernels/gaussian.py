@@ -287,7 +287,9 @@ def _labelled_moments_3d(X, labels, n_labels, reg_covar):
     return counts, means, covs, prec
 
 
-@njit
+# inlined into its callers (once per node): with ``general`` None it is then a direct
+# call of the 3-D kernel, a kernel level less to compile (see _kernels)
+@njit(inline="always")
 def labelled_moments(X, labels, n_labels, reg_covar, general=None):
     """Counts, means, covariances and precision factors of each labelled group.
 

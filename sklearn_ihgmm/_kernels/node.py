@@ -4,13 +4,7 @@ import numpy as np
 
 from ._jit import njit
 from .em import em_3d_from_labels, em_from_labels
-from .gaussian import (
-    _labelled_moments_3d,
-    exp_neg_abs,
-    labelled_moments,
-    log1p_sum,
-    log_gaussian_and_mahalanobis,
-)
+from .gaussian import exp_neg_abs, labelled_moments, log1p_sum, log_gaussian_and_mahalanobis
 from .kmeans import two_means
 
 KMEANS_TOL = 1e-4  # scikit-learn's KMeans default
@@ -53,12 +47,7 @@ def candidate_statistics(X, labels, n_labels, reg_covar, general=None):
     ``general``: None for 3-D points and at most two groups, True for any.
     """
     n = X.shape[0]
-    if general is None:  # straight to the 3-D moments: a kernel level less to compile
-        if X.shape[1] != 3 or n_labels > 2:
-            raise ValueError("candidate_statistics: general=None needs 3-D points, <= 2 groups")
-        counts, means, covs, prec = _labelled_moments_3d(X, labels, n_labels, reg_covar)
-    else:
-        counts, means, covs, prec = labelled_moments(X, labels, n_labels, reg_covar, general)
+    counts, means, covs, prec = labelled_moments(X, labels, n_labels, reg_covar, general)
     log_gauss, maha = log_gaussian_and_mahalanobis(X, means, prec)
     log_w = np.full(n_labels, -np.inf)
     for k in range(n_labels):
