@@ -11,7 +11,14 @@ import numpy as np
 
 from ._jit import njit
 from .gaussian import n_parameters, precision_cholesky, precision_cholesky_3d
-from .grid import SIGMA2, ellipsoid_cell_count, pair_intersection_count, union_cell_count
+from .grid import (
+    INT64_MAX,
+    INT64_MIN,
+    SIGMA2,
+    ellipsoid_cell_count,
+    pair_intersection_count,
+    union_cell_count,
+)
 from .sort import argsort_stable
 
 _LOG_2PI = np.log(2.0 * np.pi)
@@ -73,8 +80,8 @@ def _r_one(X, covered, means, covs, precs, g):
     slot_key = np.empty((size, 3), dtype=np.int64)
     used = np.zeros(size, dtype=np.bool_)
     hit = np.zeros(size, dtype=np.bool_)
-    lo = np.full(3, np.iinfo(np.int64).max)
-    hi = np.full(3, np.iinfo(np.int64).min)
+    lo = np.full(3, INT64_MAX)
+    hi = np.full(3, INT64_MIN)
     key = np.empty(3, dtype=np.int64)
     n_cells = n_overlap = n_in = 0
     for i in range(n):
@@ -200,8 +207,8 @@ def _r_pair_into(
     for h in range(size):
         flags[0, h] = flags[1, h] = flags[2, h] = False
     used, hit_split, hit_whole = flags[0], flags[1], flags[2]
-    lo0 = lo1 = lo2 = np.iinfo(np.int64).max
-    hi0 = hi1 = hi2 = np.iinfo(np.int64).min
+    lo0 = lo1 = lo2 = INT64_MAX
+    hi0 = hi1 = hi2 = INT64_MIN
     n_cells = 0
     overlap_split = overlap_whole = in_split = in_whole = 0
     for i in range(n):

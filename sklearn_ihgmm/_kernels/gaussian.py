@@ -11,6 +11,8 @@ import numpy as np
 from ._jit import njit
 
 LOG_2PI = np.log(2.0 * np.pi)
+# a plain constant: np.finfo in a kernel would compile two helpers of numba's
+F64_EPS = float(np.finfo(np.float64).eps)
 
 
 # exp(-|x|) without a libm call, so that loops over it vectorise: Cody-Waite
@@ -103,7 +105,7 @@ def _cholesky_lower(covs, k, L):
     scale = 0.0
     for j in range(d):
         scale = max(scale, abs(covs[k, j, j]))
-    tiny = 64.0 * np.finfo(np.float64).eps * scale
+    tiny = 64.0 * F64_EPS * scale
     for j in range(d):
         s = covs[k, j, j]
         for m in range(j):
@@ -134,7 +136,7 @@ def precision_cholesky_3d(covs, k, precs):
     to the general loops (whose diagonal raises fix the pivots).
     """
     a00, a11, a22 = covs[k, 0, 0], covs[k, 1, 1], covs[k, 2, 2]
-    tiny = 64.0 * np.finfo(np.float64).eps * max(abs(a00), abs(a11), abs(a22))
+    tiny = 64.0 * F64_EPS * max(abs(a00), abs(a11), abs(a22))
     s0 = a00
     l00 = np.sqrt(s0)
     l10 = covs[k, 1, 0] / l00

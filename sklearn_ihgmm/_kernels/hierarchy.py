@@ -210,7 +210,8 @@ def fit_hierarchy(
     counters = np.zeros(5, dtype=np.int64)
     n_uniform = 0
     tmp = np.empty(n, dtype=np.int64)
-    scratch = np.full((2, centres.shape[0]), -1, dtype=np.int64)  # cell marks, by stamp
+    scratch = np.empty((2, centres.shape[0]), dtype=np.int64)  # cell marks, by stamp
+    scratch[:] = -1  # (not np.full: its own helpers would compile on a first run)
     # counts as np.int64, not literals: numba compiles a callee once per literal argument
     zero, one, two = np.int64(0), np.int64(1), np.int64(2)
 

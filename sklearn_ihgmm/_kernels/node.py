@@ -23,7 +23,9 @@ def split_labels(X, centres, use_em, reg_covar, max_iter, tol, general=None):
     :func:`~sklearn_ihgmm._kernels.em.em_from_labels`).
     """
     labels, _, km_iter, km_conv = two_means(X, centres, max_iter, KMEANS_TOL, general)
-    n1 = labels.sum()
+    n1 = 0  # points in cluster 1, by a loop: labels.sum() would compile four helpers
+    for i in range(labels.shape[0]):
+        n1 += labels[i]
     em_iter = 0
     em_conv = True
     if use_em and 0 < n1 < X.shape[0]:
@@ -49,10 +51,9 @@ def candidate_statistics(X, labels, n_labels, reg_covar, general=None):
     n = X.shape[0]
     counts, means, covs, prec = labelled_moments(X, labels, n_labels, reg_covar, general)
     log_gauss, maha = log_gaussian_and_mahalanobis(X, means, prec)
-    log_w = np.full(n_labels, -np.inf)
+    log_w = np.empty(n_labels)
     for k in range(n_labels):
-        if counts[k] > 0:
-            log_w[k] = np.log(counts[k] / n)
+        log_w[k] = np.log(counts[k] / n) if counts[k] > 0 else -np.inf
     if n_labels == 2 and counts[0] > 0 and counts[1] > 0:
         return counts, means, covs, prec, log_gauss, maha, _two_log_likelihood(log_gauss, log_w)
     total = 0.0

@@ -206,7 +206,8 @@ def _link_neighbours(X, order, starts, cells, whole, offsets, side, parent, d2):
         lo[a] = low - 2  # two cells of margin: offsets never leave the grid
         dims[a] = top - lo[a] + 3
     if float(dims[0]) * float(dims[1]) * float(dims[2]) <= 64.0 * m + 4096.0:
-        grid = np.full(dims[0] * dims[1] * dims[2], -1, np.int64)
+        grid = np.empty(dims[0] * dims[1] * dims[2], np.int64)  # (np.full: more to compile)
+        grid[:] = -1
         base = np.empty(m, np.int64)
         for k in range(m):
             base[k] = (
@@ -250,7 +251,8 @@ def _labels_by_first_point(parent):
     """Segment of each point, numbered in order of each segment's lowest point index."""
     n = parent.shape[0]
     labels = np.empty(n, np.int64)
-    root_label = np.full(n, -1, np.int64)
+    root_label = np.empty(n, np.int64)
+    root_label[:] = -1
     s = 0
     for i in range(n):
         r = _find(parent, i)

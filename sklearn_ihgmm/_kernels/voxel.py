@@ -304,7 +304,8 @@ def _run_means(
     bx, by, bz = np.empty(chunk), np.empty(chunk), np.empty(chunk)
     rkeys = np.empty(chunk, np.int64)
     cap = 1 << bits
-    table = np.full(cap, EMPTY, np.int64)
+    table = np.empty(cap, np.int64)  # (not np.full: its helpers compile on a first run)
+    table[:] = EMPTY
     slots = np.empty(cap, np.int64)
     sums = np.empty((cap // 2, 3))
     counts = np.empty(cap // 2, np.int64)
