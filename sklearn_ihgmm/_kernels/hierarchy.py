@@ -190,7 +190,7 @@ def fit_hierarchy(
     node_logp = np.empty(n)
     node_maha = np.empty(n)
 
-    n_stacked = 0
+    n_stacked = np.int64(0)  # not literal 0s: numba would compile _put_gaussian for them
     for s in range(n_segments - 1, -1, -1):
         stack_start[n_stacked] = segment_first[s]
         stack_stop[n_stacked] = segment_first[s + 1]
@@ -206,7 +206,7 @@ def fit_hierarchy(
     leaf_mean = np.empty((n, d))
     leaf_cov = np.empty((n, d, d))
     leaf_prec = np.empty((n, d, d))
-    n_leaves = 0
+    n_leaves = np.int64(0)
     counters = np.zeros(5, dtype=np.int64)
     n_uniform = 0
     tmp = np.empty(n, dtype=np.int64)

@@ -229,7 +229,7 @@ def _link_neighbours(X, order, starts, cells, whole, offsets, side, parent, d2):
         return
     for o in range(no):
         # cells + offset stay in lexicographic order, so one merge pass finds them all
-        j = 0
+        j = np.int64(0)  # not a literal 0: numba would compile _lex_less for it too
         for k in range(m):
             a = cells[k, 0] + offsets[o, 0]
             b = cells[k, 1] + offsets[o, 1]
