@@ -218,6 +218,34 @@ def test_one_pass_3d_iteration_equals_e_step_plus_m_step(rng):
     np.testing.assert_allclose(p, p_ref, rtol=1e-8)
 
 
+FIRST_RUN_MODULES = ("checks", "em", "gaussian", "grid", "hierarchy", "kmeans", "node")
+FIRST_RUN_MODULES += ("raster", "segment", "sort", "voxel")
+
+
+@pytest.mark.parametrize("name", FIRST_RUN_MODULES)
+def test_first_run_kernels_call_no_numpy_that_compiles_helpers_of_its_own(name):
+    """The kernels of a first demo allocate with np.empty and fill, read numpy's limits
+    as module constants and sum in loops (``_kernels/_jit.py``): np.zeros, np.ones,
+    np.full, np.finfo, np.iinfo and .sum() compile numba helpers of their own."""
+    import importlib
+    import inspect
+    import re
+
+    from numba.extending import is_jitted
+
+    module = importlib.import_module(f"sklearn_ihgmm._kernels.{name}")
+    kernels = [
+        obj
+        for obj in vars(module).values()
+        if is_jitted(obj) and obj.py_func.__module__ == module.__name__
+    ]
+    assert kernels
+    banned = re.compile(r"np\.(zeros|ones|full|finfo|iinfo)\(|\.sum\(")
+    for kernel in kernels:
+        source = inspect.getsource(kernel.py_func)
+        assert not banned.search(source), (kernel.py_func.__name__, banned.findall(source))
+
+
 def test_every_kernel_has_the_one_set_of_compile_flags():
     """One set of flags for all (``_kernels/_jit.py``): numba then compiles each of its
     own helpers once, and no kernel compiles a C entry point nobody calls."""

@@ -7,6 +7,16 @@ each (a sixth of the LLVM code of a first fit). One set of flags for all also ma
 numba compile each of its own helpers (``np.empty`` and the like) once rather than
 once per set. Kernels add only what is theirs: ``fastmath``, ``error_model`` or
 ``inline``.
+
+What a kernel calls of numpy is compiled too, once per process and per argument
+types, on a first run. So the kernels of the first run (all but ``fusion``,
+``registration`` and ``render``) allocate with ``np.empty`` and fill
+(``a[:] = 0.0``) instead of calling ``np.zeros``, ``np.ones`` or ``np.full`` (each
+compiles helpers of its own for every shape and dtype: 25 compiles of a first demo),
+read ``np.finfo`` and ``np.iinfo`` as module constants, sum small arrays in loops
+(``.sum()`` compiles four helpers), and pass ``np.int64`` counters, not literal ints
+(numba compiles a callee once more for each literal argument). A test holds them to
+the first three.
 """
 
 import functools

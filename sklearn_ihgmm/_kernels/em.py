@@ -36,8 +36,10 @@ def m_step(X, log_resp, reg_covar):
     n, d = X.shape
     K = log_resp.shape[1]
     resp = np.exp(log_resp)
-    nk = np.full(K, _EPS)
-    means = np.zeros((K, d))
+    nk = np.empty(K)
+    nk[:] = _EPS
+    means = np.empty((K, d))
+    means[:] = 0.0
     for i in range(n):
         for k in range(K):
             r = resp[i, k]
@@ -47,7 +49,8 @@ def m_step(X, log_resp, reg_covar):
     for k in range(K):
         for j in range(d):
             means[k, j] /= nk[k]
-    covs = np.zeros((K, d, d))
+    covs = np.empty((K, d, d))
+    covs[:] = 0.0
     diff = np.empty(d)
     for k in range(K):
         for i in range(n):
@@ -57,8 +60,10 @@ def m_step(X, log_resp, reg_covar):
             for a in range(d):
                 for b in range(a + 1):
                     covs[k, a, b] += r * diff[a] * diff[b]
-    prec = np.zeros((K, d, d))
-    L = np.zeros((d, d))
+    prec = np.empty((K, d, d))
+    prec[:] = 0.0
+    L = np.empty((d, d))
+    L[:] = 0.0
     for k in range(K):
         for a in range(d):
             for b in range(a + 1):

@@ -11,7 +11,7 @@ import numpy as np
 from ._jit import njit
 
 LOG_2PI = np.log(2.0 * np.pi)
-# a plain constant: np.finfo in a kernel would compile two helpers of numba's
+# a plain constant (see _jit: np.finfo in a kernel compiles numba helpers)
 F64_EPS = float(np.finfo(np.float64).eps)
 
 
@@ -205,8 +205,10 @@ def precision_cholesky(cov, reg_covar):
     for i in range(d):  # a loop, not covs[0] = cov: no shape check to compile
         for j in range(d):
             covs[0, i, j] = cov[i, j]
-    L = np.zeros((d, d))
-    precs = np.zeros((1, d, d))
+    L = np.empty((d, d))
+    L[:] = 0.0
+    precs = np.empty((1, d, d))
+    precs[:] = 0.0
     precision_cholesky_at(covs, np.int64(0), reg_covar, L, precs)  # not a literal: no variant
     for i in range(d):
         for j in range(d):
@@ -218,13 +220,15 @@ def precision_cholesky(cov, reg_covar):
 def mean_and_covariance(X, reg_covar):
     """Maximum-likelihood mean and covariance (+ ``reg_covar`` I) of all rows."""
     n, d = X.shape
-    mean = np.zeros(d)
+    mean = np.empty(d)
+    mean[:] = 0.0
     for i in range(n):
         for j in range(d):
             mean[j] += X[i, j]
     for j in range(d):
         mean[j] /= n
-    cov = np.zeros((d, d))
+    cov = np.empty((d, d))
+    cov[:] = 0.0
     diff = np.empty(d)
     for i in range(n):
         for j in range(d):
@@ -247,10 +251,14 @@ def _labelled_moments_3d(X, labels, n_labels, reg_covar):
     The same additions in the same order as the general loops, so the same bits.
     """
     n = X.shape[0]
-    counts = np.zeros(n_labels, dtype=np.int64)
-    means = np.zeros((n_labels, 3))
-    covs = np.zeros((n_labels, 3, 3))
-    prec = np.zeros((n_labels, 3, 3))
+    counts = np.empty(n_labels, dtype=np.int64)
+    counts[:] = 0
+    means = np.empty((n_labels, 3))
+    means[:] = 0.0
+    covs = np.empty((n_labels, 3, 3))
+    covs[:] = 0.0
+    prec = np.empty((n_labels, 3, 3))
+    prec[:] = 0.0
     L = np.empty((3, 3))
     for k in range(n_labels):
         c = 0
@@ -304,8 +312,10 @@ def labelled_moments(X, labels, n_labels, reg_covar, general=None):
         raise ValueError("labelled_moments: general=None needs 3-D points, <= 2 groups")
     if general is None or (d == 3 and n_labels <= 2):
         return _labelled_moments_3d(X, labels, n_labels, reg_covar)
-    counts = np.zeros(n_labels, dtype=np.int64)
-    means = np.zeros((n_labels, d))
+    counts = np.empty(n_labels, dtype=np.int64)
+    counts[:] = 0
+    means = np.empty((n_labels, d))
+    means[:] = 0.0
     for i in range(n):
         k = labels[i]
         counts[k] += 1
@@ -315,7 +325,8 @@ def labelled_moments(X, labels, n_labels, reg_covar, general=None):
         if counts[k] > 0:
             for j in range(d):
                 means[k, j] /= counts[k]
-    covs = np.zeros((n_labels, d, d))
+    covs = np.empty((n_labels, d, d))
+    covs[:] = 0.0
     diff = np.empty(d)
     for i in range(n):
         k = labels[i]
@@ -324,8 +335,10 @@ def labelled_moments(X, labels, n_labels, reg_covar, general=None):
         for a in range(d):
             for b in range(a + 1):
                 covs[k, a, b] += diff[a] * diff[b]
-    prec = np.zeros((n_labels, d, d))
-    L = np.zeros((d, d))
+    prec = np.empty((n_labels, d, d))
+    prec[:] = 0.0
+    L = np.empty((d, d))
+    L[:] = 0.0
     for k in range(n_labels):
         c = max(counts[k], 1)
         for a in range(d):

@@ -18,7 +18,7 @@ from ._jit import njit
 from .sort import argsort_stable, int_range
 
 SIGMA2 = 9.0  # squared 3-sigma bound
-# plain constants: np.iinfo in a kernel would compile two helpers of numba's
+# plain constants (see _jit: np.iinfo in a kernel compiles numba helpers)
 INT64_MAX = int(np.iinfo(np.int64).max)
 INT64_MIN = int(np.iinfo(np.int64).min)
 MAX_COLUMNS = 4_000_000  # beyond this the count is estimated from volumes
@@ -369,7 +369,7 @@ def cell_ids_packed(X, g):
     """
     n = X.shape[0]
     keys = np.empty((n, 3), dtype=np.int64)
-    lo = np.empty(3, dtype=np.int64)  # (not np.full: its helpers would compile on a first run)
+    lo = np.empty(3, dtype=np.int64)
     hi = np.empty(3, dtype=np.int64)
     lo[:] = INT64_MAX
     hi[:] = INT64_MIN

@@ -79,7 +79,8 @@ def _roots_by_segment(segment_labels, n_segments):
     """(perm, first): a stable counting sort of the points by segment; segment ``s``
     holds ``perm[first[s]:first[s + 1]]``."""
     n = segment_labels.shape[0]
-    first = np.zeros(n_segments + 1, dtype=np.int64)
+    first = np.empty(n_segments + 1, dtype=np.int64)
+    first[:] = 0
     for i in range(n):
         first[segment_labels[i] + 1] += 1
     for s in range(n_segments):
@@ -181,7 +182,8 @@ def fit_hierarchy(
     stack_stop = np.empty(cap, dtype=np.int64)
     stack_depth = np.empty(cap, dtype=np.int64)
     stack_segment = np.empty(cap, dtype=np.int64)
-    stack_has_fit = np.zeros(cap, dtype=np.bool_)
+    stack_has_fit = np.empty(cap, dtype=np.bool_)
+    stack_has_fit[:] = False
     stack_mean = np.empty((cap, d))
     stack_cov = np.empty((cap, d, d))
     stack_prec = np.empty((cap, d, d))
@@ -207,11 +209,12 @@ def fit_hierarchy(
     leaf_cov = np.empty((n, d, d))
     leaf_prec = np.empty((n, d, d))
     n_leaves = np.int64(0)
-    counters = np.zeros(5, dtype=np.int64)
+    counters = np.empty(5, dtype=np.int64)
+    counters[:] = 0
     n_uniform = 0
     tmp = np.empty(n, dtype=np.int64)
     scratch = np.empty((2, centres.shape[0]), dtype=np.int64)  # cell marks, by stamp
-    scratch[:] = -1  # (not np.full: its own helpers would compile on a first run)
+    scratch[:] = -1
     # counts as np.int64, not literals: numba compiles a callee once per literal argument
     zero, one, two = np.int64(0), np.int64(1), np.int64(2)
 
@@ -223,7 +226,8 @@ def fit_hierarchy(
         m = stop - start
         Xn = _gather(X, perm, start, stop)
         if not stack_has_fit[top]:
-            zeros = np.zeros(m, dtype=np.int64)
+            zeros = np.empty(m, dtype=np.int64)
+            zeros[:] = 0
             _, mean_whole, cov_whole, prec_whole, log_gauss_whole, maha_whole, _ = (
                 candidate_statistics(Xn, zeros, one, reg_covar, general)
             )

@@ -16,7 +16,8 @@ def principal_axis_3d(c):
     """
     a00, a11, a22 = c[0, 0], c[1, 1], c[2, 2]
     a01, a02, a12 = c[0, 1], c[0, 2], c[1, 2]
-    axis = np.zeros(3)
+    axis = np.empty(3)
+    axis[:] = 0.0
     q = (a00 + a11 + a22) / 3.0
     off = a01 * a01 + a02 * a02 + a12 * a12
     b00, b11, b22 = a00 - q, a11 - q, a22 - q
@@ -61,19 +62,22 @@ def init_pca(X):
     the result needs no random numbers.
     """
     n, d = X.shape
-    mean = np.zeros(d)
+    mean = np.empty(d)
+    mean[:] = 0.0
     for i in range(n):
         for j in range(d):
             mean[j] += X[i, j]
     mean /= n
-    cov = np.zeros((d, d))
+    cov = np.empty((d, d))
+    cov[:] = 0.0
     for i in range(n):
         for a in range(d):
             da = X[i, a] - mean[a]
             for b in range(d):
                 cov[a, b] += da * (X[i, b] - mean[b])
     cov /= n
-    axis = np.zeros(d)
+    axis = np.empty(d)
+    axis[:] = 0.0
     top = 0.0
     if d == 3:
         axis, top = principal_axis_3d(cov)
@@ -206,7 +210,8 @@ def two_means(X, centres, max_iter, tol, general=None):
     n, d = X.shape
     if general is None and d != 3:
         raise ValueError("two_means: general=None needs 3-D points")
-    labels = np.zeros(n, dtype=np.int64)
+    labels = np.empty(n, dtype=np.int64)
+    labels[:] = 0
     centres = centres.copy()
     # tolerance relative to the data's spread, as sklearn.cluster.KMeans
     var = 0.0
@@ -220,7 +225,8 @@ def two_means(X, centres, max_iter, tol, general=None):
             s += (X[i, j] - m) ** 2
         var += s / n
     abs_tol = tol * var / d
-    sums = np.zeros((2, d))
+    sums = np.empty((2, d))
+    sums[:] = 0.0
     converged = False
     n_iter = 0
     for it in range(max_iter):

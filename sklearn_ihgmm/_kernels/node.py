@@ -23,7 +23,7 @@ def split_labels(X, centres, use_em, reg_covar, max_iter, tol, general=None):
     :func:`~sklearn_ihgmm._kernels.em.em_from_labels`).
     """
     labels, _, km_iter, km_conv = two_means(X, centres, max_iter, KMEANS_TOL, general)
-    n1 = 0  # points in cluster 1, by a loop: labels.sum() would compile four helpers
+    n1 = 0  # points in cluster 1, by a loop (see _jit: the sum method compiles helpers)
     for i in range(labels.shape[0]):
         n1 += labels[i]
     em_iter = 0

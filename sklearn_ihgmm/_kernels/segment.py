@@ -137,7 +137,8 @@ def _sorted_cells(X, side):
 @njit
 def _link_within_cells(X, order, starts, m, parent, d2):
     """Link the points of each cell; ``whole[k]``: every point of cell k is linked to its first."""
-    whole = np.ones(m, np.bool_)
+    whole = np.empty(m, np.bool_)
+    whole[:] = True
     for k in range(m):
         first = order[starts[k]]
         for t in range(starts[k] + 1, starts[k + 1]):
@@ -206,7 +207,7 @@ def _link_neighbours(X, order, starts, cells, whole, offsets, side, parent, d2):
         lo[a] = low - 2  # two cells of margin: offsets never leave the grid
         dims[a] = top - lo[a] + 3
     if float(dims[0]) * float(dims[1]) * float(dims[2]) <= 64.0 * m + 4096.0:
-        grid = np.empty(dims[0] * dims[1] * dims[2], np.int64)  # (np.full: more to compile)
+        grid = np.empty(dims[0] * dims[1] * dims[2], np.int64)
         grid[:] = -1
         base = np.empty(m, np.int64)
         for k in range(m):

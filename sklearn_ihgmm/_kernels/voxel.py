@@ -304,7 +304,7 @@ def _run_means(
     bx, by, bz = np.empty(chunk), np.empty(chunk), np.empty(chunk)
     rkeys = np.empty(chunk, np.int64)
     cap = 1 << bits
-    table = np.empty(cap, np.int64)  # (not np.full: its helpers compile on a first run)
+    table = np.empty(cap, np.int64)
     table[:] = EMPTY
     slots = np.empty(cap, np.int64)
     sums = np.empty((cap // 2, 3))
@@ -423,7 +423,8 @@ def voxel_means(points, size):
     """Mean point of every occupied voxel of ``points`` (n, 3), sorted by voxel index."""
     if points.shape[0] == 0:
         return np.empty((0, 3))
-    dummy = np.zeros((1, 1))
+    dummy = np.empty((1, 1))
+    dummy[:] = 0.0
     pose = np.eye(4)
     bits = np.int64(INITIAL_BITS)  # not a literal: one compiled variant per path
     while True:
@@ -466,7 +467,8 @@ def depth_voxel_means(
     not compile that rare path).
     """
     bits = np.int64(INITIAL_BITS)  # not a literal: one compiled variant per path
-    dummy = np.zeros((0, 3))
+    dummy = np.empty((0, 3))
+    dummy[:] = 0.0
     while True:
         out, status = _run_means(
             depth,
