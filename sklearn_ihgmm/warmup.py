@@ -241,6 +241,7 @@ def _depth_part():
 
     from ._estimator import IHGaussianMixture
     from ._kernels.kmeans import two_means
+    from ._kernels.node import KMEANS_TOL
     from .depth import DepthMapTransformer
     from .metrics import (
         compression_rate,
@@ -260,7 +261,7 @@ def _depth_part():
     # metrics come last: their Gaussian kernels are among the first that the fit
     # part compiles.
     X = _points()
-    two_means(X, X[:2].copy(), 10, 1e-4, None)  # None: 3-D points, as in the hierarchy
+    two_means(X, X[:2].copy(), 10, KMEANS_TOL, None)  # None: 3-D points, as in the hierarchy
     parts = np.arange(len(X)) % 3
     means = np.array([X[parts == k].mean(axis=0) for k in range(3)])
     covs = np.array([np.cov(X[parts == k].T) + 1e-6 * np.eye(3) for k in range(3)])

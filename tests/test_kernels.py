@@ -218,8 +218,30 @@ def test_one_pass_3d_iteration_equals_e_step_plus_m_step(rng):
     np.testing.assert_allclose(p, p_ref, rtol=1e-8)
 
 
-FIRST_RUN_MODULES = ("checks", "em", "gaussian", "grid", "hierarchy", "kmeans", "node")
-FIRST_RUN_MODULES += ("raster", "segment", "sort", "voxel")
+FIRST_RUN_MODULES = (
+    "checks",
+    "em",
+    "gaussian",
+    "grid",
+    "hierarchy",
+    "kmeans",
+    "node",
+    "raster",
+    "segment",
+    "sort",
+    "voxel",
+)
+
+
+def _kernels_of(module):
+    """The numba kernels defined in ``module`` (not those it imports)."""
+    from numba.extending import is_jitted
+
+    return [
+        obj
+        for obj in vars(module).values()
+        if is_jitted(obj) and obj.py_func.__module__ == module.__name__
+    ]
 
 
 @pytest.mark.parametrize("name", FIRST_RUN_MODULES)
@@ -231,14 +253,7 @@ def test_first_run_kernels_call_no_numpy_that_compiles_helpers_of_its_own(name):
     import inspect
     import re
 
-    from numba.extending import is_jitted
-
-    module = importlib.import_module(f"sklearn_ihgmm._kernels.{name}")
-    kernels = [
-        obj
-        for obj in vars(module).values()
-        if is_jitted(obj) and obj.py_func.__module__ == module.__name__
-    ]
+    kernels = _kernels_of(importlib.import_module(f"sklearn_ihgmm._kernels.{name}"))
     assert kernels
     banned = re.compile(r"np\.(zeros|ones|full|finfo|iinfo)\(|\.sum\(")
     for kernel in kernels:
@@ -252,16 +267,11 @@ def test_every_kernel_has_the_one_set_of_compile_flags():
     import importlib
     import pkgutil
 
-    from numba.extending import is_jitted
-
     import sklearn_ihgmm._kernels as package
 
     kernels = []
     for info in pkgutil.iter_modules(package.__path__):
-        module = importlib.import_module(f"{package.__name__}.{info.name}")
-        for obj in vars(module).values():
-            if is_jitted(obj) and obj.py_func.__module__ == module.__name__:
-                kernels.append(obj)
+        kernels += _kernels_of(importlib.import_module(f"{package.__name__}.{info.name}"))
     assert len(kernels) > 100
     for kernel in kernels:
         options = kernel.targetoptions

@@ -12,7 +12,8 @@ What a kernel calls of numpy is compiled too, once per process and per argument
 types, on a first run. So the kernels of the first run (all but ``fusion``,
 ``registration`` and ``render``) allocate with ``np.empty`` and fill
 (``a[:] = 0.0``) instead of calling ``np.zeros``, ``np.ones`` or ``np.full`` (each
-compiles helpers of its own for every shape and dtype: 25 compiles of a first demo),
+compiles helpers of its own for every shape and dtype: 25 compiles of the two
+warm-up parts ``fit`` and ``depth``),
 read ``np.finfo`` and ``np.iinfo`` as module constants, sum small arrays in loops
 (``.sum()`` compiles four helpers), and pass ``np.int64`` counters, not literal ints
 (numba compiles a callee once more for each literal argument). A test holds them to

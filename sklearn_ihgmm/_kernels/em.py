@@ -4,6 +4,7 @@ import numpy as np
 
 from ._jit import njit
 from .gaussian import (
+    F64_EPS,
     LOG_2PI,
     _labelled_moments_3d,
     exp_neg_abs,
@@ -15,7 +16,7 @@ from .gaussian import (
     weighted_log_prob_norm,
 )
 
-_EPS = 10.0 * np.finfo(np.float64).eps
+_EPS = 10.0 * F64_EPS
 
 
 @njit
