@@ -1,0 +1,231 @@
+"""Free space of a depth frame as Gaussians: what the camera saw through.
+
+Every measured pixel says that its ray is empty from the camera to the surface it hit.
+:func:`free_space_gaussians` sums those rays in closed form into the cells of an image
+tile by depth slab grid (GMMap's slabs: Li, Karaman and Sze, T-RO 2024), then fuses
+neighbouring cells while one Gaussian still describes them as well as two (the
+merged Gaussian's spread, ``sqrt(det Sigma)``, at most ``1 + tolerance`` times the sum
+of its parts'), so that a wall seen square on is a handful of Gaussians, not one per
+tile and slab.
+
+Weighting
+---------
+``"volume"`` (default): each pixel stands for its frustum, so the free space is
+uniform in volume and a component's mass is its volume in voxels (``voxel_size``
+cubed): the units of a map's surface masses (points of a voxel-filtered frame).
+``"length"``: GMMap's, uniform points on each pixel ray weighted by its length; masses
+are metres of ray. The closed forms are in :mod:`sklearn_ihgmm._kernels.free_space`.
+
+Pixels with no return (0) and beyond ``max_depth`` are not evidence of free space: they
+carve it only up to ``no_return_depth`` if given (default: not at all).
+"""
+
+from numbers import Integral
+
+import numpy as np
+
+from .._checks import check_real, check_rigid_pose, kernel_array
+from .._kernels.free_space import accumulate_free_space, merge_cells
+from .._mixture import transform_params
+from ..camera import Intrinsics
+from ..depth import _check_depth_image
+
+__all__ = ["free_space_gaussians", "slab_edges"]
+
+_WEIGHTINGS = ("volume", "length")
+
+
+def slab_edges(depth, *, start=0.5, longest=2.0, slope=0.5):
+    """GMMap's depth slabs: ``[0, start, ...]`` growing as ``slope * z``, up to ``depth``.
+
+    Parameters
+    ----------
+    depth : float
+        Deepest depth to cover, metres.
+    start : float, default=0.5
+        Length of the first slab (and the shortest), metres.
+    longest : float, default=2.0
+        Longest slab, metres.
+    slope : float, default=0.5
+        Slab length per metre of depth between the two.
+
+    Returns
+    -------
+    edges : ndarray of shape (n_slabs + 1,)
+
+    Examples
+    --------
+    >>> from sklearn_ihgmm.maps.free_space import slab_edges
+    >>> slab_edges(4.0).tolist()
+    [0.0, 0.5, 1.0, 1.5, 2.25, 3.375, 5.0625]
+    """
+    edges = [0.0]
+    while edges[-1] < depth:
+        edges.append(edges[-1] + min(max(slope * edges[-1], start), longest))
+    return np.array(edges)
+
+
+def _check_intrinsics(intrinsics):
+    if isinstance(intrinsics, str):
+        return Intrinsics.preset(intrinsics)
+    if not isinstance(intrinsics, Intrinsics):
+        raise TypeError(
+            "intrinsics must be an Intrinsics or a preset name such as 'tum_fr1'; got "
+            f"{type(intrinsics).__name__}."
+        )
+    return intrinsics
+
+
+def _check_int(value, name, low):
+    if isinstance(value, bool) or not isinstance(value, Integral) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}; got {value!r}.")
+    return int(value)
+
+
+def free_space_gaussians(
+    depth,
+    intrinsics,
+    *,
+    pose=None,
+    min_depth=0.0,
+    max_depth=None,
+    no_return_depth=None,
+    margin=0.0,
+    stride=4,
+    tile=80,
+    slabs=None,
+    weighting="volume",
+    tolerance=0.25,
+    max_extent=1.0,
+    voxel_size=0.1,
+):
+    """Free-space Gaussians of one depth image.
+
+    Parameters
+    ----------
+    depth : array-like of shape (H, W)
+        Stored depth values (0: no return), as read from the file.
+    intrinsics : Intrinsics or str
+        The camera (or a preset name such as ``"tum_fr1"``).
+    pose : array-like of shape (4, 4) or None, default=None
+        Camera-to-world pose applied to the Gaussians; None keeps the camera frame.
+    min_depth : float, default=0.0
+        Returns at or below this depth (metres) are dropped.
+    max_depth : float or None, default=None
+        Returns beyond this depth (metres) are treated as no return.
+    no_return_depth : float or None, default=None
+        Depth (metres) up to which pixels with no return (or beyond ``max_depth``)
+        carve free space; None: they carve none.
+    margin : float, default=0.0
+        Free space stops this much (metres of depth) before each measured surface.
+    stride : int, default=4
+        Every ``stride``-th pixel of every ``stride``-th row is a ray (each standing
+        for a ``stride`` by ``stride`` block).
+    tile : int, default=80
+        Side of the image tiles, pixels.
+    slabs : array-like or None, default=None
+        Depth bounds of the slabs, ascending from 0; None: :func:`slab_edges` up to the
+        deepest carved depth.
+    weighting : {"volume", "length"}, default="volume"
+        See the module docstring.
+    tolerance : float or None, default=0.25
+        How much worse than its parts a merged Gaussian may be (see the module
+        docstring); None keeps one Gaussian per non-empty cell (GMMap's slabs, unfused).
+    max_extent : float, default=1.0
+        Largest standard deviation of a merged Gaussian along x, y or z, metres.
+    voxel_size : float, default=0.1
+        Masses of ``"volume"`` weighting are volumes in cubes of this side.
+
+    Returns
+    -------
+    masses : ndarray of shape (n,)
+    means : ndarray of shape (n, 3)
+    covariances : ndarray of shape (n, 3, 3)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm.maps.free_space import free_space_gaussians
+    >>> depth = np.full((480, 640), 10000, dtype=np.uint16)  # a wall 2 m away
+    >>> masses, means, covs = free_space_gaussians(depth, "tum_fr1")
+    >>> len(masses) < 12, bool(np.all(means[:, 2] < 2.0))
+    (True, True)
+    """
+    cam = _check_intrinsics(intrinsics)
+    arr = _check_depth_image(depth)
+    min_depth = check_real(min_depth, "min_depth (metres)", nonnegative=True)
+    max_depth = check_real(max_depth, "max_depth (metres)", positive=True, allow_none=True)
+    reach = check_real(no_return_depth, "no_return_depth (metres)", positive=True, allow_none=True)
+    margin = check_real(margin, "margin (metres)", nonnegative=True)
+    stride = _check_int(stride, "stride", 1)
+    tile = _check_int(tile, "tile", 1)
+    if tolerance is not None:
+        tolerance = check_real(tolerance, "tolerance", nonnegative=True)
+    max_extent = check_real(max_extent, "max_extent (metres)", positive=True)
+    voxel_size = check_real(voxel_size, "voxel_size (metres)", positive=True)
+    if weighting not in _WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {_WEIGHTINGS}; got {weighting!r}.")
+    if pose is not None:
+        check_rigid_pose(pose)
+
+    with np.errstate(all="ignore"):
+        z = np.asarray(arr, dtype=np.float64) / cam.depth_scale
+    z = np.where(np.isfinite(z) & (z > min_depth), z, 0.0)
+    if max_depth is not None:
+        z[z > max_depth] = 0.0
+    deepest = max(float(z.max()), reach or 0.0)
+    if slabs is None:
+        edges = slab_edges(deepest) if deepest > 0 else np.array([0.0, 1.0])
+    else:
+        edges = kernel_array(slabs)
+        if edges.ndim != 1 or edges.size < 2 or edges[0] != 0 or np.any(np.diff(edges) <= 0):
+            raise ValueError(
+                "slabs must be a 1-D array of increasing depths starting at 0, e.g. "
+                f"[0, 0.5, 1, 2]; got {np.asarray(slabs)!r}."
+            )
+    h, w = z.shape
+    n_tiles = ((h + tile - 1) // tile) * ((w + tile - 1) // tile)
+    n_slabs = edges.size - 1
+    W = np.zeros((n_tiles, n_slabs))
+    S = np.zeros((n_tiles, n_slabs, 3))
+    J = np.zeros((n_tiles, n_slabs, 3, 3))
+    accumulate_free_space(
+        np.ascontiguousarray(z), cam.fx, cam.fy, cam.cx, cam.cy, stride, tile, edges,
+        reach or 0.0, margin, weighting == "volume", W, S, J,
+    )  # fmt: skip
+    W, S, J = W.reshape(-1), S.reshape(-1, 3), J.reshape(-1, 3, 3)
+    if tolerance is not None:
+        merge_cells(W, S, J, _cell_pairs(h, w, tile, n_slabs), tolerance, max_extent)
+    keep = W > 0
+    masses, means, covs = _moments(W[keep], S[keep], J[keep])
+    if weighting == "volume":
+        masses = masses / voxel_size**3
+    if pose is not None and masses.size:
+        _, means, covs = transform_params(masses / masses.sum(), means, covs, pose)
+    return masses, means, covs
+
+
+def _cell_pairs(h, w, tile, n_slabs):
+    """Neighbouring cells (tile by slab grid, row-major tiles): (p, 2) int64."""
+    n_v, n_u = (h + tile - 1) // tile, (w + tile - 1) // tile
+    cell = np.arange(n_v * n_u * n_slabs).reshape(n_v, n_u, n_slabs)
+    pairs = [
+        np.c_[cell[1:].ravel(), cell[:-1].ravel()],
+        np.c_[cell[:, 1:].ravel(), cell[:, :-1].ravel()],
+        np.c_[cell[:, :, 1:].ravel(), cell[:, :, :-1].ravel()],
+    ]
+    return np.ascontiguousarray(np.vstack(pairs), dtype=np.int64)
+
+
+_MIN_VARIANCE = 1e-6  # (1 mm)^2: a cell of one ray (length weighting) is a line
+
+
+def _moments(W, S, J):
+    """Masses, means and covariances of raw moments, covariances floored at 1 mm^2."""
+    means = S / W[:, None]
+    covs = J / W[:, None, None] - means[:, :, None] * means[:, None, :]
+    covs = 0.5 * (covs + covs.transpose(0, 2, 1))
+    vals, vecs = np.linalg.eigh(covs)
+    vals = np.maximum(vals, _MIN_VARIANCE)
+    covs = np.einsum("kij,kj,klj->kil", vecs, vals, vecs)
+    return W.copy(), means, 0.5 * (covs + covs.transpose(0, 2, 1))

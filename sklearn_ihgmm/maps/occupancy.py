@@ -1,0 +1,251 @@
+"""The questions a planner asks of a Gaussian map: free, occupied or unknown?
+
+A map of occupied (surface) and free-space Gaussians answers occupancy at a point as
+GMMap does (Li, Karaman and Sze, T-RO 2024):
+
+    p(x) = (prior / 2 + sum_k W_k g_k(x) o_k) / (prior + sum_k W_k g_k(x)),
+
+``W_k`` the component's mass, ``g_k`` its normalised Gaussian density, ``o_k`` 1 for
+an occupied and 0 for a free component, ``prior`` the weight of "unknown" (mass per
+cubic metre). Each component reaches only the points within ``reach`` standard
+deviations (Mahalanobis distance), so a point no component reaches is exactly 0.5.
+The components' boxes are listed in a uniform grid, so a query visits only the few
+that can reach it (at least a million points per second on one thread at 10^5
+components: ``benchmarks/bench_occupancy.py``).
+"""
+
+import numpy as np
+from scipy.linalg import solve_triangular
+
+from .._checks import check_points, check_real, kernel_array
+from .._kernels.occupancy import grid_items, march
+
+__all__ = ["GaussianOccupancy"]
+
+_MAX_CELLS = 1 << 22  # grid cells at most (32 MB of int64 starts)
+_MAX_ITEMS = 1 << 24  # listed (component, cell) pairs at most
+
+
+class GaussianOccupancy:
+    """Occupancy queries on occupied and free Gaussians.
+
+    Parameters
+    ----------
+    masses : array-like of shape (n_components,)
+        Positive masses ``W_k`` (a map's ``masses_``; free space in the same units:
+        see :func:`~sklearn_ihgmm.maps.free_space.free_space_gaussians`).
+    means : array-like of shape (n_components, 3)
+    covariances : array-like of shape (n_components, 3, 3)
+        Symmetric positive definite.
+    free : array-like of bool, shape (n_components,)
+        True for free-space components, False for occupied ones.
+    prior : float, default=1.0
+        Weight of "unknown" (mass per cubic metre), positive.
+    reach : float, default=3.0
+        Mahalanobis distance beyond which a component counts for nothing.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm.maps.occupancy import GaussianOccupancy
+    >>> occ = GaussianOccupancy(
+    ...     [100.0, 100.0], [[0, 0, 1.0], [0, 0, 2.0]],
+    ...     [np.diag([0.1, 0.1, 0.1]), np.diag([0.1, 0.1, 1e-4])], [True, False])
+    >>> occ.classify([[0, 0, 1.0], [0, 0, 2.0], [5, 5, 5]]).tolist()
+    [0, 1, -1]
+    >>> float(occ.raycast([[0, 0, 0.0]], [[0, 0, 1.0]], 5.0)[0]) > 1.9
+    True
+    """
+
+    def __init__(self, masses, means, covariances, free, *, prior=1.0, reach=3.0):
+        masses = np.array(masses, dtype=np.float64).reshape(-1)
+        K = masses.shape[0]
+        means = np.array(means, dtype=np.float64).reshape(K, 3)
+        covs = np.array(covariances, dtype=np.float64).reshape(K, 3, 3)
+        free = np.asarray(free, dtype=bool).reshape(K)
+        if not (np.all(np.isfinite(masses)) and np.all(masses > 0)):
+            raise ValueError("masses must be finite and positive.")
+        if not (np.all(np.isfinite(means)) and np.all(np.isfinite(covs))):
+            raise ValueError("means and covariances must be finite.")
+        self.prior = check_real(prior, "prior (weight of unknown)", positive=True)
+        self.reach = check_real(reach, "reach (Mahalanobis distance)", positive=True)
+        covs = 0.5 * (covs + covs.transpose(0, 2, 1))
+        try:
+            chol = np.linalg.cholesky(covs)
+        except np.linalg.LinAlgError:
+            raise ValueError("covariances must be positive definite.") from None
+        inv = np.array([solve_triangular(c, np.eye(3), lower=True) for c in chol])
+        self.masses, self.means, self.covariances, self.free = masses, means, covs, free
+        self._inv_chol = kernel_array(inv.reshape(K, 9)[:, [0, 3, 4, 6, 7, 8]])
+        det_sqrt = np.prod(np.diagonal(chol, axis1=1, axis2=2), axis=1)
+        self._coef = kernel_array(masses / ((2 * np.pi) ** 1.5 * det_sqrt))
+        self._occupied = kernel_array(~free)
+        self._means = kernel_array(means)
+        self._build_grid(np.sqrt(np.diagonal(covs, axis1=1, axis2=2)) * self.reach)
+
+    def _build_grid(self, half):
+        if half.shape[0] == 0:
+            self._origin, self._cell = np.zeros(3), 1.0
+            self._dims = np.ones(3, dtype=np.int64)
+            self._starts, self._items = np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64)
+            return
+        lower, upper = self._means - half, self._means + half
+        origin = lower.min(axis=0)
+        extent = upper.max(axis=0) - origin
+        cell = max(float(np.median(2 * half.max(axis=1))), float(extent.max()) / 1024, 1e-6)
+        while True:  # coarser until both the cells and the listed pairs fit
+            dims = np.floor(extent / cell).astype(np.int64) + 1
+            n_items = np.sum(np.prod(np.floor(2 * half / cell) + 2, axis=1))
+            if np.prod(dims) <= _MAX_CELLS and n_items <= _MAX_ITEMS:
+                break
+            cell *= 1.25
+        self._origin, self._cell, self._dims = kernel_array(origin), cell, dims
+        self._starts, self._items = grid_items(
+            kernel_array(lower), kernel_array(upper), self._origin, cell, dims
+        )
+
+    # ------------------------------------------------------------ queries
+    def _march(self, origins, directions, lengths, step, mode, below=0.0, above=1.0):
+        out = np.empty(origins.shape[0])
+        march(
+            origins, directions, lengths, step, mode, below, above,
+            self._origin, self._cell, self._dims, self._starts, self._items,
+            self._means, self._inv_chol, self._coef, self._occupied,
+            self.reach * self.reach, self.prior, out,
+        )  # fmt: skip
+        return out
+
+    def occupancy(self, X):
+        """Probability that each point is occupied; 0.5 where nothing is known.
+
+        Parameters
+        ----------
+        X : array-like of shape (n, 3)
+            Finite points.
+
+        Returns
+        -------
+        p : ndarray of shape (n,)
+            In [0, 1].
+        """
+        X = check_points(X, "X (query points)", n_features=3)
+        zeros = np.zeros(X.shape[0])
+        return self._march(X, X, zeros, 1.0, 0)
+
+    def classify(self, X, free_below=0.2, occupied_above=0.8):
+        """-1 unknown, 0 free (``p < free_below``), 1 occupied (``p > occupied_above``).
+
+        Parameters
+        ----------
+        X : array-like of shape (n, 3)
+        free_below, occupied_above : float, default=0.2, 0.8
+            Thresholds in [0, 1], ``free_below <= occupied_above``.
+
+        Returns
+        -------
+        labels : ndarray of shape (n,), dtype int64
+        """
+        free_below, occupied_above = _check_thresholds(free_below, occupied_above)
+        p = self.occupancy(X)
+        labels = np.full(p.shape[0], -1, dtype=np.int64)
+        labels[p < free_below] = 0
+        labels[p > occupied_above] = 1
+        return labels
+
+    def raycast(self, origins, directions, max_range, *, occupied_above=0.8, step=0.02):
+        """Distance along each ray to the first point with ``p > occupied_above``.
+
+        The rays are sampled every ``step`` metres, so an obstacle thinner than that
+        may be missed; a hit is refined to ``step / 1024``. A ray that starts inside
+        an obstacle hits at 0.
+
+        Parameters
+        ----------
+        origins : array-like of shape (n, 3)
+        directions : array-like of shape (n, 3)
+            Non-zero; normalised here.
+        max_range : float or array-like of shape (n,)
+            Non-negative metres.
+        occupied_above : float, default=0.8
+        step : float, default=0.02
+            Sampling step, metres.
+
+        Returns
+        -------
+        distances : ndarray of shape (n,)
+            ``inf`` where nothing is hit within ``max_range``.
+        """
+        _, occupied_above = _check_thresholds(0.0, occupied_above)
+        origins, directions, lengths, step = self._check_rays(origins, directions, max_range, step)
+        return self._march(origins, directions, lengths, step, 1, above=occupied_above)
+
+    def segment_is_free(
+        self, starts, ends, *, free_below=0.2, occupied_above=0.8, unknown_is_free=False,
+        step=0.02,
+    ):  # fmt: skip
+        """Whether every point of each segment is free (sampled every ``step`` metres).
+
+        Parameters
+        ----------
+        starts, ends : array-like of shape (n, 3)
+            A zero-length segment is its one point.
+        free_below, occupied_above : float, default=0.2, 0.8
+            As for :meth:`classify`.
+        unknown_is_free : bool, default=False
+            Accept unknown points (``p <= occupied_above``) as well as free ones.
+        step : float, default=0.02
+
+        Returns
+        -------
+        free : ndarray of shape (n,), dtype bool
+        """
+        free_below, occupied_above = _check_thresholds(free_below, occupied_above)
+        starts = check_points(starts, "starts", n_features=3)
+        ends = check_points(ends, "ends", n_features=3)
+        if starts.shape != ends.shape:
+            raise ValueError(
+                f"starts and ends must have the same shape; got {starts.shape} and {ends.shape}."
+            )
+        step = check_real(step, "step (metres)", positive=True)
+        delta = ends - starts
+        lengths = np.sqrt(np.einsum("ij,ij->i", delta, delta))
+        directions = kernel_array(delta / np.where(lengths > 0, lengths, 1.0)[:, None])
+        mode = 3 if unknown_is_free else 2
+        out = self._march(starts, directions, lengths, step, mode, free_below, occupied_above)
+        return out > 0.5
+
+    def _check_rays(self, origins, directions, max_range, step):
+        origins = check_points(origins, "origins", n_features=3)
+        directions = check_points(directions, "directions", n_features=3)
+        if directions.shape != origins.shape:
+            raise ValueError(
+                f"directions must have the shape of origins {origins.shape}; got "
+                f"{directions.shape}."
+            )
+        norms = np.sqrt(np.einsum("ij,ij->i", directions, directions))
+        if np.any(norms == 0) or not np.all(np.isfinite(norms)):
+            raise ValueError(
+                "directions must be non-zero (and not so large they overflow); ray "
+                f"{int(np.argmin(norms))} has a zero direction."
+            )
+        lengths = np.broadcast_to(np.asarray(max_range, dtype=np.float64), norms.shape)
+        if not np.all(np.isfinite(lengths)) or np.any(lengths < 0):
+            raise ValueError("max_range must be finite and non-negative (metres).")
+        step = check_real(step, "step (metres)", positive=True)
+        return origins, kernel_array(directions / norms[:, None]), kernel_array(lengths), step
+
+    @property
+    def n_components(self):
+        """Components (occupied and free)."""
+        return int(self.masses.shape[0])
+
+
+def _check_thresholds(free_below, occupied_above):
+    free_below = check_real(free_below, "free_below")
+    occupied_above = check_real(occupied_above, "occupied_above")
+    if not 0.0 <= free_below <= occupied_above <= 1.0:
+        raise ValueError(
+            "Thresholds must satisfy 0 <= free_below <= occupied_above <= 1; got "
+            f"free_below={free_below!r}, occupied_above={occupied_above!r}."
+        )
+    return free_below, occupied_above
