@@ -228,7 +228,13 @@ class GaussianOccupancy:
                 "directions must be non-zero (and not so large they overflow); ray "
                 f"{int(np.argmin(norms))} has a zero direction."
             )
-        lengths = np.broadcast_to(np.asarray(max_range, dtype=np.float64), norms.shape)
+        lengths = np.asarray(max_range, dtype=np.float64)
+        if lengths.ndim > 1 or lengths.size not in (1, norms.shape[0]):
+            raise ValueError(
+                f"max_range must be one number or one per ray ({norms.shape[0]}); got shape "
+                f"{lengths.shape}."
+            )
+        lengths = np.broadcast_to(lengths.reshape(-1), norms.shape)
         if not np.all(np.isfinite(lengths)) or np.any(lengths < 0):
             raise ValueError("max_range must be finite and non-negative (metres).")
         step = check_real(step, "step (metres)", positive=True)

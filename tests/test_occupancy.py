@@ -1,0 +1,172 @@
+"""Occupancy queries against brute-force references (every component, every sample)."""
+
+import numpy as np
+import pytest
+from scipy.stats import multivariate_normal
+
+from sklearn_ihgmm.camera import Intrinsics
+from sklearn_ihgmm.maps.free_space import free_space_gaussians
+from sklearn_ihgmm.maps.occupancy import GaussianOccupancy
+
+
+def _random_map(rng, n=60, low=0.1):
+    means = rng.uniform(-2, 2, (n, 3))
+    A = rng.normal(size=(n, 3, 3)) * 0.15
+    covs = A @ A.transpose(0, 2, 1) + low**2 * np.eye(3)
+    masses = rng.uniform(1, 50, n)
+    free = rng.uniform(size=n) < 0.5
+    return masses, means, covs, free
+
+
+def _brute_occupancy(masses, means, covs, free, X, prior, reach):
+    num = np.full(len(X), 0.5 * prior)
+    den = np.full(len(X), prior)
+    for m, mu, c, f in zip(masses, means, covs, free):
+        d = X - mu
+        maha = np.einsum("ij,jk,ik->i", d, np.linalg.inv(c), d)
+        w = m * multivariate_normal(mu, c).pdf(X) * (maha <= reach**2)
+        den += w
+        num += w * (not f)
+    return num / den
+
+
+def test_occupancy_matches_the_formula_over_every_component(rng):
+    masses, means, covs, free = _random_map(rng)
+    occ = GaussianOccupancy(masses, means, covs, free, prior=0.3, reach=2.5)
+    X = rng.uniform(-3, 3, (5000, 3))
+    ref = _brute_occupancy(masses, means, covs, free, X, 0.3, 2.5)
+    np.testing.assert_allclose(occ.occupancy(X), ref, rtol=1e-12, atol=1e-14)
+    assert np.any(ref == 0.5) and np.all(occ.occupancy(X)[ref == 0.5] == 0.5)
+
+
+def test_classify_uses_the_thresholds(rng):
+    masses, means, covs, free = _random_map(rng)
+    occ = GaussianOccupancy(masses, means, covs, free)
+    X = rng.uniform(-3, 3, (2000, 3))
+    p = occ.occupancy(X)
+    labels = occ.classify(X, free_below=0.3, occupied_above=0.6)
+    np.testing.assert_array_equal(labels, np.where(p < 0.3, 0, np.where(p > 0.6, 1, -1)))
+
+
+def test_an_empty_map_knows_nothing():
+    occ = GaussianOccupancy(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0))
+    assert np.all(occ.occupancy(np.ones((3, 3))) == 0.5)
+    assert np.all(np.isinf(occ.raycast(np.zeros((2, 3)), np.ones((2, 3)), 5.0)))
+
+
+def _samples(starts, directions, lengths, step):
+    """Every ``step`` along each segment and its end: the points the march visits."""
+    out = []
+    for s, d, L in zip(starts, directions, lengths):
+        t = np.minimum(np.arange(int(np.ceil(L / step)) + 1) * step, L)
+        out.append((t, s + t[:, None] * d))
+    return out
+
+
+def test_raycast_matches_brute_force_sampling(rng):
+    masses, means, covs, free = _random_map(rng, low=0.15)
+    occ = GaussianOccupancy(masses, means, covs, free)
+    origins = rng.uniform(-2, 2, (300, 3))
+    dirs = rng.normal(size=(300, 3))
+    dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+    step = 0.02
+    hits = occ.raycast(origins, dirs * 3.0, 4.0, step=step)  # directions need not be unit
+    n_hit = n_inside = 0
+    for (t, pts), hit in zip(_samples(origins, dirs, np.full(300, 4.0), step), hits):
+        p = occ.occupancy(pts)
+        first = np.flatnonzero(p > 0.8)
+        if first.size == 0:
+            assert np.isinf(hit)
+            continue
+        k = first[0]
+        n_hit += 1
+        if k == 0:  # starts inside an obstacle
+            n_inside += 1
+            assert hit == 0.0
+            continue
+        assert t[k - 1] <= hit <= t[k]  # refined between the last free and first hit sample
+        x = pts[0] + hit * (pts[-1] - pts[0]) / t[-1]
+        assert occ.occupancy(x[None])[0] > 0.8  # on the occupied side of the boundary
+    assert n_hit > 30 and n_inside > 0
+
+
+def test_segment_is_free_matches_brute_force_sampling(rng):
+    masses, means, covs, free = _random_map(rng, low=0.15)
+    occ = GaussianOccupancy(masses, means, covs, free)
+    starts = rng.uniform(-2, 2, (400, 3))
+    ends = starts + rng.normal(size=(400, 3)) * 0.5
+    ends[:20] = starts[:20]  # zero-length segments: the start point alone
+    delta = ends - starts
+    lengths = np.linalg.norm(delta, axis=1)
+    dirs = delta / np.where(lengths > 0, lengths, 1)[:, None]
+    for unknown_is_free in (False, True):
+        got = occ.segment_is_free(starts, ends, unknown_is_free=unknown_is_free)
+        ref = []
+        for _, pts in _samples(starts, dirs, lengths, 0.02):
+            p = occ.occupancy(pts)
+            ref.append(np.all(p <= 0.8) if unknown_is_free else np.all(p < 0.2))
+        np.testing.assert_array_equal(got, ref)
+        assert 0 < np.sum(got) < len(got)
+    p0 = occ.occupancy(starts[:20])
+    np.testing.assert_array_equal(occ.segment_is_free(starts[:20], ends[:20]), p0 < 0.2)
+
+
+def test_flat_wall_free_in_front_occupied_on_it_unknown_behind_and_outside():
+    from sklearn_ihgmm.fusion import GaussianMixtureMap
+
+    cam = Intrinsics(fx=120.0, fy=120.0, cx=79.5, cy=59.5, depth_scale=1000.0)
+    depth = np.full((120, 160), 2000, dtype=np.uint16)  # a wall 2 m away
+    gmap = GaussianMixtureMap(intrinsics=cam).add(depth)
+    fm, fmu, fc = free_space_gaussians(depth, cam, margin=0.05)
+    occ = GaussianOccupancy(
+        np.r_[gmap.masses_, fm],
+        np.r_[gmap.means_, fmu],
+        np.r_[gmap.covariances_, fc],
+        np.r_[np.zeros(gmap.n_components_, bool), np.ones(len(fm), bool)],
+    )
+    grid = np.linspace(-0.5, 0.5, 5)
+    xy = np.array([[x, y] for x in grid for y in grid])
+    front = np.c_[xy * 1.0 / 2.0, np.full(len(xy), 1.0)]
+    on = np.c_[xy, np.full(len(xy), 2.0)]
+    behind = np.c_[xy * 2, np.full(len(xy), 4.5)]
+    outside = np.array([[3.0, 0.0, 1.0], [0.0, -3.0, 1.0], [0.0, 0.0, -1.0]])
+    assert np.all(occ.classify(front) == 0)
+    assert np.all(occ.classify(on) == 1)
+    assert np.all(occ.occupancy(behind) == 0.5)
+    assert np.all(occ.occupancy(outside) == 0.5)
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda o: o.occupancy(np.ones((3, 2))), "3 columns"),
+        (lambda o: o.occupancy([[0, 0, np.nan]]), "finite"),
+        (lambda o: o.occupancy(np.ones(3)), "2-D array"),
+        (lambda o: o.classify(np.ones((1, 3)), 0.9, 0.1), "free_below <= occupied_above"),
+        (lambda o: o.classify(np.ones((1, 3)), -0.1, 0.8), "free_below <= occupied_above"),
+        (lambda o: o.raycast(np.zeros((1, 3)), np.zeros((1, 3)), 1.0), "zero direction"),
+        (lambda o: o.raycast(np.zeros((2, 3)), np.ones((1, 3)), 1.0), "shape of origins"),
+        (lambda o: o.raycast(np.zeros((1, 3)), np.ones((1, 3)), -1.0), "non-negative"),
+        (lambda o: o.raycast(np.zeros((2, 3)), np.ones((2, 3)), [1.0, 2, 3]), "max_range"),
+        (lambda o: o.raycast(np.zeros((1, 3)), np.ones((1, 3)), 1.0, step=0), "step"),
+        (lambda o: o.segment_is_free(np.zeros((1, 3)), np.zeros((2, 3))), "same shape"),
+        (lambda o: o.segment_is_free(np.zeros((1, 3)), [[np.inf, 0, 0]]), "finite"),
+    ],
+)
+def test_bad_queries_are_refused_and_change_nothing(rng, call, match):
+    masses, means, covs, free = _random_map(rng)
+    occ = GaussianOccupancy(masses, means, covs, free)
+    X = rng.uniform(-3, 3, (100, 3))
+    before = occ.occupancy(X)
+    with pytest.raises(ValueError, match=match):
+        call(occ)
+    np.testing.assert_array_equal(occ.occupancy(X), before)
+
+
+def test_bad_components_are_refused():
+    with pytest.raises(ValueError, match="positive definite"):
+        GaussianOccupancy([1.0], [[0, 0, 0]], [np.zeros((3, 3))], [False])
+    with pytest.raises(ValueError, match="masses must be finite and positive"):
+        GaussianOccupancy([-1.0], [[0, 0, 0]], [np.eye(3)], [False])
+    with pytest.raises(ValueError, match="prior"):
+        GaussianOccupancy([1.0], [[0, 0, 0]], [np.eye(3)], [False], prior=0.0)
