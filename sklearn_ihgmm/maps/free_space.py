@@ -98,6 +98,7 @@ def free_space_gaussians(
     tolerance=0.25,
     max_extent=1.0,
     voxel_size=0.1,
+    weight=1.0,
 ):
     """Free-space Gaussians of one depth image.
 
@@ -135,6 +136,9 @@ def free_space_gaussians(
         Largest standard deviation of a merged Gaussian along x, y or z, metres.
     voxel_size : float, default=0.1
         Masses of ``"volume"`` weighting are volumes in cubes of this side.
+    weight : float, default=1.0
+        Mass per cube (``"volume"``) or per metre of ray (``"length"``): how much a
+        cube of free space counts against a point of surface.
 
     Returns
     -------
@@ -163,6 +167,7 @@ def free_space_gaussians(
         tolerance = check_real(tolerance, "tolerance", nonnegative=True)
     max_extent = check_real(max_extent, "max_extent (metres)", positive=True)
     voxel_size = check_real(voxel_size, "voxel_size (metres)", positive=True)
+    weight = check_real(weight, "weight", positive=True)
     if weighting not in _WEIGHTINGS:
         raise ValueError(f"weighting must be one of {_WEIGHTINGS}; got {weighting!r}.")
     if pose is not None:
@@ -198,8 +203,7 @@ def free_space_gaussians(
         merge_cells(W, S, J, _cell_pairs(h, w, tile, n_slabs), tolerance, max_extent)
     keep = W > 0
     masses, means, covs = _moments(W[keep], S[keep], J[keep])
-    if weighting == "volume":
-        masses = masses / voxel_size**3
+    masses = masses * (weight / voxel_size**3 if weighting == "volume" else weight)
     if pose is not None and masses.size:
         _, means, covs = transform_params(masses / masses.sum(), means, covs, pose)
     return masses, means, covs

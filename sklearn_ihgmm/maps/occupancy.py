@@ -15,7 +15,6 @@ components: ``benchmarks/bench_occupancy.py``).
 """
 
 import numpy as np
-from scipy.linalg import solve_triangular
 
 from .._checks import check_points, check_real, kernel_array
 from .._kernels.occupancy import grid_items, march
@@ -24,6 +23,7 @@ __all__ = ["GaussianOccupancy"]
 
 _MAX_CELLS = 1 << 22  # grid cells at most (32 MB of int64 starts)
 _MAX_ITEMS = 1 << 24  # listed (component, cell) pairs at most
+_CELL_FACTOR = 0.5  # grid cell over the median box's longest side
 
 
 class GaussianOccupancy:
@@ -71,38 +71,50 @@ class GaussianOccupancy:
         self.reach = check_real(reach, "reach (Mahalanobis distance)", positive=True)
         covs = 0.5 * (covs + covs.transpose(0, 2, 1))
         try:
-            chol = np.linalg.cholesky(covs)
+            chol = np.linalg.cholesky(covs) if K else np.zeros((0, 3, 3))
         except np.linalg.LinAlgError:
-            raise ValueError("covariances must be positive definite.") from None
-        inv = np.array([solve_triangular(c, np.eye(3), lower=True) for c in chol])
+            chol = np.full((K, 3, 3), np.nan)
+        if not np.all(np.isfinite(chol)) or np.any(np.diagonal(chol, axis1=1, axis2=2) <= 0):
+            raise ValueError("covariances must be positive definite.")
         self.masses, self.means, self.covariances, self.free = masses, means, covs, free
-        self._inv_chol = kernel_array(inv.reshape(K, 9)[:, [0, 3, 4, 6, 7, 8]])
-        det_sqrt = np.prod(np.diagonal(chol, axis1=1, axis2=2), axis=1)
-        self._coef = kernel_array(masses / ((2 * np.pi) ** 1.5 * det_sqrt))
-        self._occupied = kernel_array(~free)
-        self._means = kernel_array(means)
-        self._build_grid(np.sqrt(np.diagonal(covs, axis1=1, axis2=2)) * self.reach)
+        half = np.sqrt(np.diagonal(covs, axis1=1, axis2=2)) * self.reach
+        order = self._build_grid(means, half)  # the kernel's arrays in grid order
+        a, b, c = chol[order, 0, 0], chol[order, 1, 0], chol[order, 1, 1]
+        d, e, f = chol[order, 2, 0], chol[order, 2, 1], chol[order, 2, 2]
+        # the inverse of the lower triangle [[a, 0, 0], [b, c, 0], [d, e, f]], row by row
+        self._inv_chol = kernel_array(
+            np.c_[1 / a, -b / (a * c), 1 / c, (b * e - c * d) / (a * c * f), -e / (c * f), 1 / f]
+        )
+        self._coef = kernel_array(masses[order] / ((2 * np.pi) ** 1.5 * (a * c * f)))
+        self._occupied = kernel_array(~free[order])
+        self._means = kernel_array(means[order])
 
-    def _build_grid(self, half):
+    def _build_grid(self, means, half):
+        """Grid of the components' boxes; returns the components in grid order."""
         if half.shape[0] == 0:
             self._origin, self._cell = np.zeros(3), 1.0
             self._dims = np.ones(3, dtype=np.int64)
             self._starts, self._items = np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64)
-            return
-        lower, upper = self._means - half, self._means + half
+            return np.zeros(0, dtype=np.int64)
+        lower, upper = means - half, means + half
         origin = lower.min(axis=0)
         extent = upper.max(axis=0) - origin
-        cell = max(float(np.median(2 * half.max(axis=1))), float(extent.max()) / 1024, 1e-6)
+        # cells of half a typical box: a query meets few boxes, a box lists few cells
+        cell = max(_CELL_FACTOR * float(np.median(2 * half.max(axis=1))), 1e-6)
+        cell = max(cell, float(extent.max()) / 4096)
         while True:  # coarser until both the cells and the listed pairs fit
             dims = np.floor(extent / cell).astype(np.int64) + 1
             n_items = np.sum(np.prod(np.floor(2 * half / cell) + 2, axis=1))
             if np.prod(dims) <= _MAX_CELLS and n_items <= _MAX_ITEMS:
                 break
             cell *= 1.25
+        key = np.floor((means - origin) / cell).astype(np.int64)
+        order = np.lexsort((key[:, 2], key[:, 1], key[:, 0]))  # neighbours near in memory
         self._origin, self._cell, self._dims = kernel_array(origin), cell, dims
         self._starts, self._items = grid_items(
-            kernel_array(lower), kernel_array(upper), self._origin, cell, dims
+            kernel_array(lower[order]), kernel_array(upper[order]), self._origin, cell, dims
         )
+        return order
 
     # ------------------------------------------------------------ queries
     def _march(self, origins, directions, lengths, step, mode, below=0.0, above=1.0):
