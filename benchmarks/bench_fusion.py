@@ -4,7 +4,7 @@ For every data set (the shared TUM fr1/xyz 30 frames, ICL-NUIM 5 and Redwood 5 f
 with their poses, and a 100-frame sequence of the synthetic room: one lap of its camera
 path, then the same poses again with new sensor noise), each frame is fitted with
 ``IHGaussianMixture()`` on its 0.1 m voxel-filtered camera-frame points, moved with its
-camera-to-world pose and added to a :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap`
+camera-to-world pose and added to a :class:`~sklearn_ihgmm.GaussianMixtureMap`
 (models only, never points). The yardstick: all frames' world points together, voxel
 filtered at 0.1 m, scored with ``reconstruction_accuracy`` and the mean log-likelihood
 (``score``), and one ``IHGaussianMixture()`` refitted on them.

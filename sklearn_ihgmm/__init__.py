@@ -20,7 +20,7 @@ _PUBLIC = {
     "depth_to_points": "depth",
     "voxel_filter": "depth",
     "euclidean_segments": "segmentation",
-    "GaussianMixtureMap": "fusion",
+    "GaussianMixtureMap": "maps",
     "render_depth": "render",
     "register": "registration",
     "track": "registration",

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._frames import DepthFrame, _nearest, quaternion_to_matrix
+
 __all__ = ["read_rosbag", "rosbag_topics", "is_rosbag"]
 
 IMAGE = "sensor_msgs/msg/Image"
@@ -125,8 +127,6 @@ def _stamp(header):
 
 
 def _transform(t):
-    from .io import quaternion_to_matrix
-
     tr, q = t.transform.translation, t.transform.rotation
     return quaternion_to_matrix([tr.x, tr.y, tr.z], [q.x, q.y, q.z, q.w])
 
@@ -147,8 +147,6 @@ class _TfTree:
 
     def pose(self, frame, time):
         """Pose of ``frame`` in the root of its tree at ``time`` (nearest stamps), or None."""
-        from .io import _nearest
-
         frame = frame.lstrip("/")
         if frame not in self.edges:
             return None
@@ -206,7 +204,6 @@ def read_rosbag(path, topic=None, *, camera_info_topic=None, max_frames=None):
         other non-depth images.
     """
     from .camera import Intrinsics
-    from .io import DepthFrame
 
     if max_frames is not None and (
         isinstance(max_frames, bool)

@@ -627,7 +627,7 @@ def run_mesh(args):
 
 
 def run_fuse(args):
-    from .fusion import GaussianMixtureMap
+    from .maps import GaussianMixtureMap
     from .sequence import progress
 
     camera = None if is_bag(args.input) else camera_from_args(args)
@@ -715,7 +715,7 @@ def track_poses(frames, camera, to="map", report=None):
     """
     import warnings
 
-    from .fusion import GaussianMixtureMap
+    from .maps import GaussianMixtureMap
     from .registration import RegistrationWarning, track
 
     models = frame_models(frames, camera)
@@ -756,8 +756,8 @@ def run_track(args):
 def run_map(args):
     from ._estimator import IHGaussianMixture
     from .depth import DepthMapTransformer, voxel_filter
-    from .fusion import GaussianMixtureMap
     from .io import DepthFrame
+    from .maps import GaussianMixtureMap
     from .metrics import reconstruction_accuracy
     from .sequence import progress
 

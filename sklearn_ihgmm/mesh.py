@@ -97,7 +97,7 @@ def to_trimesh(model, n_sigma=3.0, color_by="weight", subdivisions=2):
     model : fitted mixture
         An :class:`~sklearn_ihgmm.IHGaussianMixture`, a
         :class:`sklearn.mixture.GaussianMixture` with full covariances, or a
-        :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap`.
+        :class:`~sklearn_ihgmm.GaussianMixtureMap`.
     n_sigma : float, default=3.0
         Mahalanobis radius of the ellipsoids (3: the ellipsoids of the
         reconstruction accuracy R).

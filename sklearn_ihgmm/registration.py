@@ -3,7 +3,7 @@
 :func:`register` finds the rigid motion ``x -> R x + t`` that carries a source
 mixture onto a target mixture; :func:`track` chains it over a sequence of frames
 (odometry). Either side may be a fitted :class:`~sklearn_ihgmm.IHGaussianMixture`,
-a :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap`, any object with full-covariance
+a :class:`~sklearn_ihgmm.GaussianMixtureMap`, any object with full-covariance
 ``weights_``, ``means_`` and ``covariances_``, or an ``(n, 3)`` point array (each
 point becomes a Gaussian with the covariance of its 20 nearest neighbours, as in
 generalized ICP).
@@ -497,7 +497,7 @@ def register(
     ----------
     source, target : fitted mixture or array-like of shape (n, 3)
         A fitted :class:`~sklearn_ihgmm.IHGaussianMixture`, a
-        :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap`, any object with 3-D
+        :class:`~sklearn_ihgmm.GaussianMixtureMap`, any object with 3-D
         full-covariance ``weights_``, ``means_`` and ``covariances_``, or a point
         array (each point becomes a Gaussian with the covariance of its 20 nearest
         neighbours plus 1 mm^2).
@@ -768,7 +768,7 @@ def track(frames, *, map=None, initial_pose=None, return_results=False, **option
     Each frame is registered to the previous one (``map=None``), from the
     constant-velocity prediction (the previous relative motion), or to a growing
     map in the world frame: ``map`` is then an empty
-    :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap` (or any object with
+    :class:`~sklearn_ihgmm.GaussianMixtureMap` (or any object with
     ``add(model, pose=...)`` and the mixture attributes), to which every frame
     is added at its pose.
 

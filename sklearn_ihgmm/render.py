@@ -127,7 +127,7 @@ def render_depth(
     model : fitted mixture
         An :class:`~sklearn_ihgmm.IHGaussianMixture`, a
         :class:`sklearn.mixture.GaussianMixture` with full covariances, or a
-        :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap`; 3-D, in the world frame
+        :class:`~sklearn_ihgmm.GaussianMixtureMap`; 3-D, in the world frame
         (the camera frame if ``pose`` is None).
     fx, fy, cx, cy : float
         Pinhole intrinsics in pixels; or give ``intrinsics`` instead.

@@ -297,7 +297,7 @@ def _float_part():
 
 
 def _map_part():
-    from .fusion import GaussianMixtureMap
+    from .maps import GaussianMixtureMap
 
     seq, camera = _sequence()
     fused = GaussianMixtureMap(intrinsics=camera)

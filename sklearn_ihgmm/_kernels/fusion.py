@@ -1,6 +1,6 @@
 """The merge test of GaussianMixtureMap(merge="criterion") for the built-in criteria.
 
-``merge_scores`` is :func:`sklearn_ihgmm.fusion.criterion_prefers_merge` in one kernel:
+``merge_scores`` is :func:`sklearn_ihgmm.maps.criterion_prefers_merge` in one kernel:
 the two parts' proxy points (a fixed pattern scaled by each part's covariance), the
 pair and the merged Gaussian as candidates, and their E, AIC or BIC scores, with the
 candidates standing for the parts' masses. Same numbers as the Python path, which

@@ -3,7 +3,7 @@
 A robot sends the components that an ``add`` created or changed (and the ids of any it
 removed) instead of the whole map; the receiver applies them to its copy of the older
 map and holds exactly the sender's map (:meth:`GaussianMixtureMap.delta
-<sklearn_ihgmm.fusion.GaussianMixtureMap.delta>` and ``apply_delta``).
+<sklearn_ihgmm.GaussianMixtureMap.delta>` and ``apply_delta``).
 
 Layout
 ------
@@ -49,9 +49,9 @@ import zlib
 
 import numpy as np
 
-from . import _wire
+from .. import _wire
 
-__all__ = ["encode", "decode", "state_digest", "RECORD_BYTES", "HEADER_SIZE"]
+__all__ = ["encode", "decode", "apply", "state_digest", "RECORD_BYTES", "HEADER_SIZE"]
 
 _BODY_HEADER = struct.Struct("<IIIIIIdII")
 #: Bytes of a delta before its records: the wire header and the body's header.
@@ -191,3 +191,52 @@ def decode(blob):
         covariances=covs,
         removed=removed,
     )
+
+
+def apply(fields, ids, masses, means, covariances, changed):
+    """A map's state after a decoded delta, or a ValueError (the arguments untouched).
+
+    ``fields`` is what :func:`decode` returned; the other arguments are the map's
+    ids (ascending), masses, means, covariances and the version that last wrote each
+    component. Returns new ``(ids, masses, means, covariances, changed, digest)``
+    arrays, ``digest`` being :func:`state_digest` of the new state, which must be the
+    sender's.
+    """
+    f = fields
+    ids, masses, means, covs = (a.copy() for a in (ids, masses, means, covariances))
+    changed = changed.copy()
+    if f["removed"].shape[0]:
+        gone = np.isin(ids, f["removed"])
+        if gone.sum() != f["removed"].shape[0]:
+            raise ValueError("Map delta removes a component this map does not hold.")
+        ids, masses, means, covs, changed = (a[~gone] for a in (ids, masses, means, covs, changed))
+    pos = np.searchsorted(ids, f["ids"])
+    known = (
+        (pos < ids.shape[0]) & (ids[np.minimum(pos, max(ids.shape[0] - 1, 0))] == f["ids"])
+        if ids.shape[0]
+        else np.zeros(0, bool)
+    )
+    known = known if ids.shape[0] else np.zeros(f["ids"].shape[0], dtype=bool)
+    masses[pos[known]] = f["masses"][known]
+    means[pos[known]] = f["means"][known]
+    covs[pos[known]] = f["covariances"][known]
+    changed[pos[known]] = f["new_version"]
+    fresh = ~known
+    if fresh.any() and ids.shape[0] and f["ids"][fresh].min() <= ids.max():
+        raise ValueError("Map delta adds a component id that this map already used.")
+    ids = np.r_[ids, f["ids"][fresh]]
+    order = np.argsort(ids, kind="stable")
+    ids = ids[order]
+    masses = np.r_[masses, f["masses"][fresh]][order]
+    means = np.concatenate([means, f["means"][fresh]])[order]
+    covs = np.concatenate([covs, f["covariances"][fresh]])[order]
+    changed = np.r_[changed, np.full(int(fresh.sum()), f["new_version"])][order]
+    if ids.shape[0] == 0:
+        raise ValueError("Map delta would leave the map without components.")
+    digest = state_digest(ids, masses, means, covs, f["n_frames"], f["n_merged"], f["mass_total"])
+    if digest != f["new_digest"]:
+        raise ValueError(
+            "Map delta does not reproduce the sender's map (digest "
+            f"{digest:#010x}, expected {f['new_digest']:#010x})."
+        )
+    return ids, masses, means, covs, changed, digest
