@@ -555,23 +555,60 @@ def _chol3(C, L):
 
 @njit
 def candidate_pairs(means, covs, map_means, map_covs, threshold):
-    """(new, map, distance) of the pairs within the Bhattacharyya ``threshold``.
+    """(new, map, distance) of the pairs within the Bhattacharyya ``threshold``, over
+    every pair (the brute force that the map's spatial index replaces).
 
     A pair is tested only within the bound ``|delta|^2 <= 4 t (tr Sigma_1 + tr Sigma_2)``
     (the trace bounds the largest eigenvalue, so no pair within the threshold is
     missed). Sorted by new component, then nearest first, then lowest map index.
     """
+    indptr, rows = bound_pairs(means, covs, map_means, map_covs, threshold)
+    return pair_distances(means, covs, map_means, map_covs, threshold, indptr, rows)
+
+
+@njit
+def bound_pairs(means, covs, map_means, map_covs, threshold):
+    """For each new component ``j``, the map components ``i`` within the bound
+    ``|delta|^2 <= 4 t (tr Sigma_j + tr Sigma_i) (1 + 1e-9)``, ascending, as CSR
+    (indptr, indices): every pair tested
+    (``_kernels.spatial.pair_rows`` finds the same with the map's grid)."""
     n, m = means.shape[0], map_means.shape[0]
-    L = np.zeros((3, 3))
-    tr_new = np.empty(n)
-    ld_new = np.empty(n)
-    for j in range(n):
-        tr_new[j] = covs[j, 0, 0] + covs[j, 1, 1] + covs[j, 2, 2]
-        ld_new[j] = _chol3(covs[j], L)
     tr_map = np.empty(m)
-    ld_map = np.full(m, np.nan)  # computed when a pair first needs it
     for i in range(m):
         tr_map[i] = map_covs[i, 0, 0] + map_covs[i, 1, 1] + map_covs[i, 2, 2]
+    indptr = np.empty(n + 1, dtype=np.int64)
+    indptr[0] = 0
+    cap = 64
+    out = np.empty(cap, dtype=np.int64)
+    count = 0
+    for j in range(n):
+        mx, my, mz = means[j, 0], means[j, 1], means[j, 2]
+        tj = covs[j, 0, 0] + covs[j, 1, 1] + covs[j, 2, 2]
+        for i in range(m):
+            dx, dy, dz = map_means[i, 0] - mx, map_means[i, 1] - my, map_means[i, 2] - mz
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 > 4.0 * threshold * (tj + tr_map[i]) * (1 + 1e-9):
+                continue
+            if count == cap:
+                cap *= 2
+                out = np.concatenate((out, np.empty(cap - count, dtype=np.int64)))
+            out[count] = i
+            count += 1
+        indptr[j + 1] = count
+    return indptr, out[:count]
+
+
+@njit
+def pair_distances(means, covs, map_means, map_covs, threshold, indptr, rows):
+    """(new, map, distance) of the pairs within the Bhattacharyya ``threshold`` among
+    the candidates ``rows[indptr[j]:indptr[j + 1]]`` of each new component ``j``
+    (ascending map indices). Sorted by new component, then nearest first, then
+    lowest map index."""
+    n = means.shape[0]
+    L = np.zeros((3, 3))
+    ld_new = np.empty(n)
+    for j in range(n):
+        ld_new[j] = _chol3(covs[j], L)
     cap = 64
     out_new = np.empty(cap, dtype=np.int64)
     out_map = np.empty(cap, dtype=np.int64)
@@ -581,15 +618,12 @@ def candidate_pairs(means, covs, map_means, map_covs, threshold):
     delta = np.empty(3)
     y = np.empty(3)
     for j in range(n):
-        mx, my, mz, tj = means[j, 0], means[j, 1], means[j, 2], tr_new[j]
-        for i in range(m):
+        mx, my, mz = means[j, 0], means[j, 1], means[j, 2]
+        for p in range(indptr[j], indptr[j + 1]):
+            i = rows[p]
             dx, dy, dz = map_means[i, 0] - mx, map_means[i, 1] - my, map_means[i, 2] - mz
-            d2 = dx * dx + dy * dy + dz * dz
-            if d2 > 4.0 * threshold * (tj + tr_map[i]) * (1 + 1e-9):
-                continue
             delta[0], delta[1], delta[2] = dx, dy, dz
-            if ld_map[i] != ld_map[i]:
-                ld_map[i] = _chol3(map_covs[i], L)
+            ld_map = _chol3(map_covs[i], L)
             for a in range(3):
                 for b in range(3):
                     cov[a, b] = 0.5 * (map_covs[i, a, b] + covs[j, a, b])
@@ -601,7 +635,7 @@ def candidate_pairs(means, covs, map_means, map_covs, threshold):
                     s -= L[a, b] * y[b]
                 y[a] = s / L[a, a]
                 maha += y[a] * y[a]
-            dist = max(maha / 8.0 + 0.5 * logdet - 0.25 * (ld_map[i] + ld_new[j]), 0.0)
+            dist = max(maha / 8.0 + 0.5 * logdet - 0.25 * (ld_map + ld_new[j]), 0.0)
             if dist > threshold:
                 continue
             if count == cap:
