@@ -36,6 +36,7 @@ _AXIS_MASK = (1 << _AXIS_BITS) - 1
 _COORD_LIMIT = 2.0**60  # cell coordinates clamped here (a monotone map: no cell missed)
 _SPAN_LIMIT = float(1 << _AXIS_BITS)  # cells per axis a query may span before it scans
 _MARGIN = 1e-9  # relative widening of every query box: floating-point rounding
+_PROBE = 4.0  # pair tests that cost as much as the probe of a cell
 _HASH = -7046029254386353131  # 0x9E3779B97F4A7C15 as an int64 (Fibonacci hashing)
 
 
@@ -338,32 +339,89 @@ def near_rows(keys, nxt, table, level_scale, level_count, means, covs, n, points
 
 
 @njit
+def _gather(keys, nxt, table, level_scale, level_count, lo, hi, factor, n):
+    """Sorted indices of the components in the cells of the box [lo, hi] widened at
+    each level ``L`` by ``factor * level_scale[L]`` (each cell, so each component,
+    once)."""
+    out = np.empty(64, dtype=np.int64)
+    count = 0
+    mask = table.shape[0] - 1
+    side = CELL
+    for level in range(N_LEVELS):
+        if level_count[level] > 0:
+            reach = factor * level_scale[level]
+            x0, x1, _ = _span(lo, hi, reach, side, 0)
+            y0, y1, _ = _span(lo, hi, reach, side, 1)
+            z0, z1, _ = _span(lo, hi, reach, side, 2)
+            for cx in range(x0, x1 + 1):
+                for cy in range(y0, y1 + 1):
+                    for cz in range(z0, z1 + 1):
+                        key = _pack(level, cx, cy, cz)
+                        h = _hash(key, mask)
+                        while table[h] >= 0 and keys[table[h]] != key:
+                            h = (h + 1) & mask
+                        i = table[h]
+                        while i >= 0:
+                            out = _grow(out, count)
+                            out[count] = i
+                            count += 1
+                            i = nxt[i]
+        side *= 2.0
+    return _sorted(out, count)
+
+
+@njit
 def pair_rows(keys, nxt, table, level_scale, level_count, map_means, map_covs, n, means, covs, t):
     """For each new component ``j``, the sorted map indices ``i`` of the pairs within
     ``candidate_pairs``' bound ``|delta|^2 <= 4 t (tr Sigma_j + tr Sigma_i) (1 + 1e-9)``
     (the same expression), as CSR: (indptr, indices).
 
-    The bound implies ``|delta| <= sqrt(4 t (1 + 1e-9)) (sqrt(tr_j) + sqrt(tr_i))``,
-    and every scale at level ``L`` is at most ``level_scale[L]``: the cells within
-    that reach hold every such pair.
+    The bound implies ``|delta| <= f (sqrt(tr_j) + sqrt(tr_i))``,
+    ``f = sqrt(4 t (1 + 1e-9))``, and every scale at level ``L`` is at most
+    ``level_scale[L]``: the cells within that reach of the new components hold every
+    such pair. They are gathered once for the whole frame (the box of all its
+    components' reaches) or, when that box spans more cells than the components' own
+    boxes together, component by component; every map component when either would
+    visit more cells than a quarter of the pairs (a cell's probe costs about four
+    pair tests).
     """
     k = means.shape[0]
+    f = np.sqrt(4.0 * t * (1 + 1e-9)) * (1 + _MARGIN)
+    tr_new = np.empty(k)
+    lo = np.empty(3)
+    lo_all = np.empty(3)
+    hi_all = np.empty(3)
+    for c in range(3):
+        lo_all[c], hi_all[c] = np.inf, -np.inf
+    each = 0.0
+    for j in range(k):
+        tr_new[j] = covs[j, 0, 0] + covs[j, 1, 1] + covs[j, 2, 2]
+        e = f * np.sqrt(tr_new[j])
+        for c in range(3):
+            lo[c] = means[j, c]
+            lo_all[c] = min(lo_all[c], means[j, c] - e)
+            hi_all[c] = max(hi_all[c], means[j, c] + e)
+        each += _visit_cost(level_scale, level_count, lo, lo, f, e)
+    whole = _visit_cost(level_scale, level_count, lo_all, hi_all, f, 0.0)
+    scan = min(whole, each) > n * k / _PROBE
+    if scan:
+        rows = np.arange(n)
+    elif whole <= each:
+        rows = _gather(keys, nxt, table, level_scale, level_count, lo_all, hi_all, f, n)
+    else:
+        rows = np.empty(0, dtype=np.int64)
     indptr = np.empty(k + 1, dtype=np.int64)
     indptr[0] = 0
     out = np.empty(64, dtype=np.int64)
     count = 0
-    lo = np.empty(3)
-    f = np.sqrt(4.0 * t * (1 + 1e-9)) * (1 + _MARGIN)
     mask = table.shape[0] - 1
     for j in range(k):
         first = count
         mx, my, mz = means[j, 0], means[j, 1], means[j, 2]
-        tj = covs[j, 0, 0] + covs[j, 1, 1] + covs[j, 2, 2]
-        for c in range(3):
-            lo[c] = means[j, c]
-        extra = f * np.sqrt(tj)
-        if _visit_cost(level_scale, level_count, lo, lo, f, extra) > n:
-            for i in range(n):  # in ascending order already
+        tj = tr_new[j]
+        if scan or whole <= each:  # the gathered rows, ascending
+            for q in range(rows.shape[0]):
+                i = rows[q]
                 dx = map_means[i, 0] - mx
                 dy = map_means[i, 1] - my
                 dz = map_means[i, 2] - mz
@@ -375,6 +433,9 @@ def pair_rows(keys, nxt, table, level_scale, level_count, map_means, map_covs, n
                     count += 1
             indptr[j + 1] = count
             continue
+        for c in range(3):
+            lo[c] = means[j, c]
+        extra = f * np.sqrt(tj)
         side = CELL
         for level in range(N_LEVELS):
             if level_count[level] > 0:
