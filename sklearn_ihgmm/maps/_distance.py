@@ -80,16 +80,21 @@ def gaussian_distance(means1, covariances1, means2, covariances2, distance="hell
     return float(d[0]) if single else d
 
 
-def pairs_within(means, covs, map_means, map_covs, threshold):
+def pairs_within(means, covs, map_means, map_covs, threshold, index=None):
     """(new, map, distance) of the pairs within the Bhattacharyya threshold.
 
-    Sorted by new component, then nearest first, then lowest map index.
+    Sorted by new component, then nearest first, then lowest map index. ``index``,
+    the map's :class:`~sklearn_ihgmm.maps._index.SpatialIndex` (3-D), finds the same
+    pairs in the same order without testing every pair; None tests every pair.
     """
-    from .._kernels.fusion import candidate_pairs
+    from .._kernels.fusion import candidate_pairs, pair_distances
 
     if means.shape[1] != 3:
         return _pairs_within_numpy(means, covs, map_means, map_covs, threshold)
-    return candidate_pairs(means, covs, map_means, map_covs, float(threshold))
+    if index is None:
+        return candidate_pairs(means, covs, map_means, map_covs, float(threshold))
+    indptr, rows = index.pairs(map_means, map_covs, means, covs, threshold)
+    return pair_distances(means, covs, map_means, map_covs, float(threshold), indptr, rows)
 
 
 def _pairs_within_numpy(means, covs, map_means, map_covs, threshold):

@@ -19,7 +19,9 @@ from .._wire import nbytes as _wire_nbytes
 from .._wire import to_bytes as _wire_to_bytes
 from ..camera import Intrinsics
 from . import _delta
-from ._distance import _DISTANCES
+from ._digest import StateDigest
+from ._distance import _DISTANCES, pairs_within
+from ._index import SpatialIndex
 from ._merge import merge_by_criterion, merge_nearest
 from ._weights import surface_weights
 
@@ -28,9 +30,23 @@ __all__ = ["GaussianMixtureMap"]
 _DEFAULT_HELLINGER = {"nearest": 0.9, "criterion": 0.999}
 _MERGES = ("criterion", "nearest")
 _WEIGHTS = ("mass", "surface")
+_ROWS = ("_masses", "_means", "_covs", "_ids", "_changed")  # the state: a row per component
 _EMPTY_DIGEST = _delta.state_digest(
     np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), 0, 0, 0.0
 )
+
+
+def _three_sigma_boxes(means, covs):
+    """Each component's 3-sigma box: mean -+ 3 sqrt(diag(covariance))."""
+    ext = 3.0 * np.sqrt(np.diagonal(covs, axis1=1, axis2=2))
+    return means - ext, means + ext
+
+
+def _read_only(a):
+    """A read-only view (the map's own rows: no copy)."""
+    view = a.view()
+    view.flags.writeable = False
+    return view
 
 
 class GaussianMixtureMap(BaseEstimator):
@@ -112,6 +128,8 @@ class GaussianMixtureMap(BaseEstimator):
     (2, True)
     """
 
+    _use_index = True  # False: every pair tested, as before the index (the tests' reference)
+
     # add()'s keywords are not metadata to route (no set_partial_fit_request)
     __metadata_request__partial_fit = {
         "pose": metadata_routing.UNUSED,
@@ -185,7 +203,7 @@ class GaussianMixtureMap(BaseEstimator):
     @property
     def masses_(self):
         self._check_started()
-        return self._masses.copy()
+        return _read_only(self._masses)
 
     @property
     def weights_(self):
@@ -216,12 +234,12 @@ class GaussianMixtureMap(BaseEstimator):
     @property
     def means_(self):
         self._check_started()
-        return self._means.copy()
+        return _read_only(self._means)
 
     @property
     def covariances_(self):
         self._check_started()
-        return self._covs.copy()
+        return _read_only(self._covs)
 
     @property
     def n_components_(self):
@@ -241,7 +259,9 @@ class GaussianMixtureMap(BaseEstimator):
             from .._estimator import IHGaussianMixture
 
             cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
-            self._model = fitted_from_params(cls, self._weights(), self._means, self._covs)
+            self._model = fitted_from_params(
+                cls, self._weights(), self._means.copy(), self._covs.copy()
+            )
             self._model_weights = key
         return self._model
 
@@ -258,6 +278,192 @@ class GaussianMixtureMap(BaseEstimator):
         """
         self._check_started()
         return _wire_to_bytes(self.weights_, self._means, self._covs, precision=precision)
+
+    # -------------------------------------------------------------- regions
+    def components_in_box(self, lower, upper):
+        """Indices of the components whose 3-sigma box meets a box.
+
+        A component's 3-sigma box is ``mean +- 3 sqrt(diag(covariance))``, the box
+        around its 3-sigma ellipsoid. Found with the map's spatial index in time
+        that depends on what is near the box, not on the size of the map.
+
+        Parameters
+        ----------
+        lower, upper : array-like of shape (n_features,)
+            Corners of the closed, axis-aligned box: finite, ``lower <= upper``.
+
+        Returns
+        -------
+        indices : ndarray of shape (n_found,), int64
+            Ascending indices into ``means_``, ``covariances_`` and ``masses_``;
+            empty when no component meets the box.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_ihgmm.maps import GaussianMixtureMap
+        >>> covs = np.tile(np.eye(3) * 0.01, (3, 1, 1))  # 3-sigma boxes: 0.3 m each way
+        >>> gmap = GaussianMixtureMap().add_components(
+        ...     [1.0, 1.0, 1.0], [[0, 0, 0], [2, 0, 0], [5, 0, 0]], covs)
+        >>> gmap.components_in_box([1.0, -1.0, -1.0], [1.8, 1.0, 1.0]).tolist()
+        [1]
+        """
+        self._check_started()
+        lower, upper = self._box(lower, upper)
+        if self._means.shape[1] == 3:
+            return self._spatial_index().box(self._means, self._covs, lower, upper)
+        lo, hi = _three_sigma_boxes(self._means, self._covs)
+        return np.flatnonzero(np.all((lo <= upper) & (hi >= lower), axis=1))
+
+    def crop(self, lower, upper):
+        """The part of the map whose components meet a box, as a fitted mixture.
+
+        Parameters
+        ----------
+        lower, upper : array-like of shape (n_features,)
+            Corners of the closed, axis-aligned box (see :meth:`components_in_box`).
+
+        Returns
+        -------
+        model : IHGaussianMixture
+            A fitted mixture of the components :meth:`components_in_box` finds, in
+            its order (the ``estimator``'s class, as ``model_``). Its
+            ``weights_`` are their masses over their total (``weights="surface"``:
+            their surface weights among themselves), and ``masses_`` holds the
+            map's masses, so that ``GaussianMixtureMap().add(crop)`` counts the points
+            they stand for.
+
+        Raises
+        ------
+        ValueError
+            No component meets the box (a mixture needs one), or a bad box.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_ihgmm.maps import GaussianMixtureMap
+        >>> covs = np.tile(np.eye(3) * 0.01, (3, 1, 1))
+        >>> gmap = GaussianMixtureMap().add_components(
+        ...     [1.0, 3.0, 4.0], [[0, 0, 0], [2, 0, 0], [5, 0, 0]], covs)
+        >>> part = gmap.crop([-1.0, -1.0, -1.0], [2.0, 1.0, 1.0])
+        >>> part.masses_.tolist(), part.weights_.tolist()
+        ([1.0, 3.0], [0.25, 0.75])
+        """
+        rows = self.components_in_box(lower, upper)
+        if rows.shape[0] == 0:
+            raise ValueError(
+                f"The box from {np.asarray(lower, float).tolist()} to "
+                f"{np.asarray(upper, float).tolist()} meets no component of the map: "
+                "there is no mixture to crop (components_in_box is empty there)."
+            )
+        masses, means, covs = self._masses[rows], self._means[rows], self._covs[rows]
+        if self.weights == "surface":
+            weights = surface_weights(masses, means, covs, self._grid())
+        else:
+            weights = masses / masses.sum()
+        from .._estimator import IHGaussianMixture
+
+        cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
+        model = fitted_from_params(cls, weights, means, covs)
+        model.masses_ = masses
+        return model
+
+    def components_near(self, points, radius):
+        """For each point, the components whose 3-sigma box lies within ``radius``.
+
+        A component is near a point when the distance from the point to its 3-sigma
+        box (``mean +- 3 sqrt(diag(covariance))``; 0 inside it) is at most
+        ``radius``: the components a sphere of that radius around the point meets,
+        measured by their boxes.
+
+        Parameters
+        ----------
+        points : array-like of shape (n_points, n_features) or (n_features,)
+            Finite query points (one point for a 1-D array).
+        radius : float
+            Finite, at least 0.
+
+        Returns
+        -------
+        indptr : ndarray of shape (n_points + 1,), int64
+        indices : ndarray of shape (indptr[-1],), int64
+            CSR layout, as in :class:`scipy.sparse.csr_array`: the components near
+            point ``p`` are ``indices[indptr[p]:indptr[p + 1]]``, ascending
+            (``np.split(indices, indptr[1:-1])`` gives one array per point).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_ihgmm.maps import GaussianMixtureMap
+        >>> covs = np.tile(np.eye(3) * 0.01, (3, 1, 1))  # boxes 0.3 m each way
+        >>> gmap = GaussianMixtureMap().add_components(
+        ...     [1.0, 1.0, 1.0], [[0, 0, 0], [2, 0, 0], [5, 0, 0]], covs)
+        >>> indptr, indices = gmap.components_near([[1.0, 0, 0], [4.0, 0, 0]], 0.75)
+        >>> [a.tolist() for a in np.split(indices, indptr[1:-1])]
+        [[0, 1], [2]]
+        """
+        self._check_started()
+        d = self._means.shape[1]
+        try:
+            pts = np.asarray(points, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"points must be an array of shape (n_points, {d}) of numbers; "
+                f"got {points!r:.80}."
+            ) from None
+        pts = pts[None] if pts.ndim == 1 else pts
+        if pts.ndim != 2 or pts.shape[1] != d:
+            raise ValueError(
+                f"points must have shape (n_points, {d}) or ({d},), one coordinate per "
+                f"axis of the map; got {np.shape(points)}."
+            )
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("points must be finite (no NaN or inf).")
+        if (
+            isinstance(radius, bool)
+            or not isinstance(radius, Real)
+            or not np.isfinite(radius)
+            or radius < 0
+        ):
+            raise ValueError(f"radius must be a finite number >= 0; got {radius!r}.")
+        pts = np.ascontiguousarray(pts)
+        if d == 3:
+            return self._spatial_index().near(self._means, self._covs, pts, float(radius))
+        lo, hi = _three_sigma_boxes(self._means, self._covs)
+        found = []
+        for p in pts:
+            gap = np.maximum(np.maximum(lo - p, 0.0), p - hi)
+            found.append(np.flatnonzero((gap * gap).sum(axis=1) <= radius * radius))
+        indptr = np.zeros(len(found) + 1, dtype=np.int64)
+        indptr[1:] = np.cumsum([f.shape[0] for f in found])
+        return indptr, np.concatenate(found).astype(np.int64)
+
+    def _box(self, lower, upper):
+        """The box's corners as float arrays, or a ValueError naming the bad one."""
+        d = self._means.shape[1]
+        corners = []
+        for name, value in (("lower", lower), ("upper", upper)):
+            try:
+                a = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"{name} must be an array of {d} numbers; got {value!r:.80}."
+                ) from None
+            if a.shape != (d,):
+                raise ValueError(
+                    f"{name} must have shape ({d},), one coordinate per axis of the map; "
+                    f"got {a.shape}."
+                )
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"{name} must be finite (no NaN or inf); got {a.tolist()}.")
+            corners.append(np.ascontiguousarray(a))
+        lower, upper = corners
+        if np.any(lower > upper):
+            raise ValueError(
+                f"lower must be at most upper on every axis; got lower {lower.tolist()}, "
+                f"upper {upper.tolist()}."
+            )
+        return lower, upper
 
     # --------------------------------------------------------------- deltas
     @property
@@ -375,13 +581,14 @@ class GaussianMixtureMap(BaseEstimator):
         # every check passed: commit
         if not hasattr(self, "_masses"):
             self._reset_state(d)
-        self._ids, self._masses, self._means, self._covs, self._changed = (
-            ids,
-            masses,
-            means,
-            covs,
-            changed,
-        )
+        n_old, index = self._masses.shape[0], self._index
+        self._set_rows(dict(zip(_ROWS, (masses, means, covs, ids, changed))))
+        self._digest_state = StateDigest(ids, masses, means, covs)
+        self._index = None  # rebuilt on first use, unless the rows kept their places:
+        if index is not None and not f["removed"].shape[0]:
+            index.move(means, covs, np.flatnonzero(changed[:n_old] == f["new_version"]))
+            index.extend(means, covs, ids.shape[0])
+            self._index = index
         for i in f["removed"]:
             self._removed[int(i)] = f["new_version"]
         self._next_id = max(self._next_id, int(ids.max()) + 1)
@@ -528,41 +735,114 @@ class GaussianMixtureMap(BaseEstimator):
             raise ValueError(
                 f"The frame has {means.shape[1]} features; the map has {self._means.shape[1]}."
             )
-        saved = (self._masses.copy(), self._means.copy(), self._covs.copy())
-        try:  # a criterion that raises leaves the map as it was
-            if self._masses.shape[0] == 0:
-                target = np.full(masses.shape[0], -1, dtype=np.int64)
-            elif self.merge == "nearest":
-                target = merge_nearest(self._state(), masses, means, covs, threshold)
-            else:
-                criterion, grid = self._criterion()
-                target = merge_by_criterion(
-                    self._state(), masses, means, covs, threshold, criterion, grid
-                )
-        except BaseException:
-            self._masses, self._means, self._covs = saved
-            raise
+        means, covs = np.ascontiguousarray(means), np.ascontiguousarray(covs)
+        target = np.full(masses.shape[0], -1, dtype=np.int64)
+        touched = np.zeros(0, dtype=np.int64)
+        saved = (self._masses[touched], self._means[touched], self._covs[touched])
+        if self._masses.shape[0]:
+            index = self._spatial_index() if self._use_index else None
+            cand_new, cand_map, _ = pairs_within(
+                means, covs, self._means, self._covs, threshold, index
+            )
+            # the merges write only rows among the pairs: their rollback, and the old
+            # bytes of the digest's patch
+            touched = np.unique(cand_map)
+            saved = (self._masses[touched], self._means[touched], self._covs[touched])
+            try:  # a criterion that raises leaves the map as it was
+                if self.merge == "nearest":
+                    target = merge_nearest(self._state(), masses, means, covs, (cand_new, cand_map))
+                else:
+                    criterion, grid = self._criterion()
+                    target = merge_by_criterion(
+                        self._state(), masses, means, covs, (cand_new, cand_map), criterion, grid
+                    )
+            except BaseException:
+                self._masses[touched], self._means[touched], self._covs[touched] = saved
+                raise
         new = target < 0
         n_new = int(new.sum())
+        merged_into = np.unique(target[~new])
         self._version += 1
-        self._changed[np.unique(target[~new])] = self._version
-        self._masses = np.concatenate([self._masses, masses[new]])
-        self._means = np.concatenate([self._means, means[new]])
-        self._covs = np.concatenate([self._covs, covs[new]])
-        self._ids = np.concatenate([self._ids, np.arange(self._next_id, self._next_id + n_new)])
-        self._changed = np.concatenate([self._changed, np.full(n_new, self._version)])
+        self._changed[merged_into] = self._version
+        self._append_rows(
+            masses[new],
+            means[new],
+            covs[new],
+            np.arange(self._next_id, self._next_id + n_new),
+            np.full(n_new, self._version),
+        )
         self._next_id += n_new
         self._n_merged += int((~new).sum())
         self._n_frames += 1
         self._frame_mass_total += float(masses.sum())
+        where = np.searchsorted(touched, merged_into)
+        self._digest_state.update(
+            merged_into, tuple(a[where] for a in saved), self._ids, *self._state()
+        )
         self._digests[self._version] = self._digest()
+        if self._index is not None:
+            self._index.move(self._means, self._covs, merged_into)
+            self._index.extend(self._means, self._covs, self._masses.shape[0])
         self._model = self._surface = None
         return self
 
+    def _set_rows(self, buffers):
+        """The state's arrays (``_ROWS``: their first rows filled, the others room to
+        grow); the attributes are views of the filled rows."""
+        self._buffers = buffers
+        for name in _ROWS:
+            setattr(self, name, buffers[name])
+
+    def _append_rows(self, *rows):
+        """Append rows to the state (``_ROWS`` order), doubling the capacity when full:
+        amortised time per row, no copy of the map per frame."""
+        n, k = self._masses.shape[0], rows[0].shape[0]
+        capacity = self._buffers["_ids"].shape[0]
+        if n + k > capacity:
+            while capacity < n + k:
+                capacity = max(16, 2 * capacity)
+            for name in _ROWS:
+                old = self._buffers[name]
+                grown = np.empty((capacity,) + old.shape[1:], dtype=old.dtype)
+                grown[:n] = old[:n]
+                self._buffers[name] = grown
+        for name, part in zip(_ROWS, rows):
+            self._buffers[name][n : n + k] = part
+            setattr(self, name, self._buffers[name][: n + k])
+
+    def _spatial_index(self):
+        """The map's spatial index (3-D maps), built on first use."""
+        if self._index is None and self._means.shape[1] == 3:
+            self._index = SpatialIndex.build(self._means, self._covs, self._masses.shape[0])
+        return self._index
+
+    def __getstate__(self):
+        state = dict(super().__getstate__())  # a copy: Python 3.11's is __dict__ itself
+        state.pop("_buffers", None)  # the views pickle as arrays of their rows only
+        if state.get("_index") is not None:
+            state["_index"] = state["_index"].trimmed()
+        return state
+
+    def __setstate__(self, state):
+        super().__setstate__(state)
+        if hasattr(self, "_masses"):  # the pickled rows are the state, without room
+            self.__dict__.setdefault("_index", None)
+            self._set_rows({name: np.ascontiguousarray(getattr(self, name)) for name in _ROWS})
+            if "_digest_state" not in state:  # pickled before the incremental digest
+                self._digest_state = StateDigest(self._ids, *self._state())
+
     def _reset_state(self, d):
-        self._masses, self._means, self._covs = np.zeros(0), np.zeros((0, d)), np.zeros((0, d, d))
-        self._ids = np.zeros(0, dtype=np.int64)  # stable id of each component, ascending
-        self._changed = np.zeros(0, dtype=np.int64)  # version that last wrote each one
+        self._set_rows(
+            dict(
+                _masses=np.zeros(0),
+                _means=np.zeros((0, d)),
+                _covs=np.zeros((0, d, d)),
+                _ids=np.zeros(0, dtype=np.int64),  # stable id of each component, ascending
+                _changed=np.zeros(0, dtype=np.int64),  # version that last wrote each one
+            )
+        )
+        self._digest_state = StateDigest(self._ids, self._masses, self._means, self._covs)
+        self._index = None  # the SpatialIndex, built on first use
         self._next_id, self._version = 0, 0
         self._n_frames, self._frame_mass_total, self._n_merged = 0, 0.0, 0
         self._removed = {}  # id -> version that removed it
@@ -570,15 +850,8 @@ class GaussianMixtureMap(BaseEstimator):
         self._model = self._surface = None
 
     def _digest(self):
-        return _delta.state_digest(
-            self._ids,
-            self._masses,
-            self._means,
-            self._covs,
-            self._n_frames,
-            self._n_merged,
-            self._frame_mass_total,
-        )
+        """``_delta.state_digest`` of the state, from the CRCs kept up to date."""
+        return self._digest_state.value(self._n_frames, self._n_merged, self._frame_mass_total)
 
     def _state(self):
         """The arrays the merge rules change in place."""

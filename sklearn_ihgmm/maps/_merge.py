@@ -11,7 +11,6 @@ import numpy as np
 
 from .._checks import check_mixture
 from .._kernels.fusion import PROXY_PAIR
-from ._distance import pairs_within
 from ._patterns import pattern_table, unit_pattern
 
 __all__ = [
@@ -221,15 +220,17 @@ def _kernel_codes():
 _KERNEL_CODES = _kernel_codes()
 
 
-def merge_nearest(state, masses, means, covs, threshold):
+def merge_nearest(state, masses, means, covs, pairs):
     """GMMap's rule: each new Gaussian into its nearest map component, moment matched.
 
-    ``state`` is the map's (masses, means, covariances), changed in place; returns
-    each new Gaussian's map component, or -1 for one to append.
+    ``state`` is the map's (masses, means, covariances), changed in place (only its
+    rows among the pairs); ``pairs`` the (new, map) candidate pairs within the
+    threshold, nearest first (:func:`~sklearn_ihgmm.maps._distance.pairs_within`).
+    Returns each new Gaussian's map component, or -1 for one to append.
     """
     map_masses, map_means, map_covs = state
     target = np.full(masses.shape[0], -1, dtype=np.int64)
-    cand_new, cand_map, _ = pairs_within(means, covs, map_means, map_covs, threshold)
+    cand_new, cand_map = pairs
     if cand_new.shape[0]:
         first = np.concatenate([[True], cand_new[1:] != cand_new[:-1]])
         target[cand_new[first]] = cand_map[first]
@@ -260,12 +261,13 @@ def _merge_pair_python(state, criterion, grid, masses, means, covs, j, t, target
         target[j] = t
 
 
-def merge_by_criterion(state, masses, means, covs, threshold, criterion, grid):
+def merge_by_criterion(state, masses, means, covs, pairs, criterion, grid):
     """Merge each new Gaussian into the nearest map component the criterion accepts.
 
-    ``state`` is the map's (masses, means, covariances), changed in place;
-    ``criterion`` and ``grid`` are the estimator's. Returns each new Gaussian's map
-    component, or -1 for one to append.
+    ``state`` is the map's (masses, means, covariances), changed in place (only its
+    rows among the pairs); ``pairs`` as for :func:`merge_nearest`; ``criterion`` and
+    ``grid`` are the estimator's. Returns each new Gaussian's map component, or -1
+    for one to append.
     """
     from .._kernels.fusion import context_first_merge, merge_pairs
 
@@ -276,7 +278,7 @@ def merge_by_criterion(state, masses, means, covs, threshold, criterion, grid):
         if code == 0:
             lambdas[:] = criterion.lambda_h, criterion.lambda_c, criterion.lambda_r
     target = np.full(masses.shape[0], -1, dtype=np.int64)
-    cand_new, cand_map, _ = pairs_within(means, covs, map_means, map_covs, threshold)
+    cand_new, cand_map = pairs
     python_pairs = range(cand_new.shape[0]) if code is None else ()
     if code is not None:  # the kernel walks the pairs; the Python path takes the
         start, patterns = 0, pattern_table()  # pairs whose cells it cannot pack

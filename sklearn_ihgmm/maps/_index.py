@@ -9,7 +9,7 @@ component it visits with the expression of the brute force it replaces.
 
 import numpy as np
 
-from ._kernels import spatial as _k
+from .._kernels import spatial as _k
 
 
 class SpatialIndex:
@@ -44,9 +44,12 @@ class SpatialIndex:
             )
         )
 
-    def trim(self):
-        """Per-component arrays cut to ``n`` rows (for a pickle)."""
-        self.keys, self.nxt = self.keys[: self.n].copy(), self.nxt[: self.n].copy()
+    def trimmed(self):
+        """A copy whose per-component arrays hold ``n`` rows, no room (a pickle's)."""
+        copy = SpatialIndex.__new__(SpatialIndex)
+        copy.__dict__.update(self.__dict__)
+        copy.keys, copy.nxt = self.keys[: self.n].copy(), self.nxt[: self.n].copy()
+        return copy
 
     def _room(self, rows, cells):
         """Capacity for ``rows`` components and ``cells`` more cells."""

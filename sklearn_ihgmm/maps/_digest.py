@@ -16,7 +16,7 @@ import zlib
 
 import numpy as np
 
-from ._kernels import crc as _crc
+from .._kernels import crc as _crc
 
 _LITTLE = sys.byteorder == "little"  # the arrays' bytes are the digest's ("<f8")
 
