@@ -22,7 +22,9 @@ def random_map(rng):
 
 def _boxes(rng, gmap):
     lo, hi = boxes_of(gmap.means_, gmap.covariances_)
-    boxes = [(c - w, c + w) for c, w in zip(rng.uniform(-7, 7, (40, 3)), rng.uniform(0, 2, (40, 3)))]
+    boxes = [
+        (c - w, c + w) for c, w in zip(rng.uniform(-7, 7, (40, 3)), rng.uniform(0, 2, (40, 3)))
+    ]
     boxes += [(hi[i], hi[i] + 1.0) for i in range(5)]  # touching a component's box
     boxes += [(lo[i] - 1.0, np.nextafter(lo[i], -np.inf)) for i in range(5)]  # just short
     boxes += [(np.full(3, 40.0), np.full(3, 41.0))]  # empty

@@ -408,8 +408,7 @@ class GaussianMixtureMap(BaseEstimator):
             pts = np.asarray(points, dtype=float)
         except (TypeError, ValueError):
             raise ValueError(
-                f"points must be an array of shape (n_points, {d}) of numbers; "
-                f"got {points!r:.80}."
+                f"points must be an array of shape (n_points, {d}) of numbers; got {points!r:.80}."
             ) from None
         pts = pts[None] if pts.ndim == 1 else pts
         if pts.ndim != 2 or pts.shape[1] != d:
