@@ -123,7 +123,7 @@ def _length_scale(depth, intr):
 
 
 def _memory(occ):
-    arrays = (occ._means, occ._inv_chol, occ._coef, occ._occupied, occ._starts, occ._items)
+    arrays = (occ._params, occ._starts, occ._items)
     return int(sum(a.nbytes for a in arrays))
 
 
@@ -278,17 +278,27 @@ def query_speed(n_components=100_000, n_queries=1_000_000, seed=0):
         queries_per_s=n_queries / float(np.median(walls)),
         queries_per_cpu_s=n_queries / float(np.median(cpus)),
         known_share=float(np.mean(p != 0.5)),
+        candidates_per_query=_candidates(occ, X),
         memory_bytes=_memory(occ),
     )
     print(
         f"occupancy at {out['n_components']:,} components: "
         f"{out['queries_per_s'] / 1e6:.2f} M queries/s wall, "
         f"{out['queries_per_cpu_s'] / 1e6:.2f} M per CPU second (median of 5; "
-        f"{100 * out['known_share']:.0f} % of the points known), grid built in "
+        f"{100 * out['known_share']:.0f} % of the points known, "
+        f"{out['candidates_per_query']:.1f} candidates per query), grid built in "
         f"{out['build_s']:.2f} s",
         flush=True,
     )
     return out
+
+
+def _candidates(occ, X):
+    """Mean number of components listed in the cells of the points ``X``."""
+    g = np.floor((X - occ._origin) / occ._cell).astype(np.int64)
+    inside = np.all((g >= 0) & (g < occ._dims), axis=1)
+    c = (g[inside, 0] * occ._dims[1] + g[inside, 1]) * occ._dims[2] + g[inside, 2]
+    return float(np.sum(occ._starts[c + 1] - occ._starts[c]) / len(X))
 
 
 def main(argv=None):

@@ -4,7 +4,8 @@
 Component ``k`` reaches the points within ``reach`` of its mean in Mahalanobis
 distance; its axis-aligned bounding box (``mean +- reach sqrt(diag Sigma)``) is listed
 in every cell of a uniform grid it overlaps (:func:`grid_items`, compressed rows: cell
-``c`` lists ``items[starts[c]:starts[c + 1]]``). At a point ``x``,
+``c`` lists ``items[starts[c]:starts[c + 1]]``), unless its ellipsoid cannot reach the
+cell. At a point ``x``,
 
     p(x) = (prior / 2 + sum_k c_k e_k(x) o_k) / (prior + sum_k c_k e_k(x)),
 
@@ -12,6 +13,8 @@ in every cell of a uniform grid it overlaps (:func:`grid_items`, compressed rows
 ``m_k = |A_k (x - mean_k)|^2`` (``A_k`` the inverse of the Cholesky factor of
 ``Sigma_k``, lower triangle stored row by row) if ``m_k <= reach^2``, else 0, and
 ``o_k`` 1 for occupied, 0 for free components: exactly 0.5 where nothing reaches.
+A component's parameters are one row of ``params`` (one or two cache lines): mean
+(3), ``A_k`` (6), ``c_k``, ``o_k``.
 
 :func:`march` evaluates it along segments ``origin + t direction``, ``t`` in
 ``[0, length]`` every ``step`` (and at ``length``): at points (mode 0, lengths 0), the
@@ -26,8 +29,23 @@ from ._jit import njit
 
 
 @njit
-def grid_items(lower, upper, origin, cell, dims):
-    """(starts, items) of the boxes ``lower``/``upper`` (K, 3) in the grid's cells."""
+def _reaches_cell(params, k, origin, cell, i, j, m, limit2):
+    """Whether component ``k`` can reach cell ``(i, j, m)``: the Mahalanobis distance of
+    the cell's centre at most ``limit`` (its reach plus the cell's half-diagonal in its
+    shortest standard deviations)."""
+    e0 = origin[0] + (i + 0.5) * cell - params[k, 0]
+    e1 = origin[1] + (j + 0.5) * cell - params[k, 1]
+    e2 = origin[2] + (m + 0.5) * cell - params[k, 2]
+    y0 = params[k, 3] * e0
+    y1 = params[k, 4] * e0 + params[k, 5] * e1
+    y2 = params[k, 6] * e0 + params[k, 7] * e1 + params[k, 8] * e2
+    return y0 * y0 + y1 * y1 + y2 * y2 <= limit2
+
+
+@njit
+def grid_items(lower, upper, params, limits, origin, cell, dims):
+    """(starts, items): the components in each cell of the grid that their box overlaps
+    and their ellipsoid can reach (``limits``: Mahalanobis radius per component)."""
     K = lower.shape[0]
     n_cells = dims[0] * dims[1] * dims[2]
     lo = np.empty((K, 3), dtype=np.int64)
@@ -40,28 +58,32 @@ def grid_items(lower, upper, origin, cell, dims):
             i1 = int(np.floor((upper[k, a] - origin[a]) / cell))
             lo[k, a] = min(max(i0, 0), dims[a] - 1)
             hi[k, a] = min(max(i1, 0), dims[a] - 1)
+        limit2 = limits[k] * limits[k]
         for i in range(lo[k, 0], hi[k, 0] + 1):
             for j in range(lo[k, 1], hi[k, 1] + 1):
                 for m in range(lo[k, 2], hi[k, 2] + 1):
-                    counts[(i * dims[1] + j) * dims[2] + m + 1] += 1
+                    if _reaches_cell(params, k, origin, cell, i, j, m, limit2):
+                        counts[(i * dims[1] + j) * dims[2] + m + 1] += 1
     for c in range(n_cells):
         counts[c + 1] += counts[c]
-    items = np.empty(counts[n_cells], dtype=np.int64)
+    items = np.empty(counts[n_cells], dtype=np.int32)  # half the bytes of int64
     fill = counts[:n_cells].copy()
     for k in range(K):
+        limit2 = limits[k] * limits[k]
         for i in range(lo[k, 0], hi[k, 0] + 1):
             for j in range(lo[k, 1], hi[k, 1] + 1):
                 for m in range(lo[k, 2], hi[k, 2] + 1):
-                    c = (i * dims[1] + j) * dims[2] + m
-                    items[fill[c]] = k
-                    fill[c] += 1
+                    if _reaches_cell(params, k, origin, cell, i, j, m, limit2):
+                        c = (i * dims[1] + j) * dims[2] + m
+                        items[fill[c]] = k
+                        fill[c] += 1
     return counts, items
 
 
 @njit(fastmath=False)
 def march(
     origins, directions, lengths, step, mode, below, above,
-    origin, cell, dims, starts, items, means, inv_chol, coef, occupied, reach2, prior, out,
+    origin, cell, dims, starts, items, params, reach2, prior, out,
 ):  # fmt: skip
     """See the module docstring; ``out`` (n,): p, the distance, or 1.0 / 0.0 (free or not)."""
     n = origins.shape[0]
@@ -88,17 +110,17 @@ def march(
                 c = (g0 * dims[1] + g1) * dims[2] + g2
                 for q in range(starts[c], starts[c + 1]):
                     k = items[q]
-                    e0 = x0 - means[k, 0]
-                    e1 = x1 - means[k, 1]
-                    e2 = x2 - means[k, 2]
-                    y0 = inv_chol[k, 0] * e0
-                    y1 = inv_chol[k, 1] * e0 + inv_chol[k, 2] * e1
-                    y2 = inv_chol[k, 3] * e0 + inv_chol[k, 4] * e1 + inv_chol[k, 5] * e2
+                    e0 = x0 - params[k, 0]
+                    e1 = x1 - params[k, 1]
+                    e2 = x2 - params[k, 2]
+                    y0 = params[k, 3] * e0
+                    y1 = params[k, 4] * e0 + params[k, 5] * e1
+                    y2 = params[k, 6] * e0 + params[k, 7] * e1 + params[k, 8] * e2
                     m = y0 * y0 + y1 * y1 + y2 * y2
                     if m <= reach2:
-                        w = coef[k] * np.exp(-0.5 * m)
+                        w = params[k, 9] * np.exp(-0.5 * m)
                         den += w
-                        num += w * occupied[k]
+                        num += w * params[k, 10]
             p = num / den if den > 0.0 else 0.5
             if mode == 0:
                 result = p

@@ -78,43 +78,29 @@ class GaussianOccupancy:
             raise ValueError("covariances must be positive definite.")
         self.masses, self.means, self.covariances, self.free = masses, means, covs, free
         half = np.sqrt(np.diagonal(covs, axis1=1, axis2=2)) * self.reach
-        order = self._build_grid(means, half)  # the kernel's arrays in grid order
+        self._origin, self._cell, self._dims, order = _grid(means, half)
         a, b, c = chol[order, 0, 0], chol[order, 1, 0], chol[order, 1, 1]
         d, e, f = chol[order, 2, 0], chol[order, 2, 1], chol[order, 2, 2]
         # the inverse of the lower triangle [[a, 0, 0], [b, c, 0], [d, e, f]], row by row
-        self._inv_chol = kernel_array(
-            np.c_[1 / a, -b / (a * c), 1 / c, (b * e - c * d) / (a * c * f), -e / (c * f), 1 / f]
-        )
-        self._coef = kernel_array(masses[order] / ((2 * np.pi) ** 1.5 * (a * c * f)))
-        self._occupied = kernel_array(~free[order])
-        self._means = kernel_array(means[order])
-
-    def _build_grid(self, means, half):
-        """Grid of the components' boxes; returns the components in grid order."""
-        if half.shape[0] == 0:
-            self._origin, self._cell = np.zeros(3), 1.0
-            self._dims = np.ones(3, dtype=np.int64)
-            self._starts, self._items = np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64)
-            return np.zeros(0, dtype=np.int64)
-        lower, upper = means - half, means + half
-        origin = lower.min(axis=0)
-        extent = upper.max(axis=0) - origin
-        # cells of half a typical box: a query meets few boxes, a box lists few cells
-        cell = max(_CELL_FACTOR * float(np.median(2 * half.max(axis=1))), 1e-6)
-        cell = max(cell, float(extent.max()) / 4096)
-        while True:  # coarser until both the cells and the listed pairs fit
-            dims = np.floor(extent / cell).astype(np.int64) + 1
-            n_items = np.sum(np.prod(np.floor(2 * half / cell) + 2, axis=1))
-            if np.prod(dims) <= _MAX_CELLS and n_items <= _MAX_ITEMS:
-                break
-            cell *= 1.25
-        key = np.floor((means - origin) / cell).astype(np.int64)
-        order = np.lexsort((key[:, 2], key[:, 1], key[:, 0]))  # neighbours near in memory
-        self._origin, self._cell, self._dims = kernel_array(origin), cell, dims
+        inv_chol = np.c_[
+            1 / a, -b / (a * c), 1 / c, (b * e - c * d) / (a * c * f), -e / (c * f), 1 / f
+        ]
+        coef = masses[order] / ((2 * np.pi) ** 1.5 * (a * c * f))
+        # one row per component, in grid order: mean, inverse factor, c_k, o_k
+        self._params = kernel_array(np.c_[means[order], inv_chol, coef, ~free[order]])
+        # a cell is listed if its centre is within reach + half its diagonal (in the
+        # component's shortest standard deviation) of the mean
+        shortest = np.sqrt(np.linalg.eigvalsh(covs[order])[:, 0]) if K else np.zeros(0)
+        limits = self.reach + 0.5 * np.sqrt(3) * self._cell / shortest
         self._starts, self._items = grid_items(
-            kernel_array(lower[order]), kernel_array(upper[order]), self._origin, cell, dims
+            kernel_array(means[order] - half[order]),
+            kernel_array(means[order] + half[order]),
+            self._params,
+            kernel_array(limits),
+            self._origin,
+            self._cell,
+            self._dims,
         )
-        return order
 
     # ------------------------------------------------------------ queries
     def _march(self, origins, directions, lengths, step, mode, below=0.0, above=1.0):
@@ -122,8 +108,7 @@ class GaussianOccupancy:
         march(
             origins, directions, lengths, step, mode, below, above,
             self._origin, self._cell, self._dims, self._starts, self._items,
-            self._means, self._inv_chol, self._coef, self._occupied,
-            self.reach * self.reach, self.prior, out,
+            self._params, self.reach * self.reach, self.prior, out,
         )  # fmt: skip
         return out
 
@@ -256,6 +241,28 @@ class GaussianOccupancy:
     def n_components(self):
         """Components (occupied and free)."""
         return int(self.masses.shape[0])
+
+
+def _grid(means, half):
+    """(origin, cell, dims, order) of the grid of the boxes ``means +- half``; ``order``
+    puts the components in grid order (neighbours near in memory)."""
+    if half.shape[0] == 0:
+        return np.zeros(3), 1.0, np.ones(3, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    lower, upper = means - half, means + half
+    origin = lower.min(axis=0)
+    extent = upper.max(axis=0) - origin
+    # cells of half a typical box: a query meets few boxes, a box lists few cells
+    cell = max(_CELL_FACTOR * float(np.median(2 * half.max(axis=1))), 1e-6)
+    cell = max(cell, float(extent.max()) / 4096)
+    while True:  # coarser until both the cells and the listed pairs fit
+        dims = np.floor(extent / cell).astype(np.int64) + 1
+        n_items = np.sum(np.prod(np.floor(2 * half / cell) + 2, axis=1))
+        if np.prod(dims) <= _MAX_CELLS and n_items <= _MAX_ITEMS:
+            break
+        cell *= 1.25
+    key = np.floor((means - origin) / cell).astype(np.int64)
+    order = np.lexsort((key[:, 2], key[:, 1], key[:, 0]))
+    return kernel_array(origin), cell, dims, order
 
 
 def _check_thresholds(free_below, occupied_above):
