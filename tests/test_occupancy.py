@@ -170,3 +170,22 @@ def test_bad_components_are_refused():
         GaussianOccupancy([-1.0], [[0, 0, 0]], [np.eye(3)], [False])
     with pytest.raises(ValueError, match="prior"):
         GaussianOccupancy([1.0], [[0, 0, 0]], [np.eye(3)], [False], prior=0.0)
+
+
+def test_to_octomap_keeps_free_and_occupied_and_leaves_unknown_out(tmp_path, rng):
+    octomap = pytest.importorskip("octomap")
+    masses, means, covs, free = _random_map(rng, n=20, low=0.15)
+    occ = GaussianOccupancy(masses, means, covs, free)
+    path = tmp_path / "map.bt"
+    occ.to_octomap(path, resolution=0.1)
+    tree = octomap.OcTree(str(path).encode())
+    X = rng.uniform(-3, 3, (3000, 3))
+    labels = occ.classify(np.floor(X / 0.1) * 0.1 + 0.05)  # at the voxel centres
+    for x, label in zip(X, labels):
+        node = tree.search(x)
+        try:
+            p = node.getOccupancy()
+        except Exception:  # no node: unknown
+            assert label == -1
+            continue
+        assert label == (1 if p > 0.5 else 0)

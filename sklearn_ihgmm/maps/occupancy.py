@@ -237,6 +237,69 @@ class GaussianOccupancy:
         step = check_real(step, "step (metres)", positive=True)
         return origins, kernel_array(directions / norms[:, None]), kernel_array(lengths), step
 
+    def to_octomap(self, path=None, resolution=0.05, *, free_below=0.2, occupied_above=0.8):
+        """The map as an OctoMap (``octomap-python``, the ``occupancy`` extra).
+
+        Every voxel of side ``resolution`` that a component reaches is classified at its
+        centre (:meth:`classify`); occupied voxels are inserted as hits, free ones as
+        misses, unknown ones not at all, so a ROS planner can load the ``.bt`` file.
+
+        Parameters
+        ----------
+        path : str or path-like or None, default=None
+            Where to write the ``.bt`` (binary, free/occupied) file, atomically; None
+            writes nothing.
+        resolution : float, default=0.05
+            Voxel side, metres.
+        free_below, occupied_above : float, default=0.2, 0.8
+            As for :meth:`classify`.
+
+        Returns
+        -------
+        tree : octomap.OcTree
+        """
+        try:
+            import octomap
+        except ImportError:  # pragma: no cover - the extra is installed in the tests
+            raise ImportError(
+                "to_octomap needs octomap-python: pip install 'sklearn-ihgmm[occupancy]'."
+            ) from None
+        resolution = check_real(resolution, "resolution (metres)", positive=True)
+        free_below, occupied_above = _check_thresholds(free_below, occupied_above)
+        tree = octomap.OcTree(resolution)
+        if self.n_components:
+            half = np.sqrt(np.diagonal(self.covariances, axis1=1, axis2=2)) * self.reach
+            lo = np.floor((self.means - half).min(axis=0) / resolution)
+            hi = np.floor((self.means + half).max(axis=0) / resolution)
+            n_voxels = int(np.prod(hi - lo + 1))
+            if n_voxels > 1 << 27:
+                raise ValueError(
+                    f"to_octomap would classify {n_voxels:,} voxels of {resolution} m; "
+                    "choose a coarser resolution."
+                )
+            axes = [(np.arange(a, b + 1) + 0.5) * resolution for a, b in zip(lo, hi)]
+            for x in axes[0]:  # one slab of voxels at a time: bounded memory
+                grid = np.stack(np.meshgrid([x], axes[1], axes[2], indexing="ij"), -1)
+                centres = grid.reshape(-1, 3)
+                labels = self.classify(centres, free_below, occupied_above)
+                for value, label in ((True, 1), (False, 0)):
+                    chosen = np.ascontiguousarray(centres[labels == label])
+                    if len(chosen):
+                        tree.updateNodes(chosen, value, lazy_eval=True)
+            tree.updateInnerOccupancy()
+        if path is not None:
+            import os
+            import tempfile
+
+            from .._atomic import write_atomic
+
+            with tempfile.TemporaryDirectory() as tmp:
+                name = os.path.join(tmp, "map.bt")
+                tree.writeBinary(name.encode())
+                with open(name, "rb") as f:
+                    write_atomic(path, f.read())
+        return tree
+
     @property
     def n_components(self):
         """Components (occupied and free)."""
