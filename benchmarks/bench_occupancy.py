@@ -301,19 +301,62 @@ def _candidates(occ, X):
     return float(np.sum(occ._starts[c + 1] - occ._starts[c]) / len(X))
 
 
+def free_space_cost(frames, repeats=3):
+    """The free-space step against the frame's fit (voxel filter and IH-GMM), interleaved.
+
+    Per frame, the best of ``repeats`` of each, after one warm-up of both; medians over
+    the frames.
+    """
+    from sklearn_ihgmm import IHGaussianMixture
+    from sklearn_ihgmm.depth import DepthMapTransformer
+
+    def fit(depth, cam):
+        points = DepthMapTransformer.from_intrinsics(cam, voxel_size=0.1).fit_transform(depth)
+        return IHGaussianMixture().fit(points)
+
+    fit_ms, free_ms = [], []
+    for k, (depth, intr, pose) in enumerate(frames):
+        cam = _camera(intr)
+        if k == 0:
+            fit(depth, cam), free_space_gaussians(depth, cam, pose=pose, **FREE)
+        fit_ms.append(_common.best_ms(lambda: fit(depth, cam), repeats))
+        free_ms.append(
+            _common.best_ms(lambda: free_space_gaussians(depth, cam, pose=pose, **FREE), repeats)
+        )
+    out = dict(
+        fit_ms=float(np.median(fit_ms)),
+        free_space_ms=float(np.median(free_ms)),
+        ratio=float(np.median(np.array(free_ms) / np.array(fit_ms))),
+    )
+    print(
+        f"free space {out['free_space_ms']:.1f} ms per frame, fit {out['fit_ms']:.1f} ms: "
+        f"{100 * out['ratio']:.0f} % of the fit (medians over {len(frames)} frames)",
+        flush=True,
+    )
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="TUM only, 20k samples")
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     ap.add_argument("--n-eval", type=int, default=60000)
     ap.add_argument("--room-frames", type=int, default=30)
+    ap.add_argument("--only", choices=["speed", "cost"], help="one measurement alone")
     ap.add_argument("-o", "--output")
     a = ap.parse_args(argv)
     H = harness()
     result = dict(cpu=_common.cpu_model(), loadavg_start=os.getloadavg())
     print(f"CPU {result['cpu']}, load {result['loadavg_start']}", flush=True)
-    result["query_speed"] = query_speed(n_queries=200_000 if a.quick else 1_000_000)
     data = _common.shared_data()
+    if a.only == "cost" and H is not None and data is not None:
+        result["free_space_cost"] = free_space_cost(H.read_tum(str(data / "tum_fr1_xyz")))
+        a.output and Path(a.output).write_text(json.dumps(result, indent=1))
+        return
+    result["query_speed"] = query_speed(n_queries=200_000 if a.quick else 1_000_000)
+    if a.only == "speed":
+        a.output and Path(a.output).write_text(json.dumps(result, indent=1))
+        return
     if H is None:
         print("occupancy_harness.py not found: no accuracy rows", file=sys.stderr)
     else:
@@ -321,6 +364,7 @@ def main(argv=None):
         if data is not None:
             print("\nTUM fr1/xyz", flush=True)
             frames = H.read_tum(str(data / "tum_fr1_xyz"))
+            result["free_space_cost"] = free_space_cost(frames[:6] if a.quick else frames)
             result["tum"] = compare(H, frames, a.variants, n_eval)
         if not a.quick:
             print("\nsynthetic room", flush=True)

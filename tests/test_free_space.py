@@ -63,7 +63,8 @@ def _brute_force_free_voxels(z, cam, size, deepest):
     return P[P[:, 2] < z[v, u]]
 
 
-def test_synthetic_frame_matches_brute_force_free_voxels():
+@pytest.mark.parametrize("stride, rel", [(1, 0.02), (3, 0.05)])
+def test_synthetic_frame_matches_brute_force_free_voxels(stride, rel):
     # a wall at 2.5 m with a box at 1.2 m in front of it and a hole with no return
     cam = Intrinsics(fx=60.0, fy=60.0, cx=39.5, cy=29.5, depth_scale=1.0)
     z = np.full((60, 80), 2.5)
@@ -71,16 +72,16 @@ def test_synthetic_frame_matches_brute_force_free_voxels():
     z[5:15, 5:20] = 0.0  # no return: carves nothing
     size = 0.02
     free = _brute_force_free_voxels(z, cam, size, 2.6)
-    masses, means, covs = free_space_gaussians(z, cam, stride=1, tile=20, voxel_size=size)
+    masses, means, covs = free_space_gaussians(z, cam, stride=stride, tile=20, voxel_size=size)
     total = masses.sum()
     mean = masses @ means / total
     scatter = np.einsum("k,kij->ij", masses, covs + means[:, :, None] * means[:, None, :])
     cov = scatter / total - np.outer(mean, mean)
     # volume (in voxels), mean and covariance of the union of the free Gaussians
-    assert total == pytest.approx(len(free), rel=0.02)
+    assert total == pytest.approx(len(free), rel=rel)
     ref_mean, ref_cov = _mc_moments(free)
-    np.testing.assert_allclose(mean, ref_mean, atol=0.01)
-    np.testing.assert_allclose(cov, ref_cov, atol=0.01 * np.abs(ref_cov).max())
+    np.testing.assert_allclose(mean, ref_mean, atol=0.5 * rel)
+    np.testing.assert_allclose(cov, ref_cov, atol=0.5 * rel * np.abs(ref_cov).max())
     assert len(masses) < 40  # fused: far fewer than the 12 tiles x 4 slabs
 
 

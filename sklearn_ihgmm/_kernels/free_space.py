@@ -24,56 +24,60 @@ from ._jit import njit
 
 @njit
 def accumulate_free_space(
-    depth, fx, fy, cx, cy, stride, tile, edges, no_return_depth, margin, volume, W, S, J
-):
-    """Add the free segments of every ``stride``-th pixel into ``W, S, J`` (zeroed).
+    depth, fx, fy, cx, cy, stride, offset_v, offset_u, tile, n_u, edges, no_return_depth,
+    margin, volume, W, S, J,
+):  # fmt: skip
+    """Add the free segments of every pixel of ``depth`` into ``W, S, J`` (zeroed).
 
-    ``depth`` (H, W) in metres: > 0 a return (free up to ``depth - margin``), 0 no
-    return (free up to ``no_return_depth`` if that is > 0). ``edges``: the slabs'
-    depth bounds, ascending from 0. Cell ``(t, j)``: tile ``t = (v // tile) * n_u +
-    u // tile`` and slab ``j``; ``W`` (n_tiles, n_slabs), ``S`` (.., 3), ``J`` (.., 3, 3).
+    ``depth`` (h, w) in metres, the middle pixel of every ``stride`` by ``stride`` block
+    of the image (pixel ``(r, c)`` is ``(v, u) = (offset_v + stride r, offset_u + stride
+    c)``, standing for its block): > 0 a return
+    (free up to ``depth - margin``), 0 no return (free up to ``no_return_depth`` if
+    that is > 0). ``edges``: the slabs' depth bounds, ascending from 0. Cell ``(t, j)``:
+    tile ``t = (v // tile) * n_u + u // tile`` of the image (``n_u`` tiles a row) and
+    slab ``j``; ``W``
+    (n_tiles, n_slabs), ``S`` (.., 3), ``J`` (.., 3, 3).
     """
-    H, Wd = depth.shape
-    n_u = (Wd + tile - 1) // tile
+    h, w = depth.shape
     n_slabs = edges.shape[0] - 1
-    spread_x = stride * stride / (12.0 * fx * fx)
-    spread_y = stride * stride / (12.0 * fy * fy)
+    spread_x = stride * stride / (12.0 * fx * fx) if volume else 0.0
+    spread_y = stride * stride / (12.0 * fy * fy) if volume else 0.0
     c_volume = stride * stride / (fx * fy)
-    for v in range(0, H, stride):
+    for r in range(h):
+        v = offset_v + r * stride
         dy = (v - cy) / fy
-        for u in range(0, Wd, stride):
-            z = depth[v, u]
-            if z > 0.0:
-                end = z - margin
-            else:
-                end = no_return_depth
+        for col in range(w):
+            z = depth[r, col]
+            end = z - margin if z > 0.0 else no_return_depth
             if not end > 0.0:
                 continue
+            u = offset_u + col * stride
             dx = (u - cx) / fx
-            if volume:
-                c = c_volume
-            else:
-                c = np.sqrt(dx * dx + dy * dy + 1.0)
+            c = c_volume if volume else np.sqrt(dx * dx + dy * dy + 1.0)
             t = (v // tile) * n_u + u // tile
             for j in range(n_slabs):
                 z0 = edges[j]
                 if z0 >= end:
                     break
-                z1 = edges[j + 1]
-                if z1 > end:
-                    z1 = end
-                k = 2 if volume else 0
-                i0 = (z1 ** (k + 1) - z0 ** (k + 1)) / (k + 1)
-                i1 = (z1 ** (k + 2) - z0 ** (k + 2)) / (k + 2)
-                i2 = (z1 ** (k + 3) - z0 ** (k + 3)) / (k + 3)
-                sx = spread_x if volume else 0.0
-                sy = spread_y if volume else 0.0
+                z1 = min(edges[j + 1], end)
+                # I_m = (z1^(m+1) - z0^(m+1)) / (m + 1) for m = k, k + 1, k + 2
+                a1, b1 = z0, z1
+                a2, b2 = z0 * z0, z1 * z1
+                a3, b3 = a2 * z0, b2 * z1
+                if volume:  # k = 2
+                    i0 = (b3 - a3) / 3.0
+                    i1 = (b3 * z1 - a3 * z0) / 4.0
+                    i2 = (b3 * b2 - a3 * a2) / 5.0
+                else:  # k = 0
+                    i0 = b1 - a1
+                    i1 = (b2 - a2) / 2.0
+                    i2 = (b3 - a3) / 3.0
                 W[t, j] += c * i0
                 S[t, j, 0] += c * dx * i1
                 S[t, j, 1] += c * dy * i1
                 S[t, j, 2] += c * i1
-                J[t, j, 0, 0] += c * (dx * dx + sx) * i2
-                J[t, j, 1, 1] += c * (dy * dy + sy) * i2
+                J[t, j, 0, 0] += c * (dx * dx + spread_x) * i2
+                J[t, j, 1, 1] += c * (dy * dy + spread_y) * i2
                 J[t, j, 2, 2] += c * i2
                 J[t, j, 0, 1] += c * dx * dy * i2
                 J[t, j, 0, 2] += c * dx * i2
@@ -117,69 +121,71 @@ def _spread(w, s, jm, a, b, scratch):
 
 
 @njit
-def merge_cells(w, s, jm, pairs, tolerance, max_extent):
-    """Fuse neighbouring cells greedily; returns each cell's root (a root is its own).
+def _pair_ratio(w, s, jm, vol, a, b, max_var, scratch):
+    """The merge ratio of regions ``a`` and ``b`` (inf if either is empty, they are one,
+    or the merged spread along an axis exceeds ``max_var``)."""
+    if a == b or w[a] <= 0.0 or w[b] <= 0.0:
+        return np.inf
+    total = w[a] + w[b]
+    for q in range(3):
+        mq = (s[a, q] + s[b, q]) / total
+        if (jm[a, q, q] + jm[b, q, q]) / total - mq * mq > max_var:
+            return np.inf
+    denominator = vol[a] + vol[b]
+    if denominator <= 0.0:
+        return np.inf
+    return _spread(total, s, jm, a, b, scratch) / denominator
 
-    ``w`` (n,), ``s`` (n, 3), ``jm`` (n, 3, 3): raw moments, updated in place at the
-    roots. ``pairs`` (p, 2): neighbouring cells. Each step merges the pair of regions
-    whose merged Gaussian grows least, ``sqrt(det Sigma_ab) / (sqrt(det Sigma_a) +
-    sqrt(det Sigma_b))`` (1 for two halves of a box, more for shapes a Gaussian fits
-    badly), while that ratio is at most ``1 + tolerance`` and the merged standard
-    deviation along every axis at most ``max_extent``.
+
+@njit
+def merge_cells(w, s, jm, pairs, tolerance, max_extent):
+    """Fuse neighbouring cells greedily; returns each cell's region (a cell index).
+
+    ``w`` (n,), ``s`` (n, 3), ``jm`` (n, 3, 3): raw moments, summed in place into each
+    region's first cell. ``pairs`` (p, 2): neighbouring cells. Each step merges the
+    pair of regions whose merged Gaussian grows least, ``sqrt(det Sigma_ab) /
+    (sqrt(det Sigma_a) + sqrt(det Sigma_b))`` (1 for two halves of a box, more for
+    shapes a Gaussian fits badly), while that ratio is at most ``1 + tolerance`` and the
+    merged standard deviation along every axis at most ``max_extent``. The ratios are
+    kept per pair and recomputed only for the pairs of the region that grew.
     """
     n = w.shape[0]
+    n_pairs = pairs.shape[0]
     root = np.empty(n, dtype=np.int64)
     vol = np.empty(n)
     scratch = np.empty(3)
     for i in range(n):
         root[i] = i
         vol[i] = _spread(w[i], s, jm, i, -1, scratch) if w[i] > 0.0 else 0.0
-    limit = 1.0 + tolerance
     max_var = max_extent * max_extent
+    ratio = np.empty(n_pairs)
+    for p in range(n_pairs):
+        ratio[p] = _pair_ratio(w, s, jm, vol, pairs[p, 0], pairs[p, 1], max_var, scratch)
+    limit = 1.0 + tolerance
     while True:
-        best = limit
-        best_a = -1
-        best_b = -1
-        for p in range(pairs.shape[0]):
-            a = pairs[p, 0]
-            while root[a] != a:
-                a = root[a]
-            b = pairs[p, 1]
-            while root[b] != b:
-                b = root[b]
-            if a == b or w[a] <= 0.0 or w[b] <= 0.0:
-                continue
-            total = w[a] + w[b]
-            ok = True
-            for q in range(3):
-                mq = (s[a, q] + s[b, q]) / total
-                if (jm[a, q, q] + jm[b, q, q]) / total - mq * mq > max_var:
-                    ok = False
-            if not ok:
-                continue
-            denominator = vol[a] + vol[b]
-            if denominator <= 0.0:
-                continue
-            ratio = _spread(total, s, jm, a, b, scratch) / denominator
-            if ratio <= best:
-                best = ratio
-                best_a = a
-                best_b = b
-        if best_a < 0:
+        best = -1
+        lowest = limit
+        for p in range(n_pairs):
+            if ratio[p] <= lowest:
+                lowest = ratio[p]
+                best = p
+        if best < 0:
             break
-        a = best_a
-        b = best_b
+        a = root[pairs[best, 0]]
+        b = root[pairs[best, 1]]
         w[a] += w[b]
         for q in range(3):
             s[a, q] += s[b, q]
             for r in range(3):
                 jm[a, q, r] += jm[b, q, r]
         w[b] = 0.0
-        root[b] = a
+        for i in range(n):
+            if root[i] == b:
+                root[i] = a
         vol[a] = _spread(w[a], s, jm, a, -1, scratch)
-    for i in range(n):
-        r = i
-        while root[r] != r:
-            r = root[r]
-        root[i] = r
+        for p in range(n_pairs):
+            ra = root[pairs[p, 0]]
+            rb = root[pairs[p, 1]]
+            if ra == a or rb == a:
+                ratio[p] = _pair_ratio(w, s, jm, vol, ra, rb, max_var, scratch)
     return root

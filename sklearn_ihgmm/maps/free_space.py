@@ -120,8 +120,7 @@ def free_space_gaussians(
     margin : float, default=0.0
         Free space stops this much (metres of depth) before each measured surface.
     stride : int, default=4
-        Every ``stride``-th pixel of every ``stride``-th row is a ray (each standing
-        for a ``stride`` by ``stride`` block).
+        One ray (the middle pixel) per ``stride`` by ``stride`` block of pixels.
     tile : int, default=80
         Side of the image tiles, pixels.
     slabs : array-like or None, default=None
@@ -173,8 +172,11 @@ def free_space_gaussians(
     if pose is not None:
         check_rigid_pose(pose)
 
-    with np.errstate(all="ignore"):
-        z = np.asarray(arr, dtype=np.float64) / cam.depth_scale
+    h, w = arr.shape
+    # each ray is the middle pixel of its stride x stride block (of the image, if smaller)
+    off_v, off_u = min((stride - 1) // 2, h - 1), min((stride - 1) // 2, w - 1)
+    with np.errstate(all="ignore"):  # only the rays' pixels
+        z = arr[off_v::stride, off_u::stride].astype(np.float64) / cam.depth_scale
     z = np.where(np.isfinite(z) & (z > min_depth), z, 0.0)
     if max_depth is not None:
         z[z > max_depth] = 0.0
@@ -188,14 +190,14 @@ def free_space_gaussians(
                 "slabs must be a 1-D array of increasing depths starting at 0, e.g. "
                 f"[0, 0.5, 1, 2]; got {np.asarray(slabs)!r}."
             )
-    h, w = z.shape
     n_tiles = ((h + tile - 1) // tile) * ((w + tile - 1) // tile)
     n_slabs = edges.size - 1
     W = np.zeros((n_tiles, n_slabs))
     S = np.zeros((n_tiles, n_slabs, 3))
     J = np.zeros((n_tiles, n_slabs, 3, 3))
     accumulate_free_space(
-        np.ascontiguousarray(z), cam.fx, cam.fy, cam.cx, cam.cy, stride, tile, edges,
+        np.ascontiguousarray(z), cam.fx, cam.fy, cam.cx, cam.cy, stride, off_v, off_u, tile,
+        (w + tile - 1) // tile, edges,
         reach or 0.0, margin, weighting == "volume", W, S, J,
     )  # fmt: skip
     W, S, J = W.reshape(-1), S.reshape(-1, 3), J.reshape(-1, 3, 3)
