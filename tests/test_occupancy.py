@@ -189,3 +189,13 @@ def test_to_octomap_keeps_free_and_occupied_and_leaves_unknown_out(tmp_path, rng
             assert label == -1
             continue
         assert label == (1 if p > 0.5 else 0)
+
+
+def test_pickling_round_trip_answers_the_same(rng):
+    import pickle
+
+    masses, means, covs, free = _random_map(rng)
+    occ = GaussianOccupancy(masses, means, covs, free, prior=0.5)
+    copy = pickle.loads(pickle.dumps(occ))
+    X = rng.uniform(-3, 3, (500, 3))
+    np.testing.assert_array_equal(copy.occupancy(X), occ.occupancy(X))

@@ -65,17 +65,6 @@ def slab_edges(depth, *, start=0.5, longest=2.0, slope=0.5):
     return np.array(edges)
 
 
-def _check_intrinsics(intrinsics):
-    if isinstance(intrinsics, str):
-        return Intrinsics.preset(intrinsics)
-    if not isinstance(intrinsics, Intrinsics):
-        raise TypeError(
-            "intrinsics must be an Intrinsics or a preset name such as 'tum_fr1'; got "
-            f"{type(intrinsics).__name__}."
-        )
-    return intrinsics
-
-
 def _check_int(value, name, low):
     if isinstance(value, bool) or not isinstance(value, Integral) or value < low:
         raise ValueError(f"{name} must be an integer >= {low}; got {value!r}.")
@@ -154,7 +143,7 @@ def free_space_gaussians(
     >>> len(masses) < 12, bool(np.all(means[:, 2] < 2.0))
     (True, True)
     """
-    cam = _check_intrinsics(intrinsics)
+    cam = Intrinsics.coerce(intrinsics)
     arr = _check_depth_image(depth)
     min_depth = check_real(min_depth, "min_depth (metres)", nonnegative=True)
     max_depth = check_real(max_depth, "max_depth (metres)", positive=True, allow_none=True)
