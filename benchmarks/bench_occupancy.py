@@ -45,7 +45,9 @@ from sklearn_ihgmm.maps.free_space import free_space_gaussians  # noqa: E402
 from sklearn_ihgmm.maps.occupancy import GaussianOccupancy  # noqa: E402
 
 #: Free space as the map receives it; the map's own defaults for the surfaces.
-FREE = dict(margin=0.05, tolerance=0.02, tile=80, weight=2.0)
+FREE = dict(margin=0.1, tolerance=0.02, tile=80, weight=2.0)
+#: Free space fused across frames: GMMap's nearest rule, Hellinger 0.97.
+FREE_MERGE = 0.97
 VARIANTS = {
     "fused": dict(free=FREE, fuse_frames=True),
     "slabs": dict(free=dict(tolerance=None, weighting="length", tile=160), fuse_frames=False),
@@ -73,7 +75,7 @@ def _camera(i):
 def build_map(train, free=FREE, fuse_frames=True, length_scale=None):
     """(occupancy, nbytes, stats) of a map of ``train`` frames (the harness's tuples)."""
     occupied = GaussianMixtureMap(intrinsics=_camera(train[0][1]))
-    fused = GaussianMixtureMap(merge="nearest")
+    fused = GaussianMixtureMap(merge="nearest", merge_threshold=FREE_MERGE)
     parts = []
     t_fit = t_free = 0.0
     for depth, intr, pose in train:

@@ -18,8 +18,9 @@ def _mc_moments(points):
 def test_one_ray_segment_length_weighting_matches_uniform_points_on_it(rng):
     # one pixel at depth 3 m, slabs [0, 1) and [1, 10): segments z in [0, 1] and [1, 3]
     masses, means, covs = free_space_gaussians(
-        [[3.0]], ONE_RAY, stride=1, slabs=[0.0, 1.0, 10.0], tolerance=None, weighting="length"
-    )
+        [[3.0]], ONE_RAY, stride=1, slabs=[0.0, 1.0, 10.0], tolerance=None,
+        weighting="length", margin=0.0, weight=1.0,
+    )  # fmt: skip
     assert masses.shape == (2,)
     for k, (z0, z1) in enumerate([(0.0, 1.0), (1.0, 3.0)]):
         assert masses[k] == pytest.approx(np.linalg.norm(D) * (z1 - z0), rel=1e-12)
@@ -33,8 +34,9 @@ def test_one_ray_segment_length_weighting_matches_uniform_points_on_it(rng):
 def test_one_pixel_frustum_volume_weighting_matches_uniform_points_in_it(rng):
     stride, z0, z1 = 3, 1.0, 2.5
     masses, means, covs = free_space_gaussians(
-        [[z1]], ONE_RAY, stride=stride, slabs=[0.0, z0, 10.0], tolerance=None, voxel_size=1.0
-    )
+        [[z1]], ONE_RAY, stride=stride, slabs=[0.0, z0, 10.0], tolerance=None,
+        voxel_size=1.0, margin=0.0, weight=1.0,
+    )  # fmt: skip
     fx, fy, cx, cy = ONE_RAY.fx, ONE_RAY.fy, ONE_RAY.cx, ONE_RAY.cy
     # the frustum of pixel (0, 0) standing for a stride x stride block, z in [z0, z1]:
     # uniform in volume, so z has density z^2 and (u, v) is uniform in the block
@@ -72,7 +74,9 @@ def test_synthetic_frame_matches_brute_force_free_voxels(stride, rel):
     z[5:15, 5:20] = 0.0  # no return: carves nothing
     size = 0.02
     free = _brute_force_free_voxels(z, cam, size, 2.6)
-    masses, means, covs = free_space_gaussians(z, cam, stride=stride, tile=20, voxel_size=size)
+    masses, means, covs = free_space_gaussians(
+        z, cam, stride=stride, tile=20, voxel_size=size, margin=0.0, weight=1.0
+    )
     total = masses.sum()
     mean = masses @ means / total
     scatter = np.einsum("k,kij->ij", masses, covs + means[:, :, None] * means[:, None, :])
@@ -90,12 +94,16 @@ def test_no_return_carves_only_up_to_the_given_depth():
     empty = np.zeros((60, 80))
     masses, _, _ = free_space_gaussians(empty, cam)
     assert masses.shape == (0,)
-    masses, means, covs = free_space_gaussians(empty, cam, no_return_depth=1.0, voxel_size=1.0)
+    masses, means, covs = free_space_gaussians(
+        empty, cam, no_return_depth=1.0, voxel_size=1.0, weight=1.0
+    )
     frustum = (80 / 60) * (60 / 60) / 3  # pyramid of depth 1: base area x height / 3
     assert masses.sum() == pytest.approx(frustum, rel=0.02)
     assert np.all(means[:, 2] < 1.0)
     beyond = np.full((60, 80), 5.0)
-    masses2, _, _ = free_space_gaussians(beyond, cam, max_depth=4.0, no_return_depth=1.0)
+    masses2, _, _ = free_space_gaussians(
+        beyond, cam, max_depth=4.0, no_return_depth=1.0, weight=1.0
+    )
     assert masses2.sum() == pytest.approx(masses.sum() * 1e3, rel=1e-9)  # voxel 0.1 m
 
 

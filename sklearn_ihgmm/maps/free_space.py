@@ -79,15 +79,15 @@ def free_space_gaussians(
     min_depth=0.0,
     max_depth=None,
     no_return_depth=None,
-    margin=0.0,
+    margin=0.1,
     stride=4,
     tile=80,
     slabs=None,
     weighting="volume",
-    tolerance=0.25,
+    tolerance=0.02,
     max_extent=1.0,
     voxel_size=0.1,
-    weight=1.0,
+    weight=2.0,
 ):
     """Free-space Gaussians of one depth image.
 
@@ -106,8 +106,9 @@ def free_space_gaussians(
     no_return_depth : float or None, default=None
         Depth (metres) up to which pixels with no return (or beyond ``max_depth``)
         carve free space; None: they carve none.
-    margin : float, default=0.0
-        Free space stops this much (metres of depth) before each measured surface.
+    margin : float, default=0.1
+        Free space stops this much (metres of depth) before each measured surface,
+        where the depth noise and the surface Gaussians live.
     stride : int, default=4
         One ray (the middle pixel) per ``stride`` by ``stride`` block of pixels.
     tile : int, default=80
@@ -117,16 +118,17 @@ def free_space_gaussians(
         deepest carved depth.
     weighting : {"volume", "length"}, default="volume"
         See the module docstring.
-    tolerance : float or None, default=0.25
+    tolerance : float or None, default=0.02
         How much worse than its parts a merged Gaussian may be (see the module
         docstring); None keeps one Gaussian per non-empty cell (GMMap's slabs, unfused).
     max_extent : float, default=1.0
         Largest standard deviation of a merged Gaussian along x, y or z, metres.
     voxel_size : float, default=0.1
         Masses of ``"volume"`` weighting are volumes in cubes of this side.
-    weight : float, default=1.0
+    weight : float, default=2.0
         Mass per cube (``"volume"``) or per metre of ray (``"length"``): how much a
-        cube of free space counts against a point of surface.
+        cube of free space counts against a point of surface. The defaults are the
+        measured trade-off of the user guide's "Occupancy" page.
 
     Returns
     -------
