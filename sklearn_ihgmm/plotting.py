@@ -39,6 +39,8 @@ __all__ = [
     "plot_depth_and_model",
     "plot_depth_comparison",
     "plot_map_from_above",
+    "occupancy_slice",
+    "plot_occupancy_slice",
     "projected_ellipses",
 ]
 
@@ -353,4 +355,61 @@ def plot_map_from_above(model, poses=None, ax=None, *, n_sigma=2.0, points=None)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(f"{means.shape[0]} components from above ({n_sigma:g}-sigma ellipses)")
+    return fig
+
+
+#: Colours of unknown, free and occupied in :func:`plot_occupancy_slice` (RGB).
+OCCUPANCY_COLOURS = ((0.55, 0.55, 0.55), (1.0, 1.0, 1.0), (0.1, 0.1, 0.1))
+
+
+def occupancy_slice(occupancy, z, lower, upper, resolution=0.05, **thresholds):
+    """Labels of a horizontal slice: -1 unknown, 0 free, 1 occupied, one per cell.
+
+    Parameters
+    ----------
+    occupancy : GaussianOccupancy
+        Anything with ``classify(X, free_below, occupied_above)``.
+    z : float
+        Height of the slice (world z), metres.
+    lower, upper : array-like of shape (2,)
+        Corners (x, y) of the slice, metres.
+    resolution : float, default=0.05
+        Cell side, metres; each cell is classified at its centre.
+    **thresholds
+        ``free_below`` and ``occupied_above`` for ``classify``.
+
+    Returns
+    -------
+    labels : ndarray of shape (n_y, n_x), dtype int64
+        Row ``i``, column ``j``: the cell centred on ``lower + (j + 0.5, i + 0.5) *
+        resolution``.
+    """
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    if lower.shape != (2,) or upper.shape != (2,) or not np.all(upper > lower):
+        raise ValueError("lower and upper must be (x, y) corners with upper > lower.")
+    n = np.ceil((upper - lower) / resolution).astype(int)
+    x = lower[0] + (np.arange(n[0]) + 0.5) * resolution
+    y = lower[1] + (np.arange(n[1]) + 0.5) * resolution
+    X, Y = np.meshgrid(x, y)
+    centres = np.c_[X.ravel(), Y.ravel(), np.full(X.size, float(z))]
+    return occupancy.classify(centres, **thresholds).reshape(n[1], n[0])
+
+
+def plot_occupancy_slice(occupancy, z, lower, upper, resolution=0.05, ax=None, **thresholds):
+    """A horizontal slice of occupancy: free white, occupied black, unknown grey.
+
+    Parameters are those of :func:`occupancy_slice`, and ``ax`` (matplotlib Axes or
+    None). Returns the matplotlib Figure.
+    """
+    from matplotlib.colors import ListedColormap
+
+    labels = occupancy_slice(occupancy, z, lower, upper, resolution, **thresholds)
+    fig, (ax,) = _axes(ax, 1, (7, 6))
+    extent = (lower[0], lower[0] + labels.shape[1] * resolution,
+              lower[1], lower[1] + labels.shape[0] * resolution)  # fmt: skip
+    ax.imshow(labels + 1, origin="lower", extent=extent, cmap=ListedColormap(OCCUPANCY_COLOURS),
+              vmin=0, vmax=2, interpolation="nearest")  # fmt: skip
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"occupancy at z = {z:g} m: free white, occupied black, unknown grey")
     return fig

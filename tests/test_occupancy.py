@@ -199,3 +199,24 @@ def test_pickling_round_trip_answers_the_same(rng):
     copy = pickle.loads(pickle.dumps(occ))
     X = rng.uniform(-3, 3, (500, 3))
     np.testing.assert_array_equal(copy.occupancy(X), occ.occupancy(X))
+
+
+def test_occupancy_slice_is_classify_on_the_cell_centres(rng):
+    from sklearn_ihgmm.plotting import occupancy_slice, plot_occupancy_slice
+
+    masses, means, covs, free = _random_map(rng, n=30)
+    occ = GaussianOccupancy(masses, means, covs, free)
+    labels = occupancy_slice(occ, 0.3, (-2.0, -1.0), (2.0, 1.5), resolution=0.1)
+    assert labels.shape == (25, 40)
+    i, j = 7, 31
+    centre = [[-2.0 + (j + 0.5) * 0.1, -1.0 + (i + 0.5) * 0.1, 0.3]]
+    assert labels[i, j] == occ.classify(centre)[0]
+    assert set(np.unique(labels)) == {-1, 0, 1}
+    matplotlib = pytest.importorskip("matplotlib")
+    matplotlib.use("Agg")
+    fig = plot_occupancy_slice(occ, 0.3, (-2.0, -1.0), (2.0, 1.5), resolution=0.1)
+    image = fig.axes[0].images[0].get_array()
+    np.testing.assert_array_equal(image, labels + 1)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
