@@ -9,6 +9,7 @@ ORDER = [
     "plot_frame_grid_search.py",
     "plot_fusion.py",
     "plot_render_depth.py",
+    "plot_occupancy_planner.py",
     "plot_export_trimesh.py",
 ]
 

@@ -14,7 +14,7 @@ Weighting
 uniform in volume and a component's mass is its volume in voxels (``voxel_size``
 cubed): the units of a map's surface masses (points of a voxel-filtered frame).
 ``"length"``: GMMap's, uniform points on each pixel ray weighted by its length; masses
-are metres of ray. The closed forms are in :mod:`sklearn_ihgmm._kernels.free_space`.
+are metres of ray. The closed forms are in ``sklearn_ihgmm._kernels.free_space``.
 
 Pixels with no return (0) and beyond ``max_depth`` are not evidence of free space: they
 carve it only up to ``no_return_depth`` if given (default: not at all).
