@@ -199,6 +199,16 @@ def check_custom_criterion(out):
     assert pricey[0] < cheap[0] and pricey[1] < cheap[1]  # a higher price buys fewer
 
 
+def check_occupancy_planner(out):
+    n_surface, n_free = map(int, rows(out, r"^(\d+) surface and (\d+) free-space components$")[0])
+    assert n_surface > 0 and n_free > 0
+    n_cells, length = rows(out, rf"^path of (\d+) cells, ({NUMBER}) m$")[0]
+    assert int(n_cells) >= 2 and float(length) >= 0.1 * (int(n_cells) - 1)  # 10 cm cells
+    pattern = rf"^(\d+) samples along the path, largest occupancy ({NUMBER})$"
+    n_samples, largest = rows(out, pattern)[0]
+    assert int(n_samples) >= 100 * float(length) and float(largest) < 0.2  # every 1 cm, free
+
+
 CHECKS = {
     "plot_quickstart.py": check_quickstart,
     "plot_render_depth.py": check_render_depth,
@@ -209,6 +219,7 @@ CHECKS = {
     "plot_gridsearch_lambdas.py": check_gridsearch_lambdas,
     "plot_criteria_comparison.py": check_criteria_comparison,
     "plot_custom_criterion.py": check_custom_criterion,
+    "plot_occupancy_planner.py": check_occupancy_planner,
 }
 
 
