@@ -25,7 +25,11 @@ one process:
 Run from the repository root::
 
     PYTHONPATH=$PWD python benchmarks/bench_map_scale.py [--sizes 1000 10000 100000 1000000]
-        [--repeats 30] [-o benchmarks/results/map_scale.json]
+        [--repeats 30] [--fusion-sequences] [-o benchmarks/results/map_scale.json]
+
+``--fusion-sequences`` also builds the maps of every sequence and candidate of
+``bench_fusion.py`` three ways (indexed, unindexed, the baseline package) and compares
+their arrays and digests bit for bit (``--sizes 0``: only that).
 """
 
 import argparse
@@ -137,8 +141,7 @@ def candidate_search(gmap, model, where, repeats):
     means = np.ascontiguousarray(frame.means_)
     covs = np.ascontiguousarray(frame.covariances_)
     t = gmap._bhattacharyya_threshold()
-    state = gmap._state
-    m_means, m_covs = state.means, state.covs
+    m_means, m_covs = gmap._means, gmap._covs
     n = m_means.shape[0]
     index = gmap._spatial_index()
     tr_new = np.trace(covs, axis1=1, axis2=2)
@@ -176,8 +179,7 @@ def region_queries(gmap, n_queries, seed=0):
     """Median microseconds of the region queries of a 1 m box, and the brute force."""
     from scipy.spatial import cKDTree
 
-    state = gmap._state
-    means, covs = state.means, state.covs
+    means, covs = gmap._means, gmap._covs
     rng = np.random.default_rng(seed)
     centres = means[rng.integers(0, means.shape[0], n_queries)]
     ext = 3.0 * np.sqrt(np.diagonal(covs, axis1=1, axis2=2))
@@ -217,8 +219,7 @@ def region_queries(gmap, n_queries, seed=0):
 def memory(gmap):
     """Bytes of the map's arrays and of its index, per component."""
     n = gmap.n_components_
-    state = gmap._state
-    map_bytes = state.nbytes
+    map_bytes = sum(a.nbytes for a in gmap._buffers.values())
     index_bytes = gmap._spatial_index().nbytes
     return dict(
         n_components=n,
@@ -226,6 +227,47 @@ def memory(gmap):
         index_bytes_per_component=index_bytes / n,
         total_bytes_per_component=(map_bytes + index_bytes) / n,
     )
+
+
+def fusion_sequences(data, Base):
+    """Maps of every sequence and candidate of ``bench_fusion.py``: indexed, unindexed
+    (every pair tested) and the baseline package's, compared bit for bit."""
+    import bench_fusion
+
+    from sklearn_ihgmm.maps import GaussianMixtureMap
+
+    out = {}
+    for name, loader in bench_fusion.DATASETS.items():
+        if data is None and name != "synthetic_room_100":
+            continue
+        models, poses, _ = loader(data)
+        posed = [m.apply_pose(p) for m, p in zip(models, poses)]
+        for label, kwargs in bench_fusion.CANDIDATES:
+            maps = {
+                "indexed": GaussianMixtureMap(**kwargs),
+                "unindexed": GaussianMixtureMap(**kwargs),
+            }
+            maps["unindexed"]._use_index = False
+            if Base is not None:
+                maps["baseline"] = Base(**kwargs)
+            for model in posed:
+                for gmap in maps.values():
+                    gmap.add(model)
+            ref = maps["indexed"]
+            same = {
+                other: all(
+                    np.array_equal(getattr(ref, a), getattr(gmap, a))
+                    for a in ("masses_", "means_", "covariances_", "weights_")
+                )
+                and ref._digests[ref.version_] == gmap._digests[gmap.version_]
+                for other, gmap in maps.items()
+                if other != "indexed"
+            }
+            out[f"{name}: {label}"] = dict(
+                frames=len(posed), components=ref.n_components_, merged=ref.n_merged_, **same
+            )
+            print(name, label, out[f"{name}: {label}"], file=sys.stderr, flush=True)
+    return out
 
 
 def main(argv=None):
@@ -237,13 +279,18 @@ def main(argv=None):
     parser.add_argument(
         "--baseline-max", type=int, default=100000, help="largest map the baseline adds to"
     )
+    parser.add_argument(
+        "--fusion-sequences",
+        action="store_true",
+        help="also compare the maps of bench_fusion.py's sequences bit for bit",
+    )
     parser.add_argument("-o", "--output", default=str(ROOT / "results" / "map_scale.json"))
     args = parser.parse_args(argv)
     data = _common.shared_data()
     if data is None:
         print("shared TUM frames not found: nothing to measure", file=sys.stderr)
         return 1
-    from sklearn_ihgmm.fusion import GaussianMixtureMap
+    from sklearn_ihgmm.maps import GaussianMixtureMap
 
     Base = load_baseline(args.baseline) if args.baseline else None
     model = frame_model(data)
@@ -262,15 +309,16 @@ def main(argv=None):
     warm.components_in_box(np.zeros(3), np.ones(3))
     if Base is not None:
         Base().add(model).add(model)
-    for n_target in args.sizes:
+    for n_target in args.sizes if args.sizes != [0] else ():
         row = dict(before=load())
         tracemalloc.start()
         gmap, n_copies = build(GaussianMixtureMap, model, n_target)
         gmap._spatial_index()
-        row["tracemalloc_peak_bytes_per_component"] = (
-            tracemalloc.get_traced_memory()[1] / gmap.n_components_
-        )
+        current, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
+        row["tracemalloc_bytes_per_component"] = dict(
+            held=current / gmap.n_components_, peak_while_built=peak / gmap.n_components_
+        )
         row["memory"] = memory(gmap)
         maps = {"indexed": gmap}
         if Base is not None and n_target <= args.baseline_max:
@@ -286,11 +334,14 @@ def main(argv=None):
         result["sizes"][str(n_target)] = row
         print(n_target, json.dumps(row), file=sys.stderr, flush=True)
         del gmap, maps
+    if args.fusion_sequences:
+        result["fusion_sequences_bit_for_bit"] = fusion_sequences(data, Base)
     sizes = result["sizes"]
-    first = sizes[str(args.sizes[0])]["add_new_place_ms"]["indexed"]
-    result["add_ratio_to_smallest"] = {
-        k: v["add_new_place_ms"]["indexed"] / first for k, v in sizes.items()
-    }
+    if sizes:
+        first = sizes[str(args.sizes[0])]["add_new_place_ms"]["indexed"]
+        result["add_ratio_to_smallest"] = {
+            k: v["add_new_place_ms"]["indexed"] / first for k, v in sizes.items()
+        }
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".tmp")

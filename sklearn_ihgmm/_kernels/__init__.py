@@ -5,8 +5,10 @@ multiply-add), ``gaussian`` (log-densities, 3x3 Cholesky, moments), ``em`` and
 ``kmeans`` (the two-way splits), ``node`` (a node's candidate statistics),
 ``hierarchy`` (the split loop of the built-in criteria), ``grid`` (cells behind R),
 ``segment`` (Euclidean segmentation), ``voxel`` (back-projection and voxel means),
-``raster`` (the z-buffer of synthetic depth images) and ``render`` (depth images of a
-mixture). The kernels know nothing about estimators and import no scikit-learn.
+``raster`` (the z-buffer of synthetic depth images), ``render`` (depth images of a
+mixture), ``spatial`` (the hash grid of a map's components) and ``crc`` (CRC-32 of a
+map's state, patched as rows change). The kernels know nothing about estimators and
+import no scikit-learn.
 
 Why the hot kernels look the way they do: reference counts
 ----------------------------------------------------------

@@ -25,8 +25,10 @@ class SpatialIndex:
         self.n = 0
 
     @classmethod
-    def build(cls, means, covs, n):
-        index = cls(max(16, n))
+    def build(cls, means, covs, n, capacity=None):
+        """The index of the first ``n`` components, with room for ``capacity``
+        (the map's, so that both double together)."""
+        index = cls(max(16, n, capacity or 0))
         index.extend(means, covs, n)
         return index
 

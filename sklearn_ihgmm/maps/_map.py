@@ -259,9 +259,7 @@ class GaussianMixtureMap(BaseEstimator):
             from .._estimator import IHGaussianMixture
 
             cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
-            self._model = fitted_from_params(
-                cls, self._weights(), self._means.copy(), self._covs.copy()
-            )
+            self._model = fitted_from_params(cls, self._weights(), self._means, self._covs)
             self._model_weights = key
         return self._model
 
@@ -812,7 +810,9 @@ class GaussianMixtureMap(BaseEstimator):
     def _spatial_index(self):
         """The map's spatial index (3-D maps), built on first use."""
         if self._index is None and self._means.shape[1] == 3:
-            self._index = SpatialIndex.build(self._means, self._covs, self._masses.shape[0])
+            self._index = SpatialIndex.build(
+                self._means, self._covs, self._masses.shape[0], self._buffers["_ids"].shape[0]
+            )
         return self._index
 
     def __getstate__(self):
