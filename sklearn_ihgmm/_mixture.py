@@ -32,7 +32,9 @@ from ._kernels.gaussian import precision_cholesky
 __all__ = ["check_mixture", "fitted_from_params", "transform_params", "to_camera_frame"]
 
 
-def fitted_from_params(cls, weights, means, covariances, reg_covar=None, **params):
+def fitted_from_params(
+    cls, weights, means, covariances, reg_covar=None, *, checked=False, **params
+):
     """A fitted estimator of class ``cls`` holding the given mixture.
 
     Parameters
@@ -49,6 +51,11 @@ def fitted_from_params(cls, weights, means, covariances, reg_covar=None, **param
         Other constructor parameters, e.g. ``random_state`` for :meth:`sample`;
         checked like those of a fit (an invalid value raises scikit-learn's
         ``InvalidParameterError``, a ValueError).
+    checked : bool, default=False
+        The mixture is float64 arrays that :func:`~sklearn_ihgmm._checks.check_mixture`
+        passed already (a map's own rows, e.g.), used as given: no second check,
+        and no check of the class's default parameters when no other is given (a
+        region query's cost).
 
     Returns
     -------
@@ -71,11 +78,14 @@ def fitted_from_params(cls, weights, means, covariances, reg_covar=None, **param
     >>> gmm.sample(4)[0].shape
     (4, 3)
     """
-    weights, means, covariances = check_mixture(weights, means, covariances)
+    if not checked:
+        weights, means, covariances = check_mixture(weights, means, covariances)
     if reg_covar is not None:
         params["reg_covar"] = reg_covar
     est = cls(**params)
-    if hasattr(est, "_validate_params"):  # scikit-learn's check of the constructor parameters
+    if hasattr(est, "_validate_params") and (
+        params or not checked
+    ):  # scikit-learn's check of the constructor parameters
         check_parameters(est)
     reg = float(getattr(est, "reg_covar", 1e-6))
     k, d = means.shape

@@ -362,7 +362,7 @@ class GaussianMixtureMap(BaseEstimator):
         from .._estimator import IHGaussianMixture
 
         cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
-        model = fitted_from_params(cls, weights, means, covs)
+        model = fitted_from_params(cls, weights, means, covs, checked=True)  # the map's rows
         model.masses_ = masses
         return model
 
@@ -438,6 +438,12 @@ class GaussianMixtureMap(BaseEstimator):
     def _box(self, lower, upper):
         """The box's corners as float arrays, or a ValueError naming the bad one."""
         d = self._means.shape[1]
+        try:  # the common case in a few microseconds
+            lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+            if lo.shape == hi.shape == (d,) and np.isfinite(hi - lo).all() and (lo <= hi).all():
+                return np.ascontiguousarray(lo), np.ascontiguousarray(hi)
+        except (TypeError, ValueError):
+            pass
         corners = []
         for name, value in (("lower", lower), ("upper", upper)):
             try:
