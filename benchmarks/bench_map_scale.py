@@ -9,9 +9,9 @@ one process:
 
 - ``add`` of the frame at a new place (nothing merges: the map grows by the frame) and
   at a place the map holds (every component is tested against its copy), median over
-  ``--repeats`` adds, interleaved with the same adds into the same map of the package
-  before the index (the commit ``--baseline``, loaded from git beside this one) up to
-  ``--baseline-max`` components;
+  ``--repeats`` adds, interleaved over the maps of every size; then, at each size up to
+  ``--baseline-max`` components, interleaved with the same adds into the same map of the
+  package before the index (the commit ``--baseline``, loaded from git beside this one);
 - the candidate search of one ``add`` alone: the map's grid against today's brute
   force over every pair and against ``scipy.spatial.cKDTree`` built on the map's means
   per frame (``query_ball_point`` at each new component's reach, then the same exact
@@ -309,7 +309,9 @@ def main(argv=None):
     warm.components_in_box(np.zeros(3), np.ones(3))
     if Base is not None:
         Base().add(model).add(model)
-    for n_target in args.sizes if args.sizes != [0] else ():
+    sizes = [n for n in args.sizes if n > 0]
+    maps, baselines, first_place = {}, {}, {}
+    for n_target in sizes:
         row = dict(before=load())
         tracemalloc.start()
         gmap, n_copies = build(GaussianMixtureMap, model, n_target)
@@ -320,27 +322,51 @@ def main(argv=None):
             held=current / gmap.n_components_, peak_while_built=peak / gmap.n_components_
         )
         row["memory"] = memory(gmap)
-        maps = {"indexed": gmap}
-        if Base is not None and n_target <= args.baseline_max:
-            maps["baseline"] = build(Base, model, n_target)[0]
         row["n_components"] = gmap.n_components_
-        row["add_new_place_ms"] = time_adds(maps, model, n_copies, args.repeats, seen=False)
-        row["add_seen_place_ms"] = time_adds(maps, model, n_copies, args.repeats, seen=True)
-        row["candidate_search_ms"] = candidate_search(
-            gmap, model, places(1, n_copies + args.repeats)[0], args.repeats
-        )
-        row["region_queries_us"] = region_queries(gmap, args.queries)
-        row["after"] = load()
+        maps[n_target], first_place[n_target] = gmap, n_copies
+        if Base is not None and n_target <= args.baseline_max:
+            baselines[n_target] = build(Base, model, n_target)[0]
         result["sizes"][str(n_target)] = row
-        print(n_target, json.dumps(row), file=sys.stderr, flush=True)
-        del gmap, maps
+    # add into maps of every size, interleaved (the index only: the ratios of the issue)
+    for seen, key in ((False, "add_new_place_ms"), (True, "add_seen_place_ms")):
+        times = {n: [] for n in sizes}
+        for r in range(args.repeats):
+            for n in sizes:
+                where = places(1, r if seen else first_place[n] + r)[0]
+                frame = moved(model, where)
+                start = time.perf_counter()
+                maps[n].add(frame)
+                times[n].append(time.perf_counter() - start)
+        for n in sizes:
+            result["sizes"][str(n)][key] = 1e3 * float(np.median(times[n]))
+    # against the package before the index, interleaved at each size
+    for n, base in baselines.items():
+        pair = {"indexed": maps[n], "baseline": base}
+        offset = first_place[n] + args.repeats
+        result["sizes"][str(n)]["vs_baseline_add_new_place_ms"] = time_adds(
+            pair, model, offset, args.repeats, seen=False
+        )
+        result["sizes"][str(n)]["vs_baseline_add_seen_place_ms"] = time_adds(
+            pair, model, offset, args.repeats, seen=True
+        )
+        del base
+    baselines.clear()
+    for n in sizes:
+        row = result["sizes"][str(n)]
+        row["candidate_search_ms"] = candidate_search(
+            maps[n], model, places(1, first_place[n] + 3 * args.repeats)[0], args.repeats
+        )
+        row["region_queries_us"] = region_queries(maps[n], args.queries)
+        row["after"] = load()
+        print(n, json.dumps(row), file=sys.stderr, flush=True)
     if args.fusion_sequences:
         result["fusion_sequences_bit_for_bit"] = fusion_sequences(data, Base)
-    sizes = result["sizes"]
-    if sizes:
-        first = sizes[str(args.sizes[0])]["add_new_place_ms"]["indexed"]
+    rows = result["sizes"]
+    if rows:
+        first = rows[str(sizes[0])]
         result["add_ratio_to_smallest"] = {
-            k: v["add_new_place_ms"]["indexed"] / first for k, v in sizes.items()
+            key: {k: v[key] / first[key] for k, v in rows.items()}
+            for key in ("add_new_place_ms", "add_seen_place_ms")
         }
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -27,7 +27,7 @@ import numpy as np
 
 from ._checks import check_mixture, check_rigid_pose
 from ._compat import check_parameters
-from ._kernels.gaussian import precision_cholesky
+from ._kernels.gaussian import precision_cholesky, precisions_cholesky
 
 __all__ = ["check_mixture", "fitted_from_params", "transform_params", "to_camera_frame"]
 
@@ -89,10 +89,13 @@ def fitted_from_params(
         check_parameters(est)
     reg = float(getattr(est, "reg_covar", 1e-6))
     k, d = means.shape
-    prec_chol = np.empty((k, d, d))
-    for j in range(k):
-        # the kernel of the fit: U with inv(C) = U U^T (C is PD, so it is not altered)
-        prec_chol[j] = precision_cholesky(covariances[j], reg)
+    if checked:  # one call for all (a region query's cost), the same bits
+        prec_chol = precisions_cholesky(covariances, reg)
+    else:
+        prec_chol = np.empty((k, d, d))
+        for j in range(k):
+            # the kernel of the fit: U with inv(C) = U U^T (C is PD, so it is not altered)
+            prec_chol[j] = precision_cholesky(covariances[j], reg)
     est.weights_ = weights
     est.means_ = means
     est.covariances_ = covariances

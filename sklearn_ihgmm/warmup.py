@@ -303,6 +303,9 @@ def _map_part():
     fused = GaussianMixtureMap(intrinsics=camera)
     for depth, pose in zip(seq.depth, seq.poses):
         fused.add(depth, pose=pose)
+    centre = fused.means_[0]
+    fused.crop(centre - 0.5, centre + 0.5)  # the region queries' kernels
+    fused.components_near(centre, 0.5)
 
 
 def _render_part():

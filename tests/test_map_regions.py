@@ -51,6 +51,10 @@ def test_crop_is_the_components_in_the_box(rng, random_map):
     np.testing.assert_array_equal(part.covariances_, covs[rows])
     np.testing.assert_array_equal(part.masses_, masses[rows])
     np.testing.assert_allclose(part.weights_, masses[rows] / masses[rows].sum(), rtol=1e-15)
+    # the precisions of one batched call: those of the map's model, bit for bit
+    np.testing.assert_array_equal(
+        part.precisions_cholesky_, random_map.model_.precisions_cholesky_[rows]
+    )
     assert part.score_samples(means[rows[:3]]).shape == (3,)
     with pytest.raises(ValueError, match="no component"):
         random_map.crop(np.full(3, 40.0), np.full(3, 41.0))

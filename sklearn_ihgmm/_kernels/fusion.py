@@ -669,6 +669,7 @@ def merge_pairs(
     covs,
     cand_new,
     cand_map,
+    cand_slot,
     start,
     target,
     patterns,
@@ -680,10 +681,12 @@ def merge_pairs(
 
     Each new component merges into the first of its (nearest first) map components
     whose :func:`merge_scores` prefer the merge; the map arrays are updated in place
-    and ``target`` records where each new component went. ``patterns[n, :n]`` is the
-    unit proxy pattern of ``n`` points. Returns the index of the first pair whose
-    cells cannot be packed (the caller tests it in Python and resumes after it), or
-    -1 when all pairs were tested.
+    and ``target`` records where each new component went. ``cand_slot[p]`` numbers
+    the distinct map components of the pairs from 0 (``np.unique``'s inverse), so
+    that what is cached per map component takes memory in proportion to the pairs,
+    not to the map. ``patterns[n, :n]`` is the unit proxy pattern of ``n`` points.
+    Returns the index of the first pair whose cells cannot be packed (the caller
+    tests it in Python and resumes after it), or -1 when all pairs were tested.
     """
     cap = float(PROXY_PAIR)
     work = _pair_work(PROXY_PAIR + 8)  # na + nb <= PROXY_PAIR + 5 (rounding, at least 4)
@@ -691,22 +694,25 @@ def merge_pairs(
     have_new = np.zeros(means.shape[0], dtype=np.bool_)
     count_new = np.empty(means.shape[0])
     exact_new = np.empty(means.shape[0], dtype=np.bool_)
-    chol_map = np.empty((map_means.shape[0], 3, 3))
-    have_map = np.zeros(map_means.shape[0], dtype=np.bool_)
-    count_map = np.empty(map_means.shape[0])
-    exact_map = np.empty(map_means.shape[0], dtype=np.bool_)
+    n_slots = 0
+    for p in range(cand_slot.shape[0]):
+        n_slots = max(n_slots, cand_slot[p] + 1)
+    chol_map = np.empty((n_slots, 3, 3))
+    have_map = np.zeros(n_slots, dtype=np.bool_)
+    count_map = np.empty(n_slots)
+    exact_map = np.empty(n_slots, dtype=np.bool_)
     for p in range(start, cand_new.shape[0]):
-        j, t = cand_new[p], cand_map[p]
+        j, t, q = cand_new[p], cand_map[p], cand_slot[p]
         if target[j] >= 0:
             continue
         ma, mb = map_masses[t], masses[j]
         scale = min(1.0, cap / (ma + mb))
         na = max(4, int(ma * scale + 0.5))
         nb = max(4, int(mb * scale + 0.5))
-        if not have_map[t]:
-            chol_map[t] = np.linalg.cholesky(map_covs[t])
-            count_map[t], exact_map[t] = ellipsoid_cell_count(map_means[t], map_covs[t], g)
-            have_map[t] = True
+        if not have_map[q]:
+            chol_map[q] = np.linalg.cholesky(map_covs[t])
+            count_map[q], exact_map[q] = ellipsoid_cell_count(map_means[t], map_covs[t], g)
+            have_map[q] = True
         if not have_new[j]:
             chol_new[j] = np.linalg.cholesky(covs[j])
             count_new[j], exact_new[j] = ellipsoid_cell_count(means[j], covs[j], g)
@@ -715,9 +721,9 @@ def merge_pairs(
             ma,
             map_means[t],
             map_covs[t],
-            chol_map[t],
-            count_map[t],
-            exact_map[t],
+            chol_map[q],
+            count_map[q],
+            exact_map[q],
             mb,
             means[j],
             covs[j],
@@ -734,7 +740,7 @@ def merge_pairs(
         if split != split:
             return p
         if not split > whole:
-            have_map[t] = False  # its covariance changes
+            have_map[q] = False  # its covariance changes
             map_masses[t] = M
             map_means[t] = mu
             map_covs[t] = C

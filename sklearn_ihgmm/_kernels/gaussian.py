@@ -217,6 +217,20 @@ def precision_cholesky(cov, reg_covar):
 
 
 @njit
+def precisions_cholesky(covs, reg_covar):
+    """:func:`precision_cholesky` of every ``covs[k]`` in one call (the same bits);
+    ``covs`` is updated in place as there."""
+    k, d = covs.shape[0], covs.shape[1]
+    L = np.empty((d, d))
+    precs = np.empty((k, d, d))
+    precs[:] = 0.0
+    for c in range(k):
+        L[:] = 0.0
+        precision_cholesky_at(covs, c, reg_covar, L, precs)
+    return precs
+
+
+@njit
 def mean_and_covariance(X, reg_covar):
     """Maximum-likelihood mean and covariance (+ ``reg_covar`` I) of all rows."""
     n, d = X.shape

@@ -279,6 +279,7 @@ def merge_by_criterion(state, masses, means, covs, pairs, criterion, grid):
             lambdas[:] = criterion.lambda_h, criterion.lambda_c, criterion.lambda_r
     target = np.full(masses.shape[0], -1, dtype=np.int64)
     cand_new, cand_map = pairs
+    cand_slot = np.unique(cand_map, return_inverse=True)[1].astype(np.int64)
     python_pairs = range(cand_new.shape[0]) if code is None else ()
     if code is not None:  # the kernel walks the pairs; the Python path takes the
         start, patterns = 0, pattern_table()  # pairs whose cells it cannot pack
@@ -292,6 +293,7 @@ def merge_by_criterion(state, masses, means, covs, pairs, criterion, grid):
                 covs,
                 cand_new,
                 cand_map,
+                cand_slot,
                 start,
                 target,
                 patterns,
