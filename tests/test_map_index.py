@@ -277,13 +277,16 @@ def test_the_digest_of_every_add_is_the_full_hash(rng):
         )
 
 
-def test_public_arrays_are_read_only_views(rng):
+def test_public_arrays_are_the_maps_rows_not_copies(rng):
+    """No copy of the map per call: masses_, means_ and covariances_ are views of
+    the filled rows (that a later merge changes, and a growth leaves behind)."""
     gmap, _ = _maps()
     masses, means, covs = random_frames(rng, n_frames=1)[0]
     gmap.add_components(masses, means, covs)
     for name in ("masses_", "means_", "covariances_"):
-        with pytest.raises(ValueError, match="read-only"):
-            getattr(gmap, name)[0] = 1.0
+        first, again = getattr(gmap, name), getattr(gmap, name)
+        assert np.shares_memory(first, again)
+        assert first.shape[0] == gmap.n_components_
 
 
 @pytest.mark.slow

@@ -42,13 +42,6 @@ def _three_sigma_boxes(means, covs):
     return means - ext, means + ext
 
 
-def _read_only(a):
-    """A read-only view (the map's own rows: no copy)."""
-    view = a.view()
-    view.flags.writeable = False
-    return view
-
-
 class GaussianMixtureMap(BaseEstimator):
     """A global Gaussian mixture map accumulated from frames.
 
@@ -101,6 +94,9 @@ class GaussianMixtureMap(BaseEstimator):
         ``masses_ / masses_.sum()``, or the surface shares (``weights="surface"``).
     means_ : ndarray of shape (n_components, 3)
     covariances_ : ndarray of shape (n_components, 3, 3)
+        ``masses_``, ``means_`` and ``covariances_`` are views of the map's own rows,
+        not copies: later merges change them (copy them to keep a snapshot), and
+        writing into them would corrupt the map.
     n_components_ : int
     n_frames_ : int
         Frames added.
@@ -203,7 +199,7 @@ class GaussianMixtureMap(BaseEstimator):
     @property
     def masses_(self):
         self._check_started()
-        return _read_only(self._masses)
+        return self._masses
 
     @property
     def weights_(self):
@@ -234,12 +230,12 @@ class GaussianMixtureMap(BaseEstimator):
     @property
     def means_(self):
         self._check_started()
-        return _read_only(self._means)
+        return self._means
 
     @property
     def covariances_(self):
         self._check_started()
-        return _read_only(self._covs)
+        return self._covs
 
     @property
     def n_components_(self):
