@@ -339,9 +339,10 @@ def main(argv=None):
                 times[n].append(time.perf_counter() - start)
         for n in sizes:
             result["sizes"][str(n)][key] = 1e3 * float(np.median(times[n]))
-    # against the package before the index, interleaved at each size
+    # against the package before the index, interleaved at each size, on fresh maps
     for n, base in baselines.items():
-        pair = {"indexed": maps[n], "baseline": base}
+        pair = {"indexed": build(GaussianMixtureMap, model, n)[0], "baseline": base}
+        pair["indexed"]._spatial_index()
         offset = first_place[n] + args.repeats
         result["sizes"][str(n)]["vs_baseline_add_new_place_ms"] = time_adds(
             pair, model, offset, args.repeats, seen=False
@@ -349,7 +350,7 @@ def main(argv=None):
         result["sizes"][str(n)]["vs_baseline_add_seen_place_ms"] = time_adds(
             pair, model, offset, args.repeats, seen=True
         )
-        del base
+        del base, pair
     baselines.clear()
     for n in sizes:
         row = result["sizes"][str(n)]
