@@ -437,7 +437,7 @@ def test_unexpected_value_errors_are_reported_not_raised(monkeypatch, files):
     def boom(args):
         raise ValueError("a check deep in the library failed")
 
-    monkeypatch.setattr(cli, "run_info", boom)
+    monkeypatch.setattr(cli._info, "run_info", boom)  # the info command's module
     code, _, err = run_main(["info", files["model.ihgm"]])
     assert code == 1
     assert err == "ihgmm: error: ValueError: a check deep in the library failed\n"

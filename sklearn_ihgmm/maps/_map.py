@@ -71,8 +71,8 @@ class GaussianMixtureMap(BaseEstimator):
         samples of every component (at least 256, each weighing its share of the
         component's mass) are put in the cells of the estimator's ``grid_size``, every
         cell counts once, shared between the components in proportion to the mass they
-        put in it (:func:`surface_weights`). The masses, merges and deltas are the
-        same either way; only the weights differ (R does not depend on them; the mean
+        put in it (:func:`~sklearn_ihgmm.maps.surface_weights`). The masses, merges and
+        deltas are the same either way; only the weights differ (R does not depend on them; the mean
         log-likelihood of the frames' points rises, see the user guide). Computed
         when first asked for after a change (tens of milliseconds for a few hundred
         components), never in :meth:`add`; 3-D maps only.
