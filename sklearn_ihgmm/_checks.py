@@ -8,7 +8,10 @@
   kernels are compiled for;
 - :func:`check_mixture` and :func:`mixture_arrays`: the parameters of a full-covariance
   Gaussian mixture, given as arrays or held by a fitted model (duck-typed on
-  ``weights_``, ``means_``, ``covariances_``: no estimator class is imported here).
+  ``weights_``, ``means_``, ``covariances_``: no estimator class is imported here);
+- :func:`validate_params_once`, :func:`plain_params_key` and :func:`bare_array_checked`:
+  scikit-learn's per-call parameter and array validation, skipped where it was done
+  already (a frame's budget is a few milliseconds).
 
 A leaf module: it imports numpy only.
 """
@@ -29,6 +32,9 @@ __all__ = [
     "kernel_array",
     "mixture_arrays",
     "nearest_rotation",
+    "bare_array_checked",
+    "plain_params_key",
+    "validate_params_once",
 ]
 
 #: Relative tolerance of the symmetry check of covariances.
@@ -369,3 +375,59 @@ def mixture_arrays(model, *, weighted=True):
         return check_mixture(weights, means, covs)
     except ValueError as exc:
         raise ValueError(f"model is not a valid Gaussian mixture: {exc}") from None
+
+
+# ----------------------------------- per-call shortcuts of scikit-learn's validation
+_PLAIN_TYPES = (int, float, str, bool, type(None), np.integer, np.floating)
+_VALID_PARAMS = set()  # keys of parameter sets that passed validation
+
+
+def plain_params_key(estimator):
+    """A hashable key of the constrained parameters, or None if one is not a plain value."""
+    key = [type(estimator)]
+    for name in estimator._parameter_constraints:
+        value = getattr(estimator, name, None)
+        if not isinstance(value, _PLAIN_TYPES):
+            return None
+        key.append((name, type(value), value))
+    return tuple(key)
+
+
+def validate_params_once(estimator, validate):
+    """Run ``validate()`` (scikit-learn's ``_validate_params``) unless these plain
+    parameter values passed it before.
+
+    Checking a dozen parameters against their constraints costs about 0.05-0.1 ms,
+    several per cent of a TUM frame's budget. Values are compared by type and value,
+    so a changed parameter (``set_params``) is checked again; non-plain values
+    (arrays, objects) are always checked.
+    """
+    key = plain_params_key(estimator)
+    if key is not None and key in _VALID_PARAMS:
+        return
+    validate()
+    if key is not None:
+        if len(_VALID_PARAMS) >= 256:
+            _VALID_PARAMS.clear()
+        _VALID_PARAMS.add(key)
+
+
+def bare_array_checked(estimator, X, *, reset):
+    """Whether ``validate_data(estimator, X, reset=reset, skip_check_array=True)`` can be skipped.
+
+    True for a 2-D ndarray when the estimator has no feature names and, unless
+    ``reset``, ``X`` has the fitted width; ``n_features_in_`` is then set as
+    ``validate_data`` would set it. Detecting dataframes costs about 0.03 ms a
+    call, 1.5 % of a TUM frame's budget. False means: take ``validate_data``,
+    which also gives scikit-learn's own messages for a wrong width.
+    """
+    if not (
+        type(X) is np.ndarray
+        and X.ndim == 2
+        and getattr(estimator, "feature_names_in_", None) is None
+        and (reset or X.shape[1] == getattr(estimator, "n_features_in_", None))
+    ):
+        return False
+    if reset:
+        estimator.n_features_in_ = X.shape[1]
+    return True

@@ -9,12 +9,11 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from ._checks import check_real, kernel_array
+from ._checks import bare_array_checked, check_real, kernel_array, validate_params_once
 from ._compat import Interval, StrOptions, fit_context
 from ._hierarchy import build_hierarchy
 from ._kernels.checks import column_bounds, max_abs_if_finite
 from ._kernels.gaussian import mixture_log_prob, n_parameters
-from ._validation import bare_array_checked, validate_params_once
 from .criteria import BUILTIN_CRITERIA, Criterion, kernel_code, make_criterion
 from .segmentation import segment_labels
 

@@ -15,7 +15,15 @@ from scipy import sparse
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from ._checks import check_affine_pose, check_points, check_real, kernel_array
+from ._checks import (
+    bare_array_checked,
+    check_affine_pose,
+    check_points,
+    check_real,
+    kernel_array,
+    plain_params_key,
+    validate_params_once,
+)
 from ._compat import Interval, check_feature_names_in, fit_context
 from ._kernels.checks import indexable
 from ._kernels.voxel import (
@@ -27,7 +35,6 @@ from ._kernels.voxel import (
     voxel_means,
 )
 from ._plausible import warn_if_implausible
-from ._validation import bare_array_checked, plain_params_key, validate_params_once
 from .segmentation import euclidean_segments  # noqa: F401  (re-exported: defined here at first)
 
 __all__ = ["depth_to_points", "voxel_filter", "euclidean_segments", "DepthMapTransformer"]

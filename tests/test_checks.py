@@ -187,3 +187,14 @@ def test_former_module_names_still_import():
     assert _params.check_rigid_pose is _checks.check_rigid_pose
     assert depth.euclidean_segments is segmentation.euclidean_segments
     assert cli.compress_frame is cli.fit_demo_frame
+
+
+def test_the_former_params_module_warns_on_import():
+    import importlib
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from sklearn_ihgmm import _params
+    with pytest.warns(DeprecationWarning, match=r"_params is deprecated: import .*_mixture"):
+        importlib.reload(_params)

@@ -82,6 +82,28 @@ def test_api_reference_lists_every_public_name():
     assert public == set(PUBLIC_MODULES), "a public module is missing from the docs"
 
 
+def test_every_import_path_of_the_api_reference_imports():
+    """Each entry of docs/api.rst imports (``sklearn_ihgmm.X``), and so does every name
+    in the ``__all__`` of each module it lists; the map's former module,
+    ``sklearn_ihgmm.fusion``, still names the same objects as ``sklearn_ihgmm.maps``."""
+    text = (DOCS / "api.rst").read_text(encoding="utf-8")
+    assert ".. currentmodule:: sklearn_ihgmm\n" in text
+    entries = re.findall(r"^   ([A-Za-z_][\w.]*)$", text, flags=re.MULTILINE)
+    assert len(entries) > 30
+    for entry in entries:
+        try:
+            obj = importlib.import_module(f"sklearn_ihgmm.{entry}")
+        except ModuleNotFoundError:
+            obj = getattr(importlib.import_module("sklearn_ihgmm"), entry)
+        for name in getattr(obj, "__all__", []) if isinstance(obj, type(sys)) else []:
+            assert getattr(obj, name) is not None, f"sklearn_ihgmm.{entry}.{name}"
+    from sklearn_ihgmm import fusion, maps
+
+    assert fusion.__all__ == maps.__all__
+    for name in fusion.__all__:
+        assert getattr(fusion, name) is getattr(maps, name), name
+
+
 def test_gallery_order_names_every_example():
     order = _load(DOCS / "_ext" / "gallery_order.py").ORDER
     assert sorted(order) == sorted(p.name for p in EXAMPLES.glob("plot_*.py"))

@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 from sklearn_ihgmm import IHGaussianMixture
 from sklearn_ihgmm._kernels.render import ellipsoid_boxes as _boxes
 from sklearn_ihgmm._kernels.render import render_components as _render
-from sklearn_ihgmm._params import fitted_from_params, transform_params
+from sklearn_ihgmm._mixture import fitted_from_params, transform_params
 from sklearn_ihgmm.camera import Intrinsics
 from sklearn_ihgmm.depth import DepthMapTransformer
 from sklearn_ihgmm.render import render_depth

@@ -11,10 +11,9 @@ from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
 from sklearn.utils import metadata_routing
 
-from .._checks import check_mixture
+from .._checks import check_mixture, validate_params_once
 from .._compat import HasMethods, Interval, StrOptions
 from .._mixture import fitted_from_params, transform_params
-from .._validation import validate_params_once
 from .._wire import nbytes as _wire_nbytes
 from .._wire import to_bytes as _wire_to_bytes
 from ..camera import Intrinsics
