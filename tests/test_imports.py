@@ -89,3 +89,13 @@ def test_no_import_cycle():
         if node not in state:
             visit(node)
     assert cycles == [], "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
+
+
+def test_render_and_registration_stay_below_the_map():
+    """They take a map by duck typing (its mixture arrays), so neither imports maps/."""
+    graph = _graph()
+    for name in ("sklearn_ihgmm.render", "sklearn_ihgmm.registration"):
+        above = {
+            m for m in graph[name] if m.startswith(("sklearn_ihgmm.maps", "sklearn_ihgmm.fusion"))
+        }
+        assert above == set(), f"{name} imports {sorted(above)}"
