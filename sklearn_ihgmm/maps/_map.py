@@ -11,10 +11,9 @@ from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
 from sklearn.utils import metadata_routing
 
-from .._checks import check_mixture
+from .._checks import check_mixture, validate_params_once
 from .._compat import HasMethods, Interval, StrOptions
 from .._mixture import fitted_from_params, transform_params
-from .._validation import validate_params_once
 from .._wire import nbytes as _wire_nbytes
 from .._wire import to_bytes as _wire_to_bytes
 from ..camera import Intrinsics
@@ -40,13 +39,6 @@ def _three_sigma_boxes(means, covs):
     """Each component's 3-sigma box: mean -+ 3 sqrt(diag(covariance))."""
     ext = 3.0 * np.sqrt(np.diagonal(covs, axis1=1, axis2=2))
     return means - ext, means + ext
-
-
-def _read_only(a):
-    """A read-only view (the map's own rows: no copy)."""
-    view = a.view()
-    view.flags.writeable = False
-    return view
 
 
 class GaussianMixtureMap(BaseEstimator):
@@ -87,9 +79,9 @@ class GaussianMixtureMap(BaseEstimator):
         samples of every component (at least 256, each weighing its share of the
         component's mass) are put in the cells of the estimator's ``grid_size``, every
         cell counts once, shared between the components in proportion to the mass they
-        put in it (:func:`~sklearn_ihgmm.maps.surface_weights`). The masses, merges
-        and deltas are the
-        same either way; only the weights differ (R does not depend on them; the mean
+        put in it (:func:`~sklearn_ihgmm.maps.surface_weights`). The masses, merges and
+        deltas are the same either way; only the weights differ (R does not depend on
+        them; the mean
         log-likelihood of the frames' points rises, see the user guide). Computed
         when first asked for after a change (tens of milliseconds for a few hundred
         components), never in :meth:`add`; 3-D maps only.
@@ -102,6 +94,9 @@ class GaussianMixtureMap(BaseEstimator):
         ``masses_ / masses_.sum()``, or the surface shares (``weights="surface"``).
     means_ : ndarray of shape (n_components, 3)
     covariances_ : ndarray of shape (n_components, 3, 3)
+        ``masses_``, ``means_`` and ``covariances_`` are views of the map's own rows,
+        not copies: later merges change them (copy them to keep a snapshot), and
+        writing into them would corrupt the map.
     n_components_ : int
     n_frames_ : int
         Frames added.
@@ -204,7 +199,7 @@ class GaussianMixtureMap(BaseEstimator):
     @property
     def masses_(self):
         self._check_started()
-        return _read_only(self._masses)
+        return self._masses
 
     @property
     def weights_(self):
@@ -235,12 +230,12 @@ class GaussianMixtureMap(BaseEstimator):
     @property
     def means_(self):
         self._check_started()
-        return _read_only(self._means)
+        return self._means
 
     @property
     def covariances_(self):
         self._check_started()
-        return _read_only(self._covs)
+        return self._covs
 
     @property
     def n_components_(self):
@@ -260,9 +255,7 @@ class GaussianMixtureMap(BaseEstimator):
             from .._estimator import IHGaussianMixture
 
             cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
-            self._model = fitted_from_params(
-                cls, self._weights(), self._means.copy(), self._covs.copy()
-            )
+            self._model = fitted_from_params(cls, self._weights(), self._means, self._covs)
             self._model_weights = key
         return self._model
 
@@ -365,7 +358,7 @@ class GaussianMixtureMap(BaseEstimator):
         from .._estimator import IHGaussianMixture
 
         cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
-        model = fitted_from_params(cls, weights, means, covs)
+        model = fitted_from_params(cls, weights, means, covs, checked=True)  # the map's rows
         model.masses_ = masses
         return model
 
@@ -441,6 +434,12 @@ class GaussianMixtureMap(BaseEstimator):
     def _box(self, lower, upper):
         """The box's corners as float arrays, or a ValueError naming the bad one."""
         d = self._means.shape[1]
+        try:  # the common case in a few microseconds
+            lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+            if lo.shape == hi.shape == (d,) and np.isfinite(hi - lo).all() and (lo <= hi).all():
+                return np.ascontiguousarray(lo), np.ascontiguousarray(hi)
+        except (TypeError, ValueError):
+            pass
         corners = []
         for name, value in (("lower", lower), ("upper", upper)):
             try:
@@ -813,7 +812,9 @@ class GaussianMixtureMap(BaseEstimator):
     def _spatial_index(self):
         """The map's spatial index (3-D maps), built on first use."""
         if self._index is None and self._means.shape[1] == 3:
-            self._index = SpatialIndex.build(self._means, self._covs, self._masses.shape[0])
+            self._index = SpatialIndex.build(
+                self._means, self._covs, self._masses.shape[0], self._buffers["_ids"].shape[0]
+            )
         return self._index
 
     def __getstate__(self):
