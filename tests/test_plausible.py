@@ -6,6 +6,8 @@ import warnings
 import numpy as np
 import pytest
 
+from sklearn_ihgmm._plausible import ImplausibleSettingWarning, implausible_settings
+from sklearn_ihgmm._rgbd_folders import read_rgbd_folder
 from sklearn_ihgmm.camera import Intrinsics
 from sklearn_ihgmm.datasets import make_depth_sequence
 from sklearn_ihgmm.depth import DepthMapTransformer
@@ -117,3 +119,100 @@ def test_principal_point_thresholds():
     # tiny images (unit tests, thumbnails) are not judged
     tiny = np.full((4, 4), 2000, np.uint16)
     assert fit_warnings(tiny, Intrinsics(cx=100.0, cy=100.0, **ok)) == []
+
+
+# ------------------------------------------------- once per sequence, by sensor
+def tail_depths(n, median_m, scale, seed=0, shape=(48, 64)):
+    """Stored images whose depths have the given median and a long far tail (x 3)."""
+    rng = np.random.default_rng(seed)
+    metres = median_m * np.exp(rng.normal(0.0, 0.45, (n, *shape)))
+    return np.clip(np.rint(metres * scale), 1, 65535).astype(np.uint16)
+
+
+CAM = dict(fx=50.0, fy=50.0, cx=31.5, cy=23.5)
+
+
+def test_far_scale_warns_by_the_sensor_range_where_the_median_rule_is_silent():
+    # TUM-like frames (5000 units per metre, median 1.1 m) read as millimetres: a median
+    # of 5.5 m is typical of a room, but a Kinect returns nothing beyond 10 m
+    stored = tail_depths(6, 1.1, 5000)
+    wrong = Intrinsics(**CAM, depth_scale=1000)
+    assert implausible_settings(stored, wrong) == []  # no sensor named: no range known
+    (msg,) = implausible_settings(stored, wrong, sensor="kinect_v1")
+    p95 = [np.percentile(d[d > 0], 95) / 1000 for d in stored]
+    assert min(p95) > 10  # plain numpy on the whole images: all beyond the range
+    assert "farthest 5 % of the valid pixels lie beyond 10 m" in msg and "Kinect v1" in msg
+    assert "With depth_scale=5000 they would be within it" in msg
+    assert "(frames 0-5: 6 of 6)" in msg
+    assert implausible_settings(stored, Intrinsics(**CAM, depth_scale=5000), "kinect_v1") == []
+
+
+def test_near_scale_warns_by_the_sensor_range():
+    # millimetres (median 2.2 m) read with TUM's 5000: 0.44 m, typical, but the nearest
+    # pixels at 0.2 m are nearer than a PrimeSense camera can measure
+    stored = tail_depths(3, 2.2, 1000)
+    wrong = Intrinsics(**CAM, depth_scale=5000)
+    assert implausible_settings(stored, wrong) == []
+    (msg,) = implausible_settings(stored, wrong, sensor="primesense")
+    assert "nearest 5 % of the valid pixels lie nearer than 0.3 m" in msg
+    assert "With depth_scale=1000 they would be within it" in msg
+    assert implausible_settings(stored, Intrinsics(**CAM, depth_scale=1000), "primesense") == []
+
+
+def test_each_setting_once_for_the_sequence_with_the_frames_it_concerns():
+    stored = tail_depths(10, 2.0, 1000)
+    stored[[2, 5, 6]] = tail_depths(3, 2.0, 5000, seed=1)  # three frames in TUM units
+    names = [f"depth/{i}.png" for i in range(10)]
+    cam = Intrinsics(fx=50.0, fy=50.0, cx=5.0, cy=23.5, depth_scale=1000)  # cx off too
+    messages = implausible_settings(stored, cam, sensor="kinect_v1", names=names)
+    assert len(messages) == 2  # the principal point, and the depth scale: once each
+    assert "principal point" in messages[0] and "(frames 0-9: 10 of 10" in messages[0]
+    assert "beyond 10 m" in messages[1]
+    assert "(frames 2, 5-6: 3 of 10, the first depth/2.png)" in messages[1]
+    # the median rule and the range rule on the same frames: one message, not two
+    (msg,) = implausible_settings(tail_depths(2, 3.0, 5000), Intrinsics(**CAM), "kinect_v1")
+    assert "beyond 10 m" in msg
+
+
+def test_focal_lengths_that_do_not_fit_the_image():
+    depth = np.full((480, 640), 2000, np.uint16)
+    for fx, fy in ((525.0, 525.0), (250.0, 250.0), (1500.0, 1500.0), (525.0, 400.0)):
+        assert fit_warnings(depth, Intrinsics(fx, fy, 319.5, 239.5, 1000)) == []
+    for fx, fy in ((5.0, 5.0), (3000.0, 3000.0), (525.0, 262.0)):  # 178, 12 degrees; 2:1
+        (msg,) = fit_warnings(depth, Intrinsics(fx, fy, 319.5, 239.5, 1000))
+        fov = np.degrees(2 * np.arctan([320 / fx, 240 / fy]))
+        assert f"fx={fx:g}, fy={fy:g}" in msg
+        assert f"field of view of {fov[0]:.0f} x {fov[1]:.0f} degrees" in msg
+
+
+def test_the_warnings_have_their_own_category():
+    depth = np.full((480, 640), 2000, np.uint16)
+    with pytest.warns(ImplausibleSettingWarning, match="principal point"):
+        DepthMapTransformer.from_intrinsics(Intrinsics(525, 525, 10, 10, 1000)).fit(depth)
+
+
+@needs_data
+def test_no_warning_on_any_shared_folder_read_with_its_own_settings():
+    """Every shared folder, its camera and sensor from its own files (the reader's),
+    and from datasets.json: no message."""
+    spec = json.loads((DATA / "datasets.json").read_text())
+    for key, s in spec.items():
+        folder = read_rgbd_folder(DATA / s.get("dir", key))
+        assert folder.depth_scale == s["depth_units_per_metre"], key
+        cam = folder.camera
+        assert (cam.fx, cam.fy, cam.cx, cam.cy) == (s["fx"], s["fy"], s["cx"], s["cy"]), key
+        depths = [f.depth for f in folder.frames]
+        names = [f.path for f in folder.frames]
+        for sensor in {folder.sensor, "kinect_v1"}:
+            assert implausible_settings(depths, cam, sensor, names) == [], (key, sensor)
+
+
+@needs_data
+def test_tum_read_as_millimetres_warns_once_naming_its_frames():
+    folder = read_rgbd_folder(DATA / "tum_fr1_xyz")
+    depths = [f.depth for f in folder.frames]
+    wrong = Intrinsics.preset("tum_fr1")
+    wrong = Intrinsics(wrong.fx, wrong.fy, wrong.cx, wrong.cy, depth_scale=1000)
+    (msg,) = implausible_settings(depths, wrong, folder.sensor, [f.path for f in folder.frames])
+    far = [i for i, d in enumerate(depths) if np.percentile(d[d > 0], 95) / 1000 > 10]
+    assert f": {len(far)} of 30" in msg and "beyond 10 m" in msg
