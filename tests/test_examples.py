@@ -199,7 +199,51 @@ def check_custom_criterion(out):
     assert pricey[0] < cheap[0] and pricey[1] < cheap[1]  # a higher price buys fewer
 
 
+def pose_differences(out):
+    """The examples that write a data set's folder and read it back: poses as written
+    (to the 9 decimals the example writes)."""
+    found = {
+        name: float(e)
+        for name, e in rows(out, rf"^([\w -]+?): largest pose difference ({NUMBER}e-\d+)")
+    }
+    assert all(e < 1e-8 for e in found.values()), found
+    return found
+
+
+def check_read_tum_icl_nuim(out):
+    assert set(pose_differences(out)) == {"TUM RGB-D", "ICL-NUIM"}
+    assert "TUM RGB-D folder, 4 frames; frames from depth/*.png, poses from groundtruth.txt" in out
+    assert "ICL-NUIM folder, 4 frames; poses from pose.txt (mirrored in y" in out
+    assert rows(out, r"^(TUM RGB-D|ICL-NUIM): .* depth scale (\d+)$") == [
+        ("TUM RGB-D", "5000"),
+        ("ICL-NUIM", "5000"),
+    ]
+    k = int(rows(out, r"^4 frames -> a map of (\d+) components$")[0])
+    assert 4 <= k < 200
+
+
+def check_read_7scenes_scannet(out):
+    assert set(pose_differences(out)) == {"7-Scenes", "ScanNet"}
+    assert "poses from frame-*.pose.txt, camera from camera-intrinsics.txt" in out
+    assert "camera from intrinsic/intrinsic_depth.txt" in out
+    assert rows(out, r"^7-Scenes: .*, (\d+) valid pixels in the strips$") == ["0"]  # 65535 -> 0
+    for n, k in rows(out, r"^frame \d: (\d+) points -> (\d+) components$"):
+        assert 1 <= int(k) < int(n)
+
+
+def check_read_open3d_replica(out):
+    assert set(pose_differences(out)) == {"Open3D", "Replica"}
+    assert "poses from trajectory.log, camera from camera_primesense.json" in out
+    assert "camera Intrinsics(fx=131.25, fy=131.25, cx=79.5, cy=59.5, depth_scale=1000.0)" in out
+    assert "Replica folder, 3 frames; poses from traj.txt, camera from ../cam_params.json" in out
+    metres = float(rows(out, rf"farthest pixel ({NUMBER}) m$")[0])
+    assert 1 < metres < 10  # the synthetic room, in Replica's 1/6553.5 m units
+
+
 CHECKS = {
+    "plot_read_tum_icl_nuim.py": check_read_tum_icl_nuim,
+    "plot_read_7scenes_scannet.py": check_read_7scenes_scannet,
+    "plot_read_open3d_replica.py": check_read_open3d_replica,
     "plot_quickstart.py": check_quickstart,
     "plot_render_depth.py": check_render_depth,
     "plot_hierarchy_levels.py": check_hierarchy_levels,

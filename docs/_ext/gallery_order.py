@@ -8,6 +8,9 @@ ORDER = [
     "plot_gridsearch_lambdas.py",
     "plot_frame_grid_search.py",
     "plot_fusion.py",
+    "plot_read_tum_icl_nuim.py",
+    "plot_read_7scenes_scannet.py",
+    "plot_read_open3d_replica.py",
     "plot_render_depth.py",
     "plot_export_trimesh.py",
 ]
