@@ -21,7 +21,7 @@ from hypothesis import strategies as st  # noqa: E402
 from hypothesis.extra.numpy import arrays  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
-from sklearn_ihgmm import io as ihio  # noqa: E402
+from sklearn_ihgmm import _depth_png as ihio  # noqa: E402  (the PNG reader's module)
 from sklearn_ihgmm.io import quaternion_to_matrix, read_depth_png, read_tum_folder  # noqa: E402
 
 from .depth_strategies import (  # noqa: E402

@@ -12,9 +12,8 @@ import pytest
 from PIL import Image
 from scipy.spatial.transform import Rotation
 
-from sklearn_ihgmm._rgbd_folders import read_rgbd_folder
 from sklearn_ihgmm.depth import DepthMapTransformer
-from sklearn_ihgmm.io import read_tum_folder
+from sklearn_ihgmm.io import read_rgbd_folder, read_tum_folder
 
 from .conftest import shared_data_dir
 
