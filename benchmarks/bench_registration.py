@@ -55,7 +55,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from sklearn_ihgmm import DepthMapTransformer, IHGaussianMixture
-from sklearn_ihgmm._rgbd_folders import _read_groundtruth, read_tum_folder
+from sklearn_ihgmm._tum import _read_groundtruth, read_tum_folder
 from sklearn_ihgmm.depth import depth_to_points
 from sklearn_ihgmm.fusion import GaussianMixtureMap
 from sklearn_ihgmm.registration import RegistrationWarning, register, track

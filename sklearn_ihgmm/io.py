@@ -12,8 +12,9 @@ The readers live in private modules, one per kind of input; this module names th
 
 from ._depth_png import MAX_PIXELS, read_depth_png
 from ._frames import DepthFrame, quaternion_to_matrix
-from ._rgbd_folders import LAYOUTS, RGBDFolder, read_rgbd_folder, read_tum_folder
+from ._rgbd_folders import LAYOUTS, RGBDFolder, read_rgbd_folder
 from ._rosbag import read_rosbag, rosbag_topics
+from ._tum import read_tum_folder
 
 __all__ = [
     "DepthFrame",

@@ -311,7 +311,7 @@ def test_interrupted_run_then_resume(tmp_path, tum_like, capsys, sig, jobs):
 # --------------------------------------------------- (c) vanishing, truncated files
 def break_when_read(monkeypatch, victim, how):
     """Delete or truncate ``victim`` just before read_tum_folder reads it (after listing)."""
-    import sklearn_ihgmm._rgbd_folders as io  # where the folder readers find read_depth_png
+    import sklearn_ihgmm._tum as io  # where the TUM reader finds read_depth_png
 
     read = io.read_depth_png
 
