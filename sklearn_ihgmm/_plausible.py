@@ -47,6 +47,7 @@ __all__ = [
     "ImplausibleSettingWarning",
     "implausible_settings",
     "warn_if_implausible",
+    "warn_implausible_settings",
 ]
 
 HARD_RANGE = (0.1, 20.0)  # metres: a median outside is implausible for any depth camera
@@ -98,6 +99,19 @@ def warn_if_implausible(depth, fx, fy, cx, cy, depth_scale, stacklevel=4):
     """
     for message in implausible_settings([depth], (fx, fy, cx, cy, depth_scale)):
         warnings.warn(message, ImplausibleSettingWarning, stacklevel=stacklevel)
+
+
+def warn_implausible_settings(frames, camera, sensor=None, stacklevel=2):
+    """Warn once per implausible setting of a sequence of ``DepthFrame`` objects.
+
+    The messages are :func:`implausible_settings`'s, naming the frames' files.
+    Returns the number of warnings given.
+    """
+    names = [getattr(f, "path", None) or f"frame {i}" for i, f in enumerate(frames)]
+    messages = implausible_settings([f.depth for f in frames], camera, sensor, names)
+    for message in messages:
+        warnings.warn(message, ImplausibleSettingWarning, stacklevel=stacklevel + 1)
+    return len(messages)
 
 
 def implausible_settings(depths, camera, sensor=None, names=None):
