@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import dataclass
-from numbers import Integral
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +25,7 @@ import numpy as np
 from ._checks import check_rigid_pose
 from ._depth_png import MAX_PIXELS, read_depth_png
 from ._frames import DepthFrame, _nearest, quaternion_to_matrix
-from ._tum import _read_groundtruth, read_tum_folder
+from ._tum import _read_groundtruth, check_max_frames, read_tum_folder
 from .camera import Intrinsics
 
 __all__ = ["LAYOUTS", "RGBDFolder", "read_rgbd_folder"]
@@ -199,6 +198,17 @@ def _pose(matrix, where):
     return matrix
 
 
+def _pose_file(path, missing):
+    """The pose of a one-matrix file (7-Scenes, ScanNet), or the error to raise or skip."""
+    if not path.is_file():
+        return ValueError(missing)
+    try:
+        matrix, line = _matrix(path, 4, "a 4x4 camera-to-world pose")
+    except ValueError as exc:
+        return exc
+    return _pose(matrix, f"{path}:{line}")
+
+
 def _intrinsics_3x3(k, path):
     """(fx, fy, cx, cy) of a pinhole matrix ``[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]``."""
     if not (k[0, 0] > 0 and k[1, 1] > 0 and np.allclose(k[2], [0, 0, 1])):
@@ -248,18 +258,11 @@ def _read_seven_scenes(root):
     entries = []
     for number, depth in frames:
         pose_file = depth.with_name(depth.name.replace(".depth.png", ".pose.txt"))
-        if not pose_file.is_file():
-            pose = ValueError(
-                f"{depth}: no {pose_file.name} beside it (every frame of a 7-Scenes folder "
-                "has its camera-to-world pose in frame-<N>.pose.txt)."
-            )
-        else:
-            try:
-                matrix, line = _matrix(pose_file, 4, "a 4x4 camera-to-world pose")
-                pose = _pose(matrix, f"{pose_file}:{line}")
-            except ValueError as exc:
-                pose = exc
-        entries.append((float(number), depth, pose))
+        missing = (
+            f"{depth}: no {pose_file.name} beside it (every frame of a 7-Scenes folder has "
+            "its camera-to-world pose in frame-<N>.pose.txt)."
+        )
+        entries.append((float(number), depth, _pose_file(pose_file, missing)))
     read = ["poses from frame-*.pose.txt"]
     camera = _camera_file_3x3(root / "camera-intrinsics.txt", 3, read, 1000.0)
     return entries, read, camera or _published("7scenes", read), "kinect_v1"
@@ -283,18 +286,8 @@ def _published(key, read):
 def _read_scannet(root):
     entries = []
     for number, depth in _numbered((root / "depth").glob("*.png")):
-        pose_file = root / "pose" / f"{number}.txt"
-        if not pose_file.is_file():
-            pose = ValueError(
-                f"{depth}: no pose/{number}.txt (ScanNet's exporter writes one a frame)."
-            )
-        else:
-            try:
-                matrix, line = _matrix(pose_file, 4, "a 4x4 camera-to-world pose")
-                pose = _pose(matrix, f"{pose_file}:{line}")
-            except ValueError as exc:
-                pose = exc
-        entries.append((float(number), depth, pose))
+        missing = f"{depth}: no pose/{number}.txt (ScanNet's exporter writes one a frame)."
+        entries.append((float(number), depth, _pose_file(root / "pose" / f"{number}.txt", missing)))
     read = ["poses from pose/*.txt"]
     camera = _camera_file_3x3(root / "intrinsic" / "intrinsic_depth.txt", 4, read, 1000.0)
     return entries, read, camera, "structure"
@@ -600,10 +593,7 @@ def read_rgbd_folder(path, max_frames=None, *, layout=None, max_pixels=None, on_
     root = Path(path)
     if not root.is_dir():
         raise FileNotFoundError(f"No folder at {str(root)!r}.")
-    if max_frames is not None and (
-        isinstance(max_frames, bool) or not isinstance(max_frames, Integral) or max_frames < 1
-    ):
-        raise ValueError(f"max_frames must be a positive integer or None, got {max_frames!r}.")
+    check_max_frames(max_frames)
     key = _layout_of(root) if layout is None else layout
     if key not in LAYOUTS:
         if layout is not None:

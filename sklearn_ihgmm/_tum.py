@@ -99,6 +99,14 @@ def _read_groundtruth(path):
     return rows[:, 0], poses
 
 
+def check_max_frames(max_frames):
+    """A ValueError unless ``max_frames`` is None or a positive integer (every folder reader's)."""
+    if max_frames is not None and (
+        isinstance(max_frames, bool) or not isinstance(max_frames, Integral) or max_frames < 1
+    ):
+        raise ValueError(f"max_frames must be a positive integer or None, got {max_frames!r}.")
+
+
 def read_tum_folder(path, max_frames=None, *, max_pixels=MAX_PIXELS, on_error=None):
     """Read the depth frames of a TUM RGB-D style folder, with poses if present.
 
@@ -160,10 +168,7 @@ def read_tum_folder(path, max_frames=None, *, max_pixels=MAX_PIXELS, on_error=No
     root = Path(path)
     if not root.is_dir():
         raise FileNotFoundError(f"No TUM folder at {str(root)!r}.")
-    if max_frames is not None and (
-        isinstance(max_frames, bool) or not isinstance(max_frames, Integral) or max_frames < 1
-    ):
-        raise ValueError(f"max_frames must be a positive integer or None, got {max_frames!r}.")
+    check_max_frames(max_frames)
     listing = root / "depth.txt"
     entries = _read_listing(listing) if listing.is_file() else _read_png_names(root)
     if listing.is_file():
