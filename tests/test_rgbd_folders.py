@@ -55,6 +55,13 @@ def write_seven_scenes(root, ds, ps, camera=None):
         )
 
 
+def write_scannet(root, ds, ps):
+    (root / "pose").mkdir(parents=True)
+    for i, (d, p) in enumerate(zip(ds, ps)):
+        save(root / "depth" / f"{i}.png", d)
+        (root / "pose" / f"{i}.txt").write_text(matrix_text(p))
+
+
 def write_log(path, ps):
     path.write_text("".join(f"{i} {i} {i + 1}\n" + matrix_text(p) for i, p in enumerate(ps)))
 
@@ -190,10 +197,7 @@ def test_icl_nuim_tum_format_folder(tmp_path):
 
 def test_scannet_folder(tmp_path):
     ds, ps = depths(11), poses(11)
-    for i, (d, p) in enumerate(zip(ds, ps)):
-        save(tmp_path / "depth" / f"{i}.png", d)
-        (tmp_path / "pose").mkdir(exist_ok=True)
-        (tmp_path / "pose" / f"{i}.txt").write_text(matrix_text(p))
+    write_scannet(tmp_path, ds, ps)
     (tmp_path / "intrinsic").mkdir()
     k = [[577.5, 0, 319.25, 0], [0, 578.75, 239.5, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
     (tmp_path / "intrinsic" / "intrinsic_depth.txt").write_text(matrix_text(k))
@@ -326,10 +330,7 @@ def test_a_non_rigid_pose_names_the_file_and_line(tmp_path):
 
 def test_scannet_lost_tracking_pose_skips_that_frame(tmp_path):
     ds, ps = depths(3), poses(3)
-    for i, (d, p) in enumerate(zip(ds, ps)):
-        save(tmp_path / "depth" / f"{i}.png", d)
-        (tmp_path / "pose").mkdir(exist_ok=True)
-        (tmp_path / "pose" / f"{i}.txt").write_text(matrix_text(p))
+    write_scannet(tmp_path, ds, ps)
     (tmp_path / "pose" / "1.txt").write_text(("-inf " * 4 + "\n") * 4)
     with pytest.raises(ValueError, match=r"pose[/\\]1\.txt:1: the pose holds NaN or inf"):
         read_rgbd_folder(tmp_path)
