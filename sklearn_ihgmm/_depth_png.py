@@ -39,7 +39,7 @@ def read_depth_png(path, *, max_pixels=MAX_PIXELS):
         A 16-bit greyscale PNG (e.g. TUM RGB-D, ICL-NUIM, Redwood depth).
     max_pixels : int or None, default=MAX_PIXELS
         Refuse images with more pixels (width x height from the file's header,
-        before decoding); :data:`MAX_PIXELS` is 8K (7680 x 4320). None: no limit
+        before decoding); :data:`~sklearn_ihgmm.io.MAX_PIXELS` is 8K (7680 x 4320). None: no limit
         of this package (Pillow's own, ``PIL.Image.MAX_IMAGE_PIXELS``, still applies).
 
     Returns

@@ -108,11 +108,11 @@ class RGBDFolder:
     Attributes
     ----------
     layout : str
-        The layout recognised, e.g. ``"7-Scenes"`` (see :data:`LAYOUTS`).
+        The layout recognised, e.g. ``"7-Scenes"`` (see :data:`~sklearn_ihgmm.io.LAYOUTS`).
     frames : list of DepthFrame
         In sequence order. Stored depth values, except that a layout's own
         "no return" value (7-Scenes' 65535) is set to 0, the package's one.
-        Each frame's ``camera`` is :attr:`camera`.
+        Each frame's ``camera`` is this one.
     camera : Intrinsics or None
         The camera from the folder's own file, or the one the data set publishes,
         with the layout's depth scale; None when neither says (give the camera then).
@@ -244,7 +244,7 @@ def _tum_read_and_camera(root):
     ]
     if (root / "groundtruth.txt").is_file():
         read.append("poses from groundtruth.txt (nearest time stamp)")
-    fr = re.search(r"(?:freiburg|fr)([123])(?![0-9])", root.resolve().name.lower())
+    fr = re.search(r"(?<![a-z])(?:freiburg|fr)([123])(?![0-9])", root.resolve().name.lower())
     if not fr:
         return read, None
     # TUM names its sequences rgbd_dataset_freiburg<N>_<name>: the preset of that camera
@@ -545,7 +545,7 @@ def read_rgbd_folder(path, max_frames=None, *, layout=None, max_pixels=None, on_
     max_frames : int or None, default=None
         Read only the first ``max_frames`` frames.
     layout : str or None, default=None
-        A key of :data:`LAYOUTS` (``"tum"``, ``"7scenes"``, ``"open3d"``,
+        A key of :data:`~sklearn_ihgmm.io.LAYOUTS` (``"tum"``, ``"7scenes"``, ``"open3d"``,
         ``"icl_nuim"``, ``"scannet"``, ``"replica"``) to skip the recognition.
     max_pixels : int or None, default=None
         Largest image read, as in :func:`~sklearn_ihgmm.io.read_depth_png`; None:

@@ -11,6 +11,7 @@ to a temporary name and renamed, so a failure never leaves half a file.
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -131,11 +132,12 @@ def check_depth_range(args):
         )
 
 
-def camera_from_args(args, default=None):
+def camera_from_args(args, default=None, depth_scale=None):
     """Intrinsics from a preset, explicit values, or a preset with overrides.
 
-    ``default`` (e.g. the camera stored in a mixture file, or a ROS bag's
-    CameraInfo) stands in for the preset when none is given.
+    ``default`` (e.g. the camera stored in a mixture file, a ROS bag's CameraInfo or a
+    folder's camera file) stands in for the preset when none is given; ``depth_scale``
+    (a folder layout's) for ``--depth-scale`` when neither says it (else 1000).
     """
     from .camera import Intrinsics
 
@@ -153,7 +155,7 @@ def camera_from_args(args, default=None):
             "--intrinsics PRESET (e.g. tum_fr1) or --fx --fy --cx --cy [--depth-scale]."
         )
     if values["depth_scale"] is None:
-        values["depth_scale"] = 1000.0
+        values["depth_scale"] = 1000.0 if depth_scale is None else depth_scale
     try:
         return Intrinsics(**values)
     except (TypeError, ValueError) as exc:
@@ -166,34 +168,89 @@ def is_bag(path):
     return path is not None and is_rosbag(path)
 
 
-def camera_of(args, frames):
-    """The camera for ``frames``: the command line's, else the input's own (a bag's)."""
-    return camera_from_args(args, default=frames[0].camera if frames else None)
+def read_input(args, max_frames=None, on_error=None):
+    """(frames, camera, what was read) of ``args.input``, checked against each other once.
+
+    The camera is the command line's (``--intrinsics``, ``--fx`` ... ``--depth-scale``) over
+    the input's own: a folder's camera file or its data set's published camera, a ROS
+    bag's CameraInfo; a PNG has none, so its camera is checked before the file is read.
+    What was read is a line for the command's summary ("read: 7-Scenes folder, ...;
+    poses from ..., camera from ..."), "" for a PNG or a bag. Each implausible setting
+    is warned once, naming its frames, before the long work starts, not again per frame.
+    """
+    from ._plausible import PRESET_SENSORS, ImplausibleSettingWarning, warn_implausible_settings
+    from .camera import Intrinsics
+
+    path = Path(args.input)
+    if args.intrinsics:  # a wrong preset name fails before any file is read
+        try:
+            Intrinsics.preset(args.intrinsics)
+        except ValueError as exc:
+            raise CommandError(str(exc)) from exc
+    own = is_bag(path) or path.is_dir()  # a folder or a bag may say its camera
+    camera = None if own else camera_from_args(args)
+    frames, folder = read_frames(
+        path, max_frames, getattr(args, "topic", None), getattr(args, "max_pixels", None), on_error
+    )
+    read = "" if folder is None else f"read: {folder.summary}{camera_options(args)}"
+    if not frames:
+        return frames, camera, read
+    if camera is None:
+        try:
+            camera = camera_from_args(
+                args, frames[0].camera, depth_scale=folder.depth_scale if folder else None
+            )
+        except CommandError as exc:
+            if folder is None:
+                raise
+            raise CommandError(f"{path}: the {folder.layout} folder has no camera; {exc}") from None
+    if args.intrinsics:
+        sensor = PRESET_SENSORS.get(args.intrinsics.strip().lower())
+    else:
+        sensor = folder.sensor if folder is not None else None
+    warn_implausible_settings(frames, camera, sensor)
+    warnings.simplefilter("ignore", ImplausibleSettingWarning)  # said: not again per frame
+    return frames, camera, read
+
+
+def camera_options(args):
+    """What the command line changes of a folder's camera, for its summary line."""
+    given = [f"--{k.replace('_', '-')}" for k in CAMERA_FIELDS if getattr(args, k) is not None]
+    if args.intrinsics:
+        given.insert(0, f"--intrinsics {args.intrinsics}")
+    return f"; camera from the command line: {', '.join(given)}" if given else ""
+
+
+CAMERA_FIELDS = ("fx", "fy", "cx", "cy", "depth_scale")
 
 
 def read_frames(path, max_frames=None, topic=None, max_pixels=None, on_error=None):
-    """Depth frames from a 16-bit PNG, a TUM-style folder or a ROS bag, as DepthFrames.
+    """Depth frames from a 16-bit PNG, an RGB-D folder or a ROS bag: (DepthFrames, folder).
 
-    ``on_error(path, exc)``: called for each unreadable image of a folder, which is
-    then skipped (``--skip-bad``); None stops at the first.
+    ``folder`` is the :class:`~sklearn_ihgmm.io.RGBDFolder` of a folder (its layout,
+    camera, sensor and what was read), else None. ``on_error(path, exc)``: called for
+    each frame of a folder that cannot be used, which is then skipped (``--skip-bad``);
+    None stops at the first.
     """
-    from .io import MAX_PIXELS, DepthFrame, read_depth_png, read_rosbag, read_tum_folder
+    from .io import MAX_PIXELS, DepthFrame, read_depth_png, read_rgbd_folder, read_rosbag
 
     max_pixels = MAX_PIXELS if max_pixels is None else max_pixels
 
     path = Path(path)
     try:
         if is_bag(path):
-            return read_rosbag(path, topic, max_frames=max_frames)
+            return read_rosbag(path, topic, max_frames=max_frames), None
         if topic is not None:
             raise CommandError(f"{path}: --topic is for ROS bags; this is not one.")
         if path.is_dir():
-            return read_tum_folder(
+            folder = read_rgbd_folder(
                 path, max_frames=max_frames, max_pixels=max_pixels, on_error=on_error
             )
+            return folder.frames, folder
         if not path.exists():
             raise CommandError(f"{path}: no such file or folder.")
-        return [DepthFrame(0.0, read_depth_png(path, max_pixels=max_pixels), None, str(path))]
+        depth = read_depth_png(path, max_pixels=max_pixels)
+        return [DepthFrame(0.0, depth, None, str(path))], None
     except CommandError:
         raise
     except ImportError as exc:  # rosbags missing
@@ -255,14 +312,12 @@ def run_demo(args):
         frames, camera = synthetic_frames(args.frames, args.seed)
         source = f"built-in synthetic room (seed {args.seed})"
     else:
-        camera = None if is_bag(args.input) else camera_from_args(args)
-        frames = read_frames(
-            args.input, max_frames=args.frames, topic=args.topic, max_pixels=args.max_pixels
-        )
-        camera = camera or camera_of(args, frames)
+        frames, camera, read = read_input(args, max_frames=args.frames)
         source = str(args.input)
         compile_if_cold(args)
     print(f"IH-GMM demo: {len(frames)} frame(s) from {source}, criterion {args.criterion}")
+    if args.input is not None and read:
+        print(read)
     fit_demo_frame(frames[0].depth, camera, args.criterion, **depth_kw)  # warm-up: numba
     header = (
         f"{'frame':>5} {'valid px':>9} {'points':>7} {'comps':>6} {'R':>6} "
@@ -376,7 +431,6 @@ def run_compress(args):
     from .camera import CameraInfo
     from .sequence import FrameError, compress_frames
 
-    camera = None if is_bag(args.input) else camera_from_args(args)
     depth_kw = depth_options(args)
     skipped = []  # (path, reason) of the frames --skip-bad left out
 
@@ -384,15 +438,11 @@ def run_compress(args):
         skipped.append(path)
         print(f"ihgmm: skipped {path}: {reason}", file=sys.stderr, flush=True)
 
-    frames = read_frames(
-        args.input,
-        topic=args.topic,
-        max_pixels=args.max_pixels,
-        on_error=(lambda p, exc: skip(p, exc)) if args.skip_bad else None,
+    frames, camera, read = read_input(
+        args, on_error=(lambda p, exc: skip(p, exc)) if args.skip_bad else None
     )
     if not frames:
         raise CommandError(f"{args.input}: no frame could be read ({len(skipped)} skipped).")
-    camera = camera or camera_of(args, frames)
     many = len(frames) > 1 or Path(args.input).is_dir()
     out = Path(args.output)
     if many:
@@ -478,6 +528,8 @@ def run_compress(args):
             f"{100 * total_out / max(total_in, 1):.2f} % of the depth images' {total_in} "
             "bytes)"
         )
+        if read:
+            print(read)
     elif not todo:
         print(f"{out}: already done (--resume), {total_out} bytes")
     if skipped:
@@ -630,16 +682,12 @@ def run_fuse(args):
     from .maps import GaussianMixtureMap
     from .sequence import progress
 
-    camera = None if is_bag(args.input) else camera_from_args(args)
     depth_kw = depth_options(args)
-    frames = read_frames(
-        args.input, max_frames=args.frames, topic=args.topic, max_pixels=args.max_pixels
-    )
-    camera = camera or camera_of(args, frames)
+    frames, camera, read = read_input(args, max_frames=args.frames)
     if any(f.pose is None for f in frames):
         raise CommandError(
-            f"{args.input}: fusing needs a pose for every frame "
-            "(groundtruth.txt in a TUM-style folder, /tf in a ROS bag)."
+            f"{args.input}: fusing needs a pose for every frame (a folder's pose files, "
+            "e.g. groundtruth.txt, frame-*.pose.txt or trajectory.log; /tf in a ROS bag)."
         )
     compile_if_cold(args)
     fused = GaussianMixtureMap(args.threshold, intrinsics=camera, **depth_kw)
@@ -653,6 +701,8 @@ def run_fuse(args):
         f"{len(frames)} frames fused into {n_components} components, {len(blob)} bytes "
         f"-> {args.output}"
     )
+    if read:
+        print(read)
     return EXIT_OK
 
 
@@ -661,7 +711,6 @@ def format_pose(pose):
 
 
 def run_register(args):
-    import warnings
 
     from .registration import RegistrationWarning, register
 
@@ -713,7 +762,6 @@ def track_poses(frames, camera, to="map", report=None):
 
     Registrations that did not converge are listed on stderr (they keep their best pose).
     """
-    import warnings
 
     from .maps import GaussianMixtureMap
     from .registration import RegistrationWarning, track
@@ -736,14 +784,15 @@ def track_poses(frames, camera, to="map", report=None):
 
 
 def run_track(args):
-    camera = camera_from_args(args)
-    frames = read_frames(args.input, max_frames=args.frames)
+    frames, camera, read = read_input(args, max_frames=args.frames)
     compile_if_cold(args)
     start = time.perf_counter()
     poses = track_poses(frames, camera, args.to)
     seconds = time.perf_counter() - start
     write_atomic(args.output, tum_trajectory(frames, poses).encode())
     print(f"{len(frames)} frames tracked ({args.to}) in {seconds:.2f} s -> {args.output}")
+    if read:
+        print(read)
     if all(f.pose is not None for f in frames):
         truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
         ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
@@ -761,18 +810,15 @@ def run_map(args):
     from .metrics import reconstruction_accuracy
     from .sequence import progress
 
-    camera = None if is_bag(args.input) else camera_from_args(args)
     depth_kw = depth_options(args)
-    frames = read_frames(
-        args.input, max_frames=args.frames, topic=args.topic, max_pixels=args.max_pixels
-    )
-    camera = camera or camera_of(args, frames)
+    frames, camera, read = read_input(args, max_frames=args.frames)
     missing = [i for i, f in enumerate(frames) if f.pose is None]
     if missing and len(missing) < len(frames):
         raise CommandError(
             f"{args.input}: {len(missing)} of {len(frames)} frames have no pose (the first "
             f"is frame {missing[0]}); ihgmm map needs a camera-to-world pose for every "
-            "frame (a groundtruth.txt: timestamp tx ty tz qx qy qz qw), or for none, "
+            "frame (the folder's pose files, e.g. groundtruth.txt, frame-*.pose.txt or "
+            "trajectory.log; see the Data sets page of the docs), or for none, "
             "when it finds them by registration (odometry)."
         )
     compile_if_cold(args)
@@ -808,6 +854,8 @@ def run_map(args):
         f"{len(frames)} frames -> {gmap.n_components_} components, {len(blob)} bytes "
         f"({args.precision}) in {seconds:.1f} s -> {args.output}"
     )
+    if read:
+        print(read)
     if world:
         X = voxel_filter(np.vstack(world), 0.1)
         refit = IHGaussianMixture().fit(X)
@@ -860,7 +908,7 @@ def build_parser():
     demo.add_argument(
         "--input",
         metavar="PATH",
-        help="a 16-bit depth PNG, a TUM-style folder or a ROS bag instead of the built-in scene",
+        help="a 16-bit depth PNG, an RGB-D folder or a ROS bag instead of the built-in scene",
     )
     demo.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     demo.add_argument("--frames", type=positive_int, default=5, help="number of frames (default 5)")
@@ -878,11 +926,15 @@ def build_parser():
 
     compress = sub.add_parser(
         "compress",
-        help="depth PNG or TUM-style folder to mixture file(s)",
+        help="depth PNG or RGB-D folder to mixture file(s)",
         description="Compress a 16-bit depth PNG into one mixture file, or every frame of "
-        "a TUM-style folder into one file per frame in the output folder.",
+        "an RGB-D folder into one file per frame in the output folder.",
     )
-    compress.add_argument("input", help="a 16-bit depth PNG, a TUM-style folder or a ROS bag")
+    compress.add_argument(
+        "input",
+        help="a 16-bit depth PNG, an RGB-D folder (TUM, 7-Scenes, Open3D, ICL-NUIM, ScanNet, "
+        "Replica: docs, Data sets) or a ROS bag",
+    )
     compress.add_argument(
         "--topic",
         metavar="NAME",
@@ -1002,13 +1054,15 @@ def build_parser():
 
     fuse = sub.add_parser(
         "fuse",
-        help="a TUM-style folder with poses to one global mixture",
-        description="Compress every frame of a TUM-style folder with ground-truth poses and "
+        help="an RGB-D folder with poses to one global mixture",
+        description="Compress every frame of an RGB-D folder with ground-truth poses and "
         "fuse them into one world-frame mixture, merging components that "
         "describe the same surface.",
     )
     fuse.add_argument(
-        "input", help="a TUM-style folder with groundtruth.txt, or a ROS bag with /tf"
+        "input",
+        help="an RGB-D folder with poses (groundtruth.txt, frame-*.pose.txt, "
+        "trajectory.log...), or a ROS bag with /tf",
     )
     fuse.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     fuse.add_argument("-o", "--output", required=True, help="output mixture file")
@@ -1050,11 +1104,11 @@ def build_parser():
     trk = sub.add_parser(
         "track",
         help="camera poses of a folder without poses (odometry)",
-        description="Compress every frame of a TUM-style folder and register each to the map "
+        description="Compress every frame of an RGB-D folder and register each to the map "
         "of the frames before it (or to the previous frame); write the camera-"
         "to-world trajectory in the TUM format.",
     )
-    trk.add_argument("input", help="a TUM-style folder")
+    trk.add_argument("input", help="an RGB-D folder")
     trk.add_argument("-o", "--output", required=True, help="output trajectory (.txt)")
     trk.add_argument(
         "--frames", type=positive_int, default=None, help="use only the first N frames"
@@ -1069,8 +1123,8 @@ def build_parser():
     trk.set_defaults(run=run_track)
     gmap = sub.add_parser(
         "map",
-        help="a TUM-style folder to one global map, with a picture",
-        description="Compress every frame of a TUM-style folder in its camera frame, move "
+        help="an RGB-D folder to one global map, with a picture",
+        description="Compress every frame of an RGB-D folder in its camera frame, move "
         "it by its pose (ground truth, or found by registration when the folder "
         "has no poses, as ihgmm track) and add it to one "
         "GaussianMixtureMap; print frames, components, bytes and R against "
@@ -1078,7 +1132,8 @@ def build_parser():
         "the camera path.",
     )
     gmap.add_argument(
-        "input", help="a TUM-style folder (poses from groundtruth.txt, else tracked), or a ROS bag"
+        "input",
+        help="an RGB-D folder (poses from its files, else tracked), or a ROS bag",
     )
     gmap.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     gmap.add_argument("-o", "--output", required=True, help="output map file (.ihgm)")
@@ -1223,15 +1278,14 @@ def _one_line_warning(message, category, filename, lineno, line=None):
 def main(argv=None):
     """Entry point of the ``ihgmm`` console script."""
     args = build_parser().parse_args(argv)
-    import warnings
-
     # formatwarning, not showwarning: warnings that are recorded (pytest.warns,
     # catch_warnings(record=True)) are still recorded, only their display changes
     formatwarning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
     listener = _announce_compilation()
     try:
         args.compile_listener = listener  # for compile_if_cold's notice
-        return _run(args)
+        with warnings.catch_warnings():  # the filters a command sets end with it
+            return _run(args)
     finally:
         warnings.formatwarning = formatwarning
         if listener is not None:

@@ -16,6 +16,17 @@ from ._rgbd_folders import LAYOUTS, RGBDFolder, read_rgbd_folder
 from ._rosbag import read_rosbag, rosbag_topics
 from ._tum import read_tum_folder
 
+#: Largest depth image the readers decode by default (``max_pixels``): 8K, 7680 x 4320,
+#: the largest size docs/limits.rst measures (0.13 s, 66 MB as uint16). A bigger
+#: header is refused before any pixel is decoded (a small PNG can declare a huge image).
+MAX_PIXELS = MAX_PIXELS
+
+#: The folder layouts :func:`read_rgbd_folder` recognises, by key (``"tum"``,
+#: ``"7scenes"``, ``"open3d"``, ``"icl_nuim"``, ``"scannet"``, ``"replica"``): each one's
+#: name, the files it needs, depth scale (stored units per metre), "no return" value
+#: besides 0, depth camera (for the range checks) and the source of these conventions.
+LAYOUTS = LAYOUTS
+
 __all__ = [
     "DepthFrame",
     "LAYOUTS",

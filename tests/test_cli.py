@@ -3,6 +3,7 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from sklearn_ihgmm.cli import main
@@ -62,13 +63,29 @@ def test_demo_on_a_tum_png_and_folder(capsys):
     assert code == 0 and len(table_rows(out)) == 3
 
 
+def write_tum_folder_without_camera(root):
+    from PIL import Image
+
+    (root / "depth").mkdir(parents=True)
+    Image.fromarray(np.full((4, 4), 5000, np.uint16)).save(root / "depth" / "1.0.png")
+
+
 def test_demo_errors(capsys, tmp_path):
     code, _, err = run(
         capsys, "demo", "--input", str(tmp_path / "nope.png"), "--intrinsics", "kinect"
     )
     assert code == 1 and "nope.png: no such file or folder" in err
-    code, _, err = run(capsys, "demo", "--input", str(tmp_path), "--fx", "500")
+    from PIL import Image
+
+    png = tmp_path / "depth.png"  # a PNG has no camera of its own: checked before the read
+    Image.fromarray(np.full((4, 4), 1000, np.uint16)).save(png)
+    code, _, err = run(capsys, "demo", "--input", str(png), "--fx", "500")
     assert code == 1 and "intrinsics are missing (fy, cx, cy)" in err
+    # a folder may have its own camera: read first, and then the camera is missing
+    write_tum_folder_without_camera(tmp_path / "seq")
+    code, _, err = run(capsys, "demo", "--input", str(tmp_path / "seq"), "--fx", "500")
+    assert code == 1 and "the TUM RGB-D folder has no camera" in err
+    assert "intrinsics are missing (fy, cx, cy)" in err
     code, _, err = run(capsys, "demo", "--input", str(tmp_path), "--intrinsics", "nosuch")
     assert code == 1 and "nosuch" in err
     bad = tmp_path / "colour.png"
@@ -77,7 +94,6 @@ def test_demo_errors(capsys, tmp_path):
     Image.new("RGB", (4, 4)).save(bad)
     code, _, err = run(capsys, "demo", "--input", str(bad), "--intrinsics", "kinect")
     assert code == 1 and "colour.png" in err and "16-bit" in err
-    import numpy as np
 
     empty = tmp_path / "empty.png"
     Image.fromarray(np.zeros((8, 8), dtype=np.uint16)).save(empty)
