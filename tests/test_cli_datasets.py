@@ -139,3 +139,25 @@ def test_shared_folders_with_a_wrong_scale_warn_once(capsys, tmp_path, folder, o
     assert code == 0, err
     (message,) = implausible(record)
     assert expect in message and "Kinect v1" in message and " of " in message
+
+
+def shared_folders():
+    import json
+
+    if DATA is None:
+        return []
+    spec = json.loads((DATA / "datasets.json").read_text())
+    return [s.get("dir", key) for key, s in spec.items()]
+
+
+@needs_data
+@pytest.mark.parametrize("folder", shared_folders())
+def test_every_shared_folder_compresses_with_its_own_camera_and_no_warning(
+    capsys, tmp_path, folder
+):
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        code, out, err = run_cli(capsys, "compress", str(DATA / folder), "-o", str(tmp_path / "o"))
+    assert code == 0, err
+    assert implausible(record) == []
+    assert "camera" in out.splitlines()[-1]  # read from the folder (or its name): said
