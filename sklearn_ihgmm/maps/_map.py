@@ -11,10 +11,9 @@ from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
 from sklearn.utils import metadata_routing
 
-from .._checks import check_mixture
+from .._checks import check_mixture, validate_params_once
 from .._compat import HasMethods, Interval, StrOptions
 from .._mixture import fitted_from_params, transform_params
-from .._validation import validate_params_once
 from .._wire import nbytes as _wire_nbytes
 from .._wire import to_bytes as _wire_to_bytes
 from ..camera import Intrinsics
@@ -71,8 +70,8 @@ class GaussianMixtureMap(BaseEstimator):
         samples of every component (at least 256, each weighing its share of the
         component's mass) are put in the cells of the estimator's ``grid_size``, every
         cell counts once, shared between the components in proportion to the mass they
-        put in it (:func:`surface_weights`). The masses, merges and deltas are the
-        same either way; only the weights differ (R does not depend on them; the mean
+        put in it (:func:`~sklearn_ihgmm.maps.surface_weights`). The masses, merges and
+        deltas are the same either way; only the weights differ (R does not depend on them; the mean
         log-likelihood of the frames' points rises, see the user guide). Computed
         when first asked for after a change (tens of milliseconds for a few hundred
         components), never in :meth:`add`; 3-D maps only.
