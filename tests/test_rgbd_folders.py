@@ -12,6 +12,7 @@ import pytest
 from PIL import Image
 from scipy.spatial.transform import Rotation
 
+from sklearn_ihgmm._plausible import implausible_settings
 from sklearn_ihgmm.depth import DepthMapTransformer
 from sklearn_ihgmm.io import read_rgbd_folder, read_tum_folder
 
@@ -354,6 +355,10 @@ def test_a_camera_json_for_another_image_size_is_an_error(tmp_path):
     open3d_json(tmp_path / "camera_kinect.json", 525, 525, 319.5, 239.5, width=640, height=480)
     with pytest.raises(ValueError, match=r"camera_kinect\.json is for 640x480 images"):
         read_rgbd_folder(tmp_path)
+    open3d_json(tmp_path / "camera_kinect.json", 12.0, 12.0, 7.5, 5.5)
+    folder = read_rgbd_folder(tmp_path)
+    assert folder.sensor == "kinect_v1"  # the file's name says which camera
+    assert implausible_settings([f.depth for f in folder.frames], folder.camera, folder.sensor)
     (tmp_path / "camera_kinect.json").write_text('{"width": 16,\n "height": }')
     with pytest.raises(ValueError, match=r"camera_kinect\.json:2: not valid JSON"):
         read_rgbd_folder(tmp_path)
