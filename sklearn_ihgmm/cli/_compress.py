@@ -1,4 +1,4 @@
-"""``ihgmm compress``: depth PNG, TUM-style folder or ROS bag to mixture file(s)."""
+"""``ihgmm compress``: depth PNG, RGB-D folder or ROS bag to mixture file(s)."""
 
 import sys
 from pathlib import Path
@@ -11,13 +11,10 @@ from ._common import (
     CommandError,
     add_camera_arguments,
     add_depth_arguments,
-    camera_from_args,
-    camera_of,
     depth_options,
-    is_bag,
     n_jobs,
     positive_int,
-    read_frames,
+    read_input,
     write_atomic,
 )
 from ._compile import compile_if_cold
@@ -26,11 +23,15 @@ from ._compile import compile_if_cold
 def add_parser(sub):
     compress = sub.add_parser(
         "compress",
-        help="depth PNG or TUM-style folder to mixture file(s)",
+        help="depth PNG or RGB-D folder to mixture file(s)",
         description="Compress a 16-bit depth PNG into one mixture file, or every frame of "
-        "a TUM-style folder into one file per frame in the output folder.",
+        "an RGB-D folder into one file per frame in the output folder.",
     )
-    compress.add_argument("input", help="a 16-bit depth PNG, a TUM-style folder or a ROS bag")
+    compress.add_argument(
+        "input",
+        help="a 16-bit depth PNG, an RGB-D folder (TUM, 7-Scenes, Open3D, ICL-NUIM, ScanNet, "
+        "Replica: docs, Data sets) or a ROS bag",
+    )
     compress.add_argument(
         "--topic",
         metavar="NAME",
@@ -121,7 +122,6 @@ def run_compress(args):
     from ..camera import CameraInfo
     from ..sequence import FrameError, compress_frames
 
-    camera = None if is_bag(args.input) else camera_from_args(args)
     depth_kw = depth_options(args)
     skipped = []  # (path, reason) of the frames --skip-bad left out
 
@@ -129,15 +129,11 @@ def run_compress(args):
         skipped.append(path)
         print(f"ihgmm: skipped {path}: {reason}", file=sys.stderr, flush=True)
 
-    frames = read_frames(
-        args.input,
-        topic=args.topic,
-        max_pixels=args.max_pixels,
-        on_error=(lambda p, exc: skip(p, exc)) if args.skip_bad else None,
+    frames, camera, read = read_input(
+        args, on_error=(lambda p, exc: skip(p, exc)) if args.skip_bad else None
     )
     if not frames:
         raise CommandError(f"{args.input}: no frame could be read ({len(skipped)} skipped).")
-    camera = camera or camera_of(args, frames)
     many = len(frames) > 1 or Path(args.input).is_dir()
     out = Path(args.output)
     if many:
@@ -223,6 +219,8 @@ def run_compress(args):
             f"{100 * total_out / max(total_in, 1):.2f} % of the depth images' {total_in} "
             "bytes)"
         )
+        if read:
+            print(read)
     elif not todo:
         print(f"{out}: already done (--resume), {total_out} bytes")
     if skipped:

@@ -10,13 +10,10 @@ from ._common import (
     CommandError,
     add_camera_arguments,
     add_depth_arguments,
-    camera_from_args,
-    camera_of,
     depth_options,
     hellinger_threshold,
-    is_bag,
     positive_int,
-    read_frames,
+    read_input,
     write_atomic,
 )
 from ._compile import compile_if_cold
@@ -26,8 +23,8 @@ from ._track import track_poses
 def add_parser(sub):
     gmap = sub.add_parser(
         "map",
-        help="a TUM-style folder to one global map, with a picture",
-        description="Compress every frame of a TUM-style folder in its camera frame, move "
+        help="an RGB-D folder to one global map, with a picture",
+        description="Compress every frame of an RGB-D folder in its camera frame, move "
         "it by its pose (ground truth, or found by registration when the folder "
         "has no poses, as ihgmm track) and add it to one "
         "GaussianMixtureMap; print frames, components, bytes and R against "
@@ -35,7 +32,8 @@ def add_parser(sub):
         "the camera path.",
     )
     gmap.add_argument(
-        "input", help="a TUM-style folder (poses from groundtruth.txt, else tracked), or a ROS bag"
+        "input",
+        help="an RGB-D folder (poses from its files, else tracked), or a ROS bag",
     )
     gmap.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     gmap.add_argument("-o", "--output", required=True, help="output map file (.ihgm)")
@@ -87,18 +85,15 @@ def run_map(args):
     from ..metrics import reconstruction_accuracy
     from ..sequence import progress
 
-    camera = None if is_bag(args.input) else camera_from_args(args)
     depth_kw = depth_options(args)
-    frames = read_frames(
-        args.input, max_frames=args.frames, topic=args.topic, max_pixels=args.max_pixels
-    )
-    camera = camera or camera_of(args, frames)
+    frames, camera, read = read_input(args, max_frames=args.frames)
     missing = [i for i, f in enumerate(frames) if f.pose is None]
     if missing and len(missing) < len(frames):
         raise CommandError(
             f"{args.input}: {len(missing)} of {len(frames)} frames have no pose (the first "
             f"is frame {missing[0]}); ihgmm map needs a camera-to-world pose for every "
-            "frame (a groundtruth.txt: timestamp tx ty tz qx qy qz qw), or for none, "
+            "frame (the folder's pose files, e.g. groundtruth.txt, frame-*.pose.txt or "
+            "trajectory.log; see the Data sets page of the docs), or for none, "
             "when it finds them by registration (odometry)."
         )
     compile_if_cold(args)
@@ -134,6 +129,8 @@ def run_map(args):
         f"{len(frames)} frames -> {gmap.n_components_} components, {len(blob)} bytes "
         f"({args.precision}) in {seconds:.1f} s -> {args.output}"
     )
+    if read:
+        print(read)
     if world:
         X = voxel_filter(np.vstack(world), 0.1)
         refit = IHGaussianMixture().fit(X)
