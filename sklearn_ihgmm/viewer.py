@@ -42,7 +42,6 @@ True
 True
 """
 
-import colorsys
 import contextlib
 import io
 import threading
@@ -66,28 +65,6 @@ __all__ = [
 #: Default level of detail: above this many components, the heaviest are drawn.
 MAX_COMPONENTS = 100_000
 COLOR_MODES = ("height", "weight", "component", "map")
-#: viridis (matplotlib) at 17 even stops, interpolated linearly between them.
-_VIRIDIS = np.array(
-    [
-        [0.267, 0.0049, 0.3294],
-        [0.2823, 0.095, 0.4173],
-        [0.2788, 0.1755, 0.4834],
-        [0.259, 0.2515, 0.5247],
-        [0.2297, 0.3224, 0.5457],
-        [0.1994, 0.3876, 0.5546],
-        [0.1727, 0.4488, 0.5579],
-        [0.149, 0.5081, 0.5572],
-        [0.1276, 0.5669, 0.5506],
-        [0.1206, 0.6258, 0.5335],
-        [0.1579, 0.6838, 0.5017],
-        [0.2461, 0.7389, 0.452],
-        [0.3692, 0.7889, 0.3829],
-        [0.516, 0.8312, 0.2943],
-        [0.6785, 0.8637, 0.1895],
-        [0.8456, 0.8873, 0.0997],
-        [0.9932, 0.9062, 0.1439],
-    ]
-)
 #: One colour a map in a list (matplotlib's tab10, the first five).
 _MAP_COLORS = np.array(
     [[0.122, 0.467, 0.706], [1.0, 0.498, 0.055], [0.173, 0.627, 0.173], [0.839, 0.153, 0.157],
@@ -152,15 +129,11 @@ def _wxyz(rotations):
     return np.roll(xyzw.reshape(-1, 4), 1, axis=1)
 
 
-def _colormap(t):
-    """viridis at ``t`` in [0, 1] (clipped), RGB in [0, 1]."""
-    x = np.clip(np.asarray(t, dtype=np.float64), 0.0, 1.0) * (len(_VIRIDIS) - 1)
-    return np.stack([np.interp(x, np.arange(len(_VIRIDIS)), _VIRIDIS[:, c]) for c in range(3)], -1)
+def _viridis(values):
+    """viridis of values over their range (lowest purple, highest yellow), RGB in [0, 1]."""
+    from .mesh import _weight_colors
 
-
-def _normalised(values):
-    lo, hi = float(values.min()), float(values.max())
-    return (values - lo) / (hi - lo) if hi > lo else np.full(values.shape, 0.5)
+    return _weight_colors(np.asarray(values, dtype=np.float64))[:, :3] / 255.0
 
 
 def colors_by(mode, means, weights, map_index=None):
@@ -175,17 +148,18 @@ def colors_by(mode, means, weights, map_index=None):
     >>> import numpy as np
     >>> from sklearn_ihgmm.viewer import colors_by
     >>> c = colors_by("height", np.array([[0, 0, 0.0], [0, 0, 2.0]]), np.ones(2) / 2)
-    >>> c.round(3).tolist()
-    [[0.267, 0.005, 0.329], [0.993, 0.906, 0.144]]
+    >>> c.round(2).tolist()  # the lowest purple, the highest yellow
+    [[0.27, 0.0, 0.33], [0.99, 0.91, 0.15]]
     """
     n = means.shape[0]
     if mode == "height":
-        return _colormap(_normalised(means[:, 2]))
+        return _viridis(means[:, 2])
     if mode == "weight":
-        return _colormap(_normalised(np.log10(np.maximum(weights, 1e-300))))
+        return _viridis(np.log10(np.maximum(weights, 1e-300)))
     if mode == "component":
-        hues = (np.arange(n) * 0.618033988749895) % 1.0
-        return np.array([colorsys.hsv_to_rgb(h, 0.75, 0.95) for h in hues]).reshape(n, 3)
+        from .mesh import _component_colors
+
+        return _component_colors(n)[:, :3] / 255.0
     if mode == "map":
         index = np.zeros(n, dtype=np.intp) if map_index is None else np.asarray(map_index)
         return _MAP_COLORS[index % len(_MAP_COLORS)]
@@ -207,7 +181,7 @@ def _depth_picture(depth):
     valid = np.isfinite(z) & (z > 0)
     rgb = np.zeros(z.shape + (3,))
     if valid.any():
-        rgb[valid] = _colormap(_normalised(z[valid]))
+        rgb[valid] = _viridis(z[valid])
     return (255 * rgb).astype(np.uint8)
 
 
