@@ -425,7 +425,7 @@ def _add_cameras(server, layers, visible=True):
                 f"/cameras/frame{i}",
                 fov=fov,
                 aspect=aspect,
-                scale=0.04 * layers.size * (2.0 if with_image else 1.0),
+                scale=0.03 * layers.size,
                 thickness=1.5,
                 thickness_units="screen",
                 color=_PATH_COLOR,

@@ -63,34 +63,47 @@ def screenshot(page):
     return np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"))
 
 
-def settle(page, timeout=90.0, interval=0.5):
-    """The picture once two screenshots in a row agree (the scene has loaded and drawn)."""
+def settle(page, timeout=120.0, interval=0.5, stable_for=0.0):
+    """The picture once screenshots agree for ``stable_for`` seconds (at least two in a row)."""
     deadline = time.monotonic() + timeout
-    previous = screenshot(page)
+    previous, since = screenshot(page), time.monotonic()
     while time.monotonic() < deadline:
         time.sleep(interval)
         current = screenshot(page)
-        if np.array_equal(current, previous):
+        if not np.array_equal(current, previous):
+            previous, since = current, time.monotonic()
+        elif time.monotonic() - since >= stable_for:
             return current
-        previous = current
     raise TimeoutError(f"the page did not settle within {timeout} s")
 
 
-def open_viewer(browser, url, *, wheel=True):
+def open_viewer(browser, url, *, on_request=None):
     """A 640x480 page of the viewer at ``url``, drawn and settled: (page, picture).
 
-    viser 1.1 draws splats once the camera has moved (its splat sorter waits for a
-    camera change): a one-pixel scroll (a zoom of a fraction of a percent) is that change.
+    viser 1.1 in headless Chromium draws splats reliably only once the camera has been
+    moved by the pointer: a drag of two pixels and back (a turn of a fraction of a
+    degree) does it. ``on_request`` is called with the URL of every request the page
+    makes.
     """
     page = browser.new_page(viewport={"width": WIDTH, "height": HEIGHT})
+    page.set_default_timeout(120_000)  # software WebGL on a busy machine
+    if on_request is not None:
+        page.on("request", lambda request: on_request(request.url))
     page.goto(url)
     page.add_style_tag(content=HIDE_NOTICES)
-    page.wait_for_function("() => document.querySelectorAll('canvas').length >= 2", timeout=60_000)
+    page.wait_for_function("() => document.querySelectorAll('canvas').length >= 2")
     settle(page)
-    if wheel:
-        page.mouse.move(WIDTH / 2, HEIGHT / 2)
-        page.mouse.wheel(0, 1)
-    return page, settle(page)
+    nudge(page)
+    return page, settle(page, stable_for=2.0)
+
+
+def nudge(page):
+    """Drag the camera two pixels and back."""
+    page.mouse.move(WIDTH / 2, HEIGHT / 2)
+    page.mouse.down()
+    page.mouse.move(WIDTH / 2 + 2, HEIGHT / 2, steps=2)
+    page.mouse.move(WIDTH / 2, HEIGHT / 2, steps=2)
+    page.mouse.up()
 
 
 def colour_mask(rgb, colour, tol=60):
