@@ -176,19 +176,28 @@ def test_without_the_extra_the_error_names_it(monkeypatch, tmp_path):
     assert not (tmp_path / "map.html").exists()
 
 
-def test_nothing_in_the_package_imports_the_viewer():
+def test_only_the_command_line_imports_the_viewer_and_only_when_asked():
+    """The library never imports the viewer; the ``ihgmm`` commands do inside functions."""
     import pathlib
+    import subprocess
 
     import sklearn_ihgmm
 
     root = pathlib.Path(sklearn_ihgmm.__file__).parent
     imports = re.compile(r"from \.+viewer import|from \.+ import [^\n]*\bviewer\b|\.viewer\b")
     users = [
-        p.name
+        str(p.relative_to(root))
         for p in root.rglob("*.py")
-        if p.name != "viewer.py" and imports.search(p.read_text())
+        if p.name != "viewer.py" and "cli" not in p.parts and imports.search(p.read_text())
     ]
     assert users == []
+    code = (
+        "import sys, sklearn_ihgmm.cli, sklearn_ihgmm.maps, sklearn_ihgmm.plotting; "
+        "sklearn_ihgmm.cli.build_parser(); "
+        "print(sorted(m for m in sys.modules if m.startswith(('viser', 'sklearn_ihgmm.viewer'))))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
 
 
 def test_level_of_detail_draws_the_heaviest_components():

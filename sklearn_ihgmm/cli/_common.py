@@ -243,3 +243,27 @@ def read_model(path, return_header=False):
     except ValueError as exc:
         raise CommandError(f"{path}: not a valid mixture file: {exc}") from exc
     return (model, header) if return_header else model
+
+
+# ------------------------------------------------------------------ 3-D pages
+def add_html_argument(parser, what):
+    parser.add_argument(
+        "--html",
+        metavar="PAGE",
+        default=None,
+        help=f"also write {what} as one self-contained 3-D HTML page (opens from disk "
+        'with no network; needs the viewer extra: pip install "sklearn-ihgmm[viewer]")',
+    )
+
+
+def write_page(path, obj, **kwargs):
+    """:func:`sklearn_ihgmm.viewer.export_html`, its refusals as :class:`CommandError`."""
+    from ..viewer import export_html
+
+    try:
+        export_html(obj, path, **kwargs)
+    except ImportError as exc:  # viser missing: the message names the extra
+        raise CommandError(str(exc)) from exc
+    except _atomic.WriteError as exc:
+        raise CommandError(str(exc)) from exc
+    print(f"3-D page: {path} ({Path(path).stat().st_size} bytes; open it in a browser)")

@@ -3,6 +3,8 @@
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from .._atomic import remove_stale_temps
 from ._common import (
     EXIT_INTERRUPTED,
@@ -11,6 +13,7 @@ from ._common import (
     CommandError,
     add_camera_arguments,
     add_depth_arguments,
+    add_html_argument,
     camera_from_args,
     camera_of,
     depth_options,
@@ -18,7 +21,9 @@ from ._common import (
     n_jobs,
     positive_int,
     read_frames,
+    read_model,
     write_atomic,
+    write_page,
 )
 from ._compile import compile_if_cold
 
@@ -86,6 +91,7 @@ def add_parser(sub):
         "(e.g. after an interrupted run; the settings they were made "
         "with are not checked)",
     )
+    add_html_argument(compress, "the first frame's mixture beside its points")
     add_camera_arguments(compress)
     add_depth_arguments(compress)
     compress.set_defaults(run=run_compress)
@@ -225,6 +231,16 @@ def run_compress(args):
         )
     elif not todo:
         print(f"{out}: already done (--resume), {total_out} bytes")
+    if args.html:  # the first frame's file as written, beside the frame's points
+        first = next((i for i, t in enumerate(targets) if t.is_file()), None)
+        if first is not None:
+            write_page(
+                args.html,
+                read_model(targets[first]),
+                poses=np.eye(4)[None],
+                depth=frames[first].depth,
+                intrinsics=camera,
+            )
     if skipped:
         print(
             f"ihgmm: {len(skipped)} frame(s) skipped ({n_read} unreadable, "

@@ -10,6 +10,7 @@ from ._common import (
     CommandError,
     add_camera_arguments,
     add_depth_arguments,
+    add_html_argument,
     camera_from_args,
     camera_of,
     depth_options,
@@ -18,6 +19,7 @@ from ._common import (
     positive_int,
     read_frames,
     write_atomic,
+    write_page,
 )
 from ._compile import compile_if_cold
 from ._track import track_poses
@@ -74,21 +76,20 @@ def add_parser(sub):
         default=2_000_000,
         help="skip the refit beyond this many filtered points (default 2e6)",
     )
+    add_html_argument(gmap, "the map with its camera path and the last frame")
     add_camera_arguments(gmap)
     add_depth_arguments(gmap)
     gmap.set_defaults(run=run_map)
 
 
-def run_map(args):
-    from .._estimator import IHGaussianMixture
-    from ..depth import DepthMapTransformer, voxel_filter
+def posed_frames(args):
+    """The frames of ``args.input`` with a camera-to-world pose each, and the camera.
+
+    The folder's ground truth, else poses found by registration (``ihgmm track``).
+    """
     from ..io import DepthFrame
-    from ..maps import GaussianMixtureMap
-    from ..metrics import reconstruction_accuracy
-    from ..sequence import progress
 
     camera = None if is_bag(args.input) else camera_from_args(args)
-    depth_kw = depth_options(args)
     frames = read_frames(
         args.input, max_frames=args.frames, topic=args.topic, max_pixels=args.max_pixels
     )
@@ -109,9 +110,22 @@ def run_map(args):
             "(ihgmm track)"
         )
         frames = [DepthFrame(f.timestamp, f.depth, pose, f.path) for f, pose in zip(frames, poses)]
-    gmap = GaussianMixtureMap(args.threshold, merge=args.merge)
-    world, n_world, keep_world = [], 0, not args.no_refit
-    start = time.perf_counter()
+    return frames, camera
+
+
+def fuse_frames(frames, camera, depth_kw, threshold=None, merge="criterion", max_world=0):
+    """Each frame compressed in its camera frame, posed and added to one map.
+
+    Returns the map and the frames' world points (for the refit's R), kept while they
+    are at most ``max_world`` points (else, and with 0, an empty list).
+    """
+    from .._estimator import IHGaussianMixture
+    from ..depth import DepthMapTransformer
+    from ..maps import GaussianMixtureMap
+    from ..sequence import progress
+
+    gmap = GaussianMixtureMap(threshold, merge=merge)
+    world, n_world, keep_world = [], 0, max_world > 0
     for frame in progress(frames, "map"):
         try:
             points = DepthMapTransformer.from_intrinsics(camera, **depth_kw).fit_transform(
@@ -125,8 +139,27 @@ def run_map(args):
             posed = DepthMapTransformer.from_intrinsics(camera, pose=frame.pose, **depth_kw)
             world.append(posed.fit_transform(frame.depth))
             n_world += world[-1].shape[0]
-            if n_world > args.max_refit_points:
+            if n_world > max_world:
                 keep_world, world = False, []
+    return gmap, world
+
+
+def run_map(args):
+    from .._estimator import IHGaussianMixture
+    from ..depth import voxel_filter
+    from ..metrics import reconstruction_accuracy
+
+    depth_kw = depth_options(args)
+    frames, camera = posed_frames(args)
+    start = time.perf_counter()
+    gmap, world = fuse_frames(
+        frames,
+        camera,
+        depth_kw,
+        args.threshold,
+        args.merge,
+        max_world=0 if args.no_refit else args.max_refit_points,
+    )
     seconds = time.perf_counter() - start
     blob = gmap.to_bytes(args.precision)
     write_atomic(args.output, blob)
@@ -166,4 +199,12 @@ def run_map(args):
         plt.close(fig)
         write_atomic(picture, buffer.getvalue())
         print(f"picture of the map from above: {picture}")
+    if args.html:
+        write_page(
+            args.html,
+            gmap,
+            poses=np.array([f.pose for f in frames]),
+            depth=frames[-1].depth,
+            intrinsics=camera,
+        )
     return EXIT_OK
