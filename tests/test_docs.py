@@ -38,6 +38,7 @@ PUBLIC_MODULES = [
     "render",
     "mesh",
     "plotting",
+    "viewer",
     "warmup",
 ]
 TOP_LEVEL = [name for name in sklearn_ihgmm.__all__ if not name.startswith("_")]

@@ -199,6 +199,15 @@ def check_custom_criterion(out):
     assert pricey[0] < cheap[0] and pricey[1] < cheap[1]  # a higher price buys fewer
 
 
+def check_viewer(out):
+    n_frames = int(rows(out, r"^frames (\d+) of (?:TUM fr1/xyz|the synthetic room)$")[0])
+    k = int(rows(out, r"^map (\d+) components$")[0])
+    size = int(rows(out, r"^page (\d+) bytes$")[0])
+    assert n_frames == 5 and k >= n_frames
+    # the viewer's script (about 0.8 MB) and at least 32 bytes a splat
+    assert size > 500_000 + 32 * k
+
+
 CHECKS = {
     "plot_quickstart.py": check_quickstart,
     "plot_render_depth.py": check_render_depth,
@@ -209,7 +218,10 @@ CHECKS = {
     "plot_gridsearch_lambdas.py": check_gridsearch_lambdas,
     "plot_criteria_comparison.py": check_criteria_comparison,
     "plot_custom_criterion.py": check_custom_criterion,
+    "plot_viewer.py": check_viewer,
 }
+#: Examples of an optional extra: they skip where it is not installed.
+NEEDS = {"plot_viewer.py": "viser"}
 
 
 def test_every_example_has_a_check():
@@ -220,6 +232,8 @@ def test_every_example_has_a_check():
 def test_example_runs_and_prints_its_figures(script, capsys):
     import matplotlib.pyplot as plt
 
+    if script.name in NEEDS:
+        pytest.importorskip(NEEDS[script.name])
     runpy.run_path(str(script), run_name="__main__")
     plt.close("all")
     CHECKS[script.name](capsys.readouterr().out)

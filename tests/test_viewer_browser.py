@@ -34,6 +34,8 @@ from sklearn_ihgmm import IHGaussianMixture
 from sklearn_ihgmm._mixture import fitted_from_params
 from sklearn_ihgmm.viewer import export_html, show
 
+pytestmark = pytest.mark.slow  # a page takes seconds to draw in software WebGL
+
 RED, BLUE = (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)
 #: Looking at the origin from -y, z up: world x goes to the right of the picture.
 FRONT = camera_query((0.0, -5.0, 0.0), (0.0, 0.0, 0.0))
@@ -110,7 +112,6 @@ def tum_view(pose):
 TUM = None if shared_data_dir() is None else shared_data_dir() / "tum_fr1_xyz"
 
 
-@pytest.mark.slow
 @pytest.mark.skipif(TUM is None or not TUM.is_dir(), reason="needs ../shared/data/tum_fr1_xyz")
 def test_tum_map_covers_a_sensible_share_of_the_canvas(browser, tmp_path):
     from sklearn_ihgmm import DepthMapTransformer, GaussianMixtureMap
