@@ -453,7 +453,7 @@ def _add_points(server, layers, visible=True):
     ]
 
 
-def _add_slice(server, layers, model, i, z, cells, name, visible=True):
+def _add_slice(server, layers, model, z, cells, name, visible=True):
     image, width, height, centre = layers.occupancy_slice(model, z, cells)
     return server.scene.add_image(
         name, image, width, height, format="png", position=centre, visible=visible,
@@ -551,7 +551,7 @@ def _draw_static(server, layers, style, n_sigma, opacity, n_slices, cells):
     for i, model in layers.occupancy:
         for k, z in enumerate(heights):
             name = f"/occupancy{'' if len(layers.objects) == 1 else f'/map{i}'}/z={z:.2f}"
-            _add_slice(server, layers, model, i, z, cells, name, visible=k == len(heights) // 2)
+            _add_slice(server, layers, model, z, cells, name, visible=k == len(heights) // 2)
     _set_camera(server, layers)
 
 
@@ -714,7 +714,7 @@ def _build_live(server, layers, style, n_sigma, opacity, cells):
             for handle in slices:
                 handle.remove()
             slices[:] = [
-                _add_slice(server, layers, model, i, height.value, cells,
+                _add_slice(server, layers, model, height.value, cells,
                            f"/occupancy{'' if len(layers.objects) == 1 else f'/map{i}'}",
                            visible=show_slice.value)
                 for i, model in layers.occupancy
