@@ -30,10 +30,9 @@ from numbers import Integral, Real
 import numpy as np
 
 from ._checks import mixture_arrays
+from ._colors import distinct_colors, viridis
 
 __all__ = ["to_trimesh", "ellipsoid_vertices"]
-
-_GOLDEN = 0.618033988749895
 
 
 def ellipsoid_vertices(unit, mean, covariance, n_sigma=3.0):
@@ -72,21 +71,18 @@ def _sqrtm(covs):
     return np.einsum("kij,kj,klj->kil", V, np.sqrt(np.maximum(lam, 0.0)), V)
 
 
+def _rgba(rgb):
+    return np.c_[np.round(255 * rgb), np.full(len(rgb), 255)].astype(np.uint8)
+
+
 def _component_colors(k):
     """Distinct RGBA colours, hues spread by the golden ratio."""
-    import colorsys
-
-    rgb = [colorsys.hsv_to_rgb((i * _GOLDEN) % 1.0, 0.65, 0.95) for i in range(k)]
-    return np.c_[np.round(np.array(rgb) * 255), np.full(k, 255)].astype(np.uint8)
+    return _rgba(distinct_colors(k))
 
 
 def _weight_colors(weights):
     """Viridis colours of the weights, from the lowest (dark) to the highest (yellow)."""
-    from trimesh.visual.color import interpolate
-
-    if np.ptp(weights) == 0:
-        return interpolate(np.ones(len(weights)), "viridis")  # all the same: one colour
-    return interpolate(weights, "viridis")
+    return _rgba(viridis(weights))
 
 
 def to_trimesh(model, n_sigma=3.0, color_by="weight", subdivisions=2):

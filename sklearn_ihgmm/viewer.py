@@ -53,6 +53,7 @@ import numpy as np
 
 from ._atomic import write_atomic
 from ._checks import check_real, check_rigid_pose, mixture_arrays
+from ._colors import distinct_colors, viridis
 
 __all__ = [
     "ViewerHandle",
@@ -129,13 +130,6 @@ def _wxyz(rotations):
     return np.roll(xyzw.reshape(-1, 4), 1, axis=1)
 
 
-def _viridis(values):
-    """viridis of values over their range (lowest purple, highest yellow), RGB in [0, 1]."""
-    from .mesh import _weight_colors
-
-    return _weight_colors(np.asarray(values, dtype=np.float64))[:, :3] / 255.0
-
-
 def colors_by(mode, means, weights, map_index=None):
     """RGB in [0, 1] of each component: by ``"height"``, ``"weight"``, ``"component"``, ``"map"``.
 
@@ -149,17 +143,15 @@ def colors_by(mode, means, weights, map_index=None):
     >>> from sklearn_ihgmm.viewer import colors_by
     >>> c = colors_by("height", np.array([[0, 0, 0.0], [0, 0, 2.0]]), np.ones(2) / 2)
     >>> c.round(2).tolist()  # the lowest purple, the highest yellow
-    [[0.27, 0.0, 0.33], [0.99, 0.91, 0.15]]
+    [[0.27, 0.0, 0.33], [0.99, 0.91, 0.14]]
     """
     n = means.shape[0]
     if mode == "height":
-        return _viridis(means[:, 2])
+        return viridis(means[:, 2])
     if mode == "weight":
-        return _viridis(np.log10(np.maximum(weights, 1e-300)))
+        return viridis(np.log10(np.maximum(weights, 1e-300)))
     if mode == "component":
-        from .mesh import _component_colors
-
-        return _component_colors(n)[:, :3] / 255.0
+        return distinct_colors(n)
     if mode == "map":
         index = np.zeros(n, dtype=np.intp) if map_index is None else np.asarray(map_index)
         return _MAP_COLORS[index % len(_MAP_COLORS)]
@@ -181,7 +173,7 @@ def _depth_picture(depth):
     valid = np.isfinite(z) & (z > 0)
     rgb = np.zeros(z.shape + (3,))
     if valid.any():
-        rgb[valid] = _viridis(z[valid])
+        rgb[valid] = viridis(z[valid])
     return (255 * rgb).astype(np.uint8)
 
 
@@ -486,7 +478,7 @@ def _check_style(style, n_sigma, opacity, cells):
 
 
 class ViewerHandle:
-    """A running viewer: its ``url``, the viser ``server`` and :meth:`stop`.
+    """A running viewer: its ``url``, the viser ``server`` and ``stop()``.
 
     ``controls`` maps each GUI control's label to its viser handle (e.g.
     ``viewer.controls["Gaussians"].value = False`` hides that layer for every page).
