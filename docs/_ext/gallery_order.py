@@ -11,6 +11,7 @@ ORDER = [
     "plot_read_tum_icl_nuim.py",
     "plot_read_7scenes_scannet.py",
     "plot_read_open3d_replica.py",
+    "plot_viewer.py",
     "plot_render_depth.py",
     "plot_export_trimesh.py",
 ]
