@@ -209,7 +209,60 @@ def check_occupancy_planner(out):
     assert int(n_samples) >= 100 * float(length) and float(largest) < 0.2  # every 1 cm, free
 
 
+def pose_differences(out):
+    """The examples that write a data set's folder and read it back: poses as written
+    (to the 9 decimals the example writes)."""
+    found = {
+        name: float(e)
+        for name, e in rows(out, rf"^([\w -]+?): largest pose difference ({NUMBER}e-\d+)")
+    }
+    assert all(e < 1e-8 for e in found.values()), found
+    return found
+
+
+def check_read_tum_icl_nuim(out):
+    assert set(pose_differences(out)) == {"TUM RGB-D", "ICL-NUIM"}
+    assert "TUM RGB-D folder, 4 frames; frames from depth/*.png, poses from groundtruth.txt" in out
+    assert "ICL-NUIM folder, 4 frames; poses from pose.txt (mirrored in y" in out
+    assert rows(out, r"^(TUM RGB-D|ICL-NUIM): .* depth scale (\d+)$") == [
+        ("TUM RGB-D", "5000"),
+        ("ICL-NUIM", "5000"),
+    ]
+    k = int(rows(out, r"^4 frames -> a map of (\d+) components$")[0])
+    assert 4 <= k < 200
+
+
+def check_read_7scenes_scannet(out):
+    assert set(pose_differences(out)) == {"7-Scenes", "ScanNet"}
+    assert "poses from frame-*.pose.txt, camera from camera-intrinsics.txt" in out
+    assert "camera from intrinsic/intrinsic_depth.txt" in out
+    assert rows(out, r"^7-Scenes: .*, (\d+) valid pixels in the strips$") == ["0"]  # 65535 -> 0
+    for n, k in rows(out, r"^frame \d: (\d+) points -> (\d+) components$"):
+        assert 1 <= int(k) < int(n)
+
+
+def check_read_open3d_replica(out):
+    assert set(pose_differences(out)) == {"Open3D", "Replica"}
+    assert "poses from trajectory.log, camera from camera_primesense.json" in out
+    assert "camera Intrinsics(fx=131.25, fy=131.25, cx=79.5, cy=59.5, depth_scale=1000.0)" in out
+    assert "Replica folder, 3 frames; poses from traj.txt, camera from ../cam_params.json" in out
+    metres = float(rows(out, rf"farthest pixel ({NUMBER}) m$")[0])
+    assert 1 < metres < 10  # the synthetic room, in Replica's 1/6553.5 m units
+
+
+def check_viewer(out):
+    n_frames = int(rows(out, r"^frames (\d+) of (?:TUM fr1/xyz|the synthetic room)$")[0])
+    k = int(rows(out, r"^map (\d+) components$")[0])
+    size = int(rows(out, r"^page (\d+) bytes$")[0])
+    assert n_frames == 5 and k >= n_frames
+    # the viewer's script (about 0.8 MB) and at least 32 bytes a splat
+    assert size > 500_000 + 32 * k
+
+
 CHECKS = {
+    "plot_read_tum_icl_nuim.py": check_read_tum_icl_nuim,
+    "plot_read_7scenes_scannet.py": check_read_7scenes_scannet,
+    "plot_read_open3d_replica.py": check_read_open3d_replica,
     "plot_quickstart.py": check_quickstart,
     "plot_render_depth.py": check_render_depth,
     "plot_hierarchy_levels.py": check_hierarchy_levels,
@@ -220,7 +273,10 @@ CHECKS = {
     "plot_criteria_comparison.py": check_criteria_comparison,
     "plot_custom_criterion.py": check_custom_criterion,
     "plot_occupancy_planner.py": check_occupancy_planner,
+    "plot_viewer.py": check_viewer,
 }
+#: Examples of an optional extra: they skip where it is not installed.
+NEEDS = {"plot_viewer.py": "viser"}
 
 
 def test_every_example_has_a_check():
@@ -231,6 +287,8 @@ def test_every_example_has_a_check():
 def test_example_runs_and_prints_its_figures(script, capsys):
     import matplotlib.pyplot as plt
 
+    if script.name in NEEDS:
+        pytest.importorskip(NEEDS[script.name])
     runpy.run_path(str(script), run_name="__main__")
     plt.close("all")
     CHECKS[script.name](capsys.readouterr().out)

@@ -17,6 +17,7 @@ groups, cameras, frames, files) is in ``_common``; first-run compilation in
 """
 
 import sys
+import warnings
 
 from ._common import (
     EXIT_DATA,
@@ -56,15 +57,14 @@ def _one_line_warning(message, category, filename, lineno, line=None):
 def main(argv=None):
     """Entry point of the ``ihgmm`` console script."""
     args = build_parser().parse_args(argv)
-    import warnings
-
     # formatwarning, not showwarning: warnings that are recorded (pytest.warns,
     # catch_warnings(record=True)) are still recorded, only their display changes
     formatwarning, warnings.formatwarning = warnings.formatwarning, _one_line_warning
     listener = _announce_compilation()
     try:
         args.compile_listener = listener  # for compile_if_cold's notice
-        return _run(args)
+        with warnings.catch_warnings():  # the filters a command sets end with it
+            return _run(args)
     finally:
         warnings.formatwarning = formatwarning
         if listener is not None:

@@ -1,7 +1,9 @@
-"""``ihgmm compress``: depth PNG, TUM-style folder or ROS bag to mixture file(s)."""
+"""``ihgmm compress``: depth PNG, RGB-D folder or ROS bag to mixture file(s)."""
 
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from .._atomic import remove_stale_temps
 from ._common import (
@@ -11,14 +13,14 @@ from ._common import (
     CommandError,
     add_camera_arguments,
     add_depth_arguments,
-    camera_from_args,
-    camera_of,
+    add_html_argument,
     depth_options,
-    is_bag,
     n_jobs,
     positive_int,
-    read_frames,
+    read_input,
+    read_model,
     write_atomic,
+    write_page,
 )
 from ._compile import compile_if_cold
 
@@ -26,11 +28,15 @@ from ._compile import compile_if_cold
 def add_parser(sub):
     compress = sub.add_parser(
         "compress",
-        help="depth PNG or TUM-style folder to mixture file(s)",
+        help="depth PNG or RGB-D folder to mixture file(s)",
         description="Compress a 16-bit depth PNG into one mixture file, or every frame of "
-        "a TUM-style folder into one file per frame in the output folder.",
+        "an RGB-D folder into one file per frame in the output folder.",
     )
-    compress.add_argument("input", help="a 16-bit depth PNG, a TUM-style folder or a ROS bag")
+    compress.add_argument(
+        "input",
+        help="a 16-bit depth PNG, an RGB-D folder (TUM, 7-Scenes, Open3D, ICL-NUIM, ScanNet, "
+        "Replica: docs, Data sets) or a ROS bag",
+    )
     compress.add_argument(
         "--topic",
         metavar="NAME",
@@ -86,6 +92,7 @@ def add_parser(sub):
         "(e.g. after an interrupted run; the settings they were made "
         "with are not checked)",
     )
+    add_html_argument(compress, "the first frame's mixture beside its points")
     add_camera_arguments(compress)
     add_depth_arguments(compress)
     compress.set_defaults(run=run_compress)
@@ -121,7 +128,6 @@ def run_compress(args):
     from ..camera import CameraInfo
     from ..sequence import FrameError, compress_frames
 
-    camera = None if is_bag(args.input) else camera_from_args(args)
     depth_kw = depth_options(args)
     skipped = []  # (path, reason) of the frames --skip-bad left out
 
@@ -129,15 +135,11 @@ def run_compress(args):
         skipped.append(path)
         print(f"ihgmm: skipped {path}: {reason}", file=sys.stderr, flush=True)
 
-    frames = read_frames(
-        args.input,
-        topic=args.topic,
-        max_pixels=args.max_pixels,
-        on_error=(lambda p, exc: skip(p, exc)) if args.skip_bad else None,
+    frames, camera, read = read_input(
+        args, on_error=(lambda p, exc: skip(p, exc)) if args.skip_bad else None
     )
     if not frames:
         raise CommandError(f"{args.input}: no frame could be read ({len(skipped)} skipped).")
-    camera = camera or camera_of(args, frames)
     many = len(frames) > 1 or Path(args.input).is_dir()
     out = Path(args.output)
     if many:
@@ -223,8 +225,20 @@ def run_compress(args):
             f"{100 * total_out / max(total_in, 1):.2f} % of the depth images' {total_in} "
             "bytes)"
         )
+        if read:
+            print(read)
     elif not todo:
         print(f"{out}: already done (--resume), {total_out} bytes")
+    if args.html:  # the first frame's file as written, beside the frame's points
+        first = next((i for i, t in enumerate(targets) if t.is_file()), None)
+        if first is not None:
+            write_page(
+                args.html,
+                read_model(targets[first]),
+                poses=np.eye(4)[None],
+                depth=frames[first].depth,
+                intrinsics=camera,
+            )
     if skipped:
         print(
             f"ihgmm: {len(skipped)} frame(s) skipped ({n_read} unreadable, "
