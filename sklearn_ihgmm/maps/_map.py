@@ -29,7 +29,9 @@ __all__ = ["GaussianMixtureMap"]
 _DEFAULT_HELLINGER = {"nearest": 0.9, "criterion": 0.999}
 _MERGES = ("criterion", "nearest")
 _WEIGHTS = ("mass", "surface")
-_ROWS = ("_masses", "_means", "_covs", "_ids", "_changed")  # the state: a row per component
+# the state: a row per component
+_ROWS = ("_masses", "_means", "_covs", "_ids", "_changed", "_kinds")
+OCCUPIED, FREE = 0, 1  # a component's kind (``_kinds``): a surface, or free space
 _EMPTY_DIGEST = _delta.state_digest(
     np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), 0, 0, 0.0
 )
@@ -131,6 +133,7 @@ class GaussianMixtureMap(BaseEstimator):
         "pose": metadata_routing.UNUSED,
         "intrinsics": metadata_routing.UNUSED,
         "n_points": metadata_routing.UNUSED,
+        "free_space": metadata_routing.UNUSED,
     }
 
     _parameter_constraints: dict = {
@@ -196,10 +199,50 @@ class GaussianMixtureMap(BaseEstimator):
         if not hasattr(self, "_masses"):
             raise NotFittedError("This GaussianMixtureMap holds no frame yet; call add() first.")
 
+    def _occupied(self, rows):
+        """The occupied rows of a state array: the array itself when the map holds
+        no free space (a view, as always), else a copy of those rows."""
+        return rows if not self._n_free else rows[self._kinds == OCCUPIED]
+
+    def _free(self, rows):
+        return rows[self._kinds == FREE]
+
+    def _to_occupied(self, indices):
+        """Indices into all rows, ascending -> the occupied ones' indices into ``means_``."""
+        if not self._n_free:
+            return indices
+        occupied = self._kinds == OCCUPIED
+        rank = np.cumsum(occupied) - 1
+        return rank[indices[occupied[indices]]]
+
     @property
     def masses_(self):
         self._check_started()
-        return self._masses
+        return self._occupied(self._masses)
+
+    @property
+    def free_masses_(self):
+        """Masses of the free-space components (empty when the map has none)."""
+        self._check_started()
+        return self._free(self._masses)
+
+    @property
+    def free_means_(self):
+        """Means of the free-space components, shape (n_free_components_, 3)."""
+        self._check_started()
+        return self._free(self._means)
+
+    @property
+    def free_covariances_(self):
+        """Covariances of the free-space components, shape (n_free_components_, 3, 3)."""
+        self._check_started()
+        return self._free(self._covs)
+
+    @property
+    def n_free_components_(self):
+        """Free-space components of the map."""
+        self._check_started()
+        return self._n_free
 
     @property
     def weights_(self):
@@ -207,8 +250,9 @@ class GaussianMixtureMap(BaseEstimator):
         return self._weights().copy()
 
     def _weights(self):
+        masses = self._occupied(self._masses)
         if self.weights == "mass":
-            return self._masses / self._masses.sum()
+            return masses / masses.sum()
         if self.weights != "surface":  # set after the first add (set_params, or by hand)
             raise ValueError(f"weights must be 'mass' or 'surface'; got {self.weights!r}.")
         grid = self._grid()
@@ -218,7 +262,8 @@ class GaussianMixtureMap(BaseEstimator):
                     f"weights='surface' needs a 3-D map; this one has {self._means.shape[1]} "
                     "features. Use weights='mass'."
                 )
-            self._surface = (grid, surface_weights(self._masses, self._means, self._covs, grid))
+            occupied = (self._occupied(a) for a in (self._masses, self._means, self._covs))
+            self._surface = (grid, surface_weights(*occupied, grid))
         return self._surface[1]
 
     def _grid(self):
@@ -230,22 +275,22 @@ class GaussianMixtureMap(BaseEstimator):
     @property
     def means_(self):
         self._check_started()
-        return self._means
+        return self._occupied(self._means)
 
     @property
     def covariances_(self):
         self._check_started()
-        return self._covs
+        return self._occupied(self._covs)
 
     @property
     def n_components_(self):
         self._check_started()
-        return int(self._masses.shape[0])
+        return int(self._masses.shape[0]) - self._n_free
 
     @property
     def nbytes_(self):
         self._check_started()
-        return _wire_nbytes(self._masses.shape[0], self._means.shape[1], "float32")
+        return _wire_nbytes(self.n_components_, self._means.shape[1], "float32")
 
     @property
     def model_(self):
@@ -255,7 +300,8 @@ class GaussianMixtureMap(BaseEstimator):
             from .._estimator import IHGaussianMixture
 
             cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
-            self._model = fitted_from_params(cls, self._weights(), self._means, self._covs)
+            means, covs = self._occupied(self._means), self._occupied(self._covs)
+            self._model = fitted_from_params(cls, self._weights(), means, covs)
             self._model_weights = key
         return self._model
 
@@ -271,9 +317,129 @@ class GaussianMixtureMap(BaseEstimator):
         blob : bytes
         """
         self._check_started()
-        return _wire_to_bytes(self.weights_, self._means, self._covs, precision=precision)
+        return _wire_to_bytes(self.weights_, self.means_, self.covariances_, precision=precision)
 
     # -------------------------------------------------------------- regions
+    # ------------------------------------------------------------ occupancy
+    def occupancy_model(self):
+        """The map's occupied and free components as a
+        :class:`~sklearn_ihgmm.maps.occupancy.GaussianOccupancy` (built once per version).
+
+        :meth:`occupancy`, :meth:`classify`, :meth:`raycast`, :meth:`segment_is_free`
+        and :meth:`to_octomap` ask it; a map without free space knows no free point.
+
+        Returns
+        -------
+        occupancy : GaussianOccupancy
+        """
+        self._check_started()
+        if self._means.shape[1] != 3:
+            raise ValueError(
+                f"Occupancy needs a 3-D map; this one has {self._means.shape[1]} features."
+            )
+        cached = getattr(self, "_occupancy", None)
+        if cached is None or cached[0] != self._version:
+            from .occupancy import GaussianOccupancy
+
+            occ = GaussianOccupancy(self._masses, self._means, self._covs, self._kinds == FREE)
+            self._occupancy = cached = (self._version, occ)
+        return cached[1]
+
+    def occupancy(self, X):
+        """Probability that each point is occupied; exactly 0.5 where nothing is known.
+
+        See :meth:`GaussianOccupancy.occupancy
+        <sklearn_ihgmm.maps.occupancy.GaussianOccupancy.occupancy>`.
+
+        Parameters
+        ----------
+        X : array-like of shape (n, 3)
+            Finite points.
+
+        Returns
+        -------
+        p : ndarray of shape (n,)
+            In [0, 1].
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_ihgmm.maps import GaussianMixtureMap
+        >>> gmap = GaussianMixtureMap(intrinsics="kinect")
+        >>> wall = np.full((480, 640), 2000, dtype=np.uint16)  # a wall 2 m away
+        >>> p = gmap.add(wall, free_space=True).occupancy([[0, 0, 1.0], [0, 0, 2.0], [0, 0, 9]])
+        >>> (p < 0.2).tolist(), bool(p[1] > 0.8), float(p[2])
+        ([True, False, False], True, 0.5)
+        """
+        return self.occupancy_model().occupancy(X)
+
+    def classify(self, X, free_below=0.2, occupied_above=0.8):
+        """-1 unknown, 0 free, 1 occupied: see :meth:`GaussianOccupancy.classify
+        <sklearn_ihgmm.maps.occupancy.GaussianOccupancy.classify>`.
+
+        Parameters
+        ----------
+        X : array-like of shape (n, 3)
+        free_below, occupied_above : float, default=0.2, 0.8
+
+        Returns
+        -------
+        labels : ndarray of shape (n,), int8
+        """
+        return self.occupancy_model().classify(X, free_below, occupied_above)
+
+    def raycast(self, origins, directions, max_range, **kwargs):
+        """Distance along each ray to the first occupied point (inf if none): see
+        :meth:`GaussianOccupancy.raycast
+        <sklearn_ihgmm.maps.occupancy.GaussianOccupancy.raycast>`.
+
+        Parameters
+        ----------
+        origins, directions : array-like of shape (n, 3)
+        max_range : float or array-like of shape (n,)
+        **kwargs
+            ``occupied_above``, ``step``.
+
+        Returns
+        -------
+        distances : ndarray of shape (n,)
+        """
+        return self.occupancy_model().raycast(origins, directions, max_range, **kwargs)
+
+    def segment_is_free(self, starts, ends, **kwargs):
+        """Whether every point of each segment is free: see
+        :meth:`GaussianOccupancy.segment_is_free
+        <sklearn_ihgmm.maps.occupancy.GaussianOccupancy.segment_is_free>`.
+
+        Parameters
+        ----------
+        starts, ends : array-like of shape (n, 3)
+        **kwargs
+            ``free_below``, ``occupied_above``, ``unknown_is_free``, ``step``.
+
+        Returns
+        -------
+        free : ndarray of shape (n,), bool
+        """
+        return self.occupancy_model().segment_is_free(starts, ends, **kwargs)
+
+    def to_octomap(self, path=None, resolution=0.05, **kwargs):
+        """The map as an OctoMap ``.bt``: see :meth:`GaussianOccupancy.to_octomap
+        <sklearn_ihgmm.maps.occupancy.GaussianOccupancy.to_octomap>`.
+
+        Parameters
+        ----------
+        path : str, path-like or None, default=None
+        resolution : float, default=0.05
+        **kwargs
+            ``free_below``, ``occupied_above``.
+
+        Returns
+        -------
+        tree : octomap.OcTree
+        """
+        return self.occupancy_model().to_octomap(path, resolution, **kwargs)
+
     def components_in_box(self, lower, upper):
         """Indices of the components whose 3-sigma box meets a box.
 
@@ -305,7 +471,8 @@ class GaussianMixtureMap(BaseEstimator):
         self._check_started()
         lower, upper = self._box(lower, upper)
         if self._means.shape[1] == 3:
-            return self._spatial_index().box(self._means, self._covs, lower, upper)
+            rows = self._spatial_index().box(self._means, self._covs, lower, upper)
+            return self._to_occupied(rows)
         lo, hi = _three_sigma_boxes(self._means, self._covs)
         return np.flatnonzero(np.all((lo <= upper) & (hi >= lower), axis=1))
 
@@ -350,7 +517,7 @@ class GaussianMixtureMap(BaseEstimator):
                 f"{np.asarray(upper, float).tolist()} meets no component of the map: "
                 "there is no mixture to crop (components_in_box is empty there)."
             )
-        masses, means, covs = self._masses[rows], self._means[rows], self._covs[rows]
+        masses, means, covs = self.masses_[rows], self.means_[rows], self.covariances_[rows]
         if self.weights == "surface":
             weights = surface_weights(masses, means, covs, self._grid())
         else:
@@ -421,7 +588,14 @@ class GaussianMixtureMap(BaseEstimator):
             raise ValueError(f"radius must be a finite number >= 0; got {radius!r}.")
         pts = np.ascontiguousarray(pts)
         if d == 3:
-            return self._spatial_index().near(self._means, self._covs, pts, float(radius))
+            indptr, rows = self._spatial_index().near(self._means, self._covs, pts, float(radius))
+            if not self._n_free:
+                return indptr, rows
+            occupied = self._kinds[rows] == OCCUPIED
+            counts = np.add.reduceat(occupied, indptr[:-1]) if rows.shape[0] else 0
+            counts = np.where(np.diff(indptr) > 0, counts, 0)  # reduceat of an empty run
+            indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+            return indptr, self._to_occupied(rows[occupied])
         lo, hi = _three_sigma_boxes(self._means, self._covs)
         found = []
         for p in pts:
@@ -506,6 +680,11 @@ class GaussianMixtureMap(BaseEstimator):
             )
         if since == self._version:
             raise ValueError(f"since = version_ = {since}: nothing changed; send nothing.")
+        if self._n_free:
+            raise ValueError(
+                f"This map holds {self._n_free} free-space components, which deltas do not "
+                "carry: send a map without free space (add(..., free_space=None))."
+            )
         rows = np.flatnonzero(self._changed > since)
         removed = sorted(i for i, v in self._removed.items() if v > since)
         return _delta.encode(
@@ -563,6 +742,11 @@ class GaussianMixtureMap(BaseEstimator):
                 f"map's state has {digest:#010x}."
             )
         d = f["d"]
+        if getattr(self, "_n_free", 0):
+            raise ValueError(
+                f"This map holds {self._n_free} free-space components, which deltas do not "
+                "carry: apply deltas to a copy of a map without free space."
+            )
         if hasattr(self, "_masses") and self._means.shape[1] != d:
             raise ValueError(f"Map delta has {d} features; the map has {self._means.shape[1]}.")
         state = (
@@ -581,7 +765,8 @@ class GaussianMixtureMap(BaseEstimator):
         if not hasattr(self, "_masses"):
             self._reset_state(d)
         n_old, index = self._masses.shape[0], self._index
-        self._set_rows(dict(zip(_ROWS, (masses, means, covs, ids, changed))))
+        kinds = np.zeros(ids.shape[0], dtype=np.uint8)  # deltas carry occupied rows only
+        self._set_rows(dict(zip(_ROWS, (masses, means, covs, ids, changed, kinds))))
         self._digest_state = StateDigest(ids, masses, means, covs)
         self._index = None  # rebuilt on first use, unless the rows kept their places:
         if index is not None and not f["removed"].shape[0]:
@@ -599,8 +784,8 @@ class GaussianMixtureMap(BaseEstimator):
         return self
 
     # ------------------------------------------------------------------ add
-    def add(self, model_or_depth, pose=None, *, intrinsics=None, n_points=None):
-        """Add one frame to the map.
+    def add(self, model_or_depth, pose=None, *, intrinsics=None, n_points=None, free_space=None):
+        """Add one frame to the map, and its free space if given.
 
         Parameters
         ----------
@@ -622,15 +807,31 @@ class GaussianMixtureMap(BaseEstimator):
             mass of the frames added so far (1.0 for the first frame), so that
             such a frame (e.g. decoded from bytes) counts as much as an average
             one.
+        free_space : bool, dict, tuple, fitted mixture or None, default=None
+            The frame's free space, fused with the map's free-space components only
+            (never into a surface), by the same merge rules and spatial index. For a
+            depth image: True, or a dict of options of
+            :func:`~sklearn_ihgmm.maps.free_space.free_space_gaussians` (its
+            ``min_depth`` and ``max_depth`` default to the map's), computes it from
+            the image. For a model (a frame that arrived over the link): the
+            frame's free-space Gaussians in the same frame as the model (``pose``
+            applies to both), as the tuple ``(masses, means, covariances)`` that
+            ``free_space_gaussians`` returns, or a fitted mixture with ``masses_``.
+            None or False: no free space.
 
         Returns
         -------
         self : GaussianMixtureMap
         """
         threshold = self._bhattacharyya_threshold()
+        free = None
         if hasattr(model_or_depth, "means_") and hasattr(model_or_depth, "covariances_"):
             model = model_or_depth
+            if free_space is not None and free_space is not False:
+                free = self._free_of_model(free_space, pose)
         else:
+            if free_space is not None and free_space is not False:
+                free = self._free_of_depth(model_or_depth, free_space, pose, intrinsics)
             model = self._fit_depth(model_or_depth, pose, intrinsics)
             pose = None  # the points were posed already
         weights = np.asarray(model.weights_, dtype=float) / np.sum(model.weights_)
@@ -645,10 +846,75 @@ class GaussianMixtureMap(BaseEstimator):
                 "The frame's components all have zero mass (weights times "
                 "n_points); there is nothing to add."
             )
-        self._add_components(masses[keep], means[keep], covs[keep], threshold, checked=True)
+        masses, means, covs = masses[keep], means[keep], covs[keep]
+        kinds = None
+        if free is not None and free[0].shape[0]:
+            if means.shape[1] != 3:
+                raise ValueError(f"free_space needs a 3-D frame; this one has {means.shape[1]}.")
+            kinds = np.repeat(np.array([OCCUPIED, FREE], np.uint8), [masses.shape[0], len(free[0])])
+            masses, means, covs = (
+                np.concatenate([a, b]) for a, b in zip((masses, means, covs), free)
+            )
+        self._add_components(masses, means, covs, threshold, checked=True, kinds=kinds)
         return self
 
-    def partial_fit(self, X, y=None, *, pose=None, intrinsics=None, n_points=None):
+    def _free_of_depth(self, depth, free_space, pose, intrinsics):
+        """``free_space_gaussians`` of a depth image, in the world frame."""
+        from .free_space import free_space_gaussians
+
+        if free_space is True:
+            options = {}
+        elif isinstance(free_space, dict):
+            options = dict(free_space)
+        else:
+            raise TypeError(
+                "With a depth image, free_space must be True or a dict of "
+                f"free_space_gaussians options; got {type(free_space).__name__}."
+            )
+        for name in ("depth", "intrinsics", "pose"):
+            if name in options:
+                raise ValueError(
+                    f"free_space options cannot set {name!r}: add() passes the frame's own."
+                )
+        options.setdefault("min_depth", self.min_depth)
+        options.setdefault("max_depth", self.max_depth)
+        masses, means, covs = free_space_gaussians(
+            depth, self._camera(intrinsics), pose=pose, **options
+        )
+        keep = masses > 0
+        return masses[keep], means[keep], covs[keep]
+
+    def _free_of_model(self, free_space, pose):
+        """A frame's free-space Gaussians as given with a model, posed and checked."""
+        if isinstance(free_space, tuple) and len(free_space) == 3:
+            masses, means, covs = free_space
+        elif hasattr(free_space, "means_") and hasattr(free_space, "covariances_"):
+            if getattr(free_space, "masses_", None) is None:
+                raise ValueError(
+                    "free_space as a fitted mixture needs masses_ (the free space each "
+                    "component stands for); or pass the tuple (masses, means, covariances)."
+                )
+            masses, means, covs = free_space.masses_, free_space.means_, free_space.covariances_
+        else:
+            raise TypeError(
+                "With a model, free_space must be the tuple (masses, means, covariances) "
+                "of free_space_gaussians or a fitted mixture with masses_; got "
+                f"{type(free_space).__name__}."
+            )
+        masses = np.array(masses, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(masses)) or np.any(masses < 0):
+            raise ValueError("free_space masses must be finite and at least 0.")
+        keep = masses > 0
+        if not keep.any():
+            return masses[keep], np.zeros((0, 3)), np.zeros((0, 3, 3))
+        weights = masses / masses.sum()
+        if pose is not None:
+            _, means, covs = transform_params(weights, means, covs, pose)
+        else:
+            _, means, covs = check_mixture(weights, means, covs)
+        return masses[keep], means[keep], covs[keep]
+
+    def partial_fit(self, X, y=None, *, pose=None, intrinsics=None, n_points=None, free_space=None):
         """Add one frame: the scikit-learn spelling of :meth:`add`.
 
         Parameters
@@ -657,30 +923,30 @@ class GaussianMixtureMap(BaseEstimator):
             A fitted model of the frame or its depth image, as for :meth:`add`.
         y : None
             Ignored.
-        pose, intrinsics, n_points
+        pose, intrinsics, n_points, free_space
             As for :meth:`add`.
 
         Returns
         -------
         self : GaussianMixtureMap
         """
-        return self.add(X, pose, intrinsics=intrinsics, n_points=n_points)
+        return self.add(X, pose, intrinsics=intrinsics, n_points=n_points, free_space=free_space)
 
-    def _fit_depth(self, depth, pose, intrinsics):
-        from .._estimator import IHGaussianMixture
-        from ..camera import Intrinsics
-        from ..depth import DepthMapTransformer
-
+    def _camera(self, intrinsics):
         intr = intrinsics if intrinsics is not None else self.intrinsics
         if intr is None:
             raise ValueError(
                 "A depth image needs camera intrinsics: pass intrinsics= to add() or to "
                 "GaussianMixtureMap (an Intrinsics or a preset name such as 'tum_fr1')."
             )
-        if isinstance(intr, str):
-            intr = Intrinsics.preset(intr)
+        return Intrinsics.preset(intr) if isinstance(intr, str) else intr
+
+    def _fit_depth(self, depth, pose, intrinsics):
+        from .._estimator import IHGaussianMixture
+        from ..depth import DepthMapTransformer
+
         transformer = DepthMapTransformer.from_intrinsics(
-            intr,
+            self._camera(intrinsics),
             voxel_size=self.voxel_size,
             pose=pose,
             min_depth=self.min_depth,
@@ -720,7 +986,9 @@ class GaussianMixtureMap(BaseEstimator):
         """
         return self._add_components(masses, means, covariances, self._bhattacharyya_threshold())
 
-    def _add_components(self, masses, means, covariances, threshold, checked=False):
+    def _add_components(self, masses, means, covariances, threshold, checked=False, kinds=None):
+        """``kinds``: each new component's kind (None: all occupied); a free one
+        merges only with the map's free ones."""
         masses = np.array(masses, dtype=float)
         if masses.ndim != 1 or not np.all(np.isfinite(masses)) or np.any(masses <= 0):
             raise ValueError("masses must be a 1-D array of finite positive numbers.")
@@ -743,6 +1011,10 @@ class GaussianMixtureMap(BaseEstimator):
             cand_new, cand_map, _ = pairs_within(
                 means, covs, self._means, self._covs, threshold, index
             )
+            if kinds is not None or self._n_free:  # free merges with free only
+                new_kinds = kinds if kinds is not None else np.zeros(masses.shape[0], np.uint8)
+                same = new_kinds[cand_new] == self._kinds[cand_map]
+                cand_new, cand_map = cand_new[same], cand_map[same]
             # the merges write only rows among the pairs: their rollback, and the old
             # bytes of the digest's patch
             touched = np.unique(cand_map)
@@ -769,11 +1041,14 @@ class GaussianMixtureMap(BaseEstimator):
             covs[new],
             np.arange(self._next_id, self._next_id + n_new),
             np.full(n_new, self._version),
+            np.zeros(n_new, np.uint8) if kinds is None else kinds[new],
         )
+        self._n_free += 0 if kinds is None else int(kinds[new].sum())
         self._next_id += n_new
         self._n_merged += int((~new).sum())
         self._n_frames += 1
-        self._frame_mass_total += float(masses.sum())
+        # the mean frame's mass (for models without sizes) counts surfaces only
+        self._frame_mass_total += float(masses.sum() if kinds is None else masses[kinds == 0].sum())
         where = np.searchsorted(touched, merged_into)
         self._digest_state.update(
             merged_into, tuple(a[where] for a in saved), self._ids, *self._state()
@@ -820,6 +1095,7 @@ class GaussianMixtureMap(BaseEstimator):
     def __getstate__(self):
         state = dict(super().__getstate__())  # a copy: Python 3.11's is __dict__ itself
         state.pop("_buffers", None)  # the views pickle as arrays of their rows only
+        state.pop("_occupancy", None)  # rebuilt on first use
         if state.get("_index") is not None:
             state["_index"] = state["_index"].trimmed()
         return state
@@ -828,6 +1104,9 @@ class GaussianMixtureMap(BaseEstimator):
         super().__setstate__(state)
         if hasattr(self, "_masses"):  # the pickled rows are the state, without room
             self.__dict__.setdefault("_index", None)
+            if "_kinds" not in state:  # pickled before free space: all occupied
+                self._kinds = np.zeros(self._masses.shape[0], dtype=np.uint8)
+            self._n_free = int(np.count_nonzero(self._kinds))
             self._set_rows({name: np.ascontiguousarray(getattr(self, name)) for name in _ROWS})
             if "_digest_state" not in state:  # pickled before the incremental digest
                 self._digest_state = StateDigest(self._ids, *self._state())
@@ -840,10 +1119,12 @@ class GaussianMixtureMap(BaseEstimator):
                 _covs=np.zeros((0, d, d)),
                 _ids=np.zeros(0, dtype=np.int64),  # stable id of each component, ascending
                 _changed=np.zeros(0, dtype=np.int64),  # version that last wrote each one
+                _kinds=np.zeros(0, dtype=np.uint8),  # OCCUPIED or FREE
             )
         )
         self._digest_state = StateDigest(self._ids, self._masses, self._means, self._covs)
         self._index = None  # the SpatialIndex, built on first use
+        self._n_free = 0  # rows of kind FREE
         self._next_id, self._version = 0, 0
         self._n_frames, self._frame_mass_total, self._n_merged = 0, 0.0, 0
         self._removed = {}  # id -> version that removed it
