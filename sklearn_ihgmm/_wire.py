@@ -26,8 +26,9 @@ offset  type   field
 6       u8     precision code: ``1`` float16, ``2`` float32, ``3`` float64,
                ``4`` quantized (3-D only)
 7       u8     dimension ``d``, ``1 <= d <= 255``
-8       u8     flags: bit 0 set = a camera block follows the header; the other
-               bits are ``0``
+8       u8     flags: bit 0 set = a camera block follows the header; bit 7 set =
+               a free-space block follows (after the camera block); the other bits
+               are ``0`` (a reader refuses a blob with a bit it does not know)
 9       3x     reserved, ``0``
 12      u32    component count ``K`` (component records in the body)
 16      u32    body length in bytes
@@ -50,6 +51,16 @@ offset  type   field
                the identity pose), ``1`` world
 45      3x     reserved, ``0``
 ======  =====  =====================================================================
+
+Free-space block (``ceil(K / 8)`` bytes): which of the body's ``K`` component records
+are free space, one bit each, least significant bit first (``numpy.packbits(...,
+bitorder="little")``): ``0`` occupied (a surface), ``1`` free space; the padding bits
+are ``0``. Without the block every component is occupied, so records written before
+it read as they always did, and a reader that predates it refuses the flag
+("unknown header flags") rather than take free space for surfaces. It is written by
+map deltas (their records hold masses, so a receiver restores each component as the
+sender holds it) and only when a record is free space; a mixture record with it
+is refused by :func:`from_bytes`.
 
 Body of a mixture (kind 1): the components (:func:`encode_components`).
 With a float precision, ``K`` records of ``1 + d + d (d + 1) / 2`` floats
@@ -202,6 +213,7 @@ _NAMES = {code: name for name, code in PRECISIONS.items()}
 _KIND_NAMES = {code: name for name, code in KINDS.items()}
 _FRAME_NAMES = {code: name for name, code in _FRAMES.items()}
 _FLAG_CAMERA = 1
+_FLAG_FREE = 0x80  # a free-space block: one bit per component, 1 = free space
 _DIAG_RTOL = 1e-7  # diagonal floor of U relative to its row, see the module docstring
 
 assert _HEADER.size == HEADER_SIZE and _HEADER_V2.size == HEADER_SIZE_V2
@@ -209,9 +221,18 @@ assert _CAMERA.size == CAMERA_SIZE
 
 #: What a blob's header says (:func:`read_header`); ``camera`` is a
 #: :class:`~sklearn_ihgmm.camera.CameraInfo` or None, ``nbytes`` the blob's length.
-BlobHeader = namedtuple(
-    "BlobHeader", "version kind precision n_features n_components camera nbytes"
-)
+_Header = namedtuple("BlobHeader", "version kind precision n_features n_components camera nbytes")
+
+
+class BlobHeader(_Header):
+    """The header's fields, and ``free``: the free-space block (a bool per component,
+    True for free space) or None (every component occupied), an attribute outside the
+    tuple so that the tuple stays what it was."""
+
+    def __new__(cls, *fields, free=None):
+        header = super().__new__(cls, *fields)
+        header.free = free
+        return header
 
 
 def _record_size(d):
@@ -478,7 +499,7 @@ def _unpack_camera(block):
 
 
 # ------------------------------------------------------------------ framing
-def pack_record(kind, body, *, precision, n_features, n_components, camera=None):
+def pack_record(kind, body, *, precision, n_features, n_components, camera=None, free=None):
     """A version-2 blob: header, optional camera block, ``body``, CRC-32 over all.
 
     This is the framing every version-2 record shares (the mixture of
@@ -497,6 +518,9 @@ def pack_record(kind, body, *, precision, n_features, n_components, camera=None)
     n_components : int
         Number of component records in the body, 0 to ``2**32 - 1``.
     camera : CameraInfo or None, default=None
+    free : array-like of bool, shape (n_components,), or None, default=None
+        Which component records are free space: a free-space block is written when
+        one of them is, none otherwise (all occupied).
 
     Returns
     -------
@@ -514,6 +538,16 @@ def pack_record(kind, body, *, precision, n_features, n_components, camera=None)
         raise ValueError(f"The body is too long for the wire format: {len(body)} bytes.")
     extra = b"" if camera is None else _pack_camera(camera)
     flags = _FLAG_CAMERA if camera is not None else 0
+    if free is not None:
+        free = np.asarray(free).reshape(-1)
+        if free.shape[0] != int(n_components) or not np.isin(free, (0, 1)).all():
+            raise ValueError(
+                f"free must hold a bool for each of the {n_components} components; got "
+                f"{free.shape[0]} values."
+            )
+        if free.any():
+            extra += np.packbits(free.astype(bool), bitorder="little").tobytes()
+            flags |= _FLAG_FREE
     head = _HEADER_V2.pack(
         MAGIC,
         2,
@@ -594,7 +628,8 @@ def _unpack_v2(data):
         )
     _, _, kind, code, d, flags, reserved, k, length, crc = _HEADER_V2.unpack_from(data)
     # lengths and CRC first: a damaged byte is reported as damage, wherever it is
-    extra = CAMERA_SIZE if flags & _FLAG_CAMERA else 0
+    n_camera = CAMERA_SIZE if flags & _FLAG_CAMERA else 0
+    extra = n_camera + ((k + 7) // 8 if flags & _FLAG_FREE else 0)
     expected = HEADER_SIZE_V2 + extra + length
     if len(data) != expected:
         what = "truncated" if len(data) < expected else "trailing bytes"
@@ -616,14 +651,21 @@ def _unpack_v2(data):
             + ", ".join(f"{c} ({_NAMES[c]})" for c in sorted(_NAMES))
             + "."
         )
-    if flags & ~_FLAG_CAMERA or reserved != b"\0\0\0":
+    if flags & ~(_FLAG_CAMERA | _FLAG_FREE) or reserved != b"\0\0\0":
         raise ValueError(
             f"Corrupt GMM blob: unknown header flags {flags:#04x} or reserved bytes not 0."
         )
     if d == 0:
         raise ValueError("Corrupt GMM blob: dimension 0.")
-    camera = _unpack_camera(data[HEADER_SIZE_V2 : HEADER_SIZE_V2 + extra]) if extra else None
-    header = BlobHeader(2, _KIND_NAMES[kind], _NAMES[code], d, k, camera, len(data))
+    start = HEADER_SIZE_V2 + n_camera
+    camera = _unpack_camera(data[HEADER_SIZE_V2:start]) if n_camera else None
+    free = None
+    if flags & _FLAG_FREE:
+        bits = np.unpackbits(np.frombuffer(data, np.uint8, (k + 7) // 8, start), bitorder="little")
+        if bits[k:].any():
+            raise ValueError("Corrupt GMM blob: padding bits of the free-space block are not 0.")
+        free = bits[:k].astype(bool)
+    header = BlobHeader(2, _KIND_NAMES[kind], _NAMES[code], d, k, camera, len(data), free=free)
     return header, data[HEADER_SIZE_V2 + extra :]
 
 
@@ -791,6 +833,11 @@ def from_bytes(data, return_header=False):
         )
     if header.n_components == 0:
         raise ValueError("Corrupt GMM blob: component count 0 (a mixture needs one or more).")
+    if header.free is not None:
+        raise ValueError(
+            "The blob's mixture record holds free-space components (a free-space block), "
+            "which a mixture cannot hold: it is not a record this version writes."
+        )
     masses, means, covariances = decode_components(
         body, header.n_components, header.n_features, header.precision
     )

@@ -181,3 +181,77 @@ def test_bad_free_space_is_refused_and_the_map_unchanged(call, error, match):
     with pytest.raises(error, match=match):
         call(gmap)
     assert pickle.dumps(gmap) == before
+
+
+def test_deltas_carry_free_space_bit_for_bit():
+    sender = GaussianMixtureMap(intrinsics=CAM)
+    receiver = GaussianMixtureMap()
+    for i, dx in enumerate((0.0, 0.05, 0.1)):
+        sender.add(WALL, pose=_pose(dx), free_space=FREE if i != 1 else None)
+        receiver.apply_delta(sender.delta(i))
+        for name in ("masses_", "means_", "covariances_", "free_masses_", "free_means_"):
+            np.testing.assert_array_equal(getattr(receiver, name), getattr(sender, name))
+        assert receiver.n_free_components_ == sender.n_free_components_
+    X = np.vstack(_wall_points())
+    np.testing.assert_array_equal(receiver.occupancy(X), sender.occupancy(X))
+    # one delta for the whole map: the free rows carry their kinds too
+    whole = GaussianMixtureMap().apply_delta(sender.delta(0))
+    np.testing.assert_array_equal(whole.free_covariances_, sender.free_covariances_)
+    # a pickled receiver keeps applying them
+    again = pickle.loads(pickle.dumps(receiver))
+    sender.add(WALL, pose=_pose(0.15), free_space=FREE)
+    again.apply_delta(sender.delta(3))
+    np.testing.assert_array_equal(again.free_means_, sender.free_means_)
+
+
+def test_the_free_space_block_of_a_delta():
+    from sklearn_ihgmm._wire import read_header
+
+    gmap = GaussianMixtureMap(intrinsics=CAM).add(WALL)
+    plain = gmap.delta(0)
+    assert plain[8] == 0 and read_header(plain).free is None  # no flag without free space
+    gmap.add(WALL, pose=_pose(0.05), free_space=FREE)
+    blob = gmap.delta(1)
+    header = read_header(blob)
+    assert blob[8] == 0x80  # flag bit 7: a free-space block, one bit per record
+    rows = np.flatnonzero(gmap._changed > 1)  # the delta's records, in the map's order
+    np.testing.assert_array_equal(header.free, gmap._kinds[rows] == 1)
+    k = header.n_components
+    assert len(blob) == len(plain) - 84 * read_header(plain).n_components + 84 * k + (k + 7) // 8
+
+
+def test_a_damaged_or_unknown_free_space_block_is_refused():
+    import struct
+    import zlib
+
+    from sklearn_ihgmm._wire import encode_components, from_bytes, pack_record
+
+    def recrc(blob):
+        crc = zlib.crc32(blob[24:], zlib.crc32(blob[:20])) & 0xFFFFFFFF
+        return blob[:20] + struct.pack("<I", crc) + blob[24:]
+
+    free = [True, False, True]
+    body = encode_components(np.ones(3), np.zeros((3, 3)), np.tile(np.eye(3), (3, 1, 1)))
+    blob = bytearray(pack_record("mixture", body, precision="float32", n_features=3,
+                                 n_components=3, free=free))  # fmt: skip
+    with pytest.raises(ValueError, match="holds free-space components"):
+        from_bytes(bytes(blob))
+    blob[24] |= 0x80  # a padding bit
+    with pytest.raises(ValueError, match="padding bits of the free-space block"):
+        from_bytes(recrc(bytes(blob)))
+    blob[8] |= 4  # a flag this reader does not know, as older readers see bit 7
+    with pytest.raises(ValueError, match="unknown header flags 0x84"):
+        from_bytes(recrc(bytes(blob)))
+    with pytest.raises(ValueError, match="a bool for each of the 3 components"):
+        pack_record("mixture", body, precision="float32", n_features=3, n_components=3,
+                    free=[True])  # fmt: skip
+
+
+def test_a_delta_that_changes_a_kind_is_refused():
+    from sklearn_ihgmm.maps import _delta
+
+    gmap = GaussianMixtureMap(intrinsics=CAM).add(WALL, free_space=FREE)
+    f = _delta.decode(gmap.delta(0))
+    state = (gmap._ids, gmap._masses, gmap._means, gmap._covs, gmap._changed)
+    with pytest.raises(ValueError, match="changes a component's kind"):
+        _delta.apply(f, *state, ~(gmap._kinds == 1))

@@ -11,7 +11,14 @@ Layout
 A delta is a record of kind ``2`` ("delta") in version 2 of the wire format
 (``sklearn_ihgmm._wire.pack_record``: magic ``b"IHGM"``, version, kind, precision
 ``float64``, dimension ``d``, the number ``U`` of component records, the body length and
-a CRC-32 over everything). Its body, every field little-endian:
+a CRC-32 over everything). When one of its records is free space (a map's free-space
+component), the wire header's flag bit 7 announces a free-space block of
+``ceil(U / 8)`` bytes before the body, a bit per record (``1`` free); without it every
+record is a surface, as in deltas written before free space, and a reader that
+predates it refuses such a delta instead of taking free space for surfaces. A
+component's kind is fixed when it is created (free space merges with free space only),
+so the state digest does not cover it (the CRC does): maps without free space exchange
+the same bytes as before. Its body, every field little-endian:
 
 ======  =====  =====================================================================
 offset  type   field
@@ -90,8 +97,10 @@ def encode(
     means,
     covariances,
     removed,
+    free=None,
 ):
-    """The delta blob of the given upserts (ids, masses, means, covariances) and removals."""
+    """The delta blob of the given upserts (ids, masses, means, covariances, and which
+    are free space) and removals."""
     ids = np.asarray(ids, dtype="<u4")
     k = ids.shape[0]
     d = np.shape(means)[1] if k else 3
@@ -118,7 +127,9 @@ def encode(
         + rec.tobytes()
         + np.asarray(removed, dtype="<u4").tobytes()
     )
-    return _wire.pack_record("delta", body, precision="float64", n_features=d, n_components=k)
+    return _wire.pack_record(
+        "delta", body, precision="float64", n_features=d, n_components=k, free=free
+    )
 
 
 def decode(blob):
@@ -190,26 +201,29 @@ def decode(blob):
         means=values[:, 1 : 1 + d].copy(),
         covariances=covs,
         removed=removed,
+        free=header.free if header.free is not None else np.zeros(k, dtype=bool),
     )
 
 
-def apply(fields, ids, masses, means, covariances, changed):
+def apply(fields, ids, masses, means, covariances, changed, free):
     """A map's state after a decoded delta, or a ValueError (the arguments untouched).
 
     ``fields`` is what :func:`decode` returned; the other arguments are the map's
-    ids (ascending), masses, means, covariances and the version that last wrote each
-    component. Returns new ``(ids, masses, means, covariances, changed, digest)``
-    arrays, ``digest`` being :func:`state_digest` of the new state, which must be the
-    sender's.
+    ids (ascending), masses, means, covariances, the version that last wrote each
+    component and whether it is free space. Returns new ``(ids, masses, means,
+    covariances, changed, free, digest)`` arrays, ``digest`` being :func:`state_digest`
+    of the new state, which must be the sender's.
     """
     f = fields
     ids, masses, means, covs = (a.copy() for a in (ids, masses, means, covariances))
-    changed = changed.copy()
+    changed, free = changed.copy(), np.asarray(free, dtype=bool).copy()
     if f["removed"].shape[0]:
         gone = np.isin(ids, f["removed"])
         if gone.sum() != f["removed"].shape[0]:
             raise ValueError("Map delta removes a component this map does not hold.")
-        ids, masses, means, covs, changed = (a[~gone] for a in (ids, masses, means, covs, changed))
+        ids, masses, means, covs, changed, free = (
+            a[~gone] for a in (ids, masses, means, covs, changed, free)
+        )
     pos = np.searchsorted(ids, f["ids"])
     known = (
         (pos < ids.shape[0]) & (ids[np.minimum(pos, max(ids.shape[0] - 1, 0))] == f["ids"])
@@ -217,6 +231,11 @@ def apply(fields, ids, masses, means, covariances, changed):
         else np.zeros(0, bool)
     )
     known = known if ids.shape[0] else np.zeros(f["ids"].shape[0], dtype=bool)
+    if np.any(free[pos[known]] != f["free"][known]):
+        raise ValueError(
+            "Map delta changes a component's kind (occupied or free space), which a "
+            "map never does: it is not a delta of this map."
+        )
     masses[pos[known]] = f["masses"][known]
     means[pos[known]] = f["means"][known]
     covs[pos[known]] = f["covariances"][known]
@@ -231,6 +250,7 @@ def apply(fields, ids, masses, means, covariances, changed):
     means = np.concatenate([means, f["means"][fresh]])[order]
     covs = np.concatenate([covs, f["covariances"][fresh]])[order]
     changed = np.r_[changed, np.full(int(fresh.sum()), f["new_version"])][order]
+    free = np.r_[free, f["free"][fresh]][order]
     if ids.shape[0] == 0:
         raise ValueError("Map delta would leave the map without components.")
     digest = state_digest(ids, masses, means, covs, f["n_frames"], f["n_merged"], f["mass_total"])
@@ -239,4 +259,4 @@ def apply(fields, ids, masses, means, covariances, changed):
             "Map delta does not reproduce the sender's map (digest "
             f"{digest:#010x}, expected {f['new_digest']:#010x})."
         )
-    return ids, masses, means, covs, changed, digest
+    return ids, masses, means, covs, changed, free, digest

@@ -99,6 +99,14 @@ class GaussianMixtureMap(BaseEstimator):
         ``masses_``, ``means_`` and ``covariances_`` are views of the map's own rows,
         not copies: later merges change them (copy them to keep a snapshot), and
         writing into them would corrupt the map.
+        They are the map's surfaces (occupied components), as are ``weights_``,
+        ``model_``, :meth:`to_bytes` and the region queries; in a map with free
+        space they are copies of the occupied rows.
+    free_masses_ : ndarray of shape (n_free_components,)
+    free_means_ : ndarray of shape (n_free_components, 3)
+    free_covariances_ : ndarray of shape (n_free_components, 3, 3)
+        The free-space components (``add(..., free_space=...)``); empty without.
+    n_free_components_ : int
     n_components_ : int
     n_frames_ : int
         Frames added.
@@ -228,13 +236,13 @@ class GaussianMixtureMap(BaseEstimator):
 
     @property
     def free_means_(self):
-        """Means of the free-space components, shape (n_free_components_, 3)."""
+        """Means of the free-space components, one row each."""
         self._check_started()
         return self._free(self._means)
 
     @property
     def free_covariances_(self):
-        """Covariances of the free-space components, shape (n_free_components_, 3, 3)."""
+        """Covariances of the free-space components, one (3, 3) matrix each."""
         self._check_started()
         return self._free(self._covs)
 
@@ -661,7 +669,8 @@ class GaussianMixtureMap(BaseEstimator):
             covariance in float64), the ids removed, the base and new versions and
             digests of the map's state, CRC-checked (layout in
             :mod:`sklearn_ihgmm.maps._delta`): a record of kind "delta" in version 2 of
-            the wire format, 64 + 84 bytes a component in 3-D.
+            the wire format, 64 + 84 bytes a component in 3-D, plus a bit per
+            component (a free-space block) when some of them are free space.
             :meth:`apply_delta` on the older map reproduces this one bit for bit.
         """
         self._check_started()
@@ -680,11 +689,6 @@ class GaussianMixtureMap(BaseEstimator):
             )
         if since == self._version:
             raise ValueError(f"since = version_ = {since}: nothing changed; send nothing.")
-        if self._n_free:
-            raise ValueError(
-                f"This map holds {self._n_free} free-space components, which deltas do not "
-                "carry: send a map without free space (add(..., free_space=None))."
-            )
         rows = np.flatnonzero(self._changed > since)
         removed = sorted(i for i, v in self._removed.items() if v > since)
         return _delta.encode(
@@ -700,6 +704,7 @@ class GaussianMixtureMap(BaseEstimator):
             means=self._means[rows],
             covariances=self._covs[rows],
             removed=removed,
+            free=self._kinds[rows] == FREE,
         )
 
     def apply_delta(self, blob):
@@ -742,15 +747,10 @@ class GaussianMixtureMap(BaseEstimator):
                 f"map's state has {digest:#010x}."
             )
         d = f["d"]
-        if getattr(self, "_n_free", 0):
-            raise ValueError(
-                f"This map holds {self._n_free} free-space components, which deltas do not "
-                "carry: apply deltas to a copy of a map without free space."
-            )
         if hasattr(self, "_masses") and self._means.shape[1] != d:
             raise ValueError(f"Map delta has {d} features; the map has {self._means.shape[1]}.")
         state = (
-            (self._ids, self._masses, self._means, self._covs, self._changed)
+            (self._ids, self._masses, self._means, self._covs, self._changed, self._kinds)
             if hasattr(self, "_masses")
             else (
                 np.zeros(0, np.int64),
@@ -758,15 +758,17 @@ class GaussianMixtureMap(BaseEstimator):
                 np.zeros((0, d)),
                 np.zeros((0, d, d)),
                 np.zeros(0, np.int64),
+                np.zeros(0, np.uint8),
             )
         )
-        ids, masses, means, covs, changed, new_digest = _delta.apply(f, *state)
+        ids, masses, means, covs, changed, free, new_digest = _delta.apply(f, *state)
         # every check passed: commit
         if not hasattr(self, "_masses"):
             self._reset_state(d)
         n_old, index = self._masses.shape[0], self._index
-        kinds = np.zeros(ids.shape[0], dtype=np.uint8)  # deltas carry occupied rows only
+        kinds = np.where(free, FREE, OCCUPIED).astype(np.uint8)
         self._set_rows(dict(zip(_ROWS, (masses, means, covs, ids, changed, kinds))))
+        self._n_free = int(np.count_nonzero(kinds))
         self._digest_state = StateDigest(ids, masses, means, covs)
         self._index = None  # rebuilt on first use, unless the rows kept their places:
         if index is not None and not f["removed"].shape[0]:
