@@ -27,7 +27,7 @@ offset  type   field
                ``4`` quantized (3-D only)
 7       u8     dimension ``d``, ``1 <= d <= 255``
 8       u8     flags: bit 0 set = a camera block follows the header; bit 7 set =
-               a free-space block follows (after the camera block); the other bits
+               the body starts with a free-space block; the other bits
                are ``0`` (a reader refuses a blob with a bit it does not know)
 9       3x     reserved, ``0``
 12      u32    component count ``K`` (component records in the body)
@@ -52,15 +52,15 @@ offset  type   field
 45      3x     reserved, ``0``
 ======  =====  =====================================================================
 
-Free-space block (``ceil(K / 8)`` bytes): which of the body's ``K`` component records
-are free space, one bit each, least significant bit first (``numpy.packbits(...,
-bitorder="little")``): ``0`` occupied (a surface), ``1`` free space; the padding bits
-are ``0``. Without the block every component is occupied, so records written before
-it read as they always did, and a reader that predates it refuses the flag
-("unknown header flags") rather than take free space for surfaces. It is written by
-map deltas (their records hold masses, so a receiver restores each component as the
-sender holds it) and only when a record is free space; a mixture record with it
-is refused by :func:`from_bytes`.
+Free-space block (``ceil(K / 8)`` bytes, the first of the body, counted in its length):
+which of the body's ``K`` component records are free space, one bit each, least
+significant bit first (``numpy.packbits(..., bitorder="little")``): ``0`` occupied (a
+surface), ``1`` free space; the padding bits are ``0``. Without the block every
+component is occupied, so records written before it read as they always did, and a
+reader that predates it refuses the flag ("unknown header flags") rather than take free
+space for surfaces. It is written by map deltas (their records hold masses, so a
+receiver restores each component as the sender holds it) and only when a record is free
+space; a mixture record with it is refused by :func:`from_bytes`.
 
 Body of a mixture (kind 1): the components (:func:`encode_components`).
 With a float precision, ``K`` records of ``1 + d + d (d + 1) / 2`` floats
@@ -545,8 +545,8 @@ def pack_record(kind, body, *, precision, n_features, n_components, camera=None,
                 f"free must hold a bool for each of the {n_components} components; got "
                 f"{free.shape[0]} values."
             )
-        if free.any():
-            extra += np.packbits(free.astype(bool), bitorder="little").tobytes()
+        if free.any():  # counted in the body's length: older readers then reach the flags
+            body = np.packbits(free.astype(bool), bitorder="little").tobytes() + body
             flags |= _FLAG_FREE
     head = _HEADER_V2.pack(
         MAGIC,
@@ -628,8 +628,7 @@ def _unpack_v2(data):
         )
     _, _, kind, code, d, flags, reserved, k, length, crc = _HEADER_V2.unpack_from(data)
     # lengths and CRC first: a damaged byte is reported as damage, wherever it is
-    n_camera = CAMERA_SIZE if flags & _FLAG_CAMERA else 0
-    extra = n_camera + ((k + 7) // 8 if flags & _FLAG_FREE else 0)
+    extra = CAMERA_SIZE if flags & _FLAG_CAMERA else 0
     expected = HEADER_SIZE_V2 + extra + length
     if len(data) != expected:
         what = "truncated" if len(data) < expected else "trailing bytes"
@@ -657,16 +656,23 @@ def _unpack_v2(data):
         )
     if d == 0:
         raise ValueError("Corrupt GMM blob: dimension 0.")
-    start = HEADER_SIZE_V2 + n_camera
-    camera = _unpack_camera(data[HEADER_SIZE_V2:start]) if n_camera else None
+    start = HEADER_SIZE_V2 + extra
+    camera = _unpack_camera(data[HEADER_SIZE_V2:start]) if extra else None
     free = None
     if flags & _FLAG_FREE:
-        bits = np.unpackbits(np.frombuffer(data, np.uint8, (k + 7) // 8, start), bitorder="little")
+        n_block = (k + 7) // 8
+        if length < n_block:
+            raise ValueError(
+                f"Corrupt GMM blob: a body of {length} bytes, shorter than the free-space "
+                f"block of {k} components ({n_block} bytes)."
+            )
+        bits = np.unpackbits(np.frombuffer(data, np.uint8, n_block, start), bitorder="little")
         if bits[k:].any():
             raise ValueError("Corrupt GMM blob: padding bits of the free-space block are not 0.")
         free = bits[:k].astype(bool)
+        start += n_block
     header = BlobHeader(2, _KIND_NAMES[kind], _NAMES[code], d, k, camera, len(data), free=free)
-    return header, data[HEADER_SIZE_V2 + extra :]
+    return header, data[start:]
 
 
 def unpack_record(data, kind=None):

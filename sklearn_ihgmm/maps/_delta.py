@@ -12,13 +12,13 @@ A delta is a record of kind ``2`` ("delta") in version 2 of the wire format
 (``sklearn_ihgmm._wire.pack_record``: magic ``b"IHGM"``, version, kind, precision
 ``float64``, dimension ``d``, the number ``U`` of component records, the body length and
 a CRC-32 over everything). When one of its records is free space (a map's free-space
-component), the wire header's flag bit 7 announces a free-space block of
-``ceil(U / 8)`` bytes before the body, a bit per record (``1`` free); without it every
-record is a surface, as in deltas written before free space, and a reader that
-predates it refuses such a delta instead of taking free space for surfaces. A
-component's kind is fixed when it is created (free space merges with free space only),
-so the state digest does not cover it (the CRC does): maps without free space exchange
-the same bytes as before. Its body, every field little-endian:
+component), the wire header's flag bit 7 announces a free-space block of ``ceil(U / 8)``
+bytes before the body below (counted in the wire header's body length), a bit per record
+(``1`` free); without it every record is a surface, as in deltas written before free
+space, and a reader that predates it refuses such a delta instead of taking free space
+for surfaces. A component's kind is fixed when it is created (free space merges with
+free space only), so the state digest does not cover it (the CRC does): maps without
+free space exchange the same bytes as before. Its body, every field little-endian:
 
 ======  =====  =====================================================================
 offset  type   field
