@@ -52,6 +52,8 @@ VARIANTS = {
     "fused": dict(free=FREE, fuse_frames=True),
     "slabs": dict(free=dict(tolerance=None, weighting="length", tile=160), fuse_frames=False),
     "slabs+map": dict(free=dict(tolerance=None, weighting="length", tile=160), fuse_frames=True),
+    # the free space inside the surfaces' map: add(..., free_space=FREE), the map's rules
+    "in-map": dict(free=FREE, in_map=True),
 }
 
 
@@ -72,8 +74,10 @@ def _camera(i):
     return Intrinsics(i["fx"], i["fy"], i["cx"], i["cy"], depth_scale=i["depth_scale"])
 
 
-def build_map(train, free=FREE, fuse_frames=True, length_scale=None):
+def build_map(train, free=FREE, fuse_frames=True, length_scale=None, in_map=False):
     """(occupancy, nbytes, stats) of a map of ``train`` frames (the harness's tuples)."""
+    if in_map:
+        return _build_in_map(train, free)
     occupied = GaussianMixtureMap(intrinsics=_camera(train[0][1]))
     fused = GaussianMixtureMap(merge="nearest", merge_threshold=FREE_MERGE)
     parts = []
@@ -109,6 +113,25 @@ def build_map(train, free=FREE, fuse_frames=True, length_scale=None):
         memory_bytes=_memory(occ),
         fit_ms_per_frame=1e3 * t_fit / len(train),
         free_ms_per_frame=1e3 * t_free / len(train),
+    )
+    return occ, nbytes, stats
+
+
+def _build_in_map(train, free):
+    """One map of surfaces and free space (``add(..., free_space=free)``); its bytes
+    are the surfaces' record and the free space as a float32 record."""
+    gmap = GaussianMixtureMap(intrinsics=_camera(train[0][1]))
+    t0 = time.perf_counter()
+    for depth, intr, pose in train:
+        gmap.add(depth, pose=pose, intrinsics=_camera(intr), free_space=free)
+    t_add = time.perf_counter() - t0
+    occ = gmap.occupancy_model()
+    nbytes = len(gmap.to_bytes()) + 16 + 40 * gmap.n_free_components_
+    stats = dict(
+        n_occupied=gmap.n_components_,
+        n_free=gmap.n_free_components_,
+        memory_bytes=_memory(occ),
+        add_ms_per_frame=1e3 * t_add / len(train),
     )
     return occ, nbytes, stats
 
