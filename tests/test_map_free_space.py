@@ -153,7 +153,8 @@ def test_region_queries_index_the_surfaces(wall_map):
     np.testing.assert_array_equal(found, brute)
     part = wall_map.crop(lower, upper)
     np.testing.assert_array_equal(part.means_, wall_map.means_[brute])
-    pts = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 2.0]])
+    # in front (free space only), on the wall, in the middle, then far from everything
+    pts = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 2.0], [0.0, 0.0, 1.0], [9.0, 9.0, 9.0]])
     indptr, indices = wall_map.components_near(pts, 0.2)
     for p, got in zip(pts, np.split(indices, indptr[1:-1])):
         gap = np.maximum(np.maximum(lo - p, 0.0), p - hi)

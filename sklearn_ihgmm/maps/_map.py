@@ -600,8 +600,8 @@ class GaussianMixtureMap(BaseEstimator):
             if not self._n_free:
                 return indptr, rows
             occupied = self._kinds[rows] == OCCUPIED
-            counts = np.add.reduceat(occupied, indptr[:-1]) if rows.shape[0] else 0
-            counts = np.where(np.diff(indptr) > 0, counts, 0)  # reduceat of an empty run
+            point = np.repeat(np.arange(pts.shape[0]), np.diff(indptr))
+            counts = np.bincount(point[occupied], minlength=pts.shape[0])
             indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
             return indptr, self._to_occupied(rows[occupied])
         lo, hi = _three_sigma_boxes(self._means, self._covs)
