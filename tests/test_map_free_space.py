@@ -146,6 +146,14 @@ def test_a_map_pickled_before_free_space_reads_as_all_occupied():
 
 def test_region_queries_index_the_surfaces(wall_map):
     lower, upper = np.array([-0.3, -0.3, 0.0]), np.array([0.3, 0.3, 2.5])
+    grown = copy.deepcopy(wall_map)
+    grown.components_in_box(lower, upper)  # indexed at this version, then one more frame
+    grown.add(WALL, pose=_pose(0.3), free_space=FREE)
+    found = grown.components_in_box(lower, upper)
+    ext = 3 * np.sqrt(np.diagonal(grown.covariances_, axis1=1, axis2=2))
+    lo, hi = grown.means_ - ext, grown.means_ + ext
+    brute = np.flatnonzero(np.all((lo <= upper) & (hi >= lower), axis=1))
+    np.testing.assert_array_equal(found, brute)
     found = wall_map.components_in_box(lower, upper)
     ext = 3 * np.sqrt(np.diagonal(wall_map.covariances_, axis1=1, axis2=2))
     lo, hi = wall_map.means_ - ext, wall_map.means_ + ext

@@ -219,8 +219,11 @@ class GaussianMixtureMap(BaseEstimator):
         """Indices into all rows, ascending -> the occupied ones' indices into ``means_``."""
         if not self._n_free:
             return indices
-        occupied = self._kinds == OCCUPIED
-        rank = np.cumsum(occupied) - 1
+        cached = getattr(self, "_rank", None)
+        if cached is None or cached[0] != self._version:  # once per version, not per query
+            occupied = self._kinds == OCCUPIED
+            self._rank = cached = (self._version, occupied, np.cumsum(occupied) - 1)
+        _, occupied, rank = cached
         return rank[indices[occupied[indices]]]
 
     @property
@@ -1098,6 +1101,7 @@ class GaussianMixtureMap(BaseEstimator):
         state = dict(super().__getstate__())  # a copy: Python 3.11's is __dict__ itself
         state.pop("_buffers", None)  # the views pickle as arrays of their rows only
         state.pop("_occupancy", None)  # rebuilt on first use
+        state.pop("_rank", None)
         if state.get("_index") is not None:
             state["_index"] = state["_index"].trimmed()
         return state
