@@ -1,6 +1,7 @@
 """What the commands share: exit codes, errors, option types and groups, cameras, frames, files."""
 
 import argparse
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -126,11 +127,12 @@ def depth_options(args):
     return dict(voxel_size=args.voxel_size, min_depth=args.min_depth, max_depth=args.max_depth)
 
 
-def camera_from_args(args, default=None):
+def camera_from_args(args, default=None, depth_scale=None):
     """Intrinsics from a preset, explicit values, or a preset with overrides.
 
-    ``default`` (e.g. the camera stored in a mixture file, or a ROS bag's
-    CameraInfo) stands in for the preset when none is given.
+    ``default`` (e.g. the camera stored in a mixture file, a ROS bag's CameraInfo or a
+    folder's camera file) stands in for the preset when none is given; ``depth_scale``
+    (a folder layout's) for ``--depth-scale`` when neither says it (else 1000).
     """
     from ..camera import Intrinsics
 
@@ -148,7 +150,7 @@ def camera_from_args(args, default=None):
             "--intrinsics PRESET (e.g. tum_fr1) or --fx --fy --cx --cy [--depth-scale]."
         )
     if values["depth_scale"] is None:
-        values["depth_scale"] = 1000.0
+        values["depth_scale"] = 1000.0 if depth_scale is None else depth_scale
     try:
         return Intrinsics(**values)
     except (TypeError, ValueError) as exc:
@@ -161,34 +163,89 @@ def is_bag(path):
     return path is not None and is_rosbag(path)
 
 
-def camera_of(args, frames):
-    """The camera for ``frames``: the command line's, else the input's own (a bag's)."""
-    return camera_from_args(args, default=frames[0].camera if frames else None)
+def read_input(args, max_frames=None, on_error=None):
+    """(frames, camera, what was read) of ``args.input``, checked against each other once.
+
+    The camera is the command line's (``--intrinsics``, ``--fx`` ... ``--depth-scale``) over
+    the input's own: a folder's camera file or its data set's published camera, a ROS
+    bag's CameraInfo; a PNG has none, so its camera is checked before the file is read.
+    What was read is a line for the command's summary ("read: 7-Scenes folder, ...;
+    poses from ..., camera from ..."), "" for a PNG or a bag. Each implausible setting
+    is warned once, naming its frames, before the long work starts, not again per frame.
+    """
+    from .._plausible import PRESET_SENSORS, ImplausibleSettingWarning, warn_implausible_settings
+    from ..camera import Intrinsics
+
+    path = Path(args.input)
+    if args.intrinsics:  # a wrong preset name fails before any file is read
+        try:
+            Intrinsics.preset(args.intrinsics)
+        except ValueError as exc:
+            raise CommandError(str(exc)) from exc
+    own = is_bag(path) or path.is_dir()  # a folder or a bag may say its camera
+    camera = None if own else camera_from_args(args)
+    frames, folder = read_frames(
+        path, max_frames, getattr(args, "topic", None), getattr(args, "max_pixels", None), on_error
+    )
+    read = "" if folder is None else f"read: {folder.summary}{camera_options(args)}"
+    if not frames:
+        return frames, camera, read
+    if camera is None:
+        try:
+            camera = camera_from_args(
+                args, frames[0].camera, depth_scale=folder.depth_scale if folder else None
+            )
+        except CommandError as exc:
+            if folder is None:
+                raise
+            raise CommandError(f"{path}: the {folder.layout} folder has no camera; {exc}") from None
+    if args.intrinsics:
+        sensor = PRESET_SENSORS.get(args.intrinsics.strip().lower())
+    else:
+        sensor = folder.sensor if folder is not None else None
+    warn_implausible_settings(frames, camera, sensor)
+    warnings.simplefilter("ignore", ImplausibleSettingWarning)  # said: not again per frame
+    return frames, camera, read
+
+
+def camera_options(args):
+    """What the command line changes of a folder's camera, for its summary line."""
+    given = [f"--{k.replace('_', '-')}" for k in CAMERA_FIELDS if getattr(args, k) is not None]
+    if args.intrinsics:
+        given.insert(0, f"--intrinsics {args.intrinsics}")
+    return f"; camera from the command line: {', '.join(given)}" if given else ""
+
+
+CAMERA_FIELDS = ("fx", "fy", "cx", "cy", "depth_scale")
 
 
 def read_frames(path, max_frames=None, topic=None, max_pixels=None, on_error=None):
-    """Depth frames from a 16-bit PNG, a TUM-style folder or a ROS bag, as DepthFrames.
+    """Depth frames from a 16-bit PNG, an RGB-D folder or a ROS bag: (DepthFrames, folder).
 
-    ``on_error(path, exc)``: called for each unreadable image of a folder, which is
-    then skipped (``--skip-bad``); None stops at the first.
+    ``folder`` is the :class:`~sklearn_ihgmm.io.RGBDFolder` of a folder (its layout,
+    camera, sensor and what was read), else None. ``on_error(path, exc)``: called for
+    each frame of a folder that cannot be used, which is then skipped (``--skip-bad``);
+    None stops at the first.
     """
-    from ..io import MAX_PIXELS, DepthFrame, read_depth_png, read_rosbag, read_tum_folder
+    from ..io import MAX_PIXELS, DepthFrame, read_depth_png, read_rgbd_folder, read_rosbag
 
     max_pixels = MAX_PIXELS if max_pixels is None else max_pixels
 
     path = Path(path)
     try:
         if is_bag(path):
-            return read_rosbag(path, topic, max_frames=max_frames)
+            return read_rosbag(path, topic, max_frames=max_frames), None
         if topic is not None:
             raise CommandError(f"{path}: --topic is for ROS bags; this is not one.")
         if path.is_dir():
-            return read_tum_folder(
+            folder = read_rgbd_folder(
                 path, max_frames=max_frames, max_pixels=max_pixels, on_error=on_error
             )
+            return folder.frames, folder
         if not path.exists():
             raise CommandError(f"{path}: no such file or folder.")
-        return [DepthFrame(0.0, read_depth_png(path, max_pixels=max_pixels), None, str(path))]
+        depth = read_depth_png(path, max_pixels=max_pixels)
+        return [DepthFrame(0.0, depth, None, str(path))], None
     except CommandError:
         raise
     except ImportError as exc:  # rosbags missing
@@ -243,3 +300,27 @@ def read_model(path, return_header=False):
     except ValueError as exc:
         raise CommandError(f"{path}: not a valid mixture file: {exc}") from exc
     return (model, header) if return_header else model
+
+
+# ------------------------------------------------------------------ 3-D pages
+def add_html_argument(parser, what):
+    parser.add_argument(
+        "--html",
+        metavar="PAGE",
+        default=None,
+        help=f"also write {what} as one self-contained 3-D HTML page (opens from disk "
+        'with no network; needs the viewer extra: pip install "sklearn-ihgmm[viewer]")',
+    )
+
+
+def write_page(path, obj, **kwargs):
+    """:func:`sklearn_ihgmm.viewer.export_html`, its refusals as :class:`CommandError`."""
+    from ..viewer import export_html
+
+    try:
+        export_html(obj, path, **kwargs)
+    except ImportError as exc:  # viser missing: the message names the extra
+        raise CommandError(str(exc)) from exc
+    except _atomic.WriteError as exc:
+        raise CommandError(str(exc)) from exc
+    print(f"3-D page: {path} ({Path(path).stat().st_size} bytes; open it in a browser)")

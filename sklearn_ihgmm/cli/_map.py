@@ -10,14 +10,13 @@ from ._common import (
     CommandError,
     add_camera_arguments,
     add_depth_arguments,
-    camera_from_args,
-    camera_of,
+    add_html_argument,
     depth_options,
     hellinger_threshold,
-    is_bag,
     positive_int,
-    read_frames,
+    read_input,
     write_atomic,
+    write_page,
 )
 from ._compile import compile_if_cold
 from ._track import track_poses
@@ -26,8 +25,8 @@ from ._track import track_poses
 def add_parser(sub):
     gmap = sub.add_parser(
         "map",
-        help="a TUM-style folder to one global map, with a picture",
-        description="Compress every frame of a TUM-style folder in its camera frame, move "
+        help="an RGB-D folder to one global map, with a picture",
+        description="Compress every frame of an RGB-D folder in its camera frame, move "
         "it by its pose (ground truth, or found by registration when the folder "
         "has no poses, as ihgmm track) and add it to one "
         "GaussianMixtureMap; print frames, components, bytes and R against "
@@ -35,7 +34,8 @@ def add_parser(sub):
         "the camera path.",
     )
     gmap.add_argument(
-        "input", help="a TUM-style folder (poses from groundtruth.txt, else tracked), or a ROS bag"
+        "input",
+        help="an RGB-D folder (poses from its files, else tracked), or a ROS bag",
     )
     gmap.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     gmap.add_argument("-o", "--output", required=True, help="output map file (.ihgm)")
@@ -74,31 +74,28 @@ def add_parser(sub):
         default=2_000_000,
         help="skip the refit beyond this many filtered points (default 2e6)",
     )
+    add_html_argument(gmap, "the map with its camera path and the last frame")
     add_camera_arguments(gmap)
     add_depth_arguments(gmap)
     gmap.set_defaults(run=run_map)
 
 
-def run_map(args):
-    from .._estimator import IHGaussianMixture
-    from ..depth import DepthMapTransformer, voxel_filter
-    from ..io import DepthFrame
-    from ..maps import GaussianMixtureMap
-    from ..metrics import reconstruction_accuracy
-    from ..sequence import progress
+def posed_frames(args):
+    """The frames of ``args.input`` with a camera-to-world pose each, the camera, and
+    what was read (the folder reader's summary line, or None).
 
-    camera = None if is_bag(args.input) else camera_from_args(args)
-    depth_kw = depth_options(args)
-    frames = read_frames(
-        args.input, max_frames=args.frames, topic=args.topic, max_pixels=args.max_pixels
-    )
-    camera = camera or camera_of(args, frames)
+    The folder's ground truth, else poses found by registration (``ihgmm track``).
+    """
+    from ..io import DepthFrame
+
+    frames, camera, read = read_input(args, max_frames=args.frames)
     missing = [i for i, f in enumerate(frames) if f.pose is None]
     if missing and len(missing) < len(frames):
         raise CommandError(
             f"{args.input}: {len(missing)} of {len(frames)} frames have no pose (the first "
             f"is frame {missing[0]}); ihgmm map needs a camera-to-world pose for every "
-            "frame (a groundtruth.txt: timestamp tx ty tz qx qy qz qw), or for none, "
+            "frame (the folder's pose files, e.g. groundtruth.txt, frame-*.pose.txt or "
+            "trajectory.log; see the Data sets page of the docs), or for none, "
             "when it finds them by registration (odometry)."
         )
     compile_if_cold(args)
@@ -109,9 +106,22 @@ def run_map(args):
             "(ihgmm track)"
         )
         frames = [DepthFrame(f.timestamp, f.depth, pose, f.path) for f, pose in zip(frames, poses)]
-    gmap = GaussianMixtureMap(args.threshold, merge=args.merge)
-    world, n_world, keep_world = [], 0, not args.no_refit
-    start = time.perf_counter()
+    return frames, camera, read
+
+
+def fuse_frames(frames, camera, depth_kw, threshold=None, merge="criterion", max_world=0):
+    """Each frame compressed in its camera frame, posed and added to one map.
+
+    Returns the map and the frames' world points (for the refit's R), kept while they
+    are at most ``max_world`` points (else, and with 0, an empty list).
+    """
+    from .._estimator import IHGaussianMixture
+    from ..depth import DepthMapTransformer
+    from ..maps import GaussianMixtureMap
+    from ..sequence import progress
+
+    gmap = GaussianMixtureMap(threshold, merge=merge)
+    world, n_world, keep_world = [], 0, max_world > 0
     for frame in progress(frames, "map"):
         try:
             points = DepthMapTransformer.from_intrinsics(camera, **depth_kw).fit_transform(
@@ -125,8 +135,27 @@ def run_map(args):
             posed = DepthMapTransformer.from_intrinsics(camera, pose=frame.pose, **depth_kw)
             world.append(posed.fit_transform(frame.depth))
             n_world += world[-1].shape[0]
-            if n_world > args.max_refit_points:
+            if n_world > max_world:
                 keep_world, world = False, []
+    return gmap, world
+
+
+def run_map(args):
+    from .._estimator import IHGaussianMixture
+    from ..depth import voxel_filter
+    from ..metrics import reconstruction_accuracy
+
+    depth_kw = depth_options(args)
+    frames, camera, read = posed_frames(args)
+    start = time.perf_counter()
+    gmap, world = fuse_frames(
+        frames,
+        camera,
+        depth_kw,
+        args.threshold,
+        args.merge,
+        max_world=0 if args.no_refit else args.max_refit_points,
+    )
     seconds = time.perf_counter() - start
     blob = gmap.to_bytes(args.precision)
     write_atomic(args.output, blob)
@@ -134,6 +163,10 @@ def run_map(args):
         f"{len(frames)} frames -> {gmap.n_components_} components, {len(blob)} bytes "
         f"({args.precision}) in {seconds:.1f} s -> {args.output}"
     )
+    if read:
+        print(read)
+    if read:
+        print(read)
     if world:
         X = voxel_filter(np.vstack(world), 0.1)
         refit = IHGaussianMixture().fit(X)
@@ -166,4 +199,12 @@ def run_map(args):
         plt.close(fig)
         write_atomic(picture, buffer.getvalue())
         print(f"picture of the map from above: {picture}")
+    if args.html:
+        write_page(
+            args.html,
+            gmap,
+            poses=np.array([f.pose for f in frames]),
+            depth=frames[-1].depth,
+            intrinsics=camera,
+        )
     return EXIT_OK

@@ -9,9 +9,8 @@ from ._common import (
     EXIT_OK,
     CommandError,
     add_camera_arguments,
-    camera_from_args,
     positive_int,
-    read_frames,
+    read_input,
     write_atomic,
 )
 from ._compile import compile_if_cold
@@ -21,11 +20,11 @@ def add_parser(sub):
     trk = sub.add_parser(
         "track",
         help="camera poses of a folder without poses (odometry)",
-        description="Compress every frame of a TUM-style folder and register each to the map "
+        description="Compress every frame of an RGB-D folder and register each to the map "
         "of the frames before it (or to the previous frame); write the camera-"
         "to-world trajectory in the TUM format.",
     )
-    trk.add_argument("input", help="a TUM-style folder")
+    trk.add_argument("input", help="an RGB-D folder")
     trk.add_argument("-o", "--output", required=True, help="output trajectory (.txt)")
     trk.add_argument(
         "--frames", type=positive_int, default=None, help="use only the first N frames"
@@ -92,14 +91,15 @@ def track_poses(frames, camera, to="map", report=None):
 
 
 def run_track(args):
-    camera = camera_from_args(args)
-    frames = read_frames(args.input, max_frames=args.frames)
+    frames, camera, read = read_input(args, max_frames=args.frames)
     compile_if_cold(args)
     start = time.perf_counter()
     poses = track_poses(frames, camera, args.to)
     seconds = time.perf_counter() - start
     write_atomic(args.output, tum_trajectory(frames, poses).encode())
     print(f"{len(frames)} frames tracked ({args.to}) in {seconds:.2f} s -> {args.output}")
+    if read:
+        print(read)
     if all(f.pose is not None for f in frames):
         truth = np.linalg.inv(frames[0].pose) @ np.stack([f.pose for f in frames])
         ate = np.sqrt(np.mean(np.sum((poses[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1)))
