@@ -134,86 +134,18 @@ class _Placer:
         )
 
 
-def make_indoor_scene(
-    *,
-    seed=0,
-    room_size=(6.0, 5.0, 3.0),
-    n_boxes=6,
-    n_cylinders=3,
-    n_spheres=3,
-    n_trees=2,
-    ceiling=True,
-):
-    """Build a synthetic indoor room as a single triangle mesh.
+def _furniture(size, rng, track, counts):
+    """Parts ``(kind, vertices, faces)`` of the furniture of a room ``[0, size]``.
 
-    The room is a floor, four walls and (optionally) a ceiling, furnished with
-    boxes, cylinders, spheres and "trees" (a thin trunk cylinder carrying a
-    cone or sphere crown). All objects stand on the floor (a sphere may rest on
-    top of a box), do not overlap, keep clear of the walls and of the
-    elliptical track that :func:`camera_path` walks along (so most of them
-    stand along the walls, where the camera looks). Placement is
-    deterministic given ``seed``; an object that does not fit at its drawn
-    size is shrunk.
-
-    Parameters
-    ----------
-    seed : int, numpy.random.Generator or None, default=0
-        Seed of the placement (passed to :func:`numpy.random.default_rng`).
-    room_size : tuple of 3 float, default=(6.0, 5.0, 3.0)
-        Room extents ``(Lx, Ly, Lz)`` in metres.
-    n_boxes, n_cylinders, n_spheres, n_trees : int
-        Number of objects of each kind (defaults 6, 3, 3 and 2).
-    ceiling : bool, default=True
-        Whether to close the room with a ceiling at ``z = Lz``.
-
-    Returns
-    -------
-    mesh : trimesh.Trimesh
-        One mesh (about 2,000 triangles with the defaults). The world frame is
-        right-handed, in metres, with **z up**; the room is the box
-        ``[0, Lx] x [0, Ly] x [0, Lz]`` (floor ``z = 0``). ``mesh.metadata``
-        holds ``"room_size"``, ``"seed"`` and ``"parts"``, a list of
-        ``(kind, first_face, stop_face)`` tuples, one per part, where kind is
-        one of ``"floor"``, ``"wall"``, ``"ceiling"``, ``"box"``,
-        ``"cylinder"``, ``"sphere"``, ``"trunk"``, ``"crown"``.
-
-    Raises
-    ------
-    ValueError
-        If the objects do not fit in the room even after shrinking them
-        (objects that do not fit at their drawn size are shrunk).
-
-    See Also
-    --------
-    camera_path : Camera trajectory inside such a room.
-
-    Examples
-    --------
-    >>> from sklearn_ihgmm.datasets import make_indoor_scene
-    >>> mesh = make_indoor_scene(seed=0)
-    >>> mesh.bounds.round(3).tolist()
-    [[0.0, 0.0, 0.0], [6.0, 5.0, 3.0]]
-    >>> sorted({kind for kind, _, _ in mesh.metadata["parts"]})
-    ['box', 'ceiling', 'crown', 'cylinder', 'floor', 'sphere', 'trunk', 'wall']
+    Boxes, cylinders, spheres and trees (``counts`` of each) stand on the floor clear of
+    the walls, of each other and of the camera's ``track`` (M, 2) points.
     """
-    bounds = _room_bounds(room_size)
-    size = bounds[1]
-    counts = [
-        _check_count(name, value)
-        for name, value in [
-            ("n_boxes", n_boxes),
-            ("n_cylinders", n_cylinders),
-            ("n_spheres", n_spheres),
-            ("n_trees", n_trees),
-        ]
-    ]
     n_boxes, n_cylinders, n_spheres, n_trees = counts
-    rng = np.random.default_rng(seed)
     lz = float(size[2])
     top = lz - 0.1  # objects stay below the ceiling
-    placer = _Placer(size, rng, _track_points(bounds), _CLEARANCE + _WOBBLE)
+    placer = _Placer(size, rng, track, _CLEARANCE + _WOBBLE)
 
-    parts = list(_room_shell(size, ceiling))
+    parts = []
 
     def add(kind, mesh):
         parts.append((kind, np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces)))
@@ -289,7 +221,12 @@ def make_indoor_scene(
             crown = trimesh.creation.icosphere(subdivisions=2, radius=crown_r)
             crown.apply_translation((x, y, trunk_h + 0.9 * crown_r))
         add("crown", crown)
+    return parts
 
+
+def _assemble(parts):
+    """One mesh of the parts ``(kind, vertices, faces)``; ``metadata["parts"]`` lists
+    ``(kind, first_face, stop_face)`` of each."""
     vertices, faces, meta_parts = [], [], []
     n_vertices = n_faces = 0
     for kind, v, f in parts:
@@ -301,11 +238,92 @@ def make_indoor_scene(
     mesh = trimesh.Trimesh(
         vertices=np.concatenate(vertices), faces=np.concatenate(faces), process=False
     )
+    mesh.metadata["parts"] = meta_parts
+    return mesh
+
+
+def make_indoor_scene(
+    *,
+    seed=0,
+    room_size=(6.0, 5.0, 3.0),
+    n_boxes=6,
+    n_cylinders=3,
+    n_spheres=3,
+    n_trees=2,
+    ceiling=True,
+):
+    """Build a synthetic indoor room as a single triangle mesh.
+
+    The room is a floor, four walls and (optionally) a ceiling, furnished with
+    boxes, cylinders, spheres and "trees" (a thin trunk cylinder carrying a
+    cone or sphere crown). All objects stand on the floor (a sphere may rest on
+    top of a box), do not overlap, keep clear of the walls and of the
+    elliptical track that :func:`camera_path` walks along (so most of them
+    stand along the walls, where the camera looks). Placement is
+    deterministic given ``seed``; an object that does not fit at its drawn
+    size is shrunk.
+
+    Parameters
+    ----------
+    seed : int, numpy.random.Generator or None, default=0
+        Seed of the placement (passed to :func:`numpy.random.default_rng`).
+    room_size : tuple of 3 float, default=(6.0, 5.0, 3.0)
+        Room extents ``(Lx, Ly, Lz)`` in metres.
+    n_boxes, n_cylinders, n_spheres, n_trees : int
+        Number of objects of each kind (defaults 6, 3, 3 and 2).
+    ceiling : bool, default=True
+        Whether to close the room with a ceiling at ``z = Lz``.
+
+    Returns
+    -------
+    mesh : trimesh.Trimesh
+        One mesh (about 2,000 triangles with the defaults). The world frame is
+        right-handed, in metres, with **z up**; the room is the box
+        ``[0, Lx] x [0, Ly] x [0, Lz]`` (floor ``z = 0``). ``mesh.metadata``
+        holds ``"room_size"``, ``"seed"`` and ``"parts"``, a list of
+        ``(kind, first_face, stop_face)`` tuples, one per part, where kind is
+        one of ``"floor"``, ``"wall"``, ``"ceiling"``, ``"box"``,
+        ``"cylinder"``, ``"sphere"``, ``"trunk"``, ``"crown"``.
+
+    Raises
+    ------
+    ValueError
+        If the objects do not fit in the room even after shrinking them
+        (objects that do not fit at their drawn size are shrunk).
+
+    See Also
+    --------
+    camera_path : Camera trajectory inside such a room.
+
+    Examples
+    --------
+    >>> from sklearn_ihgmm.datasets import make_indoor_scene
+    >>> mesh = make_indoor_scene(seed=0)
+    >>> mesh.bounds.round(3).tolist()
+    [[0.0, 0.0, 0.0], [6.0, 5.0, 3.0]]
+    >>> sorted({kind for kind, _, _ in mesh.metadata["parts"]})
+    ['box', 'ceiling', 'crown', 'cylinder', 'floor', 'sphere', 'trunk', 'wall']
+    """
+    bounds = _room_bounds(room_size)
+    size = bounds[1]
+    counts = [
+        _check_count(name, value)
+        for name, value in [
+            ("n_boxes", n_boxes),
+            ("n_cylinders", n_cylinders),
+            ("n_spheres", n_spheres),
+            ("n_trees", n_trees),
+        ]
+    ]
+    rng = np.random.default_rng(seed)
+    parts = list(_room_shell(size, ceiling))
+    parts += _furniture(size, rng, _track_points(bounds), counts)
+
+    mesh = _assemble(parts)
     mesh.metadata.update(
         {
             "room_size": tuple(float(s) for s in size),
             "seed": seed if isinstance(seed, (int, np.integer)) else None,
-            "parts": meta_parts,
         }
     )
     return mesh

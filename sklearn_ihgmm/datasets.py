@@ -35,14 +35,16 @@ import numbers
 import numpy as np
 from sklearn.utils import Bunch
 
-from . import _scene
+from . import _building, _scene
 from ._checks import check_real, check_rigid_pose
 from ._kernels.raster import raster_mesh
 from ._scene import make_indoor_scene
 
 __all__ = [
+    "building_path",
     "camera_path",
     "kinect_sigma",
+    "make_building",
     "make_dense_cloud",
     "make_depth_sequence",
     "make_indoor_scene",
@@ -192,6 +194,195 @@ def camera_path(
 
 
 camera_path.__doc__ = _scene.camera_path.__doc__
+
+
+def _check_length(value, name, minimum):
+    """A finite length in metres of at least ``minimum``."""
+    value = check_real(value, name)
+    if value < minimum:
+        raise ValueError(f"{name} must be at least {minimum:g} m, got {value!r}.")
+    return value
+
+
+def make_building(
+    n_rooms=4,
+    *,
+    room_size=(6.0, 5.0, 3.0),
+    corridor_width=2.0,
+    door_width=1.0,
+    seed=0,
+    ceiling=True,
+):
+    """Build a synthetic floor of a building: furnished rooms along a corridor.
+
+    A corridor runs along x; ``ceil(n_rooms / 2)`` rooms stand side by side south
+    of it, the others north of it, each joined to it by a door (2.1 m high, at most
+    0.8 of the storey) in the middle of its wall. Every room is furnished as
+    :func:`make_indoor_scene`'s (6 boxes, 3 cylinders, 3 spheres, 2 trees, drawn
+    per room from ``seed``), clear of the walls and of the way
+    :func:`building_path` takes through it. Walls are single surfaces (seen from
+    both sides), as in :func:`make_indoor_scene`.
+
+    Parameters
+    ----------
+    n_rooms : int, default=4
+        Number of rooms (at least 1).
+    room_size : tuple of 3 float, default=(6.0, 5.0, 3.0)
+        Extents ``(Lx, Ly, Lz)`` of each room in metres: ``Lx`` along the corridor,
+        ``Ly`` away from it, ``Lz`` the storey's height; at least (2, 3, 2.2) m
+        and ``Lx`` at least ``door_width + 1`` m.
+    corridor_width : float, default=2.0
+        Width of the corridor in metres (at least 1.2).
+    door_width : float, default=1.0
+        Width of each door in metres (at least 0.8).
+    seed : int, default=0
+        Seed of the furniture.
+    ceiling : bool, default=True
+        Whether to close the floor with a ceiling.
+
+    Returns
+    -------
+    mesh : trimesh.Trimesh
+        One mesh, world frame z up, floor ``z = 0``: the corridor is
+        ``[0, ceil(n_rooms / 2) Lx] x [Ly, Ly + corridor_width]``, south room ``i``
+        ``[i Lx, (i + 1) Lx] x [0, Ly]``, north room ``i`` the same x range at
+        ``[Ly + corridor_width, 2 Ly + corridor_width]``. ``mesh.metadata`` holds
+        ``"rooms"`` (a (2, 3) bounds array per room, in the order the tour visits
+        them), ``"doors"`` (the ``(x, y)`` centre of each room's door), ``"corridor"``
+        (its bounds), ``"door_width"``, ``"room_size"``, ``"seed"`` and ``"parts"``
+        (as for :func:`make_indoor_scene`).
+
+    Raises
+    ------
+    ValueError
+        If a parameter is out of range (the message names it), or the furniture
+        does not fit in a room.
+
+    See Also
+    --------
+    building_path : the camera's tour through all of it.
+    make_indoor_scene : one room.
+
+    Examples
+    --------
+    >>> from sklearn_ihgmm.datasets import make_building
+    >>> mesh = make_building(3, seed=0)
+    >>> mesh.bounds.round(3).tolist()
+    [[0.0, 0.0, 0.0], [12.0, 12.0, 3.0]]
+    >>> len(mesh.metadata["rooms"]), mesh.metadata["doors"][:2]
+    (3, [(3.0, 5.0), (3.0, 7.0)])
+    """
+    if (
+        isinstance(n_rooms, (bool, np.bool_))
+        or not isinstance(n_rooms, numbers.Integral)
+        or n_rooms < 1
+    ):
+        raise ValueError(f"n_rooms must be a positive integer, got {n_rooms!r:.60}.")
+    try:
+        size = np.array(room_size, dtype=np.float64)
+    except (TypeError, ValueError):
+        size = np.full(1, np.nan)
+    if size.shape != (3,) or not np.all(np.isfinite(size)):
+        raise ValueError(f"room_size must be 3 finite numbers (metres), got {room_size!r:.80}.")
+    door_width = _check_length(door_width, "door_width", 0.8)
+    corridor_width = _check_length(corridor_width, "corridor_width", 1.2)
+    least = np.array([max(2.0, door_width + 1.0), 3.0, 2.2])
+    if np.any(size < least):
+        raise ValueError(
+            f"room_size must be at least {tuple(least.tolist())} m (Lx at least door_width "
+            f"+ 1 m, so that a door fits; Ly 3 m for the camera's track), got {room_size!r}."
+        )
+    if not isinstance(ceiling, (bool, np.bool_)):
+        raise ValueError(f"ceiling must be True or False, got {ceiling!r:.60}.")
+    seed = _check_seed(seed)
+    return _building.make_building(
+        int(n_rooms), tuple(size.tolist()), corridor_width, door_width, seed, bool(ceiling)
+    )
+
+
+def building_path(
+    building, n_frames=None, *, seed=0, fps=30.0, speed=0.25, pitch=-20.0, height=None
+):
+    """Camera tour through every room of a :func:`make_building` floor.
+
+    A closed loop at ``speed`` m/s: east along the corridor's centre line; at each
+    door through it to the room's elliptical track (that of :func:`camera_path`),
+    once round the room looking out at its walls and furniture, and back out; from
+    the east end back west to the start, where the next lap begins. The camera looks
+    along its way in the corridor and the doors, panning +-35 deg, pitched
+    ``pitch`` (+-5) deg and rolling a few degrees; turns are smoothed over 0.5 m. It
+    never passes through a wall or a piece of furniture (furniture keeps 0.7 m from
+    its way). Frame ``i`` is the pose at time ``i / fps``, so a shorter tour is a
+    prefix of a longer one.
+
+    Parameters
+    ----------
+    building : trimesh.Trimesh
+        A floor made by :func:`make_building`.
+    n_frames : int or None, default=None
+        Number of poses; None gives one lap.
+    seed : int, default=0
+        Seed of the direction of each room's lap and of the phases of the motion.
+    fps : float, default=30.0
+        Frame rate, in Hz.
+    speed : float, default=0.25
+        Walking speed in m/s (positive).
+    pitch : float, default=-20.0
+        Mean elevation of the optical axis, in degrees (negative = down).
+    height : float, default=None
+        Mean camera height above the floor, in metres; default
+        ``min(1.4, 0.47 * Lz)``.
+
+    Returns
+    -------
+    poses : ndarray of shape (n_frames, 4, 4), dtype float64
+        Camera-to-world rigid transforms (camera x right, y down, z forward; world z
+        up), as for :func:`camera_path`.
+
+    Examples
+    --------
+    >>> from sklearn_ihgmm.datasets import building_path, make_building
+    >>> mesh = make_building(2, seed=0)
+    >>> lap = building_path(mesh, speed=0.5, fps=10.0)
+    >>> lap.shape  # 31.8 m at 0.5 m/s, 10 poses a second
+    (636, 4, 4)
+    >>> lap[0, :3, 3].round(2).tolist()  # the corridor's west end, 1.4 +- 0.1 m up
+    [1.0, 6.0, 1.41]
+    """
+    meta = getattr(building, "metadata", None)
+    if not isinstance(meta, dict) or not {"rooms", "doors", "corridor"} <= set(meta):
+        raise ValueError(
+            "building must be a mesh made by make_building (its metadata names the rooms, "
+            f"doors and corridor); got {type(building).__name__}."
+        )
+    fps = check_real(fps, "fps", positive=True)
+    speed = check_real(speed, "speed", positive=True)
+    pitch = check_real(pitch, "pitch")
+    lz = float(np.asarray(meta["corridor"])[1, 2])
+    height = check_real(height, "height", allow_none=True)
+    if height is None:
+        height = min(1.4, 0.47 * lz)
+    if not 0.1 <= height <= lz - 0.1:
+        raise ValueError(
+            f"height must be between 0.1 m and Lz - 0.1 = {lz - 0.1:g} m, got {height!r}."
+        )
+    seed = _check_seed(seed)
+    if n_frames is None:
+        n_frames = int(np.ceil(_building.tour_length(building) / speed * fps))
+    elif (
+        isinstance(n_frames, (bool, np.bool_))
+        or not isinstance(n_frames, numbers.Integral)
+        or n_frames < 0
+    ):
+        raise ValueError(f"n_frames must be a non-negative integer or None, got {n_frames!r:.60}.")
+    with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+        poses = _building.building_path(building, int(n_frames), seed, fps, speed, pitch, height)
+    if not np.all(np.isfinite(poses)):
+        raise ValueError(
+            f"building_path overflows float64 for speed={speed!r}, fps={fps!r}; use values of "
+            "a walking camera (speed ~0.25-1 m/s, fps ~10-30 Hz)."
+        )
+    return poses
 
 
 def _pixel_rays(pose, fx, fy, cx, cy, width, height):
@@ -388,6 +579,7 @@ def make_depth_sequence(
     scene=None,
     fps=30.0,
     depth_scale=1000.0,
+    poses=None,
 ):
     """Render a synthetic Kinect-like depth sequence of an indoor room.
 
@@ -418,6 +610,10 @@ def make_depth_sequence(
         Frame rate of the timestamps and trajectory.
     depth_scale : float, default=1000.0
         Stored value per metre.
+    poses : array-like of shape (n_frames, 4, 4), default=None
+        Camera-to-world poses to render instead of the room's :func:`camera_path`,
+        for example ``building_path(scene, n_frames)`` through a
+        :func:`make_building` floor.
 
     Returns
     -------
@@ -444,6 +640,15 @@ def make_depth_sequence(
     ((2, 120, 160), dtype('uint16'), (2, 4, 4))
     >>> data.fx, data.cx, data.timestamps.tolist()
     (131.25, 79.5, [0.0, 0.03333333333333333])
+
+    Through a floor of rooms:
+
+    >>> from sklearn_ihgmm.datasets import building_path, make_building
+    >>> floor = make_building(2, seed=0)
+    >>> data = make_depth_sequence(2, width=160, height=120, scene=floor,
+    ...                            poses=building_path(floor, 2))
+    >>> data.depth.shape, bool((data.depth > 0).mean() > 0.9)
+    ((2, 120, 160), True)
     """
     if (
         isinstance(n_frames, (bool, np.bool_))
@@ -462,7 +667,19 @@ def make_depth_sequence(
     if isinstance(seed, np.random.Generator) or seed is None:
         seed = int(np.random.default_rng(seed).integers(2**63))
     mesh = make_indoor_scene(seed=seed) if scene is None else scene
-    poses = camera_path(n_frames, bounds=np.asarray(mesh.bounds), seed=seed, fps=fps)
+    if poses is None:
+        poses = camera_path(n_frames, bounds=np.asarray(mesh.bounds), seed=seed, fps=fps)
+    else:
+        try:
+            poses = np.array(poses, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"poses must be an (n_frames, 4, 4) array of numbers ({exc})"
+            ) from None
+        if poses.shape != (n_frames, 4, 4):
+            raise ValueError(
+                f"poses must have shape (n_frames, 4, 4) = ({n_frames}, 4, 4), got {poses.shape}"
+            )
     intr = _default_intrinsics(int(width), int(height))
     depth = np.zeros((n_frames, int(height), int(width)), dtype=np.uint16)
     noise_seeds = np.random.SeedSequence(int(seed), spawn_key=(7,)).spawn(n_frames)
