@@ -73,8 +73,8 @@ from numbers import Real
 
 import numpy as np
 
-from ._checks import check_real, mixture_arrays
-from ._kernels.render import ellipsoid_boxes, render_components
+from ._checks import check_mixture, check_real, check_rigid_pose, mixture_arrays
+from ._kernels.render import ellipsoid_boxes, meets_frustum, render_components
 from ._mixture import to_camera_frame
 
 __all__ = ["render_depth", "depth_preview", "RENDER_METHODS"]
@@ -119,6 +119,7 @@ def render_depth(
     n_sigma=3.0,
     method="mode",
     near=1e-3,
+    far=None,
 ):
     """Expected depth image of a 3-D Gaussian mixture from a pinhole camera.
 
@@ -146,6 +147,15 @@ def render_depth(
         Depth along each ray; see the module docstring.
     near : float, default=1e-3
         Depths at or below this (metres) are not drawn.
+    far : float or None, default=None
+        Depths above this (metres) are not drawn; None draws every depth. With a
+        finite ``far`` and ``n_sigma <= 3``, a map with a spatial index (a
+        :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap`: any model with a
+        ``components_in_box(lower, upper)`` method) is asked only for the
+        components near the view, and those whose ellipsoid misses the view's
+        frustum between ``near`` and ``far`` are left out before anything else is
+        computed: the time follows what the camera sees, not the size of the map, and
+        the image is the same to the last bit as the one drawn from every component.
 
     Returns
     -------
@@ -191,11 +201,23 @@ def render_depth(
         )
     n_sigma = check_real(n_sigma, "n_sigma", positive=True)
     near = check_real(near, "near", nonnegative=True)
-    weights, means, covs = mixture_arrays(model)
-    if means.shape[1] != 3:
-        raise ValueError(f"render_depth needs a 3-D model; this one has {means.shape[1]} features.")
-    if pose is not None:
-        weights, means, covs = to_camera_frame(weights, means, covs, pose)
+    far = np.inf if far is None else check_real(far, "far")
+    if far <= near:
+        raise ValueError(f"far must be greater than near = {near!r}; got {far!r}.")
+    camera = (fx, fy, cx, cy, width, height)
+    if far < np.inf and n_sigma <= 3.0 and callable(getattr(model, "components_in_box", None)):
+        visible = _visible_components(model, pose, camera, near, far, n_sigma)
+        if visible is None:
+            return np.zeros((height, width))
+        weights, means, covs = visible
+    else:
+        weights, means, covs = mixture_arrays(model)
+        if means.shape[1] != 3:
+            raise ValueError(
+                f"render_depth needs a 3-D model; this one has {means.shape[1]} features."
+            )
+        if pose is not None:
+            weights, means, covs = to_camera_frame(weights, means, covs, pose)
     precs = np.ascontiguousarray(np.linalg.inv(covs))
     precs = 0.5 * (precs + np.swapaxes(precs, 1, 2))
     with np.errstate(divide="ignore"):
@@ -214,8 +236,75 @@ def render_depth(
         width,
         height,
         near,
+        far,
         RENDER_METHODS[method],
     )
+
+
+#: Relative slack of the frustum test (far above rounding): it keeps, never drops.
+_FRUSTUM_SLACK = 1e-9
+
+
+def _frustum(pose, camera, near, far):
+    """World-frame corners (8, 3) of the view between ``near`` and ``far`` and its six
+    planes ``normals @ x >= offsets`` (the pixel centres' rays bound it)."""
+    fx, fy, cx, cy, width, height = camera
+    R, t = (np.eye(3), np.zeros(3)) if pose is None else check_rigid_pose(pose)
+    x0, x1 = -cx / fx, (width - 1 - cx) / fx
+    y0, y1 = -cy / fy, (height - 1 - cy) / fy
+    corners = np.array([[x * z, y * z, z] for z in (near, far) for x in (x0, x1) for y in (y0, y1)])
+    # camera frame: x >= x0 z, x <= x1 z, the same in y, z <= far, z >= near
+    normals = np.array(
+        [
+            [1.0, 0.0, -x0],
+            [-1.0, 0.0, x1],
+            [0.0, 1.0, -y0],
+            [0.0, -1.0, y1],
+            [0.0, 0.0, -1.0],
+            [0.0, 0.0, 1.0],
+        ]
+    )
+    offsets = np.array([0.0, 0.0, 0.0, 0.0, -far, near])
+    # in the world: n_c . R^T (x - t) >= d  <=>  (R n_c) . x >= d + (R n_c) . t
+    world_normals = np.ascontiguousarray(normals @ R.T)
+    return corners @ R.T + t, world_normals, offsets + world_normals @ t
+
+
+def _visible_components(model, pose, camera, near, far, n_sigma):
+    """``(weights, means, covariances)`` in the camera frame of the components of an
+    indexed map that may reach the view, as :func:`render_depth` would compute them from
+    the whole map (the same numbers to the last bit), or None if there are none."""
+    corners, normals, offsets = _frustum(pose, camera, near, far)
+    pad = _FRUSTUM_SLACK * (1.0 + np.abs(corners).max())
+    lower, upper = corners.min(axis=0) - pad, corners.max(axis=0) + pad
+    # every component whose n_sigma <= 3 ellipsoid meets the view has its 3-sigma box in here
+    index = np.asarray(model.components_in_box(lower, upper), dtype=np.int64)
+    if index.shape[0] == 0:
+        return None
+    means = np.asarray(model.means_, dtype=np.float64)
+    if means.ndim != 2 or means.shape[1] != 3:
+        raise ValueError(
+            f"render_depth needs a 3-D model; this one has means of shape {means.shape}."
+        )
+    means = np.ascontiguousarray(means[index])
+    covs = np.ascontiguousarray(np.asarray(model.covariances_, dtype=np.float64)[index])
+    rows = meets_frustum(means, covs, normals, offsets, n_sigma, _FRUSTUM_SLACK)
+    if rows.shape[0] == 0:
+        return None
+    # the weights as mixture_arrays and to_camera_frame normalise them (two, three times)
+    weights = np.asarray(model.weights_, dtype=np.float64)
+    if not (np.all(np.isfinite(weights)) and np.all(weights >= 0) and weights.sum() > 0):
+        raise ValueError(
+            "model is not a valid Gaussian mixture: its weights_ must be finite and "
+            "non-negative with a positive sum."
+        )
+    for _ in range(2 if pose is None else 3):
+        weights = weights / weights.sum()
+    uniform = np.full(rows.shape[0], 1.0 / rows.shape[0])  # checked, then not used
+    _, means, covs = check_mixture(uniform, means[rows], covs[rows])
+    if pose is not None:
+        _, means, covs = to_camera_frame(uniform, means, covs, pose)
+    return weights[index[rows]], means, covs
 
 
 # Turbo colour map (Mikhailov, Google AI blog 2019, Apache 2.0): its polynomial fit,

@@ -90,8 +90,8 @@ def test_bounding_boxes_lose_no_pixel(rng):
         full = np.tile([0, CAM["width"] - 1, 0, CAM["height"] - 1], (12, 1)).astype(np.int64)
         for code in (0, 1, 2):
             np.testing.assert_array_equal(
-                _render(means, precs, scores, boxes, *args, 1e-3, code),
-                _render(means, precs, scores, full, *args, 1e-3, code),
+                _render(means, precs, scores, boxes, *args, 1e-3, np.inf, code),
+                _render(means, precs, scores, full, *args, 1e-3, np.inf, code),
             )
 
 

@@ -3,7 +3,8 @@
 Pixel ``(u, v)`` has the ray ``t ((u - cx) / fx, (v - cy) / fy, 1)``; component ``k``
 meets it where its squared Mahalanobis distance ``a t^2 - 2 b t + c`` is at most
 ``n_sigma^2``. :func:`ellipsoid_boxes` bounds the pixels each ellipsoid can reach,
-:func:`render_components` walks them.
+:func:`render_components` walks them; :func:`meets_frustum` picks the components
+whose ellipsoid can reach the view at all.
 """
 
 import numpy as np
@@ -62,11 +63,12 @@ def ellipsoid_boxes(means, covs, n_sigma, fx, fy, cx, cy, width, height, near):
 
 @njit
 def render_components(
-    means, precs, scores, boxes, n_sigma, fx, fy, cx, cy, width, height, near, method
+    means, precs, scores, boxes, n_sigma, fx, fy, cx, cy, width, height, near, far, method
 ):
     """Depth image (0 = empty) of the components; ``method`` 0 first, 1 entry, 2 mode.
 
-    See :mod:`sklearn_ihgmm.render` for the three methods and the ray model.
+    Depths at or below ``near`` and above ``far`` are not drawn. See
+    :mod:`sklearn_ihgmm.render` for the three methods and the ray model.
     """
     K = means.shape[0]
     depth = np.zeros((height, width))
@@ -100,22 +102,57 @@ def render_components(
                 half = np.sqrt((r2 - qmin) / a)
                 t_in = t_mode - half
                 if method == 0:
-                    if t_mode <= near or t_in <= near:
+                    if t_mode <= near or t_in <= near or t_mode > far:
                         continue
                     if t_in < key[v, u]:
                         key[v, u] = t_in
                         depth[v, u] = t_mode
                 elif method == 1:
-                    if t_in <= near:
+                    if t_in <= near or t_in > far:
                         continue
                     if t_in < key[v, u]:
                         key[v, u] = t_in
                         depth[v, u] = t_in
                 else:
-                    if t_mode <= near:
+                    if t_mode <= near or t_mode > far:
                         continue
                     s = -(scores[k] - 0.5 * qmin)  # lower key is better
                     if s < key[v, u]:
                         key[v, u] = s
                         depth[v, u] = t_mode
     return depth
+
+
+@njit
+def meets_frustum(means, covs, normals, offsets, n_sigma, slack):
+    """The rows (ascending, int64) of the components whose ``n_sigma`` ellipsoid may
+    meet the convex region ``normals @ x >= offsets`` (one row per plane).
+
+    An ellipsoid misses a half-space ``n . x >= d`` when even its furthest point,
+    ``n . mu + n_sigma sqrt(n^T Sigma n)``, falls short of ``d``. It is left out only if
+    it misses one plane by more than ``slack`` (metres, times ``1 + |d|``), so rounding
+    never drops a component that a pixel's ray can reach.
+    """
+    K = means.shape[0]
+    keep = np.empty(K, dtype=np.int64)
+    n_kept = 0
+    for k in range(K):
+        inside = True
+        for p in range(normals.shape[0]):
+            n0, n1, n2 = normals[p, 0], normals[p, 1], normals[p, 2]
+            reach = n0 * means[k, 0] + n1 * means[k, 1] + n2 * means[k, 2]
+            C = covs[k]
+            var = (
+                n0 * (C[0, 0] * n0 + C[0, 1] * n1 + C[0, 2] * n2)
+                + n1 * (C[1, 0] * n0 + C[1, 1] * n1 + C[1, 2] * n2)
+                + n2 * (C[2, 0] * n0 + C[2, 1] * n1 + C[2, 2] * n2)
+            )
+            if var > 0.0:
+                reach += n_sigma * np.sqrt(var)
+            if reach < offsets[p] - slack * (1.0 + abs(offsets[p])):
+                inside = False
+                break
+        if inside:
+            keep[n_kept] = k
+            n_kept += 1
+    return keep[:n_kept]
