@@ -490,6 +490,7 @@ def register(
     tol=1e-6,
     coarse_size=0.5,
     n_rotations=256,
+    margin=None,
 ):
     """The rigid motion that carries ``source`` onto ``target``.
 
@@ -500,7 +501,11 @@ def register(
         :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap`, any object with 3-D
         full-covariance ``weights_``, ``means_`` and ``covariances_``, or a point
         array (each point becomes a Gaussian with the covariance of its 20 nearest
-        neighbours plus 1 mm^2).
+        neighbours plus 1 mm^2). A ``target`` with a spatial index (a
+        :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap`: any object with methods
+        ``components_in_box(lower, upper)`` and ``crop(lower, upper)``) is cropped to
+        the source's surroundings at ``init`` first (see ``margin``): the time follows
+        the size of the source, not of the map.
     init : array-like of shape (4, 4) or None, default=None
         Initial guess of the pose (source to target); None is the identity.
         Ignored by a global search except as one more candidate.
@@ -536,6 +541,15 @@ def register(
         Cell size (metres) of the coarse mixtures of a global search.
     n_rotations : int, default=256
         Rotations tried by a global search (evenly spread over SO(3)).
+    margin : float or None, default=None
+        With an indexed map as ``target``: the map is cropped to the box of the
+        source's 3-sigma boxes moved by ``init``, grown by ``margin`` metres on every
+        side, and the source registered against that crop (the same pose as
+        ``register(source, target.crop(lower, upper), init)``). None: 0.5 m plus 0.1
+        times the source's largest side, so that an ``init`` off by 0.5 m, or by
+        0.1 rad (6 deg) seen from the source's far end, still finds its partners.
+        A global search on a map more than four times the source's size refuses:
+        crop the map to where the source may be first.
 
     Returns
     -------
@@ -567,8 +581,15 @@ def register(
     if not isinstance(robust, (bool, np.bool_)):
         raise ValueError(f"robust must be True or False; got {robust!r}.")
     src = _as_mixture(source, "source")
-    tgt = _as_mixture(target, "target")
     R, t = _check_pose(init)
+    if _indexed(target):
+        target = _near_source(target, src, R, t, margin, global_search)
+    elif margin is not None:
+        raise ValueError(
+            "margin applies to a target with a spatial index (components_in_box and crop, "
+            f"a GaussianMixtureMap); this target is a {type(target).__name__}."
+        )
+    tgt = _as_mixture(target, "target")
     if global_search:
         R, t, n_iter = _global(
             src, tgt, R, t, outlier, scales, max_iter, tol, coarse_size, n_rotations
@@ -600,6 +621,55 @@ def register(
         R, t = _check_pose(init)
         status = 3
     return _result(src, tgt, R, t, f, n_iter, status, hess, pairs, exact_l2, start)
+
+
+def _indexed(target):
+    return callable(getattr(target, "components_in_box", None)) and callable(
+        getattr(target, "crop", None)
+    )
+
+
+#: A global search refuses a map more than this many times the source's size.
+_GLOBAL_SCALE = 4.0
+
+
+def _near_source(gmap, src, R, t, margin, global_search):
+    """The part of an indexed map that the source, moved by ``(R, t)``, can pair with:
+    the crop to its 3-sigma boxes grown by ``margin``; the whole map for a global search
+    on a map of at most ``_GLOBAL_SCALE`` times the source's size."""
+    moved = src.m @ R.T + t
+    reach = _N_SIGMA * np.sqrt(np.einsum("ij,kjl,il->ki", R, src.c, R))  # sd of R S R^T
+    lower, upper = (moved - reach).min(axis=0), (moved + reach).max(axis=0)
+    size = float(np.max(upper - lower))
+    if global_search:
+        means = np.asarray(gmap.means_, dtype=np.float64)
+        across = float(np.max(np.ptp(means, axis=0))) if means.size else 0.0
+        if across > _GLOBAL_SCALE * max(size, 1e-9):
+            raise ValueError(
+                f"global_search=True on a map {across:.3g} m across, against a source "
+                f"{size:.3g} m across: the search aligns centroids over rotations and "
+                f"does not scale beyond {_GLOBAL_SCALE:g} times the source's size. Crop "
+                "the map to where the source may be first (gmap.crop(lower, upper)), or "
+                "pass init= without global_search."
+            )
+        return gmap
+    if margin is None:
+        margin = 0.5 + 0.1 * size
+    elif (
+        isinstance(margin, (bool, np.bool_))
+        or not isinstance(margin, Real)
+        or not np.isfinite(margin)
+        or margin < 0
+    ):
+        raise ValueError(f"margin must be a finite number >= 0 (metres); got {margin!r}.")
+    lower, upper = lower - margin, upper + margin
+    if np.asarray(gmap.components_in_box(lower, upper)).shape[0] == 0:
+        raise ValueError(
+            f"target: the map has no component within margin={margin:.3g} m of the source "
+            f"moved by init (box {np.round(lower, 3).tolist()} to "
+            f"{np.round(upper, 3).tolist()}); check init, or pass a larger margin."
+        )
+    return gmap.crop(lower, upper)
 
 
 _STATUS = {
