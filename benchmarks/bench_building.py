@@ -1,0 +1,176 @@
+"""A map of a building: thousands of frames through a floor of rooms into one map.
+
+The floor is ``datasets.make_building(n_rooms)``; the camera walks
+``datasets.building_path`` (10 frames a second at 0.5 m/s by default: a frame every
+5 cm, two and a half laps in 5,000 frames for 6 rooms). Each 640x480 frame is rendered
+with Kinect noise (``render_depth_image``), voxel filtered at 0.1 m and fitted with
+``IHGaussianMixture()`` in the camera frame ("fit"), then added with its pose to one
+:class:`~sklearn_ihgmm.fusion.GaussianMixtureMap` ("add"); each step timed on its own,
+one thread. Reported: time per frame of each step (median, 90th percentile, max, and
+over the last 500 frames), the map's components against frames (and at the end of
+each lap: a second lap through the same rooms should add little), the peak resident
+memory of the process, and the reconstruction accuracy R of the map (0.1 m cells) on
+the world points of every ``--sample``-th frame of the first lap, voxel filtered
+together, and, with an indexed map, the median over those frames of R of the map's
+crop to the frame's box on the frame's points.
+
+Run from the repository root (a long run: in the background, at low priority)::
+
+    PYTHONPATH=$PWD nohup nice -n 10 python benchmarks/bench_building.py \\
+        --frames 5000 -o benchmarks/results/building.json > /tmp/building.log &
+"""
+
+import argparse
+import json
+import os
+import resource
+import time
+
+import _common
+import numpy as np
+
+from sklearn_ihgmm import IHGaussianMixture
+from sklearn_ihgmm._building import tour_length
+from sklearn_ihgmm.datasets import (
+    DEFAULT_INTRINSICS,
+    building_path,
+    make_building,
+    render_depth_image,
+)
+from sklearn_ihgmm.depth import DepthMapTransformer, voxel_filter
+from sklearn_ihgmm.fusion import GaussianMixtureMap
+from sklearn_ihgmm.metrics import reconstruction_accuracy
+
+
+def peak_rss_mib():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+
+
+def summary(seconds):
+    s = 1e3 * np.asarray(seconds)
+    return dict(
+        median_ms=float(np.median(s)),
+        p90_ms=float(np.percentile(s, 90)),
+        max_ms=float(s.max()),
+        last500_median_ms=float(np.median(s[-500:])),
+    )
+
+
+def r_of_crop(gmap, points):
+    lower, upper = points.min(axis=0), points.max(axis=0)
+    return reconstruction_accuracy(points, gmap.crop(lower, upper))
+
+
+def run(args):
+    floor = make_building(args.rooms, seed=args.seed)
+    lap = tour_length(floor)
+    frames_per_lap = int(np.ceil(lap / args.speed * args.fps))
+    poses = building_path(floor, args.frames, seed=args.seed, fps=args.fps, speed=args.speed)
+    cam = dict(DEFAULT_INTRINSICS, width=640, height=480)
+    transformer = DepthMapTransformer(**DEFAULT_INTRINSICS, depth_scale=1000.0)
+    gmap = GaussianMixtureMap()
+    rss_start = peak_rss_mib()
+    times = {"render": [], "fit": [], "add": []}
+    n_components, samples = [], []
+    load_start = os.getloadavg()
+    started = time.perf_counter()
+    for i, pose in enumerate(poses):
+        t0 = time.perf_counter()
+        depth = render_depth_image(
+            floor,
+            pose,
+            **cam,
+            noise="kinect",
+            seed=np.random.default_rng([args.seed, i]),
+            disparity_focal=525.0,
+        )
+        t1 = time.perf_counter()
+        points = transformer.fit_transform(depth)
+        model = IHGaussianMixture().fit(points)
+        t2 = time.perf_counter()
+        gmap.add(model, pose)
+        t3 = time.perf_counter()
+        times["render"].append(t1 - t0)
+        times["fit"].append(t2 - t1)
+        times["add"].append(t3 - t2)
+        n_components.append(gmap.n_components_)
+        if i < frames_per_lap and i % args.sample == 0:
+            samples.append(points @ pose[:3, :3].T + pose[:3, 3])
+        if (i + 1) % 250 == 0:
+            print(
+                f"frame {i + 1}: {gmap.n_components_} components, fit "
+                f"{1e3 * np.median(times['fit'][-250:]):.1f} ms, add "
+                f"{1e3 * np.median(times['add'][-250:]):.1f} ms, peak RSS "
+                f"{peak_rss_mib():.0f} MiB, load {os.getloadavg()[0]:.2f}, "
+                f"{time.perf_counter() - started:.0f} s",
+                flush=True,
+            )
+    load_end = os.getloadavg()
+    laps = [
+        dict(lap=k + 1, frame=f, n_components=n_components[f - 1])
+        for k, f in enumerate(range(frames_per_lap, args.frames + 1, frames_per_lap))
+    ]
+    growth = None
+    if len(laps) >= 2:
+        growth = laps[1]["n_components"] / laps[0]["n_components"] - 1.0
+    world = voxel_filter(np.vstack(samples), 0.1)
+    results = dict(
+        cpu=_common.cpu_model(),
+        loadavg_start=list(load_start),
+        loadavg_end=list(load_end),
+        settings=dict(
+            rooms=args.rooms,
+            frames=args.frames,
+            fps=args.fps,
+            speed=args.speed,
+            seed=args.seed,
+            lap_m=lap,
+            frames_per_lap=frames_per_lap,
+            map_has_index=hasattr(gmap, "components_in_box"),
+        ),
+        floor=dict(bounds=floor.bounds.tolist(), triangles=int(len(floor.faces))),
+        time_per_frame={k: summary(v) for k, v in times.items()},
+        n_components_final=int(gmap.n_components_),
+        n_components_every_100=n_components[99::100],
+        laps=laps,
+        second_lap_growth=growth,
+        peak_rss_mib=peak_rss_mib(),
+        peak_rss_mib_before_run=rss_start,
+        map_wire_bytes=int(gmap.nbytes_),
+        wall_s=time.perf_counter() - started,
+    )
+    start = time.perf_counter()
+    results["R_map_on_sampled_frames"] = dict(
+        frames=len(samples),
+        points=int(world.shape[0]),
+        R=float(reconstruction_accuracy(world, gmap)),
+        seconds=time.perf_counter() - start,
+    )
+    if hasattr(gmap, "crop"):
+        rs = [r_of_crop(gmap, p) for p in samples]
+        results["R_crop_per_frame"] = dict(
+            median=float(np.median(rs)), p10=float(np.percentile(rs, 10)), frames=len(rs)
+        )
+    return results
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=5000)
+    parser.add_argument("--rooms", type=int, default=6)
+    parser.add_argument("--fps", type=float, default=10.0)
+    parser.add_argument("--speed", type=float, default=0.5)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--sample", type=int, default=10, help="R on every n-th frame")
+    parser.add_argument("-o", "--output", help="write the results here (JSON)")
+    args = parser.parse_args(argv)
+    results = run(args)
+    print(json.dumps(results, indent=1))
+    if args.output:
+        with open(args.output, "w") as fh:
+            json.dump(results, fh, indent=1)
+    return results
+
+
+if __name__ == "__main__":
+    main()
