@@ -48,9 +48,15 @@ ax.set(aspect="equal", xlabel="x (m)", ylabel="y (m)", title="The map from above
 i = len(poses) // 3
 cam = dict(fx=seq.fx, fy=seq.fy, cx=seq.cx, cy=seq.cy, width=160, height=120)
 rendered = render_depth(gmap, pose=poses[i], far=6.0, **cam)
+sensor = seq.depth[i] / seq.depth_scale
+both = (sensor > 0) & (rendered > 0)
+print(
+    f"view {i}: {100 * np.mean(rendered > 0):.1f} % of the pixels drawn, median |error| "
+    f"{100 * np.median(np.abs(rendered[both] - sensor[both])):.1f} cm against the sensor"
+)
 fig, axes = plt.subplots(1, 2, figsize=(9, 3.4), constrained_layout=True)
 for ax, image, title in [
-    (axes[0], seq.depth[i] / seq.depth_scale, "sensor frame"),
+    (axes[0], sensor, "sensor frame"),
     (axes[1], rendered, "rendered from the map"),
 ]:
     im = ax.imshow(np.where(image > 0, image, np.nan), vmin=0.5, vmax=5.0, cmap="turbo")

@@ -199,7 +199,16 @@ def check_custom_criterion(out):
     assert pricey[0] < cheap[0] and pricey[1] < cheap[1]  # a higher price buys fewer
 
 
+def check_building(out):
+    frames, components = map(int, rows(out, r"^(\d+) frames, (\d+) components in the map$")[0])
+    assert frames > 100 and 10 * frames < components < 100 * frames  # frames merge into it
+    pattern = rf"^view \d+: ({NUMBER}) % of the pixels drawn, median \|error\| ({NUMBER}) cm"
+    drawn, error = map(float, rows(out, pattern)[0])
+    assert drawn > 90 and error < 5
+
+
 CHECKS = {
+    "plot_building.py": check_building,
     "plot_quickstart.py": check_quickstart,
     "plot_render_depth.py": check_render_depth,
     "plot_hierarchy_levels.py": check_hierarchy_levels,

@@ -8,6 +8,7 @@ ORDER = [
     "plot_gridsearch_lambdas.py",
     "plot_frame_grid_search.py",
     "plot_fusion.py",
+    "plot_building.py",
     "plot_render_depth.py",
     "plot_export_trimesh.py",
 ]
