@@ -177,19 +177,16 @@ def test_nothing_in_view_and_no_pose():
     not hasattr(GaussianMixtureMap, "components_in_box"), reason="the map has no index yet"
 )
 def test_map_renders_as_its_model():
+    from sklearn_ihgmm.camera import Intrinsics
     from sklearn_ihgmm.datasets import building_path, make_building, make_depth_sequence
 
     floor = make_building(1, seed=0)
     poses = building_path(floor, 40, fps=2.0)
     data = make_depth_sequence(40, width=80, height=60, scene=floor, poses=poses, seed=0)
-    gmap = GaussianMixtureMap(intrinsics=None)
-    from sklearn_ihgmm.camera import Intrinsics
-
-    intr = Intrinsics(
-        fx=data.fx, fy=data.fy, cx=data.cx, cy=data.cy, depth_scale=1000.0, width=80, height=60
-    )
+    intr = Intrinsics(data.fx, data.fy, data.cx, data.cy, data.depth_scale)
+    gmap = GaussianMixtureMap(intrinsics=intr)
     for depth, pose in zip(data.depth, data.poses):
-        gmap.add(depth, pose, intrinsics=intr)
+        gmap.add(depth, pose)
     cam = dict(fx=data.fx, fy=data.fy, cx=data.cx, cy=data.cy, width=80, height=60)
     for pose in poses[::7]:
         np.testing.assert_array_equal(
