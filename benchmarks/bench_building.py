@@ -2,7 +2,8 @@
 
 The floor is ``datasets.make_building(n_rooms)``; the camera walks
 ``datasets.building_path`` (10 frames a second at 0.5 m/s by default: a frame every
-5 cm, two and a half laps in 5,000 frames for 6 rooms). Each 640x480 frame is rendered
+5 cm, two and a half laps in 5,000 frames for 6 rooms). Each frame (640x480 by default,
+the Kinect's intrinsics scaled as in ``make_depth_sequence``) is rendered
 with Kinect noise (``render_depth_image``), voxel filtered at 0.1 m and fitted with
 ``IHGaussianMixture()`` in the camera frame ("fit"), then added with its pose to one
 :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap` ("add"); each step timed on its own,
@@ -32,7 +33,7 @@ import numpy as np
 from sklearn_ihgmm import IHGaussianMixture
 from sklearn_ihgmm._building import tour_length
 from sklearn_ihgmm.datasets import (
-    DEFAULT_INTRINSICS,
+    _default_intrinsics,
     building_path,
     make_building,
     render_depth_image,
@@ -66,8 +67,9 @@ def run(args):
     lap = tour_length(floor)
     frames_per_lap = int(np.ceil(lap / args.speed * args.fps))
     poses = building_path(floor, args.frames, seed=args.seed, fps=args.fps, speed=args.speed)
-    cam = dict(DEFAULT_INTRINSICS, width=640, height=480)
-    transformer = DepthMapTransformer(**DEFAULT_INTRINSICS, depth_scale=1000.0)
+    intrinsics = _default_intrinsics(args.width, args.height)  # make_depth_sequence's
+    cam = dict(intrinsics, width=args.width, height=args.height)
+    transformer = DepthMapTransformer(**intrinsics, depth_scale=1000.0)
     gmap = GaussianMixtureMap()
     rss_start = peak_rss_mib()
     times = {"render": [], "fit": [], "add": []}
@@ -120,6 +122,7 @@ def run(args):
         loadavg_end=list(load_end),
         settings=dict(
             rooms=args.rooms,
+            image=[args.width, args.height],
             frames=args.frames,
             fps=args.fps,
             speed=args.speed,
@@ -161,6 +164,8 @@ def main(argv=None):
     parser.add_argument("--fps", type=float, default=10.0)
     parser.add_argument("--speed", type=float, default=0.5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--sample", type=int, default=10, help="R on every n-th frame")
     parser.add_argument("-o", "--output", help="write the results here (JSON)")
     args = parser.parse_args(argv)

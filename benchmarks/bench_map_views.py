@@ -62,15 +62,17 @@ def build_map(model, n_components):
 
 
 def timed(f, *args, **kwargs):
-    start = time.perf_counter()
+    """``((wall seconds, CPU seconds of this process), f's result)``: on a shared machine
+    the CPU time is the steadier of the two."""
+    wall, cpu = time.perf_counter(), time.process_time()
     out = f(*args, **kwargs)
-    return time.perf_counter() - start, out
+    return (time.perf_counter() - wall, time.process_time() - cpu), out
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 100_000])
-    parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--repeats", type=int, default=31)
     parser.add_argument("--repeats-unindexed", type=int, default=3)
     parser.add_argument("-o", "--output", help="write the results here (JSON)")
     args = parser.parse_args(argv)
@@ -88,7 +90,7 @@ def main(argv=None):
     indexed = hasattr(GaussianMixtureMap, "components_in_box")
     maps = {}
     for size in args.sizes:
-        seconds, maps[size] = timed(build_map, model0, size)
+        (seconds, _), maps[size] = timed(build_map, model0, size)
         print(f"map of {maps[size].n_components_} components built in {seconds:.1f} s")
     view = dict(pose=np.eye(4), intrinsics="tum_fr1", width=640, height=480)
     # warm up: compile the kernels
@@ -97,35 +99,41 @@ def main(argv=None):
     load_start = os.getloadavg()
     times = {size: {"render": [], "register": []} for size in args.sizes}
     images, poses = {}, {}
-    for _ in range(args.repeats):
-        for size in args.sizes:
+    for r in range(args.repeats):
+        for size in args.sizes[:: 1 if r % 2 == 0 else -1]:  # ABBA: no order favoured
             t, images[size] = timed(render_depth, maps[size], far=FAR, **view)
             times[size]["render"].append(t)
             t, result = timed(register, model5, maps[size], init)
             times[size]["register"].append(t)
             poses[size] = result.pose
     unindexed = {size: {"render": [], "register": []} for size in args.sizes}
-    for _ in range(args.repeats_unindexed):
-        for size in args.sizes:
+    for r in range(args.repeats_unindexed):
+        for size in args.sizes[:: 1 if r % 2 == 0 else -1]:
             t, image = timed(render_depth, maps[size], **view)
             unindexed[size]["render"].append(t)
-            t, _ = timed(register, model5, maps[size].model_, init)
+            with warnings.catch_warnings():  # the whole grid of places is flat
+                warnings.simplefilter("ignore")
+                t, _ = timed(register, model5, maps[size].model_, init)
             unindexed[size]["register"].append(t)
     load_end = os.getloadavg()
     first = args.sizes[0]
     same_images = all(np.array_equal(images[first], images[s]) for s in args.sizes)
     same_poses = all(np.array_equal(poses[first], poses[s]) for s in args.sizes)
+
+    def ms(samples, which):  # which: 0 wall, 1 CPU
+        return 1e3 * float(np.median([s[which] for s in samples]))
+
     rows = []
     for size in args.sizes:
-        row = dict(
-            n_components=maps[size].n_components_,
-            render_ms=1e3 * float(np.median(times[size]["render"])),
-            register_ms=1e3 * float(np.median(times[size]["register"])),
-            render_all_ms=1e3 * float(np.median(unindexed[size]["render"])),
-            register_model_ms=1e3 * float(np.median(unindexed[size]["register"])),
-        )
-        row["render_ratio"] = row["render_ms"] / (1e3 * np.median(times[first]["render"]))
-        row["register_ratio"] = row["register_ms"] / (1e3 * np.median(times[first]["register"]))
+        row = dict(n_components=maps[size].n_components_)
+        for which, clock in ((0, "wall"), (1, "cpu")):
+            for kind in ("render", "register"):
+                row[f"{kind}_{clock}_ms"] = ms(times[size][kind], which)
+                row[f"{kind}_{clock}_ratio"] = row[f"{kind}_{clock}_ms"] / ms(
+                    times[first][kind], which
+                )
+            row[f"render_all_{clock}_ms"] = ms(unindexed[size]["render"], which)
+            row[f"register_model_{clock}_ms"] = ms(unindexed[size]["register"], which)
         rows.append(row)
     results = dict(
         cpu=_common.cpu_model(),
@@ -140,16 +148,18 @@ def main(argv=None):
         rows=rows,
     )
     print(f"CPU {results['cpu']}; load {load_start} -> {load_end}; index: {indexed}")
-    print(
-        "components | render ms (ratio) | register ms (ratio) | every component: render, "
-        "register model_ ms"
-    )
-    for r in rows:
+    for clock in ("wall", "cpu"):
         print(
-            f"{r['n_components']:>10} | {r['render_ms']:8.2f} ({r['render_ratio']:.2f}) | "
-            f"{r['register_ms']:8.2f} ({r['register_ratio']:.2f}) | {r['render_all_ms']:.1f}, "
-            f"{r['register_model_ms']:.1f}"
+            f"{clock}: components | render ms (ratio) | register ms (ratio) | every "
+            "component: render, register model_ ms"
         )
+        for r in rows:
+            print(
+                f"{r['n_components']:>10} | {r[f'render_{clock}_ms']:8.2f} "
+                f"({r[f'render_{clock}_ratio']:.2f}) | {r[f'register_{clock}_ms']:8.2f} "
+                f"({r[f'register_{clock}_ratio']:.2f}) | {r[f'render_all_{clock}_ms']:.1f}, "
+                f"{r[f'register_model_{clock}_ms']:.1f}"
+            )
     print(f"images identical across sizes: {same_images}; poses identical: {same_poses}")
     if args.output:
         with open(args.output, "w") as fh:
