@@ -28,8 +28,8 @@ from ._scene import (
     _assemble,
     _camera_track,
     _furniture,
-    _look_rotation,
     _quad,
+    hand_held_poses,
 )
 
 __all__ = ["building_path", "make_building", "tour_length"]
@@ -216,13 +216,6 @@ def building_path(mesh, n_frames, seed, fps, speed, pitch, height):
     x = np.interp(s, s_line, closed[:, 0])
     y = np.interp(s, s_line, closed[:, 1])
     turn = yaw_line[-1] - yaw_line[0]  # the yaw's winding over one lap
-    yaw = np.interp(s, s_line, np.append(yaw_line, yaw_line[0] + turn))
-    yaw = yaw + np.deg2rad(35.0) * np.sin(0.45 * t + phases[0])
+    heading = np.interp(s, s_line, np.append(yaw_line, yaw_line[0] + turn))
     z = height + 0.1 * np.sin(0.5 * t + phases[1])
-    pitch = np.deg2rad(float(pitch)) + np.deg2rad(5.0) * np.sin(0.37 * t + phases[2])
-    roll = np.deg2rad(3.0) * np.sin(0.53 * t + phases[3])
-    poses = np.zeros((n_frames, 4, 4))
-    poses[:, :3, :3] = _look_rotation(yaw, pitch, roll)
-    poses[:, :3, 3] = np.stack([x, y, z], axis=-1)
-    poses[:, 3, 3] = 1.0
-    return poses
+    return hand_held_poses(t, heading, x, y, z, pitch, phases[[0, 2, 3]])

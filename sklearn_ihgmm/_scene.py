@@ -424,11 +424,17 @@ def camera_path(
     z = b[0, 2] + height + 0.1 * np.sin(0.5 * t + phases[2])
     # outward normal of the ellipse (towards the nearest wall), then pan
     normal = np.arctan2(np.sin(phi) * max(ea, 1e-6), np.cos(phi) * max(eb, 1e-6))
-    yaw = normal + np.deg2rad(35.0) * np.sin(0.45 * t + phases[3])
-    pitch = np.deg2rad(float(pitch)) + np.deg2rad(5.0) * np.sin(0.37 * t + phases[4])
-    roll = np.deg2rad(3.0) * np.sin(0.53 * t + phases[5])
+    return hand_held_poses(t, normal, x, y, z, pitch, phases[3:6])
 
-    poses = np.zeros((n_frames, 4, 4))
+
+def hand_held_poses(t, heading, x, y, z, pitch, phases):
+    """Poses at times ``t`` and positions ``x, y, z``, looking along ``heading``
+    (radians) panned +-35 deg, pitched ``pitch`` (+-5) deg and rolled +-3 deg, the three
+    motions at their own frequencies and ``phases``."""
+    yaw = heading + np.deg2rad(35.0) * np.sin(0.45 * t + phases[0])
+    pitch = np.deg2rad(float(pitch)) + np.deg2rad(5.0) * np.sin(0.37 * t + phases[1])
+    roll = np.deg2rad(3.0) * np.sin(0.53 * t + phases[2])
+    poses = np.zeros((t.shape[0], 4, 4))
     poses[:, :3, :3] = _look_rotation(yaw, pitch, roll)
     poses[:, :3, 3] = np.stack([x, y, z], axis=-1)
     poses[:, 3, 3] = 1.0
