@@ -10,7 +10,8 @@ with Kinect noise (``render_depth_image``), voxel filtered at 0.1 m and fitted w
 one thread. Reported: time per frame of each step (median, 90th percentile, max, and
 over the last 500 frames), the map's components against frames (and at the end of
 each lap: a second lap through the same rooms should add little), the peak resident
-memory of the process, and the reconstruction accuracy R of the map (0.1 m cells) on
+memory of the process, the surface seen (distinct 0.1 m cells of the frames' world
+points) at the end of each lap, and the reconstruction accuracy R of the map (0.1 m cells) on
 the world points of every ``--sample``-th frame of the first lap, voxel filtered
 together, and, with an indexed map, the median over those frames of R of the map's
 crop to the frame's box on the frame's points.
@@ -57,6 +58,12 @@ def summary(seconds):
     )
 
 
+def cell_keys(points, size=0.1):
+    """Distinct 0.1 m cells ``floor(p / size)`` of world points, packed in int64."""
+    c = np.floor(points / size).astype(np.int64) + (1 << 20)  # |p| < 1e5 m
+    return np.unique((c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2])
+
+
 def r_of_crop(gmap, points):
     lower, upper = points.min(axis=0), points.max(axis=0)
     return reconstruction_accuracy(points, gmap.crop(lower, upper))
@@ -73,7 +80,7 @@ def run(args):
     gmap = GaussianMixtureMap()
     rss_start = peak_rss_mib()
     times = {"render": [], "fit": [], "add": []}
-    n_components, samples = [], []
+    n_components, samples, cells = [], [], []
     load_start = os.getloadavg()
     started = time.perf_counter()
     for i, pose in enumerate(poses):
@@ -96,8 +103,10 @@ def run(args):
         times["fit"].append(t2 - t1)
         times["add"].append(t3 - t2)
         n_components.append(gmap.n_components_)
+        world = points @ pose[:3, :3].T + pose[:3, 3]
+        cells.append(cell_keys(world))
         if i < frames_per_lap and i % args.sample == 0:
-            samples.append(points @ pose[:3, :3].T + pose[:3, 3])
+            samples.append(world)
         if (i + 1) % 250 == 0:
             print(
                 f"frame {i + 1}: {gmap.n_components_} components, fit "
@@ -108,14 +117,20 @@ def run(args):
                 flush=True,
             )
     load_end = os.getloadavg()
-    laps = [
-        dict(lap=k + 1, frame=f, n_components=n_components[f - 1])
+    laps = [  # the surface seen so far: distinct 0.1 m cells of the frames' points
+        dict(
+            lap=k + 1,
+            frame=f,
+            n_components=n_components[f - 1],
+            cells_seen=int(np.unique(np.concatenate(cells[:f])).shape[0]),
+        )
         for k, f in enumerate(range(frames_per_lap, args.frames + 1, frames_per_lap))
     ]
-    growth = None
+    growth = surface_growth = None
     if len(laps) >= 2:
         growth = laps[1]["n_components"] / laps[0]["n_components"] - 1.0
-    world = voxel_filter(np.vstack(samples), 0.1)
+        surface_growth = laps[1]["cells_seen"] / laps[0]["cells_seen"] - 1.0
+    sampled = voxel_filter(np.vstack(samples), 0.1)
     results = dict(
         cpu=_common.cpu_model(),
         loadavg_start=list(load_start),
@@ -137,6 +152,7 @@ def run(args):
         n_components_every_100=n_components[99::100],
         laps=laps,
         second_lap_growth=growth,
+        second_lap_surface_growth=surface_growth,
         peak_rss_mib=peak_rss_mib(),
         peak_rss_mib_before_run=rss_start,
         map_wire_bytes=int(gmap.nbytes_),
@@ -145,8 +161,8 @@ def run(args):
     start = time.perf_counter()
     results["R_map_on_sampled_frames"] = dict(
         frames=len(samples),
-        points=int(world.shape[0]),
-        R=float(reconstruction_accuracy(world, gmap)),
+        points=int(sampled.shape[0]),
+        R=float(reconstruction_accuracy(sampled, gmap)),
         seconds=time.perf_counter() - start,
     )
     if hasattr(gmap, "crop"):

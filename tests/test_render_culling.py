@@ -101,7 +101,7 @@ def test_straddling_components_are_drawn_as_without_culling():
         culled, render_depth(SimpleNamespace(weights_=w, means_=m, covariances_=c), **kw)
     )
     assert np.count_nonzero(culled) > 0.3 * culled.size
-    # each plane's components alone: the ones across it are drawn, those beyond are not
+    # each plane's components alone (across it, or just beyond): the same image
     for plane in range(6):
         part = slice(150 * plane, 150 * (plane + 1))
         alone = IndexedMixture(w[part], m[part], c[part])
