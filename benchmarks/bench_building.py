@@ -1,8 +1,10 @@
 """A map of a building: thousands of frames through a floor of rooms into one map.
 
-The floor is ``datasets.make_building(n_rooms)``; the camera walks
+The floor is ``datasets.make_building(n_rooms)``; the camera walks one lap of
 ``datasets.building_path`` (10 frames a second at 0.5 m/s by default: a frame every
-5 cm, two and a half laps in 5,000 frames for 6 rooms). Each frame (640x480 by default,
+5 cm; 2,066 frames for 6 rooms), then the same poses again with new sensor noise
+(``--free-path``: the tour goes on, and later laps pan with other phases), two and a
+half laps in 5,000 frames. Each frame (640x480 by default,
 the Kinect's intrinsics scaled as in ``make_depth_sequence``) is rendered
 with Kinect noise (``render_depth_image``), voxel filtered at 0.1 m and fitted with
 ``IHGaussianMixture()`` in the camera frame ("fit"), then added with its pose to one
@@ -72,8 +74,12 @@ def r_of_crop(gmap, points):
 def run(args):
     floor = make_building(args.rooms, seed=args.seed)
     lap = tour_length(floor)
-    frames_per_lap = int(np.ceil(lap / args.speed * args.fps))
-    poses = building_path(floor, args.frames, seed=args.seed, fps=args.fps, speed=args.speed)
+    frames_per_lap = int(np.ceil(lap / args.speed * args.fps))  # building_path's lap
+    if args.free_path:  # the tour goes on: later laps look round with other phases
+        poses = building_path(floor, args.frames, seed=args.seed, fps=args.fps, speed=args.speed)
+    else:  # the first lap's poses again and again, with new sensor noise
+        lap_poses = building_path(floor, seed=args.seed, fps=args.fps, speed=args.speed)
+        poses = np.concatenate([lap_poses] * (args.frames // len(lap_poses) + 1))[: args.frames]
     intrinsics = _default_intrinsics(args.width, args.height)  # make_depth_sequence's
     cam = dict(intrinsics, width=args.width, height=args.height)
     transformer = DepthMapTransformer(**intrinsics, depth_scale=1000.0)
@@ -142,6 +148,7 @@ def run(args):
             fps=args.fps,
             speed=args.speed,
             seed=args.seed,
+            free_path=args.free_path,
             lap_m=lap,
             frames_per_lap=frames_per_lap,
             map_has_index=hasattr(gmap, "components_in_box"),
@@ -180,9 +187,15 @@ def main(argv=None):
     parser.add_argument("--fps", type=float, default=10.0)
     parser.add_argument("--speed", type=float, default=0.5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--free-path",
+        action="store_true",
+        help="let the tour go on (later laps pan with other phases) instead of repeating "
+        "the first lap's poses",
+    )
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
-    parser.add_argument("--sample", type=int, default=10, help="R on every n-th frame")
+    parser.add_argument("--sample", type=int, default=20, help="R on every n-th frame")
     parser.add_argument("-o", "--output", help="write the results here (JSON)")
     args = parser.parse_args(argv)
     results = run(args)
