@@ -35,6 +35,8 @@ import numpy as np
 
 from sklearn_ihgmm import IHGaussianMixture
 from sklearn_ihgmm._building import tour_length
+from sklearn_ihgmm._kernels.gaussian import log_gaussian_and_mahalanobis
+from sklearn_ihgmm._kernels.grid import SIGMA2
 from sklearn_ihgmm.datasets import (
     _default_intrinsics,
     building_path,
@@ -43,7 +45,12 @@ from sklearn_ihgmm.datasets import (
 )
 from sklearn_ihgmm.depth import DepthMapTransformer, voxel_filter
 from sklearn_ihgmm.fusion import GaussianMixtureMap
-from sklearn_ihgmm.metrics import reconstruction_accuracy
+from sklearn_ihgmm.metrics import (
+    _validate_points,
+    counts_from_cells,
+    point_cells,
+    reconstruction_accuracy,
+)
 
 
 def peak_rss_mib():
@@ -64,6 +71,24 @@ def cell_keys(points, size=0.1):
     """Distinct 0.1 m cells ``floor(p / size)`` of world points, packed in int64."""
     c = np.floor(points / size).astype(np.int64) + (1 << 20)  # |p| < 1e5 m
     return np.unique((c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2])
+
+
+def map_r(points, gmap, grid_size=0.1, chunk=2000):
+    """``reconstruction_accuracy(points, gmap)`` in bounded memory: a point's coverage
+    (in some 3-sigma ellipsoid) from the map's crop to its chunk's box (every ellipsoid
+    holding a point of the chunk is in it), not from a points x components matrix."""
+    X, means, covs, prec = _validate_points(points, gmap, grid_size)
+    order = np.lexsort((X[:, 2], X[:, 1], np.floor(X[:, 0])))  # chunks of nearby points
+    covered = np.zeros(X.shape[0], dtype=bool)
+    for start in range(0, X.shape[0], chunk):
+        rows = order[start : start + chunk]
+        index = gmap.components_in_box(X[rows].min(axis=0), X[rows].max(axis=0))
+        if index.shape[0]:
+            _, maha = log_gaussian_and_mahalanobis(X[rows], means[index], prec[index])
+            covered[rows] = maha.min(axis=1) <= SIGMA2
+    cell_ids, centres = point_cells(X, grid_size)
+    counts = counts_from_cells(covered, cell_ids, centres, means, covs, prec, grid_size)
+    return counts.reconstruction_accuracy
 
 
 def r_of_crop(gmap, points):
@@ -169,7 +194,7 @@ def run(args):
     results["R_map_on_sampled_frames"] = dict(
         frames=len(samples),
         points=int(sampled.shape[0]),
-        R=float(reconstruction_accuracy(sampled, gmap)),
+        R=float(map_r(sampled, gmap)),
         seconds=time.perf_counter() - start,
     )
     if hasattr(gmap, "crop"):
