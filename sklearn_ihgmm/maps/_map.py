@@ -42,13 +42,6 @@ def _three_sigma_boxes(means, covs):
     return means - ext, means + ext
 
 
-def _read_only(a):
-    """A read-only view (the map's own rows: no copy)."""
-    view = a.view()
-    view.flags.writeable = False
-    return view
-
-
 class GaussianMixtureMap(BaseEstimator):
     """A global Gaussian mixture map accumulated from frames.
 
@@ -101,6 +94,9 @@ class GaussianMixtureMap(BaseEstimator):
         ``masses_ / masses_.sum()``, or the surface shares (``weights="surface"``).
     means_ : ndarray of shape (n_components, 3)
     covariances_ : ndarray of shape (n_components, 3, 3)
+        ``masses_``, ``means_`` and ``covariances_`` are views of the map's own rows,
+        not copies: later merges change them (copy them to keep a snapshot), and
+        writing into them would corrupt the map.
     n_components_ : int
     n_frames_ : int
         Frames added.
@@ -203,7 +199,7 @@ class GaussianMixtureMap(BaseEstimator):
     @property
     def masses_(self):
         self._check_started()
-        return _read_only(self._masses)
+        return self._masses
 
     @property
     def weights_(self):
@@ -234,12 +230,12 @@ class GaussianMixtureMap(BaseEstimator):
     @property
     def means_(self):
         self._check_started()
-        return _read_only(self._means)
+        return self._means
 
     @property
     def covariances_(self):
         self._check_started()
-        return _read_only(self._covs)
+        return self._covs
 
     @property
     def n_components_(self):
@@ -259,9 +255,7 @@ class GaussianMixtureMap(BaseEstimator):
             from .._estimator import IHGaussianMixture
 
             cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
-            self._model = fitted_from_params(
-                cls, self._weights(), self._means.copy(), self._covs.copy()
-            )
+            self._model = fitted_from_params(cls, self._weights(), self._means, self._covs)
             self._model_weights = key
         return self._model
 
@@ -364,7 +358,7 @@ class GaussianMixtureMap(BaseEstimator):
         from .._estimator import IHGaussianMixture
 
         cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
-        model = fitted_from_params(cls, weights, means, covs)
+        model = fitted_from_params(cls, weights, means, covs, checked=True)  # the map's rows
         model.masses_ = masses
         return model
 
@@ -440,6 +434,12 @@ class GaussianMixtureMap(BaseEstimator):
     def _box(self, lower, upper):
         """The box's corners as float arrays, or a ValueError naming the bad one."""
         d = self._means.shape[1]
+        try:  # the common case in a few microseconds
+            lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+            if lo.shape == hi.shape == (d,) and np.isfinite(hi - lo).all() and (lo <= hi).all():
+                return np.ascontiguousarray(lo), np.ascontiguousarray(hi)
+        except (TypeError, ValueError):
+            pass
         corners = []
         for name, value in (("lower", lower), ("upper", upper)):
             try:
@@ -812,7 +812,9 @@ class GaussianMixtureMap(BaseEstimator):
     def _spatial_index(self):
         """The map's spatial index (3-D maps), built on first use."""
         if self._index is None and self._means.shape[1] == 3:
-            self._index = SpatialIndex.build(self._means, self._covs, self._masses.shape[0])
+            self._index = SpatialIndex.build(
+                self._means, self._covs, self._masses.shape[0], self._buffers["_ids"].shape[0]
+            )
         return self._index
 
     def __getstate__(self):
