@@ -14,9 +14,8 @@ over the last 500 frames), the map's components against frames (and at the end o
 each lap: a second lap through the same rooms should add little), the peak resident
 memory of the process, the surface seen (distinct 0.1 m cells of the frames' world
 points) at the end of each lap, and the reconstruction accuracy R of the map (0.1 m cells) on
-the world points of every ``--sample``-th frame of the first lap, voxel filtered
-together, and, with an indexed map, the median over those frames of R of the map's
-crop to the frame's box on the frame's points.
+the world points of every ``--sample``-th frame (default: all) of the first lap, voxel
+filtered together (the surface the map was built from).
 
 Run from the repository root (a long run: in the background, at low priority)::
 
@@ -49,7 +48,6 @@ from sklearn_ihgmm.metrics import (
     _validate_points,
     counts_from_cells,
     point_cells,
-    reconstruction_accuracy,
 )
 
 
@@ -89,11 +87,6 @@ def map_r(points, gmap, grid_size=0.1, chunk=2000):
     cell_ids, centres = point_cells(X, grid_size)
     counts = counts_from_cells(covered, cell_ids, centres, means, covs, prec, grid_size)
     return counts.reconstruction_accuracy
-
-
-def r_of_crop(gmap, points):
-    lower, upper = points.min(axis=0), points.max(axis=0)
-    return reconstruction_accuracy(points, gmap.crop(lower, upper))
 
 
 def run(args):
@@ -197,11 +190,6 @@ def run(args):
         R=float(map_r(sampled, gmap)),
         seconds=time.perf_counter() - start,
     )
-    if hasattr(gmap, "crop"):
-        rs = [r_of_crop(gmap, p) for p in samples]
-        results["R_crop_per_frame"] = dict(
-            median=float(np.median(rs)), p10=float(np.percentile(rs, 10)), frames=len(rs)
-        )
     return results
 
 
@@ -220,7 +208,7 @@ def main(argv=None):
     )
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
-    parser.add_argument("--sample", type=int, default=20, help="R on every n-th frame")
+    parser.add_argument("--sample", type=int, default=1, help="R on every n-th frame")
     parser.add_argument("-o", "--output", help="write the results here (JSON)")
     args = parser.parse_args(argv)
     results = run(args)
