@@ -8,9 +8,9 @@ half laps in 5,000 frames. Each frame (640x480 by default,
 the Kinect's intrinsics scaled as in ``make_depth_sequence``) is rendered
 with Kinect noise (``render_depth_image``), voxel filtered at 0.1 m and fitted with
 ``IHGaussianMixture()`` in the camera frame ("fit"), then added with its pose to one
-:class:`~sklearn_ihgmm.fusion.GaussianMixtureMap` ("add"); each step timed on its own,
-one thread. Reported: time per frame of each step (median, 90th percentile, max, and
-over the last 500 frames), the map's components against frames (and at the end of
+:class:`~sklearn_ihgmm.fusion.GaussianMixtureMap` ("add"); each step timed on its own
+(wall clock and the process's CPU time), one thread. Reported: time per frame of each
+step (median, 90th percentile, max, and over the last 500 frames), the map's components against frames (and at the end of
 each lap: a second lap through the same rooms should add little), the peak resident
 memory of the process, the surface seen (distinct 0.1 m cells of the frames' world
 points) at the end of each lap, and the reconstruction accuracy R of the map (0.1 m cells) on
@@ -103,12 +103,13 @@ def run(args):
     transformer = DepthMapTransformer(**intrinsics, depth_scale=1000.0)
     gmap = GaussianMixtureMap()
     rss_start = peak_rss_mib()
-    times = {"render": [], "fit": [], "add": []}
+    times = {"render": [], "fit": [], "add": []}  # wall clock
+    cpu = {"render": [], "fit": [], "add": []}  # this process's CPU time
     n_components, samples, cells = [], [], []
     load_start = os.getloadavg()
     started = time.perf_counter()
     for i, pose in enumerate(poses):
-        t0 = time.perf_counter()
+        clock = [(time.perf_counter(), time.process_time())]
         depth = render_depth_image(
             floor,
             pose,
@@ -117,15 +118,15 @@ def run(args):
             seed=np.random.default_rng([args.seed, i]),
             disparity_focal=525.0,
         )
-        t1 = time.perf_counter()
+        clock.append((time.perf_counter(), time.process_time()))
         points = transformer.fit_transform(depth)
         model = IHGaussianMixture().fit(points)
-        t2 = time.perf_counter()
+        clock.append((time.perf_counter(), time.process_time()))
         gmap.add(model, pose)
-        t3 = time.perf_counter()
-        times["render"].append(t1 - t0)
-        times["fit"].append(t2 - t1)
-        times["add"].append(t3 - t2)
+        clock.append((time.perf_counter(), time.process_time()))
+        for step, (a, b) in zip(("render", "fit", "add"), zip(clock, clock[1:])):
+            times[step].append(b[0] - a[0])
+            cpu[step].append(b[1] - a[1])
         n_components.append(gmap.n_components_)
         world = points @ pose[:3, :3].T + pose[:3, 3]
         cells.append(cell_keys(world))
@@ -135,7 +136,9 @@ def run(args):
             print(
                 f"frame {i + 1}: {gmap.n_components_} components, fit "
                 f"{1e3 * np.median(times['fit'][-250:]):.1f} ms, add "
-                f"{1e3 * np.median(times['add'][-250:]):.1f} ms, peak RSS "
+                f"{1e3 * np.median(times['add'][-250:]):.1f} ms (CPU "
+                f"{1e3 * np.median(cpu['fit'][-250:]):.1f}, "
+                f"{1e3 * np.median(cpu['add'][-250:]):.1f}), peak RSS "
                 f"{peak_rss_mib():.0f} MiB, load {os.getloadavg()[0]:.2f}, "
                 f"{time.perf_counter() - started:.0f} s",
                 flush=True,
@@ -173,6 +176,7 @@ def run(args):
         ),
         floor=dict(bounds=floor.bounds.tolist(), triangles=int(len(floor.faces))),
         time_per_frame={k: summary(v) for k, v in times.items()},
+        cpu_time_per_frame={k: summary(v) for k, v in cpu.items()},
         n_components_final=int(gmap.n_components_),
         n_components_every_100=n_components[99::100],
         laps=laps,
