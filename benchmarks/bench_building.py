@@ -4,18 +4,20 @@ The floor is ``datasets.make_building(n_rooms)``; the camera walks one lap of
 ``datasets.building_path`` (10 frames a second at 0.5 m/s by default: a frame every
 5 cm; 2,066 frames for 6 rooms), then the same poses again with new sensor noise
 (``--free-path``: the tour goes on, and later laps pan with other phases), two and a
-half laps in 5,000 frames. Each frame (640x480 by default,
-the Kinect's intrinsics scaled as in ``make_depth_sequence``) is rendered
-with Kinect noise (``render_depth_image``), voxel filtered at 0.1 m and fitted with
-``IHGaussianMixture()`` in the camera frame ("fit"), then added with its pose to one
+half laps in 5,000 frames. Each frame (640x480 by default, the Kinect's intrinsics
+scaled as in ``make_depth_sequence``) is rendered with Kinect noise
+(``render_depth_image``), voxel filtered at 0.1 m and fitted with ``IHGaussianMixture()``
+in the camera frame ("fit"), then added with its pose to one
 :class:`~sklearn_ihgmm.fusion.GaussianMixtureMap` ("add"); each step timed on its own
-(wall clock and the process's CPU time), one thread. Reported: time per frame of each
-step (median, 90th percentile, max, and over the last 500 frames), the map's components against frames (and at the end of
-each lap: a second lap through the same rooms should add little), the peak resident
-memory of the process, the surface seen (distinct 0.1 m cells of the frames' world
-points) at the end of each lap, and the reconstruction accuracy R of the map (0.1 m cells) on
-the world points of every ``--sample``-th frame (default: all) of the first lap, voxel
-filtered together (the surface the map was built from).
+(wall clock and the process's CPU time), one thread.
+
+Reported: time per frame of each step (median, 90th percentile, max, and over the last
+500 frames); the map's components against frames, and at the end of each lap with the
+surface seen so far (distinct 0.1 m cells of the frames' world points): a second lap
+through the same rooms should add little; the peak resident memory of the process; the
+reconstruction accuracy R of the map (0.1 m cells) on the world points of every
+``--sample``-th frame (default: all) of the first lap, voxel filtered together (the
+surface the map was built from).
 
 Run from the repository root (a long run: in the background, at low priority)::
 
