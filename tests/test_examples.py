@@ -249,10 +249,19 @@ def check_viewer(out):
     assert size > 500_000 + 32 * k
 
 
+def check_building(out):
+    frames, components = map(int, rows(out, r"^(\d+) frames, (\d+) components in the map$")[0])
+    assert frames > 100 and 10 * frames < components < 100 * frames  # frames merge into it
+    pattern = rf"^view \d+: ({NUMBER}) % of the pixels drawn, median \|error\| ({NUMBER}) cm"
+    drawn, error = map(float, rows(out, pattern)[0])
+    assert drawn > 90 and error < 5
+
+
 CHECKS = {
     "plot_read_tum_icl_nuim.py": check_read_tum_icl_nuim,
     "plot_read_7scenes_scannet.py": check_read_7scenes_scannet,
     "plot_read_open3d_replica.py": check_read_open3d_replica,
+    "plot_building.py": check_building,
     "plot_quickstart.py": check_quickstart,
     "plot_render_depth.py": check_render_depth,
     "plot_hierarchy_levels.py": check_hierarchy_levels,
@@ -264,6 +273,7 @@ CHECKS = {
     "plot_custom_criterion.py": check_custom_criterion,
     "plot_viewer.py": check_viewer,
 }
+
 #: Examples of an optional extra: they skip where it is not installed.
 NEEDS = {"plot_viewer.py": "viser"}
 
