@@ -25,3 +25,25 @@ import functools
 from numba import njit as _numba_njit
 
 njit = functools.partial(_numba_njit, cache=True, nogil=True, no_cfunc_wrapper=True)
+
+
+def target_has(feature):
+    """Whether numba compiles for a CPU with ``feature`` (LLVM's name, e.g. ``"avx512dq"``).
+
+    As numba decides it: ``NUMBA_CPU_FEATURES`` when set (``NUMBA_CPU_NAME=generic``
+    sets none), else the host's. numba keys its cache by CPU name and features, so
+    a kernel that branches on this at compile time never loads the other branch
+    from a cache.
+    """
+    from numba.core import config
+
+    if config.CPU_FEATURES is not None:
+        return f"+{feature}" in config.CPU_FEATURES.split(",")
+    if feature.startswith("avx") and not config.ENABLE_AVX:
+        return False
+    import llvmlite.binding as llvm
+
+    try:
+        return bool(llvm.get_host_cpu_features().get(feature, False))
+    except RuntimeError:  # LLVM cannot read this host's features
+        return False

@@ -28,7 +28,7 @@ import functools
 
 import numpy as np
 
-from ._jit import njit
+from ._jit import njit, target_has
 from .fma import fma
 from .sort import argsort_stable
 
@@ -39,6 +39,7 @@ EMPTY = -1
 NO_RUN = -3  # no run yet: equals no key (invalid pixels are -1, undecided ones -2)
 OK, OUT_OF_RANGE, TABLE_FULL = 0, 1, 2
 INITIAL_BITS = 14  # room for 8192 voxels; a 0.1 m TUM frame has about 800
+PACKED_INT64_CONVERSION = target_has("avx512dq")  # see _voxel_index
 
 
 @njit
@@ -156,13 +157,27 @@ def _hash(key, bits):
 
 
 @njit(inline="always")
+def _voxel_index(v):
+    """The integral float ``v``, |v| < 2**20, as an int64 index from 0 (branch-free).
+
+    Converted as the CPU vectorises it: AVX-512DQ converts four or eight doubles to
+    int64 in one instruction; without it (AVX2: AMD Zen 3, many Intel CPUs) LLVM
+    converts them one at a time (the key loops took half the kernel's time on
+    Zen 3), and through int32 (vectorised there, exact for such ``v``) instead.
+    """
+    if PACKED_INT64_CONVERSION:  # a compile-time constant for numba
+        return np.int64(v) + INDEX_OFFSET
+    return np.int64(np.int32(v)) + INDEX_OFFSET
+
+
+@njit(inline="always")
 def _key(vx, vy, vz, sure, z):
     """The packed key of the voxel with (float, integral) indices ``(vx, vy, vz)`` if
     ``sure``, else -1 for an invalid point (``z`` is NaN) or -2 for one the caller
     decides; branch-free."""
-    ix = np.int64(vx if sure else 0.0) + INDEX_OFFSET
-    iy = np.int64(vy if sure else 0.0) + INDEX_OFFSET
-    iz = np.int64(vz if sure else 0.0) + INDEX_OFFSET
+    ix = _voxel_index(vx if sure else 0.0)
+    iy = _voxel_index(vy if sure else 0.0)
+    iz = _voxel_index(vz if sure else 0.0)
     key = (ix << 42) | (iy << 21) | iz
     return key if sure else (-1 if z != z else -2)
 
