@@ -14,8 +14,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numba import njit
 
 from sklearn_ihgmm._kernels import _jit, voxel
+from sklearn_ihgmm._kernels.bits import float_bits
 
 from .conftest import shared_data_dir
 
@@ -62,6 +64,33 @@ def compare_image(other, depth, camera, pose, size, stride):
     assert ours[1] == theirs[1]
     assert_same_bits(ours[0], theirs[0])
     return ours
+
+
+def test_float_bits_are_numpys_view(rng):
+    values = np.concatenate(
+        [rng.normal(size=50) * 10.0 ** rng.uniform(-300, 300, size=50), [0.0, -0.0, np.inf]]
+    )
+    bits = njit(lambda x: float_bits(x))  # an intrinsic: callable from kernels only
+    for x in [*values, np.nan]:
+        assert bits(x) == np.float64(x).view(np.int64)
+
+
+@pytest.mark.slow  # compiles the other variant's index conversion
+@pytest.mark.parametrize("variant", ["host", "other"])
+def test_every_voxel_index_converts_exactly(other, variant):
+    # exhaustive: every integral v in (-2**20, 2**20), and -0.0, against numpy's int64
+    to_index = (voxel if variant == "host" else other)._voxel_index
+
+    @njit
+    def indices(values):
+        out = np.empty(values.shape[0], np.int64)
+        for i in range(values.shape[0]):
+            out[i] = to_index(values[i])
+        return out
+
+    v = np.arange(1 - voxel.INDEX_OFFSET, voxel.INDEX_OFFSET, dtype=np.float64)
+    np.testing.assert_array_equal(indices(v), v.astype(np.int64) + voxel.INDEX_OFFSET)
+    assert indices(np.array([-0.0]))[0] == voxel.INDEX_OFFSET
 
 
 @pytest.mark.slow  # compiles the kernel's other variant: 10-20 s

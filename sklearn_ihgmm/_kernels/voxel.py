@@ -29,6 +29,7 @@ import functools
 import numpy as np
 
 from ._jit import njit, target_has
+from .bits import float_bits
 from .fma import fma
 from .sort import argsort_stable
 
@@ -40,6 +41,8 @@ NO_RUN = -3  # no run yet: equals no key (invalid pixels are -1, undecided ones 
 OK, OUT_OF_RANGE, TABLE_FULL = 0, 1, 2
 INITIAL_BITS = 14  # room for 8192 voxels; a 0.1 m TUM frame has about 800
 PACKED_INT64_CONVERSION = target_has("avx512dq")  # see _voxel_index
+EXACT_INDEX_OFFSET = 2.0**52 + INDEX_OFFSET  # _voxel_index without AVX-512DQ
+EXACT_INDEX_BITS = 0x4330000000000000  # the bits of 2.0**52
 
 
 @njit
@@ -160,14 +163,16 @@ def _hash(key, bits):
 def _voxel_index(v):
     """The integral float ``v``, |v| < 2**20, as an int64 index from 0 (branch-free).
 
-    Converted as the CPU vectorises it: AVX-512DQ converts four or eight doubles to
-    int64 in one instruction; without it (AVX2: AMD Zen 3, many Intel CPUs) LLVM
-    converts them one at a time (the key loops took half the kernel's time on
-    Zen 3), and through int32 (vectorised there, exact for such ``v``) instead.
+    With AVX-512DQ one instruction converts four or eight doubles to int64.
+    Without it (AVX2: AMD Zen 3, many Intel CPUs) LLVM converts them one at a
+    time, and the key loops took half the kernel's time on Zen 3; there the
+    index is read from the bits of ``v + 2**52 + INDEX_OFFSET`` instead, a
+    float in [2**52, 2**53) where floats are the integers: the sum is exact and
+    its low bits are ``v + INDEX_OFFSET`` (one vectorised add, no conversion).
     """
     if PACKED_INT64_CONVERSION:  # a compile-time constant for numba
         return np.int64(v) + INDEX_OFFSET
-    return np.int64(np.int32(v)) + INDEX_OFFSET
+    return float_bits(v + EXACT_INDEX_OFFSET) - EXACT_INDEX_BITS
 
 
 @njit(inline="always")
