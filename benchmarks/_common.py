@@ -28,6 +28,22 @@ def shared_data():
     return path if path.is_dir() else None
 
 
+def shared_sets(data):
+    """``(key, camera, depth paths)`` of each shared data set below ``data``: the
+    camera as ``DepthMapTransformer`` keywords, the paths sorted (time order)."""
+    import json
+
+    for key, meta in json.loads((data / "datasets.json").read_text()).items():
+        camera = dict(
+            fx=meta["fx"],
+            fy=meta["fy"],
+            cx=meta["cx"],
+            cy=meta["cy"],
+            depth_scale=meta["depth_units_per_metre"],
+        )
+        yield key, camera, sorted((data / meta.get("dir", key)).glob(meta["depth_glob"]))
+
+
 def cpu_model():
     """The CPU's model name from ``lscpu``, else what ``platform`` knows."""
     import platform

@@ -16,7 +16,6 @@ script prints the count of equal cases and exits with status 1 on any difference
 
 import argparse
 import itertools
-import json
 import os
 import subprocess
 import sys
@@ -44,21 +43,16 @@ POSE = np.array(
 
 def outputs(data):
     """Every case's output array, by case name (run inside the child)."""
+    from _common import shared_sets
+
     from sklearn_ihgmm import IHGaussianMixture
     from sklearn_ihgmm.datasets import make_dense_cloud
     from sklearn_ihgmm.depth import DepthMapTransformer, voxel_filter
     from sklearn_ihgmm.io import read_depth_png
 
     out = {}
-    for key, meta in json.loads((data / "datasets.json").read_text()).items():
-        camera = dict(
-            fx=meta["fx"],
-            fy=meta["fy"],
-            cx=meta["cx"],
-            cy=meta["cy"],
-            depth_scale=meta["depth_units_per_metre"],
-        )
-        for path in sorted((data / meta.get("dir", key)).glob(meta["depth_glob"])):
+    for key, camera, paths in shared_sets(data):
+        for path in paths:
             image = read_depth_png(path)
             for pose, dtype, size, stride in itertools.product(
                 (None, POSE), (np.uint16, np.float64), SIZES, STRIDES
