@@ -21,7 +21,8 @@ distance of a voxel face decided by the division. A uint16 image's
 65,536 values has shown it exact for that scale (other images divide). Voxel
 indices beyond +-2**20 per axis (e.g. 1e6 m at 0.1 m voxels, or tiny sizes)
 go to a stable lexicographic sort of the float indices instead,
-which cannot overflow.
+which cannot overflow. The float indices become integers as the CPU numba
+compiles for vectorises it (``_voxel_index``); both ways give the same keys.
 """
 
 import functools
@@ -165,7 +166,7 @@ def _voxel_index(v):
 
     With AVX-512DQ one instruction converts four or eight doubles to int64.
     Without it (AVX2: AMD Zen 3, many Intel CPUs) LLVM converts them one at a
-    time, and the key loops took half the kernel's time on Zen 3; there the
+    time (0.8 ms of the kernel's 1.8 on a TUM frame on Zen 3); there the
     index is read from the bits of ``v + 2**52 + INDEX_OFFSET`` instead, a
     float in [2**52, 2**53) where floats are the integers: the sum is exact and
     its low bits are ``v + INDEX_OFFSET`` (one vectorised add, no conversion).
