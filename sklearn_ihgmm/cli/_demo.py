@@ -10,13 +10,10 @@ from ._common import (
     CommandError,
     add_camera_arguments,
     add_depth_arguments,
-    camera_from_args,
-    camera_of,
     depth_options,
-    is_bag,
     nonnegative_int,
     positive_int,
-    read_frames,
+    read_input,
     synthetic_frames,
     write_atomic,
 )
@@ -34,7 +31,7 @@ def add_parser(sub):
     demo.add_argument(
         "--input",
         metavar="PATH",
-        help="a 16-bit depth PNG, a TUM-style folder or a ROS bag instead of the built-in scene",
+        help="a 16-bit depth PNG, an RGB-D folder or a ROS bag instead of the built-in scene",
     )
     demo.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     demo.add_argument("--frames", type=positive_int, default=5, help="number of frames (default 5)")
@@ -82,14 +79,12 @@ def run_demo(args):
         frames, camera = synthetic_frames(args.frames, args.seed)
         source = f"built-in synthetic room (seed {args.seed})"
     else:
-        camera = None if is_bag(args.input) else camera_from_args(args)
-        frames = read_frames(
-            args.input, max_frames=args.frames, topic=args.topic, max_pixels=args.max_pixels
-        )
-        camera = camera or camera_of(args, frames)
+        frames, camera, read = read_input(args, max_frames=args.frames)
         source = str(args.input)
         compile_if_cold(args)
     print(f"IH-GMM demo: {len(frames)} frame(s) from {source}, criterion {args.criterion}")
+    if args.input is not None and read:
+        print(read)
     fit_demo_frame(frames[0].depth, camera, args.criterion, **depth_kw)  # warm-up: numba
     header = (
         f"{'frame':>5} {'valid px':>9} {'points':>7} {'comps':>6} {'R':>6} "

@@ -5,13 +5,10 @@ from ._common import (
     CommandError,
     add_camera_arguments,
     add_depth_arguments,
-    camera_from_args,
-    camera_of,
     depth_options,
     hellinger_threshold,
-    is_bag,
     positive_int,
-    read_frames,
+    read_input,
     write_atomic,
 )
 from ._compile import compile_if_cold
@@ -20,13 +17,15 @@ from ._compile import compile_if_cold
 def add_parser(sub):
     fuse = sub.add_parser(
         "fuse",
-        help="a TUM-style folder with poses to one global mixture",
-        description="Compress every frame of a TUM-style folder with ground-truth poses and "
+        help="an RGB-D folder with poses to one global mixture",
+        description="Compress every frame of an RGB-D folder with ground-truth poses and "
         "fuse them into one world-frame mixture, merging components that "
         "describe the same surface.",
     )
     fuse.add_argument(
-        "input", help="a TUM-style folder with groundtruth.txt, or a ROS bag with /tf"
+        "input",
+        help="an RGB-D folder with poses (groundtruth.txt, frame-*.pose.txt, "
+        "trajectory.log...), or a ROS bag with /tf",
     )
     fuse.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
     fuse.add_argument("-o", "--output", required=True, help="output mixture file")
@@ -51,16 +50,12 @@ def run_fuse(args):
     from ..maps import GaussianMixtureMap
     from ..sequence import progress
 
-    camera = None if is_bag(args.input) else camera_from_args(args)
     depth_kw = depth_options(args)
-    frames = read_frames(
-        args.input, max_frames=args.frames, topic=args.topic, max_pixels=args.max_pixels
-    )
-    camera = camera or camera_of(args, frames)
+    frames, camera, read = read_input(args, max_frames=args.frames)
     if any(f.pose is None for f in frames):
         raise CommandError(
-            f"{args.input}: fusing needs a pose for every frame "
-            "(groundtruth.txt in a TUM-style folder, /tf in a ROS bag)."
+            f"{args.input}: fusing needs a pose for every frame (a folder's pose files, "
+            "e.g. groundtruth.txt, frame-*.pose.txt or trajectory.log; /tf in a ROS bag)."
         )
     compile_if_cold(args)
     fused = GaussianMixtureMap(args.threshold, intrinsics=camera, **depth_kw)
@@ -74,4 +69,6 @@ def run_fuse(args):
         f"{len(frames)} frames fused into {n_components} components, {len(blob)} bytes "
         f"-> {args.output}"
     )
+    if read:
+        print(read)
     return EXIT_OK
