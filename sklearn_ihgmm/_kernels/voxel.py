@@ -21,14 +21,16 @@ distance of a voxel face decided by the division. A uint16 image's
 65,536 values has shown it exact for that scale (other images divide). Voxel
 indices beyond +-2**20 per axis (e.g. 1e6 m at 0.1 m voxels, or tiny sizes)
 go to a stable lexicographic sort of the float indices instead,
-which cannot overflow.
+which cannot overflow. The float indices become integers as the CPU numba
+compiles for vectorises it (``_voxel_index``); both ways give the same keys.
 """
 
 import functools
 
 import numpy as np
 
-from ._jit import njit
+from ._jit import njit, target_has
+from .bits import float_bits
 from .fma import fma
 from .sort import argsort_stable
 
@@ -39,6 +41,9 @@ EMPTY = -1
 NO_RUN = -3  # no run yet: equals no key (invalid pixels are -1, undecided ones -2)
 OK, OUT_OF_RANGE, TABLE_FULL = 0, 1, 2
 INITIAL_BITS = 14  # room for 8192 voxels; a 0.1 m TUM frame has about 800
+PACKED_INT64_CONVERSION = target_has("avx512dq")  # see _voxel_index
+EXACT_INDEX_OFFSET = 2.0**52 + INDEX_OFFSET  # _voxel_index without AVX-512DQ
+EXACT_INDEX_BITS = 0x4330000000000000  # the bits of 2.0**52
 
 
 @njit
@@ -156,13 +161,29 @@ def _hash(key, bits):
 
 
 @njit(inline="always")
+def _voxel_index(v):
+    """The integral float ``v``, |v| < 2**20, as an int64 index from 0 (branch-free).
+
+    With AVX-512DQ one instruction converts four or eight doubles to int64.
+    Without it (AVX2: AMD Zen 3, many Intel CPUs) LLVM converts them one at a
+    time (0.8 ms of the kernel's 1.8 on a TUM frame on Zen 3); there the
+    index is read from the bits of ``v + 2**52 + INDEX_OFFSET`` instead, a
+    float in [2**52, 2**53) where floats are the integers: the sum is exact and
+    its low bits are ``v + INDEX_OFFSET`` (one vectorised add, no conversion).
+    """
+    if PACKED_INT64_CONVERSION:  # a compile-time constant for numba
+        return np.int64(v) + INDEX_OFFSET
+    return float_bits(v + EXACT_INDEX_OFFSET) - EXACT_INDEX_BITS
+
+
+@njit(inline="always")
 def _key(vx, vy, vz, sure, z):
     """The packed key of the voxel with (float, integral) indices ``(vx, vy, vz)`` if
     ``sure``, else -1 for an invalid point (``z`` is NaN) or -2 for one the caller
     decides; branch-free."""
-    ix = np.int64(vx if sure else 0.0) + INDEX_OFFSET
-    iy = np.int64(vy if sure else 0.0) + INDEX_OFFSET
-    iz = np.int64(vz if sure else 0.0) + INDEX_OFFSET
+    ix = _voxel_index(vx if sure else 0.0)
+    iy = _voxel_index(vy if sure else 0.0)
+    iz = _voxel_index(vz if sure else 0.0)
     key = (ix << 42) | (iy << 21) | iz
     return key if sure else (-1 if z != z else -2)
 
