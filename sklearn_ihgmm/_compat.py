@@ -21,7 +21,8 @@ serves the package's import without importing scikit-learn)
 numba (imported lazily: :mod:`sklearn_ihgmm._numba_config` runs before numba is)
     ``numba.core.caching.IndexDataCacheFile`` (its ``_load_index`` and
     ``_load_data`` are wrapped to treat corrupt cache files as misses),
-    ``numba.core.config`` (``reload_config``, ``CACHE_DIR``) and ``numba.core.event``
+    ``numba.core.config`` (``reload_config``, ``CACHE_DIR``, ``CPU_FEATURES``,
+    ``ENABLE_AVX``) and ``numba.core.event``
     (the CLI's one-line compile notice).
 """
 
@@ -44,6 +45,7 @@ __all__ = [
     "check_parameters",
     "numba_cache_dir",
     "numba_cache_file_class",
+    "numba_cpu_settings",
     "numba_event_module",
     "reload_numba_config",
 ]
@@ -173,6 +175,14 @@ def numba_cache_dir():
     from numba.core import config
 
     return getattr(config, "CACHE_DIR", "") or ""
+
+
+def numba_cpu_settings():
+    """``(NUMBA_CPU_FEATURES, NUMBA_ENABLE_AVX)`` as numba reads them
+    (``numba.core.config.CPU_FEATURES``: None or a string such as ``"+avx2,-avx512dq"``)."""
+    from numba.core import config
+
+    return getattr(config, "CPU_FEATURES", None), bool(getattr(config, "ENABLE_AVX", True))
 
 
 def reload_numba_config():

@@ -35,11 +35,12 @@ def target_has(feature):
     a kernel that branches on this at compile time never loads the other branch
     from a cache.
     """
-    from numba.core import config
+    from .._compat import numba_cpu_settings
 
-    if config.CPU_FEATURES is not None:
-        return f"+{feature}" in config.CPU_FEATURES.split(",")
-    if feature.startswith("avx") and not config.ENABLE_AVX:
+    features, enable_avx = numba_cpu_settings()
+    if features is not None:
+        return f"+{feature}" in features.split(",")
+    if feature.startswith("avx") and not enable_avx:
         return False
     import llvmlite.binding as llvm
 
