@@ -12,6 +12,7 @@ ORDER = [
     "plot_read_7scenes_scannet.py",
     "plot_read_open3d_replica.py",
     "plot_viewer.py",
+    "plot_building.py",
     "plot_render_depth.py",
     "plot_occupancy_planner.py",
     "plot_export_trimesh.py",

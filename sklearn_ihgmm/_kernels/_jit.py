@@ -25,3 +25,26 @@ import functools
 from numba import njit as _numba_njit
 
 njit = functools.partial(_numba_njit, cache=True, nogil=True, no_cfunc_wrapper=True)
+
+
+def target_has(feature):
+    """Whether numba compiles for a CPU with ``feature`` (LLVM's name, e.g. ``"avx512dq"``).
+
+    As numba decides it: ``NUMBA_CPU_FEATURES`` when set (``NUMBA_CPU_NAME=generic``
+    sets none), else the host's. numba keys its cache by CPU name and features, so
+    a kernel that branches on this at compile time never loads the other branch
+    from a cache.
+    """
+    from .._compat import numba_cpu_settings
+
+    features, enable_avx = numba_cpu_settings()
+    if features is not None:
+        return f"+{feature}" in features.split(",")
+    if feature.startswith("avx") and not enable_avx:
+        return False
+    import llvmlite.binding as llvm
+
+    try:
+        return bool(llvm.get_host_cpu_features().get(feature, False))
+    except RuntimeError:  # LLVM cannot read this host's features
+        return False
