@@ -264,3 +264,16 @@ def test_a_delta_that_changes_a_kind_is_refused():
     state = (gmap._ids, gmap._masses, gmap._means, gmap._covs, gmap._changed)
     with pytest.raises(ValueError, match="changes a component's kind"):
         _delta.apply(f, *state, ~(gmap._kinds == 1))
+
+
+def test_render_sees_the_surfaces_only(wall_map):
+    from sklearn_ihgmm.render import render_depth
+
+    plain = GaussianMixtureMap(intrinsics=CAM)
+    for dx in (0.0, 0.05):
+        plain.add(WALL, pose=_pose(dx))
+    for far in (None, 5.0):  # every component, and the view's box through the index
+        got = render_depth(wall_map, intrinsics=CAM, width=160, height=120, far=far)
+        ref = render_depth(plain, intrinsics=CAM, width=160, height=120, far=far)
+        assert np.isfinite(ref).any()
+        np.testing.assert_array_equal(got, ref)
