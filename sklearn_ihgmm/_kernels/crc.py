@@ -29,30 +29,17 @@ def _byte_table():
     return table
 
 
-def _multmodp_py(a, b):
-    m, p = 1 << 31, 0
-    while True:
-        if a & m:
-            p ^= b
-            if (a & (m - 1)) == 0:
-                break
-        m >>= 1
-        b = (b >> 1) ^ _POLY if b & 1 else b >> 1
-    return p
-
-
 def _x2n_table():
     table = np.empty(32, dtype=np.int64)
     p = 1 << 30  # x^1
     table[0] = p
     for n in range(1, 32):
-        p = _multmodp_py(p, p)
+        p = multmodp.py_func(p, p)  # at import, without compiling the kernel
         table[n] = p
     return table
 
 
 BYTE_TABLE = _byte_table()
-X2N_TABLE = _x2n_table()  # x^(2^n) modulo the polynomial
 
 
 @njit
@@ -77,6 +64,9 @@ def multmodp(a, b):
         m >>= 1
         b = (b >> 1) ^ _POLY if b & 1 else b >> 1
     return p
+
+
+X2N_TABLE = _x2n_table()  # x^(2^n) modulo the polynomial
 
 
 @njit

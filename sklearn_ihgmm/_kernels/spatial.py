@@ -255,7 +255,6 @@ def box_rows(keys, nxt, table, level_scale, level_count, means, covs, n, lo, hi)
                 out[count] = i
                 count += 1
         return out[:count].copy()
-    mask = table.shape[0] - 1
     side = CELL
     for level in range(N_LEVELS):
         if level_count[level] > 0:
@@ -266,11 +265,7 @@ def box_rows(keys, nxt, table, level_scale, level_count, means, covs, n, lo, hi)
             for cx in range(x0, x1 + 1):
                 for cy in range(y0, y1 + 1):
                     for cz in range(z0, z1 + 1):
-                        key = _pack(level, cx, cy, cz)
-                        h = _hash(key, mask)
-                        while table[h] >= 0 and keys[table[h]] != key:
-                            h = (h + 1) & mask
-                        i = table[h]
+                        i = table[_slot(table, keys, _pack(level, cx, cy, cz))]
                         while i >= 0:
                             if _box_meets(means, covs, i, lo, hi):
                                 out = _grow(out, count)
@@ -294,7 +289,6 @@ def near_rows(keys, nxt, table, level_scale, level_count, means, covs, n, points
     lo = np.empty(3)
     hi = np.empty(3)
     r2 = radius * radius
-    mask = table.shape[0] - 1
     for P in range(m):
         first = count
         for c in range(3):
@@ -317,11 +311,7 @@ def near_rows(keys, nxt, table, level_scale, level_count, means, covs, n, points
                     for cx in range(x0, x1 + 1):
                         for cy in range(y0, y1 + 1):
                             for cz in range(z0, z1 + 1):
-                                key = _pack(level, cx, cy, cz)
-                                h = _hash(key, mask)
-                                while table[h] >= 0 and keys[table[h]] != key:
-                                    h = (h + 1) & mask
-                                i = table[h]
+                                i = table[_slot(table, keys, _pack(level, cx, cy, cz))]
                                 while i >= 0:
                                     if _box_distance2(means, covs, i, points, P) <= r2:
                                         out = _grow(out, count)
@@ -345,7 +335,6 @@ def _gather(keys, nxt, table, level_scale, level_count, lo, hi, factor, n):
     once)."""
     out = np.empty(64, dtype=np.int64)
     count = 0
-    mask = table.shape[0] - 1
     side = CELL
     for level in range(N_LEVELS):
         if level_count[level] > 0:
@@ -356,11 +345,7 @@ def _gather(keys, nxt, table, level_scale, level_count, lo, hi, factor, n):
             for cx in range(x0, x1 + 1):
                 for cy in range(y0, y1 + 1):
                     for cz in range(z0, z1 + 1):
-                        key = _pack(level, cx, cy, cz)
-                        h = _hash(key, mask)
-                        while table[h] >= 0 and keys[table[h]] != key:
-                            h = (h + 1) & mask
-                        i = table[h]
+                        i = table[_slot(table, keys, _pack(level, cx, cy, cz))]
                         while i >= 0:
                             out = _grow(out, count)
                             out[count] = i
@@ -414,7 +399,6 @@ def pair_rows(keys, nxt, table, level_scale, level_count, map_means, map_covs, n
     indptr[0] = 0
     out = np.empty(64, dtype=np.int64)
     count = 0
-    mask = table.shape[0] - 1
     for j in range(k):
         first = count
         mx, my, mz = means[j, 0], means[j, 1], means[j, 2]
@@ -446,11 +430,7 @@ def pair_rows(keys, nxt, table, level_scale, level_count, map_means, map_covs, n
                 for cx in range(x0, x1 + 1):
                     for cy in range(y0, y1 + 1):
                         for cz in range(z0, z1 + 1):
-                            key = _pack(level, cx, cy, cz)
-                            h = _hash(key, mask)
-                            while table[h] >= 0 and keys[table[h]] != key:
-                                h = (h + 1) & mask
-                            i = table[h]
+                            i = table[_slot(table, keys, _pack(level, cx, cy, cz))]
                             while i >= 0:
                                 dx = map_means[i, 0] - mx
                                 dy = map_means[i, 1] - my
