@@ -258,13 +258,12 @@ def synthetic_room(n_frames):
     return frames, clean
 
 
-def query_speed(n_components=100_000, n_queries=1_000_000, seed=0):
-    """Occupancy queries per second on one thread: a synthetic building of rooms.
+def building_map(n_components=100_000, seed=0):
+    """(masses, means, covariances, free) of a synthetic building of rooms.
 
     4 m x 4 m x 3 m rooms on a square floor plan; each room's walls, floor and ceiling
     carry thin surface Gaussians (5-15 cm across, 1 cm thick) and its volume free-space
-    Gaussians (0.3-0.6 m), about 100 and 60 per room as in the fused TUM map; queries
-    uniform in the building's volume.
+    Gaussians (0.3-0.6 m), about 100 and 60 per room as in the fused TUM map.
     """
     rng = np.random.default_rng(seed)
     n_rooms = int(np.ceil(n_components / 160))
@@ -285,6 +284,14 @@ def query_speed(n_components=100_000, n_queries=1_000_000, seed=0):
     covs = np.einsum("ki,ij->kij", scales**2, np.eye(3))
     masses = rng.uniform(10, 500, len(means))
     free = np.r_[np.zeros(n_occ, bool), np.ones(n_free, bool)]
+    return masses, means, covs, free
+
+
+def query_speed(n_components=100_000, n_queries=1_000_000, seed=0):
+    """Occupancy queries per second on one thread: :func:`building_map`, queries
+    uniform in the building's volume (``bench_occupancy_queries.py`` has more)."""
+    masses, means, covs, free = building_map(n_components, seed)
+    rng = np.random.default_rng(seed + 1)
     t0 = time.perf_counter()
     occ = GaussianOccupancy(masses, means, covs, free)
     build_s = time.perf_counter() - t0

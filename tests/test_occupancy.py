@@ -220,3 +220,129 @@ def test_occupancy_slice_is_classify_on_the_cell_centres(rng):
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def _large_map(rng, n=1500):
+    """Thin surface-like and large free-space-like components over 20 m x 20 m x 4 m,
+    turned at random: a grid of many cells, each listing many components."""
+    means = rng.uniform([-10, -10, -2], [10, 10, 2], (n, 3))
+    scales = rng.uniform(0.02, 0.5, (n, 3))
+    scales[: n // 2, 0] = 0.005  # half of them flat
+    Q, _ = np.linalg.qr(rng.normal(size=(n, 3, 3)))
+    covs = np.einsum("kij,kj,klj->kil", Q, scales**2, Q)
+    masses = rng.uniform(1, 500, n)
+    free = rng.uniform(size=n) < 0.4
+    return masses, means, covs, free
+
+
+def _brute_terms(masses, means, covs, X):
+    """(weights, Mahalanobis distances^2) of every component at every point, (n, m)."""
+    d = X[None, :, :] - means[:, None, :]
+    maha = np.einsum("kni,kij,knj->kn", d, np.linalg.inv(covs), d)
+    norm = masses / np.sqrt((2 * np.pi) ** 3 * np.linalg.det(covs))
+    return norm[:, None] * np.exp(-0.5 * maha), maha
+
+
+def _brute_p(w, occupied, reached, prior=1.0):
+    w = w * reached
+    return (0.5 * prior + occupied @ w) / (prior + w.sum(axis=0))
+
+
+def test_occupancy_of_many_components_matches_brute_force_to_the_reach(rng):
+    """Points at random, just inside, just outside and exactly on components' reach
+    (the ellipsoid and its box), and far away: the kernel's p against numpy over every
+    component, 0.5 exactly wherever none reaches."""
+    masses, means, covs, free = _large_map(rng)
+    occ = GaussianOccupancy(masses, means, covs, free)
+    occupied = (~free).astype(float)
+    chol = np.linalg.cholesky(covs)
+    picked = rng.choice(len(means), 200, replace=False)
+    u = rng.normal(size=(200, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    on = means[picked] + 3.0 * np.einsum("kij,kj->ki", chol[picked], u)  # m = 9
+    inside = means[picked] + 3.0 * (1 - 1e-7) * np.einsum("kij,kj->ki", chol[picked], u)
+    outside = means[picked] + 3.0 * (1 + 1e-7) * np.einsum("kij,kj->ki", chol[picked], u)
+    axis = rng.integers(0, 3, 200)
+    face = means[picked].copy()  # on the 3-sigma box, in the middle of a face
+    face[np.arange(200), axis] += 3.0 * np.sqrt(covs[picked, axis, axis])
+    corner = means[picked] + 3.0 * np.sqrt(np.diagonal(covs[picked], axis1=1, axis2=2))
+    scattered = rng.uniform([-11, -11, -3], [11, 11, 3], (3000, 3))
+    far = rng.uniform(-1, 1, (50, 3)) * 1e3 + 100.0
+
+    X = np.vstack([scattered, inside, outside, on, face, corner, far])
+    p = occ.occupancy(X)
+    w, maha = _brute_terms(masses, means, covs, X)
+    reached = maha <= 9.0
+    ref = _brute_p(w, occupied, reached)
+    edge = np.zeros(len(X), bool)  # points on the reach of their component
+    first = 3000 + 2 * 200
+    edge[first : first + 600] = True
+    np.testing.assert_allclose(p[~edge], ref[~edge], rtol=1e-11, atol=1e-14)
+    # on the boundary the component counts or not, as rounding has it; every other
+    # component as the brute force says
+    k = np.tile(picked, 3)
+    rows = np.arange(first, first + 600)
+    with_k, without_k = reached[:, rows].copy(), reached[:, rows].copy()
+    with_k[k, np.arange(600)] = True
+    without_k[k, np.arange(600)] = False
+    ref_in = _brute_p(w[:, rows], occupied, with_k)
+    ref_out = _brute_p(w[:, rows], occupied, without_k)
+    gap = np.minimum(np.abs(p[rows] - ref_in), np.abs(p[rows] - ref_out))
+    assert np.all(gap <= 1e-11 * np.maximum(np.abs(ref_in), 1e-3)), gap.max()
+    # inside counts, outside does not (the reach test, not the grid, decides)
+    assert np.all(reached[picked, np.arange(3000, 3200)])
+    assert not np.any(reached[picked, np.arange(3200, 3400)])
+    nothing = ~np.any(reached, axis=0) & ~edge
+    assert np.sum(nothing[:3000]) > 100 and np.all(nothing[-50:])
+    assert np.all(p[nothing] == 0.5)  # exactly
+    assert np.all((p >= 0) & (p <= 1))
+
+
+def test_occupancy_does_not_depend_on_the_order_or_the_batch(rng):
+    """Points sorted by cell, in their own order, one by one or in runs of a cell:
+    the same p, bit for bit."""
+    masses, means, covs, free = _large_map(rng, n=400)
+    occ = GaussianOccupancy(masses, means, covs, free)
+    X = rng.uniform([-11, -11, -3], [11, 11, 3], (2000, 3))
+    p = occ.occupancy(X)
+    perm = rng.permutation(len(X))
+    np.testing.assert_array_equal(occ.occupancy(X[perm]), p[perm])
+    np.testing.assert_array_equal(
+        np.concatenate([occ.occupancy(x) for x in X[:300, None]]), p[:300]
+    )
+    runs = np.repeat(X[:100], 8, axis=0)  # runs of one cell: evaluated in their order
+    np.testing.assert_array_equal(occ.occupancy(runs), np.repeat(p[:100], 8))
+
+
+def test_rays_through_many_cells_match_brute_force_sampling(rng):
+    """raycast and segment_is_free over a grid of many cells, rays along the axes
+    too and from outside the grid, against occupancy sampled along the same rays."""
+    masses, means, covs, free = _large_map(rng, n=800)
+    occ = GaussianOccupancy(masses, means, covs, free)
+    n = 300
+    origins = rng.uniform([-12, -12, -3], [12, 12, 3], (n, 3))
+    dirs = rng.normal(size=(n, 3))
+    dirs[:60] = np.eye(3)[rng.integers(0, 3, 60)] * rng.choice([-1, 1], (60, 1))
+    dirs[60:90, 2] = 0.0  # level rays
+    dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+    step = 0.05
+    hits = occ.raycast(origins, dirs, 6.0, step=step)
+    n_hit = 0
+    for (t, pts), hit in zip(_samples(origins, dirs, np.full(n, 6.0), step), hits):
+        first = np.flatnonzero(occ.occupancy(pts) > 0.8)
+        if first.size == 0:
+            assert np.isinf(hit)
+            continue
+        n_hit += 1
+        k = first[0]
+        assert (hit == 0.0) if k == 0 else (t[k - 1] <= hit <= t[k])
+    assert 30 < n_hit < n
+    ends = origins + rng.uniform(0.0, 1.5, (n, 1)) * dirs
+    lengths = np.linalg.norm(ends - origins, axis=1)
+    dirs = (ends - origins) / lengths[:, None]  # as segment_is_free computes them
+    for unknown_is_free in (False, True):
+        got = occ.segment_is_free(origins, ends, step=step, unknown_is_free=unknown_is_free)
+        for (_, pts), is_free in zip(_samples(origins, dirs, lengths, step), got):
+            p = occ.occupancy(pts)
+            assert is_free == (np.all(p <= 0.8) if unknown_is_free else np.all(p < 0.2))
+        assert 0 < np.sum(got) < n

@@ -17,7 +17,7 @@ components: ``benchmarks/bench_occupancy.py``).
 import numpy as np
 
 from .._checks import check_points, check_real, kernel_array
-from .._kernels.occupancy import grid_items, march
+from .._kernels import occupancy as _k
 
 __all__ = ["GaussianOccupancy"]
 
@@ -92,7 +92,7 @@ class GaussianOccupancy:
         # component's shortest standard deviation) of the mean
         shortest = np.sqrt(np.linalg.eigvalsh(covs[order])[:, 0]) if K else np.zeros(0)
         limits = self.reach + 0.5 * np.sqrt(3) * self._cell / shortest
-        self._starts, self._items = grid_items(
+        self._starts, self._items = _k.grid_items(
             kernel_array(means[order] - half[order]),
             kernel_array(means[order] + half[order]),
             self._params,
@@ -101,14 +101,17 @@ class GaussianOccupancy:
             self._cell,
             self._dims,
         )
+        self._widest = int(np.max(np.diff(self._starts)))  # the most components of a cell
 
     # ------------------------------------------------------------ queries
+    def _grid_args(self):
+        return self._origin, self._cell, self._dims, self._starts, self._items, self._params
+
     def _march(self, origins, directions, lengths, step, mode, below=0.0, above=1.0):
         out = np.empty(origins.shape[0])
-        march(
-            origins, directions, lengths, step, mode, below, above,
-            self._origin, self._cell, self._dims, self._starts, self._items,
-            self._params, self.reach * self.reach, self.prior, out,
+        _k.march(
+            origins, directions, lengths, step, mode, below, above, *self._grid_args(),
+            self._widest, self.reach * self.reach, self.prior, out,
         )  # fmt: skip
         return out
 
@@ -126,8 +129,9 @@ class GaussianOccupancy:
             In [0, 1].
         """
         X = check_points(X, "X (query points)", n_features=3)
-        zeros = np.zeros(X.shape[0])
-        return self._march(X, X, zeros, 1.0, 0)
+        out = np.empty(X.shape[0])
+        _k.occupancy(X, *self._grid_args(), self.reach * self.reach, self.prior, out)
+        return out
 
     def classify(self, X, free_below=0.2, occupied_above=0.8):
         """-1 unknown, 0 free (``p < free_below``), 1 occupied (``p > occupied_above``).
