@@ -19,14 +19,16 @@ A component's parameters are one row of ``params``: mean (3), ``A_k`` (6), ``c_k
 What a point costs is memory more than arithmetic: its cell's candidates are a few
 dozen rows scattered over megabytes. So :func:`occupancy` visits scattered points
 cell by cell (a radix sort of their cells: the points of a cell share its rows in
-cache, and the cells come in memory order); points that already come in runs of a
-cell (samples along rays) are taken in their order. :func:`march` copies, for each
-cell a ray enters, the rows of the components whose ellipsoid the ray's line meets
-in that cell, with the range of ``t`` where it does (widened far past rounding),
-into one contiguous block that the ray's samples in the cell read, each skipping
-the rows whose range it is not in. Every sample still tests each component it may
-reach with the same expression as a point query, so a ray's samples are the
-occupancy of the points ``origin + t direction``, bit for bit.
+cache and the cells come in memory order; the points are gathered in that order
+before the sums, since a loop of loads alone keeps many cache misses in flight).
+Points that already come in runs of a cell (samples along rays) are taken in their
+order. :func:`march` copies, for each cell a ray enters, the rows of the components
+whose ellipsoid the ray's line meets in that cell, with the range of ``t`` where it
+does (widened far past rounding), into one contiguous block that the ray's samples
+in the cell read, each skipping the rows whose range it is not in. Every sample
+still tests each component it may reach with the same expression as a point query,
+so a ray's samples are the occupancy of the points ``origin + t direction``, bit for
+bit.
 
 :func:`march` evaluates ``p`` along segments ``origin + t direction``, ``t`` in
 ``[0, length]`` every ``step`` (and at ``length``): the first ``t`` where
@@ -187,9 +189,20 @@ def occupancy(X, origin, cell, dims, starts, items, params, reach2, prior, out):
     for r in range(n):
         out[r] = 0.5  # outside the grid; the others cell by cell
     order = _cell_order(cells, dims[0] * dims[1] * dims[2])
-    for i in range(order.shape[0]):
+    m = order.shape[0]
+    X_sorted = np.empty((m, 3))
+    cells_sorted = np.empty(m, dtype=np.int64)
+    for i in range(m):  # gathered apart from the sums: many cache misses in flight at once
         r = order[i]
-        out[r] = _p_cell(X, r, cells[r], starts, items, params, reach2, prior)
+        X_sorted[i, 0] = X[r, 0]
+        X_sorted[i, 1] = X[r, 1]
+        X_sorted[i, 2] = X[r, 2]
+        cells_sorted[i] = cells[r]
+    p = np.empty(m)
+    for i in range(m):
+        p[i] = _p_cell(X_sorted, i, cells_sorted[i], starts, items, params, reach2, prior)
+    for i in range(m):
+        out[order[i]] = p[i]
 
 
 @njit(fastmath=False)

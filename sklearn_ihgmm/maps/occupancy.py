@@ -10,8 +10,9 @@ an occupied and 0 for a free component, ``prior`` the weight of "unknown" (mass 
 cubic metre). Each component reaches only the points within ``reach`` standard
 deviations (Mahalanobis distance), so a point no component reaches is exactly 0.5.
 The components' boxes are listed in a uniform grid, so a query visits only the few
-that can reach it (at least a million points per second on one thread at 10^5
-components: ``benchmarks/bench_occupancy.py``).
+that can reach it; scattered points are answered cell by cell, and a ray reads the
+components of each cell it enters from one block (``_kernels/occupancy.py``). Speed on
+one thread at 10^5 components: ``benchmarks/bench_occupancy_queries.py``.
 """
 
 import numpy as np
