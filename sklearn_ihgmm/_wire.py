@@ -8,8 +8,9 @@ is newer and that a newer sklearn-ihgmm reads it.
 
 :func:`to_bytes` writes the **oldest version that holds the record**: version 1
 for a float16/float32/float64 mixture without a camera (so every deployed reader
-keeps reading it), version 2 for the quantised precision, a camera block or a
-record kind other than a mixture. :func:`from_bytes` reads both.
+keeps reading it), version 2 for the quantised precision, a camera block, free
+space (a map's record) or a record kind other than a mixture. :func:`from_bytes`
+reads both.
 
 Layout of version 2 (every field little-endian)
 -----------------------------------------------
@@ -58,9 +59,16 @@ significant bit first (``numpy.packbits(..., bitorder="little")``): ``0`` occupi
 surface), ``1`` free space; the padding bits are ``0``. Without the block every
 component is occupied, so records written before it read as they always did, and a
 reader that predates it refuses the flag ("unknown header flags") rather than take free
-space for surfaces. It is written by map deltas (their records hold masses, so a
-receiver restores each component as the sender holds it) and only when a record is free
-space; a mixture record with it is refused by :func:`from_bytes`.
+space for surfaces. It is written only when a record is free space, by map deltas and by a
+map's mixture record (:meth:`GaussianMixtureMap.to_bytes
+<sklearn_ihgmm.maps.GaussianMixtureMap.to_bytes>` of a map with free space). The
+records of both hold masses (points each component stands for; free space in the same
+units), not shares, because occupancy weighs them against the fixed weight of
+"unknown": a receiver restores each component as the sender holds it
+(:meth:`GaussianMixtureMap.from_bytes <sklearn_ihgmm.maps.GaussianMixtureMap.from_bytes>`).
+:func:`from_bytes` of such a mixture record returns its surfaces, the occupied records,
+their masses renormalised into weights, so every mixture reader (render, mesh,
+registration) takes a map file with free space for the map of its surfaces.
 
 Body of a mixture (kind 1): the components (:func:`encode_components`).
 With a float precision, ``K`` records of ``1 + d + d (d + 1) / 2`` floats
@@ -245,7 +253,7 @@ def _body_size(n_components, n_features, code):
     return n_components * _record_size(n_features) * _DTYPES[code].itemsize
 
 
-def nbytes(n_components, n_features=3, precision="float32", camera=False):
+def nbytes(n_components, n_features=3, precision="float32", camera=False, free_space=False):
     """Size in bytes of the encoding of a mixture.
 
     Parameters
@@ -255,13 +263,16 @@ def nbytes(n_components, n_features=3, precision="float32", camera=False):
     precision : {"float16", "float32", "float64", "quantized"}, default="float32"
     camera : bool, default=False
         Whether the blob carries a camera block.
+    free_space : bool, default=False
+        Whether some of the ``n_components`` records are free space (a map's record
+        with a free-space block of ``ceil(K / 8)`` bytes).
 
     Returns
     -------
     size : int
-        Version 1 (float precision, no camera): ``16 + K (1 + d + d (d + 1) / 2)
-        itemsize``; version 2: ``24`` (``+ 48`` with a camera) plus the body,
-        ``52 + 16 K`` when quantized.
+        Version 1 (float precision, no camera, no free space): ``16 + K (1 + d + d (d
+        + 1) / 2) itemsize``; version 2: ``24`` (``+ 48`` with a camera, ``+ ceil(K /
+        8)`` with free space) plus the body, ``52 + 16 K`` when quantized.
 
     Examples
     --------
@@ -271,9 +282,10 @@ def nbytes(n_components, n_features=3, precision="float32", camera=False):
     """
     code = _precision_code(precision)
     body = _body_size(int(n_components), int(n_features), code)
-    if code != _QUANTIZED and not camera:
+    if code != _QUANTIZED and not camera and not free_space:
         return HEADER_SIZE + body
-    return HEADER_SIZE_V2 + (CAMERA_SIZE if camera else 0) + body
+    block = (int(n_components) + 7) // 8 if free_space else 0
+    return HEADER_SIZE_V2 + (CAMERA_SIZE if camera else 0) + block + body
 
 
 def _precision_code(precision):
@@ -814,12 +826,17 @@ def from_bytes(data, return_header=False):
     header : BlobHeader
         Only if ``return_header``.
 
+    With a free-space block (a map's record, :meth:`GaussianMixtureMap.to_bytes
+    <sklearn_ihgmm.maps.GaussianMixtureMap.to_bytes>` of a map with free space), the
+    mixture is the record's surfaces (its occupied components); ``header.free`` says
+    which records were free space.
+
     Raises
     ------
     ValueError
         For any malformed or corrupted blob, with the reason (see the module
-        docstring), and for a record that is not a mixture (a map delta); never
-        another exception type for bad bytes.
+        docstring), for a record that is not a mixture (a map delta) and for one that
+        holds free space only; never another exception type for bad bytes.
     TypeError
         If ``data`` is not bytes-like.
 
@@ -839,14 +856,18 @@ def from_bytes(data, return_header=False):
         )
     if header.n_components == 0:
         raise ValueError("Corrupt GMM blob: component count 0 (a mixture needs one or more).")
-    if header.free is not None:
-        raise ValueError(
-            "The blob's mixture record holds free-space components (a free-space block), "
-            "which a mixture cannot hold: it is not a record this version writes."
-        )
     masses, means, covariances = decode_components(
         body, header.n_components, header.n_features, header.precision
     )
+    if header.free is not None:  # a map's record: its surfaces are the mixture
+        if header.free.all():
+            raise ValueError(
+                "The blob holds free space only (every record is a free-space component): "
+                "there is no surface to make a mixture of; read it with "
+                "GaussianMixtureMap.from_bytes."
+            )
+        occupied = ~header.free
+        masses, means, covariances = masses[occupied], means[occupied], covariances[occupied]
     weights = masses / masses.sum()
     weights /= weights.sum()
     return (weights, means, covariances, header) if return_header else (weights, means, covariances)

@@ -55,7 +55,11 @@ def test_the_surfaces_are_those_of_a_map_without_free_space(wall_map):
     np.testing.assert_array_equal(wall_map.means_, plain.means_)
     np.testing.assert_array_equal(wall_map.covariances_, plain.covariances_)
     np.testing.assert_array_equal(wall_map.weights_, plain.weights_)
-    assert wall_map.to_bytes() == plain.to_bytes() and wall_map.nbytes_ == plain.nbytes_
+    # the map's record holds both kinds; a mixture reader of it reads the surfaces
+    surfaces = IHGaussianMixture.from_bytes(wall_map.to_bytes())
+    np.testing.assert_array_equal(
+        surfaces.means_, IHGaussianMixture.from_bytes(plain.to_bytes()).means_
+    )
     np.testing.assert_array_equal(wall_map.model_.means_, plain.means_)
     assert plain.n_free_components_ == 0 and plain.free_masses_.shape == (0,)
 
@@ -243,8 +247,7 @@ def test_a_damaged_or_unknown_free_space_block_is_refused():
     body = encode_components(np.ones(3), np.zeros((3, 3)), np.tile(np.eye(3), (3, 1, 1)))
     blob = bytearray(pack_record("mixture", body, precision="float32", n_features=3,
                                  n_components=3, free=free))  # fmt: skip
-    with pytest.raises(ValueError, match="holds free-space components"):
-        from_bytes(bytes(blob))
+    assert from_bytes(bytes(blob))[1].shape == (1, 3)  # the mixture of the surfaces
     blob[24] |= 0x80  # a padding bit
     with pytest.raises(ValueError, match="padding bits of the free-space block"):
         from_bytes(recrc(bytes(blob)))

@@ -11,11 +11,10 @@ from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
 from sklearn.utils import metadata_routing
 
+from .. import _wire
 from .._checks import check_mixture, validate_params_once
 from .._compat import HasMethods, Interval, StrOptions
 from .._mixture import fitted_from_params, transform_params
-from .._wire import nbytes as _wire_nbytes
-from .._wire import to_bytes as _wire_to_bytes
 from ..camera import Intrinsics
 from . import _delta
 from ._digest import StateDigest
@@ -100,8 +99,8 @@ class GaussianMixtureMap(BaseEstimator):
         not copies: later merges change them (copy them to keep a snapshot), and
         writing into them would corrupt the map.
         They are the map's surfaces (occupied components), as are ``weights_``,
-        ``model_``, :meth:`to_bytes` and the region queries; in a map with free
-        space they are copies of the occupied rows.
+        ``model_`` and the region queries; in a map with free space they are copies
+        of the occupied rows (:meth:`to_bytes` writes both kinds).
     free_masses_ : ndarray of shape (n_free_components,)
     free_means_ : ndarray of shape (n_free_components, 3)
     free_covariances_ : ndarray of shape (n_free_components, 3, 3)
@@ -117,7 +116,8 @@ class GaussianMixtureMap(BaseEstimator):
         :meth:`~sklearn_ihgmm.IHGaussianMixture.from_params`): ``score_samples``,
         ``sample``, ``predict`` work on it.
     nbytes_ : int
-        Size of the map in the float32 wire format (:meth:`to_bytes`).
+        Size of the map in the float32 wire format (:meth:`to_bytes`), its free
+        space included.
     version_ : int
         One more after every :meth:`add` (and as :meth:`apply_delta` says).
 
@@ -301,7 +301,8 @@ class GaussianMixtureMap(BaseEstimator):
     @property
     def nbytes_(self):
         self._check_started()
-        return _wire_nbytes(self.n_components_, self._means.shape[1], "float32")
+        k, d = self._means.shape
+        return _wire.nbytes(k, d, "float32", free_space=self._n_free > 0)
 
     @property
     def model_(self):
@@ -319,16 +320,100 @@ class GaussianMixtureMap(BaseEstimator):
     def to_bytes(self, precision="float32"):
         """The map in the wire format of :meth:`~sklearn_ihgmm.IHGaussianMixture.to_bytes`.
 
+        A map without free space is written as the mixture of its ``weights_``,
+        ``means_`` and ``covariances_``, exactly as before free space existed. A map
+        with free space is written as one version-2 mixture record of all its
+        components in the map's order, with the wire format's free-space block (a bit
+        per component, 1 for free space, as in :meth:`delta`) and each component's
+        mass, not its weight, since occupancy weighs the masses against the fixed
+        weight of "unknown": :meth:`from_bytes` gives the map back, its free space
+        included, and every mixture reader (``IHGaussianMixture.from_bytes``,
+        ``ihgmm render``) reads its surfaces. Layout in :mod:`sklearn_ihgmm._wire`.
+
         Parameters
         ----------
-        precision : {"float32", "float16", "float64"}, default="float32"
+        precision : {"float32", "float16", "float64", "quantized"}, default="float32"
+            As for :meth:`IHGaussianMixture.to_bytes
+            <sklearn_ihgmm.IHGaussianMixture.to_bytes>`; with free space, float16 holds
+            masses up to 65504 only.
 
         Returns
         -------
         blob : bytes
+            :attr:`nbytes_` bytes in float32.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklearn_ihgmm.maps import GaussianMixtureMap
+        >>> wall = np.full((480, 640), 2000, dtype=np.uint16)  # a wall 2 m away
+        >>> gmap = GaussianMixtureMap(intrinsics="kinect").add(wall, free_space=True)
+        >>> copy = GaussianMixtureMap.from_bytes(gmap.to_bytes())
+        >>> copy.n_free_components_ == gmap.n_free_components_ > 0
+        True
+        >>> copy.classify([[0, 0, 1.0], [0, 0, 2.0], [0, 0, 9.0]]).tolist()
+        [0, 1, -1]
         """
         self._check_started()
-        return _wire_to_bytes(self.weights_, self.means_, self.covariances_, precision=precision)
+        if not self._n_free:  # the mixture of the surfaces, the same bytes as always
+            return _wire.to_bytes(self.weights_, self.means_, self.covariances_, precision)
+        largest = float(self._masses.max())
+        if precision == "float16" and largest > float(np.finfo(np.float16).max):
+            raise ValueError(
+                f"A map with free space stores its masses, and its largest ({largest:.6g}) "
+                "exceeds float16's range (65504): use precision='float32' or 'quantized'."
+            )
+        k, d = self._means.shape
+        body = _wire.encode_components(self._masses, self._means, self._covs, precision)
+        return _wire.pack_record(
+            "mixture",
+            body,
+            precision=precision,
+            n_features=d,
+            n_components=k,
+            free=self._kinds == FREE,
+        )
+
+    @classmethod
+    def from_bytes(cls, data, **params):
+        """A map from a blob of :meth:`to_bytes`, with its free space.
+
+        Parameters
+        ----------
+        data : bytes-like
+            A mixture record: a map's (with or without free space) or any mixture's.
+        **params
+            Parameters of the new map (``GaussianMixtureMap(**params)``).
+
+        Returns
+        -------
+        gmap : GaussianMixtureMap
+            The record's components as one frame (``n_frames_`` and ``version_`` 1,
+            nothing merged), in the record's order, each of its kind. Their masses are
+            the record's: a map's masses when it holds free space; a record without
+            free space holds weights (summing to one), which become the masses.
+
+        Raises
+        ------
+        ValueError
+            A malformed or damaged blob (as :func:`IHGaussianMixture.from_bytes
+            <sklearn_ihgmm.IHGaussianMixture.from_bytes>`), or a map delta.
+        """
+        header, body = _wire.unpack_record(data, kind="mixture")
+        if header.n_components == 0:
+            raise ValueError("Corrupt GMM blob: component count 0 (a map needs one or more).")
+        masses, means, covs = _wire.decode_components(
+            body, header.n_components, header.n_features, header.precision
+        )
+        kinds = None if header.free is None else header.free.astype(np.uint8)
+        keep = masses > 0  # a zero weight stands for no point, as in add()
+        if not keep.all():
+            masses, means, covs = masses[keep], means[keep], covs[keep]
+            kinds = None if kinds is None else kinds[keep]
+        gmap = cls(**params)
+        threshold = gmap._bhattacharyya_threshold()  # an empty map merges nothing
+        means, covs = np.ascontiguousarray(means), np.ascontiguousarray(covs)
+        return gmap._add_components(masses, means, covs, threshold, checked=True, kinds=kinds)
 
     # -------------------------------------------------------------- regions
     # ------------------------------------------------------------ occupancy
