@@ -278,14 +278,19 @@ def write_atomic(path, data):
         raise CommandError(str(exc)) from exc
 
 
-def read_model(path, return_header=False):
+def read_model(path, return_header=False, free_space_map=False):
     """A fitted IHGaussianMixture from a file written by ``ihgmm compress``.
 
-    With ``return_header``, also the file's header (camera, precision, version).
+    With ``return_header``, also the file's header (camera, precision, version, and
+    ``free``: which records are free space, or None). A map file with free space
+    (``ihgmm map --free-space``) reads as the mixture of its surfaces, or with
+    ``free_space_map`` as a :class:`~sklearn_ihgmm.maps.GaussianMixtureMap` with its
+    free space (which answers occupancy).
     """
     from .._estimator import IHGaussianMixture
     from .._mixture import fitted_from_params
     from .._wire import from_bytes
+    from ..maps import GaussianMixtureMap
 
     path = Path(path)
     try:
@@ -296,7 +301,10 @@ def read_model(path, return_header=False):
         raise CommandError(f"{path}: cannot read ({exc.strerror or exc}).") from exc
     try:
         *params, header = from_bytes(data, return_header=True)
-        model = fitted_from_params(IHGaussianMixture, *params)
+        if free_space_map and header.free is not None:
+            model = GaussianMixtureMap.from_bytes(data)
+        else:
+            model = fitted_from_params(IHGaussianMixture, *params)
     except ValueError as exc:
         raise CommandError(f"{path}: not a valid mixture file: {exc}") from exc
     return (model, header) if return_header else model

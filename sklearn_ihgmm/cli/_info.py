@@ -11,9 +11,9 @@ def add_parser(sub):
     info = sub.add_parser(
         "info",
         help="describe a mixture file (or list a ROS bag's topics)",
-        description="Print the size, format, components, extent and stored "
-        "camera of a mixture file, or the image topics of a "
-        "ROS bag.",
+        description="Print the size, format, components (and a map's free-space "
+        "components), extent and stored camera of a mixture file, or the image topics "
+        "of a ROS bag.",
     )
     info.add_argument("model", help="a file written by ihgmm compress or ihgmm fuse, or a ROS bag")
     info.set_defaults(run=run_info)
@@ -62,6 +62,11 @@ def run_info(args):
     print(f"file        {args.model} ({size} bytes)")
     print(f"format      version {header.version}, {header.precision}")
     print(f"components  {model.n_components_}")
+    if header.free is not None:  # a map's record (ihgmm map --free-space)
+        print(
+            f"free space  {int(header.free.sum())} components (a map's record: "
+            "GaussianMixtureMap.from_bytes reads them, ihgmm view draws the occupancy)"
+        )
     print(f"dimension   {model.n_features_in_}")
     print(f"weights     min {model.weights_.min():.4g}  max {model.weights_.max():.4g}")
     print(

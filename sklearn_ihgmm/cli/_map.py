@@ -13,6 +13,7 @@ from ._common import (
     add_html_argument,
     depth_options,
     hellinger_threshold,
+    positive_float,
     positive_int,
     read_input,
     write_atomic,
@@ -61,7 +62,31 @@ def add_parser(sub):
         "--picture",
         default=None,
         metavar="PNG",
-        help="where to draw the map from above (default: the output with .png; '' for none)",
+        help="where to draw the map from above, beside its occupancy slice with "
+        "--free-space (default: the output with .png; '' for none)",
+    )
+    gmap.add_argument(
+        "--free-space",
+        action="store_true",
+        help="also fuse each frame's free space (free_space_gaussians, its defaults) into "
+        "the map: the map file then holds free-space components, and the picture a "
+        "horizontal slice of occupancy beside the ellipses",
+    )
+    gmap.add_argument(
+        "--no-return-depth",
+        type=positive_float,
+        default=None,
+        metavar="M",
+        help="with --free-space: pixels with no return (or beyond --max-depth) carve free "
+        "space up to this depth, metres (default: none, no return is not free)",
+    )
+    gmap.add_argument(
+        "--slice-height",
+        type=float,
+        default=None,
+        metavar="Z",
+        help="with --free-space: height (world z, metres) of the picture's occupancy "
+        "slice (default: the median camera height)",
     )
     gmap.add_argument(
         "--no-refit",
@@ -109,8 +134,15 @@ def posed_frames(args):
     return frames, camera, read
 
 
-def fuse_frames(frames, camera, depth_kw, threshold=None, merge="criterion", max_world=0):
+def fuse_frames(
+    frames, camera, depth_kw, threshold=None, merge="criterion", max_world=0, free_space=None
+):
     """Each frame compressed in its camera frame, posed and added to one map.
+
+    ``free_space``: None, or options of
+    :func:`~sklearn_ihgmm.maps.free_space.free_space_gaussians` (its depth range is
+    ``depth_kw``'s, as ``add(depth, free_space=...)`` takes the map's): each frame's
+    free space is fused into the map too.
 
     Returns the map and the frames' world points (for the refit's R), kept while they
     are at most ``max_world`` points (else, and with 0, an empty list).
@@ -118,19 +150,26 @@ def fuse_frames(frames, camera, depth_kw, threshold=None, merge="criterion", max
     from .._estimator import IHGaussianMixture
     from ..depth import DepthMapTransformer
     from ..maps import GaussianMixtureMap
+    from ..maps.free_space import free_space_gaussians
     from ..sequence import progress
 
     gmap = GaussianMixtureMap(threshold, merge=merge)
     world, n_world, keep_world = [], 0, max_world > 0
+    depth_range = {k: depth_kw[k] for k in ("min_depth", "max_depth")}
     for frame in progress(frames, "map"):
+        free = None
         try:
             points = DepthMapTransformer.from_intrinsics(camera, **depth_kw).fit_transform(
                 frame.depth
             )
             model = IHGaussianMixture().fit(points)
+            if free_space is not None:
+                free = free_space_gaussians(
+                    frame.depth, camera, pose=frame.pose, **depth_range, **free_space
+                )
         except ValueError as exc:
             raise CommandError(f"{frame.path}: {exc}") from exc
-        gmap.add(model.apply_pose(frame.pose))
+        gmap.add(model.apply_pose(frame.pose), free_space=free)
         if keep_world:  # the frame's points in the world frame, for the refit's R
             posed = DepthMapTransformer.from_intrinsics(camera, pose=frame.pose, **depth_kw)
             world.append(posed.fit_transform(frame.depth))
@@ -146,6 +185,7 @@ def run_map(args):
     from ..metrics import reconstruction_accuracy
 
     depth_kw = depth_options(args)
+    free_space = free_space_options(args)
     frames, camera, read = posed_frames(args)
     start = time.perf_counter()
     gmap, world = fuse_frames(
@@ -155,16 +195,19 @@ def run_map(args):
         args.threshold,
         args.merge,
         max_world=0 if args.no_refit else args.max_refit_points,
+        free_space=free_space,
     )
     seconds = time.perf_counter() - start
-    blob = gmap.to_bytes(args.precision)
+    try:
+        blob = gmap.to_bytes(args.precision)
+    except ValueError as exc:  # float16 cannot hold a large map's masses
+        raise CommandError(f"--precision {args.precision}: {exc}") from exc
     write_atomic(args.output, blob)
+    free = f" and {gmap.n_free_components_} free-space components" if free_space is not None else ""
     print(
-        f"{len(frames)} frames -> {gmap.n_components_} components, {len(blob)} bytes "
+        f"{len(frames)} frames -> {gmap.n_components_} components{free}, {len(blob)} bytes "
         f"({args.precision}) in {seconds:.1f} s -> {args.output}"
     )
-    if read:
-        print(read)
     if read:
         print(read)
     if world:
@@ -184,21 +227,13 @@ def run_map(args):
         args.picture if args.picture is not None else str(Path(args.output).with_suffix(".png"))
     )
     if picture:
-        import io
-
-        import matplotlib
-
-        matplotlib.use("Agg")
-        from ..plotting import plot_map_from_above
-
-        fig = plot_map_from_above(gmap, np.array([f.pose for f in frames]))
-        buffer = io.BytesIO()
-        fig.savefig(buffer, format="png", dpi=110)
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
-        write_atomic(picture, buffer.getvalue())
-        print(f"picture of the map from above: {picture}")
+        poses = np.array([f.pose for f in frames])
+        z = None
+        if free_space is not None:
+            z = float(np.median(poses[:, 2, 3])) if args.slice_height is None else args.slice_height
+        write_atomic(picture, draw_picture(gmap, poses, z))
+        what = "" if z is None else f" and its occupancy at z = {z:.2f} m"
+        print(f"picture of the map from above{what}: {picture}")
     if args.html:
         write_page(
             args.html,
@@ -208,3 +243,61 @@ def run_map(args):
             intrinsics=camera,
         )
     return EXIT_OK
+
+
+def free_space_options(args):
+    """The ``free_space_gaussians`` options of ``--free-space``, or None without it."""
+    if not args.free_space:
+        given = [
+            name
+            for name, value in (
+                ("--no-return-depth", args.no_return_depth),
+                ("--slice-height", args.slice_height),
+            )
+            if value is not None
+        ]
+        if given:
+            raise CommandError(
+                f"{' and '.join(given)} only apply to the free space: add --free-space."
+            )
+        return None
+    if args.slice_height is not None and not np.isfinite(args.slice_height):
+        raise CommandError(f"--slice-height must be a finite height; got {args.slice_height}.")
+    return {} if args.no_return_depth is None else {"no_return_depth": args.no_return_depth}
+
+
+def draw_picture(gmap, poses, z=None):
+    """The PNG bytes of the map from above, and beside it its occupancy at height ``z``
+    (None: the map alone), over the same x-y extent."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    from ..plotting import OCCUPANCY_COLOURS, plot_map_from_above, plot_occupancy_slice
+
+    if z is None:
+        fig = plot_map_from_above(gmap, poses)
+    else:
+        fig, (above, across) = plt.subplots(1, 2, figsize=(14, 6), layout="constrained")
+        plot_map_from_above(gmap, poses, ax=above)
+        lower = np.array([above.get_xlim()[0], above.get_ylim()[0]])
+        upper = np.array([above.get_xlim()[1], above.get_ylim()[1]])
+        # about 300 cells across, so a building's slice costs what a room's does
+        resolution = max(float(np.max(upper - lower)) / 300, 0.01)
+        plot_occupancy_slice(gmap, z, lower, upper, resolution, ax=across)
+        t = poses[:, :3, 3]
+        (path,) = across.plot(t[:, 0], t[:, 1], "r.-", lw=1, ms=3, label="camera path")
+        names = ("unknown", "free", "occupied")
+        kinds = [Patch(fc=c, ec="k", lw=0.5, label=n) for c, n in zip(OCCUPANCY_COLOURS, names)]
+        across.legend(handles=[*kinds, path], loc="upper right", fontsize="small")
+        across.set_title(f"occupancy at z = {z:.2f} m ({resolution * 100:.2g} cm cells)")
+        across.set_xlim(above.get_xlim())
+        across.set_ylim(above.get_ylim())
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    plt.close(fig)
+    return buffer.getvalue()

@@ -53,7 +53,7 @@ def _scene(args):
     """What to draw: (objects, keyword arguments of the viewer)."""
     folders = [p for p in args.inputs if Path(p).is_dir() or is_bag(p)]
     if not folders:
-        return [read_model(p) for p in args.inputs], {}
+        return [read_model(p, free_space_map=True) for p in args.inputs], {}
     if len(args.inputs) > 1:
         raise CommandError(
             f"{folders[0]}: a folder or bag is viewed alone (its map); "
