@@ -152,3 +152,17 @@ def test_no_return_depth_carves_beyond_max_depth(capsys, folder, tmp_path):
         maps.append(GaussianMixtureMap.from_bytes(out.read_bytes()))
     # pixels beyond 2 m now carve free space up to 1.5 m: more free mass
     assert maps[1].free_masses_.sum() > maps[0].free_masses_.sum()
+
+
+def test_the_default_slice_is_the_median_height_of_the_free_space(capsys, folder, tmp_path):
+    root, camera, _ = folder
+    out = tmp_path / "m.ihgm"
+    code, text, err = run_cli(capsys, "map", str(root), "-o", str(out), "--free-space",
+                              "--no-refit", *camera)  # fmt: skip
+    assert code == 0, err
+    z = float(text.split("its occupancy at z = ")[1].split(" m")[0])
+    gmap = GaussianMixtureMap.from_bytes(out.read_bytes())
+    heights, masses = gmap.free_means_[:, 2], gmap.free_masses_
+    # a weighted median: at most half the free mass below it, at most half above
+    half = masses.sum() / 2
+    assert masses[heights < z - 0.005].sum() <= half and masses[heights > z + 0.005].sum() <= half

@@ -86,7 +86,7 @@ def add_parser(sub):
         default=None,
         metavar="Z",
         help="with --free-space: height (world z, metres) of the picture's occupancy "
-        "slice (default: the median camera height)",
+        "slice (default: the median height of the free space, by mass)",
     )
     gmap.add_argument(
         "--no-refit",
@@ -230,7 +230,7 @@ def run_map(args):
         poses = np.array([f.pose for f in frames])
         z = None
         if free_space is not None:
-            z = float(np.median(poses[:, 2, 3])) if args.slice_height is None else args.slice_height
+            z = free_space_height(gmap, poses) if args.slice_height is None else args.slice_height
         write_atomic(picture, draw_picture(gmap, poses, z))
         what = "" if z is None else f" and its occupancy at z = {z:.2f} m"
         print(f"picture of the map from above{what}: {picture}")
@@ -264,6 +264,17 @@ def free_space_options(args):
     if args.slice_height is not None and not np.isfinite(args.slice_height):
         raise CommandError(f"--slice-height must be a finite height; got {args.slice_height}.")
     return {} if args.no_return_depth is None else {"no_return_depth": args.no_return_depth}
+
+
+def free_space_height(gmap, poses):
+    """The median height of the map's free space, each component weighted by its mass:
+    the slice where the camera saw through the most (the median camera height when
+    the map has no free space)."""
+    if not gmap.n_free_components_:
+        return float(np.median(poses[:, 2, 3]))
+    order = np.argsort(gmap.free_means_[:, 2], kind="stable")
+    cumulative = np.cumsum(gmap.free_masses_[order])
+    return float(gmap.free_means_[order[np.searchsorted(cumulative, cumulative[-1] / 2)], 2])
 
 
 def draw_picture(gmap, poses, z=None):
