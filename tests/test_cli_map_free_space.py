@@ -135,6 +135,9 @@ def test_free_space_options_without_free_space_are_refused(capsys, folder, tmp_p
         code, _, err = run_cli(capsys, "map", str(root), "-o", str(out), *option, *camera)
         assert code == 1 and "only apply to the free space: add --free-space" in err
         assert not out.exists()
+    code, _, err = run_cli(capsys, "map", str(root), "-o", str(out), "--free-space",
+                           "--slice-height", "nan", *camera)  # fmt: skip
+    assert code == 1 and "--slice-height must be a finite height" in err and not out.exists()
     with pytest.raises(SystemExit) as exc:  # a depth of 0 carves nothing: a usage error
         run_cli(capsys, "map", str(root), "-o", str(out), "--free-space",
                 "--no-return-depth", "0", *camera)  # fmt: skip
