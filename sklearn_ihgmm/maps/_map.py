@@ -328,7 +328,7 @@ class GaussianMixtureMap(BaseEstimator):
         mass, not its weight, since occupancy weighs the masses against the fixed
         weight of "unknown": :meth:`from_bytes` gives the map back, its free space
         included, and every mixture reader (``IHGaussianMixture.from_bytes``,
-        ``ihgmm render``) reads its surfaces. Layout in :mod:`sklearn_ihgmm._wire`.
+        ``ihgmm render``) reads its surfaces. Layout in ``sklearn_ihgmm._wire``.
 
         Parameters
         ----------
@@ -340,7 +340,7 @@ class GaussianMixtureMap(BaseEstimator):
         Returns
         -------
         blob : bytes
-            :attr:`nbytes_` bytes in float32.
+            ``nbytes_`` bytes in float32.
 
         Examples
         --------
