@@ -13,7 +13,7 @@ from ._checks import bare_array_checked, check_real, kernel_array, validate_para
 from ._compat import Interval, StrOptions, fit_context
 from ._hierarchy import build_hierarchy
 from ._kernels.checks import column_bounds, max_abs_if_finite
-from ._kernels.gaussian import mixture_log_prob, n_parameters
+from ._kernels.gaussian import mixture_log_prob, n_parameters, precisions_of
 from .criteria import BUILTIN_CRITERIA, Criterion, kernel_code, make_criterion
 from .segmentation import segment_labels
 
@@ -400,9 +400,7 @@ class IHGaussianMixture(DensityMixin, BaseEstimator):
         self.means_ = result.means
         self.covariances_ = result.covariances
         self.precisions_cholesky_ = result.precisions_cholesky
-        self.precisions_ = np.einsum(
-            "kij,klj->kil", self.precisions_cholesky_, self.precisions_cholesky_
-        )
+        self.precisions_ = precisions_of(self.precisions_cholesky_)
         self.n_components_ = len(result.leaf_sizes)
         self.n_segments_ = int(self.leaf_segments_.max()) + 1
         self.n_splits_ = result.n_splits_kept

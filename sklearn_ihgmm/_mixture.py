@@ -27,14 +27,12 @@ import numpy as np
 
 from ._checks import check_mixture, check_rigid_pose
 from ._compat import check_parameters
-from ._kernels.gaussian import precision_cholesky, precisions_cholesky
+from ._kernels.gaussian import precision_cholesky, precisions_of
 
 __all__ = ["check_mixture", "fitted_from_params", "transform_params", "to_camera_frame"]
 
 
-def fitted_from_params(
-    cls, weights, means, covariances, reg_covar=None, *, checked=False, **params
-):
+def fitted_from_params(cls, weights, means, covariances, reg_covar=None, **params):
     """A fitted estimator of class ``cls`` holding the given mixture.
 
     Parameters
@@ -51,11 +49,6 @@ def fitted_from_params(
         Other constructor parameters, e.g. ``random_state`` for :meth:`sample`;
         checked like those of a fit (an invalid value raises scikit-learn's
         ``InvalidParameterError``, a ValueError).
-    checked : bool, default=False
-        The mixture is float64 arrays that :func:`~sklearn_ihgmm._checks.check_mixture`
-        passed already (a map's own rows, e.g.), used as given: no second check,
-        and no check of the class's default parameters when no other is given (a
-        region query's cost).
 
     Returns
     -------
@@ -78,29 +71,32 @@ def fitted_from_params(
     >>> gmm.sample(4)[0].shape
     (4, 3)
     """
-    if not checked:
-        weights, means, covariances = check_mixture(weights, means, covariances)
+    weights, means, covariances = check_mixture(weights, means, covariances)
     if reg_covar is not None:
         params["reg_covar"] = reg_covar
     est = cls(**params)
-    if hasattr(est, "_validate_params") and (
-        params or not checked
-    ):  # scikit-learn's check of the constructor parameters
+    if hasattr(est, "_validate_params"):  # scikit-learn's check of the constructor parameters
         check_parameters(est)
     reg = float(getattr(est, "reg_covar", 1e-6))
     k, d = means.shape
-    if checked:  # one call for all (a region query's cost), the same bits
-        prec_chol = precisions_cholesky(covariances, reg)
-    else:
-        prec_chol = np.empty((k, d, d))
-        for j in range(k):
-            # the kernel of the fit: U with inv(C) = U U^T (C is PD, so it is not altered)
-            prec_chol[j] = precision_cholesky(covariances[j], reg)
+    prec_chol = np.empty((k, d, d))
+    for j in range(k):
+        # the kernel of the fit: U with inv(C) = U U^T (C is PD, so it is not altered)
+        prec_chol[j] = precision_cholesky(covariances[j], reg)
+    return set_fitted(est, weights, means, covariances, prec_chol)
+
+
+def set_fitted(est, weights, means, covariances, precisions_cholesky, precisions=None):
+    """Store a mixture and its precisions' factors in the estimator ``est``, made
+    with its constructor: the fitted attributes of :func:`fitted_from_params` (all
+    arrays float64, used as given; ``precisions`` None: computed from the factors by
+    :func:`~sklearn_ihgmm._kernels.gaussian.precisions_of`). Returns ``est``."""
+    k, d = means.shape
     est.weights_ = weights
     est.means_ = means
     est.covariances_ = covariances
-    est.precisions_cholesky_ = prec_chol
-    est.precisions_ = np.einsum("kij,klj->kil", prec_chol, prec_chol)
+    est.precisions_cholesky_ = precisions_cholesky
+    est.precisions_ = precisions_of(precisions_cholesky) if precisions is None else precisions
     est.n_components_ = int(k)
     est.n_features_in_ = int(d)
     est.converged_ = True

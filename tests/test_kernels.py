@@ -11,10 +11,13 @@ from sklearn.mixture import GaussianMixture
 
 from sklearn_ihgmm._kernels.em import e_step, em_from_labels, m_step
 from sklearn_ihgmm._kernels.gaussian import (
+    gather_mixture,
     labelled_moments,
     log_gaussian_and_mahalanobis,
     mixture_log_prob,
     precision_cholesky,
+    precisions_cholesky,
+    precisions_of,
 )
 from sklearn_ihgmm._kernels.kmeans import init_kmeanspp, init_pca, two_means
 
@@ -32,6 +35,37 @@ def test_precision_cholesky_matches_scipy(rng, d):
     expected = linalg.solve_triangular(L, np.eye(d), lower=True).T
     np.testing.assert_allclose(U, expected, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(U @ U.T, np.linalg.inv(cov), rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("d", [1, 2, 3, 5])
+def test_precisions_are_the_inverse_covariances(rng, d):
+    covs = np.stack([random_spd(rng, d, scale) for scale in (1e-4, 1.0, 30.0)])
+    U = precisions_cholesky(covs.copy(), 1e-6)
+    P = precisions_of(U)
+    np.testing.assert_allclose(P, np.linalg.inv(covs), rtol=1e-8)
+    # each entry the sum of the factors' products in order, from 0 (plain Python)
+    for c, i, m in np.ndindex(P.shape):
+        s = 0.0
+        for j in range(d):
+            s += float(U[c, i, j]) * float(U[c, m, j])
+        assert P[c, i, m] == s
+
+
+def test_gather_mixture_is_numpy_fancy_indexing(rng):
+    covs = np.stack([random_spd(rng, 3, 0.01) for _ in range(20)])
+    masses, means = rng.uniform(1, 9, 20), rng.normal(size=(20, 3))
+    before = covs.copy()
+    rows = np.array([3, 0, 17, 17], dtype=np.int64)
+    m, w, mu, c, U, P = gather_mixture(rows, masses, means, covs, 1e-6)
+    np.testing.assert_array_equal(m, masses[rows])
+    np.testing.assert_array_equal(mu, means[rows])
+    np.testing.assert_array_equal(c, covs[rows])
+    np.testing.assert_array_equal(w, masses[rows] / (((0.0 + m[0]) + m[1]) + m[2] + m[3]))
+    np.testing.assert_array_equal(U, precisions_cholesky(covs[rows], 1e-6))
+    np.testing.assert_array_equal(P, precisions_of(U))
+    np.testing.assert_array_equal(covs, before)  # the given rows untouched
+    empty = gather_mixture(rows[:0], masses, means, covs, 1e-6)
+    assert [a.shape for a in empty] == [(0,), (0,), (0, 3), (0, 3, 3), (0, 3, 3), (0, 3, 3)]
 
 
 def test_precision_cholesky_repairs_singular_covariance():

@@ -161,6 +161,11 @@ def test_region_queries_index_the_surfaces(wall_map):
     np.testing.assert_array_equal(found, brute)
     part = wall_map.crop(lower, upper)
     np.testing.assert_array_equal(part.means_, wall_map.means_[brute])
+    np.testing.assert_array_equal(part.covariances_, wall_map.covariances_[brute])
+    np.testing.assert_array_equal(part.masses_, wall_map.masses_[brute])
+    np.testing.assert_array_equal(
+        part.precisions_cholesky_, wall_map.model_.precisions_cholesky_[brute]
+    )
     # in front (free space only), on the wall, in the middle, then far from everything
     pts = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 2.0], [0.0, 0.0, 1.0], [9.0, 9.0, 9.0]])
     indptr, indices = wall_map.components_near(pts, 0.2)

@@ -1,10 +1,14 @@
 """Region queries of a map (components_in_box, crop, components_near) against brute
 force, and their refusals."""
 
+import functools
+import operator
+
 import numpy as np
 import pytest
 
 from sklearn_ihgmm import IHGaussianMixture
+from sklearn_ihgmm._mixture import fitted_from_params
 from sklearn_ihgmm.maps import GaussianMixtureMap
 
 from .test_map_index import boxes_of, brute_box, brute_near, random_gaussians
@@ -58,6 +62,69 @@ def test_crop_is_the_components_in_the_box(rng, random_map):
     assert part.score_samples(means[rows[:3]]).shape == (3,)
     with pytest.raises(ValueError, match="no component"):
         random_map.crop(np.full(3, 40.0), np.full(3, 41.0))
+
+
+def _slow_crop(gmap, rows, cls=IHGaussianMixture):
+    """The crop as fitted_from_params builds it from the map's public rows, checked;
+    its weights are the masses over their total summed in order (check_mixture divides
+    them once more by their sum, one rounding away)."""
+    masses = gmap.masses_[rows]
+    weights = masses / functools.reduce(operator.add, masses.tolist(), 0.0)
+    model = fitted_from_params(cls, weights, gmap.means_[rows], gmap.covariances_[rows])
+    np.testing.assert_allclose(model.weights_, weights, rtol=1e-14)
+    model.weights_, model.masses_ = weights, masses
+    return model
+
+
+_FITTED = (
+    "weights_", "means_", "covariances_", "precisions_cholesky_", "precisions_",
+    "n_components_", "n_features_in_", "converged_", "n_iter_", "masses_",
+)  # fmt: skip
+
+
+def assert_same_estimator(got, ref):
+    assert type(got) is type(ref)
+    assert sorted(vars(got)) == sorted(vars(ref))  # no attribute more or less
+    for name in _FITTED:
+        a, b = getattr(got, name), getattr(ref, name)
+        assert type(a) is type(b), name
+        if isinstance(a, np.ndarray):
+            assert a.dtype == b.dtype and a.flags.c_contiguous, name
+        np.testing.assert_array_equal(a, b, err_msg=name)
+    assert got.get_params() == ref.get_params()
+
+
+@pytest.mark.parametrize("estimator", [None, IHGaussianMixture(reg_covar=1e-3)])
+def test_crop_is_the_fitted_mixture_of_its_rows(rng, random_map, estimator):
+    """crop builds its estimator without fitted_from_params' checks: the same
+    estimator, attribute for attribute and bit for bit, and a valid fitted one."""
+    from sklearn.base import clone
+    from sklearn.utils.validation import check_is_fitted
+
+    gmap = random_map.set_params(estimator=estimator)
+    means, covs = gmap.means_, gmap.covariances_
+    X = rng.uniform(-3, 3, (50, 3))
+    for lower, upper in _boxes(rng, gmap)[:-1] + [(np.full(3, -9.0), np.full(3, 9.0))]:
+        rows = brute_box(means, covs, lower, upper)
+        if rows.shape[0] == 0:
+            continue
+        part = gmap.crop(lower, upper)
+        ref = _slow_crop(gmap, rows)  # the class's defaults, as model_ (not estimator's)
+        assert_same_estimator(part, ref)
+        check_is_fitted(part)
+        np.testing.assert_array_equal(part.score_samples(X), ref.score_samples(X))
+        np.testing.assert_array_equal(part.predict(X), ref.predict(X))
+        assert clone(part).get_params() == ref.get_params()
+    np.testing.assert_array_equal(gmap.means_, means)  # the map's rows untouched
+
+
+def test_crop_of_a_2d_map_is_the_fitted_mixture_of_its_rows(rng):
+    means = rng.uniform(-3, 3, (50, 2))
+    covs = np.tile(np.eye(2) * 0.01, (50, 1, 1))
+    gmap = GaussianMixtureMap().add_components(rng.uniform(1, 5, 50), means, covs)
+    lo, hi = means - 0.3, means + 0.3
+    rows = np.flatnonzero(np.all((lo <= 1.0) & (hi >= 0.0), axis=1))
+    assert_same_estimator(gmap.crop([0.0, 0.0], [1.0, 1.0]), _slow_crop(gmap, rows))
 
 
 def test_a_crop_adds_to_another_map_with_its_masses(random_map):

@@ -231,6 +231,53 @@ def precisions_cholesky(covs, reg_covar):
 
 
 @njit
+def precisions_of(prec_chol):
+    """The precision matrices ``U U^T`` of the factors ``U`` (each entry summed over
+    the shared index in order, from 0)."""
+    k, d = prec_chol.shape[0], prec_chol.shape[1]
+    precs = np.empty((k, d, d))
+    for c in range(k):
+        for i in range(d):
+            for m in range(d):
+                s = 0.0
+                for j in range(d):
+                    s += prec_chol[c, i, j] * prec_chol[c, m, j]
+                precs[c, i, m] = s
+    return precs
+
+
+@njit
+def gather_mixture(rows, masses, means, covs, reg_covar):
+    """The mixture of the rows ``rows`` (at least one) of a map's arrays, in new
+    contiguous arrays: ``(masses, weights, means, covs, precisions_cholesky,
+    precisions)``.
+
+    ``weights`` are the masses over their total (summed in order, from 0); the
+    factors are :func:`precisions_cholesky`'s of the gathered covariances (the same
+    bits; those, never the given ones, are updated as there) and the precisions
+    :func:`precisions_of` them: one call for a region's whole mixture.
+    """
+    k, d = rows.shape[0], means.shape[1]
+    m = np.empty(k)
+    mu = np.empty((k, d))
+    cov = np.empty((k, d, d))
+    total = 0.0
+    for c in range(k):
+        r = rows[c]
+        m[c] = masses[r]
+        total += m[c]
+        for i in range(d):
+            mu[c, i] = means[r, i]
+            for j in range(d):
+                cov[c, i, j] = covs[r, i, j]
+    w = np.empty(k)
+    for c in range(k):
+        w[c] = m[c] / total
+    prec_chol = precisions_cholesky(cov, reg_covar)
+    return m, w, mu, cov, prec_chol, precisions_of(prec_chol)
+
+
+@njit
 def mean_and_covariance(X, reg_covar):
     """Maximum-likelihood mean and covariance (+ ``reg_covar`` I) of all rows."""
     n, d = X.shape

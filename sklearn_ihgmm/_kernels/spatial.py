@@ -27,6 +27,7 @@ components when its box spans more cells than there are components.
 import numpy as np
 
 from ._jit import njit
+from .gaussian import gather_mixture
 from .sort import argsort_stable
 
 CELL = 0.5  # side of a level-0 cell (metres)
@@ -274,6 +275,22 @@ def box_rows(keys, nxt, table, level_scale, level_count, means, covs, n, lo, hi)
                             i = nxt[i]
         side *= 2.0
     return _sorted(out, count)
+
+
+@njit
+def box_mixture(
+    keys, nxt, table, level_scale, level_count, masses, means, covs, kinds, kind, n, lo, hi, reg
+):
+    """The components of :func:`box_rows` whose ``kinds`` is ``kind``, gathered by
+    :func:`~sklearn_ihgmm._kernels.gaussian.gather_mixture` (with their precisions'
+    factors for ``reg_covar = reg``): one call for a region's mixture."""
+    rows = box_rows(keys, nxt, table, level_scale, level_count, means, covs, n, lo, hi)
+    count = 0
+    for q in range(rows.shape[0]):
+        if kinds[rows[q]] == kind:
+            rows[count] = rows[q]
+            count += 1
+    return gather_mixture(rows[:count], masses, means, covs, reg)
 
 
 @njit

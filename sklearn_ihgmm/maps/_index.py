@@ -94,6 +94,14 @@ class SpatialIndex:
         """Sorted indices of the components whose 3-sigma box meets [lower, upper]."""
         return _k.box_rows(*self._args(), means, covs, self.n, lower, upper)
 
+    def mixture(self, masses, means, covs, kinds, kind, lower, upper, reg_covar):
+        """The mixture of :meth:`box`'s components of kind ``kind``: ``(masses,
+        weights, means, covs, precisions_cholesky, precisions)``, new arrays (see
+        :func:`~sklearn_ihgmm._kernels.gaussian.gather_mixture`)."""
+        return _k.box_mixture(
+            *self._args(), masses, means, covs, kinds, kind, self.n, lower, upper, reg_covar
+        )
+
     def near(self, means, covs, points, radius):
         """CSR (indptr, indices): the components within ``radius`` of each point."""
         return _k.near_rows(*self._args(), means, covs, self.n, points, float(radius))

@@ -13,7 +13,8 @@ from sklearn.utils import metadata_routing
 
 from .._checks import check_mixture, validate_params_once
 from .._compat import HasMethods, Interval, StrOptions
-from .._mixture import fitted_from_params, transform_params
+from .._kernels.gaussian import gather_mixture
+from .._mixture import fitted_from_params, set_fitted, transform_params
 from .._wire import nbytes as _wire_nbytes
 from .._wire import to_bytes as _wire_to_bytes
 from ..camera import Intrinsics
@@ -480,12 +481,17 @@ class GaussianMixtureMap(BaseEstimator):
         [1]
         """
         self._check_started()
-        lower, upper = self._box(lower, upper)
+        return self._to_occupied(self._rows_in_box(*self._box(lower, upper)))
+
+    def _rows_in_box(self, lower, upper):
+        """Ascending indices into the state's rows of the occupied components whose
+        3-sigma box meets the box (its corners checked by :meth:`_box`)."""
         if self._means.shape[1] == 3:
             rows = self._spatial_index().box(self._means, self._covs, lower, upper)
-            return self._to_occupied(rows)
-        lo, hi = _three_sigma_boxes(self._means, self._covs)
-        return np.flatnonzero(np.all((lo <= upper) & (hi >= lower), axis=1))
+        else:
+            lo, hi = _three_sigma_boxes(self._means, self._covs)
+            rows = np.flatnonzero(np.all((lo <= upper) & (hi >= lower), axis=1))
+        return rows[self._kinds[rows] == OCCUPIED] if self._n_free else rows
 
     def crop(self, lower, upper):
         """The part of the map whose components meet a box, as a fitted mixture.
@@ -521,22 +527,31 @@ class GaussianMixtureMap(BaseEstimator):
         >>> part.masses_.tolist(), part.weights_.tolist()
         ([1.0, 3.0], [0.25, 0.75])
         """
-        rows = self.components_in_box(lower, upper)
-        if rows.shape[0] == 0:
-            raise ValueError(
-                f"The box from {np.asarray(lower, float).tolist()} to "
-                f"{np.asarray(upper, float).tolist()} meets no component of the map: "
-                "there is no mixture to crop (components_in_box is empty there)."
-            )
-        masses, means, covs = self.masses_[rows], self.means_[rows], self.covariances_[rows]
-        if self.weights == "surface":
-            weights = surface_weights(masses, means, covs, self._grid())
-        else:
-            weights = masses / masses.sum()
+        self._check_started()
+        lower, upper = self._box(lower, upper)
         from .._estimator import IHGaussianMixture
 
         cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
-        model = fitted_from_params(cls, weights, means, covs, checked=True)  # the map's rows
+        model = cls()
+        reg = float(getattr(model, "reg_covar", 1e-6))
+        # what fitted_from_params(cls, weights, means, covs) builds, without checking
+        # the map's own rows and the class's default parameters again: the query,
+        # the rows, their weights and precisions in one kernel call
+        state = self._masses, self._means, self._covs
+        if self._means.shape[1] == 3:
+            found = self._spatial_index().mixture(*state, self._kinds, OCCUPIED, lower, upper, reg)
+        else:
+            found = gather_mixture(self._rows_in_box(lower, upper), *state, reg)
+        masses, weights, means, covs, prec_chol, precs = found
+        if masses.shape[0] == 0:
+            raise ValueError(
+                f"The box from {lower.tolist()} to {upper.tolist()} meets no component "
+                "of the map: there is no mixture to crop (components_in_box is empty "
+                "there)."
+            )
+        if self.weights == "surface":
+            weights = surface_weights(masses, means, covs, self._grid())
+        set_fitted(model, weights, means, covs, prec_chol, precs)
         model.masses_ = masses
         return model
 
@@ -619,9 +634,11 @@ class GaussianMixtureMap(BaseEstimator):
     def _box(self, lower, upper):
         """The box's corners as float arrays, or a ValueError naming the bad one."""
         d = self._means.shape[1]
-        try:  # the common case in a few microseconds
+        try:  # the common case in a microsecond: Python floats, no numpy reduction
             lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
-            if lo.shape == hi.shape == (d,) and np.isfinite(hi - lo).all() and (lo <= hi).all():
+            if lo.shape == hi.shape == (d,) and all(
+                -np.inf < a <= b < np.inf for a, b in zip(lo.tolist(), hi.tolist())
+            ):
                 return np.ascontiguousarray(lo), np.ascontiguousarray(hi)
         except (TypeError, ValueError):
             pass
