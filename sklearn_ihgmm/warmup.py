@@ -17,8 +17,9 @@ types as real data:
     cell-count kernels of the hierarchy (the ``fit`` part, running at the same time, then
     loads them: the two parts share kernels, and each is compiled once);
 ``map``, ``render`` and ``float``
-    fusion; rendering and registration; float depth images (ROS ``32FC1``,
-    numpy) to points, and a transformer's separate ``fit`` then ``transform``.
+    fusion and a map's region queries; rendering (and the culling of a map's
+    view) and registration; float depth images (ROS ``32FC1``, numpy) to points,
+    and a transformer's separate ``fit`` then ``transform``.
     They call kernels of the first two, so they run after ``fit`` and ``depth``.
 
 The ``ihgmm`` commands that turn depth images into models call
@@ -305,17 +306,24 @@ def _map_part():
         fused.add(depth, pose=pose)
     centre = fused.means_[0]
     fused.crop(centre - 0.5, centre + 0.5)  # the region queries' kernels
+    fused.components_in_box(centre - 0.5, centre + 0.5)
     fused.components_near(centre, 0.5)
 
 
 def _render_part():
     from ._estimator import IHGaussianMixture
+    from ._kernels.render import meets_frustum
     from .registration import register
-    from .render import render_depth
+    from .render import _FRUSTUM_SLACK, _frustum, render_depth
 
     seq, camera = _sequence()
     model = IHGaussianMixture().fit(_points())
     render_depth(model, camera.fx, camera.fy, camera.cx, camera.cy, 32, 24, pose=seq.poses[0])
+    # the culling of a map's view, with the arrays render_depth gives it (the map's
+    # own query is the map part's)
+    view = (camera.fx, camera.fy, camera.cx, camera.cy, 32, 24)
+    _, normals, offsets = _frustum(seq.poses[0], view, 0.1, 5.0)
+    meets_frustum(model.means_, model.covariances_, normals, offsets, 3.0, _FRUSTUM_SLACK)
     _ = register(model, model).fitness  # computed when read: its kernel compiles last
 
 

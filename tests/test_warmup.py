@@ -303,3 +303,35 @@ def test_3d_points_compile_only_the_3d_code_of_the_splits(tmp_path):
         "_em_3d_two": 1,
         "_labelled_moments_3d": 1,
     }
+
+
+_RUN_PARTS = textwrap.dedent(
+    """
+    import json, sys
+    from sklearn_ihgmm.warmup import run_part
+    from sklearn_ihgmm._kernels import render, spatial
+
+    for part in sys.argv[1:]:
+        run_part(part)
+    kernels = {"render.meets_frustum": render.meets_frustum, "spatial.box_rows": spatial.box_rows,
+               "spatial.box_mixture": spatial.box_mixture, "spatial.near_rows": spatial.near_rows}
+    print(json.dumps({name: len(k.overloads) for name, k in kernels.items()}))
+    """
+)
+
+
+def test_the_map_and_render_parts_compile_the_queries_and_the_culling(tmp_path):
+    """What render_depth calls for a map's view (the frustum test) and the map's three
+    region queries are compiled (or loaded) by the warm-up's render and map parts; a
+    fresh process holds none of them before."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+
+    def loaded(*parts):
+        out = subprocess.run(
+            [sys.executable, "-c", _RUN_PARTS, *parts], env=env, capture_output=True, text=True
+        )
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    assert set(loaded().values()) == {0}
+    assert set(loaded("map", "render").values()) == {1}
