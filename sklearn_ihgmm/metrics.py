@@ -19,8 +19,15 @@ from numbers import Real
 import numpy as np
 
 from ._checks import mixture_arrays
-from ._kernels.gaussian import log_gaussian_and_mahalanobis, precision_cholesky
-from ._kernels.grid import SIGMA2, cell_ids_packed, point_cell_counts, union_cell_count
+from ._kernels.gaussian import precision_cholesky
+from ._kernels.grid import (
+    cell_ids_packed,
+    ellipsoid_box_covariances,
+    in_union,
+    in_union_of,
+    point_cell_counts,
+    union_cell_count,
+)
 
 __all__ = [
     "VoxelCounts",
@@ -80,14 +87,49 @@ def counts_from_cells(
     ``scratch`` and ``stamp`` are as for the kernel ``point_cell_counts``; by
     default a fresh scratch is made.
     """
-    if scratch is None:
-        scratch = np.full((2, centres.shape[0]), -1, dtype=np.int64)
-    n_cells, n_overlap, n_centre_in = point_cell_counts(
-        cell_ids, covered, centres, means, prec_chol, scratch, stamp
-    )
+    if means.shape[0] <= _EVERY_COMPONENT:
+        if scratch is None:
+            scratch = np.full((2, centres.shape[0]), -1, dtype=np.int64)
+        n_cells, n_overlap, n_centre_in = point_cell_counts(
+            cell_ids, covered, centres, means, prec_chol, scratch, stamp
+        )
+    else:  # the same counts, each centre tested against the components near it only
+        seen = np.unique(cell_ids)
+        n_cells, n_overlap = seen.shape[0], np.unique(cell_ids[covered]).shape[0]
+        n_centre_in = np.count_nonzero(in_ellipsoids(centres[seen], means, prec_chol))
     union, exact = union_cell_count(means, covariances, grid_size)
     model_only = max(union - n_centre_in, 0.0)
     return VoxelCounts(int(n_overlap), int(n_cells - n_overlap), model_only, bool(exact))
+
+
+#: Components up to which a point is tested against every one (above: through an index).
+_EVERY_COMPONENT = 64
+#: Points per block of the index's candidate lists (their memory).
+_BLOCK = 1 << 16
+
+
+def in_ellipsoids(P, means, prec_chol):
+    """Whether each point of ``P`` (n, 3) lies in some component's 3-sigma ellipsoid.
+
+    The Mahalanobis expression of the kernels, so the same answer as the minimum
+    over a points x components matrix, in memory of the points' size: with more
+    than ``_EVERY_COMPONENT`` components each point is tested only against those
+    whose ellipsoid's box holds it, found with a spatial index of the boxes, a
+    block of points at a time.
+    """
+    P = np.ascontiguousarray(P, dtype=np.float64)
+    if means.shape[0] <= _EVERY_COMPONENT:
+        return in_union(P, means, prec_chol)
+    from .maps._index import SpatialIndex
+
+    boxes = ellipsoid_box_covariances(means, prec_chol)
+    index = SpatialIndex.build(means, boxes, means.shape[0])
+    out = np.empty(P.shape[0], dtype=bool)
+    for start in range(0, P.shape[0], _BLOCK):
+        block = P[start : start + _BLOCK]
+        indptr, rows = index.near(means, boxes, block, 0.0)
+        out[start : start + _BLOCK] = in_union_of(block, indptr, rows, means, prec_chol)
+    return out
 
 
 def _components_and_precisions(model):
@@ -141,8 +183,7 @@ def voxel_counts(X, model, grid_size=0.1):
     """
     X, means, covs, prec = _validate_points(X, model, grid_size)
     cell_ids, centres = point_cells(X, grid_size)
-    _, maha = log_gaussian_and_mahalanobis(X, means, prec)
-    covered = maha.min(axis=1) <= SIGMA2
+    covered = in_ellipsoids(X, means, prec)
     return counts_from_cells(covered, cell_ids, centres, means, covs, prec, grid_size)
 
 

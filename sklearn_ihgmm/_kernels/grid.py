@@ -404,3 +404,88 @@ def cell_ids_packed(X, g):
                 centres[m, j] = (keys[i, j] + 0.5) * g
         ids[i] = m
     return ids, centres[: m + 1], True
+
+
+@njit
+def _inside(P, i, means, prec_chol, k):
+    """Whether point ``i`` of ``P`` lies in component ``k``'s 3-sigma ellipsoid: the
+    expression of ``log_gaussian_and_mahalanobis`` and :func:`point_cell_counts`."""
+    u, v, w = P[i, 0] - means[k, 0], P[i, 1] - means[k, 1], P[i, 2] - means[k, 2]
+    U = prec_chol
+    t0 = u * U[k, 0, 0]
+    t1 = u * U[k, 0, 1] + v * U[k, 1, 1]
+    t2 = u * U[k, 0, 2] + v * U[k, 1, 2] + w * U[k, 2, 2]
+    return t0 * t0 + t1 * t1 + t2 * t2 <= SIGMA2
+
+
+@njit
+def in_union(P, means, prec_chol):
+    """Whether each point of ``P`` (n, 3) lies in some 3-sigma ellipsoid, testing
+    every component until one holds it (memory: the answer)."""
+    n = P.shape[0]
+    out = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        out[i] = False
+        for k in range(means.shape[0]):
+            if _inside(P, i, means, prec_chol, k):
+                out[i] = True
+                break
+    return out
+
+
+@njit
+def in_union_of(P, indptr, rows, means, prec_chol):
+    """:func:`in_union`, testing for point ``i`` only the components
+    ``rows[indptr[i]:indptr[i + 1]]`` (CSR)."""
+    n = P.shape[0]
+    out = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        out[i] = False
+        for q in range(indptr[i], indptr[i + 1]):
+            if _inside(P, i, means, prec_chol, rows[q]):
+                out[i] = True
+                break
+    return out
+
+
+_BOX_SLACK = 1e-6  # relative widening of an ellipsoid's box: far above its rounding
+
+
+@njit
+def ellipsoid_box_covariances(means, prec_chol):
+    """Diagonal covariances whose 3-sigma boxes hold the 3-sigma ellipsoids of the
+    factors ``U`` (precision ``U U^T``), each widened by ``_BOX_SLACK``.
+
+    The ellipsoid ``||U^T (x - mu)||^2 <= 9`` reaches ``3 sqrt(C_aa)`` along axis
+    ``a``, ``C = (U U^T)^-1 = U^-T U^-1``: ``C_aa`` is the squared norm of column
+    ``a`` of ``U^-1``, found from ``U`` itself (not from the covariance it was
+    factored from), by back substitution. Its relative error is about the
+    condition number of ``U`` times the rounding unit, below ``1e-8`` for any
+    factor ``precision_cholesky`` accepts (its pivot floor bounds the condition of
+    the covariance near ``1e14``), and a point the Mahalanobis expression puts
+    inside lies within ``1e-10`` of the exact ellipsoid: the widened box holds
+    every point that :func:`_inside` accepts.
+    """
+    K = means.shape[0]
+    out = np.empty((K, 3, 3))
+    inv = np.empty((3, 3))
+    for k in range(K):
+        U = prec_chol[k]
+        for j in range(3):  # inv = U^-1, upper triangular, column by column
+            for i in range(3):
+                inv[i, j] = 0.0
+            inv[j, j] = 1.0 / U[j, j]
+            for i in range(j - 1, -1, -1):
+                s = 0.0
+                for m in range(i + 1, j + 1):
+                    s += U[i, m] * inv[m, j]
+                inv[i, j] = -s / U[i, i]
+        for a in range(3):
+            c = 0.0
+            for j in range(3):
+                c += inv[j, a] * inv[j, a]
+            ext = 3.0 * np.sqrt(c) * (1.0 + _BOX_SLACK) + 1e-12 * abs(means[k, a])
+            for b in range(3):
+                out[k, a, b] = 0.0
+            out[k, a, a] = (ext / 3.0) ** 2
+    return out
