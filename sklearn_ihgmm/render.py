@@ -292,19 +292,25 @@ def _visible_components(model, pose, camera, near, far, n_sigma):
     if rows.shape[0] == 0:
         return None
     # the weights as mixture_arrays and to_camera_frame normalise them (two, three times)
-    weights = np.asarray(model.weights_, dtype=np.float64)
-    if not (np.all(np.isfinite(weights)) and np.all(weights >= 0) and weights.sum() > 0):
-        raise ValueError(
-            "model is not a valid Gaussian mixture: its weights_ must be finite and "
-            "non-negative with a positive sum."
-        )
-    for _ in range(2 if pose is None else 3):
-        weights = weights / weights.sum()
+    rounds = 2 if pose is None else 3
+    drawn = getattr(model, "_drawn_weights", None)  # a map's: the drawn ones only
+    if drawn is not None:
+        weights = drawn(index[rows], rounds)
+    else:
+        weights = np.asarray(model.weights_, dtype=np.float64)
+        if not (np.all(np.isfinite(weights)) and np.all(weights >= 0) and weights.sum() > 0):
+            raise ValueError(
+                "model is not a valid Gaussian mixture: its weights_ must be finite and "
+                "non-negative with a positive sum."
+            )
+        for _ in range(rounds):
+            weights = weights / weights.sum()
+        weights = weights[index[rows]]
     uniform = np.full(rows.shape[0], 1.0 / rows.shape[0])  # checked, then not used
     _, means, covs = check_mixture(uniform, means[rows], covs[rows])
     if pose is not None:
         _, means, covs = to_camera_frame(uniform, means, covs, pose)
-    return weights[index[rows]], means, covs
+    return weights, means, covs
 
 
 # Turbo colour map (Mikhailov, Google AI blog 2019, Apache 2.0): its polynomial fit,

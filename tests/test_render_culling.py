@@ -193,3 +193,35 @@ def test_map_renders_as_its_model():
             render_depth(gmap, pose=pose, far=4.0, **cam),
             render_depth(gmap.model_, pose=pose, far=4.0, **cam),
         )
+
+
+@pytest.mark.parametrize("weights", ["mass", "surface"])
+def test_a_map_gives_the_weights_of_the_drawn_components_only(weights):
+    """The drawn components' weights from a map: those of normalising all of weights_
+    two or three times (the stand-in's, which reads weights_), bit for bit, without
+    reading weights_ (once the view's sums are kept for the map's version)."""
+    rng = np.random.default_rng(7)
+    pose = _pose(3, rng.uniform(-1, 1, 3))
+    w, m, c = _scattered(rng, 800, pose[:3, 3])
+    gmap = GaussianMixtureMap(weights=weights).add_components(w * 100.0, m, c)
+    stand_in = IndexedMixture(gmap.weights_, gmap.means_, gmap.covariances_)
+    for p in (pose, None):
+        got = _visible_components(gmap, p, CAMERA, 0.1, 4.0, 3.0)
+        ref = _visible_components(stand_in, p, CAMERA, 0.1, 4.0, 3.0)
+        for a, b in zip(got, ref):
+            np.testing.assert_array_equal(a, b)
+    calls = []
+    original = GaussianMixtureMap._weights
+    try:
+        GaussianMixtureMap._weights = lambda self: calls.append(1) or original(self)
+        _visible_components(gmap, pose, CAMERA, 0.1, 4.0, 3.0)
+        assert calls == []  # the same version: nothing of the map's size read again
+        gmap.add_components(w[:5] * 100.0, m[:5] + 50.0, c[:5])  # a new version
+        again = _visible_components(gmap, pose, CAMERA, 0.1, 4.0, 3.0)
+        assert calls == [1]
+    finally:
+        GaussianMixtureMap._weights = original
+    stand_in = IndexedMixture(gmap.weights_, gmap.means_, gmap.covariances_)
+    np.testing.assert_array_equal(
+        again[0], _visible_components(stand_in, pose, CAMERA, 0.1, 4.0, 3.0)[0]
+    )

@@ -631,6 +631,24 @@ class GaussianMixtureMap(BaseEstimator):
         indptr[1:] = np.cumsum([f.shape[0] for f in found])
         return indptr, np.concatenate(found).astype(np.int64)
 
+    def _drawn_weights(self, rows, rounds):
+        """``weights_[rows]`` divided ``rounds`` times by the sum of the whole vector,
+        as ``rounds`` normalisations of all of ``weights_`` would give them (the same
+        bits): the sums are kept per version, so a view costs what it draws."""
+        key = (self._version, self.weights, self._grid() if self.weights == "surface" else None)
+        cached = getattr(self, "_weight_sums", None)
+        if cached is None or cached[0] != key or len(cached[2]) < rounds:
+            first = weights = self._weights()
+            sums = []
+            for _ in range(rounds):
+                sums.append(weights.sum())
+                weights = weights / sums[-1]
+            self._weight_sums = cached = (key, first, sums)
+        weights = cached[1][rows]
+        for total in cached[2][:rounds]:
+            weights = weights / total
+        return weights
+
     def _box(self, lower, upper):
         """The box's corners as float arrays, or a ValueError naming the bad one."""
         d = self._means.shape[1]
@@ -1119,6 +1137,7 @@ class GaussianMixtureMap(BaseEstimator):
         state.pop("_buffers", None)  # the views pickle as arrays of their rows only
         state.pop("_occupancy", None)  # rebuilt on first use
         state.pop("_rank", None)
+        state.pop("_weight_sums", None)
         if state.get("_index") is not None:
             state["_index"] = state["_index"].trimmed()
         return state
