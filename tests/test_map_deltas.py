@@ -123,3 +123,42 @@ def test_delta_arguments(sender_and_deltas):
         sender.delta(4)
     with pytest.raises(TypeError, match="bytes-like"):
         sender.apply_delta("not bytes")
+
+
+def test_a_delta_applies_in_place_as_the_whole_state_rebuilt(sender_and_deltas, monkeypatch):
+    """A delta that removes nothing and adds ids after the map's is applied in the
+    time of its size (rows written, digest patched); the result is the map rebuilt
+    from the whole state, its index and its digests, also after the next add."""
+    sender, deltas = sender_and_deltas
+    calls = []
+    in_place = GaussianMixtureMap._apply_in_place
+
+    def spy(self, f):
+        calls.append(in_place(self, f))
+        return calls[-1]
+
+    monkeypatch.setattr(GaussianMixtureMap, "_apply_in_place", spy)
+    fast = GaussianMixtureMap(merge="nearest").apply_delta(deltas[0])
+    fast.components_in_box(np.full(3, -9.0), np.full(3, 9.0))  # the index, kept up to date
+    for blob in deltas[1:]:
+        fast.apply_delta(blob)
+    assert calls == [False, True, True, True]  # the first one starts an empty map
+    monkeypatch.setattr(GaussianMixtureMap, "_apply_in_place", lambda self, f: False)
+    whole = GaussianMixtureMap(merge="nearest")
+    for blob in deltas:
+        whole.apply_delta(blob)
+    for gmap in (fast, whole):
+        same_state(gmap, sender)
+        assert gmap._digests == sender._digests
+        assert gmap._digest_state.crcs == sender._digest_state.crcs
+        np.testing.assert_array_equal(gmap._kinds, sender._kinds)
+        assert gmap._n_free == sender._n_free and gmap._next_id == sender._next_id
+    lower, upper = sender.means_.min(axis=0), sender.means_.mean(axis=0)
+    np.testing.assert_array_equal(
+        fast.components_in_box(lower, upper), sender.components_in_box(lower, upper)
+    )
+    frame = frames(np.random.default_rng(3), 1)[0]
+    for gmap in (fast, whole, sender):
+        gmap.add(frame)
+    assert fast._digests == whole._digests == sender._digests
+    same_state(fast, sender)
