@@ -27,6 +27,7 @@ Run from the repository root::
     PYTHONPATH=$PWD python benchmarks/bench_map_scale.py [--sizes 1000 10000 100000 1000000]
         [--repeats 30] [--fusion-sequences] [-o benchmarks/results/map_scale.json]
 
+``--queries-only`` builds the maps and times the region queries only.
 ``--fusion-sequences`` also builds the maps of every sequence and candidate of
 ``bench_fusion.py`` three ways (indexed, unindexed, the baseline package) and compares
 their arrays and digests bit for bit (``--sizes 0``: only that).
@@ -280,6 +281,11 @@ def main(argv=None):
         "--baseline-max", type=int, default=100000, help="largest map the baseline adds to"
     )
     parser.add_argument(
+        "--queries-only",
+        action="store_true",
+        help="only the maps, their memory and the region queries (no adds, no baseline)",
+    )
+    parser.add_argument(
         "--fusion-sequences",
         action="store_true",
         help="also compare the maps of bench_fusion.py's sequences bit for bit",
@@ -292,7 +298,7 @@ def main(argv=None):
         return 1
     from sklearn_ihgmm.maps import GaussianMixtureMap
 
-    Base = load_baseline(args.baseline) if args.baseline else None
+    Base = load_baseline(args.baseline) if args.baseline and not args.queries_only else None
     model = frame_model(data)
     result = dict(
         cpu=_common.cpu_model(),
@@ -328,7 +334,8 @@ def main(argv=None):
             baselines[n_target] = build(Base, model, n_target)[0]
         result["sizes"][str(n_target)] = row
     # add into maps of every size, interleaved (the index only: the ratios of the issue)
-    for seen, key in ((False, "add_new_place_ms"), (True, "add_seen_place_ms")):
+    adds = ((False, "add_new_place_ms"), (True, "add_seen_place_ms"))
+    for seen, key in () if args.queries_only else adds:
         times = {n: [] for n in sizes}
         for r in range(args.repeats):
             for n in sizes:
@@ -354,16 +361,17 @@ def main(argv=None):
     baselines.clear()
     for n in sizes:
         row = result["sizes"][str(n)]
-        row["candidate_search_ms"] = candidate_search(
-            maps[n], model, places(1, first_place[n] + 3 * args.repeats)[0], args.repeats
-        )
+        if not args.queries_only:
+            row["candidate_search_ms"] = candidate_search(
+                maps[n], model, places(1, first_place[n] + 3 * args.repeats)[0], args.repeats
+            )
         row["region_queries_us"] = region_queries(maps[n], args.queries)
         row["after"] = load()
         print(n, json.dumps(row), file=sys.stderr, flush=True)
     if args.fusion_sequences:
         result["fusion_sequences_bit_for_bit"] = fusion_sequences(data, Base)
     rows = result["sizes"]
-    if rows:
+    if rows and not args.queries_only:
         first = rows[str(sizes[0])]
         result["add_ratio_to_smallest"] = {
             key: {k: v[key] / first[key] for k, v in rows.items()}
