@@ -4,6 +4,7 @@ Which Gaussians merge is decided by the rules of :mod:`sklearn_ihgmm.maps._merge
 the deltas' bytes are :mod:`sklearn_ihgmm.maps._delta`.
 """
 
+import copy
 from numbers import Integral, Real
 
 import numpy as np
@@ -14,7 +15,8 @@ from sklearn.utils import metadata_routing
 from .. import _wire
 from .._checks import check_mixture, validate_params_once
 from .._compat import HasMethods, Interval, StrOptions
-from .._mixture import fitted_from_params, transform_params
+from .._kernels.gaussian import gather_mixture
+from .._mixture import fitted_from_params, set_fitted, transform_params
 from ..camera import Intrinsics
 from . import _delta
 from ._digest import StateDigest
@@ -565,12 +567,17 @@ class GaussianMixtureMap(BaseEstimator):
         [1]
         """
         self._check_started()
-        lower, upper = self._box(lower, upper)
+        return self._to_occupied(self._rows_in_box(*self._box(lower, upper)))
+
+    def _rows_in_box(self, lower, upper):
+        """Ascending indices into the state's rows of the occupied components whose
+        3-sigma box meets the box (its corners checked by :meth:`_box`)."""
         if self._means.shape[1] == 3:
             rows = self._spatial_index().box(self._means, self._covs, lower, upper)
-            return self._to_occupied(rows)
-        lo, hi = _three_sigma_boxes(self._means, self._covs)
-        return np.flatnonzero(np.all((lo <= upper) & (hi >= lower), axis=1))
+        else:
+            lo, hi = _three_sigma_boxes(self._means, self._covs)
+            rows = np.flatnonzero(np.all((lo <= upper) & (hi >= lower), axis=1))
+        return rows[self._kinds[rows] == OCCUPIED] if self._n_free else rows
 
     def crop(self, lower, upper):
         """The part of the map whose components meet a box, as a fitted mixture.
@@ -606,22 +613,31 @@ class GaussianMixtureMap(BaseEstimator):
         >>> part.masses_.tolist(), part.weights_.tolist()
         ([1.0, 3.0], [0.25, 0.75])
         """
-        rows = self.components_in_box(lower, upper)
-        if rows.shape[0] == 0:
-            raise ValueError(
-                f"The box from {np.asarray(lower, float).tolist()} to "
-                f"{np.asarray(upper, float).tolist()} meets no component of the map: "
-                "there is no mixture to crop (components_in_box is empty there)."
-            )
-        masses, means, covs = self.masses_[rows], self.means_[rows], self.covariances_[rows]
-        if self.weights == "surface":
-            weights = surface_weights(masses, means, covs, self._grid())
-        else:
-            weights = masses / masses.sum()
+        self._check_started()
+        lower, upper = self._box(lower, upper)
         from .._estimator import IHGaussianMixture
 
         cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
-        model = fitted_from_params(cls, weights, means, covs, checked=True)  # the map's rows
+        model = cls()
+        reg = float(getattr(model, "reg_covar", 1e-6))
+        # what fitted_from_params(cls, weights, means, covs) builds, without checking
+        # the map's own rows and the class's default parameters again: the query,
+        # the rows, their weights and precisions in one kernel call
+        state = self._masses, self._means, self._covs
+        if self._means.shape[1] == 3:
+            found = self._spatial_index().mixture(*state, self._kinds, OCCUPIED, lower, upper, reg)
+        else:
+            found = gather_mixture(self._rows_in_box(lower, upper), *state, reg)
+        masses, weights, means, covs, prec_chol, precs = found
+        if masses.shape[0] == 0:
+            raise ValueError(
+                f"The box from {lower.tolist()} to {upper.tolist()} meets no component "
+                "of the map: there is no mixture to crop (components_in_box is empty "
+                "there)."
+            )
+        if self.weights == "surface":
+            weights = surface_weights(masses, means, covs, self._grid())
+        set_fitted(model, weights, means, covs, prec_chol, precs)
         model.masses_ = masses
         return model
 
@@ -701,12 +717,32 @@ class GaussianMixtureMap(BaseEstimator):
         indptr[1:] = np.cumsum([f.shape[0] for f in found])
         return indptr, np.concatenate(found).astype(np.int64)
 
+    def _drawn_weights(self, rows, rounds):
+        """``weights_[rows]`` divided ``rounds`` times by the sum of the whole vector,
+        as ``rounds`` normalisations of all of ``weights_`` would give them (the same
+        bits): the sums are kept per version, so a view costs what it draws."""
+        key = (self._version, self.weights, self._grid() if self.weights == "surface" else None)
+        cached = getattr(self, "_weight_sums", None)
+        if cached is None or cached[0] != key or len(cached[2]) < rounds:
+            first = weights = self._weights()
+            sums = []
+            for _ in range(rounds):
+                sums.append(weights.sum())
+                weights = weights / sums[-1]
+            self._weight_sums = cached = (key, first, sums)
+        weights = cached[1][rows]
+        for total in cached[2][:rounds]:
+            weights = weights / total
+        return weights
+
     def _box(self, lower, upper):
         """The box's corners as float arrays, or a ValueError naming the bad one."""
         d = self._means.shape[1]
-        try:  # the common case in a few microseconds
+        try:  # the common case in a microsecond: Python floats, no numpy reduction
             lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
-            if lo.shape == hi.shape == (d,) and np.isfinite(hi - lo).all() and (lo <= hi).all():
+            if lo.shape == hi.shape == (d,) and all(
+                -np.inf < a <= b < np.inf for a, b in zip(lo.tolist(), hi.tolist())
+            ):
                 return np.ascontiguousarray(lo), np.ascontiguousarray(hi)
         except (TypeError, ValueError):
             pass
@@ -837,6 +873,66 @@ class GaussianMixtureMap(BaseEstimator):
         d = f["d"]
         if hasattr(self, "_masses") and self._means.shape[1] != d:
             raise ValueError(f"Map delta has {d} features; the map has {self._means.shape[1]}.")
+        if not self._apply_in_place(f):
+            self._apply_whole(f)
+        self._next_id = max(self._next_id, int(self._ids[-1]) + 1)
+        self._version = f["new_version"]
+        self._n_frames, self._n_merged = f["n_frames"], f["n_merged"]
+        self._frame_mass_total = f["mass_total"]
+        self._digests[self._version] = self._digest()
+        self._model = self._surface = None
+        return self
+
+    def _apply_in_place(self, f):
+        """Apply a decoded delta in time of its size: it removes nothing and its new
+        ids come after the map's (so its new rows append, in order). Its rows are
+        written, the digest patched (:class:`StateDigest`, the full hash's bits) and
+        compared; True once committed. False, the map unchanged, for any other delta
+        or any that the checks of :meth:`_apply_whole` may refuse: that one then
+        applies it or refuses it with its message, as for every delta before."""
+        n = self._masses.shape[0] if hasattr(self, "_masses") else 0
+        if not n or f["removed"].shape[0]:
+            return False
+        ids = f["ids"]
+        pos = np.searchsorted(self._ids, ids)
+        known = (pos < n) & (self._ids[np.minimum(pos, n - 1)] == ids)
+        rows, fresh = pos[known], np.flatnonzero(~known)
+        if fresh.shape[0] and ids[fresh].min() <= self._ids[-1]:
+            return False
+        if np.any((self._kinds[rows] == FREE) != f["free"][known]):
+            return False
+        fresh = fresh[np.argsort(ids[fresh], kind="stable")]
+        saved = (self._masses[rows], self._means[rows], self._covs[rows])
+        digest = copy.deepcopy(self._digest_state)
+        self._masses[rows] = f["masses"][known]
+        self._means[rows] = f["means"][known]
+        self._covs[rows] = f["covariances"][known]
+        self._append_rows(
+            f["masses"][fresh],
+            f["means"][fresh],
+            f["covariances"][fresh],
+            ids[fresh],
+            np.full(fresh.shape[0], f["new_version"]),
+            np.where(f["free"][fresh], FREE, OCCUPIED).astype(np.uint8),
+        )
+        digest.update(rows, saved, self._ids, *self._state())
+        if digest.value(f["n_frames"], f["n_merged"], f["mass_total"]) != f["new_digest"]:
+            self._masses[rows], self._means[rows], self._covs[rows] = saved
+            for name in _ROWS:
+                setattr(self, name, self._buffers[name][:n])
+            return False
+        self._changed[rows] = f["new_version"]
+        self._n_free += int(np.count_nonzero(f["free"][fresh]))
+        self._digest_state = digest
+        if self._index is not None:
+            self._index.move(self._means, self._covs, rows)
+            self._index.extend(self._means, self._covs, self._masses.shape[0])
+        return True
+
+    def _apply_whole(self, f):
+        """Apply a decoded delta by rebuilding the state (removals, any ids), or
+        refuse it, the map unchanged."""
+        d = f["d"]
         state = (
             (self._ids, self._masses, self._means, self._covs, self._changed, self._kinds)
             if hasattr(self, "_masses")
@@ -849,7 +945,7 @@ class GaussianMixtureMap(BaseEstimator):
                 np.zeros(0, np.uint8),
             )
         )
-        ids, masses, means, covs, changed, free, new_digest = _delta.apply(f, *state)
+        ids, masses, means, covs, changed, free, _ = _delta.apply(f, *state)
         # every check passed: commit
         if not hasattr(self, "_masses"):
             self._reset_state(d)
@@ -865,13 +961,6 @@ class GaussianMixtureMap(BaseEstimator):
             self._index = index
         for i in f["removed"]:
             self._removed[int(i)] = f["new_version"]
-        self._next_id = max(self._next_id, int(ids.max()) + 1)
-        self._version = f["new_version"]
-        self._n_frames, self._n_merged = f["n_frames"], f["n_merged"]
-        self._frame_mass_total = f["mass_total"]
-        self._digests[self._version] = new_digest
-        self._model = self._surface = None
-        return self
 
     # ------------------------------------------------------------------ add
     def add(self, model_or_depth, pose=None, *, intrinsics=None, n_points=None, free_space=None):
@@ -1187,6 +1276,7 @@ class GaussianMixtureMap(BaseEstimator):
         state.pop("_buffers", None)  # the views pickle as arrays of their rows only
         state.pop("_occupancy", None)  # rebuilt on first use
         state.pop("_rank", None)
+        state.pop("_weight_sums", None)
         if state.get("_index") is not None:
             state["_index"] = state["_index"].trimmed()
         return state
