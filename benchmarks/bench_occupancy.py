@@ -7,7 +7,9 @@ probability, the share of occupied samples called free (p < 0.2), the share of f
 samples called free; bytes on the wire (ours: the float32 records of the occupied and
 the free map; OctoMap: ``.bt``), bytes in memory, build time per frame, query time.
 On the synthetic room the same samples are also labelled from the mesh (the test
-frames rendered without noise): the true occupancy along those rays.
+frames rendered without noise): the true occupancy along those rays. The shared
+ICL-NUIM and Redwood folders (5 frames each: 4 built, 1 scored) get the same protocol
+through the package's folder reader (the harness's own reader takes TUM's layout only).
 
 The labels, the split and OctoMap's maps are ``../shared/tools/occupancy_harness.py``'s
 own (imported, not copied), so this script gives the harness's figures; ``build`` is
@@ -45,13 +47,15 @@ from sklearn_ihgmm.maps.free_space import free_space_gaussians  # noqa: E402
 from sklearn_ihgmm.maps.occupancy import GaussianOccupancy  # noqa: E402
 
 #: Free space as the map receives it; the map's own defaults for the surfaces.
-FREE = dict(margin=0.1, tolerance=0.02, tile=80, weight=2.0)
+FREE = dict(margin=0.03, tolerance=0.02, tile=80, weight=2.5, near_surface=0.25, near_tile=160)
 #: Free space fused across frames: GMMap's nearest rule, Hellinger 0.97.
 FREE_MERGE = 0.97
+#: GMMap's slabs: one Gaussian per image tile and depth slab, length-weighted, no layer.
+SLABS = dict(tolerance=None, weighting="length", tile=160, near_surface=None)
 VARIANTS = {
     "fused": dict(free=FREE, fuse_frames=True),
-    "slabs": dict(free=dict(tolerance=None, weighting="length", tile=160), fuse_frames=False),
-    "slabs+map": dict(free=dict(tolerance=None, weighting="length", tile=160), fuse_frames=True),
+    "slabs": dict(free=dict(SLABS), fuse_frames=False),
+    "slabs+map": dict(free=dict(SLABS), fuse_frames=True),
     # the free space inside the surfaces' map: add(..., free_space=FREE), the map's rules
     "in-map": dict(free=FREE, in_map=True),
 }
@@ -236,6 +240,23 @@ def compare(H, frames, variants, n_eval, truth_frames=None):
     return rows
 
 
+def folder_frames(path):
+    """A posed RGB-D folder of any layout the package reads, as harness tuples."""
+    from sklearn_ihgmm._rgbd_folders import read_rgbd_folder
+
+    folder = read_rgbd_folder(path)
+    c = folder.camera
+    intr = dict(fx=c.fx, fy=c.fy, cx=c.cx, cy=c.cy, depth_scale=c.depth_scale)
+    return [(np.asarray(f.depth, dtype=np.uint16), dict(intr), f.pose) for f in folder.frames]
+
+
+#: The other shared folders: (result key, folder, title).
+FOLDERS = [
+    ("icl_nuim", "synthetic_iclnuim_slambook2", "ICL-NUIM living room (rendered, noise-free)"),
+    ("redwood", "synthetic_redwood_livingroom1_open3d", "Redwood living room (simulated noise)"),
+]
+
+
 def synthetic_room(n_frames):
     """The synthetic room's frames as harness tuples, and its test frames without noise."""
     from sklearn_ihgmm.datasets import make_depth_sequence, render_depth_image
@@ -391,6 +412,9 @@ def main(argv=None):
             frames = H.read_tum(str(data / "tum_fr1_xyz"))
             result["free_space_cost"] = free_space_cost(frames[:6] if a.quick else frames)
             result["tum"] = compare(H, frames, a.variants, n_eval)
+            for key, name, title in [] if a.quick else FOLDERS:
+                print(f"\n{title}", flush=True)
+                result[key] = compare(H, folder_frames(data / name), ["fused"], n_eval)
         if not a.quick:
             print("\nsynthetic room", flush=True)
             frames, clean = synthetic_room(a.room_frames)

@@ -19,7 +19,7 @@ def test_one_ray_segment_length_weighting_matches_uniform_points_on_it(rng):
     # one pixel at depth 3 m, slabs [0, 1) and [1, 10): segments z in [0, 1] and [1, 3]
     masses, means, covs = free_space_gaussians(
         [[3.0]], ONE_RAY, stride=1, slabs=[0.0, 1.0, 10.0], tolerance=None,
-        weighting="length", margin=0.0, weight=1.0,
+        weighting="length", margin=0.0, weight=1.0, near_surface=None,
     )  # fmt: skip
     assert masses.shape == (2,)
     for k, (z0, z1) in enumerate([(0.0, 1.0), (1.0, 3.0)]):
@@ -35,7 +35,7 @@ def test_one_pixel_frustum_volume_weighting_matches_uniform_points_in_it(rng):
     stride, z0, z1 = 3, 1.0, 2.5
     masses, means, covs = free_space_gaussians(
         [[z1]], ONE_RAY, stride=stride, slabs=[0.0, z0, 10.0], tolerance=None,
-        voxel_size=1.0, margin=0.0, weight=1.0,
+        voxel_size=1.0, margin=0.0, weight=1.0, near_surface=None,
     )  # fmt: skip
     fx, fy, cx, cy = ONE_RAY.fx, ONE_RAY.fy, ONE_RAY.cx, ONE_RAY.cy
     # the frustum of pixel (0, 0) standing for a stride x stride block, z in [z0, z1]:
@@ -65,8 +65,9 @@ def _brute_force_free_voxels(z, cam, size, deepest):
     return P[P[:, 2] < z[v, u]]
 
 
+@pytest.mark.parametrize("near_surface", [None, 0.25])
 @pytest.mark.parametrize("stride, rel", [(1, 0.02), (3, 0.05)])
-def test_synthetic_frame_matches_brute_force_free_voxels(stride, rel):
+def test_synthetic_frame_matches_brute_force_free_voxels(stride, rel, near_surface):
     # a wall at 2.5 m with a box at 1.2 m in front of it and a hole with no return
     cam = Intrinsics(fx=60.0, fy=60.0, cx=39.5, cy=29.5, depth_scale=1.0)
     z = np.full((60, 80), 2.5)
@@ -75,8 +76,9 @@ def test_synthetic_frame_matches_brute_force_free_voxels(stride, rel):
     size = 0.02
     free = _brute_force_free_voxels(z, cam, size, 2.6)
     masses, means, covs = free_space_gaussians(
-        z, cam, stride=stride, tile=20, voxel_size=size, margin=0.0, weight=1.0
-    )
+        z, cam, stride=stride, tile=20, voxel_size=size, margin=0.0, weight=1.0,
+        near_surface=near_surface, near_tile=40,
+    )  # fmt: skip
     total = masses.sum()
     mean = masses @ means / total
     scatter = np.einsum("k,kij->ij", masses, covs + means[:, :, None] * means[:, None, :])
@@ -87,6 +89,33 @@ def test_synthetic_frame_matches_brute_force_free_voxels(stride, rel):
     np.testing.assert_allclose(mean, ref_mean, atol=0.5 * rel)
     np.testing.assert_allclose(cov, ref_cov, atol=0.5 * rel * np.abs(ref_cov).max())
     assert len(masses) < 40  # fused: far fewer than the 12 tiles x 4 slabs
+
+
+def test_near_surface_layer_is_the_last_part_of_each_ray(rng):
+    # one pixel at 3 m, margin 0.1, layer 0.5: slab [0, 1) carries z in [0, 1], slab
+    # [1, 10) z in [1, 2.4], the layer z in [2.4, 2.9] (uniform points on each segment)
+    margin, near = 0.1, 0.5
+    masses, means, covs = free_space_gaussians(
+        [[3.0]], ONE_RAY, stride=1, slabs=[0.0, 1.0, 10.0], tolerance=None,
+        weighting="length", margin=margin, weight=1.0, near_surface=near,
+    )  # fmt: skip
+    segments = [(0.0, 1.0), (1.0, 3.0 - margin - near), (3.0 - margin - near, 3.0 - margin)]
+    assert masses.shape == (3,)
+    for k, (z0, z1) in enumerate(segments):
+        assert masses[k] == pytest.approx(np.linalg.norm(D) * (z1 - z0), rel=1e-12)
+        mean, cov = _mc_moments(rng.uniform(z0, z1, 400_000)[:, None] * D)
+        np.testing.assert_allclose(means[k], mean, atol=3e-3 * (z1 - z0))
+        np.testing.assert_allclose(covs[k], cov, atol=1e-5 + 3e-3 * (z1 - z0) ** 2)
+    # a ray shorter than the layer is all layer; no return carves no layer
+    masses, means, _ = free_space_gaussians(
+        [[0.4]], ONE_RAY, stride=1, weighting="length", margin=margin, weight=1.0,
+        near_surface=near, no_return_depth=1.0,
+    )  # fmt: skip
+    assert masses.shape == (1,) and masses[0] == pytest.approx(0.3 * np.linalg.norm(D))
+    masses, _, _ = free_space_gaussians(
+        [[0.0]], ONE_RAY, stride=1, slabs=[0.0, 10.0], near_surface=near, no_return_depth=1.0
+    )
+    assert masses.shape == (1,)  # the slab only
 
 
 def test_no_return_carves_only_up_to_the_given_depth():
@@ -119,6 +148,8 @@ def test_slab_edges_grow_with_depth():
         ({"depth": np.zeros((2, 2, 3))}, "colour image"),
         ({"stride": 0}, "stride must be an integer >= 1"),
         ({"margin": -1.0}, "margin"),
+        ({"near_surface": -0.1}, "near_surface"),
+        ({"near_tile": 0}, "near_tile must be an integer >= 1"),
         ({"no_return_depth": np.nan}, "no_return_depth"),
         ({"weighting": "area"}, "weighting must be one of"),
         ({"slabs": [0.5, 1.0]}, "slabs must be a 1-D array of increasing depths starting at 0"),

@@ -39,6 +39,39 @@ def test_occupancy_matches_the_formula_over_every_component(rng):
     assert np.any(ref == 0.5) and np.all(occ.occupancy(X)[ref == 0.5] == 0.5)
 
 
+def test_thin_surfaces_are_taken_min_thickness_thick_and_free_space_as_given(rng):
+    from scipy.spatial.transform import Rotation
+
+    n, t = 40, 0.02
+    R = Rotation.random(n, random_state=1).as_matrix()
+    sd = rng.uniform(0.05, 0.3, (n, 3))
+    sd[:, 0] = rng.choice([1e-4, 5e-3, 0.05], n)  # a few thinner than t, some not
+    covs = np.einsum("kij,kj,klj->kil", R, sd**2, R)
+    means = rng.uniform(-1, 1, (n, 3))
+    masses = rng.uniform(1, 50, n)
+    free = rng.uniform(size=n) < 0.4
+    # the reference: occupied ones rebuilt from their axes, each at least t
+    thick = np.einsum("kij,kj,klj->kil", R, np.maximum(sd, t) ** 2, R)
+    ref_covs = np.where(free[:, None, None], covs, thick)
+    X = rng.uniform(-1.5, 1.5, (4000, 3))
+    occ = GaussianOccupancy(masses, means, covs, free, min_thickness=t)
+    ref = _brute_occupancy(masses, means, ref_covs, free, X, 1.0, 3.0)
+    np.testing.assert_allclose(occ.occupancy(X), ref, rtol=1e-9, atol=1e-12)
+    as_given = GaussianOccupancy(masses, means, covs, free, min_thickness=0)
+    ref0 = _brute_occupancy(masses, means, covs, free, X, 1.0, 3.0)
+    np.testing.assert_allclose(as_given.occupancy(X), ref0, rtol=1e-9, atol=1e-12)
+
+
+def test_a_wall_a_millimetre_thin_still_holds_the_next_view_a_centimetre_off():
+    # a 2 m wall at z = 2 m (400 points) fitted 1 mm thin, free space in front to 1.97 m
+    wall = np.diag([0.5**2, 0.5**2, 0.001**2])
+    slab = np.diag([0.5**2, 0.5**2, (1.9 / np.sqrt(12)) ** 2])
+    args = ([400.0, 2.5e3 * 1.9], [[0, 0, 2.0], [0, 0, 1.02]], [wall, slab], [False, True])
+    seen_again = [[0.0, 0.0, 1.99]]  # the wall in the next frame, 1 cm nearer
+    assert GaussianOccupancy(*args).classify(seen_again)[0] == 1
+    assert GaussianOccupancy(*args, min_thickness=0).classify(seen_again)[0] == 0
+
+
 def test_classify_uses_the_thresholds(rng):
     masses, means, covs, free = _random_map(rng)
     occ = GaussianOccupancy(masses, means, covs, free)
@@ -170,6 +203,8 @@ def test_bad_components_are_refused():
         GaussianOccupancy([-1.0], [[0, 0, 0]], [np.eye(3)], [False])
     with pytest.raises(ValueError, match="prior"):
         GaussianOccupancy([1.0], [[0, 0, 0]], [np.eye(3)], [False], prior=0.0)
+    with pytest.raises(ValueError, match="min_thickness"):
+        GaussianOccupancy([1.0], [[0, 0, 0]], [np.eye(3)], [False], min_thickness=-0.01)
 
 
 def test_to_octomap_keeps_free_and_occupied_and_leaves_unknown_out(tmp_path, rng):

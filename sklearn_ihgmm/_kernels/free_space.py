@@ -13,7 +13,8 @@ in closed form, with ``I_m = (z1^(m+1) - z0^(m+1)) / (m + 1)``:
   ``c = |d|``, ``W = c I_0``, ``S = c d I_1``, ``J = c d d^T I_2``.
 
 :func:`accumulate_free_space` adds every pixel's segments into the cells of an image
-tile by depth slab grid; :func:`merge_cells` fuses neighbouring cells greedily while
+tile by depth slab grid (and the last part of each, if asked, into a near-surface layer
+of coarser tiles); :func:`merge_cells` fuses neighbouring cells greedily while
 the merged Gaussian stays as compact as its parts (see its docstring).
 """
 
@@ -23,9 +24,45 @@ from ._jit import njit
 
 
 @njit
+def _add_segment(W, S, J, t, j, z0, z1, c, dx, dy, spread_x, spread_y, volume):
+    """Add the raw moments of the ray ``(dx, dy, 1)`` between depths ``z0 < z1`` to cell
+    ``(t, j)`` (the upper triangle of ``J``)."""
+    # I_m = (z1^(m+1) - z0^(m+1)) / (m + 1) for m = k, k + 1, k + 2
+    a2, b2 = z0 * z0, z1 * z1
+    a3, b3 = a2 * z0, b2 * z1
+    if volume:  # k = 2
+        i0 = (b3 - a3) / 3.0
+        i1 = (b3 * z1 - a3 * z0) / 4.0
+        i2 = (b3 * b2 - a3 * a2) / 5.0
+    else:  # k = 0
+        i0 = z1 - z0
+        i1 = (b2 - a2) / 2.0
+        i2 = (b3 - a3) / 3.0
+    W[t, j] += c * i0
+    S[t, j, 0] += c * dx * i1
+    S[t, j, 1] += c * dy * i1
+    S[t, j, 2] += c * i1
+    J[t, j, 0, 0] += c * (dx * dx + spread_x) * i2
+    J[t, j, 1, 1] += c * (dy * dy + spread_y) * i2
+    J[t, j, 2, 2] += c * i2
+    J[t, j, 0, 1] += c * dx * dy * i2
+    J[t, j, 0, 2] += c * dx * i2
+    J[t, j, 1, 2] += c * dy * i2
+
+
+@njit
+def _symmetrise(J):
+    for t in range(J.shape[0]):
+        for j in range(J.shape[1]):
+            J[t, j, 1, 0] = J[t, j, 0, 1]
+            J[t, j, 2, 0] = J[t, j, 0, 2]
+            J[t, j, 2, 1] = J[t, j, 1, 2]
+
+
+@njit
 def accumulate_free_space(
     depth, fx, fy, cx, cy, stride, offset_v, offset_u, tile, n_u, edges, no_return_depth,
-    margin, volume, W, S, J,
+    margin, volume, W, S, J, near_surface, near_tile, near_n_u, near_W, near_S, near_J,
 ):  # fmt: skip
     """Add the free segments of every pixel of ``depth`` into ``W, S, J`` (zeroed).
 
@@ -37,6 +74,11 @@ def accumulate_free_space(
     tile ``t = (v // tile) * n_u + u // tile`` of the image (``n_u`` tiles a row) and
     slab ``j``; ``W``
     (n_tiles, n_slabs), ``S`` (.., 3), ``J`` (.., 3, 3).
+
+    If ``near_surface > 0``, the last ``near_surface`` metres of each return's free
+    segment go to the near-surface layer instead: cell ``(t, 0)`` of ``near_W``
+    (n_near_tiles, 1), ``near_S``, ``near_J``, tiles of side ``near_tile``
+    (``near_n_u`` a row).
     """
     h, w = depth.shape
     n_slabs = edges.shape[0] - 1
@@ -54,39 +96,23 @@ def accumulate_free_space(
             u = offset_u + col * stride
             dx = (u - cx) / fx
             c = c_volume if volume else np.sqrt(dx * dx + dy * dy + 1.0)
+            if z > 0.0 and near_surface > 0.0:
+                split = max(end - near_surface, 0.0)
+                t = (v // near_tile) * near_n_u + u // near_tile
+                _add_segment(
+                    near_W, near_S, near_J, t, 0, split, end, c, dx, dy, spread_x, spread_y,
+                    volume,
+                )  # fmt: skip
+                end = split
             t = (v // tile) * n_u + u // tile
             for j in range(n_slabs):
                 z0 = edges[j]
                 if z0 >= end:
                     break
                 z1 = min(edges[j + 1], end)
-                # I_m = (z1^(m+1) - z0^(m+1)) / (m + 1) for m = k, k + 1, k + 2
-                a1, b1 = z0, z1
-                a2, b2 = z0 * z0, z1 * z1
-                a3, b3 = a2 * z0, b2 * z1
-                if volume:  # k = 2
-                    i0 = (b3 - a3) / 3.0
-                    i1 = (b3 * z1 - a3 * z0) / 4.0
-                    i2 = (b3 * b2 - a3 * a2) / 5.0
-                else:  # k = 0
-                    i0 = b1 - a1
-                    i1 = (b2 - a2) / 2.0
-                    i2 = (b3 - a3) / 3.0
-                W[t, j] += c * i0
-                S[t, j, 0] += c * dx * i1
-                S[t, j, 1] += c * dy * i1
-                S[t, j, 2] += c * i1
-                J[t, j, 0, 0] += c * (dx * dx + spread_x) * i2
-                J[t, j, 1, 1] += c * (dy * dy + spread_y) * i2
-                J[t, j, 2, 2] += c * i2
-                J[t, j, 0, 1] += c * dx * dy * i2
-                J[t, j, 0, 2] += c * dx * i2
-                J[t, j, 1, 2] += c * dy * i2
-    for t in range(W.shape[0]):
-        for j in range(n_slabs):
-            J[t, j, 1, 0] = J[t, j, 0, 1]
-            J[t, j, 2, 0] = J[t, j, 0, 2]
-            J[t, j, 2, 1] = J[t, j, 1, 2]
+                _add_segment(W, S, J, t, j, z0, z1, c, dx, dy, spread_x, spread_y, volume)
+    _symmetrise(J)
+    _symmetrise(near_J)
 
 
 @njit

@@ -8,6 +8,15 @@ merged Gaussian's spread, ``sqrt(det Sigma)``, at most ``1 + tolerance`` times t
 of its parts'), so that a wall seen square on is a handful of Gaussians, not one per
 tile and slab.
 
+Near surfaces
+-------------
+A Gaussian that stands for a long slab of free space thins out towards the slab's ends,
+and its tail reaches past them: measured, the free space a few centimetres in front of
+a surface was then called unknown. So the last ``near_surface`` metres of each return's
+free segment (ending ``margin`` before the surface) go to a layer of their own, summed
+per ``near_tile`` image tile and fused the same way: thin Gaussians that follow the
+surfaces, dense up to them and short-tailed beyond.
+
 Weighting
 ---------
 ``"volume"`` (default): each pixel stands for its frustum, so the free space is
@@ -20,13 +29,13 @@ Pixels with no return (0) and beyond ``max_depth`` are not evidence of free spac
 carve it only up to ``no_return_depth`` if given (default: not at all).
 """
 
+from functools import lru_cache
 from numbers import Integral
 
 import numpy as np
 
 from .._checks import check_real, check_rigid_pose, kernel_array
 from .._kernels.free_space import accumulate_free_space, merge_cells
-from .._mixture import transform_params
 from ..camera import Intrinsics
 from ..depth import _check_depth_image
 
@@ -79,7 +88,7 @@ def free_space_gaussians(
     min_depth=0.0,
     max_depth=None,
     no_return_depth=None,
-    margin=0.1,
+    margin=0.03,
     stride=4,
     tile=80,
     slabs=None,
@@ -87,7 +96,9 @@ def free_space_gaussians(
     tolerance=0.02,
     max_extent=1.0,
     voxel_size=0.1,
-    weight=2.0,
+    weight=2.5,
+    near_surface=0.25,
+    near_tile=160,
 ):
     """Free-space Gaussians of one depth image.
 
@@ -106,7 +117,7 @@ def free_space_gaussians(
     no_return_depth : float or None, default=None
         Depth (metres) up to which pixels with no return (or beyond ``max_depth``)
         carve free space; None: they carve none.
-    margin : float, default=0.1
+    margin : float, default=0.03
         Free space stops this much (metres of depth) before each measured surface,
         where the depth noise and the surface Gaussians live.
     stride : int, default=4
@@ -125,10 +136,16 @@ def free_space_gaussians(
         Largest standard deviation of a merged Gaussian along x, y or z, metres.
     voxel_size : float, default=0.1
         Masses of ``"volume"`` weighting are volumes in cubes of this side.
-    weight : float, default=2.0
+    weight : float, default=2.5
         Mass per cube (``"volume"``) or per metre of ray (``"length"``): how much a
         cube of free space counts against a point of surface. The defaults are the
         measured trade-off of the user guide's "Occupancy" page.
+    near_surface : float or None, default=0.25
+        Length (metres) of the near-surface layer: the last part of each return's
+        free segment, summarised per ``near_tile`` tile (see the module docstring);
+        None or 0: none, all free space in the slabs.
+    near_tile : int, default=160
+        Side of the near-surface layer's image tiles, pixels.
 
     Returns
     -------
@@ -158,10 +175,12 @@ def free_space_gaussians(
     max_extent = check_real(max_extent, "max_extent (metres)", positive=True)
     voxel_size = check_real(voxel_size, "voxel_size (metres)", positive=True)
     weight = check_real(weight, "weight", positive=True)
+    near = check_real(near_surface, "near_surface (metres)", nonnegative=True, allow_none=True)
+    near_tile = _check_int(near_tile, "near_tile", 1)
     if weighting not in _WEIGHTINGS:
         raise ValueError(f"weighting must be one of {_WEIGHTINGS}; got {weighting!r}.")
     if pose is not None:
-        check_rigid_pose(pose)
+        R, t = check_rigid_pose(pose)
 
     h, w = arr.shape
     # each ray is the middle pixel of its stride x stride block (of the image, if smaller)
@@ -186,24 +205,36 @@ def free_space_gaussians(
     W = np.zeros((n_tiles, n_slabs))
     S = np.zeros((n_tiles, n_slabs, 3))
     J = np.zeros((n_tiles, n_slabs, 3, 3))
+    near_n_u = (w + near_tile - 1) // near_tile
+    n_near = ((h + near_tile - 1) // near_tile) * near_n_u if near else 1
+    near_W, near_S, near_J = (np.zeros((n_near, 1, *shape)) for shape in ((), (3,), (3, 3)))
     accumulate_free_space(
         np.ascontiguousarray(z), cam.fx, cam.fy, cam.cx, cam.cy, stride, off_v, off_u, tile,
         (w + tile - 1) // tile, edges,
         reach or 0.0, margin, weighting == "volume", W, S, J,
+        near or 0.0, near_tile, near_n_u, near_W, near_S, near_J,
     )  # fmt: skip
     W, S, J = W.reshape(-1), S.reshape(-1, 3), J.reshape(-1, 3, 3)
+    near_W, near_S, near_J = near_W.reshape(-1), near_S.reshape(-1, 3), near_J.reshape(-1, 3, 3)
     if tolerance is not None:
         merge_cells(W, S, J, _cell_pairs(h, w, tile, n_slabs), tolerance, max_extent)
+        if near:
+            pairs = _cell_pairs(h, w, near_tile, 1)
+            merge_cells(near_W, near_S, near_J, pairs, tolerance, max_extent)
+    W, S, J = (np.concatenate(a) for a in ((W, near_W), (S, near_S), (J, near_J)))
     keep = W > 0
     masses, means, covs = _moments(W[keep], S[keep], J[keep])
     masses = masses * (weight / voxel_size**3 if weighting == "volume" else weight)
     if pose is not None and masses.size:
-        _, means, covs = transform_params(masses / masses.sum(), means, covs, pose)
+        means = means @ R.T + t  # the moved Gaussians (as _mixture.transform_params)
+        covs = np.einsum("ij,kjl,ml->kim", R, covs, R)
+        covs = 0.5 * (covs + covs.transpose(0, 2, 1))
     return masses, means, covs
 
 
+@lru_cache(maxsize=64)
 def _cell_pairs(h, w, tile, n_slabs):
-    """Neighbouring cells (tile by slab grid, row-major tiles): (p, 2) int64."""
+    """Neighbouring cells (tile by slab grid, row-major tiles): (p, 2) int64, read-only."""
     n_v, n_u = (h + tile - 1) // tile, (w + tile - 1) // tile
     cell = np.arange(n_v * n_u * n_slabs).reshape(n_v, n_u, n_slabs)
     pairs = [
@@ -211,7 +242,9 @@ def _cell_pairs(h, w, tile, n_slabs):
         np.c_[cell[:, 1:].ravel(), cell[:, :-1].ravel()],
         np.c_[cell[:, :, 1:].ravel(), cell[:, :, :-1].ravel()],
     ]
-    return np.ascontiguousarray(np.vstack(pairs), dtype=np.int64)
+    out = np.ascontiguousarray(np.vstack(pairs), dtype=np.int64)
+    out.flags.writeable = False  # shared between calls
+    return out
 
 
 _MIN_VARIANCE = 1e-6  # (1 mm)^2: a cell of one ray (length weighting) is a line

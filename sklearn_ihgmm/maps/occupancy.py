@@ -9,6 +9,11 @@ GMMap does (Li, Karaman and Sze, T-RO 2024):
 an occupied and 0 for a free component, ``prior`` the weight of "unknown" (mass per
 cubic metre). Each component reaches only the points within ``reach`` standard
 deviations (Mahalanobis distance), so a point no component reaches is exactly 0.5.
+Occupied components are taken at least ``min_thickness`` thick (their covariance's
+eigenvalues floored at its square): a surface fitted to one sweep of noise-free or
+filtered points can be a millimetre thin, and the next view of it, a centimetre off
+with the depth noise and the pose error, would then fall outside it, in the free
+space in front.
 The components' boxes are listed in a uniform grid, so a query visits only the few
 that can reach it (at least a million points per second on one thread at 10^5
 components: ``benchmarks/bench_occupancy.py``).
@@ -43,6 +48,10 @@ class GaussianOccupancy:
         Weight of "unknown" (mass per cubic metre), positive.
     reach : float, default=3.0
         Mahalanobis distance beyond which a component counts for nothing.
+    min_thickness : float, default=0.02
+        Smallest standard deviation (metres) of an occupied component along any axis;
+        0 takes them as given. The default is the measured trade-off of the user
+        guide's "Occupancy" page.
 
     Examples
     --------
@@ -57,7 +66,9 @@ class GaussianOccupancy:
     True
     """
 
-    def __init__(self, masses, means, covariances, free, *, prior=1.0, reach=3.0):
+    def __init__(
+        self, masses, means, covariances, free, *, prior=1.0, reach=3.0, min_thickness=0.02
+    ):
         masses = np.array(masses, dtype=np.float64).reshape(-1)
         K = masses.shape[0]
         means = np.array(means, dtype=np.float64).reshape(K, 3)
@@ -69,6 +80,7 @@ class GaussianOccupancy:
             raise ValueError("means and covariances must be finite.")
         self.prior = check_real(prior, "prior (weight of unknown)", positive=True)
         self.reach = check_real(reach, "reach (Mahalanobis distance)", positive=True)
+        self.min_thickness = check_real(min_thickness, "min_thickness (metres)", nonnegative=True)
         covs = 0.5 * (covs + covs.transpose(0, 2, 1))
         try:
             chol = np.linalg.cholesky(covs) if K else np.zeros((0, 3, 3))
@@ -76,6 +88,10 @@ class GaussianOccupancy:
             chol = np.full((K, 3, 3), np.nan)
         if not np.all(np.isfinite(chol)) or np.any(np.diagonal(chol, axis1=1, axis2=2) <= 0):
             raise ValueError("covariances must be positive definite.")
+        if self.min_thickness > 0 and np.any(~free):  # the surfaces as the queries see them
+            covs = covs.copy()
+            covs[~free] = _thickened(covs[~free], self.min_thickness)
+            chol = np.linalg.cholesky(covs)
         self.masses, self.means, self.covariances, self.free = masses, means, covs, free
         half = np.sqrt(np.diagonal(covs, axis1=1, axis2=2)) * self.reach
         self._origin, self._cell, self._dims, order = _grid(means, half)
@@ -326,6 +342,16 @@ def _grid(means, half):
     key = np.floor((means - origin) / cell).astype(np.int64)
     order = np.lexsort((key[:, 2], key[:, 1], key[:, 0]))
     return kernel_array(origin), cell, dims, order
+
+
+def _thickened(covs, thickness):
+    """Covariances with their eigenvalues at least ``thickness ** 2`` (only if below)."""
+    vals, vecs = np.linalg.eigh(covs)
+    thin = vals[:, 0] < thickness * thickness
+    out = covs.copy()
+    v, e = np.maximum(vals[thin], thickness * thickness), vecs[thin]
+    out[thin] = np.einsum("kij,kj,klj->kil", e, v, e)
+    return 0.5 * (out + out.transpose(0, 2, 1))
 
 
 def _check_thresholds(free_below, occupied_above):
