@@ -29,7 +29,13 @@ from ._checks import check_mixture, check_rigid_pose
 from ._compat import check_parameters
 from ._kernels.gaussian import precision_cholesky, precisions_cholesky
 
-__all__ = ["check_mixture", "fitted_from_params", "transform_params", "to_camera_frame"]
+__all__ = [
+    "check_mixture",
+    "fitted_from_params",
+    "floor_eigenvalues",
+    "transform_params",
+    "to_camera_frame",
+]
 
 
 def fitted_from_params(
@@ -160,3 +166,44 @@ def to_camera_frame(weights, means, covariances, pose):
     inverse[:3, :3] = R.T
     inverse[:3, 3] = -R.T @ t
     return transform_params(weights, means, covariances, inverse)
+
+
+def floor_eigenvalues(covariances, min_variance):
+    """Covariances whose eigenvalues are all at least ``min_variance``.
+
+    A matrix already above the floor is returned as given (bit for bit); one below is
+    rebuilt from its eigenvectors with its eigenvalues raised to the floor.
+
+    Parameters
+    ----------
+    covariances : ndarray of shape (n, d, d)
+        Symmetric.
+    min_variance : float
+        Positive.
+
+    Returns
+    -------
+    covariances : ndarray of shape (n, d, d)
+        A new array, symmetric to the last bit where rebuilt.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm._mixture import floor_eigenvalues
+    >>> c = floor_eigenvalues(np.array([np.diag([1.0, 1e-8]), np.eye(2)]), 1e-4)
+    >>> np.diag(c[0]).tolist(), np.diag(c[1]).tolist()
+    ([1.0, 0.0001], [1.0, 1.0])
+    """
+    out = np.array(covariances, dtype=np.float64)
+    if out.shape[0] == 0:
+        return out
+    try:  # all above the floor: the shifted matrices are positive definite (fast path)
+        np.linalg.cholesky(out - min_variance * np.eye(out.shape[-1]))
+        return out
+    except np.linalg.LinAlgError:
+        pass
+    thin = np.linalg.eigvalsh(out)[:, 0] <= min_variance
+    vals, vecs = np.linalg.eigh(out[thin])
+    rebuilt = np.einsum("kij,kj,klj->kil", vecs, np.maximum(vals, min_variance), vecs)
+    out[thin] = 0.5 * (rebuilt + rebuilt.transpose(0, 2, 1))
+    return out

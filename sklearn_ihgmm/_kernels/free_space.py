@@ -185,18 +185,13 @@ def merge_cells(w, s, jm, pairs, tolerance, max_extent):
         vol[i] = _spread(w[i], s, jm, i, -1, scratch) if w[i] > 0.0 else 0.0
     max_var = max_extent * max_extent
     ratio = np.empty(n_pairs)
+    limit = 1.0 + tolerance
+    best, lowest = -1, limit  # the last pair of the lowest ratio, if at most the limit
     for p in range(n_pairs):
         ratio[p] = _pair_ratio(w, s, jm, vol, pairs[p, 0], pairs[p, 1], max_var, scratch)
-    limit = 1.0 + tolerance
-    while True:
-        best = -1
-        lowest = limit
-        for p in range(n_pairs):
-            if ratio[p] <= lowest:
-                lowest = ratio[p]
-                best = p
-        if best < 0:
-            break
+        if ratio[p] <= lowest:
+            best, lowest = p, ratio[p]
+    while best >= 0:
         a = root[pairs[best, 0]]
         b = root[pairs[best, 1]]
         w[a] += w[b]
@@ -209,9 +204,12 @@ def merge_cells(w, s, jm, pairs, tolerance, max_extent):
             if root[i] == b:
                 root[i] = a
         vol[a] = _spread(w[a], s, jm, a, -1, scratch)
+        best, lowest = -1, limit  # one pass: the grown region's pairs, and the next merge
         for p in range(n_pairs):
             ra = root[pairs[p, 0]]
             rb = root[pairs[p, 1]]
             if ra == a or rb == a:
                 ratio[p] = _pair_ratio(w, s, jm, vol, ra, rb, max_var, scratch)
+            if ratio[p] <= lowest:
+                best, lowest = p, ratio[p]
     return root

@@ -36,6 +36,7 @@ import numpy as np
 
 from .._checks import check_real, check_rigid_pose, kernel_array
 from .._kernels.free_space import accumulate_free_space, merge_cells
+from .._mixture import floor_eigenvalues
 from ..camera import Intrinsics
 from ..depth import _check_depth_image
 
@@ -255,7 +256,4 @@ def _moments(W, S, J):
     means = S / W[:, None]
     covs = J / W[:, None, None] - means[:, :, None] * means[:, None, :]
     covs = 0.5 * (covs + covs.transpose(0, 2, 1))
-    vals, vecs = np.linalg.eigh(covs)
-    vals = np.maximum(vals, _MIN_VARIANCE)
-    covs = np.einsum("kij,kj,klj->kil", vecs, vals, vecs)
-    return W.copy(), means, 0.5 * (covs + covs.transpose(0, 2, 1))
+    return W.copy(), means, floor_eigenvalues(covs, _MIN_VARIANCE)

@@ -23,6 +23,7 @@ import numpy as np
 
 from .._checks import check_points, check_real, kernel_array
 from .._kernels.occupancy import grid_items, march
+from .._mixture import floor_eigenvalues
 
 __all__ = ["GaussianOccupancy"]
 
@@ -90,7 +91,7 @@ class GaussianOccupancy:
             raise ValueError("covariances must be positive definite.")
         if self.min_thickness > 0 and np.any(~free):  # the surfaces as the queries see them
             covs = covs.copy()
-            covs[~free] = _thickened(covs[~free], self.min_thickness)
+            covs[~free] = floor_eigenvalues(covs[~free], self.min_thickness**2)
             chol = np.linalg.cholesky(covs)
         self.masses, self.means, self.covariances, self.free = masses, means, covs, free
         half = np.sqrt(np.diagonal(covs, axis1=1, axis2=2)) * self.reach
@@ -342,16 +343,6 @@ def _grid(means, half):
     key = np.floor((means - origin) / cell).astype(np.int64)
     order = np.lexsort((key[:, 2], key[:, 1], key[:, 0]))
     return kernel_array(origin), cell, dims, order
-
-
-def _thickened(covs, thickness):
-    """Covariances with their eigenvalues at least ``thickness ** 2`` (only if below)."""
-    vals, vecs = np.linalg.eigh(covs)
-    thin = vals[:, 0] < thickness * thickness
-    out = covs.copy()
-    v, e = np.maximum(vals[thin], thickness * thickness), vecs[thin]
-    out[thin] = np.einsum("kij,kj,klj->kil", e, v, e)
-    return 0.5 * (out + out.transpose(0, 2, 1))
 
 
 def _check_thresholds(free_below, occupied_above):
