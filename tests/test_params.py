@@ -10,7 +10,7 @@ from sklearn.mixture import GaussianMixture
 from sklearn_ihgmm import IHGaussianMixture
 from sklearn_ihgmm._checks import check_mixture as validate_params
 from sklearn_ihgmm._checks import check_rigid_pose
-from sklearn_ihgmm._mixture import fitted_from_params, transform_params
+from sklearn_ihgmm._mixture import fitted_from_params, floor_eigenvalues, transform_params
 
 
 def mixture(rng, k=4, d=3):
@@ -200,3 +200,18 @@ def test_to_camera_frame_inverts_the_pose(rng):
     _, m2, c2 = to_camera_frame(*world, pose)
     np.testing.assert_allclose(m2, m, atol=1e-12)
     np.testing.assert_allclose(c2, c, atol=1e-12)
+
+
+def test_floor_eigenvalues_raises_only_the_thin_axes_and_keeps_the_rest_as_given():
+    rng = np.random.default_rng(3)
+    R = Rotation.random(30, random_state=3).as_matrix()
+    lam = rng.uniform(0.01, 1.0, (30, 3))
+    lam[::3, 0] = 1e-9  # every third one thin along one axis
+    covs = np.einsum("kij,kj,klj->kil", R, lam, R)
+    out = floor_eigenvalues(covs, 1e-4)
+    ref = np.einsum("kij,kj,klj->kil", R, np.maximum(lam, 1e-4), R)
+    np.testing.assert_allclose(out, ref, atol=1e-12)
+    thick = np.arange(30) % 3 != 0
+    np.testing.assert_array_equal(out[thick], covs[thick])  # bit for bit
+    np.testing.assert_array_equal(floor_eigenvalues(covs[thick], 1e-4), covs[thick])
+    assert floor_eigenvalues(np.zeros((0, 3, 3)), 1.0).shape == (0, 3, 3)
