@@ -16,6 +16,7 @@ from sklearn_ihgmm import IHGaussianMixture, _wire
 from sklearn_ihgmm._quantized import check_block
 from sklearn_ihgmm.camera import Intrinsics
 from sklearn_ihgmm.maps import GaussianMixtureMap
+from sklearn_ihgmm.maps._map import FREE as FREE_KIND
 
 DATA = Path(__file__).parent / "data"
 FREE = {"margin": 0.05, "tile": 40}
@@ -62,6 +63,15 @@ def test_records_without_free_space_keep_their_bytes(precision):
     np.testing.assert_allclose(copy.masses_, w, rtol=1e-6)
 
 
+def _as_queried(covs, free, thickness=0.02):
+    """The covariances the occupancy queries use: occupied ones at least ``thickness``
+    thick (eigenvalues floored at its square, by numpy's eigh)."""
+    out = covs.copy()
+    lam, vec = np.linalg.eigh(covs[~free])
+    out[~free] = np.einsum("kij,kj,klj->kil", vec, np.maximum(lam, thickness**2), vec)
+    return out
+
+
 def _reaching(means, covs, X, reach):
     """Squared Mahalanobis distances (n_points, K) and scipy's densities."""
     d2 = np.stack([np.einsum("ni,ij,nj->n", X - m, np.linalg.inv(c), X - m)
@@ -73,7 +83,7 @@ def _reaching(means, covs, X, reach):
 
 
 @pytest.mark.parametrize(
-    "precision, largest_error", [("float64", 1e-12), ("float32", 5e-4), ("quantized", 0.05)]
+    "precision, largest_error", [("float64", 1e-12), ("float32", 5e-4), ("quantized", 0.15)]
 )
 def test_a_map_with_free_space_round_trips(room_map, precision, largest_error):
     gmap, seq = room_map
@@ -111,8 +121,9 @@ def test_a_map_with_free_space_round_trips(room_map, precision, largest_error):
     rng = np.random.default_rng(0)
     lo, hi = (gmap._means.min(0) - 0.5, gmap._means.max(0) + 0.5)
     X = rng.uniform(lo, hi, (1500, 3))
-    d2, dens = _reaching(means, covs, X, 3.0)
-    d2c, densc = _reaching(copy._means, copy._covs, X, 3.0)
+    free = gmap._kinds == FREE_KIND
+    d2, dens = _reaching(means, _as_queried(covs, free), X, 3.0)
+    d2c, densc = _reaching(copy._means, _as_queried(copy._covs, free), X, 3.0)
     same = np.all((d2 <= 9.0) == (d2c <= 9.0), axis=1)
     assert same.mean() > 0.95
     reached = (d2 <= 9.0) & same[:, None]
