@@ -103,7 +103,7 @@ def run(args):
     intrinsics = _default_intrinsics(args.width, args.height)  # make_depth_sequence's
     cam = dict(intrinsics, width=args.width, height=args.height)
     transformer = DepthMapTransformer(**intrinsics, depth_scale=1000.0)
-    gmap = GaussianMixtureMap()
+    gmap = GaussianMixtureMap(absorb=args.absorb)
     rss_start = peak_rss_mib()
     times = {"render": [], "fit": [], "add": []}  # wall clock
     cpu = {"render": [], "fit": [], "add": []}  # this process's CPU time
@@ -172,6 +172,7 @@ def run(args):
             speed=args.speed,
             seed=args.seed,
             free_path=args.free_path,
+            absorb=args.absorb,
             lap_m=lap,
             frames_per_lap=frames_per_lap,
             map_has_index=hasattr(gmap, "components_in_box"),
@@ -211,6 +212,13 @@ def main(argv=None):
         action="store_true",
         help="let the tour go on (later laps pan with other phases) instead of repeating "
         "the first lap's poses",
+    )
+    parser.add_argument(
+        "--absorb",
+        type=lambda v: None if v == "none" else float(v),
+        default=3.0,
+        help="GaussianMixtureMap(absorb=...): radius of the absorption test in standard "
+        "deviations, or 'none'",
     )
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)

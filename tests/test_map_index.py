@@ -219,6 +219,8 @@ def random_frames(rng, n_frames=8, k=40):
         dict(merge="nearest", merge_threshold=0.0),
         dict(merge="criterion"),
         dict(merge="criterion", merge_threshold=0.99),
+        dict(merge="criterion", absorb=None),
+        dict(merge="criterion", absorb=5.0),
     ],
 )
 def test_indexed_add_is_the_unindexed_add(rng, kwargs):

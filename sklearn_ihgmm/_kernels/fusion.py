@@ -746,3 +746,102 @@ def merge_pairs(
             map_covs[t] = C
             target[j] = t
     return -1
+
+
+@njit
+def absorb_covered(
+    map_masses, map_means, map_covs, masses, means, covs, cand_new, cand_map, target, patterns, r2
+):
+    """The absorption test of ``merge="criterion"``: each new component still unmerged
+    (``target[j] < 0``) whose proxy points all lie within the Mahalanobis radius
+    ``sqrt(r2)`` of one of its candidate map components is absorbed into them.
+
+    The proxies (``patterns[n, :n]``, ``n`` its mass rounded, ``max(4, d + 1)`` to ``PROXY_PAIR``)
+    go each to the candidate nearest to it in that candidate's own metric (the
+    nearest candidate first on ties), and each candidate merges its share (the
+    proxies' count over ``n`` of the mass, their mean and scatter) by moment
+    matching, in place. The shares' moments sum to the new component's, so the map's
+    total mass, mean and scatter are what appending it would give. ``target[j]``
+    becomes the candidate of the largest share (the nearest on ties). The pairs are
+    ``pairs_within``'s, sorted by new component, nearest first.
+    """
+    d = means.shape[1]
+    n_pairs = cand_new.shape[0]
+    cap = patterns.shape[1]
+    X = np.empty((cap, d))
+    owner = np.empty(cap, dtype=np.int64)
+    z = np.empty(d)
+    p = 0
+    while p < n_pairs:
+        j = cand_new[p]
+        q = p
+        while q < n_pairs and cand_new[q] == j:
+            q += 1
+        k = q - p
+        if target[j] < 0:
+            n = min(cap, max(4, d + 1, int(masses[j] + 0.5)))
+            L = np.linalg.cholesky(covs[j])
+            for i in range(n):  # the proxies: mean + L u
+                for a in range(d):
+                    s = means[j, a]
+                    for b in range(a + 1):
+                        s += L[a, b] * patterns[n, i, b]
+                    X[i, a] = s
+            best = np.full(n, np.inf)
+            for c in range(k):  # each proxy's nearest candidate, in the candidate's metric
+                t = cand_map[p + c]
+                Lt = np.linalg.cholesky(map_covs[t])
+                for i in range(n):
+                    m2 = 0.0  # |Lt^-1 (x - mu_t)|^2 by forward substitution
+                    for a in range(d):
+                        s = X[i, a] - map_means[t, a]
+                        for b in range(a):
+                            s -= Lt[a, b] * z[b]
+                        z[a] = s / Lt[a, a]
+                        m2 += z[a] * z[a]
+                    if m2 < best[i]:
+                        best[i], owner[i] = m2, c
+            covered = True
+            for i in range(n):
+                covered = covered and best[i] <= r2
+            if covered:
+                largest, most = -1, 0
+                for c in range(k):
+                    count = 0
+                    mu = np.zeros(d)
+                    for i in range(n):
+                        if owner[i] == c:
+                            count += 1
+                            for a in range(d):
+                                mu[a] += X[i, a]
+                    if count == 0:
+                        continue
+                    for a in range(d):
+                        mu[a] /= count
+                    scatter = np.zeros((d, d))
+                    for i in range(n):
+                        if owner[i] == c:
+                            for a in range(d):
+                                for b in range(d):
+                                    scatter[a, b] += (X[i, a] - mu[a]) * (X[i, b] - mu[b])
+                    t = cand_map[p + c]
+                    share = masses[j] * count / n
+                    M = map_masses[t] + share
+                    mean = (map_masses[t] * map_means[t] + share * mu) / M
+                    da, db = map_means[t] - mean, mu - mean
+                    C = np.empty((d, d))
+                    for a in range(d):
+                        for b in range(d):
+                            C[a, b] = (
+                                map_masses[t] * (map_covs[t, a, b] + da[a] * da[b])
+                                + share * (scatter[a, b] / count + db[a] * db[b])
+                            ) / M
+                    for a in range(d):
+                        for b in range(d):
+                            map_covs[t, a, b] = 0.5 * (C[a, b] + C[b, a])
+                        map_means[t, a] = mean[a]
+                    map_masses[t] = M
+                    if count > most:
+                        largest, most = t, count
+                target[j] = largest
+        p = q

@@ -48,7 +48,13 @@ Which pairs merge is the ``merge`` rule:
     test accepts gets a second chance in context (:func:`context_prefers_merge`): the
     criterion compares its four nearest map components with it appended against the
     same neighbourhood with it merged into one of them, so that a surface the map
-    already covers with several components stops growing new ones.
+    already covers with several components stops growing new ones. A new component
+    that neither test merges is absorbed when the map already covers it
+    (``absorb=3.0``): when its proxy
+    points all lie within ``absorb`` standard deviations of its candidate map
+    components (each in its own metric), each proxy goes to the one it lies nearest
+    to, and each of them merges its share of the new component's mass, mean and
+    scatter by moment matching (the shares' moments sum to the new component's).
 ``"nearest"``
     GMMap's rule: a new component goes to the nearest map component (by the chosen
     distance, as the map was before the frame) if that distance is at most

@@ -87,6 +87,15 @@ class GaussianMixtureMap(BaseEstimator):
         log-likelihood of the frames' points rises, see the user guide). Computed
         when first asked for after a change (tens of milliseconds for a few hundred
         components), never in :meth:`add`; 3-D maps only.
+    absorb : float or None, default=3.0
+        ``merge="criterion"`` only: a new component that neither test merges but
+        whose proxy points (as many as its mass, with exactly its moments) all lie
+        within ``absorb`` standard deviations of the map components within
+        ``merge_threshold`` of it (each in its own metric; 3 is the coverage of
+        :func:`~sklearn_ihgmm.metrics.reconstruction_accuracy`) adds no surface the
+        map lacks: it is absorbed, each proxy's share of its mass, mean and scatter
+        merged into the map component it lies nearest to. None appends it (the rule
+        before absorption). See :mod:`sklearn_ihgmm.maps`.
 
     Attributes
     ----------
@@ -154,6 +163,7 @@ class GaussianMixtureMap(BaseEstimator):
         "min_depth": [Interval(Real, 0, None, closed="left")],
         "max_depth": [Interval(Real, 0, None, closed="neither"), None],
         "weights": [StrOptions(set(_WEIGHTS))],
+        "absorb": [Interval(Real, 0, None, closed="neither"), None],
     }
 
     def __init__(
@@ -168,6 +178,7 @@ class GaussianMixtureMap(BaseEstimator):
         min_depth=0.0,
         max_depth=None,
         weights="mass",
+        absorb=3.0,
     ):
         self.merge_threshold = merge_threshold
         self.distance = distance
@@ -178,6 +189,7 @@ class GaussianMixtureMap(BaseEstimator):
         self.min_depth = min_depth
         self.max_depth = max_depth
         self.weights = weights
+        self.absorb = absorb
 
     # ----------------------------------------------------------- parameters
     def _bhattacharyya_threshold(self):
@@ -1030,14 +1042,23 @@ class GaussianMixtureMap(BaseEstimator):
                 else:
                     criterion, grid = self._criterion()
                     target = merge_by_criterion(
-                        self._state(), masses, means, covs, (cand_new, cand_map), criterion, grid
+                        self._state(),
+                        masses,
+                        means,
+                        covs,
+                        (cand_new, cand_map),
+                        criterion,
+                        grid,
+                        self.absorb,
                     )
             except BaseException:
                 self._masses[touched], self._means[touched], self._covs[touched] = saved
                 raise
         new = target < 0
         n_new = int(new.sum())
-        merged_into = np.unique(target[~new])
+        # the rows the merges wrote (an absorbed component may write several): every
+        # merge adds mass
+        merged_into = touched[self._masses[touched] != saved[0]]
         self._version += 1
         self._changed[merged_into] = self._version
         self._append_rows(
@@ -1110,6 +1131,7 @@ class GaussianMixtureMap(BaseEstimator):
         super().__setstate__(state)
         if hasattr(self, "_masses"):  # the pickled rows are the state, without room
             self.__dict__.setdefault("_index", None)
+            self.__dict__.setdefault("absorb", None)  # pickled before absorption: none
             if "_kinds" not in state:  # pickled before free space: all occupied
                 self._kinds = np.zeros(self._masses.shape[0], dtype=np.uint8)
             self._n_free = int(np.count_nonzero(self._kinds))

@@ -261,12 +261,14 @@ def _merge_pair_python(state, criterion, grid, masses, means, covs, j, t, target
         target[j] = t
 
 
-def merge_by_criterion(state, masses, means, covs, pairs, criterion, grid):
+def merge_by_criterion(state, masses, means, covs, pairs, criterion, grid, absorb=None):
     """Merge each new Gaussian into the nearest map component the criterion accepts.
 
     ``state`` is the map's (masses, means, covariances), changed in place (only its
     rows among the pairs); ``pairs`` as for :func:`merge_nearest`; ``criterion`` and
-    ``grid`` are the estimator's. Returns each new Gaussian's map component, or -1
+    ``grid`` are the estimator's; ``absorb`` the radius in standard deviations of the
+    absorption test (:func:`absorb_covered`; None: none). Returns each new Gaussian's
+    map component (for one absorbed into several, that of its largest share), or -1
     for one to append.
     """
     from .._kernels.fusion import context_first_merge, merge_pairs
@@ -344,4 +346,37 @@ def merge_by_criterion(state, masses, means, covs, pairs, criterion, grid):
                 map_masses[t], map_means[t], map_covs[t] = M, mu, C
                 target[j] = t
                 break
+    if absorb is not None:
+        absorb_covered(state, masses, means, covs, pairs, target, absorb)
     return target
+
+
+def absorb_covered(state, masses, means, covs, pairs, target, radius):
+    """The absorption test: a new Gaussian that the map already covers is absorbed.
+
+    Each new Gaussian still unmerged (``target`` -1) whose proxy points (as many as
+    its mass, 4 to 128, with exactly its moments) all lie within ``radius`` standard
+    deviations of its candidate map components (in each one's own metric) is shared
+    among them: every proxy goes to the candidate it lies nearest to in that metric,
+    and each candidate merges its share (the proxies' part of the mass, their mean
+    and scatter) by moment matching. The map's total mass, mean and scatter are then
+    what appending the Gaussian would give. ``state``, ``pairs`` and ``target`` as
+    for :func:`merge_by_criterion`, changed in place.
+    """
+    from .._kernels.fusion import absorb_covered as kernel
+
+    map_masses, map_means, map_covs = state
+    cand_new, cand_map = pairs
+    kernel(
+        map_masses,
+        map_means,
+        map_covs,
+        masses,
+        means,
+        covs,
+        cand_new,
+        cand_map,
+        target,
+        pattern_table(means.shape[1]),
+        float(radius) ** 2,
+    )

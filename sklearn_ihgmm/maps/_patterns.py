@@ -11,17 +11,18 @@ import numpy as np
 from .._kernels.fusion import PROXY_PAIR
 
 _PATTERNS = {}
-_PATTERN_TABLE = []  # [(PROXY_PAIR + 1, PROXY_PAIR, 3) array]: row n holds unit_pattern(n)
+_PATTERN_TABLES = {}  # d -> (PROXY_PAIR + 1, PROXY_PAIR, d) array: row n holds unit_pattern(n, d)
 
 
-def pattern_table():
-    """The unit patterns of 4..PROXY_PAIR points in one array, for the merge kernel."""
-    if not _PATTERN_TABLE:
-        table = np.zeros((PROXY_PAIR + 1, PROXY_PAIR, 3))
-        for n in range(4, PROXY_PAIR + 1):
-            table[n, :n] = unit_pattern(n)
-        _PATTERN_TABLE.append(table)
-    return _PATTERN_TABLE[0]
+def pattern_table(d=3):
+    """The unit patterns of 4..PROXY_PAIR points in one array, for the merge kernels."""
+    table = _PATTERN_TABLES.get(d)
+    if table is None:
+        table = np.zeros((PROXY_PAIR + 1, PROXY_PAIR, d))
+        for n in range(max(4, d + 1), PROXY_PAIR + 1):  # d + 1 points span d dimensions
+            table[n, :n] = unit_pattern(n, d)
+        _PATTERN_TABLES[d] = table
+    return table
 
 
 def unit_pattern(n, d=3):
