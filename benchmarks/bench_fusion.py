@@ -24,6 +24,7 @@ Run from the repository root::
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -542,6 +543,7 @@ def add_time(models, poses, repeats):
             median_ms=1e3 * float(np.median(times)),
         )
     out["criterion_over_nearest"] = out["criterion"]["best_ms"] / out["nearest"]["best_ms"]
+    out["loadavg"] = list(os.getloadavg())  # the machine may be shared
     return out
 
 
