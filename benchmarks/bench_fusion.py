@@ -24,6 +24,7 @@ Run from the repository root::
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -192,6 +193,7 @@ CANDIDATES = [
     ("nearest, Hellinger 0.99", dict(merge="nearest", merge_threshold=0.99)),
     ("criterion, gate 0.99", dict(merge="criterion", merge_threshold=0.99)),
     ("criterion, gate 0.999 (default)", dict(merge="criterion")),
+    ("criterion, no absorption (absorb=None)", dict(merge="criterion", absorb=None)),
     ("criterion, weights='surface'", dict(merge="criterion", weights="surface")),
 ]
 
@@ -541,6 +543,7 @@ def add_time(models, poses, repeats):
             median_ms=1e3 * float(np.median(times)),
         )
     out["criterion_over_nearest"] = out["criterion"]["best_ms"] / out["nearest"]["best_ms"]
+    out["loadavg"] = list(os.getloadavg())  # the machine may be shared
     return out
 
 
