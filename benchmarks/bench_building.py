@@ -216,9 +216,9 @@ def main(argv=None):
     parser.add_argument(
         "--absorb",
         type=lambda v: None if v == "none" else float(v),
-        default=3.0,
+        default=None,
         help="GaussianMixtureMap(absorb=...): radius of the absorption test in standard "
-        "deviations, or 'none'",
+        "deviations, or 'none' (the default)",
     )
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)

@@ -17,6 +17,7 @@ def mixture_moments(masses, means, covs):
 
 
 def fuse(map_parts, new_part, **kwargs):
+    kwargs.setdefault("absorb", 3.0)  # the radius these tests are about (off by default)
     gmap = GaussianMixtureMap(**kwargs).add_components(*map_parts)
     version = gmap.version_
     return gmap.add_components(*new_part), version

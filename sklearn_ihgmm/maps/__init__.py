@@ -49,8 +49,8 @@ Which pairs merge is the ``merge`` rule:
     criterion compares its four nearest map components with it appended against the
     same neighbourhood with it merged into one of them, so that a surface the map
     already covers with several components stops growing new ones. A new component
-    that neither test merges is absorbed when the map already covers it
-    (``absorb=3.0``): when its proxy
+    that neither test merges can be absorbed when the map already covers it
+    (``absorb=3.0``; off by default): when its proxy
     points all lie within ``absorb`` standard deviations of its candidate map
     components (each in its own metric), each proxy goes to the one it lies nearest
     to, and each of them merges its share of the new component's mass, mean and

@@ -88,15 +88,18 @@ class GaussianMixtureMap(BaseEstimator):
         log-likelihood of the frames' points rises, see the user guide). Computed
         when first asked for after a change (tens of milliseconds for a few hundred
         components), never in :meth:`add`; 3-D maps only.
-    absorb : float or None, default=3.0
+    absorb : float or None, default=None
         ``merge="criterion"`` only: a new component that neither test merges but
         whose proxy points (as many as its mass, with exactly its moments) all lie
         within ``absorb`` standard deviations of the map components within
         ``merge_threshold`` of it (each in its own metric; 3 is the coverage of
         :func:`~sklearn_ihgmm.metrics.reconstruction_accuracy`) adds no surface the
         map lacks: it is absorbed, each proxy's share of its mass, mean and scatter
-        merged into the map component it lies nearest to. None appends it (the rule
-        before absorption). See :mod:`sklearn_ihgmm.maps`.
+        merged into the map component it lies nearest to. None (the default) appends
+        it. 3.0 keeps a map seen again and again from growing as much (a building
+        toured twice: a third fewer components, R 0.865 against 0.854) at a small cost
+        on TUM fr1/xyz (R 0.919 against 0.921; the user guide's fusion tables). See
+        :mod:`sklearn_ihgmm.maps`.
 
     Attributes
     ----------
@@ -180,7 +183,7 @@ class GaussianMixtureMap(BaseEstimator):
         min_depth=0.0,
         max_depth=None,
         weights="mass",
-        absorb=3.0,
+        absorb=None,
     ):
         self.merge_threshold = merge_threshold
         self.distance = distance
