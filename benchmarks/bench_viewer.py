@@ -1,14 +1,27 @@
-"""The viewer's cost: HTML bytes per component and frame time in headless Chromium.
+"""The viewer's cost: page bytes per component, time to write it, frame time in headless Chromium.
 
 For maps of ``--sizes`` synthetic components (spread over a 6 x 5 x 3 m room), each
-drawn as splats and as ellipsoids, it writes the static page (:func:`export_html`),
-opens it in Debian's Chromium with software WebGL (SwiftShader, no GPU) at 640x480,
-moves the camera with a scroll event every animation frame for ``--seconds`` and
-reports the median time between frames (what a person turning the map waits for)
-and the file's size. SwiftShader renders on the CPU: a GPU is far faster, so these
-are upper bounds. Needs the viewer extra, Playwright and ``apt-get install chromium``.
+drawn as ``--styles`` with each ``--lods`` (``none``: every component; ``merge`` and
+``heaviest``: :func:`export_html`'s ``level_of_detail`` at ``--max-components``), it
+writes the static page (:func:`export_html`, timed), opens it in Debian's Chromium with
+software WebGL (SwiftShader, no GPU) at 640x480 and reports the median time between
+animation frames in two states:
 
-    python benchmarks/bench_viewer.py --sizes 1000 10000 100000
+- ``orbit``: a pointer drags the camera round the map (a move every animation frame,
+  back and forth) for ``--seconds`` (at least 4 frames): what a person turning the map
+  waits for;
+- ``still``: no input: viser renders on demand (and once a second when idle), so a
+  cheap page shows the display's 16.7 ms, and a page whose frame takes over a second
+  is never idle.
+
+The configurations are interleaved over ``--repeats`` rounds (one page open at a time;
+the machine is shared, so each figure is the median over rounds of each round's
+median). Pages drawing more than ``--max-drawn-in-browser`` Gaussians are written and
+measured for bytes only. SwiftShader renders on the CPU: a GPU is far faster, so the
+frame times are upper bounds. Needs the viewer extra, Playwright and
+``apt-get install chromium``.
+
+    python benchmarks/bench_viewer.py --sizes 1000 10000 100000 --lods none merge heaviest
 """
 
 import argparse
@@ -26,17 +39,34 @@ from browser import ARGS, HIDE_NOTICES, camera_query, chromium_path, settle  # n
 
 from sklearn_ihgmm import IHGaussianMixture  # noqa: E402
 from sklearn_ihgmm._mixture import fitted_from_params  # noqa: E402
-from sklearn_ihgmm.viewer import export_html  # noqa: E402
+from sklearn_ihgmm.viewer import MAX_COMPONENTS, export_html  # noqa: E402
 
-MOVE = """async (ms) => {
+WIDTH, HEIGHT = 640, 480
+#: Frame times (ms) of ``ms`` milliseconds (and at least ``min`` frames) of a pointer
+#: dragging the camera round the map, one move an animation frame, back and forth.
+ORBIT = """async ([ms, min]) => {
   const canvas = document.querySelectorAll('canvas')[1];
-  const times = [];
+  const at = (x, buttons) => ({pointerId: 1, pointerType: 'mouse', isPrimary: true, button: 0,
+                               buttons, clientX: x, clientY: 260, bubbles: true, cancelable: true});
+  let x = 320, step = 6;
+  canvas.dispatchEvent(new PointerEvent('pointerdown', at(x, 1)));
+  const times = [performance.now()];
   const end = performance.now() + ms;
-  let sign = 1;
-  while (performance.now() < end) {
-    canvas.dispatchEvent(new WheelEvent('wheel', {deltaY: 2 * sign, clientX: 320, clientY: 240,
-                                                  bubbles: true, cancelable: true}));
-    sign = -sign;
+  while (performance.now() < end || times.length <= min) {
+    x += step;
+    if (Math.abs(x - 320) >= 120) step = -step;
+    canvas.dispatchEvent(new PointerEvent('pointermove', at(x, 1)));
+    await new Promise((r) => requestAnimationFrame(r));
+    times.push(performance.now());
+  }
+  canvas.dispatchEvent(new PointerEvent('pointerup', at(x, 0)));
+  return times;
+}"""
+#: The same with no input: viser renders on demand (and once a second when idle).
+STILL = """async ([ms, min]) => {
+  const times = [performance.now()];
+  const end = performance.now() + ms;
+  while (performance.now() < end || times.length <= min) {
     await new Promise((r) => requestAnimationFrame(r));
     times.push(performance.now());
   }
@@ -52,50 +82,93 @@ def room_map(n, seed=0):
     return fitted_from_params(IHGaussianMixture, np.full(n, 1 / n), means, covs)
 
 
+def frame_ms(page, seconds, orbit, min_frames=4):
+    """Median time between animation frames while the pointer orbits (or not)."""
+    times = np.array(page.evaluate(ORBIT if orbit else STILL, [1000 * seconds, min_frames]))
+    return float(np.median(np.diff(times)))
+
+
+def open_page(browser, path):
+    page = browser.new_page(viewport={"width": WIDTH, "height": HEIGHT})
+    page.set_default_timeout(900_000)  # a software renderer, 10^5 Gaussians
+    start = time.perf_counter()
+    page.goto(path.as_uri() + camera_query((-3, -4, 5), (3, 2.5, 1.5)))
+    page.add_style_tag(content=HIDE_NOTICES)
+    page.wait_for_function("() => document.querySelectorAll('canvas').length >= 2")
+    settle(page, timeout=600)
+    return page, time.perf_counter() - start
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000, 100_000])
-    parser.add_argument("--styles", nargs="+", default=["splats", "ellipsoids"])
+    parser.add_argument("--styles", nargs="+", default=["splats"])
+    parser.add_argument("--lods", nargs="+", default=["none", "merge"],
+                        choices=["none", "merge", "heaviest"])  # fmt: skip
+    parser.add_argument("--max-components", type=int, default=MAX_COMPONENTS)
     parser.add_argument("--seconds", type=float, default=4.0)
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--max-drawn-in-browser", type=int, default=100_000)
     args = parser.parse_args()
     from playwright.sync_api import sync_playwright
 
     print(f"CPU: {_common.cpu_model()}; load average {os.getloadavg()}")
     tmp = Path(tempfile.mkdtemp())
     empty = tmp / "empty.html"
-    start = time.perf_counter()
     export_html(room_map(1), empty)
     base = empty.stat().st_size
-    print(f"one component: {base} bytes ({time.perf_counter() - start:.1f} s to export)")
-    print(f"{'style':<11} {'components':>10} {'bytes':>10} {'bytes/comp':>10} {'export s':>8} "
-          f"{'load s':>7} {'frame ms':>9} {'frames':>6}")  # fmt: skip
+    print(f"one component: {base} bytes (viser's page)")
+    pages = {}
+    for style in args.styles:
+        for n in args.sizes:
+            for lod in args.lods:
+                if lod != "none" and n <= args.max_components:
+                    continue  # the same page as "none"
+                path = tmp / f"{style}-{n}-{lod}.html"
+                options = (
+                    dict(max_components=None)
+                    if lod == "none"
+                    else dict(max_components=args.max_components, level_of_detail=lod)
+                )
+                gmm = room_map(n)
+                start = time.perf_counter()
+                export_html(gmm, path, style=style, n_sigma=2.0, **options)
+                seconds = time.perf_counter() - start
+                drawn = n if lod == "none" else min(n, args.max_components)
+                size = path.stat().st_size
+                pages[style, n, lod] = dict(
+                    path=path, export=seconds, drawn=drawn, size=size, load=[], orbit=[], still=[]
+                )
+                print(f"wrote {path.name}: {seconds:.1f} s, load {os.getloadavg()}", flush=True)
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=chromium_path(), args=ARGS)
-        for style in args.styles:
-            for n in args.sizes:
-                path = tmp / f"{style}-{n}.html"
-                start = time.perf_counter()
-                export_html(room_map(n), path, style=style, n_sigma=2.0)
-                seconds = time.perf_counter() - start
-                size = path.stat().st_size
-                page = browser.new_page(viewport={"width": 640, "height": 480})
-                page.set_default_timeout(600_000)  # a software renderer, 10^5 Gaussians
-                start = time.perf_counter()
-                page.goto(path.as_uri() + camera_query((-3, -4, 5), (3, 2.5, 1.5)))
-                page.add_style_tag(content=HIDE_NOTICES)
-                page.wait_for_function("() => document.querySelectorAll('canvas').length >= 2")
-                settle(page, timeout=300)
-                load = time.perf_counter() - start
-                times = np.array(page.evaluate(MOVE, 1000 * args.seconds))
-                frame = float(np.median(np.diff(times))) if len(times) > 2 else float("nan")
+        for _ in range(args.repeats):
+            for key, rec in pages.items():
+                if rec["drawn"] > args.max_drawn_in_browser:
+                    continue
+                page, load = open_page(browser, rec["path"])
+                rec["load"].append(load)
+                rec["orbit"].append(frame_ms(page, args.seconds, orbit=True))
+                rec["still"].append(frame_ms(page, args.seconds, orbit=False))
                 page.close()
-                per = (size - base) / max(n - 1, 1)
-                print(
-                    f"{style:<11} {n:>10} {size:>10} {per:>10.1f} {seconds:>8.1f} {load:>7.1f} "
-                    f"{frame:>9.1f} {len(times):>6}",
-                    flush=True,
-                )
+                print(f"{key}: load {load:.1f} s, orbit {rec['orbit'][-1]:.1f} ms, "
+                      f"still {rec['still'][-1]:.1f} ms; load average {os.getloadavg()}",
+                      flush=True)  # fmt: skip
         browser.close()
+    print(f"\n{'style':<11} {'components':>10} {'lod':>9} {'drawn':>7} {'bytes':>10} "
+          f"{'B/comp':>7} {'write s':>7} {'load s':>7} {'orbit ms':>9} "
+          f"{'still ms':>9}")  # fmt: skip
+    for (style, n, lod), rec in pages.items():
+
+        def med(values):
+            return float(np.median(values)) if values else float("nan")
+
+        per = (rec["size"] - base) / max(n - 1, 1)
+        print(
+            f"{style:<11} {n:>10} {lod:>9} {rec['drawn']:>7} {rec['size']:>10} {per:>7.1f} "
+            f"{rec['export']:>7.1f} {med(rec['load']):>7.1f} {med(rec['orbit']):>9.1f} "
+            f"{med(rec['still']):>9.1f}"
+        )
     print(f"load average after: {os.getloadavg()}")
 
 

@@ -776,20 +776,12 @@ def rotation_grid(n):
 
 def _coarse(mix, size):
     """The mixture with its components moment-matched per cell of ``size`` metres."""
+    from .maps._merge import merge_by_label
+
     keys = np.floor(mix.m / size).astype(np.int64)
     _, inv = np.unique(keys, axis=0, return_inverse=True)
-    inv = inv.ravel()
-    w = np.bincount(inv, mix.w)
-    mean = np.stack([np.bincount(inv, mix.w * mix.m[:, a]) for a in range(3)], 1) / w[:, None]
-    second = mix.c + mix.m[:, :, None] * mix.m[:, None, :]
-    cov = (
-        np.stack(
-            [np.bincount(inv, mix.w * second[:, a, b]) for a in range(3) for b in range(3)], 1
-        ).reshape(-1, 3, 3)
-        / w[:, None, None]
-    )
-    cov -= mean[:, :, None] * mean[:, None, :]
-    cov = 0.5 * (cov + np.swapaxes(cov, 1, 2)) + 1e-6 * np.eye(3)
+    w, mean, cov = merge_by_label(mix.w, mix.m, mix.c, inv.ravel())
+    cov += 1e-6 * np.eye(3)
     return _Mixture(
         w, np.ascontiguousarray(mean), np.ascontiguousarray(cov), mix.n_points, "coarse mixture"
     )

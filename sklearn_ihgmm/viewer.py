@@ -17,8 +17,10 @@ live viewer, the scene tree in the static page):
   method (probabilities in [0, 1], 0.5 unknown): a slider moves it in the live
   viewer; the static page holds a few fixed heights.
 
-Maps above ``max_components`` components are drawn by their ``max_components``
-heaviest components (level of detail, :doc:`/viewer` has the measured frame times).
+Level of detail: maps above ``max_components`` (default 1,000) components are drawn
+by coarser Gaussians, their neighbouring components moment-matched per cell of a grid
+(:func:`merge_to_budget`), so a map of 10^5 components turns as fast as one of 1,000
+even without a GPU (:doc:`/viewer` has the measured frame times).
 This module only reads mixtures: nothing in the package imports it.
 
 Examples
@@ -60,11 +62,15 @@ __all__ = [
     "colors_by",
     "ellipsoid_axes",
     "export_html",
+    "merge_to_budget",
     "show",
 ]
 
-#: Default level of detail: above this many components, the heaviest are drawn.
-MAX_COMPONENTS = 100_000
+#: Default level of detail: above this many components, neighbours are merged until at
+#: most this many are drawn (software WebGL, no GPU, turns 1,000 splats at 5 to 7
+#: frames a second, 10^4 at one; :doc:`/viewer` has the measurements).
+MAX_COMPONENTS = 1_000
+LEVELS_OF_DETAIL = ("merge", "heaviest")
 COLOR_MODES = ("height", "weight", "component", "map")
 #: One colour a map in a list (matplotlib's tab10, the first five).
 _MAP_COLORS = np.array(
@@ -186,11 +192,106 @@ def _occupancy_colors(p):
                     low).astype(np.uint8)  # fmt: skip
 
 
+# --------------------------------------------------------- level of detail
+def merge_to_budget(weights, means, covariances, max_components, groups=None):
+    """Merge neighbouring components until at most ``max_components`` are left.
+
+    The components are binned by their means on a cubic grid (one grid a group:
+    components of different ``groups`` never merge) whose cell is the smallest
+    found, by bisection of its size, that leaves at most ``max_components``
+    occupied cells; each cell's components become one Gaussian with their mass,
+    mean and covariance (moment matching, :func:`~sklearn_ihgmm.maps.merge_moments`),
+    so the coarse mixture has the same first two moments in every cell: the same
+    surfaces, drawn with fewer, wider Gaussians. A cell holding one component
+    keeps it unchanged.
+
+    Parameters
+    ----------
+    weights : array-like of shape (n,)
+        Non-negative masses (a cell of zero mass merges its components equally).
+    means : array-like of shape (n, 3)
+    covariances : array-like of shape (n, 3, 3)
+    max_components : int
+        At least the number of groups.
+    groups : array-like of int of shape (n,) or None, default=None
+        E.g. the map of each component in a list of maps.
+
+    Returns
+    -------
+    weights, means, covariances : ndarray
+        The merged components, at most ``max_components`` (all of them, unchanged,
+        when there are no more than that).
+    labels : ndarray of shape (n,)
+        The merged component of each input component.
+    cell_size : float
+        The grid's cell, in the units of the means (0 when nothing was merged).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_ihgmm.viewer import merge_to_budget
+    >>> means = np.array([[0.0, 0, 0], [0.1, 0, 0], [5.0, 0, 0]])
+    >>> w, mu, cov, labels, size = merge_to_budget([1, 1, 2], means, [np.eye(3) * 1e-4] * 3, 2)
+    >>> w.tolist(), mu[:, 0].round(3).tolist(), labels.tolist()
+    ([2.0, 2.0], [0.05, 5.0], [0, 0, 1])
+    """
+    from .maps._merge import merge_by_label
+
+    w = np.asarray(weights, dtype=np.float64)
+    mu = np.asarray(means, dtype=np.float64)
+    cov = np.asarray(covariances, dtype=np.float64)
+    n = len(w)
+    g = np.zeros(n, dtype=np.int64) if groups is None else np.asarray(groups, dtype=np.int64)
+    if n <= max_components:
+        return w, mu, cov, np.arange(n), 0.0
+    _, g = np.unique(g, return_inverse=True)
+    g = g.ravel()
+    if max_components < g.max() + 1:
+        raise ValueError(
+            f"max_components must be at least the number of maps ({g.max() + 1}); "
+            f"got {max_components}."
+        )
+    lo = mu.min(axis=0)
+    extent = max(float(np.ptp(mu, axis=0).max()), 1e-9)
+
+    def cells(size):  # one integer a cell: at most 2^16 cells an axis, so no overflow
+        ijk = np.minimum(np.floor((mu - lo) / size), 65535).astype(np.int64)
+        return ((g << 16 | ijk[:, 0]) << 16 | ijk[:, 1]) << 16 | ijk[:, 2]
+
+    def count(size):
+        return len(np.unique(cells(size)))
+
+    coarse, fine = 2.0 * extent, extent / 65535  # one cell a group; the finest grid
+    if count(fine) <= max_components:  # means nearly repeated: merge only those
+        coarse = fine
+    else:
+        for _ in range(40):  # bisection of log(size): a few cells' accuracy is enough
+            size = np.sqrt(coarse * fine)
+            c = count(size)
+            if c <= max_components:
+                coarse = size
+                if c >= 0.95 * max_components:
+                    break
+            else:
+                fine = size
+            if coarse / fine < 1.01:
+                break
+    _, labels = np.unique(cells(coarse), return_inverse=True)
+    labels = labels.ravel()
+    mass = np.bincount(labels, w)
+    w = np.where(mass[labels] > 0, w, 1.0)  # a massless cell: its components equally
+    merged_w, merged_mu, merged_cov = merge_by_label(w, mu, cov, labels)
+    merged_w[mass <= 0] = 0.0
+    return merged_w, merged_mu, merged_cov, labels, float(coarse)
+
+
 # ------------------------------------------------------------------ inputs
 class _Layers:
     """What the scene holds, as plain arrays (checked once, drawn by :func:`_draw`)."""
 
-    def __init__(self, obj, poses, depth, intrinsics, frame, points, color, max_components):
+    def __init__(
+        self, obj, poses, depth, intrinsics, frame, points, color, max_components, level_of_detail
+    ):
         objs = list(obj) if isinstance(obj, (list, tuple)) else [obj]
         if not objs:
             raise ValueError("obj must be a fitted mixture, a map, or a non-empty list of them.")
@@ -210,12 +311,8 @@ class _Layers:
         self.means = np.concatenate([m for _, m, _ in parts])
         self.covariances = np.concatenate([c for _, _, c in parts])
         self.n_total = len(self.weights)
-        if not isinstance(max_components, Integral) or max_components < 1:
-            raise ValueError(f"max_components must be a positive integer; got {max_components!r}.")
-        self.drawn = np.arange(self.n_total)
-        if self.n_total > max_components:  # level of detail: the heaviest components
-            self.drawn = np.sort(np.argsort(-self.weights, kind="stable")[:max_components])
         self.color = self._check_color(color, len(objs))
+        self._level_of_detail(max_components, level_of_detail)
         self.poses = self._check_poses(poses)
         self.frame, self.depth, self.intrinsics = self._check_depth(depth, intrinsics, frame)
         self.points = self._frame_points(points)
@@ -234,6 +331,54 @@ class _Layers:
             for i, model in enumerate(objs)
             if callable(getattr(model, "occupancy", None))
         ]
+
+    def _level_of_detail(self, max_components, level_of_detail):
+        """The drawn components (``drawn_*``): all, merged per cell, or the heaviest."""
+        if max_components is not None and (
+            not isinstance(max_components, Integral) or max_components < 1
+        ):
+            raise ValueError(
+                f"max_components must be a positive integer or None; got {max_components!r}."
+            )
+        if level_of_detail not in LEVELS_OF_DETAIL:
+            raise ValueError(
+                f"level_of_detail must be one of {', '.join(map(repr, LEVELS_OF_DETAIL))}; "
+                f"got {level_of_detail!r}."
+            )
+        budget = self.n_total if max_components is None else int(max_components)
+        self.level_of_detail = level_of_detail
+        self.cell_size = 0.0
+        rgb = self.color if isinstance(self.color, np.ndarray) else None
+        if self.n_total > budget and level_of_detail == "merge":
+            w, mu, cov, labels, self.cell_size = merge_to_budget(
+                self.weights, self.means, self.covariances, budget, self.map_index
+            )
+            first = np.unique(labels, return_index=True)[1]  # each cell's map: its first's
+            self.drawn_map_index = self.map_index[first]
+            if rgb is not None:  # each cell's colour: its components', mass-weighted
+                share = np.where(np.bincount(labels, self.weights)[labels] > 0, self.weights, 1.0)
+                rgb = np.stack([np.bincount(labels, share * rgb[:, c]) for c in range(3)], 1)
+                rgb = np.clip(rgb / np.bincount(labels, share)[:, None], 0.0, 1.0)
+            self.drawn_weights, self.drawn_means, self.drawn_covariances = w, mu, cov
+        else:
+            drawn = np.arange(self.n_total)
+            if self.n_total > budget:  # the heaviest components
+                drawn = np.sort(np.argsort(-self.weights, kind="stable")[:budget])
+            self.drawn_map_index = self.map_index[drawn]
+            rgb = None if rgb is None else rgb[drawn]
+            self.drawn_weights = self.weights[drawn]
+            self.drawn_means = self.means[drawn]
+            self.drawn_covariances = self.covariances[drawn]
+        self.drawn_rgb = rgb
+        self.n_drawn = len(self.drawn_weights)
+
+    def lod_note(self):
+        """What the panel says of the level of detail ("" when every component is drawn)."""
+        if self.n_drawn == self.n_total:
+            return ""
+        if self.level_of_detail == "heaviest":
+            return f" ({self.n_drawn} heaviest drawn)"
+        return f" ({self.n_drawn} drawn, merged per {self.cell_size:.3g} m cell)"
 
     def _check_color(self, color, n_objects):
         if color is None:
@@ -254,10 +399,11 @@ class _Layers:
         return np.broadcast_to(rgb, (self.n_total, 3)).copy()
 
     def colors(self, mode=None):
+        """RGB in [0, 1] of the drawn components."""
         mode = self.color if mode is None else mode
         if isinstance(mode, np.ndarray):
-            return mode[self.drawn]
-        return colors_by(mode, self.means, self.weights, self.map_index)[self.drawn]
+            return self.drawn_rgb
+        return colors_by(mode, self.drawn_means, self.drawn_weights, self.drawn_map_index)
 
     @staticmethod
     def _check_poses(poses):
@@ -351,14 +497,13 @@ class _Layers:
 def _add_gaussians(server, layers, style, n_sigma, color, opacity, visible=True):
     """The drawn components, one node per map under ``/gaussians``."""
     rgb = layers.colors(color)
-    index = layers.drawn
     handles = []
     for i in range(len(layers.objects)):
-        mine = layers.map_index[index] == i
+        mine = layers.drawn_map_index == i
         if not mine.any():
             continue
         name = "/gaussians" if len(layers.objects) == 1 else f"/gaussians/map{i}"
-        means, covs = layers.means[index[mine]], layers.covariances[index[mine]]
+        means, covs = layers.drawn_means[mine], layers.drawn_covariances[mine]
         if style == "splats":
             handles.append(
                 server.scene.add_gaussian_splats(
@@ -562,6 +707,7 @@ def show(
     n_sigma=2.0,
     opacity=1.0,
     max_components=MAX_COMPONENTS,
+    level_of_detail="merge",
     slice_cells=128,
 ):
     """Start a 3-D viewer of a map in the browser; return its handle (URL, ``stop()``).
@@ -598,8 +744,15 @@ def show(
         Size of the ellipsoids.
     opacity : float, default=1.0
         Opacity of the splats (the peak of each) and ellipsoids.
-    max_components : int, default=100_000
-        Level of detail: above this many, the ``max_components`` heaviest are drawn.
+    max_components : int or None, default=1_000
+        Level of detail: at most this many Gaussians are drawn (None: every
+        component). Without a GPU (software WebGL) a page turns 1,000 splats at 5 to
+        7 frames a second and 10^4 at one; with a GPU, pass 100_000 or None.
+    level_of_detail : {"merge", "heaviest"}, default="merge"
+        What is drawn above ``max_components``: ``"merge"``, neighbouring components
+        moment-matched into one per cell of a grid as fine as the budget allows
+        (:func:`merge_to_budget`: the same surfaces, coarser); ``"heaviest"``, the
+        ``max_components`` largest weights (the rest left out).
     slice_cells : int, default=128
         Cells across the occupancy slice (its longer side).
 
@@ -614,7 +767,9 @@ def show(
         Without viser: ``pip install "sklearn-ihgmm[viewer]"``.
     """
     _check_style(style, n_sigma, opacity, slice_cells)
-    layers = _Layers(obj, poses, depth, intrinsics, frame, points, color, max_components)
+    layers = _Layers(
+        obj, poses, depth, intrinsics, frame, points, color, max_components, level_of_detail
+    )
     server, threads = _start(host, port)
     try:
         controls = _build_live(server, layers, style, n_sigma, opacity, slice_cells)
@@ -632,11 +787,9 @@ def _build_live(server, layers, style, n_sigma, opacity, cells):
     cameras = _add_cameras(server, layers)
     points = _add_points(server, layers)
     gui = server.gui
-    total = layers.n_total
-    drawn = len(layers.drawn)
     gui.add_markdown(
-        f"**{total} components**"
-        + (f" ({drawn} heaviest drawn)" if drawn < total else "")
+        f"**{layers.n_total} components**"
+        + layers.lod_note()
         + (f", {len(layers.objects)} maps" if len(layers.objects) > 1 else "")
     )
     show_gaussians = gui.add_checkbox("Gaussians", True)
@@ -733,6 +886,7 @@ def export_html(
     n_sigma=2.0,
     opacity=1.0,
     max_components=MAX_COMPONENTS,
+    level_of_detail="merge",
     n_slices=5,
     slice_cells=128,
     dark_mode=False,
@@ -753,7 +907,9 @@ def export_html(
     _check_style(style, n_sigma, opacity, slice_cells)
     if not isinstance(n_slices, Integral) or n_slices < 1:
         raise ValueError(f"n_slices must be a positive integer; got {n_slices!r}.")
-    layers = _Layers(obj, poses, depth, intrinsics, frame, points, color, max_components)
+    layers = _Layers(
+        obj, poses, depth, intrinsics, frame, points, color, max_components, level_of_detail
+    )
     server, threads = _start("127.0.0.1", 0)  # the scene lives in a server: localhost, briefly
     handle = ViewerHandle(server, "", threads)
     try:

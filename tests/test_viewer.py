@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 
 from sklearn_ihgmm import GaussianMixtureMap, IHGaussianMixture
 from sklearn_ihgmm._mixture import fitted_from_params
-from sklearn_ihgmm.viewer import colors_by, ellipsoid_axes, export_html, show
+from sklearn_ihgmm.viewer import colors_by, ellipsoid_axes, export_html, merge_to_budget, show
 
 viser = pytest.importorskip("viser", reason='needs the viewer extra: pip install ".[viewer]"')
 
@@ -200,13 +200,78 @@ def test_only_the_command_line_imports_the_viewer_and_only_when_asked():
     assert out.stdout.strip() == "[]"
 
 
-def test_level_of_detail_draws_the_heaviest_components():
+def test_level_of_detail_heaviest_draws_the_heaviest_components():
     weights = np.array([0.05, 0.4, 0.05, 0.3, 0.2])
     means = np.c_[np.arange(5.0), np.zeros(5), np.zeros(5)]
-    with show(mixture(means, weights=weights), max_components=3) as viewer:
+    model = mixture(means, weights=weights)
+    with show(model, max_components=3, level_of_detail="heaviest") as viewer:
         buffer = viewer.server.scene.get_handle_by_name("/gaussians").buffer
     centres = buffer[:, :3].copy().view(np.float32)
     assert sorted(centres[:, 0].tolist()) == [1.0, 3.0, 4.0]
+
+
+def brute_force_moments(weights, means, covariances):
+    """One Gaussian with the mean and covariance of the mixture: sample moments of
+    its exact second-moment expansion, summed term by term (no vectorised sums)."""
+    total = sum(weights)
+    mean = sum(w * m for w, m in zip(weights, means)) / total
+    second = sum(w * (C + np.outer(m, m)) for w, m, C in zip(weights, means, covariances))
+    return total, mean, second / total - np.outer(mean, mean)
+
+
+def test_merge_to_budget_moment_matches_each_cell(rng):
+    n = 3000
+    means = rng.uniform([0, 0, 0], [6, 5, 3], size=(n, 3)) + 100.0  # far from the origin
+    covs = random_covariances(rng, n) * 0.01
+    weights = rng.uniform(0.1, 1.0, n)
+    w, mu, cov, labels, size = merge_to_budget(weights, means, covs, 200)
+    assert 0.5 * 200 <= len(w) <= 200 and size > 0
+    np.testing.assert_allclose(w.sum(), weights.sum(), rtol=1e-12)  # the mass is kept
+    # the children of a merged component share one grid cell of that size
+    cells = np.floor((means - means.min(0)) / size)
+    for j in rng.choice(len(w), 25, replace=False):
+        mine = labels == j
+        assert len(np.unique(cells[mine], axis=0)) == 1
+        total, mean, covariance = brute_force_moments(weights[mine], means[mine], covs[mine])
+        np.testing.assert_allclose(w[j], total, rtol=1e-12)
+        np.testing.assert_allclose(mu[j], mean, rtol=1e-12)
+        np.testing.assert_allclose(cov[j], covariance, rtol=1e-7, atol=1e-12)
+    # the whole mixture's mean and covariance are those of the original
+    _, mean_all, cov_all = brute_force_moments(weights, means, covs)
+    _, mean_lod, cov_lod = brute_force_moments(w, mu, cov)
+    np.testing.assert_allclose(mean_lod, mean_all, rtol=1e-12)
+    np.testing.assert_allclose(cov_lod, cov_all, rtol=1e-7)
+
+
+def test_merge_to_budget_keeps_a_small_map_and_groups_apart():
+    means = np.array([[0.0, 0, 0], [0.01, 0, 0], [0.02, 0, 0], [5.0, 0, 0]])
+    covs = np.tile(np.eye(3) * 1e-4, (4, 1, 1))
+    w, mu, cov, labels, size = merge_to_budget(np.ones(4), means, covs, 4)
+    assert size == 0 and labels.tolist() == [0, 1, 2, 3] and np.array_equal(mu, means)
+    # two maps: their components never merge, even where they overlap
+    w, mu, cov, labels, size = merge_to_budget(np.ones(4), means, covs, 2, groups=[0, 1, 0, 1])
+    assert labels[0] == labels[2] != labels[1] == labels[3]
+    with pytest.raises(ValueError, match="max_components must be at least the number of maps"):
+        merge_to_budget(np.ones(4), means, covs, 1, groups=[0, 1, 0, 1])
+
+
+def test_level_of_detail_merge_draws_the_budget_with_colours_of_the_children(tmp_path, rng):
+    n = 500
+    means = rng.uniform(-1, 1, size=(n, 3))
+    model = mixture(means, covariances=np.tile(1e-4 * np.eye(3), (n, 1, 1)))
+    red_left = np.where(means[:, [0]] < 0, [[1.0, 0, 0]], [[0, 0, 1.0]])
+    with show(model, max_components=50, color=red_left) as viewer:
+        buffer = viewer.server.scene.get_handle_by_name("/gaussians").buffer
+    assert 25 <= len(buffer) <= 50
+    centres = buffer[:, :3].copy().view(np.float32)
+    rgb = np.stack([(buffer[:, 7] >> s) & 0xFF for s in (0, 8, 16)], 1)
+    # cells of x < 0 hold only red children, of x > 0 only blue: one colour each side
+    left = centres[:, 0] < -0.5
+    right = centres[:, 0] > 0.5
+    assert (rgb[left] == [255, 0, 0]).all() and (rgb[right] == [0, 0, 255]).all()
+    everything = export_html(model, tmp_path / "all.html", max_components=None)
+    merged = export_html(model, tmp_path / "lod.html", max_components=50)
+    assert len(embedded_payload(merged.read_text())) < len(embedded_payload(everything.read_text()))
 
 
 def test_several_maps_are_nodes_of_their_own_colours(rng):
@@ -269,7 +334,8 @@ def test_occupancy_slice_moves_with_the_slider_and_static_slices(tmp_path):
         (dict(depth=np.ones(4), intrinsics="tum_fr1"), r"depth must be one depth image"),
         (dict(frame=3), "frame must be an index into poses"),
         (dict(points=np.ones((4, 2))), r"points must have shape \(n, 3\)"),
-        (dict(max_components=0), "max_components must be a positive integer"),
+        (dict(max_components=0), "max_components must be a positive integer or None"),
+        (dict(level_of_detail="fine"), "level_of_detail must be one of 'merge', 'heaviest'"),
         (dict(n_sigma=-1), "n_sigma"),
         (dict(opacity=0), r"opacity must be in \(0, 1\]"),
         (dict(port=70000), r"port must be an integer in \[0, 65535\]"),

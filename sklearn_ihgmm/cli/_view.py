@@ -39,8 +39,13 @@ def add_parser(sub):
     )  # fmt: skip
     view.add_argument("--n-sigma", type=positive_float, default=2.0, help="ellipsoid size")
     view.add_argument(
-        "--max-components", type=positive_int, default=100_000,
-        help="draw at most this many, the heaviest (default 100000)",
+        "--max-components", type=positive_int, default=1_000,
+        help="draw at most this many Gaussians (default 1000, fluid without a GPU; "
+        "with one, 100000)",
+    )  # fmt: skip
+    view.add_argument(
+        "--level-of-detail", choices=["merge", "heaviest"], default="merge",
+        help="above --max-components: neighbours merged (default) or only the heaviest drawn",
     )  # fmt: skip
     view.add_argument("--frames", type=positive_int, default=None, help="a folder's first N frames")
     view.add_argument("--topic", metavar="NAME", help="the depth image topic of a ROS bag")
@@ -76,6 +81,7 @@ def run_view(args):
         color=args.color,
         n_sigma=args.n_sigma,
         max_components=args.max_components,
+        level_of_detail=args.level_of_detail,
         **extra,
     )
     if args.html:
