@@ -1,8 +1,10 @@
 """The viewer's cost: page bytes per component, time to write it, frame time in headless Chromium.
 
-For maps of ``--sizes`` synthetic components (spread over a 6 x 5 x 3 m room), each
+For maps of ``--sizes`` synthetic components (``--scene room``: random blobs filling a
+6 x 5 x 3 m room; ``walls``: flat ones on its floor, ceiling and walls, as a map of
+depth frames is), each
 drawn as ``--styles`` with each ``--lods`` (``none``: every component; ``merge`` and
-``heaviest``: :func:`export_html`'s ``level_of_detail`` at ``--max-components``), it
+``heaviest``: :func:`export_html`'s ``level_of_detail`` at each ``--max-components``), it
 writes the static page (:func:`export_html`, timed), opens it in Debian's Chromium with
 software WebGL (SwiftShader, no GPU) at 640x480 and reports the median time between
 animation frames in two states:
@@ -82,6 +84,26 @@ def room_map(n, seed=0):
     return fitted_from_params(IHGaussianMixture, np.full(n, 1 / n), means, covs)
 
 
+def walls_map(n, seed=0):
+    """``n`` flat Gaussians on the floor, ceiling and four walls of the same room (as a
+    depth camera's map is): the surfaces a real map draws, not a volume of blobs."""
+    rng = np.random.default_rng(seed)
+    size = np.array([6.0, 5.0, 3.0])
+    areas = np.array([size[1] * size[2], size[0] * size[2], size[0] * size[1]])
+    axis = rng.choice(3, size=n, p=areas / areas.sum())  # the wall's normal
+    means = rng.uniform(0, 1, size=(n, 3)) * size
+    means[np.arange(n), axis] = rng.integers(0, 2, n) * size[axis]
+    spread = 0.25 * np.sqrt(2 * areas.sum() / n)  # neighbours touch
+    scales = np.full((n, 3), spread)
+    scales[np.arange(n), axis] = 0.01  # 1 cm thick
+    variances = (scales * rng.uniform(0.7, 1.3, (n, 3))) ** 2  # each its own size
+    covs = variances[:, :, None] * np.eye(3)
+    return fitted_from_params(IHGaussianMixture, np.full(n, 1 / n), means, covs)
+
+
+SCENES = {"room": room_map, "walls": walls_map}
+
+
 def frame_ms(page, seconds, orbit, min_frames=4):
     """Median time between animation frames while the pointer orbits (or not)."""
     times = np.array(page.evaluate(ORBIT if orbit else STILL, [1000 * seconds, min_frames]))
@@ -103,9 +125,10 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000, 100_000])
     parser.add_argument("--styles", nargs="+", default=["splats"])
+    parser.add_argument("--scene", choices=sorted(SCENES), default="room")
     parser.add_argument("--lods", nargs="+", default=["none", "merge"],
                         choices=["none", "merge", "heaviest"])  # fmt: skip
-    parser.add_argument("--max-components", type=int, default=MAX_COMPONENTS)
+    parser.add_argument("--max-components", type=int, nargs="+", default=[MAX_COMPONENTS])
     parser.add_argument("--seconds", type=float, default=4.0)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--max-drawn-in-browser", type=int, default=100_000)
@@ -122,29 +145,26 @@ def main():
     for style in args.styles:
         for n in args.sizes:
             for lod in args.lods:
-                if lod != "none" and n <= args.max_components:
-                    continue  # the same page as "none"
-                path = tmp / f"{style}-{n}-{lod}.html"
-                options = (
-                    dict(max_components=None)
-                    if lod == "none"
-                    else dict(max_components=args.max_components, level_of_detail=lod)
-                )
-                gmm = room_map(n)
-                start = time.perf_counter()
-                export_html(gmm, path, style=style, n_sigma=2.0, **options)
-                seconds = time.perf_counter() - start
-                drawn = n if lod == "none" else min(n, args.max_components)
-                size = path.stat().st_size
-                pages[style, n, lod] = dict(
-                    path=path, export=seconds, drawn=drawn, size=size, load=[], orbit=[], still=[]
-                )
-                print(f"wrote {path.name}: {seconds:.1f} s, load {os.getloadavg()}", flush=True)
+                for budget in [None] if lod == "none" else args.max_components:
+                    if budget is not None and n <= budget:
+                        continue  # the same page as "none"
+                    path = tmp / f"{style}-{n}-{lod}-{budget}.html"
+                    gmm = SCENES[args.scene](n)
+                    start = time.perf_counter()
+                    export_html(gmm, path, style=style, n_sigma=2.0, max_components=budget,
+                                level_of_detail="merge" if lod == "none" else lod)  # fmt: skip
+                    seconds = time.perf_counter() - start
+                    size = path.stat().st_size
+                    pages[style, n, lod, budget or n] = dict(
+                        path=path, export=seconds, size=size, load=[], orbit=[], still=[]
+                    )
+                    print(f"wrote {path.name}: {seconds:.1f} s, load {os.getloadavg()}",
+                          flush=True)  # fmt: skip
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=chromium_path(), args=ARGS)
         for _ in range(args.repeats):
             for key, rec in pages.items():
-                if rec["drawn"] > args.max_drawn_in_browser:
+                if key[3] > args.max_drawn_in_browser:
                     continue
                 page, load = open_page(browser, rec["path"])
                 rec["load"].append(load)
@@ -158,14 +178,14 @@ def main():
     print(f"\n{'style':<11} {'components':>10} {'lod':>9} {'drawn':>7} {'bytes':>10} "
           f"{'B/comp':>7} {'write s':>7} {'load s':>7} {'orbit ms':>9} "
           f"{'still ms':>9}")  # fmt: skip
-    for (style, n, lod), rec in pages.items():
+    for (style, n, lod, drawn), rec in pages.items():
 
         def med(values):
             return float(np.median(values)) if values else float("nan")
 
         per = (rec["size"] - base) / max(n - 1, 1)
         print(
-            f"{style:<11} {n:>10} {lod:>9} {rec['drawn']:>7} {rec['size']:>10} {per:>7.1f} "
+            f"{style:<11} {n:>10} {lod:>9} {drawn:>7} {rec['size']:>10} {per:>7.1f} "
             f"{rec['export']:>7.1f} {med(rec['load']):>7.1f} {med(rec['orbit']):>9.1f} "
             f"{med(rec['still']):>9.1f}"
         )

@@ -67,8 +67,8 @@ __all__ = [
 ]
 
 #: Default level of detail: above this many components, neighbours are merged until at
-#: most this many are drawn (software WebGL, no GPU, turns 1,000 splats at 5 to 7
-#: frames a second, 10^4 at one; :doc:`/viewer` has the measurements).
+#: most this many are drawn (software WebGL, no GPU, turns 1,000 splats at 3 to 9
+#: frames a second, 10^4 at about one; :doc:`/viewer` has the measurements).
 MAX_COMPONENTS = 1_000
 LEVELS_OF_DETAIL = ("merge", "heaviest")
 COLOR_MODES = ("height", "weight", "component", "map")
@@ -312,7 +312,7 @@ class _Layers:
         self.covariances = np.concatenate([c for _, _, c in parts])
         self.n_total = len(self.weights)
         self.color = self._check_color(color, len(objs))
-        self._level_of_detail(max_components, level_of_detail)
+        self.set_level_of_detail(max_components, level_of_detail)
         self.poses = self._check_poses(poses)
         self.frame, self.depth, self.intrinsics = self._check_depth(depth, intrinsics, frame)
         self.points = self._frame_points(points)
@@ -332,7 +332,7 @@ class _Layers:
             if callable(getattr(model, "occupancy", None))
         ]
 
-    def _level_of_detail(self, max_components, level_of_detail):
+    def set_level_of_detail(self, max_components, level_of_detail):
         """The drawn components (``drawn_*``): all, merged per cell, or the heaviest."""
         if max_components is not None and (
             not isinstance(max_components, Integral) or max_components < 1
@@ -346,7 +346,7 @@ class _Layers:
                 f"got {level_of_detail!r}."
             )
         budget = self.n_total if max_components is None else int(max_components)
-        self.level_of_detail = level_of_detail
+        self.max_components, self.level_of_detail = budget, level_of_detail
         self.cell_size = 0.0
         rgb = self.color if isinstance(self.color, np.ndarray) else None
         if self.n_total > budget and level_of_detail == "merge":
@@ -746,8 +746,9 @@ def show(
         Opacity of the splats (the peak of each) and ellipsoids.
     max_components : int or None, default=1_000
         Level of detail: at most this many Gaussians are drawn (None: every
-        component). Without a GPU (software WebGL) a page turns 1,000 splats at 5 to
-        7 frames a second and 10^4 at one; with a GPU, pass 100_000 or None.
+        component; the live panel's "Drawn at most" menu changes it). Without a GPU
+        (software WebGL) a page turns 1,000 splats at 3 to 9 frames a second and
+        10^4 at about one; with a GPU, pass 100_000 or None.
     level_of_detail : {"merge", "heaviest"}, default="merge"
         What is drawn above ``max_components``: ``"merge"``, neighbouring components
         moment-matched into one per cell of a grid as fine as the budget allows
@@ -787,11 +788,15 @@ def _build_live(server, layers, style, n_sigma, opacity, cells):
     cameras = _add_cameras(server, layers)
     points = _add_points(server, layers)
     gui = server.gui
-    gui.add_markdown(
-        f"**{layers.n_total} components**"
-        + layers.lod_note()
-        + (f", {len(layers.objects)} maps" if len(layers.objects) > 1 else "")
-    )
+
+    def summary():
+        return (
+            f"**{layers.n_total} components**"
+            + layers.lod_note()
+            + (f", {len(layers.objects)} maps" if len(layers.objects) > 1 else "")
+        )
+
+    note = gui.add_markdown(summary())
     show_gaussians = gui.add_checkbox("Gaussians", True)
     controls = {"Gaussians": show_gaussians}
 
@@ -811,6 +816,22 @@ def _build_live(server, layers, style, n_sigma, opacity, cells):
         checkbox.on_update(on_update)
 
     toggle(gaussians, show_gaussians)
+    budgets = sorted({1_000, 10_000, 100_000, layers.max_components})
+    budgets = [f"{b:,}" for b in budgets if b < layers.n_total]
+    if budgets:  # a level of detail to choose (a GPU draws 10^5 fluidly)
+        current = layers.max_components
+        current = f"{current:,}" if current < layers.n_total else "all"
+        detail = controls["Drawn at most"] = gui.add_dropdown(
+            "Drawn at most", budgets + ["all"], initial_value=current
+        )
+
+        @detail.on_update
+        def _(_):
+            budget = None if detail.value == "all" else int(detail.value.replace(",", ""))
+            layers.set_level_of_detail(budget, layers.level_of_detail)
+            note.content = summary()
+            redraw()
+
     modes = [m for m in COLOR_MODES if m != "map" or len(layers.objects) > 1]
     if isinstance(layers.color, str):
         color = controls["Colour by"] = gui.add_dropdown(

@@ -255,6 +255,18 @@ def test_merge_to_budget_keeps_a_small_map_and_groups_apart():
         merge_to_budget(np.ones(4), means, covs, 1, groups=[0, 1, 0, 1])
 
 
+def test_live_level_of_detail_can_be_changed_from_the_panel(rng):
+    model = mixture(rng.uniform(-1, 1, size=(1500, 3)))
+    with show(model) as viewer:
+        assert len(viewer.server.scene.get_handle_by_name("/gaussians").buffer) <= 1000
+        assert viewer.controls["Drawn at most"].options == ("1,000", "all")
+        viewer.controls["Drawn at most"].value = "all"
+        time.sleep(0.2)
+        assert len(viewer.server.scene.get_handle_by_name("/gaussians").buffer) == 1500
+    with show(mixture(rng.uniform(-1, 1, size=(10, 3)))) as viewer:
+        assert "Drawn at most" not in viewer.controls  # nothing to reduce
+
+
 def test_level_of_detail_merge_draws_the_budget_with_colours_of_the_children(tmp_path, rng):
     n = 500
     means = rng.uniform(-1, 1, size=(n, 3))

@@ -140,3 +140,23 @@ def test_tum_map_covers_a_sensible_share_of_the_canvas(browser, tmp_path):
 
         Image.fromarray(picture).save(Path(target))
     assert picture.shape == (HEIGHT, WIDTH, 3)
+
+
+def test_map_of_100000_components_draws_its_level_of_detail(browser, tmp_path, rng):
+    # 10^5 small Gaussians on a wall facing the camera, red left of x = 0, blue right:
+    # the page draws 1,000 merged ones (a dotted wall, one dot a cell), and the picture
+    # keeps the wall and its two colours in place
+    n = 100_000
+    means = np.c_[rng.uniform(-1.5, 1.5, n), np.zeros(n), rng.uniform(-1, 1, n)]
+    model = fitted_from_params(
+        IHGaussianMixture, np.full(n, 1 / n), means, np.tile(1e-5 * np.eye(3), (n, 1, 1))
+    )
+    colours = np.where(means[:, [0]] < 0, [RED], [BLUE])
+    path = export_html(model, tmp_path / "big.html", color=colours)
+    page, picture = open_viewer(browser, path.as_uri() + FRONT)
+    text = page.inner_text("body")
+    page.close()
+    assert "WebGL unavailable" not in text
+    red, blue = colour_mask(picture, (255, 0, 0)), colour_mask(picture, (0, 0, 255))
+    assert red.sum() > 1000 and blue.sum() > 1000, (red.sum(), blue.sum())
+    assert centroid_x(red) < WIDTH / 2 < centroid_x(blue)
