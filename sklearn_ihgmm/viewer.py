@@ -242,6 +242,13 @@ def merge_to_budget(weights, means, covariances, max_components, groups=None):
     cov = np.asarray(covariances, dtype=np.float64)
     n = len(w)
     g = np.zeros(n, dtype=np.int64) if groups is None else np.asarray(groups, dtype=np.int64)
+    if not isinstance(max_components, Integral) or max_components < 1:
+        raise ValueError(f"max_components must be a positive integer; got {max_components!r}.")
+    if w.shape != (n,) or mu.shape != (n, 3) or cov.shape != (n, 3, 3) or g.shape != (n,):
+        raise ValueError(
+            "weights, means, covariances and groups must have shapes (n,), (n, 3), "
+            f"(n, 3, 3) and (n,); got {w.shape}, {mu.shape}, {cov.shape} and {g.shape}."
+        )
     if n <= max_components:
         return w, mu, cov, np.arange(n), 0.0
     _, g = np.unique(g, return_inverse=True)

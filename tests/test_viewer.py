@@ -253,6 +253,10 @@ def test_merge_to_budget_keeps_a_small_map_and_groups_apart():
     assert labels[0] == labels[2] != labels[1] == labels[3]
     with pytest.raises(ValueError, match="max_components must be at least the number of maps"):
         merge_to_budget(np.ones(4), means, covs, 1, groups=[0, 1, 0, 1])
+    with pytest.raises(ValueError, match="max_components must be a positive integer"):
+        merge_to_budget(np.ones(4), means, covs, 0)
+    with pytest.raises(ValueError, match=r"must have shapes \(n,\), \(n, 3\)"):
+        merge_to_budget(np.ones(3), means, covs, 2)
 
 
 def test_live_level_of_detail_can_be_changed_from_the_panel(rng):
