@@ -54,6 +54,25 @@ def test_view_a_folder_draws_its_map_and_camera_path(capsys, tmp_path, folder):
     assert b"/cameras/path" in payload and b"/points" in payload
 
 
+def test_view_passes_the_level_of_detail(capsys, monkeypatch, tmp_path, files):
+    import sklearn_ihgmm.viewer as viewer
+
+    calls = []
+
+    def export_html(obj, path, **kwargs):
+        calls.append(kwargs)
+        open(path, "wb").close()  # the command prints the page's size
+
+    monkeypatch.setattr(viewer, "export_html", export_html)
+    args = ("view", str(files[0]), "--html", str(tmp_path / "p.html"))
+    run_cli(capsys, *args)
+    run_cli(capsys, *args, "--max-components", "5", "--level-of-detail", "heaviest")
+    assert [(kw["max_components"], kw["level_of_detail"]) for kw in calls] == [
+        (1000, "merge"),
+        (5, "heaviest"),
+    ]
+
+
 def test_view_serves_and_prints_the_url(capsys, monkeypatch, files):
     from sklearn_ihgmm.viewer import ViewerHandle
 
