@@ -67,8 +67,8 @@ __all__ = [
 ]
 
 #: Default level of detail: above this many components, neighbours are merged until at
-#: most this many are drawn (software WebGL, no GPU, turns 1,000 splats at 3 to 9
-#: frames a second, 10^4 at about one; :doc:`/viewer` has the measurements).
+#: most this many are drawn (software WebGL, no GPU, turns 1,000 splats at about 20
+#: frames a second on 2 cores, 10^4 at 7; :doc:`/viewer` has the measurements).
 MAX_COMPONENTS = 1_000
 LEVELS_OF_DETAIL = ("merge", "heaviest")
 COLOR_MODES = ("height", "weight", "component", "map")
@@ -754,8 +754,9 @@ def show(
     max_components : int or None, default=1_000
         Level of detail: at most this many Gaussians are drawn (None: every
         component; the live panel's "Drawn at most" menu changes it). Without a GPU
-        (software WebGL) a page turns 1,000 splats at 3 to 9 frames a second and
-        10^4 at about one; with a GPU, pass 100_000 or None.
+        (software WebGL, 2 cores) a page turns 1,000 splats at about 20 frames a
+        second and 10^4 at 7 (3 to 8 and about 1 under heavy load); with a GPU, pass
+        100_000 or None.
     level_of_detail : {"merge", "heaviest"}, default="merge"
         What is drawn above ``max_components``: ``"merge"``, neighbouring components
         moment-matched into one per cell of a grid as fine as the budget allows
