@@ -755,8 +755,8 @@ def show(
         Level of detail: at most this many Gaussians are drawn (None: every
         component; the live panel's "Drawn at most" menu changes it). Without a GPU
         (software WebGL, 2 cores) a page turns 1,000 splats at about 20 frames a
-        second and 10^4 at 7 (3 to 8 and about 1 under heavy load); with a GPU, pass
-        100_000 or None.
+        second and 10^4 at 7 (3 to 8 and about 1 under heavy load); a larger budget
+        is for a machine with a GPU.
     level_of_detail : {"merge", "heaviest"}, default="merge"
         What is drawn above ``max_components``: ``"merge"``, neighbouring components
         moment-matched into one per cell of a grid as fine as the budget allows
@@ -826,7 +826,7 @@ def _build_live(server, layers, style, n_sigma, opacity, cells):
     toggle(gaussians, show_gaussians)
     budgets = sorted({1_000, 10_000, 100_000, layers.max_components})
     budgets = [f"{b:,}" for b in budgets if b < layers.n_total]
-    if budgets:  # a level of detail to choose (a GPU draws 10^5 fluidly)
+    if budgets:  # a level of detail to choose (a larger budget wants a GPU)
         current = layers.max_components
         current = f"{current:,}" if current < layers.n_total else "all"
         detail = controls["Drawn at most"] = gui.add_dropdown(

@@ -40,8 +40,8 @@ def add_parser(sub):
     view.add_argument("--n-sigma", type=positive_float, default=2.0, help="ellipsoid size")
     view.add_argument(
         "--max-components", type=positive_int, default=1_000,
-        help="draw at most this many Gaussians (default 1000, fluid without a GPU; "
-        "with one, 100000)",
+        help="draw at most this many Gaussians (default 1000, fluid in software "
+        "WebGL; more for a machine with a GPU)",
     )  # fmt: skip
     view.add_argument(
         "--level-of-detail", choices=["merge", "heaviest"], default="merge",
