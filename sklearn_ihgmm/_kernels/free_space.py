@@ -51,6 +51,32 @@ def _add_segment(W, S, J, t, j, z0, z1, c, dx, dy, spread_x, spread_y, volume):
 
 
 @njit
+def _add_whole_slab(W, S, J, t, j, z0, z1, sums, spread_x, spread_y, volume):
+    """Add to cell ``(t, j)`` the moments between depths ``z0 < z1`` of rays summed as
+    ``sums = sum c (1, dx, dy, dx dx, dy dy, dx dy)`` (the upper triangle of ``J``)."""
+    a2, b2 = z0 * z0, z1 * z1
+    a3, b3 = a2 * z0, b2 * z1
+    if volume:
+        i0 = (b3 - a3) / 3.0
+        i1 = (b3 * z1 - a3 * z0) / 4.0
+        i2 = (b3 * b2 - a3 * a2) / 5.0
+    else:
+        i0 = z1 - z0
+        i1 = (b2 - a2) / 2.0
+        i2 = (b3 - a3) / 3.0
+    W[t, j] += sums[0] * i0
+    S[t, j, 0] += sums[1] * i1
+    S[t, j, 1] += sums[2] * i1
+    S[t, j, 2] += sums[0] * i1
+    J[t, j, 0, 0] += (sums[3] + spread_x * sums[0]) * i2
+    J[t, j, 1, 1] += (sums[4] + spread_y * sums[0]) * i2
+    J[t, j, 2, 2] += sums[0] * i2
+    J[t, j, 0, 1] += sums[5] * i2
+    J[t, j, 0, 2] += sums[1] * i2
+    J[t, j, 1, 2] += sums[2] * i2
+
+
+@njit
 def _symmetrise(J):
     for t in range(J.shape[0]):
         for j in range(J.shape[1]):
@@ -85,6 +111,12 @@ def accumulate_free_space(
     spread_x = stride * stride / (12.0 * fx * fx) if volume else 0.0
     spread_y = stride * stride / (12.0 * fy * fy) if volume else 0.0
     c_volume = stride * stride / (fx * fy)
+    # A slab a ray crosses whole adds moments that depend on the ray only through
+    # c (1, dx, dy, dx dx, dy dy, dx dy): summed per tile and by the number k of whole
+    # slabs, they are added to the cells once per tile; only the last, partial slab
+    # is added per ray.
+    rays = np.empty((W.shape[0], n_slabs + 1, 6))
+    rays[:] = 0.0
     for r in range(h):
         v = offset_v + r * stride
         dy = (v - cy) / fy
@@ -105,12 +137,27 @@ def accumulate_free_space(
                 )  # fmt: skip
                 end = split
             t = (v // tile) * n_u + u // tile
-            for j in range(n_slabs):
-                z0 = edges[j]
-                if z0 >= end:
-                    break
-                z1 = min(edges[j + 1], end)
-                _add_segment(W, S, J, t, j, z0, z1, c, dx, dy, spread_x, spread_y, volume)
+            k = 0  # whole slabs: edges[k] <= end
+            while k < n_slabs and edges[k + 1] <= end:
+                k += 1
+            if k < n_slabs and edges[k] < end:
+                _add_segment(W, S, J, t, k, edges[k], end, c, dx, dy, spread_x, spread_y, volume)
+            rays[t, k, 0] += c
+            rays[t, k, 1] += c * dx
+            rays[t, k, 2] += c * dy
+            rays[t, k, 3] += c * dx * dx
+            rays[t, k, 4] += c * dy * dy
+            rays[t, k, 5] += c * dx * dy
+    sums = np.empty(6)
+    for t in range(W.shape[0]):
+        sums[:] = 0.0
+        for j in range(n_slabs - 1, -1, -1):  # slab j is whole for the rays of k > j
+            for q in range(6):
+                sums[q] += rays[t, j + 1, q]
+            if sums[0] > 0.0:
+                _add_whole_slab(
+                    W, S, J, t, j, edges[j], edges[j + 1], sums, spread_x, spread_y, volume
+                )
     _symmetrise(J)
     _symmetrise(near_J)
 
@@ -176,40 +223,63 @@ def merge_cells(w, s, jm, pairs, tolerance, max_extent):
     kept per pair and recomputed only for the pairs of the region that grew.
     """
     n = w.shape[0]
-    n_pairs = pairs.shape[0]
     root = np.empty(n, dtype=np.int64)
+    nxt = np.empty(n, dtype=np.int64)  # each region's cells, a linked list from its root
+    last = np.empty(n, dtype=np.int64)
     vol = np.empty(n)
     scratch = np.empty(3)
     for i in range(n):
         root[i] = i
+        nxt[i] = -1
+        last[i] = i
         vol[i] = _spread(w[i], s, jm, i, -1, scratch) if w[i] > 0.0 else 0.0
     max_var = max_extent * max_extent
-    ratio = np.empty(n_pairs)
     limit = 1.0 + tolerance
+    # the live pairs, in their order: an empty cell never merges, so its pairs are dropped
+    live = np.empty((pairs.shape[0], 2), dtype=np.int64)
+    ratio = np.empty(pairs.shape[0])
+    n_live = 0
     best, lowest = -1, limit  # the last pair of the lowest ratio, if at most the limit
-    for p in range(n_pairs):
-        ratio[p] = _pair_ratio(w, s, jm, vol, pairs[p, 0], pairs[p, 1], max_var, scratch)
-        if ratio[p] <= lowest:
-            best, lowest = p, ratio[p]
+    for p in range(pairs.shape[0]):
+        a, b = pairs[p, 0], pairs[p, 1]
+        if a == b or w[a] <= 0.0 or w[b] <= 0.0:
+            continue
+        live[n_live, 0], live[n_live, 1] = a, b
+        ratio[n_live] = _pair_ratio(w, s, jm, vol, a, b, max_var, scratch)
+        if ratio[n_live] <= lowest:
+            best, lowest = n_live, ratio[n_live]
+        n_live += 1
     while best >= 0:
-        a = root[pairs[best, 0]]
-        b = root[pairs[best, 1]]
+        a = root[live[best, 0]]
+        b = root[live[best, 1]]
         w[a] += w[b]
         for q in range(3):
             s[a, q] += s[b, q]
             for r in range(3):
                 jm[a, q, r] += jm[b, q, r]
         w[b] = 0.0
-        for i in range(n):
-            if root[i] == b:
-                root[i] = a
+        i = b
+        while i >= 0:
+            root[i] = a
+            i = nxt[i]
+        nxt[last[a]] = b
+        last[a] = last[b]
         vol[a] = _spread(w[a], s, jm, a, -1, scratch)
-        best, lowest = -1, limit  # one pass: the grown region's pairs, and the next merge
-        for p in range(n_pairs):
-            ra = root[pairs[p, 0]]
-            rb = root[pairs[p, 1]]
+        # one pass: drop the pairs now inside a region, recompute the grown region's,
+        # find the next merge
+        best, lowest = -1, limit
+        kept = 0
+        for p in range(n_live):
+            ra = root[live[p, 0]]
+            rb = root[live[p, 1]]
+            if ra == rb:
+                continue
+            live[kept, 0], live[kept, 1] = live[p, 0], live[p, 1]
+            ratio[kept] = ratio[p]
             if ra == a or rb == a:
-                ratio[p] = _pair_ratio(w, s, jm, vol, ra, rb, max_var, scratch)
-            if ratio[p] <= lowest:
-                best, lowest = p, ratio[p]
+                ratio[kept] = _pair_ratio(w, s, jm, vol, ra, rb, max_var, scratch)
+            if ratio[kept] <= lowest:
+                best, lowest = kept, ratio[kept]
+            kept += 1
+        n_live = kept
     return root
