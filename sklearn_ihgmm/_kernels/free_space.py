@@ -163,6 +163,50 @@ def accumulate_free_space(
 
 
 @njit
+def sample_depth(depth, depth_scale, stride, offset_v, offset_u, min_depth, max_depth):
+    """Metres at pixels ``(offset_v + stride r, offset_u + stride c)`` of the stored
+    ``depth`` (uint16 or float64), 0 where not a return (not finite, at most
+    ``min_depth`` or beyond ``max_depth``); and the deepest return (0 if none)."""
+    h = (depth.shape[0] - offset_v + stride - 1) // stride
+    w = (depth.shape[1] - offset_u + stride - 1) // stride
+    z = np.empty((h, w))
+    deepest = 0.0
+    for r in range(h):
+        for col in range(w):
+            d = depth[offset_v + r * stride, offset_u + col * stride] / depth_scale
+            if not (d > min_depth and d <= max_depth and d < np.inf):  # NaN fails all
+                d = 0.0
+            z[r, col] = d
+            deepest = max(deepest, d)
+    return z, deepest
+
+
+@njit
+def cell_gaussians(W, S, J, mass_scale):
+    """Masses (``W`` times ``mass_scale``), means and covariances of the cells of ``W > 0``
+    (raw moments ``W`` (n,), ``S`` (n, 3), ``J`` (n, 3, 3), ``J`` symmetric)."""
+    n = 0
+    for i in range(W.shape[0]):
+        if W[i] > 0.0:
+            n += 1
+    masses = np.empty(n)
+    means = np.empty((n, 3))
+    covs = np.empty((n, 3, 3))
+    k = 0
+    for i in range(W.shape[0]):
+        if not W[i] > 0.0:
+            continue
+        masses[k] = W[i] * mass_scale
+        for p in range(3):
+            means[k, p] = S[i, p] / W[i]
+        for p in range(3):
+            for q in range(3):
+                covs[k, p, q] = J[i, p, q] / W[i] - means[k, p] * means[k, q]
+        k += 1
+    return masses, means, covs
+
+
+@njit
 def _spread(w, s, jm, a, b, scratch):
     """sqrt(det) of the covariance of the raw moments ``w, s[a] (+ s[b]), jm[a] (+ jm[b])``."""
     for p in range(3):

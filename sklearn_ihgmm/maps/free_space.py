@@ -35,7 +35,12 @@ from numbers import Integral
 import numpy as np
 
 from .._checks import check_real, check_rigid_pose, kernel_array
-from .._kernels.free_space import accumulate_free_space, merge_cells
+from .._kernels.free_space import (
+    accumulate_free_space,
+    cell_gaussians,
+    merge_cells,
+    sample_depth,
+)
 from .._mixture import floor_eigenvalues
 from ..camera import Intrinsics
 from ..depth import _check_depth_image
@@ -186,12 +191,11 @@ def free_space_gaussians(
     h, w = arr.shape
     # each ray is the middle pixel of its stride x stride block (of the image, if smaller)
     off_v, off_u = min((stride - 1) // 2, h - 1), min((stride - 1) // 2, w - 1)
-    with np.errstate(all="ignore"):  # only the rays' pixels
-        z = arr[off_v::stride, off_u::stride].astype(np.float64) / cam.depth_scale
-    z = np.where(np.isfinite(z) & (z > min_depth), z, 0.0)
-    if max_depth is not None:
-        z[z > max_depth] = 0.0
-    deepest = max(float(z.max()), reach or 0.0)
+    z, deepest = sample_depth(
+        arr, cam.depth_scale, stride, off_v, off_u, min_depth,
+        np.inf if max_depth is None else max_depth,
+    )  # fmt: skip
+    deepest = max(deepest, reach or 0.0)
     if slabs is None:
         edges = slab_edges(deepest) if deepest > 0 else np.array([0.0, 1.0])
     else:
@@ -203,32 +207,32 @@ def free_space_gaussians(
             )
     n_tiles = ((h + tile - 1) // tile) * ((w + tile - 1) // tile)
     n_slabs = edges.size - 1
-    W = np.zeros((n_tiles, n_slabs))
-    S = np.zeros((n_tiles, n_slabs, 3))
-    J = np.zeros((n_tiles, n_slabs, 3, 3))
     near_n_u = (w + near_tile - 1) // near_tile
     n_near = ((h + near_tile - 1) // near_tile) * near_n_u if near else 1
-    near_W, near_S, near_J = (np.zeros((n_near, 1, *shape)) for shape in ((), (3,), (3, 3)))
+    # the raw moments of every cell, the slabs' then the near layer's
+    n_cells = n_tiles * n_slabs
+    W, S, J = (np.zeros((n_cells + n_near, *shape)) for shape in ((), (3,), (3, 3)))
     accumulate_free_space(
-        np.ascontiguousarray(z), cam.fx, cam.fy, cam.cx, cam.cy, stride, off_v, off_u, tile,
-        (w + tile - 1) // tile, edges,
-        reach or 0.0, margin, weighting == "volume", W, S, J,
-        near or 0.0, near_tile, near_n_u, near_W, near_S, near_J,
+        z, cam.fx, cam.fy, cam.cx, cam.cy, stride, off_v, off_u, tile,
+        (w + tile - 1) // tile, edges, reach or 0.0, margin, weighting == "volume",
+        W[:n_cells].reshape(n_tiles, n_slabs), S[:n_cells].reshape(n_tiles, n_slabs, 3),
+        J[:n_cells].reshape(n_tiles, n_slabs, 3, 3), near or 0.0, near_tile, near_n_u,
+        W[n_cells:].reshape(n_near, 1), S[n_cells:].reshape(n_near, 1, 3),
+        J[n_cells:].reshape(n_near, 1, 3, 3),
     )  # fmt: skip
-    W, S, J = W.reshape(-1), S.reshape(-1, 3), J.reshape(-1, 3, 3)
-    near_W, near_S, near_J = near_W.reshape(-1), near_S.reshape(-1, 3), near_J.reshape(-1, 3, 3)
     if tolerance is not None:
-        merge_cells(W, S, J, _cell_pairs(h, w, tile, n_slabs), tolerance, max_extent)
+        pairs = _cell_pairs(h, w, tile, n_slabs)
+        merge_cells(W[:n_cells], S[:n_cells], J[:n_cells], pairs, tolerance, max_extent)
         if near:
             pairs = _cell_pairs(h, w, near_tile, 1)
-            merge_cells(near_W, near_S, near_J, pairs, tolerance, max_extent)
-    W, S, J = (np.concatenate(a) for a in ((W, near_W), (S, near_S), (J, near_J)))
-    keep = W > 0
-    masses, means, covs = _moments(W[keep], S[keep], J[keep])
-    masses = masses * (weight / voxel_size**3 if weighting == "volume" else weight)
+            merge_cells(W[n_cells:], S[n_cells:], J[n_cells:], pairs, tolerance, max_extent)
+    masses, means, covs = cell_gaussians(
+        W, S, J, weight / voxel_size**3 if weighting == "volume" else weight
+    )
+    covs = floor_eigenvalues(covs, _MIN_VARIANCE)
     if pose is not None and masses.size:
         means = means @ R.T + t  # the moved Gaussians (as _mixture.transform_params)
-        covs = np.einsum("ij,kjl,ml->kim", R, covs, R)
+        covs = R @ covs @ R.T
         covs = 0.5 * (covs + covs.transpose(0, 2, 1))
     return masses, means, covs
 
@@ -249,11 +253,3 @@ def _cell_pairs(h, w, tile, n_slabs):
 
 
 _MIN_VARIANCE = 1e-6  # (1 mm)^2: a cell of one ray (length weighting) is a line
-
-
-def _moments(W, S, J):
-    """Masses, means and covariances of raw moments, covariances floored at 1 mm^2."""
-    means = S / W[:, None]
-    covs = J / W[:, None, None] - means[:, :, None] * means[:, None, :]
-    covs = 0.5 * (covs + covs.transpose(0, 2, 1))
-    return W.copy(), means, floor_eigenvalues(covs, _MIN_VARIANCE)
