@@ -272,10 +272,13 @@ def merge_cells(w, s, jm, pairs, tolerance, max_extent):
     last = np.empty(n, dtype=np.int64)
     vol = np.empty(n)
     scratch = np.empty(3)
+    grown = np.empty(n)  # the grown region's ratio with each neighbour, of merge seen[.]
+    seen = np.empty(n, dtype=np.int64)
     for i in range(n):
         root[i] = i
         nxt[i] = -1
         last[i] = i
+        seen[i] = -1
         vol[i] = _spread(w[i], s, jm, i, -1, scratch) if w[i] > 0.0 else 0.0
     max_var = max_extent * max_extent
     limit = 1.0 + tolerance
@@ -293,7 +296,9 @@ def merge_cells(w, s, jm, pairs, tolerance, max_extent):
         if ratio[n_live] <= lowest:
             best, lowest = n_live, ratio[n_live]
         n_live += 1
+    n_merges = 0
     while best >= 0:
+        n_merges += 1
         a = root[live[best, 0]]
         b = root[live[best, 1]]
         w[a] += w[b]
@@ -320,8 +325,12 @@ def merge_cells(w, s, jm, pairs, tolerance, max_extent):
                 continue
             live[kept, 0], live[kept, 1] = live[p, 0], live[p, 1]
             ratio[kept] = ratio[p]
-            if ra == a or rb == a:
-                ratio[kept] = _pair_ratio(w, s, jm, vol, ra, rb, max_var, scratch)
+            if ra == a or rb == a:  # once per neighbour region (the ratio is symmetric)
+                other = rb if ra == a else ra
+                if seen[other] != n_merges:
+                    grown[other] = _pair_ratio(w, s, jm, vol, ra, rb, max_var, scratch)
+                    seen[other] = n_merges
+                ratio[kept] = grown[other]
             if ratio[kept] <= lowest:
                 best, lowest = kept, ratio[kept]
             kept += 1
