@@ -24,87 +24,36 @@ from ._jit import njit
 
 
 @njit
-def _add_segment(W, S, J, t, j, z0, z1, c, dx, dy, spread_x, spread_y, volume):
-    """Add the raw moments of the ray ``(dx, dy, 1)`` between depths ``z0 < z1`` to cell
-    ``(t, j)`` (the upper triangle of ``J``)."""
-    # I_m = (z1^(m+1) - z0^(m+1)) / (m + 1) for m = k, k + 1, k + 2
-    a2, b2 = z0 * z0, z1 * z1
-    a3, b3 = a2 * z0, b2 * z1
-    if volume:  # k = 2
-        i0 = (b3 - a3) / 3.0
-        i1 = (b3 * z1 - a3 * z0) / 4.0
-        i2 = (b3 * b2 - a3 * a2) / 5.0
-    else:  # k = 0
-        i0 = z1 - z0
-        i1 = (b2 - a2) / 2.0
-        i2 = (b3 - a3) / 3.0
-    W[t, j] += c * i0
-    S[t, j, 0] += c * dx * i1
-    S[t, j, 1] += c * dy * i1
-    S[t, j, 2] += c * i1
-    J[t, j, 0, 0] += c * (dx * dx + spread_x) * i2
-    J[t, j, 1, 1] += c * (dy * dy + spread_y) * i2
-    J[t, j, 2, 2] += c * i2
-    J[t, j, 0, 1] += c * dx * dy * i2
-    J[t, j, 0, 2] += c * dx * i2
-    J[t, j, 1, 2] += c * dy * i2
-
-
-@njit
-def _add_whole_slab(W, S, J, t, j, z0, z1, sums, spread_x, spread_y, volume):
-    """Add to cell ``(t, j)`` the moments between depths ``z0 < z1`` of rays summed as
-    ``sums = sum c (1, dx, dy, dx dx, dy dy, dx dy)`` (the upper triangle of ``J``)."""
+def _integrals(z0, z1, volume):
+    """``I_m = (z1^(m+1) - z0^(m+1)) / (m + 1)`` for ``m = k, k + 1, k + 2``, ``k`` 2
+    (volume) or 0 (length)."""
     a2, b2 = z0 * z0, z1 * z1
     a3, b3 = a2 * z0, b2 * z1
     if volume:
-        i0 = (b3 - a3) / 3.0
-        i1 = (b3 * z1 - a3 * z0) / 4.0
-        i2 = (b3 * b2 - a3 * a2) / 5.0
-    else:
-        i0 = z1 - z0
-        i1 = (b2 - a2) / 2.0
-        i2 = (b3 - a3) / 3.0
-    W[t, j] += sums[0] * i0
-    S[t, j, 0] += sums[1] * i1
-    S[t, j, 1] += sums[2] * i1
-    S[t, j, 2] += sums[0] * i1
-    J[t, j, 0, 0] += (sums[3] + spread_x * sums[0]) * i2
-    J[t, j, 1, 1] += (sums[4] + spread_y * sums[0]) * i2
-    J[t, j, 2, 2] += sums[0] * i2
-    J[t, j, 0, 1] += sums[5] * i2
-    J[t, j, 0, 2] += sums[1] * i2
-    J[t, j, 1, 2] += sums[2] * i2
-
-
-@njit
-def _symmetrise(J):
-    for t in range(J.shape[0]):
-        for j in range(J.shape[1]):
-            J[t, j, 1, 0] = J[t, j, 0, 1]
-            J[t, j, 2, 0] = J[t, j, 0, 2]
-            J[t, j, 2, 1] = J[t, j, 1, 2]
+        return (b3 - a3) / 3.0, (b3 * z1 - a3 * z0) / 4.0, (b3 * b2 - a3 * a2) / 5.0
+    return z1 - z0, (b2 - a2) / 2.0, (b3 - a3) / 3.0
 
 
 @njit
 def accumulate_free_space(
     depth, fx, fy, cx, cy, stride, offset_v, offset_u, tile, n_u, edges, no_return_depth,
-    margin, volume, W, S, J, near_surface, near_tile, near_n_u, near_W, near_S, near_J,
+    margin, volume, W, S, J, near_surface, near_tile, near_n_u, near_offset,
 ):  # fmt: skip
-    """Add the free segments of every pixel of ``depth`` into ``W, S, J`` (zeroed).
+    """Add the free segments of every pixel of ``depth`` into the cells ``W, S, J`` (zeroed).
 
     ``depth`` (h, w) in metres, the middle pixel of every ``stride`` by ``stride`` block
     of the image (pixel ``(r, c)`` is ``(v, u) = (offset_v + stride r, offset_u + stride
-    c)``, standing for its block): > 0 a return
-    (free up to ``depth - margin``), 0 no return (free up to ``no_return_depth`` if
-    that is > 0). ``edges``: the slabs' depth bounds, ascending from 0. Cell ``(t, j)``:
-    tile ``t = (v // tile) * n_u + u // tile`` of the image (``n_u`` tiles a row) and
-    slab ``j``; ``W``
-    (n_tiles, n_slabs), ``S`` (.., 3), ``J`` (.., 3, 3).
+    c)``, standing for its block): > 0 a return (free up to ``depth - margin``), 0 no
+    return (free up to ``no_return_depth`` if that is > 0). ``edges``: the slabs' depth
+    bounds, ascending from 0. Cell ``t n_slabs + j``: tile ``t = (v // tile) n_u + u //
+    tile`` of the image (``n_u`` tiles a row) and slab ``j``. ``W`` (n_cells,), ``S``
+    (.., 3), ``J`` (.., 3, 3).
 
     If ``near_surface > 0``, the last ``near_surface`` metres of each return's free
-    segment go to the near-surface layer instead: cell ``(t, 0)`` of ``near_W``
-    (n_near_tiles, 1), ``near_S``, ``near_J``, tiles of side ``near_tile``
-    (``near_n_u`` a row).
+    segment go to the near-surface layer instead: cell ``near_offset + t``, tiles of
+    side ``near_tile`` (``near_n_u`` a row).
+
+    The helpers take and return scalars (refcounts: see _kernels).
     """
     h, w = depth.shape
     n_slabs = edges.shape[0] - 1
@@ -113,9 +62,10 @@ def accumulate_free_space(
     c_volume = stride * stride / (fx * fy)
     # A slab a ray crosses whole adds moments that depend on the ray only through
     # c (1, dx, dy, dx dx, dy dy, dx dy): summed per tile and by the number k of whole
-    # slabs, they are added to the cells once per tile; only the last, partial slab
-    # is added per ray.
-    rays = np.empty((W.shape[0], n_slabs + 1, 6))
+    # slabs, they are added to the cells once per tile; per ray, only its near-surface
+    # segment and its last, partial slab.
+    n_tiles = near_offset // n_slabs
+    rays = np.empty((n_tiles, n_slabs + 1, 6))
     rays[:] = 0.0
     for r in range(h):
         v = offset_v + r * stride
@@ -128,38 +78,66 @@ def accumulate_free_space(
             u = offset_u + col * stride
             dx = (u - cx) / fx
             c = c_volume if volume else np.sqrt(dx * dx + dy * dy + 1.0)
-            if z > 0.0 and near_surface > 0.0:
-                split = max(end - near_surface, 0.0)
-                t = (v // near_tile) * near_n_u + u // near_tile
-                _add_segment(
-                    near_W, near_S, near_J, t, 0, split, end, c, dx, dy, spread_x, spread_y,
-                    volume,
-                )  # fmt: skip
-                end = split
             t = (v // tile) * n_u + u // tile
-            k = 0  # whole slabs: edges[k] <= end
-            while k < n_slabs and edges[k + 1] <= end:
-                k += 1
-            if k < n_slabs and edges[k] < end:
-                _add_segment(W, S, J, t, k, edges[k], end, c, dx, dy, spread_x, spread_y, volume)
-            rays[t, k, 0] += c
-            rays[t, k, 1] += c * dx
-            rays[t, k, 2] += c * dy
-            rays[t, k, 3] += c * dx * dx
-            rays[t, k, 4] += c * dy * dy
-            rays[t, k, 5] += c * dx * dy
-    sums = np.empty(6)
-    for t in range(W.shape[0]):
-        sums[:] = 0.0
+            for part in range(2):  # the near-surface segment, then the partial slab
+                if part == 0:
+                    if not (z > 0.0 and near_surface > 0.0):
+                        continue
+                    z0, z1 = max(end - near_surface, 0.0), end
+                    cell = near_offset + (v // near_tile) * near_n_u + u // near_tile
+                    end = z0
+                else:
+                    k = 0  # whole slabs: edges[k] <= end
+                    while k < n_slabs and edges[k + 1] <= end:
+                        k += 1
+                    rays[t, k, 0] += c
+                    rays[t, k, 1] += c * dx
+                    rays[t, k, 2] += c * dy
+                    rays[t, k, 3] += c * dx * dx
+                    rays[t, k, 4] += c * dy * dy
+                    rays[t, k, 5] += c * dx * dy
+                    if not (k < n_slabs and edges[k] < end):
+                        continue
+                    z0, z1 = edges[k], end
+                    cell = t * n_slabs + k
+                i0, i1, i2 = _integrals(z0, z1, volume)
+                W[cell] += c * i0
+                S[cell, 0] += c * dx * i1
+                S[cell, 1] += c * dy * i1
+                S[cell, 2] += c * i1
+                J[cell, 0, 0] += c * (dx * dx + spread_x) * i2
+                J[cell, 1, 1] += c * (dy * dy + spread_y) * i2
+                J[cell, 2, 2] += c * i2
+                J[cell, 0, 1] += c * dx * dy * i2
+                J[cell, 0, 2] += c * dx * i2
+                J[cell, 1, 2] += c * dy * i2
+    for t in range(n_tiles):
+        s0 = s1 = s2 = s3 = s4 = s5 = 0.0
         for j in range(n_slabs - 1, -1, -1):  # slab j is whole for the rays of k > j
-            for q in range(6):
-                sums[q] += rays[t, j + 1, q]
-            if sums[0] > 0.0:
-                _add_whole_slab(
-                    W, S, J, t, j, edges[j], edges[j + 1], sums, spread_x, spread_y, volume
-                )
-    _symmetrise(J)
-    _symmetrise(near_J)
+            s0 += rays[t, j + 1, 0]
+            s1 += rays[t, j + 1, 1]
+            s2 += rays[t, j + 1, 2]
+            s3 += rays[t, j + 1, 3]
+            s4 += rays[t, j + 1, 4]
+            s5 += rays[t, j + 1, 5]
+            if not s0 > 0.0:
+                continue
+            i0, i1, i2 = _integrals(edges[j], edges[j + 1], volume)
+            cell = t * n_slabs + j
+            W[cell] += s0 * i0
+            S[cell, 0] += s1 * i1
+            S[cell, 1] += s2 * i1
+            S[cell, 2] += s0 * i1
+            J[cell, 0, 0] += (s3 + spread_x * s0) * i2
+            J[cell, 1, 1] += (s4 + spread_y * s0) * i2
+            J[cell, 2, 2] += s0 * i2
+            J[cell, 0, 1] += s5 * i2
+            J[cell, 0, 2] += s1 * i2
+            J[cell, 1, 2] += s2 * i2
+    for i in range(J.shape[0]):  # the lower triangle
+        J[i, 1, 0] = J[i, 0, 1]
+        J[i, 2, 0] = J[i, 0, 2]
+        J[i, 2, 1] = J[i, 1, 2]
 
 
 @njit
@@ -207,22 +185,17 @@ def cell_gaussians(W, S, J, mass_scale):
 
 
 @njit
-def _spread(w, s, jm, a, b, scratch):
-    """sqrt(det) of the covariance of the raw moments ``w, s[a] (+ s[b]), jm[a] (+ jm[b])``."""
-    for p in range(3):
-        scratch[p] = s[a, p]
-        if b >= 0:
-            scratch[p] += s[b, p]
-    total = w
-    cov00 = (jm[a, 0, 0] + (jm[b, 0, 0] if b >= 0 else 0.0)) / total
-    cov11 = (jm[a, 1, 1] + (jm[b, 1, 1] if b >= 0 else 0.0)) / total
-    cov22 = (jm[a, 2, 2] + (jm[b, 2, 2] if b >= 0 else 0.0)) / total
-    cov01 = (jm[a, 0, 1] + (jm[b, 0, 1] if b >= 0 else 0.0)) / total
-    cov02 = (jm[a, 0, 2] + (jm[b, 0, 2] if b >= 0 else 0.0)) / total
-    cov12 = (jm[a, 1, 2] + (jm[b, 1, 2] if b >= 0 else 0.0)) / total
-    m0 = scratch[0] / total
-    m1 = scratch[1] / total
-    m2 = scratch[2] / total
+def _sqrt_det(w, s0, s1, s2, j00, j11, j22, j01, j02, j12):
+    """sqrt(det) of the covariance of the raw moments ``w``, ``s``, ``j`` (upper triangle)."""
+    cov00 = j00 / w
+    cov11 = j11 / w
+    cov22 = j22 / w
+    cov01 = j01 / w
+    cov02 = j02 / w
+    cov12 = j12 / w
+    m0 = s0 / w
+    m1 = s1 / w
+    m2 = s2 / w
     cov00 -= m0 * m0
     cov11 -= m1 * m1
     cov22 -= m2 * m2
@@ -238,23 +211,6 @@ def _spread(w, s, jm, a, b, scratch):
 
 
 @njit
-def _pair_ratio(w, s, jm, vol, a, b, max_var, scratch):
-    """The merge ratio of regions ``a`` and ``b`` (inf if either is empty, they are one,
-    or the merged spread along an axis exceeds ``max_var``)."""
-    if a == b or w[a] <= 0.0 or w[b] <= 0.0:
-        return np.inf
-    total = w[a] + w[b]
-    for q in range(3):
-        mq = (s[a, q] + s[b, q]) / total
-        if (jm[a, q, q] + jm[b, q, q]) / total - mq * mq > max_var:
-            return np.inf
-    denominator = vol[a] + vol[b]
-    if denominator <= 0.0:
-        return np.inf
-    return _spread(total, s, jm, a, b, scratch) / denominator
-
-
-@njit
 def merge_cells(w, s, jm, pairs, tolerance, max_extent):
     """Fuse neighbouring cells greedily; returns each cell's region (a cell index).
 
@@ -263,15 +219,16 @@ def merge_cells(w, s, jm, pairs, tolerance, max_extent):
     pair of regions whose merged Gaussian grows least, ``sqrt(det Sigma_ab) /
     (sqrt(det Sigma_a) + sqrt(det Sigma_b))`` (1 for two halves of a box, more for
     shapes a Gaussian fits badly), while that ratio is at most ``1 + tolerance`` and the
-    merged standard deviation along every axis at most ``max_extent``. The ratios are
-    kept per pair and recomputed only for the pairs of the region that grew.
+    merged standard deviation along every axis at most ``max_extent``; of equal ratios,
+    the last pair's. The ratios are kept per pair and recomputed only for the pairs of
+    the region that grew (once per neighbouring region). The helper takes scalars
+    (refcounts: see _kernels).
     """
     n = w.shape[0]
     root = np.empty(n, dtype=np.int64)
     nxt = np.empty(n, dtype=np.int64)  # each region's cells, a linked list from its root
     last = np.empty(n, dtype=np.int64)
     vol = np.empty(n)
-    scratch = np.empty(3)
     grown = np.empty(n)  # the grown region's ratio with each neighbour, of merge seen[.]
     seen = np.empty(n, dtype=np.int64)
     for i in range(n):
@@ -279,26 +236,66 @@ def merge_cells(w, s, jm, pairs, tolerance, max_extent):
         nxt[i] = -1
         last[i] = i
         seen[i] = -1
-        vol[i] = _spread(w[i], s, jm, i, -1, scratch) if w[i] > 0.0 else 0.0
+        vol[i] = 0.0
+        if w[i] > 0.0:
+            vol[i] = _sqrt_det(
+                w[i], s[i, 0], s[i, 1], s[i, 2], jm[i, 0, 0], jm[i, 1, 1], jm[i, 2, 2],
+                jm[i, 0, 1], jm[i, 0, 2], jm[i, 1, 2],
+            )  # fmt: skip
     max_var = max_extent * max_extent
     limit = 1.0 + tolerance
     # the live pairs, in their order: an empty cell never merges, so its pairs are dropped
     live = np.empty((pairs.shape[0], 2), dtype=np.int64)
     ratio = np.empty(pairs.shape[0])
     n_live = 0
-    best, lowest = -1, limit  # the last pair of the lowest ratio, if at most the limit
     for p in range(pairs.shape[0]):
         a, b = pairs[p, 0], pairs[p, 1]
-        if a == b or w[a] <= 0.0 or w[b] <= 0.0:
-            continue
-        live[n_live, 0], live[n_live, 1] = a, b
-        ratio[n_live] = _pair_ratio(w, s, jm, vol, a, b, max_var, scratch)
-        if ratio[n_live] <= lowest:
-            best, lowest = n_live, ratio[n_live]
-        n_live += 1
+        if a != b and w[a] > 0.0 and w[b] > 0.0:
+            live[n_live, 0], live[n_live, 1] = a, b
+            n_live += 1
+    a = -1  # the region that grew; -1: none yet, every pair's ratio to compute
     n_merges = 0
-    while best >= 0:
-        n_merges += 1
+    while True:
+        # one pass: drop the pairs now inside a region, recompute the grown region's,
+        # find the next merge (the last pair of the lowest ratio, if at most the limit)
+        best, lowest = -1, limit
+        kept = 0
+        for p in range(n_live):
+            ra = root[live[p, 0]]
+            rb = root[live[p, 1]]
+            if ra == rb:
+                continue
+            live[kept, 0], live[kept, 1] = live[p, 0], live[p, 1]
+            ratio[kept] = ratio[p]
+            if a < 0 or ra == a or rb == a:
+                other = rb if ra == a else ra
+                if a >= 0 and seen[other] == n_merges:
+                    ratio[kept] = grown[other]  # the ratio is symmetric
+                else:
+                    value = np.inf
+                    total = w[ra] + w[rb]
+                    fits = w[ra] > 0.0 and w[rb] > 0.0 and vol[ra] + vol[rb] > 0.0
+                    for q in range(3 if fits else 0):
+                        mq = (s[ra, q] + s[rb, q]) / total
+                        if (jm[ra, q, q] + jm[rb, q, q]) / total - mq * mq > max_var:
+                            fits = False
+                    if fits:
+                        value = _sqrt_det(
+                            total, s[ra, 0] + s[rb, 0], s[ra, 1] + s[rb, 1],
+                            s[ra, 2] + s[rb, 2], jm[ra, 0, 0] + jm[rb, 0, 0],
+                            jm[ra, 1, 1] + jm[rb, 1, 1], jm[ra, 2, 2] + jm[rb, 2, 2],
+                            jm[ra, 0, 1] + jm[rb, 0, 1], jm[ra, 0, 2] + jm[rb, 0, 2],
+                            jm[ra, 1, 2] + jm[rb, 1, 2],
+                        ) / (vol[ra] + vol[rb])  # fmt: skip
+                    ratio[kept] = value
+                    grown[other] = value
+                    seen[other] = n_merges
+            if ratio[kept] <= lowest:
+                best, lowest = kept, ratio[kept]
+            kept += 1
+        n_live = kept
+        if best < 0:
+            return root
         a = root[live[best, 0]]
         b = root[live[best, 1]]
         w[a] += w[b]
@@ -313,26 +310,8 @@ def merge_cells(w, s, jm, pairs, tolerance, max_extent):
             i = nxt[i]
         nxt[last[a]] = b
         last[a] = last[b]
-        vol[a] = _spread(w[a], s, jm, a, -1, scratch)
-        # one pass: drop the pairs now inside a region, recompute the grown region's,
-        # find the next merge
-        best, lowest = -1, limit
-        kept = 0
-        for p in range(n_live):
-            ra = root[live[p, 0]]
-            rb = root[live[p, 1]]
-            if ra == rb:
-                continue
-            live[kept, 0], live[kept, 1] = live[p, 0], live[p, 1]
-            ratio[kept] = ratio[p]
-            if ra == a or rb == a:  # once per neighbour region (the ratio is symmetric)
-                other = rb if ra == a else ra
-                if seen[other] != n_merges:
-                    grown[other] = _pair_ratio(w, s, jm, vol, ra, rb, max_var, scratch)
-                    seen[other] = n_merges
-                ratio[kept] = grown[other]
-            if ratio[kept] <= lowest:
-                best, lowest = kept, ratio[kept]
-            kept += 1
-        n_live = kept
-    return root
+        vol[a] = _sqrt_det(
+            w[a], s[a, 0], s[a, 1], s[a, 2], jm[a, 0, 0], jm[a, 1, 1], jm[a, 2, 2],
+            jm[a, 0, 1], jm[a, 0, 2], jm[a, 1, 2],
+        )  # fmt: skip
+        n_merges += 1

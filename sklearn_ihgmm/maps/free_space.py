@@ -215,10 +215,7 @@ def free_space_gaussians(
     accumulate_free_space(
         z, cam.fx, cam.fy, cam.cx, cam.cy, stride, off_v, off_u, tile,
         (w + tile - 1) // tile, edges, reach or 0.0, margin, weighting == "volume",
-        W[:n_cells].reshape(n_tiles, n_slabs), S[:n_cells].reshape(n_tiles, n_slabs, 3),
-        J[:n_cells].reshape(n_tiles, n_slabs, 3, 3), near or 0.0, near_tile, near_n_u,
-        W[n_cells:].reshape(n_near, 1), S[n_cells:].reshape(n_near, 1, 3),
-        J[n_cells:].reshape(n_near, 1, 3, 3),
+        W, S, J, near or 0.0, near_tile, near_n_u, n_cells,
     )  # fmt: skip
     if tolerance is not None:
         pairs = _cell_pairs(h, w, tile, n_slabs)
