@@ -67,24 +67,33 @@ def accumulate_free_space(
     n_tiles = near_offset // n_slabs
     rays = np.empty((n_tiles, n_slabs + 1, 6))
     rays[:] = 0.0
+    # divisions are slow: each column's tiles and ray x, once
+    tile_u = np.empty(w, dtype=np.int64)
+    near_u = np.empty(w, dtype=np.int64)
+    dx_u = np.empty(w)
+    for col in range(w):
+        tile_u[col] = (offset_u + col * stride) // tile
+        near_u[col] = (offset_u + col * stride) // near_tile
+        dx_u[col] = (offset_u + col * stride - cx) / fx
     for r in range(h):
         v = offset_v + r * stride
         dy = (v - cy) / fy
+        tile_v = (v // tile) * n_u
+        near_v = near_offset + (v // near_tile) * near_n_u
         for col in range(w):
             z = depth[r, col]
             end = z - margin if z > 0.0 else no_return_depth
             if not end > 0.0:
                 continue
-            u = offset_u + col * stride
-            dx = (u - cx) / fx
+            dx = dx_u[col]
             c = c_volume if volume else np.sqrt(dx * dx + dy * dy + 1.0)
-            t = (v // tile) * n_u + u // tile
+            t = tile_v + tile_u[col]
             for part in range(2):  # the near-surface segment, then the partial slab
                 if part == 0:
                     if not (z > 0.0 and near_surface > 0.0):
                         continue
                     z0, z1 = max(end - near_surface, 0.0), end
-                    cell = near_offset + (v // near_tile) * near_n_u + u // near_tile
+                    cell = near_v + near_u[col]
                     end = z0
                 else:
                     k = 0  # whole slabs: edges[k] <= end
