@@ -169,9 +169,11 @@ def sample_depth(depth, depth_scale, stride, offset_v, offset_u, min_depth, max_
 
 
 @njit
-def cell_gaussians(W, S, J, mass_scale):
+def cell_gaussians(W, S, J, mass_scale, min_variance):
     """Masses (``W`` times ``mass_scale``), means and covariances of the cells of ``W > 0``
-    (raw moments ``W`` (n,), ``S`` (n, 3), ``J`` (n, 3, 3), ``J`` symmetric)."""
+    (raw moments ``W`` (n,), ``S`` (n, 3), ``J`` (n, 3, 3), ``J`` symmetric); and whether
+    a covariance has an eigenvalue at or below ``min_variance`` (``C - min_variance I``
+    not positive definite)."""
     n = 0
     for i in range(W.shape[0]):
         if W[i] > 0.0:
@@ -179,6 +181,7 @@ def cell_gaussians(W, S, J, mass_scale):
     masses = np.empty(n)
     means = np.empty((n, 3))
     covs = np.empty((n, 3, 3))
+    thin = False
     k = 0
     for i in range(W.shape[0]):
         if not W[i] > 0.0:
@@ -189,8 +192,20 @@ def cell_gaussians(W, S, J, mass_scale):
         for p in range(3):
             for q in range(3):
                 covs[k, p, q] = J[i, p, q] / W[i] - means[k, p] * means[k, q]
+        a00 = covs[k, 0, 0] - min_variance
+        a11 = covs[k, 1, 1] - min_variance
+        a22 = covs[k, 2, 2] - min_variance
+        a01, a02, a12 = covs[k, 0, 1], covs[k, 0, 2], covs[k, 1, 2]
+        minor2 = a00 * a11 - a01 * a01
+        det = (
+            a00 * (a11 * a22 - a12 * a12)
+            - a01 * (a01 * a22 - a12 * a02)
+            + a02 * (a01 * a12 - a11 * a02)
+        )
+        if not (a00 > 0.0 and minor2 > 0.0 and det > 0.0):
+            thin = True
         k += 1
-    return masses, means, covs
+    return masses, means, covs, thin
 
 
 @njit

@@ -223,10 +223,11 @@ def free_space_gaussians(
         if near:
             pairs = _cell_pairs(h, w, near_tile, 1)
             merge_cells(W[n_cells:], S[n_cells:], J[n_cells:], pairs, tolerance, max_extent)
-    masses, means, covs = cell_gaussians(
-        W, S, J, weight / voxel_size**3 if weighting == "volume" else weight
+    masses, means, covs, thin = cell_gaussians(
+        W, S, J, weight / voxel_size**3 if weighting == "volume" else weight, _MIN_VARIANCE
     )
-    covs = floor_eigenvalues(covs, _MIN_VARIANCE)
+    if thin:
+        covs = floor_eigenvalues(covs, _MIN_VARIANCE)
     if pose is not None and masses.size:
         means = means @ R.T + t  # the moved Gaussians (as _mixture.transform_params)
         covs = R @ covs @ R.T
