@@ -94,11 +94,11 @@ def _pose_array(pose, d):
             f"pose must be a {d + 1}x{d + 1} camera-to-world matrix [[R, t], [0, 1]] "
             f"(a {d + 1}x{d + 1} homogeneous transform for {d}-D points); got shape {arr.shape}."
         )
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():  # methods: no dispatch (poses are checked per frame)
         raise ValueError("pose must hold finite values; it contains NaN or inf.")
     last = np.zeros(d + 1)
     last[d] = 1.0
-    if np.max(np.abs(arr[d] - last)) > _LAST_ROW_TOL:
+    if np.abs(arr[d] - last).max() > _LAST_ROW_TOL:
         raise ValueError(
             f"pose must be a homogeneous transform with last row [{'0, ' * d}1]; "
             f"got {arr[d].tolist()}."
@@ -174,7 +174,7 @@ def check_rigid_pose(pose, n_features=3):
     R = arr[:d, :d].copy()
     t = arr[:d, d].copy()
     with np.errstate(all="ignore"):  # huge entries: R^T R overflows, and is no identity
-        err = float(np.max(np.abs(R.T @ R - np.eye(d))))
+        err = float(np.abs(R.T @ R - np.eye(d)).max())
     if not err <= ROTATION_TOL:
         raise ValueError(
             f"pose is not rigid: its rotation block R is not orthonormal (max |R^T R - I| = "
@@ -182,7 +182,16 @@ def check_rigid_pose(pose, n_features=3):
             "If R is a rotation stored with too few digits, re-orthonormalise it, e.g. "
             "with scipy.spatial.transform.Rotation.from_matrix(R).as_matrix()."
         )
-    if np.linalg.det(R) < 0:
+    if d == 3:  # the triple product: np.linalg.det costs more than the rest per frame
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+        det = (
+            r00 * (r11 * r22 - r12 * r21)
+            - r01 * (r10 * r22 - r12 * r20)
+            + r02 * (r10 * r21 - r11 * r20)
+        )
+    else:
+        det = np.linalg.det(R)
+    if det < 0:
         raise ValueError(
             "pose is a reflection (det R = -1), not a rotation; a rigid pose needs det R = +1."
         )
