@@ -776,7 +776,7 @@ def rotation_grid(n):
 
 def _coarse(mix, size):
     """The mixture with its components moment-matched per cell of ``size`` metres."""
-    from .maps._merge import merge_by_label
+    from ._mixture import merge_by_label
 
     keys = np.floor(mix.m / size).astype(np.int64)
     _, inv = np.unique(keys, axis=0, return_inverse=True)

@@ -235,7 +235,7 @@ def merge_to_budget(weights, means, covariances, max_components, groups=None):
     >>> w.tolist(), mu[:, 0].round(3).tolist(), labels.tolist()
     ([2.0, 2.0], [0.05, 5.0], [0, 0, 1])
     """
-    from .maps._merge import merge_by_label
+    from ._mixture import merge_by_label
 
     w = np.asarray(weights, dtype=np.float64)
     mu = np.asarray(means, dtype=np.float64)

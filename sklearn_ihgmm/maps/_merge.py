@@ -73,28 +73,6 @@ def _merge_moments(m, mu_i, c_i):
     return float(total), mu, 0.5 * (cov + cov.T)
 
 
-def merge_by_label(masses, means, covariances, labels):
-    """:func:`merge_moments` of each label's components, all labels at once.
-
-    ``labels`` are integers ``0 .. k-1``, each used; every label's masses must sum
-    to more than 0. Returns the ``k`` masses, means ``(k, d)`` and covariances
-    ``(k, d, d)``. The covariances sum each child's covariance and the outer product
-    of its offset from the merged mean (no cancellation of raw second moments far
-    from the origin).
-    """
-    k = int(labels.max()) + 1
-    total = np.bincount(labels, masses, minlength=k)
-    d = means.shape[1]
-    mean = np.stack([np.bincount(labels, masses * means[:, a], k) for a in range(d)], 1)
-    mean /= total[:, None]
-    dev = means - mean[labels]
-    cov = np.empty((k, d, d))
-    for a, b in zip(*np.triu_indices(d)):
-        spread = masses * (covariances[:, a, b] + dev[:, a] * dev[:, b])
-        cov[:, a, b] = cov[:, b, a] = np.bincount(labels, spread, k) / total
-    return total, mean, cov
-
-
 def _proxy_counts(ma, mb):
     scale = min(1.0, _PROXY_PAIR / (ma + mb))
     return max(4, int(ma * scale + 0.5)), max(4, int(mb * scale + 0.5))
