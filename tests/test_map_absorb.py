@@ -101,3 +101,23 @@ def test_free_space_is_not_absorbed_into_surfaces():
 def test_absorb_is_checked(absorb):
     with pytest.raises(ValueError, match="'absorb' parameter"):
         GaussianMixtureMap(absorb=absorb).add_components(*FAT)
+
+
+@pytest.mark.parametrize("d", [2, 4, 5])
+def test_the_criterion_merges_in_any_dimension(d):
+    """The pair and context tests score d + 1 proxy points at the least (d of them
+    span no d-dimensional covariance): a small Gaussian inside a large one merges into
+    it with the moments of both, a far one stays apart, in 2, 4 and 5 dimensions."""
+    cov = 0.01 * np.eye(d)
+    gmap = GaussianMixtureMap(absorb=None).add_components([1000.0], np.zeros((1, d)), cov[None])
+    gmap.add_components([3.0], np.full((1, d), 0.01), 0.5 * cov[None])
+    gmap.add_components([50.0], np.full((1, d), 5.0), cov[None])
+    assert gmap.n_components_ == 2
+    M, mu, c = mixture_moments(
+        np.array([1000.0, 3.0]),
+        np.array([np.zeros(d), np.full(d, 0.01)]),
+        np.array([cov, 0.5 * cov]),
+    )
+    np.testing.assert_allclose(gmap.masses_, [M, 50.0])
+    np.testing.assert_allclose(gmap.means_[0], mu, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(gmap.covariances_[0], c, rtol=1e-12, atol=1e-18)

@@ -73,9 +73,10 @@ def _merge_moments(m, mu_i, c_i):
     return float(total), mu, 0.5 * (cov + cov.T)
 
 
-def _proxy_counts(ma, mb):
+def _proxy_counts(ma, mb, d=3):
     scale = min(1.0, _PROXY_PAIR / (ma + mb))
-    return max(4, int(ma * scale + 0.5)), max(4, int(mb * scale + 0.5))
+    least = max(4, d + 1)  # d + 1 points span d dimensions
+    return max(least, int(ma * scale + 0.5)), max(least, int(mb * scale + 0.5))
 
 
 def _candidate(X, counts, means, covs, grid_size, mass=None):
@@ -149,8 +150,8 @@ def criterion_prefers_merge(criterion, masses, means, covariances, grid_size=0.1
     """
     masses = np.asarray(masses, dtype=float)
     merged = _merge_moments(masses, means, covariances)
-    na, nb = _proxy_counts(masses[0], masses[1])
     d = np.shape(means)[1]
+    na, nb = _proxy_counts(masses[0], masses[1], d)
     X = np.vstack(
         [
             means[0] + unit_pattern(na, d) @ np.linalg.cholesky(covariances[0]).T,
@@ -169,9 +170,9 @@ _CONTEXT = 4  # map components around a new one in the second-chance test
 _PROXY_CONTEXT = 64  # proxy points per component there, at most on average
 
 
-def _context_counts(masses):
+def _context_counts(masses, d=3):
     scale = min(1.0, _PROXY_CONTEXT * masses.shape[0] / masses.sum())
-    return np.maximum(4, (masses * scale + 0.5).astype(np.int64))
+    return np.maximum(max(4, d + 1), (masses * scale + 0.5).astype(np.int64))
 
 
 def context_prefers_merge(criterion, masses, means, covariances, target, grid_size=0.1):
@@ -193,7 +194,7 @@ def context_prefers_merge(criterion, masses, means, covariances, target, grid_si
     masses = np.asarray(masses, dtype=float)
     k, d = np.shape(means)
     new = k - 1
-    counts = _context_counts(masses)
+    counts = _context_counts(masses, d)
     parts = [
         means[i] + unit_pattern(int(counts[i]), d) @ np.linalg.cholesky(covariances[i]).T
         for i in range(k)
