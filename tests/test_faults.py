@@ -255,7 +255,7 @@ import sklearn_ihgmm.sequence as sequence
 from sklearn_ihgmm.cli import main
 compress_one = sequence._compress_one
 def slow(*args):
-    time.sleep(0.25)  # slow frames, so that the run is still going when it is stopped
+    time.sleep(1.0)  # slow frames, so that the run is still going when it is stopped
     return compress_one(*args)
 sequence._compress_one = slow
 sys.exit(main(sys.argv[1:]))
