@@ -255,7 +255,7 @@ import sklearn_ihgmm.sequence as sequence
 from sklearn_ihgmm.cli import main
 compress_one = sequence._compress_one
 def slow(*args):
-    time.sleep(1.0)  # slow frames, so that the run is still going when it is stopped
+    time.sleep(0.25)  # slow frames, so that the run is still going when it is stopped
     return compress_one(*args)
 sequence._compress_one = slow
 sys.exit(main(sys.argv[1:]))
@@ -284,6 +284,9 @@ def test_interrupted_run_then_resume(tmp_path, tum_like, capsys, sig, jobs):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # Ctrl-C as a terminal sends it: a SIGINT ignored in this process (left so by
+        # a test before) would be ignored in the run too, which then never stops
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 60
     while len(list(out.glob("*.ihgm"))) < 2 and time.monotonic() < deadline:
