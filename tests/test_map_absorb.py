@@ -17,7 +17,7 @@ def mixture_moments(masses, means, covs):
 
 
 def fuse(map_parts, new_part, **kwargs):
-    kwargs.setdefault("absorb", 3.0)  # the radius these tests are about (off by default)
+    kwargs.setdefault("absorb", 3.0)  # the radius these tests are about
     gmap = GaussianMixtureMap(**kwargs).add_components(*map_parts)
     version = gmap.version_
     return gmap.add_components(*new_part), version
@@ -121,3 +121,133 @@ def test_the_criterion_merges_in_any_dimension(d):
     np.testing.assert_allclose(gmap.masses_, [M, 50.0])
     np.testing.assert_allclose(gmap.means_[0], mu, rtol=0, atol=1e-15)
     np.testing.assert_allclose(gmap.covariances_[0], c, rtol=1e-12, atol=1e-18)
+
+
+def widened_distances(X, mean, cov, new_cov):
+    """Squared distances of points X to a map component in its metric widened along
+    its normal (thinnest axis) by the new component's variance there (numpy, by hand)."""
+    lam, axes = np.linalg.eigh(cov)
+    normal = axes[:, 0]
+    widened = cov + (normal @ new_cov @ normal) * np.outer(normal, normal)
+    dev = X - mean
+    return np.einsum("ij,jk,ik->i", dev, np.linalg.inv(widened), dev)
+
+
+def own_distances(X, mean, cov):
+    dev = X - mean
+    return np.einsum("ij,jk,ik->i", dev, np.linalg.inv(cov), dev)
+
+
+def proxies(mass, mean, cov):
+    from sklearn_ihgmm.maps._patterns import unit_pattern
+
+    n = min(128, max(4, int(mass + 0.5)))
+    return mean + unit_pattern(n) @ np.linalg.cholesky(cov).T
+
+
+def tilted(angle_deg, sd):
+    a = np.radians(angle_deg)
+    rot = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+    return rot @ np.diag(np.square(sd)) @ rot.T
+
+
+# a wall seen in many frames, 1 cm thick, and a re-observation of it from one frame:
+# a small patch tilted by 30 degrees (sensor noise across a thin surface)
+WALL = [np.array([3000.0]), np.zeros((1, 3)), np.diag(np.square((0.3, 0.3, 0.01)))[None]]
+TILTED = [np.array([5.0]), np.array([[0.2, 0.05, 0.0]]), tilted(30.0, (0.05, 0.03, 0.001))[None]]
+
+
+def test_a_tilted_reobservation_of_a_thin_surface_is_absorbed():
+    X = proxies(TILTED[0][0], TILTED[1][0], TILTED[2][0])
+    # its proxies leave the wall's own metric across the wall (beyond 4 sigma), but not
+    # the metric widened by the patch's own spread across it
+    assert np.sqrt(own_distances(X, WALL[1][0], WALL[2][0]).max()) > 4.0
+    assert np.sqrt(widened_distances(X, WALL[1][0], WALL[2][0], TILTED[2][0]).max()) <= 2.0
+    kept, _ = fuse(WALL, TILTED, absorb=None)
+    assert kept.n_components_ == 2
+    gmap, _ = fuse(WALL, TILTED, absorb=2.0)
+    assert gmap.n_components_ == 1 and gmap.n_merged_ == 1
+    for got, ref in zip(
+        mixture_moments(gmap.masses_, gmap.means_, gmap.covariances_),
+        mixture_moments(kept.masses_, kept.means_, kept.covariances_),
+    ):
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
+
+
+def test_the_default_absorbs_a_tilted_reobservation():
+    gmap = GaussianMixtureMap().add_components(*WALL).add_components(*TILTED)
+    assert gmap.n_components_ == 1
+
+
+@pytest.mark.parametrize(
+    "moved",
+    [
+        [0.6, 0.05, 0.0],  # along the wall beyond its 2-sigma edge: new surface
+        [0.1, 0.05, 0.06],  # 6 sigma off the wall: a distinct parallel surface
+    ],
+)
+def test_new_surface_beside_a_thin_one_stays_apart(moved):
+    new = [np.array([5.0]), np.array([moved]), np.diag(np.square((0.05, 0.03, 0.001)))[None]]
+    X = proxies(new[0][0], new[1][0], new[2][0])
+    assert np.sqrt(widened_distances(X, WALL[1][0], WALL[2][0], new[2][0]).max()) > 2.0
+    gmap, _ = fuse(WALL, new, absorb=2.0)
+    assert gmap.n_components_ == 2
+    assert gmap.masses_[0] == WALL[0][0]
+
+
+def test_absorption_against_brute_force_over_proxies():
+    """Random map components and new ones: a new component is absorbed exactly when
+    all its proxies lie within the radius of some candidate in the widened metric, each
+    share goes to the nearest candidate, and the map keeps the moments of appending."""
+    from sklearn_ihgmm.maps._merge import absorb_covered
+
+    rng = np.random.default_rng(0)
+
+    def random_covs(k, scale):
+        A = rng.normal(size=(k, 3, 3)) * scale
+        return np.einsum("kij,klj->kil", A, A) + 1e-4 * np.eye(3)
+
+    n_map, n_new, radius = 12, 40, 2.5
+    map_m = rng.uniform(50, 500, n_map)
+    map_mu = rng.uniform(-0.3, 0.3, (n_map, 3))
+    map_c = random_covs(n_map, 0.15)
+    m = rng.uniform(3, 30, n_new)
+    mu = rng.uniform(-0.3, 0.3, (n_new, 3))
+    c = random_covs(n_new, 0.03)
+    cand_new = np.repeat(np.arange(n_new), 3)
+    cand_map = np.concatenate([rng.choice(n_map, 3, replace=False) for _ in range(n_new)])
+    state = (map_m.copy(), map_mu.copy(), map_c.copy())
+    target = np.full(n_new, -1, dtype=np.int64)
+    absorb_covered(state, m, mu, c, (cand_new, cand_map), target, radius)
+
+    ref_m, ref_mu, ref_c = map_m.copy(), map_mu.copy(), map_c.copy()
+    absorbed = np.zeros(n_new, dtype=bool)
+    for j in range(n_new):
+        cands = cand_map[cand_new == j]
+        X = proxies(m[j], mu[j], c[j])
+        d2 = np.array([widened_distances(X, ref_mu[t], ref_c[t], c[j]) for t in cands])
+        if d2.min(axis=0).max() > radius**2:
+            continue
+        absorbed[j] = True
+        owner = d2.argmin(axis=0)
+        for pos, t in enumerate(cands):
+            share = X[owner == pos]
+            if share.shape[0] == 0:
+                continue
+            share_c = np.cov(share.T, bias=True) if share.shape[0] > 1 else np.zeros((3, 3))
+            ref_m[t], ref_mu[t], ref_c[t] = mixture_moments(
+                np.array([ref_m[t], m[j] * share.shape[0] / X.shape[0]]),
+                np.array([ref_mu[t], share.mean(axis=0)]),
+                np.array([ref_c[t], share_c]),
+            )
+    assert 0 < absorbed.sum() < n_new  # both outcomes are exercised
+    np.testing.assert_array_equal(target >= 0, absorbed)
+    np.testing.assert_allclose(state[0], ref_m, rtol=1e-12)
+    np.testing.assert_allclose(state[1], ref_mu, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(state[2], ref_c, rtol=0, atol=1e-12)
+    # the map as a whole holds what appending the absorbed components would give
+    everything = mixture_moments(
+        np.r_[map_m, m[absorbed]], np.r_[map_mu, mu[absorbed]], np.r_[map_c, c[absorbed]]
+    )
+    for got, ref in zip(mixture_moments(*state), everything):
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
