@@ -154,7 +154,7 @@ def tilted(angle_deg, sd):
 # a wall seen in many frames, 1 cm thick, and a re-observation of it from one frame:
 # a small patch tilted by 30 degrees (sensor noise across a thin surface)
 WALL = [np.array([3000.0]), np.zeros((1, 3)), np.diag(np.square((0.3, 0.3, 0.01)))[None]]
-TILTED = [np.array([5.0]), np.array([[0.2, 0.05, 0.0]]), tilted(30.0, (0.05, 0.03, 0.001))[None]]
+TILTED = [np.array([5.0]), np.array([[0.1, 0.05, 0.0]]), tilted(30.0, (0.05, 0.03, 0.001))[None]]
 
 
 def test_a_tilted_reobservation_of_a_thin_surface_is_absorbed():
@@ -162,10 +162,10 @@ def test_a_tilted_reobservation_of_a_thin_surface_is_absorbed():
     # its proxies leave the wall's own metric across the wall (beyond 4 sigma), but not
     # the metric widened by the patch's own spread across it
     assert np.sqrt(own_distances(X, WALL[1][0], WALL[2][0]).max()) > 4.0
-    assert np.sqrt(widened_distances(X, WALL[1][0], WALL[2][0], TILTED[2][0]).max()) <= 2.0
+    assert np.sqrt(widened_distances(X, WALL[1][0], WALL[2][0], TILTED[2][0]).max()) <= 1.75
     kept, _ = fuse(WALL, TILTED, absorb=None)
     assert kept.n_components_ == 2
-    gmap, _ = fuse(WALL, TILTED, absorb=2.0)
+    gmap, _ = fuse(WALL, TILTED, absorb=1.75)
     assert gmap.n_components_ == 1 and gmap.n_merged_ == 1
     for got, ref in zip(
         mixture_moments(gmap.masses_, gmap.means_, gmap.covariances_),
@@ -175,6 +175,7 @@ def test_a_tilted_reobservation_of_a_thin_surface_is_absorbed():
 
 
 def test_the_default_absorbs_a_tilted_reobservation():
+    assert GaussianMixtureMap().absorb == 1.75
     gmap = GaussianMixtureMap().add_components(*WALL).add_components(*TILTED)
     assert gmap.n_components_ == 1
 
@@ -190,7 +191,7 @@ def test_new_surface_beside_a_thin_one_stays_apart(moved):
     new = [np.array([5.0]), np.array([moved]), np.diag(np.square((0.05, 0.03, 0.001)))[None]]
     X = proxies(new[0][0], new[1][0], new[2][0])
     assert np.sqrt(widened_distances(X, WALL[1][0], WALL[2][0], new[2][0]).max()) > 2.0
-    gmap, _ = fuse(WALL, new, absorb=2.0)
+    gmap, _ = fuse(WALL, new, absorb=2.0)  # stays apart even at a larger radius
     assert gmap.n_components_ == 2
     assert gmap.masses_[0] == WALL[0][0]
 

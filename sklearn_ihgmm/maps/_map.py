@@ -184,7 +184,7 @@ class GaussianMixtureMap(BaseEstimator):
         min_depth=0.0,
         max_depth=None,
         weights="mass",
-        absorb=2.0,
+        absorb=1.75,
     ):
         self.merge_threshold = merge_threshold
         self.distance = distance
