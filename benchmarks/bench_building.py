@@ -103,9 +103,7 @@ def run(args):
     intrinsics = _default_intrinsics(args.width, args.height)  # make_depth_sequence's
     cam = dict(intrinsics, width=args.width, height=args.height)
     transformer = DepthMapTransformer(**intrinsics, depth_scale=1000.0)
-    gmap = (
-        GaussianMixtureMap() if args.absorb == "default" else GaussianMixtureMap(absorb=args.absorb)
-    )
+    gmap = GaussianMixtureMap(absorb=args.absorb)
     rss_start = peak_rss_mib()
     times = {"render": [], "fit": [], "add": []}  # wall clock
     cpu = {"render": [], "fit": [], "add": []}  # this process's CPU time
@@ -174,7 +172,7 @@ def run(args):
             speed=args.speed,
             seed=args.seed,
             free_path=args.free_path,
-            absorb=gmap.absorb,
+            absorb=args.absorb,
             lap_m=lap,
             frames_per_lap=frames_per_lap,
             map_has_index=hasattr(gmap, "components_in_box"),
@@ -217,10 +215,10 @@ def main(argv=None):
     )
     parser.add_argument(
         "--absorb",
-        type=lambda v: v if v == "default" else None if v == "none" else float(v),
-        default="default",
+        type=lambda v: None if v == "none" else float(v),
+        default=None,
         help="GaussianMixtureMap(absorb=...): radius of the absorption test in standard "
-        "deviations, 'none' (no absorption) or 'default' (the map's default)",
+        "deviations, or 'none' (the default)",
     )
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)

@@ -193,7 +193,6 @@ CANDIDATES = [
     ("nearest, Hellinger 0.99", dict(merge="nearest", merge_threshold=0.99)),
     ("criterion, gate 0.99", dict(merge="criterion", merge_threshold=0.99)),
     ("criterion, gate 0.999 (default)", dict(merge="criterion")),
-    ("criterion, absorb=None (no absorption)", dict(merge="criterion", absorb=None)),
     ("criterion, absorb=3.0", dict(merge="criterion", absorb=3.0)),
     ("criterion, weights='surface'", dict(merge="criterion", weights="surface")),
 ]

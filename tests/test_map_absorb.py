@@ -17,7 +17,7 @@ def mixture_moments(masses, means, covs):
 
 
 def fuse(map_parts, new_part, **kwargs):
-    kwargs.setdefault("absorb", 3.0)  # the radius these tests are about
+    kwargs.setdefault("absorb", 3.0)  # the radius these tests are about (off by default)
     gmap = GaussianMixtureMap(**kwargs).add_components(*map_parts)
     version = gmap.version_
     return gmap.add_components(*new_part), version
@@ -123,17 +123,8 @@ def test_the_criterion_merges_in_any_dimension(d):
     np.testing.assert_allclose(gmap.covariances_[0], c, rtol=1e-12, atol=1e-18)
 
 
-def widened_distances(X, mean, cov, new_cov):
-    """Squared distances of points X to a map component in its metric widened along
-    its normal (thinnest axis) by the new component's variance there (numpy, by hand)."""
-    lam, axes = np.linalg.eigh(cov)
-    normal = axes[:, 0]
-    widened = cov + (normal @ new_cov @ normal) * np.outer(normal, normal)
-    dev = X - mean
-    return np.einsum("ij,jk,ik->i", dev, np.linalg.inv(widened), dev)
-
-
 def own_distances(X, mean, cov):
+    """Squared Mahalanobis distances of points X to a map component (numpy, by hand)."""
     dev = X - mean
     return np.einsum("ij,jk,ik->i", dev, np.linalg.inv(cov), dev)
 
@@ -145,61 +136,31 @@ def proxies(mass, mean, cov):
     return mean + unit_pattern(n) @ np.linalg.cholesky(cov).T
 
 
-def tilted(angle_deg, sd):
-    a = np.radians(angle_deg)
-    rot = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
-    return rot @ np.diag(np.square(sd)) @ rot.T
-
-
-# a wall seen in many frames, 1 cm thick, and a re-observation of it from one frame:
-# a small patch tilted by 30 degrees (sensor noise across a thin surface)
+# a wall seen in many frames, 1 cm thick
 WALL = [np.array([3000.0]), np.zeros((1, 3)), np.diag(np.square((0.3, 0.3, 0.01)))[None]]
-TILTED = [np.array([5.0]), np.array([[0.1, 0.05, 0.0]]), tilted(30.0, (0.05, 0.03, 0.001))[None]]
-
-
-def test_a_tilted_reobservation_of_a_thin_surface_is_absorbed():
-    X = proxies(TILTED[0][0], TILTED[1][0], TILTED[2][0])
-    # its proxies leave the wall's own metric across the wall (beyond 4 sigma), but not
-    # the metric widened by the patch's own spread across it
-    assert np.sqrt(own_distances(X, WALL[1][0], WALL[2][0]).max()) > 4.0
-    assert np.sqrt(widened_distances(X, WALL[1][0], WALL[2][0], TILTED[2][0]).max()) <= 1.75
-    kept, _ = fuse(WALL, TILTED, absorb=None)
-    assert kept.n_components_ == 2
-    gmap, _ = fuse(WALL, TILTED, absorb=1.75)
-    assert gmap.n_components_ == 1 and gmap.n_merged_ == 1
-    for got, ref in zip(
-        mixture_moments(gmap.masses_, gmap.means_, gmap.covariances_),
-        mixture_moments(kept.masses_, kept.means_, kept.covariances_),
-    ):
-        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
-
-
-def test_the_default_absorbs_a_tilted_reobservation():
-    assert GaussianMixtureMap().absorb == 1.75
-    gmap = GaussianMixtureMap().add_components(*WALL).add_components(*TILTED)
-    assert gmap.n_components_ == 1
 
 
 @pytest.mark.parametrize(
     "moved",
     [
-        [0.6, 0.05, 0.0],  # along the wall beyond its 2-sigma edge: new surface
+        [0.95, 0.05, 0.0],  # along the wall beyond its 3-sigma edge: new surface
         [0.1, 0.05, 0.06],  # 6 sigma off the wall: a distinct parallel surface
     ],
 )
 def test_new_surface_beside_a_thin_one_stays_apart(moved):
     new = [np.array([5.0]), np.array([moved]), np.diag(np.square((0.05, 0.03, 0.001)))[None]]
     X = proxies(new[0][0], new[1][0], new[2][0])
-    assert np.sqrt(widened_distances(X, WALL[1][0], WALL[2][0], new[2][0]).max()) > 2.0
-    gmap, _ = fuse(WALL, new, absorb=2.0)  # stays apart even at a larger radius
+    assert np.sqrt(own_distances(X, WALL[1][0], WALL[2][0]).max()) > 3.0
+    gmap, _ = fuse(WALL, new)
     assert gmap.n_components_ == 2
     assert gmap.masses_[0] == WALL[0][0]
 
 
 def test_absorption_against_brute_force_over_proxies():
     """Random map components and new ones: a new component is absorbed exactly when
-    all its proxies lie within the radius of some candidate in the widened metric, each
-    share goes to the nearest candidate, and the map keeps the moments of appending."""
+    all its proxies lie within the radius of some candidate (each in its own metric),
+    each share goes to the nearest candidate, and the map keeps the moments of
+    appending the absorbed components."""
     from sklearn_ihgmm.maps._merge import absorb_covered
 
     rng = np.random.default_rng(0)
@@ -226,7 +187,7 @@ def test_absorption_against_brute_force_over_proxies():
     for j in range(n_new):
         cands = cand_map[cand_new == j]
         X = proxies(m[j], mu[j], c[j])
-        d2 = np.array([widened_distances(X, ref_mu[t], ref_c[t], c[j]) for t in cands])
+        d2 = np.array([own_distances(X, ref_mu[t], ref_c[t]) for t in cands])
         if d2.min(axis=0).max() > radius**2:
             continue
         absorbed[j] = True

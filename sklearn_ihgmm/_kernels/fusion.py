@@ -756,12 +756,8 @@ def absorb_covered(
     (``target[j] < 0``) whose proxy points all lie within the Mahalanobis radius
     ``sqrt(r2)`` of one of its candidate map components is absorbed into them.
 
-    A candidate's metric is its covariance with the variance along its thinnest axis
-    (the surface's normal) widened by the new component's own variance along that axis
-    (``n^T Sigma_new n``): a re-observation offset or tilted by sensor noise across a
-    thin surface is covered, one that reaches beyond the surface along it is not.
     The proxies (``patterns[n, :n]``, ``n`` its mass rounded, ``max(4, d + 1)`` to ``PROXY_PAIR``)
-    go each to the candidate nearest to it in that widened metric (the
+    go each to the candidate nearest to it in that candidate's own metric (the
     nearest candidate first on ties), and each candidate merges its share (the
     proxies' count over ``n`` of the mass, their mean and scatter) by moment
     matching, in place. The shares' moments sum to the new component's, so the map's
@@ -774,6 +770,7 @@ def absorb_covered(
     cap = patterns.shape[1]
     X = np.empty((cap, d))
     owner = np.empty(cap, dtype=np.int64)
+    z = np.empty(d)
     p = 0
     while p < n_pairs:
         j = cand_new[p]
@@ -792,20 +789,16 @@ def absorb_covered(
                     X[i, a] = s
             best = np.full(n, np.inf)
             for c in range(k):  # each proxy's nearest candidate, in the candidate's metric
-                t = cand_map[p + c]  # widened across its surface by the new one's spread
-                lam, axes = np.linalg.eigh(map_covs[t])  # ascending: axes[:, 0] the normal
-                across = 0.0
-                for a in range(d):
-                    for b in range(d):
-                        across += axes[a, 0] * covs[j, a, b] * axes[b, 0]
-                lam[0] += across
+                t = cand_map[p + c]
+                Lt = np.linalg.cholesky(map_covs[t])
                 for i in range(n):
-                    m2 = 0.0  # sum over the axes of (axis . (x - mu_t))^2 / variance
-                    for e in range(d):
-                        s = 0.0
-                        for a in range(d):
-                            s += axes[a, e] * (X[i, a] - map_means[t, a])
-                        m2 += s * s / lam[e]
+                    m2 = 0.0  # |Lt^-1 (x - mu_t)|^2 by forward substitution
+                    for a in range(d):
+                        s = X[i, a] - map_means[t, a]
+                        for b in range(a):
+                            s -= Lt[a, b] * z[b]
+                        z[a] = s / Lt[a, a]
+                        m2 += z[a] * z[a]
                     if m2 < best[i]:
                         best[i], owner[i] = m2, c
             covered = True

@@ -49,17 +49,12 @@ Which pairs merge is the ``merge`` rule:
     criterion compares its four nearest map components with it appended against the
     same neighbourhood with it merged into one of them, so that a surface the map
     already covers with several components stops growing new ones. A new component
-    that neither test merges is absorbed when the map already covers it
-    (``absorb=2.0`` by default, None to append it): when its proxy points all lie
-    within ``absorb`` standard deviations of its candidate map components, each proxy
-    goes to the one it lies nearest to, and each of them merges its share of the new
-    component's mass, mean and scatter by moment matching (the shares' moments sum to
-    the new component's). A candidate's metric is its covariance with the variance
-    along its thinnest axis ``n`` (its surface's normal) widened by the new
-    component's own variance there, ``n^T Sigma_new n``: a thin map surface that a
-    re-observation crosses at a small tilt or offset (sensor noise) covers it, a
-    patch reaching beyond the surface along it, or a parallel surface a few
-    thicknesses away, stays apart.
+    that neither test merges can be absorbed when the map already covers it
+    (``absorb=3.0``; off by default): when its proxy
+    points all lie within ``absorb`` standard deviations of its candidate map
+    components (each in its own metric), each proxy goes to the one it lies nearest
+    to, and each of them merges its share of the new component's mass, mean and
+    scatter by moment matching (the shares' moments sum to the new component's).
 ``"nearest"``
     GMMap's rule: a new component goes to the nearest map component (by the chosen
     distance, as the map was before the frame) if that distance is at most

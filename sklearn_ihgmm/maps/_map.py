@@ -88,19 +88,18 @@ class GaussianMixtureMap(BaseEstimator):
         log-likelihood of the frames' points rises, see the user guide). Computed
         when first asked for after a change (tens of milliseconds for a few hundred
         components), never in :meth:`add`; 3-D maps only.
-    absorb : float or None, default=2.0
+    absorb : float or None, default=None
         ``merge="criterion"`` only: a new component that neither test merges but
         whose proxy points (as many as its mass, with exactly its moments) all lie
         within ``absorb`` standard deviations of the map components within
-        ``merge_threshold`` of it adds no surface the map lacks: it is absorbed, each
-        proxy's share of its mass, mean and scatter merged into the map component it
-        lies nearest to. Each map component's metric is its own covariance with the
-        variance across its surface (along its thinnest axis) widened by the new
-        component's variance along that axis, so that a re-observation offset or
-        tilted across a thin surface by sensor noise is covered while one reaching
-        beyond the surface along it is not. None appends it. A map that tours the
-        same places again and again grows less with 3.0 (see the user guide's large
-        maps page). See :mod:`sklearn_ihgmm.maps`.
+        ``merge_threshold`` of it (each in its own metric; 3 is the coverage of
+        :func:`~sklearn_ihgmm.metrics.reconstruction_accuracy`) adds no surface the
+        map lacks: it is absorbed, each proxy's share of its mass, mean and scatter
+        merged into the map component it lies nearest to. None (the default) appends
+        it. 3.0 keeps a map seen again and again from growing as much (a building
+        toured twice: a third fewer components, R 0.865 against 0.854) at a small cost
+        on TUM fr1/xyz (R 0.919 against 0.921; the user guide's fusion tables). See
+        :mod:`sklearn_ihgmm.maps`.
 
     Attributes
     ----------
@@ -184,7 +183,7 @@ class GaussianMixtureMap(BaseEstimator):
         min_depth=0.0,
         max_depth=None,
         weights="mass",
-        absorb=1.75,
+        absorb=None,
     ):
         self.merge_threshold = merge_threshold
         self.distance = distance
