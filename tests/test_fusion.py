@@ -287,6 +287,81 @@ def test_criterion_keeps_parallel_walls_apart(rng):
     assert old.n_components_ == 1
 
 
+def tiled_wall_map(rng, n=5000, criterion="E"):
+    """A 1 m x 1 m, 3 mm thin wall the map has watched long: four 0.5 m tiles of
+    ``n`` points each, one exact Gaussian a tile; and the tiles' points."""
+    tiles = [wall_points(rng, (x, y, 2.0), n=n, size=(0.5, 0.5)) for x in (0, 0.5) for y in (0, 0.5)]
+    gmap = GaussianMixtureMap(estimator=IHGaussianMixture(criterion=criterion))
+    for X in tiles:
+        gmap.add(*exact_model(X)[:1], n_points=X.shape[0])
+    assert gmap.n_components_ == 4
+    return gmap, tiles
+
+
+def reobservation(rng, offset=0.0, n=6):
+    """A few points of a 10 cm patch at the corner the four tiles share, ``offset``
+    off the wall's plane."""
+    return wall_points(rng, (0.45, 0.45, 2.0 + offset), n=n, size=(0.1, 0.1))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_reobservation_of_a_long_watched_wall_merges(seed, monkeypatch):
+    # six new points of the same wall beside tiles of 5,000 points each: the context
+    # test weighs each tile at most 4 times the new mass, and the new points go into
+    # one tile with exactly the moments of the tile's and the new points together
+    from sklearn_ihgmm.maps import _merge
+
+    rng = np.random.default_rng(seed)
+    gmap, tiles = tiled_wall_map(rng)
+    new = reobservation(rng)
+    gmap.add(exact_model(new)[0], n_points=new.shape[0])
+    assert gmap.n_components_ == 4 and gmap.masses_.sum() == 20006
+    (t,) = np.nonzero(gmap.masses_ == 5006)[0]
+    both = np.vstack([tiles[t], new])
+    np.testing.assert_allclose(gmap.means_[t], both.mean(axis=0), atol=1e-12)
+    np.testing.assert_allclose(gmap.covariances_[t], np.cov(both.T, bias=True), atol=1e-12)
+    # counted with the tiles' whole masses, the complexity term vanishes and the
+    # re-observation is appended (the rule before the evidence was capped)
+    monkeypatch.setattr(_merge, "CONTEXT_EVIDENCE", np.inf)
+    gmap, _ = tiled_wall_map(np.random.default_rng(seed))
+    assert gmap.add(exact_model(new)[0], n_points=new.shape[0]).n_components_ == 5
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_small_patch_of_another_surface_stays_apart(seed):
+    # the same patch 1.2 cm (4 sigma) off the long-watched 3 mm wall: a parallel
+    # surface, within the gate, kept as a component of its own
+    rng = np.random.default_rng(seed)
+    gmap, _ = tiled_wall_map(rng)
+    new = reobservation(rng, offset=0.012)
+    assert gmap.add(exact_model(new)[0], n_points=new.shape[0]).n_components_ == 5
+    np.testing.assert_allclose(gmap.means_[4], new.mean(axis=0), atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["E", "aic", "bic"])
+def test_kernel_and_python_paths_agree_on_a_reobservation(name):
+    # the built-in criteria run in the numba kernel, a subclass through CandidateModel
+    # in Python: the same evidence masses, the same merges, the same map
+    from sklearn_ihgmm.criteria import BUILTIN_CRITERIA
+
+    class InPython(BUILTIN_CRITERIA[name]):
+        pass
+
+    maps = []
+    for criterion in (name, InPython()):
+        rng = np.random.default_rng(0)
+        gmap, _ = tiled_wall_map(rng, criterion=criterion)
+        for offset in (0.0, 0.012):
+            new = reobservation(rng, offset)
+            gmap.add(exact_model(new)[0], n_points=new.shape[0])
+        maps.append(gmap)
+    assert maps[0].n_components_ == maps[1].n_components_ == 5
+    assert maps[0].n_merged_ == maps[1].n_merged_ == 1
+    np.testing.assert_array_equal(maps[0].masses_, maps[1].masses_)
+    np.testing.assert_allclose(maps[0].means_, maps[1].means_, atol=1e-12)
+    np.testing.assert_allclose(maps[0].covariances_, maps[1].covariances_, atol=1e-14)
+
+
 def test_a_criterion_that_raises_leaves_the_map_unchanged(rng):
     from sklearn_ihgmm.criteria import Criterion
 

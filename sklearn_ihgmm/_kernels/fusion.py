@@ -497,15 +497,17 @@ def _absorbed(X, start, masses, means, covs, counts, target, code, lambdas, g, m
 
 
 @njit
-def context_scores(masses, means, covs, counts, pattern, target, code, lambdas, g):
+def context_scores(masses, means, covs, counts, pattern, target, code, lambdas, g, evidence):
     """Scores of a neighbourhood with its last Gaussian appended, and with it merged
     into ``target`` (``fusion.context_prefers_merge``): (appended, absorbed, M, mu, C).
 
     ``pattern`` holds the unit proxy patterns of the components one after the other
-    (``counts`` rows each). ``appended`` is NaN when the cells cannot be packed.
+    (``counts`` rows each). ``evidence`` is the mass the candidates stand for (each
+    map component's at most a few times the new one's: ``maps._merge``); the merge is
+    of the true ``masses``. ``appended`` is NaN when the cells cannot be packed.
     """
     X, start = _context_points(means, covs, counts, pattern)
-    mass = masses.sum()
+    mass = evidence
     appended = _mixture_score(X, counts, means, covs, code, lambdas, g, mass)
     absorbed, M, mu, C = _absorbed(
         X, start, masses, means, covs, counts, target, code, lambdas, g, mass
@@ -516,13 +518,13 @@ def context_scores(masses, means, covs, counts, pattern, target, code, lambdas, 
 
 
 @njit
-def context_first_merge(masses, means, covs, counts, pattern, code, lambdas, g):
+def context_first_merge(masses, means, covs, counts, pattern, code, lambdas, g, evidence):
     """:func:`context_scores` for each target in turn (the appended score once):
     (first target whose merge the criterion prefers, M, mu, C). The target is -1
     when none is, and -2 when the cells cannot be packed (the caller's Python path).
     """
     X, start = _context_points(means, covs, counts, pattern)
-    mass = masses.sum()
+    mass = evidence
     appended = _mixture_score(X, counts, means, covs, code, lambdas, g, mass)
     M, mu, C = 0.0, np.zeros(3), np.zeros((3, 3))
     for target in range(masses.shape[0] - 1):

@@ -168,6 +168,21 @@ def criterion_prefers_merge(criterion, masses, means, covariances, grid_size=0.1
 _MassCandidate = _mass_candidate_class()
 _CONTEXT = 4  # map components around a new one in the second-chance test
 _PROXY_CONTEXT = 64  # proxy points per component there, at most on average
+CONTEXT_EVIDENCE = 4.0  # a map component there counts at most this times the new one
+
+
+def _context_evidence(masses):
+    """The masses the context test weighs: each map component's (all but the last)
+    at most ``CONTEXT_EVIDENCE`` times the new (last) one's.
+
+    The criterion's complexity term is components over points: weighed with the
+    thousands of points a map component has gathered, it vanishes, and a small
+    re-observation of a surface the map already has would be appended however well
+    the neighbourhood covers it. The new Gaussian is the only evidence of the test;
+    weighed at most a few times its mass, the neighbourhood is judged as the frame's
+    hierarchy judges a node of that size.
+    """
+    return np.minimum(masses, CONTEXT_EVIDENCE * masses[-1])
 
 
 def _context_counts(masses, d=3):
@@ -184,7 +199,11 @@ def context_prefers_merge(criterion, masses, means, covariances, target, grid_si
     rejects every pair) and yet add nothing the neighbourhood lacks. Here the
     criterion compares the neighbourhood with the new component appended against the
     neighbourhood with it merged into ``target``, on the proxy points of all of them
-    (at most 64 a component on average, standing for the masses).
+    (at most 64 a component on average). The proxies stand for the masses with each
+    map component's counted at most ``CONTEXT_EVIDENCE`` (4) times the new one's, so
+    that a component the map has watched for thousands of points does not drown
+    the complexity term (components over points) of a small re-observation; the
+    merge itself is of the true masses.
 
     Returns
     -------
@@ -194,20 +213,21 @@ def context_prefers_merge(criterion, masses, means, covariances, target, grid_si
     masses = np.asarray(masses, dtype=float)
     k, d = np.shape(means)
     new = k - 1
-    counts = _context_counts(masses, d)
+    evidence = _context_evidence(masses)
+    counts = _context_counts(evidence, d)
     parts = [
         means[i] + unit_pattern(int(counts[i]), d) @ np.linalg.cholesky(covariances[i]).T
         for i in range(k)
     ]
     merged = _merge_moments(masses[[target, new]], means[[target, new]], covariances[[target, new]])
-    appended = _candidate(np.vstack(parts), counts, means, covariances, grid_size, masses.sum())
+    appended = _candidate(np.vstack(parts), counts, means, covariances, grid_size, evidence.sum())
     kept = [i for i in range(new)]
     m2, c2 = means[kept].copy(), covariances[kept].copy()
     m2[target], c2[target] = merged[1], merged[2]
     n2 = counts[kept].copy()
     n2[target] += counts[new]
     X2 = np.vstack([parts[i] if i != target else np.vstack([parts[i], parts[new]]) for i in kept])
-    absorbed = _candidate(X2, n2, m2, c2, grid_size, masses.sum())
+    absorbed = _candidate(X2, n2, m2, c2, grid_size, evidence.sum())
     return not criterion.score(appended) > criterion.score(absorbed), merged
 
 
@@ -332,9 +352,12 @@ def merge_by_criterion(state, masses, means, covs, pairs, criterion, grid, absor
         mus = np.vstack([map_means[around], means[j][None]])
         cs = np.concatenate([map_covs[around], covs[j][None]])
         if code is not None:
-            counts = _context_counts(ms)
+            evidence = _context_evidence(ms)
+            counts = _context_counts(evidence)
             pattern = np.vstack([unit_pattern(int(c)) for c in counts])
-            pos, M, mu, C = context_first_merge(ms, mus, cs, counts, pattern, code, lambdas, grid)
+            pos, M, mu, C = context_first_merge(
+                ms, mus, cs, counts, pattern, code, lambdas, grid, evidence.sum()
+            )
             if pos >= 0:
                 t = int(around[pos])
                 map_masses[t], map_means[t], map_covs[t] = M, mu, C
