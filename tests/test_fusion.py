@@ -290,7 +290,9 @@ def test_criterion_keeps_parallel_walls_apart(rng):
 def tiled_wall_map(rng, n=5000, criterion="E"):
     """A 1 m x 1 m, 3 mm thin wall the map has watched long: four 0.5 m tiles of
     ``n`` points each, one exact Gaussian a tile; and the tiles' points."""
-    tiles = [wall_points(rng, (x, y, 2.0), n=n, size=(0.5, 0.5)) for x in (0, 0.5) for y in (0, 0.5)]
+    tiles = [
+        wall_points(rng, (x, y, 2.0), n=n, size=(0.5, 0.5)) for x in (0, 0.5) for y in (0, 0.5)
+    ]
     gmap = GaussianMixtureMap(estimator=IHGaussianMixture(criterion=criterion))
     for X in tiles:
         gmap.add(*exact_model(X)[:1], n_points=X.shape[0])
