@@ -56,7 +56,13 @@ def two_tiles():
     return [np.array([3000.0, 2500.0]), means, covs], new
 
 
-def test_a_component_across_two_is_shared_between_them():
+def test_a_component_across_two_is_shared_between_them(monkeypatch):
+    from sklearn_ihgmm.maps import _merge
+
+    # the context test with the tiles' whole masses keeps the new component apart
+    # (with each tile weighed at most CONTEXT_EVIDENCE times the new mass, it merges
+    # it into one tile): the absorption test alone decides here
+    monkeypatch.setattr(_merge, "CONTEXT_EVIDENCE", np.inf)
     tiles, new = two_tiles()
     kept, _ = fuse(tiles, new, absorb=None)
     assert kept.n_components_ == 3

@@ -48,7 +48,12 @@ Which pairs merge is the ``merge`` rule:
     test accepts gets a second chance in context (:func:`context_prefers_merge`): the
     criterion compares its four nearest map components with it appended against the
     same neighbourhood with it merged into one of them, so that a surface the map
-    already covers with several components stops growing new ones. A new component
+    already covers with several components stops growing new ones. There each map
+    component counts at most 5 times the new one's mass (the merge itself is of the
+    true masses): the new Gaussian is the test's only new evidence, and weighed with
+    the thousands of points a long-watched component has gathered, the criterion's
+    complexity term (components over points) would vanish and keep every small
+    re-observation apart. A new component
     that neither test merges can be absorbed when the map already covers it
     (``absorb=3.0``; off by default): when its proxy
     points all lie within ``absorb`` standard deviations of its candidate map

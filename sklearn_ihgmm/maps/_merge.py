@@ -168,7 +168,7 @@ def criterion_prefers_merge(criterion, masses, means, covariances, grid_size=0.1
 _MassCandidate = _mass_candidate_class()
 _CONTEXT = 4  # map components around a new one in the second-chance test
 _PROXY_CONTEXT = 64  # proxy points per component there, at most on average
-CONTEXT_EVIDENCE = 4.0  # a map component there counts at most this times the new one
+CONTEXT_EVIDENCE = 5.0  # a map component there counts at most this times the new one
 
 
 def _context_evidence(masses):
@@ -200,7 +200,7 @@ def context_prefers_merge(criterion, masses, means, covariances, target, grid_si
     criterion compares the neighbourhood with the new component appended against the
     neighbourhood with it merged into ``target``, on the proxy points of all of them
     (at most 64 a component on average). The proxies stand for the masses with each
-    map component's counted at most ``CONTEXT_EVIDENCE`` (4) times the new one's, so
+    map component's counted at most ``CONTEXT_EVIDENCE`` (5) times the new one's, so
     that a component the map has watched for thousands of points does not drown
     the complexity term (components over points) of a small re-observation; the
     merge itself is of the true masses.
