@@ -466,7 +466,7 @@ def test_tum_criterion_map_beats_the_gmmap_rule(tum_world):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 12 target not met: measured R 0.921 and 0.26 nats/point against the "
+    reason="issue 12 target not met: measured R 0.920 and 0.25 nats/point against the "
     "refit's 0.978 and 1.02; a refit on every point the frames' models were fitted on "
     "scores 0.903 and 0.47 (bench_fusion.py reference rows, user guide)",
 )
