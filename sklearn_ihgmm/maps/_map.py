@@ -96,9 +96,9 @@ class GaussianMixtureMap(BaseEstimator):
         :func:`~sklearn_ihgmm.metrics.reconstruction_accuracy`) adds no surface the
         map lacks: it is absorbed, each proxy's share of its mass, mean and scatter
         merged into the map component it lies nearest to. None (the default) appends
-        it. 3.0 keeps a map seen again and again from growing as much (a building
-        toured twice: a third fewer components, R 0.865 against 0.854) at a small cost
-        on TUM fr1/xyz (R 0.919 against 0.921; the user guide's fusion tables). See
+        it. 3.0 takes a few more components off a map seen again and again (a
+        building toured twice: 5,687 components against 6,605; TUM fr1/xyz 76
+        against 78, R 0.921 against 0.920; the user guide's fusion tables). See
         :mod:`sklearn_ihgmm.maps`.
 
     Attributes
