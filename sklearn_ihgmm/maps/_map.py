@@ -96,10 +96,11 @@ class GaussianMixtureMap(BaseEstimator):
         :func:`~sklearn_ihgmm.metrics.reconstruction_accuracy`) adds no surface the
         map lacks: it is absorbed, each proxy's share of its mass, mean and scatter
         merged into the map component it lies nearest to. None (the default) appends
-        it. 3.0 takes a few more components off a map seen again and again (a
-        building toured twice: 5,687 components against 6,605; TUM fr1/xyz 76
-        against 78, R 0.921 against 0.920; the user guide's fusion tables). See
-        :mod:`sklearn_ihgmm.maps`.
+        it. 3.0 takes a few more components off a map seen again and again: on a
+        building toured twice 5,687 components against 6,605 (the second pass
+        +8.8 % against +9.7 %), R 0.868 against 0.867; TUM fr1/xyz 76 against 78,
+        R 0.921 against 0.920 (the user guide's fusion tables, :doc:`/large_maps`).
+        See :mod:`sklearn_ihgmm.maps`.
 
     Attributes
     ----------
