@@ -15,14 +15,15 @@ from sklearn.utils import metadata_routing
 from .. import _wire
 from .._checks import check_mixture, validate_params_once
 from .._compat import HasMethods, Interval, StrOptions
-from .._kernels.gaussian import gather_mixture
-from .._mixture import fitted_from_params, set_fitted, transform_params
+from .._mixture import fitted_from_params, transform_params
 from ..camera import Intrinsics
-from . import _delta
+from . import _delta, _regions
 from ._digest import StateDigest
 from ._distance import _DISTANCES, pairs_within
 from ._index import SpatialIndex
 from ._merge import merge_by_criterion, merge_nearest
+from ._rows import FREE, OCCUPIED
+from ._rows import ROWS as _ROWS
 from ._weights import surface_weights
 
 __all__ = ["GaussianMixtureMap"]
@@ -30,18 +31,9 @@ __all__ = ["GaussianMixtureMap"]
 _DEFAULT_HELLINGER = {"nearest": 0.9, "criterion": 0.999}
 _MERGES = ("criterion", "nearest")
 _WEIGHTS = ("mass", "surface")
-# the state: a row per component
-_ROWS = ("_masses", "_means", "_covs", "_ids", "_changed", "_kinds")
-OCCUPIED, FREE = 0, 1  # a component's kind (``_kinds``): a surface, or free space
 _EMPTY_DIGEST = _delta.state_digest(
     np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), 0, 0, 0.0
 )
-
-
-def _three_sigma_boxes(means, covs):
-    """Each component's 3-sigma box: mean -+ 3 sqrt(diag(covariance))."""
-    ext = 3.0 * np.sqrt(np.diagonal(covs, axis1=1, axis2=2))
-    return means - ext, means + ext
 
 
 class GaussianMixtureMap(BaseEstimator):
@@ -582,17 +574,8 @@ class GaussianMixtureMap(BaseEstimator):
         [1]
         """
         self._check_started()
-        return self._to_occupied(self._rows_in_box(*self._box(lower, upper)))
-
-    def _rows_in_box(self, lower, upper):
-        """Ascending indices into the state's rows of the occupied components whose
-        3-sigma box meets the box (its corners checked by :meth:`_box`)."""
-        if self._means.shape[1] == 3:
-            rows = self._spatial_index().box(self._means, self._covs, lower, upper)
-        else:
-            lo, hi = _three_sigma_boxes(self._means, self._covs)
-            rows = np.flatnonzero(np.all((lo <= upper) & (hi >= lower), axis=1))
-        return rows[self._kinds[rows] == OCCUPIED] if self._n_free else rows
+        lower, upper = _regions.check_box(lower, upper, self._means.shape[1])
+        return self._to_occupied(_regions.rows_in_box(self, lower, upper))
 
     def crop(self, lower, upper):
         """The part of the map whose components meet a box, as a fitted mixture.
@@ -629,32 +612,11 @@ class GaussianMixtureMap(BaseEstimator):
         ([1.0, 3.0], [0.25, 0.75])
         """
         self._check_started()
-        lower, upper = self._box(lower, upper)
+        lower, upper = _regions.check_box(lower, upper, self._means.shape[1])
         from .._estimator import IHGaussianMixture
 
         cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
-        model = cls()
-        reg = float(getattr(model, "reg_covar", 1e-6))
-        # what fitted_from_params(cls, weights, means, covs) builds, without checking
-        # the map's own rows and the class's default parameters again: the query,
-        # the rows, their weights and precisions in one kernel call
-        state = self._masses, self._means, self._covs
-        if self._means.shape[1] == 3:
-            found = self._spatial_index().mixture(*state, self._kinds, OCCUPIED, lower, upper, reg)
-        else:
-            found = gather_mixture(self._rows_in_box(lower, upper), *state, reg)
-        masses, weights, means, covs, prec_chol, precs = found
-        if masses.shape[0] == 0:
-            raise ValueError(
-                f"The box from {lower.tolist()} to {upper.tolist()} meets no component "
-                "of the map: there is no mixture to crop (components_in_box is empty "
-                "there)."
-            )
-        if self.weights == "surface":
-            weights = surface_weights(masses, means, covs, self._grid())
-        set_fitted(model, weights, means, covs, prec_chol, precs)
-        model.masses_ = masses
-        return model
+        return _regions.crop(self, cls(), lower, upper)
 
     def components_near(self, points, radius):
         """For each point, the components whose 3-sigma box lies within ``radius``.
@@ -691,46 +653,8 @@ class GaussianMixtureMap(BaseEstimator):
         [[0, 1], [2]]
         """
         self._check_started()
-        d = self._means.shape[1]
-        try:
-            pts = np.asarray(points, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"points must be an array of shape (n_points, {d}) of numbers; got {points!r:.80}."
-            ) from None
-        pts = pts[None] if pts.ndim == 1 else pts
-        if pts.ndim != 2 or pts.shape[1] != d:
-            raise ValueError(
-                f"points must have shape (n_points, {d}) or ({d},), one coordinate per "
-                f"axis of the map; got {np.shape(points)}."
-            )
-        if not np.all(np.isfinite(pts)):
-            raise ValueError("points must be finite (no NaN or inf).")
-        if (
-            isinstance(radius, bool)
-            or not isinstance(radius, Real)
-            or not np.isfinite(radius)
-            or radius < 0
-        ):
-            raise ValueError(f"radius must be a finite number >= 0; got {radius!r}.")
-        pts = np.ascontiguousarray(pts)
-        if d == 3:
-            indptr, rows = self._spatial_index().near(self._means, self._covs, pts, float(radius))
-            if not self._n_free:
-                return indptr, rows
-            occupied = self._kinds[rows] == OCCUPIED
-            point = np.repeat(np.arange(pts.shape[0]), np.diff(indptr))
-            counts = np.bincount(point[occupied], minlength=pts.shape[0])
-            indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-            return indptr, self._to_occupied(rows[occupied])
-        lo, hi = _three_sigma_boxes(self._means, self._covs)
-        found = []
-        for p in pts:
-            gap = np.maximum(np.maximum(lo - p, 0.0), p - hi)
-            found.append(np.flatnonzero((gap * gap).sum(axis=1) <= radius * radius))
-        indptr = np.zeros(len(found) + 1, dtype=np.int64)
-        indptr[1:] = np.cumsum([f.shape[0] for f in found])
-        return indptr, np.concatenate(found).astype(np.int64)
+        pts = _regions.check_points_and_radius(points, radius, self._means.shape[1])
+        return _regions.components_near(self, pts, radius)
 
     def _drawn_weights(self, rows, rounds):
         """``weights_[rows]`` divided ``rounds`` times by the sum of the whole vector,
@@ -749,41 +673,6 @@ class GaussianMixtureMap(BaseEstimator):
         for total in cached[2][:rounds]:
             weights = weights / total
         return weights
-
-    def _box(self, lower, upper):
-        """The box's corners as float arrays, or a ValueError naming the bad one."""
-        d = self._means.shape[1]
-        try:  # the common case in a microsecond: Python floats, no numpy reduction
-            lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
-            if lo.shape == hi.shape == (d,) and all(
-                -np.inf < a <= b < np.inf for a, b in zip(lo.tolist(), hi.tolist())
-            ):
-                return np.ascontiguousarray(lo), np.ascontiguousarray(hi)
-        except (TypeError, ValueError):
-            pass
-        corners = []
-        for name, value in (("lower", lower), ("upper", upper)):
-            try:
-                a = np.asarray(value, dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"{name} must be an array of {d} numbers; got {value!r:.80}."
-                ) from None
-            if a.shape != (d,):
-                raise ValueError(
-                    f"{name} must have shape ({d},), one coordinate per axis of the map; "
-                    f"got {a.shape}."
-                )
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"{name} must be finite (no NaN or inf); got {a.tolist()}.")
-            corners.append(np.ascontiguousarray(a))
-        lower, upper = corners
-        if np.any(lower > upper):
-            raise ValueError(
-                f"lower must be at most upper on every axis; got lower {lower.tolist()}, "
-                f"upper {upper.tolist()}."
-            )
-        return lower, upper
 
     # --------------------------------------------------------------- deltas
     @property
