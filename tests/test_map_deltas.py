@@ -9,6 +9,7 @@ import pytest
 
 from sklearn_ihgmm import IHGaussianMixture
 from sklearn_ihgmm.fusion import GaussianMixtureMap
+from sklearn_ihgmm.maps import _delta_apply
 
 from .test_fusion import wall_points
 
@@ -131,19 +132,19 @@ def test_a_delta_applies_in_place_as_the_whole_state_rebuilt(sender_and_deltas, 
     from the whole state, its index and its digests, also after the next add."""
     sender, deltas = sender_and_deltas
     calls = []
-    in_place = GaussianMixtureMap._apply_in_place
+    in_place = _delta_apply.in_place
 
-    def spy(self, f):
-        calls.append(in_place(self, f))
+    def spy(gmap, f):
+        calls.append(in_place(gmap, f))
         return calls[-1]
 
-    monkeypatch.setattr(GaussianMixtureMap, "_apply_in_place", spy)
+    monkeypatch.setattr(_delta_apply, "in_place", spy)
     fast = GaussianMixtureMap(merge="nearest").apply_delta(deltas[0])
     fast.components_in_box(np.full(3, -9.0), np.full(3, 9.0))  # the index, kept up to date
     for blob in deltas[1:]:
         fast.apply_delta(blob)
     assert calls == [False, True, True, True]  # the first one starts an empty map
-    monkeypatch.setattr(GaussianMixtureMap, "_apply_in_place", lambda self, f: False)
+    monkeypatch.setattr(_delta_apply, "in_place", lambda gmap, f: False)
     whole = GaussianMixtureMap(merge="nearest")
     for blob in deltas:
         whole.apply_delta(blob)

@@ -4,7 +4,6 @@ Which Gaussians merge is decided by the rules of :mod:`sklearn_ihgmm.maps._merge
 the deltas' bytes are :mod:`sklearn_ihgmm.maps._delta`.
 """
 
-import copy
 from numbers import Integral, Real
 
 import numpy as np
@@ -17,7 +16,7 @@ from .._checks import check_mixture, validate_params_once
 from .._compat import HasMethods, Interval, StrOptions
 from .._mixture import fitted_from_params, transform_params
 from ..camera import Intrinsics
-from . import _delta, _regions
+from . import _delta, _delta_apply, _regions
 from ._digest import StateDigest
 from ._distance import _DISTANCES, pairs_within
 from ._index import SpatialIndex
@@ -777,94 +776,8 @@ class GaussianMixtureMap(BaseEstimator):
         d = f["d"]
         if hasattr(self, "_masses") and self._means.shape[1] != d:
             raise ValueError(f"Map delta has {d} features; the map has {self._means.shape[1]}.")
-        if not self._apply_in_place(f):
-            self._apply_whole(f)
-        self._next_id = max(self._next_id, int(self._ids[-1]) + 1)
-        self._version = f["new_version"]
-        self._n_frames, self._n_merged = f["n_frames"], f["n_merged"]
-        self._frame_mass_total = f["mass_total"]
-        self._digests[self._version] = self._digest()
-        self._model = self._surface = None
+        _delta_apply.apply(self, f)
         return self
-
-    def _apply_in_place(self, f):
-        """Apply a decoded delta in time of its size: it removes nothing and its new
-        ids come after the map's (so its new rows append, in order). Its rows are
-        written, the digest patched (:class:`StateDigest`, the full hash's bits) and
-        compared; True once committed. False, the map unchanged, for any other delta
-        or any that the checks of :meth:`_apply_whole` may refuse: that one then
-        applies it or refuses it with its message, as for every delta before."""
-        n = self._masses.shape[0] if hasattr(self, "_masses") else 0
-        if not n or f["removed"].shape[0]:
-            return False
-        ids = f["ids"]
-        pos = np.searchsorted(self._ids, ids)
-        known = (pos < n) & (self._ids[np.minimum(pos, n - 1)] == ids)
-        rows, fresh = pos[known], np.flatnonzero(~known)
-        if fresh.shape[0] and ids[fresh].min() <= self._ids[-1]:
-            return False
-        if np.any((self._kinds[rows] == FREE) != f["free"][known]):
-            return False
-        fresh = fresh[np.argsort(ids[fresh], kind="stable")]
-        saved = (self._masses[rows], self._means[rows], self._covs[rows])
-        digest = copy.deepcopy(self._digest_state)
-        self._masses[rows] = f["masses"][known]
-        self._means[rows] = f["means"][known]
-        self._covs[rows] = f["covariances"][known]
-        self._append_rows(
-            f["masses"][fresh],
-            f["means"][fresh],
-            f["covariances"][fresh],
-            ids[fresh],
-            np.full(fresh.shape[0], f["new_version"]),
-            np.where(f["free"][fresh], FREE, OCCUPIED).astype(np.uint8),
-        )
-        digest.update(rows, saved, self._ids, *self._state())
-        if digest.value(f["n_frames"], f["n_merged"], f["mass_total"]) != f["new_digest"]:
-            self._masses[rows], self._means[rows], self._covs[rows] = saved
-            for name in _ROWS:
-                setattr(self, name, self._buffers[name][:n])
-            return False
-        self._changed[rows] = f["new_version"]
-        self._n_free += int(np.count_nonzero(f["free"][fresh]))
-        self._digest_state = digest
-        if self._index is not None:
-            self._index.move(self._means, self._covs, rows)
-            self._index.extend(self._means, self._covs, self._masses.shape[0])
-        return True
-
-    def _apply_whole(self, f):
-        """Apply a decoded delta by rebuilding the state (removals, any ids), or
-        refuse it, the map unchanged."""
-        d = f["d"]
-        state = (
-            (self._ids, self._masses, self._means, self._covs, self._changed, self._kinds)
-            if hasattr(self, "_masses")
-            else (
-                np.zeros(0, np.int64),
-                np.zeros(0),
-                np.zeros((0, d)),
-                np.zeros((0, d, d)),
-                np.zeros(0, np.int64),
-                np.zeros(0, np.uint8),
-            )
-        )
-        ids, masses, means, covs, changed, free, _ = _delta.apply(f, *state)
-        # every check passed: commit
-        if not hasattr(self, "_masses"):
-            self._reset_state(d)
-        n_old, index = self._masses.shape[0], self._index
-        kinds = np.where(free, FREE, OCCUPIED).astype(np.uint8)
-        self._set_rows(dict(zip(_ROWS, (masses, means, covs, ids, changed, kinds))))
-        self._n_free = int(np.count_nonzero(kinds))
-        self._digest_state = StateDigest(ids, masses, means, covs)
-        self._index = None  # rebuilt on first use, unless the rows kept their places:
-        if index is not None and not f["removed"].shape[0]:
-            index.move(means, covs, np.flatnonzero(changed[:n_old] == f["new_version"]))
-            index.extend(means, covs, ids.shape[0])
-            self._index = index
-        for i in f["removed"]:
-            self._removed[int(i)] = f["new_version"]
 
     # ------------------------------------------------------------------ add
     def add(self, model_or_depth, pose=None, *, intrinsics=None, n_points=None, free_space=None):
