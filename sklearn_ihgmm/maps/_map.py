@@ -7,16 +7,16 @@ the deltas' bytes are :mod:`sklearn_ihgmm.maps._delta`.
 from numbers import Integral, Real
 
 import numpy as np
-from sklearn.base import BaseEstimator, clone
+from sklearn.base import BaseEstimator
 from sklearn.exceptions import NotFittedError
 from sklearn.utils import metadata_routing
 
 from .. import _wire
 from .._checks import check_mixture, validate_params_once
 from .._compat import HasMethods, Interval, StrOptions
-from .._mixture import fitted_from_params, transform_params
+from .._mixture import fitted_from_params
 from ..camera import Intrinsics
-from . import _delta, _delta_apply, _regions
+from . import _delta, _delta_apply, _intake, _regions
 from ._digest import StateDigest
 from ._distance import _DISTANCES, pairs_within
 from ._index import SpatialIndex
@@ -820,95 +820,11 @@ class GaussianMixtureMap(BaseEstimator):
         self : GaussianMixtureMap
         """
         threshold = self._bhattacharyya_threshold()
-        free = None
-        if hasattr(model_or_depth, "means_") and hasattr(model_or_depth, "covariances_"):
-            model = model_or_depth
-            if free_space is not None and free_space is not False:
-                free = self._free_of_model(free_space, pose)
-        else:
-            if free_space is not None and free_space is not False:
-                free = self._free_of_depth(model_or_depth, free_space, pose, intrinsics)
-            model = self._fit_depth(model_or_depth, pose, intrinsics)
-            pose = None  # the points were posed already
-        weights = np.asarray(model.weights_, dtype=float) / np.sum(model.weights_)
-        if pose is not None:  # checks the parameters, as check_mixture does
-            weights, means, covs = transform_params(weights, model.means_, model.covariances_, pose)
-        else:
-            weights, means, covs = check_mixture(weights, model.means_, model.covariances_)
-        masses = self._frame_masses(model, weights, n_points)
-        keep = masses > 0  # a zero-weight component stands for no point: nothing to add
-        if not keep.any():
-            raise ValueError(
-                "The frame's components all have zero mass (weights times "
-                "n_points); there is nothing to add."
-            )
-        masses, means, covs = masses[keep], means[keep], covs[keep]
-        kinds = None
-        if free is not None and free[0].shape[0]:
-            if means.shape[1] != 3:
-                raise ValueError(f"free_space needs a 3-D frame; this one has {means.shape[1]}.")
-            kinds = np.repeat(np.array([OCCUPIED, FREE], np.uint8), [masses.shape[0], len(free[0])])
-            masses, means, covs = (
-                np.concatenate([a, b]) for a, b in zip((masses, means, covs), free)
-            )
+        masses, means, covs, kinds = _intake.frame(
+            self, model_or_depth, pose, intrinsics, n_points, free_space
+        )
         self._add_components(masses, means, covs, threshold, checked=True, kinds=kinds)
         return self
-
-    def _free_of_depth(self, depth, free_space, pose, intrinsics):
-        """``free_space_gaussians`` of a depth image, in the world frame."""
-        from .free_space import free_space_gaussians
-
-        if free_space is True:
-            options = {}
-        elif isinstance(free_space, dict):
-            options = dict(free_space)
-        else:
-            raise TypeError(
-                "With a depth image, free_space must be True or a dict of "
-                f"free_space_gaussians options; got {type(free_space).__name__}."
-            )
-        for name in ("depth", "intrinsics", "pose"):
-            if name in options:
-                raise ValueError(
-                    f"free_space options cannot set {name!r}: add() passes the frame's own."
-                )
-        options.setdefault("min_depth", self.min_depth)
-        options.setdefault("max_depth", self.max_depth)
-        masses, means, covs = free_space_gaussians(
-            depth, self._camera(intrinsics), pose=pose, **options
-        )
-        keep = masses > 0
-        return masses[keep], means[keep], covs[keep]
-
-    def _free_of_model(self, free_space, pose):
-        """A frame's free-space Gaussians as given with a model, posed and checked."""
-        if isinstance(free_space, tuple) and len(free_space) == 3:
-            masses, means, covs = free_space
-        elif hasattr(free_space, "means_") and hasattr(free_space, "covariances_"):
-            if getattr(free_space, "masses_", None) is None:
-                raise ValueError(
-                    "free_space as a fitted mixture needs masses_ (the free space each "
-                    "component stands for); or pass the tuple (masses, means, covariances)."
-                )
-            masses, means, covs = free_space.masses_, free_space.means_, free_space.covariances_
-        else:
-            raise TypeError(
-                "With a model, free_space must be the tuple (masses, means, covariances) "
-                "of free_space_gaussians or a fitted mixture with masses_; got "
-                f"{type(free_space).__name__}."
-            )
-        masses = np.array(masses, dtype=float).reshape(-1)
-        if not np.all(np.isfinite(masses)) or np.any(masses < 0):
-            raise ValueError("free_space masses must be finite and at least 0.")
-        keep = masses > 0
-        if not keep.any():
-            return masses[keep], np.zeros((0, 3)), np.zeros((0, 3, 3))
-        weights = masses / masses.sum()
-        if pose is not None:
-            _, means, covs = transform_params(weights, means, covs, pose)
-        else:
-            _, means, covs = check_mixture(weights, means, covs)
-        return masses[keep], means[keep], covs[keep]
 
     def partial_fit(self, X, y=None, *, pose=None, intrinsics=None, n_points=None, free_space=None):
         """Add one frame: the scikit-learn spelling of :meth:`add`.
@@ -927,44 +843,6 @@ class GaussianMixtureMap(BaseEstimator):
         self : GaussianMixtureMap
         """
         return self.add(X, pose, intrinsics=intrinsics, n_points=n_points, free_space=free_space)
-
-    def _camera(self, intrinsics):
-        intr = intrinsics if intrinsics is not None else self.intrinsics
-        if intr is None:
-            raise ValueError(
-                "A depth image needs camera intrinsics: pass intrinsics= to add() or to "
-                "GaussianMixtureMap (an Intrinsics or a preset name such as 'tum_fr1')."
-            )
-        return Intrinsics.preset(intr) if isinstance(intr, str) else intr
-
-    def _fit_depth(self, depth, pose, intrinsics):
-        from .._estimator import IHGaussianMixture
-        from ..depth import DepthMapTransformer
-
-        transformer = DepthMapTransformer.from_intrinsics(
-            self._camera(intrinsics),
-            voxel_size=self.voxel_size,
-            pose=pose,
-            min_depth=self.min_depth,
-            max_depth=self.max_depth,
-        )
-        points = transformer.fit_transform(depth)
-        est = clone(self.estimator) if self.estimator is not None else IHGaussianMixture()
-        return est.fit(points)
-
-    def _frame_masses(self, model, weights, n_points):
-        if n_points is not None:
-            if isinstance(n_points, bool) or not isinstance(n_points, Real) or not n_points > 0:
-                raise ValueError(f"n_points must be a positive number; got {n_points!r}.")
-            return weights * float(n_points)
-        sizes = getattr(model, "masses_", None)  # another map
-        if sizes is None:
-            sizes = getattr(model, "leaf_sizes_", None)
-        if sizes is not None and np.shape(sizes) == weights.shape:
-            return np.asarray(sizes, dtype=float)
-        if getattr(self, "_frame_mass_total", 0.0) > 0:
-            return weights * (self._frame_mass_total / self._n_frames)
-        return weights.copy()
 
     def add_components(self, masses, means, covariances):
         """Add world-frame components with their masses, as one frame.
