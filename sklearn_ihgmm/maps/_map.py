@@ -16,7 +16,7 @@ from .._checks import check_mixture, validate_params_once
 from .._compat import HasMethods, Interval, StrOptions
 from .._mixture import fitted_from_params
 from ..camera import Intrinsics
-from . import _delta, _delta_apply, _intake, _regions
+from . import _delta, _delta_apply, _intake, _records, _regions
 from ._digest import StateDigest
 from ._distance import _DISTANCES, pairs_within
 from ._index import SpatialIndex
@@ -365,21 +365,8 @@ class GaussianMixtureMap(BaseEstimator):
         self._check_started()
         if not self._n_free:  # the mixture of the surfaces, the same bytes as always
             return _wire.to_bytes(self.weights_, self.means_, self.covariances_, precision)
-        largest = float(self._masses.max())
-        if precision == "float16" and largest > float(np.finfo(np.float16).max):
-            raise ValueError(
-                f"A map with free space stores its masses, and its largest ({largest:.6g}) "
-                "exceeds float16's range (65504): use precision='float32' or 'quantized'."
-            )
-        k, d = self._means.shape
-        body = _wire.encode_components(self._masses, self._means, self._covs, precision)
-        return _wire.pack_record(
-            "mixture",
-            body,
-            precision=precision,
-            n_features=d,
-            n_components=k,
-            free=self._kinds == FREE,
+        return _records.encode(
+            self._masses, self._means, self._covs, self._kinds == FREE, precision
         )
 
     @classmethod
@@ -407,20 +394,9 @@ class GaussianMixtureMap(BaseEstimator):
             A malformed or damaged blob (as :func:`IHGaussianMixture.from_bytes
             <sklearn_ihgmm.IHGaussianMixture.from_bytes>`), or a map delta.
         """
-        header, body = _wire.unpack_record(data, kind="mixture")
-        if header.n_components == 0:
-            raise ValueError("Corrupt GMM blob: component count 0 (a map needs one or more).")
-        masses, means, covs = _wire.decode_components(
-            body, header.n_components, header.n_features, header.precision
-        )
-        kinds = None if header.free is None else header.free.astype(np.uint8)
-        keep = masses > 0  # a zero weight stands for no point, as in add()
-        if not keep.all():
-            masses, means, covs = masses[keep], means[keep], covs[keep]
-            kinds = None if kinds is None else kinds[keep]
+        masses, means, covs, kinds = _records.decode(data)
         gmap = cls(**params)
         threshold = gmap._bhattacharyya_threshold()  # an empty map merges nothing
-        means, covs = np.ascontiguousarray(means), np.ascontiguousarray(covs)
         return gmap._add_components(masses, means, covs, threshold, checked=True, kinds=kinds)
 
     # -------------------------------------------------------------- regions
