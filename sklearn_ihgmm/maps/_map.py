@@ -1,7 +1,10 @@
 """The map: its state (masses, means, covariances), versions and deltas, and ``add``.
 
-Which Gaussians merge is decided by the rules of :mod:`sklearn_ihgmm.maps._merge`;
-the deltas' bytes are :mod:`sklearn_ihgmm.maps._delta`.
+The estimator checks its arguments and keeps the state; the work is in modules of one
+job each: which Gaussians merge, the rules of :mod:`sklearn_ihgmm.maps._merge`; a frame
+as components to fuse, ``_intake``; the region queries, ``_regions``; the map's own
+wire record, ``_records``; the deltas' bytes, :mod:`sklearn_ihgmm.maps._delta`, and
+their application to a map, ``_delta_apply``.
 """
 
 from numbers import Integral, Real
@@ -399,7 +402,6 @@ class GaussianMixtureMap(BaseEstimator):
         threshold = gmap._bhattacharyya_threshold()  # an empty map merges nothing
         return gmap._add_components(masses, means, covs, threshold, checked=True, kinds=kinds)
 
-    # -------------------------------------------------------------- regions
     # ------------------------------------------------------------ occupancy
     def occupancy_model(self):
         """The map's occupied and free components as a
@@ -520,6 +522,7 @@ class GaussianMixtureMap(BaseEstimator):
         """
         return self.occupancy_model().to_octomap(path, resolution, **kwargs)
 
+    # -------------------------------------------------------------- regions
     def components_in_box(self, lower, upper):
         """Indices of the components whose 3-sigma box meets a box.
 
