@@ -1,28 +1,31 @@
 """The map: its state (masses, means, covariances), versions and deltas, and ``add``.
 
-Which Gaussians merge is decided by the rules of :mod:`sklearn_ihgmm.maps._merge`;
-the deltas' bytes are :mod:`sklearn_ihgmm.maps._delta`.
+The estimator checks its arguments and keeps the state; the work is in modules of one
+job each: which Gaussians merge, the rules of :mod:`sklearn_ihgmm.maps._merge`; a frame
+as components to fuse, ``_intake``; the region queries, ``_regions``; the map's own
+wire record, ``_records``; the deltas' bytes, :mod:`sklearn_ihgmm.maps._delta`, and
+their application to a map, ``_delta_apply``.
 """
 
-import copy
 from numbers import Integral, Real
 
 import numpy as np
-from sklearn.base import BaseEstimator, clone
+from sklearn.base import BaseEstimator
 from sklearn.exceptions import NotFittedError
 from sklearn.utils import metadata_routing
 
 from .. import _wire
 from .._checks import check_mixture, validate_params_once
 from .._compat import HasMethods, Interval, StrOptions
-from .._kernels.gaussian import gather_mixture
-from .._mixture import fitted_from_params, set_fitted, transform_params
+from .._mixture import fitted_from_params
 from ..camera import Intrinsics
-from . import _delta
+from . import _delta, _delta_apply, _intake, _records, _regions
 from ._digest import StateDigest
 from ._distance import _DISTANCES, pairs_within
 from ._index import SpatialIndex
 from ._merge import merge_by_criterion, merge_nearest
+from ._rows import FREE, OCCUPIED
+from ._rows import ROWS as _ROWS
 from ._weights import surface_weights
 
 __all__ = ["GaussianMixtureMap"]
@@ -30,18 +33,9 @@ __all__ = ["GaussianMixtureMap"]
 _DEFAULT_HELLINGER = {"nearest": 0.9, "criterion": 0.999}
 _MERGES = ("criterion", "nearest")
 _WEIGHTS = ("mass", "surface")
-# the state: a row per component
-_ROWS = ("_masses", "_means", "_covs", "_ids", "_changed", "_kinds")
-OCCUPIED, FREE = 0, 1  # a component's kind (``_kinds``): a surface, or free space
 _EMPTY_DIGEST = _delta.state_digest(
     np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), 0, 0, 0.0
 )
-
-
-def _three_sigma_boxes(means, covs):
-    """Each component's 3-sigma box: mean -+ 3 sqrt(diag(covariance))."""
-    ext = 3.0 * np.sqrt(np.diagonal(covs, axis1=1, axis2=2))
-    return means - ext, means + ext
 
 
 class GaussianMixtureMap(BaseEstimator):
@@ -375,21 +369,8 @@ class GaussianMixtureMap(BaseEstimator):
         self._check_started()
         if not self._n_free:  # the mixture of the surfaces, the same bytes as always
             return _wire.to_bytes(self.weights_, self.means_, self.covariances_, precision)
-        largest = float(self._masses.max())
-        if precision == "float16" and largest > float(np.finfo(np.float16).max):
-            raise ValueError(
-                f"A map with free space stores its masses, and its largest ({largest:.6g}) "
-                "exceeds float16's range (65504): use precision='float32' or 'quantized'."
-            )
-        k, d = self._means.shape
-        body = _wire.encode_components(self._masses, self._means, self._covs, precision)
-        return _wire.pack_record(
-            "mixture",
-            body,
-            precision=precision,
-            n_features=d,
-            n_components=k,
-            free=self._kinds == FREE,
+        return _records.encode(
+            self._masses, self._means, self._covs, self._kinds == FREE, precision
         )
 
     @classmethod
@@ -417,23 +398,11 @@ class GaussianMixtureMap(BaseEstimator):
             A malformed or damaged blob (as :func:`IHGaussianMixture.from_bytes
             <sklearn_ihgmm.IHGaussianMixture.from_bytes>`), or a map delta.
         """
-        header, body = _wire.unpack_record(data, kind="mixture")
-        if header.n_components == 0:
-            raise ValueError("Corrupt GMM blob: component count 0 (a map needs one or more).")
-        masses, means, covs = _wire.decode_components(
-            body, header.n_components, header.n_features, header.precision
-        )
-        kinds = None if header.free is None else header.free.astype(np.uint8)
-        keep = masses > 0  # a zero weight stands for no point, as in add()
-        if not keep.all():
-            masses, means, covs = masses[keep], means[keep], covs[keep]
-            kinds = None if kinds is None else kinds[keep]
+        masses, means, covs, kinds = _records.decode(data)
         gmap = cls(**params)
         threshold = gmap._bhattacharyya_threshold()  # an empty map merges nothing
-        means, covs = np.ascontiguousarray(means), np.ascontiguousarray(covs)
         return gmap._add_components(masses, means, covs, threshold, checked=True, kinds=kinds)
 
-    # -------------------------------------------------------------- regions
     # ------------------------------------------------------------ occupancy
     def occupancy_model(self):
         """The map's occupied and free components as a
@@ -554,6 +523,7 @@ class GaussianMixtureMap(BaseEstimator):
         """
         return self.occupancy_model().to_octomap(path, resolution, **kwargs)
 
+    # -------------------------------------------------------------- regions
     def components_in_box(self, lower, upper):
         """Indices of the components whose 3-sigma box meets a box.
 
@@ -583,17 +553,8 @@ class GaussianMixtureMap(BaseEstimator):
         [1]
         """
         self._check_started()
-        return self._to_occupied(self._rows_in_box(*self._box(lower, upper)))
-
-    def _rows_in_box(self, lower, upper):
-        """Ascending indices into the state's rows of the occupied components whose
-        3-sigma box meets the box (its corners checked by :meth:`_box`)."""
-        if self._means.shape[1] == 3:
-            rows = self._spatial_index().box(self._means, self._covs, lower, upper)
-        else:
-            lo, hi = _three_sigma_boxes(self._means, self._covs)
-            rows = np.flatnonzero(np.all((lo <= upper) & (hi >= lower), axis=1))
-        return rows[self._kinds[rows] == OCCUPIED] if self._n_free else rows
+        lower, upper = _regions.check_box(lower, upper, self._means.shape[1])
+        return self._to_occupied(_regions.rows_in_box(self, lower, upper))
 
     def crop(self, lower, upper):
         """The part of the map whose components meet a box, as a fitted mixture.
@@ -630,32 +591,11 @@ class GaussianMixtureMap(BaseEstimator):
         ([1.0, 3.0], [0.25, 0.75])
         """
         self._check_started()
-        lower, upper = self._box(lower, upper)
+        lower, upper = _regions.check_box(lower, upper, self._means.shape[1])
         from .._estimator import IHGaussianMixture
 
         cls = type(self.estimator) if self.estimator is not None else IHGaussianMixture
-        model = cls()
-        reg = float(getattr(model, "reg_covar", 1e-6))
-        # what fitted_from_params(cls, weights, means, covs) builds, without checking
-        # the map's own rows and the class's default parameters again: the query,
-        # the rows, their weights and precisions in one kernel call
-        state = self._masses, self._means, self._covs
-        if self._means.shape[1] == 3:
-            found = self._spatial_index().mixture(*state, self._kinds, OCCUPIED, lower, upper, reg)
-        else:
-            found = gather_mixture(self._rows_in_box(lower, upper), *state, reg)
-        masses, weights, means, covs, prec_chol, precs = found
-        if masses.shape[0] == 0:
-            raise ValueError(
-                f"The box from {lower.tolist()} to {upper.tolist()} meets no component "
-                "of the map: there is no mixture to crop (components_in_box is empty "
-                "there)."
-            )
-        if self.weights == "surface":
-            weights = surface_weights(masses, means, covs, self._grid())
-        set_fitted(model, weights, means, covs, prec_chol, precs)
-        model.masses_ = masses
-        return model
+        return _regions.crop(self, cls(), lower, upper)
 
     def components_near(self, points, radius):
         """For each point, the components whose 3-sigma box lies within ``radius``.
@@ -692,46 +632,8 @@ class GaussianMixtureMap(BaseEstimator):
         [[0, 1], [2]]
         """
         self._check_started()
-        d = self._means.shape[1]
-        try:
-            pts = np.asarray(points, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"points must be an array of shape (n_points, {d}) of numbers; got {points!r:.80}."
-            ) from None
-        pts = pts[None] if pts.ndim == 1 else pts
-        if pts.ndim != 2 or pts.shape[1] != d:
-            raise ValueError(
-                f"points must have shape (n_points, {d}) or ({d},), one coordinate per "
-                f"axis of the map; got {np.shape(points)}."
-            )
-        if not np.all(np.isfinite(pts)):
-            raise ValueError("points must be finite (no NaN or inf).")
-        if (
-            isinstance(radius, bool)
-            or not isinstance(radius, Real)
-            or not np.isfinite(radius)
-            or radius < 0
-        ):
-            raise ValueError(f"radius must be a finite number >= 0; got {radius!r}.")
-        pts = np.ascontiguousarray(pts)
-        if d == 3:
-            indptr, rows = self._spatial_index().near(self._means, self._covs, pts, float(radius))
-            if not self._n_free:
-                return indptr, rows
-            occupied = self._kinds[rows] == OCCUPIED
-            point = np.repeat(np.arange(pts.shape[0]), np.diff(indptr))
-            counts = np.bincount(point[occupied], minlength=pts.shape[0])
-            indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-            return indptr, self._to_occupied(rows[occupied])
-        lo, hi = _three_sigma_boxes(self._means, self._covs)
-        found = []
-        for p in pts:
-            gap = np.maximum(np.maximum(lo - p, 0.0), p - hi)
-            found.append(np.flatnonzero((gap * gap).sum(axis=1) <= radius * radius))
-        indptr = np.zeros(len(found) + 1, dtype=np.int64)
-        indptr[1:] = np.cumsum([f.shape[0] for f in found])
-        return indptr, np.concatenate(found).astype(np.int64)
+        pts = _regions.check_points_and_radius(points, radius, self._means.shape[1])
+        return _regions.components_near(self, pts, radius)
 
     def _drawn_weights(self, rows, rounds):
         """``weights_[rows]`` divided ``rounds`` times by the sum of the whole vector,
@@ -750,41 +652,6 @@ class GaussianMixtureMap(BaseEstimator):
         for total in cached[2][:rounds]:
             weights = weights / total
         return weights
-
-    def _box(self, lower, upper):
-        """The box's corners as float arrays, or a ValueError naming the bad one."""
-        d = self._means.shape[1]
-        try:  # the common case in a microsecond: Python floats, no numpy reduction
-            lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
-            if lo.shape == hi.shape == (d,) and all(
-                -np.inf < a <= b < np.inf for a, b in zip(lo.tolist(), hi.tolist())
-            ):
-                return np.ascontiguousarray(lo), np.ascontiguousarray(hi)
-        except (TypeError, ValueError):
-            pass
-        corners = []
-        for name, value in (("lower", lower), ("upper", upper)):
-            try:
-                a = np.asarray(value, dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"{name} must be an array of {d} numbers; got {value!r:.80}."
-                ) from None
-            if a.shape != (d,):
-                raise ValueError(
-                    f"{name} must have shape ({d},), one coordinate per axis of the map; "
-                    f"got {a.shape}."
-                )
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"{name} must be finite (no NaN or inf); got {a.tolist()}.")
-            corners.append(np.ascontiguousarray(a))
-        lower, upper = corners
-        if np.any(lower > upper):
-            raise ValueError(
-                f"lower must be at most upper on every axis; got lower {lower.tolist()}, "
-                f"upper {upper.tolist()}."
-            )
-        return lower, upper
 
     # --------------------------------------------------------------- deltas
     @property
@@ -889,94 +756,8 @@ class GaussianMixtureMap(BaseEstimator):
         d = f["d"]
         if hasattr(self, "_masses") and self._means.shape[1] != d:
             raise ValueError(f"Map delta has {d} features; the map has {self._means.shape[1]}.")
-        if not self._apply_in_place(f):
-            self._apply_whole(f)
-        self._next_id = max(self._next_id, int(self._ids[-1]) + 1)
-        self._version = f["new_version"]
-        self._n_frames, self._n_merged = f["n_frames"], f["n_merged"]
-        self._frame_mass_total = f["mass_total"]
-        self._digests[self._version] = self._digest()
-        self._model = self._surface = None
+        _delta_apply.apply(self, f)
         return self
-
-    def _apply_in_place(self, f):
-        """Apply a decoded delta in time of its size: it removes nothing and its new
-        ids come after the map's (so its new rows append, in order). Its rows are
-        written, the digest patched (:class:`StateDigest`, the full hash's bits) and
-        compared; True once committed. False, the map unchanged, for any other delta
-        or any that the checks of :meth:`_apply_whole` may refuse: that one then
-        applies it or refuses it with its message, as for every delta before."""
-        n = self._masses.shape[0] if hasattr(self, "_masses") else 0
-        if not n or f["removed"].shape[0]:
-            return False
-        ids = f["ids"]
-        pos = np.searchsorted(self._ids, ids)
-        known = (pos < n) & (self._ids[np.minimum(pos, n - 1)] == ids)
-        rows, fresh = pos[known], np.flatnonzero(~known)
-        if fresh.shape[0] and ids[fresh].min() <= self._ids[-1]:
-            return False
-        if np.any((self._kinds[rows] == FREE) != f["free"][known]):
-            return False
-        fresh = fresh[np.argsort(ids[fresh], kind="stable")]
-        saved = (self._masses[rows], self._means[rows], self._covs[rows])
-        digest = copy.deepcopy(self._digest_state)
-        self._masses[rows] = f["masses"][known]
-        self._means[rows] = f["means"][known]
-        self._covs[rows] = f["covariances"][known]
-        self._append_rows(
-            f["masses"][fresh],
-            f["means"][fresh],
-            f["covariances"][fresh],
-            ids[fresh],
-            np.full(fresh.shape[0], f["new_version"]),
-            np.where(f["free"][fresh], FREE, OCCUPIED).astype(np.uint8),
-        )
-        digest.update(rows, saved, self._ids, *self._state())
-        if digest.value(f["n_frames"], f["n_merged"], f["mass_total"]) != f["new_digest"]:
-            self._masses[rows], self._means[rows], self._covs[rows] = saved
-            for name in _ROWS:
-                setattr(self, name, self._buffers[name][:n])
-            return False
-        self._changed[rows] = f["new_version"]
-        self._n_free += int(np.count_nonzero(f["free"][fresh]))
-        self._digest_state = digest
-        if self._index is not None:
-            self._index.move(self._means, self._covs, rows)
-            self._index.extend(self._means, self._covs, self._masses.shape[0])
-        return True
-
-    def _apply_whole(self, f):
-        """Apply a decoded delta by rebuilding the state (removals, any ids), or
-        refuse it, the map unchanged."""
-        d = f["d"]
-        state = (
-            (self._ids, self._masses, self._means, self._covs, self._changed, self._kinds)
-            if hasattr(self, "_masses")
-            else (
-                np.zeros(0, np.int64),
-                np.zeros(0),
-                np.zeros((0, d)),
-                np.zeros((0, d, d)),
-                np.zeros(0, np.int64),
-                np.zeros(0, np.uint8),
-            )
-        )
-        ids, masses, means, covs, changed, free, _ = _delta.apply(f, *state)
-        # every check passed: commit
-        if not hasattr(self, "_masses"):
-            self._reset_state(d)
-        n_old, index = self._masses.shape[0], self._index
-        kinds = np.where(free, FREE, OCCUPIED).astype(np.uint8)
-        self._set_rows(dict(zip(_ROWS, (masses, means, covs, ids, changed, kinds))))
-        self._n_free = int(np.count_nonzero(kinds))
-        self._digest_state = StateDigest(ids, masses, means, covs)
-        self._index = None  # rebuilt on first use, unless the rows kept their places:
-        if index is not None and not f["removed"].shape[0]:
-            index.move(means, covs, np.flatnonzero(changed[:n_old] == f["new_version"]))
-            index.extend(means, covs, ids.shape[0])
-            self._index = index
-        for i in f["removed"]:
-            self._removed[int(i)] = f["new_version"]
 
     # ------------------------------------------------------------------ add
     def add(self, model_or_depth, pose=None, *, intrinsics=None, n_points=None, free_space=None):
@@ -1019,95 +800,11 @@ class GaussianMixtureMap(BaseEstimator):
         self : GaussianMixtureMap
         """
         threshold = self._bhattacharyya_threshold()
-        free = None
-        if hasattr(model_or_depth, "means_") and hasattr(model_or_depth, "covariances_"):
-            model = model_or_depth
-            if free_space is not None and free_space is not False:
-                free = self._free_of_model(free_space, pose)
-        else:
-            if free_space is not None and free_space is not False:
-                free = self._free_of_depth(model_or_depth, free_space, pose, intrinsics)
-            model = self._fit_depth(model_or_depth, pose, intrinsics)
-            pose = None  # the points were posed already
-        weights = np.asarray(model.weights_, dtype=float) / np.sum(model.weights_)
-        if pose is not None:  # checks the parameters, as check_mixture does
-            weights, means, covs = transform_params(weights, model.means_, model.covariances_, pose)
-        else:
-            weights, means, covs = check_mixture(weights, model.means_, model.covariances_)
-        masses = self._frame_masses(model, weights, n_points)
-        keep = masses > 0  # a zero-weight component stands for no point: nothing to add
-        if not keep.any():
-            raise ValueError(
-                "The frame's components all have zero mass (weights times "
-                "n_points); there is nothing to add."
-            )
-        masses, means, covs = masses[keep], means[keep], covs[keep]
-        kinds = None
-        if free is not None and free[0].shape[0]:
-            if means.shape[1] != 3:
-                raise ValueError(f"free_space needs a 3-D frame; this one has {means.shape[1]}.")
-            kinds = np.repeat(np.array([OCCUPIED, FREE], np.uint8), [masses.shape[0], len(free[0])])
-            masses, means, covs = (
-                np.concatenate([a, b]) for a, b in zip((masses, means, covs), free)
-            )
+        masses, means, covs, kinds = _intake.frame(
+            self, model_or_depth, pose, intrinsics, n_points, free_space
+        )
         self._add_components(masses, means, covs, threshold, checked=True, kinds=kinds)
         return self
-
-    def _free_of_depth(self, depth, free_space, pose, intrinsics):
-        """``free_space_gaussians`` of a depth image, in the world frame."""
-        from .free_space import free_space_gaussians
-
-        if free_space is True:
-            options = {}
-        elif isinstance(free_space, dict):
-            options = dict(free_space)
-        else:
-            raise TypeError(
-                "With a depth image, free_space must be True or a dict of "
-                f"free_space_gaussians options; got {type(free_space).__name__}."
-            )
-        for name in ("depth", "intrinsics", "pose"):
-            if name in options:
-                raise ValueError(
-                    f"free_space options cannot set {name!r}: add() passes the frame's own."
-                )
-        options.setdefault("min_depth", self.min_depth)
-        options.setdefault("max_depth", self.max_depth)
-        masses, means, covs = free_space_gaussians(
-            depth, self._camera(intrinsics), pose=pose, **options
-        )
-        keep = masses > 0
-        return masses[keep], means[keep], covs[keep]
-
-    def _free_of_model(self, free_space, pose):
-        """A frame's free-space Gaussians as given with a model, posed and checked."""
-        if isinstance(free_space, tuple) and len(free_space) == 3:
-            masses, means, covs = free_space
-        elif hasattr(free_space, "means_") and hasattr(free_space, "covariances_"):
-            if getattr(free_space, "masses_", None) is None:
-                raise ValueError(
-                    "free_space as a fitted mixture needs masses_ (the free space each "
-                    "component stands for); or pass the tuple (masses, means, covariances)."
-                )
-            masses, means, covs = free_space.masses_, free_space.means_, free_space.covariances_
-        else:
-            raise TypeError(
-                "With a model, free_space must be the tuple (masses, means, covariances) "
-                "of free_space_gaussians or a fitted mixture with masses_; got "
-                f"{type(free_space).__name__}."
-            )
-        masses = np.array(masses, dtype=float).reshape(-1)
-        if not np.all(np.isfinite(masses)) or np.any(masses < 0):
-            raise ValueError("free_space masses must be finite and at least 0.")
-        keep = masses > 0
-        if not keep.any():
-            return masses[keep], np.zeros((0, 3)), np.zeros((0, 3, 3))
-        weights = masses / masses.sum()
-        if pose is not None:
-            _, means, covs = transform_params(weights, means, covs, pose)
-        else:
-            _, means, covs = check_mixture(weights, means, covs)
-        return masses[keep], means[keep], covs[keep]
 
     def partial_fit(self, X, y=None, *, pose=None, intrinsics=None, n_points=None, free_space=None):
         """Add one frame: the scikit-learn spelling of :meth:`add`.
@@ -1126,44 +823,6 @@ class GaussianMixtureMap(BaseEstimator):
         self : GaussianMixtureMap
         """
         return self.add(X, pose, intrinsics=intrinsics, n_points=n_points, free_space=free_space)
-
-    def _camera(self, intrinsics):
-        intr = intrinsics if intrinsics is not None else self.intrinsics
-        if intr is None:
-            raise ValueError(
-                "A depth image needs camera intrinsics: pass intrinsics= to add() or to "
-                "GaussianMixtureMap (an Intrinsics or a preset name such as 'tum_fr1')."
-            )
-        return Intrinsics.preset(intr) if isinstance(intr, str) else intr
-
-    def _fit_depth(self, depth, pose, intrinsics):
-        from .._estimator import IHGaussianMixture
-        from ..depth import DepthMapTransformer
-
-        transformer = DepthMapTransformer.from_intrinsics(
-            self._camera(intrinsics),
-            voxel_size=self.voxel_size,
-            pose=pose,
-            min_depth=self.min_depth,
-            max_depth=self.max_depth,
-        )
-        points = transformer.fit_transform(depth)
-        est = clone(self.estimator) if self.estimator is not None else IHGaussianMixture()
-        return est.fit(points)
-
-    def _frame_masses(self, model, weights, n_points):
-        if n_points is not None:
-            if isinstance(n_points, bool) or not isinstance(n_points, Real) or not n_points > 0:
-                raise ValueError(f"n_points must be a positive number; got {n_points!r}.")
-            return weights * float(n_points)
-        sizes = getattr(model, "masses_", None)  # another map
-        if sizes is None:
-            sizes = getattr(model, "leaf_sizes_", None)
-        if sizes is not None and np.shape(sizes) == weights.shape:
-            return np.asarray(sizes, dtype=float)
-        if getattr(self, "_frame_mass_total", 0.0) > 0:
-            return weights * (self._frame_mass_total / self._n_frames)
-        return weights.copy()
 
     def add_components(self, masses, means, covariances):
         """Add world-frame components with their masses, as one frame.
