@@ -123,14 +123,14 @@ def build_map(train, free=FREE, fuse_frames=True, length_scale=None, in_map=Fals
 
 def _build_in_map(train, free):
     """One map of surfaces and free space (``add(..., free_space=free)``); its bytes
-    are the surfaces' record and the free space as a float32 record."""
+    are the map's float32 record (surfaces and free space in one)."""
     gmap = GaussianMixtureMap(intrinsics=_camera(train[0][1]))
     t0 = time.perf_counter()
     for depth, intr, pose in train:
         gmap.add(depth, pose=pose, intrinsics=_camera(intr), free_space=free)
     t_add = time.perf_counter() - t0
     occ = gmap.occupancy_model()
-    nbytes = len(gmap.to_bytes()) + 16 + 40 * gmap.n_free_components_
+    nbytes = len(gmap.to_bytes())
     stats = dict(
         n_occupied=gmap.n_components_,
         n_free=gmap.n_free_components_,
