@@ -38,6 +38,9 @@ def render(path):
     m = res.get("machine", {})
     load = m.get("loadavg_start")
     where = m.get("note") or (f"load average {load[0]:.2f} at the start" if load else "")
+    later = m.get("loadavg_maps")  # 1-minute loads when the map rows were re-measured
+    if later:
+        where += f"; the odometry and two-map rows later, at load {max(later):.2f}"
     lines = [
         f"Measured on {m.get('cpu', 'unknown CPU')}, one thread, Python "
         f"{m.get('python', '?')}; {where}. Regenerate with ``{REGENERATE}``.",
