@@ -35,6 +35,7 @@ their arrays and digests bit for bit (``--sizes 0``: only that).
 
 import argparse
 import importlib
+import inspect
 import json
 import os
 import platform
@@ -249,8 +250,8 @@ def fusion_sequences(data, Base):
                 "unindexed": GaussianMixtureMap(**kwargs),
             }
             maps["unindexed"]._use_index = False
-            if Base is not None:
-                maps["baseline"] = Base(**kwargs)
+            if Base is not None and set(kwargs) <= set(inspect.signature(Base).parameters):
+                maps["baseline"] = Base(**kwargs)  # (a parameter newer than it: no row)
             for model in posed:
                 for gmap in maps.values():
                     gmap.add(model)
