@@ -219,6 +219,8 @@ def compare(H, frames, variants, n_eval, truth_frames=None):
     samples = _samples(H, test, n_eval)
     print(f"{len(train)} frames build, {len(test)} score", flush=True)
     truth = _samples(H, truth_frames, n_eval) if truth_frames is not None else None
+    for name in variants:  # untimed: the first map in a process loads its kernels
+        build_map(train[:2], **VARIANTS[name])
     rows = []
     for name in variants:
         t0 = time.perf_counter()
