@@ -15,7 +15,10 @@ live viewer, the scene tree in the static page):
 - the points of that frame (and any ``points`` given), to compare with the model;
 - a horizontal slice of the map's occupancy, when the object has an ``occupancy``
   method (probabilities in [0, 1], 0.5 unknown): a slider moves it in the live
-  viewer; the static page holds a few fixed heights.
+  viewer; the static page holds a few fixed heights. It starts hidden for a map
+  without free space (``n_free_components_ == 0``), whose slice has only occupied and
+  unknown to show and would cover the splats; its checkbox (the scene tree in the
+  static page) shows it.
 
 Level of detail: maps above ``max_components`` (default 1,000) components are drawn
 by coarser Gaussians, their neighbouring components moment-matched per cell of a grid
@@ -338,6 +341,11 @@ class _Layers:
             for i, model in enumerate(objs)
             if callable(getattr(model, "occupancy", None))
         ]
+        # a map that knows no free space has only occupied and unknown to show: its
+        # slice starts hidden so that it does not cover the splats
+        self.slice_shown = any(
+            getattr(model, "n_free_components_", 1) > 0 for _, model in self.occupancy
+        )
 
     def set_level_of_detail(self, max_components, level_of_detail):
         """The drawn components (``drawn_*``): all, merged per cell, or the heaviest."""
@@ -695,7 +703,10 @@ def _draw_static(server, layers, style, n_sigma, opacity, n_slices, cells):
     for i, model in layers.occupancy:
         for k, z in enumerate(heights):
             name = f"/occupancy{'' if len(layers.objects) == 1 else f'/map{i}'}/z={z:.2f}"
-            _add_slice(server, layers, model, z, cells, name, visible=k == len(heights) // 2)
+            _add_slice(
+                server, layers, model, z, cells, name,
+                visible=layers.slice_shown and k == len(heights) // 2,
+            )  # fmt: skip
     _set_camera(server, layers)
 
 
@@ -877,7 +888,8 @@ def _build_live(server, layers, style, n_sigma, opacity, cells):
         toggle(points, controls["Frame points"])
     if layers.occupancy:
         z0 = float(layers.slice_heights(1)[0])
-        show_slice = controls["Occupancy slice"] = gui.add_checkbox("Occupancy slice", True)
+        show_slice = gui.add_checkbox("Occupancy slice", layers.slice_shown)
+        controls["Occupancy slice"] = show_slice
         height = controls["Slice height (m)"] = gui.add_slider(
             "Slice height (m)", float(layers.lo[2]), float(max(layers.hi[2], layers.lo[2] + 1e-3)),
             0.01, z0,

@@ -338,6 +338,26 @@ def test_occupancy_slice_moves_with_the_slider_and_static_slices(tmp_path):
     assert len(occ.heights) == 3 and b"/occupancy/z=" in embedded_payload(html)
 
 
+def test_occupancy_slice_starts_hidden_for_a_map_without_free_space(tmp_path):
+    from sklearn_ihgmm.camera import Intrinsics
+
+    cam = Intrinsics(fx=120.0, fy=120.0, cx=79.5, cy=59.5, depth_scale=1000.0)
+    wall = np.full((120, 160), 2000, dtype=np.uint16)  # a wall 2 m away
+    known = GaussianMixtureMap(intrinsics=cam).add(wall, free_space={"margin": 0.05})
+    surfaces = GaussianMixtureMap(intrinsics=cam).add(wall)
+    assert known.n_free_components_ > 0 and surfaces.n_free_components_ == 0
+    for gmap, shown in ((known, True), (surfaces, False)):
+        with show(gmap, slice_cells=16) as viewer:
+            assert viewer.controls["Occupancy slice"].value is shown
+            assert viewer.server.scene.get_handle_by_name("/occupancy").visible is shown
+            viewer.controls["Occupancy slice"].value = True  # the checkbox shows it
+            time.sleep(0.2)
+            assert viewer.server.scene.get_handle_by_name("/occupancy").visible
+    # a stand-in without free-space bookkeeping keeps its slice on
+    with show(OccupancyStandIn(mixture([[-1, -1, 0.0], [1, 1, 2.0]])), slice_cells=16) as v:
+        assert v.controls["Occupancy slice"].value is True
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
     [
